@@ -1,0 +1,65 @@
+"""The ``bench`` console script: one module per subcommand in this package.
+
+Each ``bench/cli/<name>.py`` defines ``add_subparser(subparsers)`` which adds
+its parser and sets ``func(args) -> int``. Errors derived from
+:class:`~bench.errors.BenchError` print one line ``error: ...`` and exit with
+the error's code (2 for bad input); ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from bench import __version__
+from bench.errors import BenchError
+
+#: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
+ORDER = ["replay", "record", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]
+
+
+def _command_modules() -> list[str]:
+    import bench.cli as pkg
+
+    names = [m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_")]
+    return sorted(names, key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bench",
+        description="xev-bench: replay CAN recordings, estimate the road load F_ext, and drive a "
+        "simulated electric powertrain against it, offline or in real time on a bus.",
+        epilog="Run 'bench COMMAND --help' for a command's options and examples.",
+    )
+    parser.add_argument("--version", action="version", version=f"xev-bench {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    for name in _command_modules():
+        module = importlib.import_module(f"bench.cli.{name}")
+        module.add_subparser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``bench`` console script; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    debug = args.debug or getattr(args, "debug_sub", False)
+    try:
+        return int(args.func(args) or 0)
+    except BenchError as exc:
+        if debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0

@@ -1,0 +1,44 @@
+"""The bench's exception tree.
+
+Every error a user can cause (a bad file, a bad flag, a missing device) is a
+:class:`BenchError`; the CLI prints its message on one line as ``error: ...``
+and exits with :attr:`BenchError.exit_code` (2 unless stated), showing the
+traceback only with ``--debug``. Messages name the file and the place
+(``path:line``, ``path: frame 1234``) wherever the format tells.
+"""
+
+from __future__ import annotations
+
+
+class BenchError(Exception):
+    """Base of all bench errors; ``exit_code`` is what the CLI returns."""
+
+    exit_code = 2
+
+
+class RecordingError(BenchError):
+    """A log file is missing, unreadable, of an unknown format, truncated or corrupt."""
+
+
+class ProfileError(BenchError):
+    """A logged-vehicle profile (YAML) is invalid or names a signal its DBC lacks."""
+
+
+class DatabaseError(BenchError):
+    """A DBC file cannot be loaded or lacks a message or signal."""
+
+
+class DecodeError(BenchError):
+    """A frame cannot be decoded (wrong length, bad checksum) where that is fatal."""
+
+
+class BusError(BenchError):
+    """A bus cannot be opened (unknown interface, missing device) or went away."""
+
+
+class ParameterError(BenchError):
+    """A plant, session or table file is invalid; the message names file and key."""
+
+
+class SessionError(BenchError):
+    """A bench session file is invalid, or the session refuses to start (transmit safety)."""

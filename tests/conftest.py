@@ -1,0 +1,43 @@
+"""Shared fixtures: the repository root, and a guard that no test leaks a bus."""
+
+from __future__ import annotations
+
+import pathlib
+import uuid
+
+import can
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+DATA = ROOT / "tests" / "data"
+
+
+@pytest.fixture
+def root() -> pathlib.Path:
+    return ROOT
+
+
+@pytest.fixture
+def data_dir() -> pathlib.Path:
+    return DATA
+
+
+@pytest.fixture
+def vchannel() -> str:
+    """A fresh python-can virtual channel name, unique per test."""
+    return f"test-{uuid.uuid4().hex[:10]}"
+
+
+@pytest.fixture(autouse=True)
+def _no_leaked_virtual_bus():
+    """Every virtual bus a test opens must be shut down by the end of the test."""
+    from can.interfaces import virtual
+
+    before = {k: len(v) for k, v in virtual.channels.items()}
+    yield
+    leaked = {k: len(v) - before.get(k, 0) for k, v in virtual.channels.items() if len(v) > before.get(k, 0)}
+    if leaked:
+        for ch in list(virtual.channels):
+            if ch not in before:
+                virtual.channels[ch].clear()
+        pytest.fail(f"virtual buses left open: {leaked}")
