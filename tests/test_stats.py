@@ -1,0 +1,40 @@
+import random
+
+import pytest
+
+from bench.stats import Histogram
+
+
+def test_percentiles_within_one_percent():
+    rng = random.Random(1)
+    values = [rng.expovariate(1 / 200.0) + 1.0 for _ in range(50_000)]
+    h = Histogram()
+    for v in values:
+        h.add_us(v)
+    values.sort()
+    for q in (50, 90, 99):
+        exact = values[int(q / 100 * len(values)) - 1]
+        assert h.percentile_us(q) == pytest.approx(exact, rel=0.011)
+    assert h.max_us == max(values)
+    assert h.count == len(values)
+
+
+def test_empty_sub_microsecond_and_negative():
+    h = Histogram()
+    assert h.percentile_us(99) == 0.0
+    h.add_us(-5.0)
+    h.add_us(0.2)
+    assert h.count == 2 and h.max_us == 0.2 and h.percentile_us(50) <= 0.5
+    with pytest.raises(ValueError):
+        h.percentile_us(101)
+
+
+def test_merge_and_summary():
+    a, b = Histogram(), Histogram()
+    for v in (10, 20, 30):
+        a.add_us(v)
+    b.add_s(1e-3)
+    a.merge(b)
+    s = a.summary("lat_us_")
+    assert s["lat_us_count"] == 4 and s["lat_us_max"] == 1000.0
+    assert s["lat_us_p50"] == pytest.approx(20, rel=0.011)
