@@ -1,0 +1,27 @@
+# Logged-vehicle profile of the Volvo C30 D2 DRIVe (thesis logs N1, N2, S1, S2). Schema: README, section data.
+# mass_kg: 1490 kg as logged: thesis 5.1.2 gives F_r = 190 N at f_r = 0.013 on the flat, 190/(0.013*9.81) = 1490 kg
+#   (curb 1428 kg, Table 4.1, + driver + logger).
+# wheel_radius_m: tyre 195/45R15 (thesis 4.2.2): unloaded 15*25.4/2 + 0.45*195 = 278.3 mm; rolling radius taken
+#   at the same 97.07 % of unloaded as the C30 Electric's 0.3067 m of 316.0 mm: 0.2701 m.
+# brake_c_nm_per_bar: the same C1-platform brakes as the C30 Electric (see c30_electric.yaml): 64.9 Nm/bar.
+# gear_ratios, final_drive: thesis Table 4.1 (B6 D2 manual). There is no gear signal on the bus.
+# trans_eff: 0.97, the gearbox losses of thesis Table 5.4 (2.9-3.4 % of engine power); the propulsion-torque
+#   signal does not include them.
+format: xev-bench-profile/1
+name: Volvo C30 D2 DRIVe (1.6 diesel, 6-speed manual), thesis logs N1 N2 S1 S2
+kind: diesel
+dbc: c30_diesel.dbc
+mass_kg: 1490
+wheel_radius_m: 0.2701
+brake_c_nm_per_bar: 64.9
+gear_ratios: [3.727, 2.048, 1.258, 0.919, 0.738, 0.622]
+final_drive: 3.611
+trans_eff: 0.97
+signals:
+  speed: ABS_VehSpd.VehSpd
+  brake_pressure: ABS_Brake.BrkPress
+  prop_torque: ECM_PropTrq.PropTrq
+  clutch: ECM_Status.ClutchPedalSw
+  engine_speed: ECM_Engine.EngSpd
+  engine_torque: ECM_Engine.EngTrq
+  fuel: ECM_Fuel.FuelCons

@@ -1,0 +1,103 @@
+"""Logged-vehicle profiles load, and every bad input names file, key/line and what the DBC has."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from bench.errors import ProfileError
+from bench.profile import VehicleProfile, load_profile
+
+
+def test_shipped_profiles_load(root):
+    el = load_profile(root / "dbc" / "c30_electric.yaml")
+    di = load_profile(root / "dbc" / "c30_diesel.yaml")
+    assert isinstance(el, VehicleProfile) and el.kind == "electric" and di.kind == "diesel"
+    assert el.mass_kg == 1890 and el.wheel_radius_m == pytest.approx(0.3067)
+    assert el.gear_ratio == pytest.approx(9.3) and 0.9 < el.trans_eff < 1
+    assert di.gear_ratios == (3.727, 2.048, 1.258, 0.919, 0.738, 0.622) and di.final_drive == pytest.approx(3.611)
+    assert di.mass_kg == pytest.approx(1490)
+    assert el.signals["motor_torque"].cycle_s == pytest.approx(0.010)
+    assert el.signals["speed"].frame_id == 0x130 and el.signals["soc"].cycle_s == pytest.approx(1.0)
+    assert di.signals["prop_torque"].message == "ECM_PropTrq"
+    assert {"speed", "brake_pressure", "prop_torque", "clutch", "fuel"} <= set(di.signals)
+    with pytest.raises(ProfileError, match="no signal for role 'fuel'"):
+        el.ref("fuel")
+
+
+@pytest.fixture
+def edit(tmp_path, root):
+    """Copy the electric profile and its DBC to tmp, apply a text edit, return the path."""
+    shutil.copy(root / "dbc" / "c30_electric.dbc", tmp_path / "c30_electric.dbc")
+    text = (root / "dbc" / "c30_electric.yaml").read_text()
+
+    def _edit(old: str, new: str):
+        assert old in text
+        p = tmp_path / "p.yaml"
+        p.write_text(text.replace(old, new, 1))
+        return p
+    return _edit
+
+
+def _lineno(path, needle):
+    return next(i for i, line in enumerate(path.read_text().splitlines(), 1) if needle in line)
+
+
+def test_unknown_key_names_file_line_and_allowed(edit):
+    p = edit("trans_eff: 0.965", "trans_eff: 0.965\nfinal_drive: 3.6")
+    with pytest.raises(ProfileError, match=rf"p.yaml:{_lineno(p, 'final_drive')}: unknown key 'final_drive'.*allowed: "):
+        load_profile(p)
+
+
+def test_missing_signal_lists_the_messages_signals(edit):
+    p = edit("ABS_VehSpd.VehSpd", "ABS_VehSpd.VehicleSpeed")
+    with pytest.raises(ProfileError, match=rf"p.yaml:{_lineno(p, 'VehicleSpeed')}: key 'signals.speed': signal "
+                                           r"'VehicleSpeed' not in ABS_VehSpd .*signals: VehSpd, VehSpdQF, LongAccel"):
+        load_profile(p)
+
+
+def test_missing_message_lists_the_dbc_messages(edit):
+    p = edit("MCU_Torque.EmTrq", "EM_Torque.EmTrq")
+    with pytest.raises(ProfileError, match=r"key 'signals.motor_torque': message 'EM_Torque' not in c30_electric.dbc; "
+                                           r"messages: ABS_Brake, ABS_VehSpd"):
+        load_profile(p)
+
+
+@pytest.mark.parametrize("old,new,msg", [
+    ("\nmass_kg: 1890", "\nmass_kg: .nan", r"key 'mass_kg': nan is not a finite number"),
+    ("\nmass_kg: 1890", "\nmass_kg: -5", r"key 'mass_kg': -5 outside"),
+    ("\nmass_kg: 1890", "\nmass_kg: heavy", r"key 'mass_kg': 'heavy' is not a finite number"),
+    ("gear_ratio: 9.3\n", "", r"missing key 'gear_ratio'"),
+    ("kind: electric", "kind: hydrogen", r"key 'kind': 'hydrogen', expected one of electric, diesel"),
+    ("format: xev-bench-profile/1", "format: 2", r"key 'format'"),
+    ("  motor_torque: MCU_Torque.EmTrq\n", "", r"needs roles motor_torque"),
+    ("  soc: BMS_Soc.BattSOC", "  soc: MCU_Torque.EmSpd", r"MCU_Torque.EmSpd is in 'rpm', role soc needs '%'"),
+    ("  soc: BMS_Soc.BattSOC", "  state: BMS_Soc.BattSOC", r"key 'signals.state': unknown role"),
+    ("  soc: BMS_Soc.BattSOC", "  soc: BattSOC", r"expected MESSAGE.SIGNAL"),
+    ("dbc: c30_electric.dbc", "dbc: nope.dbc", r"key 'dbc': .*nope.dbc does not exist"),
+    ("mass_kg: 1890", "mass_kg: 1890\nmass_kg: 1900", r"key 'mass_kg' given twice"),
+    ("signals:", "signals: [\n", r"invalid YAML"),
+])
+def test_bad_values_are_named(edit, old, new, msg):
+    p = edit(old, new)
+    with pytest.raises(ProfileError, match=msg) as exc:
+        load_profile(p)
+    assert "p.yaml" in str(exc.value)
+
+
+def test_cycle_ms_override_and_missing_file(edit, tmp_path):
+    p = edit("  soc: BMS_Soc.BattSOC", "  soc: {message: BMS_Soc, signal: BattSOC, cycle_ms: 500}")
+    assert load_profile(p).signals["soc"].cycle_s == pytest.approx(0.5)
+    with pytest.raises(ProfileError, match="no such profile"):
+        load_profile(tmp_path / "absent.yaml")
+
+
+def test_bad_dbc_is_a_profile_error(edit, tmp_path):
+    p = edit("mass_kg: 1890", "mass_kg: 1890")
+    # two overlapping signals: loads leniently, but not with strict=True
+    (tmp_path / "c30_electric.dbc").write_text('VERSION ""\nBU_: Y\nBO_ 1 X: 8 Y\n'
+                                               ' SG_ A : 0|8@1+ (1,0) [0|255] "" Y\n'
+                                               ' SG_ B : 4|8@1+ (1,0) [0|255] "" Y\n')
+    with pytest.raises(ProfileError, match="key 'dbc': .*does not load"):
+        load_profile(p)
