@@ -1,0 +1,94 @@
+"""``bench sweep``: every recording × every plant × every override value, into one table."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bench.cli._common import command_parser
+from bench.errors import ParameterError
+
+
+def add_subparser(sub) -> None:
+    p = command_parser(
+        sub,
+        "sweep",
+        help="simulate many drives against many powertrains (local processes or a Dask cluster)",
+        description=(
+            "Run the offline simulation (bench simulate) for every combination of recording, plant "
+            "file and --set value, in local worker processes or on a Dask cluster, and write one row "
+            "per combination (its inputs and every figure bench simulate reports) into a Parquet or "
+            "CSV table. Combinations already in the table with status ok are skipped (resume); a "
+            "failed one gets status error and its message, and the others go on. The table is "
+            "rewritten atomically every few results, so Ctrl-C leaves it readable."
+        ),
+        examples="""
+            bench sweep recordings/*.blf --vehicle profiles/c30_electric.yaml --plant plants/c30_electric.yaml --out results.parquet
+            bench sweep recordings/N.blf recordings/S.blf --vehicle profiles/c30_electric.yaml \\
+                --plant plants/c30_electric.yaml plants/v60_ev.yaml --set motor.torque_scale=0.8,1.0,1.2 --out sweep.csv
+            bench sweep logs/*.blf --vehicle 'N?.blf=profiles/v70_diesel.yaml' --vehicle profiles/c30_electric.yaml \\
+                --plant plants/*.yaml --scheduler tcp://scheduler-host:8786 --ship-files --out fleet.parquet
+        """,
+    )
+    p.add_argument("recordings", nargs="+", metavar="REC", help="recordings (.blf .asc .log .trc .mf4 ...)")
+    p.add_argument("--vehicle", action="append", required=True, metavar="PROFILE",
+                   help="the logged vehicle's profile (YAML); repeat as PATTERN=PROFILE (fnmatch on the "
+                        "recording's name, first match wins) for fleets of several vehicles, with one plain "
+                        "PROFILE as the default")
+    p.add_argument("--plant", nargs="+", action="extend", required=True, metavar="PLANT",
+                   help="plant files (plants/*.yaml) to simulate each recording with")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="override a plant parameter with each listed value (repeatable; the grid is the "
+                        "cartesian product), e.g. motor.torque_scale=0.8,1.0,1.2")
+    p.add_argument("--out", required=True, metavar="TABLE",
+                   help="results table: .parquet (needs pyarrow, the 'dask' extra) or .csv")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of CPUs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:8786; needs the 'dask' extra)")
+    p.add_argument("--ship-files", action="store_true",
+                   help="send the recordings', profiles' and plants' file contents to the workers "
+                        "(for cluster workers that do not share this filesystem); default: send paths")
+    p.add_argument("--no-resume", dest="resume", action="store_false",
+                   help="start a new table instead of skipping combinations already in it")
+    p.add_argument("--flush-every", type=int, default=10, metavar="N",
+                   help="rewrite the table after every N results (and at least every 30 s; default 10)")
+    p.add_argument("--no-validate", dest="validate", action="store_false",
+                   help="do not load every profile and plant/override set before starting")
+    p.add_argument("--progress", dest="progress", action="store_true", default=None,
+                   help="always draw the progress bar (default: only on a terminal)")
+    p.add_argument("--no-progress", dest="progress", action="store_false", help="never draw the progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from bench import sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers {args.workers}: must be at least 1")
+    if args.flush_every < 1:
+        raise ParameterError(f"--flush-every {args.flush_every}: must be at least 1")
+    sets = sweep.parse_sets(args.sets)
+    combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets)
+    if args.validate:
+        sweep.validate_inputs(combos)
+    report = sweep.run_sweep(
+        combos,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        ship_files=args.ship_files,
+        resume=args.resume,
+        flush_every=args.flush_every,
+        progress=args.progress,
+    )
+    print(report.line())
+    if report.interrupted:
+        return 130
+    for row in report.error_rows[:20]:
+        c = next((c for c in combos if c.key == row["key"]), None)
+        label = c.label() if c else row["key"]
+        print(f"  failed: {label}: {row.get('error')}", file=sys.stderr)
+    if len(report.error_rows) > 20:
+        print(f"  ... and {len(report.error_rows) - 20} more (status=error in {report.out})", file=sys.stderr)
+    return 1 if report.errors else 0
