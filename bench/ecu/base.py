@@ -1,0 +1,137 @@
+"""What every emulated ECU shares: inputs checked, outputs scheduled, faults injected."""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Iterable
+
+import can
+
+from bench.clock import Clock
+from bench.ecu.codec import ProtectedDatabase, ProtectedMessage
+from bench.ecu.faults import FaultInjector, FaultSpec
+from bench.errors import ParameterError
+from bench.node import PeriodicRunner, RunnerStats, RxQueue, TxGuard
+
+#: DBC node name of the bench side in the ECU databases.
+BENCH_NODE = "BENCH_SESSION"
+
+
+class EcuEmulator:
+    """Base of the emulators. Subclasses set ``node``, ``main_message``, ``main_signal`` and
+    implement :meth:`on_input` (a checked input frame) and :meth:`values` (what to send).
+
+    :param db: the ECU's database (its messages are those whose sender is ``node``; its
+        inputs those sent by ``BENCH_SESSION``).
+    :param tx: transmit guard (allow-list = the ECU's messages).
+    :param faults: faults to inject.
+    :param step_s: emulator step [s]; every cycle time must be a multiple of it.
+    :raises ParameterError: a fault names a message or signal the ECU does not send.
+    """
+
+    node = "ECU"
+    main_message = ""
+    main_signal = ""
+
+    def __init__(self, db: ProtectedDatabase, tx: TxGuard | None, *, faults: Iterable[FaultSpec] = (), step_s: float = 0.01) -> None:
+        self.db = db
+        self.tx = tx
+        self.step_s = step_s
+        self.outputs: list[ProtectedMessage] = db.sent_by(self.node)
+        self.inputs = {pm.frame_id: pm for pm in db.sent_by(BENCH_NODE)}
+        names = {pm.name for pm in self.outputs}
+        for pm in self.outputs:
+            if not pm.cycle_s:
+                raise ParameterError(f"{db.path}: message {pm.name} has no GenMsgCycleTime")
+        self.faults = list(faults)
+        for f in self.faults:
+            if f.message not in (None, "all") and f.message not in names:
+                raise ParameterError(f"fault {f.kind}: {self.node} does not send {f.message!r} (it sends {', '.join(sorted(names))})")
+            if f.signal is not None:
+                target = db[f.message if f.message not in (None, "all") else self.main_message]
+                if f.signal not in dict((r[0], r) for r in target.ranges):
+                    raise ParameterError(f"fault {f.kind}: {target.name} has no ranged signal {f.signal!r}")
+        self.injectors = [FaultInjector(f, self.main_message, self.main_signal) for f in self.faults]
+        self.t0: float | None = None
+        self._due: dict[str, float] = {}
+        self._counter: dict[str, int] = {pm.name: 0 for pm in self.outputs}
+        self.last_frames: dict[str, can.Message] = {}
+        self.last_input_t: dict[str, float] = {}
+        self.bad_inputs = 0
+        self.sent = 0
+
+    # -- subclass hooks ---------------------------------------------------------------------
+    def on_input(self, name: str, values: dict[str, float], t: float) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def values(self, name: str, t: float) -> dict[str, float]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def update(self, t: float) -> None:
+        """Advance the ECU's own model to ``t`` (called once per step before sending)."""
+
+    # -- runtime ----------------------------------------------------------------------------
+    def input_fresh(self, name: str, t: float, cycles: float = 3.0) -> bool:
+        """True when input ``name`` arrived within ``cycles`` of its cycle time."""
+        last = self.last_input_t.get(name)
+        pm = self.db[name]
+        return last is not None and t - last <= cycles * (pm.cycle_s or self.step_s) + 1e-9
+
+    def receive(self, msg: can.Message, t: float) -> None:
+        pm = self.inputs.get(msg.arbitration_id)
+        if pm is None or msg.is_error_frame or msg.is_remote_frame:
+            return
+        d = pm.check(msg.data)
+        if d.values is None:
+            self.bad_inputs += 1
+            return
+        self.last_input_t[pm.name] = t
+        self.on_input(pm.name, d.values, t)
+
+    def step(self, t: float, frames: Iterable[can.Message] = ()) -> list[can.Message]:
+        """One emulator step at time ``t`` [s]: inputs, model, due outputs; returns what was sent."""
+        if self.t0 is None:
+            self.t0 = t
+            self._due = {pm.name: t for pm in self.outputs}
+        for m in frames:
+            self.receive(m, t)
+        self.update(t)
+        rel = t - self.t0
+        out: list[can.Message] = []
+        eps = 1e-9
+        for pm in self.outputs:
+            if self._due[pm.name] > t + eps:
+                continue
+            # absolute schedule; skip whole missed cycles rather than bunching them
+            cyc = pm.cycle_s
+            k = math.floor((t - self._due[pm.name]) / cyc + eps) + 1
+            self._due[pm.name] += k * cyc
+            ctr = self._counter[pm.name]
+            self._counter[pm.name] = (ctr + 1) % (pm.counter_modulo or 1)
+            vals = self.values(pm.name, t)
+            inj = next((i for i in self.injectors if i.spec.active(rel) and i.spec.applies_to(pm.name, self.main_message)), None)
+            frames_out = inj.emit(rel, pm, vals, ctr) if inj else [pm.encode(vals, ctr)]
+            for f in frames_out:
+                self.last_frames[pm.name] = f
+            out.extend(frames_out)
+        for inj in self.injectors:
+            out.extend(inj.tick(rel, self.step_s, self.last_frames))
+        for f in out:
+            self._send(f)
+        return out
+
+    def _send(self, msg: can.Message) -> None:
+        if self.tx is not None and self.tx.send(msg):
+            self.sent += 1
+
+    def run(self, bus: can.BusABC, clock: Clock, stop: threading.Event | None = None, *, duration_s: float | None = None) -> RunnerStats:
+        """Run in real time on ``bus`` until ``stop`` is set or ``duration_s`` has passed."""
+        rxq = RxQueue()
+        notifier = can.Notifier(bus, [rxq], timeout=0.05)
+        try:
+            steps = None if duration_s is None else int(round(duration_s / self.step_s))
+            runner = PeriodicRunner(self.step_s, clock)
+            return runner.run(lambda t: self.step(t, rxq.drain()), stop, max_steps=steps)
+        finally:
+            notifier.stop()

@@ -1,0 +1,129 @@
+"""Fault injection for the ECU emulators: what a misbehaving ECU does to its frames.
+
+Kinds (``KINDS``):
+
+* ``silence`` — the message is not sent at all;
+* ``stuck_counter`` — the alive counter stops at the value it had when the fault began;
+* ``skip_counter`` — the alive counter advances by 2 per frame;
+* ``bad_checksum`` — the checksum byte is inverted;
+* ``out_of_range`` — one signal is sent at a raw value outside its DBC range;
+* ``delay`` — every frame goes out ``delay_s`` late (default 5 cycle times);
+* ``babble`` — the id is flooded: the last frame is repeated ``babble_hz`` times a second.
+
+A fault is active for ``at_s <= t - t0 < at_s + for_s`` (``for_s`` None = until the end),
+on one message (``message``) or on every message of the ECU (``message="all"``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import can
+
+from bench.ecu.codec import ProtectedMessage
+from bench.errors import ParameterError
+
+KINDS = ("silence", "stuck_counter", "skip_counter", "bad_checksum", "out_of_range", "delay", "babble")
+
+
+@dataclasses.dataclass
+class FaultSpec:
+    """One injected fault; times relative to the emulator's start [s].
+
+    :raises ParameterError: unknown kind, negative times or rates.
+    """
+
+    kind: str
+    at_s: float = 0.0
+    for_s: float | None = None
+    message: str | None = None  # None: the ECU's main message; "all": every message
+    signal: str | None = None  # out_of_range: which signal (default: the ECU's main signal)
+    delay_s: float | None = None  # delay: added latency (default 5 cycle times)
+    babble_hz: float = 2000.0  # babble: repeated frames per second
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ParameterError(f"fault kind {self.kind!r} unknown (known: {', '.join(KINDS)})")
+        if self.at_s < 0 or (self.for_s is not None and self.for_s <= 0):
+            raise ParameterError(f"fault {self.kind}: at_s must be >= 0 and for_s > 0")
+        if self.delay_s is not None and self.delay_s < 0:
+            raise ParameterError(f"fault {self.kind}: delay_s must be >= 0")
+        if not self.babble_hz > 0:
+            raise ParameterError(f"fault {self.kind}: babble_hz must be > 0")
+
+    def active(self, rel_s: float) -> bool:
+        """True while the fault is on, ``rel_s`` seconds after the emulator started."""
+        if rel_s < self.at_s:
+            return False
+        return self.for_s is None or rel_s < self.at_s + self.for_s
+
+    def applies_to(self, message: str, main_message: str) -> bool:
+        target = self.message or main_message
+        return target == "all" or target == message
+
+
+class FaultInjector:
+    """Turns the frames an ECU means to send into the frames a faulty ECU sends.
+
+    :meth:`emit` is called once per due frame; :meth:`tick` once per emulator step for
+    what does not depend on a due frame (delayed frames coming due, babbling).
+    """
+
+    def __init__(self, spec: FaultSpec, main_message: str, main_signal: str) -> None:
+        self.spec = spec
+        self.main_message = main_message
+        self.main_signal = main_signal
+        self._stuck: dict[str, int] = {}
+        self._skip: dict[str, int] = {}
+        self._delayed: list[tuple[float, can.Message]] = []
+        self._babble_due = 0.0
+        self.injected = 0  # frames altered, dropped, delayed or added
+
+    def emit(self, rel_s: float, pm: ProtectedMessage, values: dict[str, float], counter: int) -> list[can.Message]:
+        """The frames to send now for one due frame of ``pm`` (may be none)."""
+        sp = self.spec
+        on = sp.active(rel_s) and sp.applies_to(pm.name, self.main_message)
+        if not on:
+            self._stuck.pop(pm.name, None)
+            self._skip.pop(pm.name, None)
+            return [pm.encode(values, counter)]
+        self.injected += 1
+        kind = sp.kind
+        if kind == "silence":
+            return []
+        if kind == "stuck_counter":
+            counter = self._stuck.setdefault(pm.name, counter)
+        elif kind == "skip_counter":
+            k = self._skip.get(pm.name, counter - 2) + 2
+            self._skip[pm.name] = k
+            counter = k
+        elif kind == "out_of_range":
+            sig = sp.signal or (self.main_signal if pm.name == self.main_message else pm.ranges[0][0])
+            values = dict(values)
+            values[sig] = pm.raw_out_of_range(sig)
+        msg = pm.encode(values, counter, corrupt_checksum=(kind == "bad_checksum"))
+        if kind == "delay":
+            d = sp.delay_s if sp.delay_s is not None else 5 * (pm.cycle_s or 0.01)
+            self._delayed.append((rel_s + d, msg))
+            return []
+        return [msg]
+
+    def tick(self, rel_s: float, step_s: float, last: dict[str, can.Message]) -> list[can.Message]:
+        """Frames due this step regardless of the schedule: delayed ones, and babble
+        (repeats of ``last``, the last frame sent per message name)."""
+        out = []
+        if self._delayed:
+            eps = 1e-9
+            out.extend(m for due, m in self._delayed if due <= rel_s + eps)
+            self._delayed = [(due, m) for due, m in self._delayed if due > rel_s + eps]
+        sp = self.spec
+        if sp.kind == "babble" and sp.active(rel_s):
+            if self._babble_due < rel_s - step_s:
+                self._babble_due = rel_s - step_s
+            targets = [m for n, m in last.items() if sp.applies_to(n, self.main_message)]
+            period = 1.0 / sp.babble_hz
+            while targets and self._babble_due < rel_s:
+                out.extend(targets)
+                self._babble_due += period
+                self.injected += len(targets)
+        return out
