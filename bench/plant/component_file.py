@@ -1,0 +1,71 @@
+"""Reading one component file (format ``xev-bench-component/1``, plants/components/README.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from bench.errors import ParameterError
+from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
+
+FORMAT = "xev-bench-component/1"
+
+
+class ComponentFile:
+    """A loaded component file: ``scalar(name)``, ``table(name)``; every error names the file and key.
+
+    :raises ParameterError: unreadable file, wrong format or component kind, bad axes.
+    """
+
+    def __init__(self, path: str | Path, kind: str) -> None:
+        self.path = str(path)
+        try:
+            text = Path(path).read_text()
+        except OSError as e:
+            raise ParameterError(f"{path}: cannot read component file ({e.strerror})") from None
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            at = f":{mark.line + 1}" if mark is not None else ""
+            raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+        if not isinstance(doc, dict):
+            raise ParameterError(f"{path}: a component file is a mapping with format, component, scalars, axes, tables")
+        if doc.get("format") != FORMAT:
+            raise ParameterError(f"{path}: key 'format' must be '{FORMAT}' (got {doc.get('format')!r})")
+        if doc.get("component") != kind:
+            raise ParameterError(f"{path}: key 'component' is {doc.get('component')!r}, this slot needs '{kind}'")
+        self.doc = doc
+        self.kind = kind
+        self.name = str(doc.get("name", Path(path).stem))
+        axes = doc.get("axes", {}) or {}
+        if not isinstance(axes, dict):
+            raise ParameterError(f"{path}: key 'axes' must be a mapping of axis name to list")
+        self.axes = axes
+        scalars = doc.get("scalars", {}) or {}
+        if not isinstance(scalars, dict):
+            raise ParameterError(f"{path}: key 'scalars' must be a mapping")
+        for k, v in scalars.items():
+            if not has_unit(k):
+                raise ParameterError(f"{path}: scalars.{k}: name has no unit suffix (e.g. _nm, _kgm2, _v)")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ParameterError(f"{path}: scalars.{k}: must be a finite number (got {v!r})")
+        self.scalars = scalars
+
+    def scalar(self, name: str, *, lo: float | None = None, hi: float | None = None, default: float | None = None) -> float:
+        if name not in self.scalars:
+            if default is not None:
+                return float(default)
+            raise ParameterError(f"{self.path}: missing scalar 'scalars.{name}'")
+        v = float(self.scalars[name])
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise ParameterError(f"{self.path}: scalars.{name} = {v:g} outside [{lo}, {hi}]")
+        return v
+
+    def table(self, name: str, ndim: int) -> Table1D | Table2D:
+        t = table_from_doc(self.doc, name, self.path, self.axes)
+        if (ndim == 1) != isinstance(t, Table1D):
+            raise ParameterError(f"{self.path}: tables.{name} must have {ndim} axis/axes")
+        return t

@@ -1,0 +1,353 @@
+"""The plant's time-step equations, in one function the offline simulator and the real-time node share.
+
+Everything the component modules describe (driver, motor+inverter, transmission, chassis,
+battery, genset) is evaluated here per step with tables pre-resampled to uniform grids
+(:mod:`bench.plant.tables`) and parameters unpacked into local variables, because a pure-Python
+step must cost a few microseconds for a 30-minute drive at 10 ms to run in about a second.
+
+Discrete-time energy books (why the balance closes to rounding error): torques and forces are
+fixed over a step (computed from the state at its start); the body speed is advanced by
+``v1 = v0 + dt·F_net/M_eq``; every mechanical power is evaluated at the mid-step speed
+``vm = (v0 + v1)/2``. Then ``Σ F_i·vm·dt = M_eq·(v1 − v0)·vm = ½·M_eq·(v1² − v0²)`` exactly. The
+inverter's DC power is ``T_m·ω_m(vm) + losses``; the battery current solves
+``i_inv·(OCV − R·(i_inv + i_aux)) = P_dc`` exactly (a quadratic, where the thesis used the previous
+step's voltage), so ``OCV·i = P_dc + V·i_aux + R·i²`` holds per step. The chemical energy out is
+``OCV(SOC at step start)·i·dt``.
+
+State list ``st``: [v_mps, soc, integ, v_batt_v, gen_on, dist_m, i_batt_a, t_motor_nm, u, f_brake_n, fault].
+Energy list ``acc`` [J]: see :data:`ACC_NAMES`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+ACC_NAMES = (
+    "batt_chem_j", "ext_work_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
+    "brake_loss_j", "drag_loss_j", "aux_j", "batt_terminal_j", "fuel_j", "engine_loss_j", "generator_loss_j",
+    "fuel_g", "regen_dc_j", "motor_dc_j",
+)
+ST_NAMES = ("v_mps", "soc", "integ", "v_batt_v", "gen_on", "dist_m", "i_batt_a", "t_motor_nm", "u", "f_brake_n", "fault")
+REC_NAMES = ("t_s", "v_mps", "v_ref_mps", "soc", "v_batt_v", "i_batt_a", "t_motor_nm", "u", "dist_m", "e_batt_j", "e_term_j", "gen_on")
+
+
+class Packed(NamedTuple):
+    """Flat parameters for :func:`run` (built by :func:`pack`)."""
+
+    kp: float
+    ki: float
+    r_wheel: float
+    m_eq: float
+    f_brake_max: float
+    ratio: float
+    w_cut: float
+    vmax: float
+    dod: float
+    r_pack: float
+    q_as: float
+    soc_min: float
+    soc_max: float
+    i_dis_max: float
+    i_chg_max: float
+    regen_full: float
+    regen_none: float
+    gen_present: float
+    gen_soc_on: float
+    gen_soc_off: float
+    gen_pe: float
+    gen_pm: float
+    gen_fuel_gps: float
+    gen_lhv: float
+    ttrac: tuple   # (x0, ix, nx, y0, iy, ny, values) motor speed × battery voltage
+    treg: tuple
+    lmot: tuple    # torque × speed
+    linv: tuple
+    pdis: tuple    # (x0, ix, n, values) vs SOC at the cell temperature
+    pchg: tuple
+    eta: tuple     # vs wheel speed
+    drag: tuple    # vs wheel speed
+
+
+def _u1(t):
+    return (t.x0, t.inv_dx, len(t.values), t.values)
+
+
+def _u2(t):
+    return (t.x0, t.inv_dx, t.nx, t.y0, t.inv_dy, t.ny, t.values)
+
+
+def pack(p) -> Packed:
+    """Flatten a :class:`bench.plant.params.PlantParams` for :func:`run`."""
+    from bench.plant.tables import Table1D
+
+    b = p.battery
+    soc_ax = b.pwr_discharge_max.x
+    pd = Table1D(soc_ax, b.pwr_discharge_max(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
+    soc_ax = b.pwr_charge_max.x
+    pc = Table1D(soc_ax, b.pwr_charge_max(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
+    g = p.genset
+    mo = p.motor
+    return Packed(
+        kp=p.driver.kp_per_radps, ki=p.driver.ki_per_rad, r_wheel=p.chassis.wheel_radius_m, m_eq=p.equivalent_mass_kg,
+        f_brake_max=p.chassis.brake_force_max_n, ratio=p.transmission.ratio, w_cut=mo.loss_cutoff_speed_radps,
+        vmax=b.v_max_v, dod=b.dod_fact_v, r_pack=b.r_pack_ohm, q_as=b.capacity_ah * 3600.0,
+        soc_min=b.soc_min, soc_max=b.soc_max, i_dis_max=b.current_discharge_max_a, i_chg_max=b.current_charge_max_a,
+        regen_full=float(mo.regen_soc_factor.x[0]), regen_none=float(mo.regen_soc_factor.x[-1]),
+        gen_present=1.0 if g else 0.0, gen_soc_on=g.soc_on if g else 0.0, gen_soc_off=g.soc_off if g else 0.0,
+        gen_pe=g.elec_power_w if g else 0.0, gen_pm=g.mech_power_w if g else 0.0,
+        gen_fuel_gps=g.fuel_rate_gps if g else 0.0, gen_lhv=g.fuel_lhv_j_per_g if g else 0.0,
+        ttrac=_u2(mo.torque_tractive_max.uniform()), treg=_u2(mo.torque_regen_max.uniform()),
+        lmot=_u2(mo.loss.uniform()), linv=_u2(p.inverter.loss.uniform()),
+        pdis=_u1(pd), pchg=_u1(pc), eta=_u1(p.transmission.efficiency.uniform()), drag=_u1(p.chassis.drag.torque.uniform()),
+    )
+
+
+def initial_state(p) -> list:
+    """State list at rest with the plant's initial SOC."""
+    b = p.battery
+    ocv = b.v_max_v - b.dod_fact_v * (1.0 - b.soc_initial)
+    return [0.0, b.soc_initial, 0.0, ocv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def _l1(t, x):
+    x0, ix, n, v = t
+    f = (x - x0) * ix
+    if f <= 0.0:
+        return v[0]
+    if f >= n - 1:
+        return v[n - 1]
+    i = int(f)
+    a = v[i]
+    return a + (f - i) * (v[i + 1] - a)
+
+
+def _l2(t, x, y):
+    x0, ix, nx, y0, iy, ny, v = t
+    fx = (x - x0) * ix
+    if fx <= 0.0:
+        fx = 0.0
+    elif fx >= nx - 1:
+        fx = nx - 1.000000001
+    fy = (y - y0) * iy
+    if fy <= 0.0:
+        fy = 0.0
+    elif fy >= ny - 1:
+        fy = ny - 1.000000001
+    i = int(fx)
+    j = int(fy)
+    ax = fx - i
+    ay = fy - j
+    k = i * ny + j
+    z00 = v[k]
+    z01 = v[k + 1]
+    z10 = v[k + ny]
+    z11 = v[k + ny + 1]
+    lo = z00 + ay * (z01 - z00)
+    return lo + ax * (z10 + ay * (z11 - z10) - lo)
+
+
+def run(pk: Packed, st: list, acc: list, vref, fext, iaux, dt_in: float, t0_s: float, dt: float, n: int,
+        rec_every: int = 0, rec: tuple | None = None) -> None:
+    """Advance the plant ``n`` steps of ``dt`` [s], updating ``st`` and ``acc`` in place.
+
+    Inputs ``vref`` [m/s], ``fext`` [N], ``iaux`` [A] are sequences sampled every ``dt_in`` [s]
+    from time 0; step k uses them linearly interpolated at ``t0_s + k·dt``, held after the end.
+    Every ``rec_every`` steps (0: never) one value per :data:`REC_NAMES` is appended to ``rec``.
+    """
+    (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
+     regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
+     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t) = pk
+    l1 = _l1
+    l2 = _l2
+    v, soc, integ, vb, gen_on, dist, ib, tm, us, fb_act, fault = st
+    (e_chem, e_ext, e_mot, e_inv, e_tr, e_bat, e_brk, e_drg, e_aux, e_term, e_fuel, e_eng, e_gen, fuel_g,
+     e_regen, e_mdc) = acc
+    n_in = len(vref)
+    last = n_in - 1
+    inv_dt_in = 1.0 / dt_in
+    inv_r = 1.0 / r
+    dt_over_m = dt / m_eq
+    m_over_dt = m_eq / dt
+    two_r = 2.0 * r_pack
+    regen_span = 1.0 / (regen_none - regen_full)
+    inv_q = dt / q_as
+    if rec is not None and rec_every > 0:
+        (r_t, r_v, r_vr, r_soc, r_vb, r_ib, r_tm, r_u, r_d, r_e, r_et, r_g) = rec
+        next_rec = 0
+    else:
+        next_rec = -1
+    for k in range(n):
+        # inputs, linearly interpolated at this step's time
+        f = (t0_s + k * dt) * inv_dt_in
+        i = int(f)
+        if i >= last:
+            vr = vref[last]
+            fe = fext[last]
+            ia = iaux[last]
+        else:
+            a = f - i
+            x = vref[i]
+            vr = x + a * (vref[i + 1] - x)
+            x = fext[i]
+            fe = x + a * (fext[i + 1] - x)
+            x = iaux[i]
+            ia = x + a * (iaux[i + 1] - x)
+        # driver: PI on the wheel-speed error [rad/s], conditional-integration anti-windup
+        err = (vr - v) * inv_r
+        u = kp * err + integ
+        if u > 1.0:
+            us = 1.0
+            if err < 0.0:
+                integ += ki * err * dt
+        elif u < -1.0:
+            us = -1.0
+            if err > 0.0:
+                integ += ki * err * dt
+        else:
+            us = u
+            integ += ki * err * dt
+        ww = v * inv_r
+        wm = ww * ratio
+        ocv = vmax - dod * (1.0 - soc)
+        # genset on/off by SOC with hysteresis
+        if gen_present > 0.0:
+            if gen_on > 0.0:
+                if soc >= gen_soc_off:
+                    gen_on = 0.0
+            elif soc <= gen_soc_on:
+                gen_on = 1.0
+        p_gen = gen_pe * gen_on
+        p_aux = vb * ia
+        # motor torque: throttle × max, limited by the battery's discharge power
+        fb = 0.0
+        if us > 0.0:
+            tm = us * l2(ttrac, wm, vb)
+            if soc > soc_min:
+                p_dis = l1(pdis, soc)
+                x = vb * i_dis_max
+                if x < p_dis:
+                    p_dis = x
+            else:
+                p_dis = 0.0
+            p_av = p_dis + p_gen - p_aux
+            if wm > 1e-6:
+                loss = (l2(lmot, tm, wm) + l2(linv, tm, wm)) if wm >= w_cut else 0.0
+                if tm * wm + loss > p_av:
+                    tm = (p_av - loss) / wm
+                    if tm < 0.0:
+                        tm = 0.0
+        elif us < 0.0:
+            b = -us
+            if b >= 0.5:
+                frac = 1.0
+                fb = (b - 0.5) * 2.0 * f_brake_max
+            else:
+                frac = b * 2.0
+            if soc <= regen_full:
+                fac = 1.0
+            elif soc >= regen_none:
+                fac = 0.0
+            else:
+                fac = (regen_none - soc) * regen_span
+            if wm < w_cut:
+                fac *= wm / w_cut
+            tm = -frac * fac * l2(treg, wm, vb)
+            if tm < 0.0 and wm > 1e-6:
+                if soc < soc_max:
+                    p_chg = l1(pchg, soc)
+                    x = vb * i_chg_max
+                    if x < p_chg:
+                        p_chg = x
+                else:
+                    p_chg = 0.0
+                p_av = p_chg - p_gen + p_aux
+                if p_av < 0.0:
+                    p_av = 0.0
+                loss = (l2(lmot, tm, wm) + l2(linv, tm, wm)) if wm >= w_cut else 0.0
+                if -(tm * wm + loss) > p_av:
+                    tm = -(p_av + loss) / wm
+                    if tm > 0.0:
+                        tm = 0.0
+        else:
+            tm = 0.0
+        # transmission and chassis
+        eta = l1(eta_t, ww)
+        t_w = tm * ratio * eta if tm >= 0.0 else tm * ratio / eta
+        f_drive = t_w * inv_r
+        if v > 0.0:
+            f_drag = l1(drag_t, ww) * inv_r
+        else:
+            f_drag = 0.0
+            if fb > 0.0 and f_drive - fe <= fb:
+                fb = 0.0  # at standstill the brakes only hold (handled below), they do no work
+        f_oth = f_drive - fe - f_drag
+        v1 = v + (f_oth - fb) * dt_over_m
+        if v1 < 0.0:
+            # the car cannot roll backwards (thesis: speed >= 0): brakes hold it, taking exactly the rest
+            v1 = 0.0
+            fb = f_oth + v * m_over_dt
+        vm = 0.5 * (v + v1)
+        wwm = vm * inv_r
+        wmm = wwm * ratio
+        # energy over the step at the mid-step speed (closes exactly, see module docstring)
+        if wmm >= w_cut:
+            lm = l2(lmot, tm, wmm)
+            li = l2(linv, tm, wmm)
+        else:
+            lm = 0.0
+            li = 0.0
+        p_dc = tm * wmm + lm + li
+        p_bus = p_dc - p_gen
+        c = ocv - r_pack * ia
+        disc = c * c - 2.0 * two_r * p_bus
+        if disc < 0.0:
+            disc = 0.0  # more power than the pack can pass: clamp at its maximum (never reached within limits)
+            p_bus = c * c / (2.0 * two_r)
+        i_inv = (c - math.sqrt(disc)) / two_r if r_pack > 0.0 else p_bus / c
+        ib = i_inv + ia
+        vb = ocv - r_pack * ib
+        e_chem += ocv * ib * dt
+        e_term += vb * ib * dt
+        e_bat += r_pack * ib * ib * dt
+        e_aux += vb * ia * dt
+        e_mot += lm * dt
+        e_inv += li * dt
+        if p_dc < 0.0:
+            e_regen -= p_dc * dt
+        else:
+            e_mdc += p_dc * dt
+        e_tr += (tm * ratio - t_w) * wwm * dt
+        e_ext += fe * vm * dt
+        e_brk += fb * vm * dt
+        e_drg += f_drag * vm * dt
+        if gen_on > 0.0:
+            fg = gen_fuel_gps * dt
+            fuel_g += fg
+            e_fuel += fg * gen_lhv
+            e_eng += fg * gen_lhv - gen_pm * dt
+            e_gen += (gen_pm - gen_pe) * dt
+        soc -= ib * inv_q
+        dist += vm * dt
+        v = v1
+        fb_act = fb
+        fault = 1.0 if soc <= soc_min else 0.0
+        if next_rec >= 0:
+            if next_rec == 0:
+                r_t.append(t0_s + (k + 1) * dt)
+                r_v.append(v)
+                r_vr.append(vr)
+                r_soc.append(soc)
+                r_vb.append(vb)
+                r_ib.append(ib)
+                r_tm.append(tm)
+                r_u.append(us)
+                r_d.append(dist)
+                r_e.append(e_chem)
+                r_et.append(e_term)
+                r_g.append(gen_on)
+                next_rec = rec_every
+            next_rec -= 1
+    st[:] = [v, soc, integ, vb, gen_on, dist, ib, tm, us, fb_act, fault]
+    acc[:] = [e_chem, e_ext, e_mot, e_inv, e_tr, e_bat, e_brk, e_drg, e_aux, e_term, e_fuel, e_eng, e_gen, fuel_g,
+              e_regen, e_mdc]

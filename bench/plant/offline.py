@@ -1,0 +1,108 @@
+"""Fast offline simulation of a plant along a drive given as plain arrays.
+
+:func:`simulate_arrays` runs the plant's step equations (:func:`bench.plant.kernel.run`) over
+a uniform input grid (time, reference speed, F_ext, auxiliary current) in one call, recording a
+decimated history; :class:`OfflineResult` holds the energy books by component and checks that
+they balance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bench.errors import ParameterError
+from bench.plant import kernel
+from bench.plant.params import PlantParams
+
+#: loss categories reported (the energy balance sums exactly these)
+LOSS_KEYS = ("motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j", "brake_loss_j",
+             "drag_loss_j", "aux_j", "engine_loss_j", "generator_loss_j")
+
+
+@dataclass
+class OfflineResult:
+    """Result of one offline run: energies [J], final state, decimated history (numpy columns)."""
+
+    energies_j: dict[str, float]
+    history: dict[str, np.ndarray]
+    soc_initial: float
+    soc_final: float
+    duration_s: float
+    dist_m: float
+    n_steps: int
+    dt_s: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def balance_error_j(self) -> float:
+        """Chemical (+ fuel) energy in minus everything it went to [J]."""
+        e = self.energies_j
+        out = e["ext_work_j"] + e["kinetic_change_j"] + sum(e[k] for k in LOSS_KEYS)
+        return e["batt_chem_j"] + e["fuel_j"] - out
+
+    @property
+    def balance_error_pct(self) -> float:
+        """:attr:`balance_error_j` relative to the gross energy throughput [%]."""
+        e = self.energies_j
+        gross = abs(e["batt_chem_j"]) + e["fuel_j"] + e["regen_dc_j"] + e["motor_dc_j"]
+        return 100.0 * abs(self.balance_error_j) / gross if gross > 0 else 0.0
+
+    @property
+    def speed_rms_kmh(self) -> float:
+        h = self.history
+        if h["t_s"].size == 0:
+            return 0.0
+        return float(np.sqrt(np.mean((h["v_mps"] - h["v_ref_mps"]) ** 2)) * 3.6)
+
+
+def _check_inputs(t_s, v_ref, f_ext, i_aux) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    t = np.asarray(t_s, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise ParameterError("simulate: t_s must be a 1-D array of at least 2 samples")
+    dt_in = float(t[1] - t[0])
+    if dt_in <= 0 or not np.allclose(np.diff(t), dt_in, rtol=1e-6, atol=1e-9):
+        raise ParameterError("simulate: t_s must be a uniform, increasing grid")
+    cols = []
+    for name, a in (("v_ref_mps", v_ref), ("f_ext_n", f_ext), ("i_aux_a", i_aux)):
+        a = np.zeros_like(t) if a is None else np.broadcast_to(np.asarray(a, dtype=float), t.shape)
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ParameterError(f"simulate: {name} is NaN or infinite at sample {int(bad[0])} (t = {t[bad[0]]:.3f} s)")
+        cols.append(a)
+    return cols[0], cols[1], cols[2], dt_in
+
+
+def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
+                    record_dt_s: float = 0.1, soc_initial: float | None = None) -> OfflineResult:
+    """Drive ``params`` along ``v_ref_mps`` against ``f_ext_n`` (+ ``i_aux_a`` from the pack).
+
+    :param t_s: uniform time grid of the inputs [s] (any start; only its spacing is used).
+    :param dt_s: simulation step [s].
+    :param record_dt_s: history decimation [s] (0: record nothing).
+    :raises ParameterError: non-uniform grid, NaN in an input, bad step.
+    """
+    if not (0 < dt_s <= 1.0):
+        raise ParameterError(f"simulate: dt_s = {dt_s} must be in (0, 1] s")
+    v, fe, ia, dt_in = _check_inputs(t_s, v_ref_mps, f_ext_n, i_aux_a)
+    duration = (v.size - 1) * dt_in
+    n = int(round(duration / dt_s))
+    pk = kernel.pack(params)
+    st = kernel.initial_state(params)
+    if soc_initial is not None:
+        st[1] = float(soc_initial)
+        st[3] = pk.vmax - pk.dod * (1.0 - st[1])
+    soc0 = st[1]
+    st[0] = v0 = float(v[0])
+    acc = [0.0] * len(kernel.ACC_NAMES)
+    every = max(1, int(round(record_dt_s / dt_s))) if record_dt_s else 0
+    rec = tuple([] for _ in kernel.REC_NAMES) if every else None
+    # plain lists index fastest from Python
+    kernel.run(pk, st, acc, v.tolist(), fe.tolist(), ia.tolist(), dt_in, 0.0, dt_s, n, every, rec)
+    energies = dict(zip(kernel.ACC_NAMES, acc))
+    energies["kinetic_change_j"] = 0.5 * pk.m_eq * (st[0] ** 2 - v0 * v0)
+    hist = {k: np.asarray(c, dtype=float) for k, c in zip(kernel.REC_NAMES, rec)} if rec else \
+        {k: np.zeros(0) for k in kernel.REC_NAMES}
+    return OfflineResult(energies_j=energies, history=hist, soc_initial=soc0, soc_final=st[1], duration_s=n * dt_s,
+                         dist_m=st[5], n_steps=n, dt_s=dt_s)

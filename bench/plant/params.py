@@ -1,0 +1,259 @@
+"""Plant files (plants/*.yaml): which component files, and the vehicle's own parameters.
+
+A plant file (format ``xev-bench-plant/1``) names one file per component under ``components:``
+(relative to the plant file), so a component is swapped by changing one line, like the thesis's
+LookUpXX script, and sets the simulated vehicle's chassis, driver and policy parameters.
+Everything is validated once here; every error names the file and the key.
+
+Overrides (``{"motor.torque_scale": 0.8}`` or ``"chassis.mass_curb_kg=1800"``) replace a key of
+the plant file before validation, so a sweep can vary any parameter listed in :data:`SCHEMA`
+or any component (``components.battery=other.yaml``).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from bench.errors import ParameterError
+from bench.plant.battery import Battery
+from bench.plant.chassis import Chassis, Drag
+from bench.plant.driver import Driver
+from bench.plant.motor import Inverter, Motor
+from bench.plant.rex import Genset
+from bench.plant.tables import Table1D
+from bench.plant.transmission import Transmission
+
+FORMAT = "xev-bench-plant/1"
+ROOT = Path(__file__).resolve().parents[2]
+PLANTS_DIR = ROOT / "plants"
+
+REQUIRED_COMPONENTS = ("motor", "inverter", "battery", "transmission", "drag")
+#: section -> key -> (lower bound, upper bound, default or None if required)
+SCHEMA: dict[str, dict[str, tuple]] = {
+    "chassis": {
+        "mass_curb_kg": (100.0, 10000.0, None),
+        "mass_driver_kg": (0.0, 2000.0, 75.0),
+        "mass_extra_kg": (-2000.0, 5000.0, 0.0),
+        "wheel_radius_m": (0.1, 1.0, None),
+        "wheel_inertia_kgm2": (0.0, 100.0, None),
+        "brake_force_max_n": (0.0, 1e6, None),
+    },
+    "driver": {
+        "kp_per_radps": (0.0, 100.0, None),
+        "ki_per_rad": (0.0, 1000.0, None),
+    },
+    "motor": {
+        "torque_scale": (0.01, 10.0, 1.0),
+        "regen_soc_full": (0.0, 1.0, 0.85),
+        "regen_soc_none": (0.0, 1.0, 0.90),
+    },
+    "battery": {
+        "soc_initial": (0.0, 1.0, 0.9),
+        "cell_temp_c": (-40.0, 80.0, 25.0),
+        "capacity_scale": (0.01, 100.0, 1.0),
+    },
+    "genset": {
+        "soc_on": (0.0, 1.0, 0.30),
+        "soc_off": (0.0, 1.0, 0.40),
+    },
+}
+
+
+@dataclass
+class PlantParams:
+    """A validated plant: its components and the vehicle's parameters."""
+
+    path: str
+    name: str
+    motor: Motor
+    inverter: Inverter
+    battery: Battery
+    transmission: Transmission
+    chassis: Chassis
+    driver: Driver
+    genset: Genset | None
+    raw: dict
+
+    @property
+    def equivalent_mass_kg(self) -> float:
+        j_motor_side = self.motor.rotor_inertia_kgm2 + self.transmission.inertia_motor_side_kgm2
+        return self.chassis.equivalent_mass_kg(j_motor_side, self.transmission.ratio)
+
+    def with_overrides(self, overrides) -> "PlantParams":
+        """A new plant with ``overrides`` applied (see :func:`parse_overrides`)."""
+        return build_plant(apply_overrides(self.raw, overrides, self.path), self.path)
+
+
+def resolve_plant_path(name_or_path: str | Path) -> Path:
+    """``c30_electric`` → plants/c30_electric.yaml; a path is taken as it is.
+
+    :raises ParameterError: no such plant (lists the ones there are).
+    """
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.exists():
+            raise ParameterError(f"{p}: plant file not found")
+        return p
+    cand = PLANTS_DIR / f"{name_or_path}.yaml"
+    if cand.exists():
+        return cand
+    known = sorted(q.stem for q in PLANTS_DIR.glob("*.yaml"))
+    raise ParameterError(f"unknown plant '{name_or_path}' (known: {', '.join(known)}; or give a path to a .yaml)")
+
+
+def load_plant(name_or_path: str | Path, overrides=None) -> PlantParams:
+    """Load and validate a plant file and its component files.
+
+    :raises ParameterError: naming the file and the key.
+    """
+    path = resolve_plant_path(name_or_path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise ParameterError(f"{path}: cannot read plant file ({e.strerror})") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f":{mark.line + 1}" if mark is not None else ""
+        raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+    if not isinstance(doc, dict):
+        raise ParameterError(f"{path}: a plant file is a mapping (format, name, components, chassis, driver, ...)")
+    if overrides:
+        doc = apply_overrides(doc, overrides, str(path))
+    return build_plant(doc, str(path))
+
+
+def parse_overrides(items) -> dict[str, object]:
+    """``["motor.torque_scale=0.8", ...]`` or a dict → ``{"motor.torque_scale": 0.8}``.
+
+    :raises ParameterError: an item without ``=`` or a non-numeric value for a numeric key.
+    """
+    if items is None:
+        return {}
+    if isinstance(items, dict):
+        return dict(items)
+    out: dict[str, object] = {}
+    for it in items:
+        if "=" not in it:
+            raise ParameterError(f"override '{it}': expected KEY=VALUE, e.g. motor.torque_scale=0.8")
+        k, v = it.split("=", 1)
+        k = k.strip()
+        try:
+            out[k] = float(v)
+        except ValueError:
+            out[k] = v.strip()
+    return out
+
+
+def apply_overrides(doc: dict, overrides, path: str) -> dict:
+    """Copy of ``doc`` with dotted ``overrides`` set; unknown keys are refused.
+
+    :raises ParameterError: ``path: override 'x.y': unknown key (known: ...)``.
+    """
+    doc = copy.deepcopy(doc)
+    for key, value in parse_overrides(overrides).items():
+        parts = key.split(".")
+        if len(parts) != 2:
+            raise ParameterError(f"{path}: override '{key}': use SECTION.KEY (e.g. motor.torque_scale)")
+        sec, k = parts
+        if sec == "components":
+            if k not in REQUIRED_COMPONENTS + ("genset",):
+                raise ParameterError(f"{path}: override '{key}': unknown component (known: {', '.join(REQUIRED_COMPONENTS + ('genset',))})")
+            doc.setdefault("components", {})[k] = str(value)
+            continue
+        if sec not in SCHEMA or k not in SCHEMA[sec]:
+            known = [f"{s}.{n}" for s, keys in SCHEMA.items() for n in keys] + [f"components.{c}" for c in REQUIRED_COMPONENTS]
+            raise ParameterError(f"{path}: override '{key}': unknown key (known: {', '.join(known)})")
+        if isinstance(value, str):
+            raise ParameterError(f"{path}: override '{key}': value '{value}' is not a number")
+        doc.setdefault(sec, {})[k] = value
+    return doc
+
+
+def _section(doc: dict, sec: str, path: str, required: bool = True) -> dict[str, float]:
+    raw = doc.get(sec)
+    if raw is None:
+        if required and any(v[2] is None for v in SCHEMA[sec].values()):
+            raise ParameterError(f"{path}: missing section '{sec}'")
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ParameterError(f"{path}: section '{sec}' must be a mapping")
+    out: dict[str, float] = {}
+    for k in raw:
+        if k not in SCHEMA[sec]:
+            raise ParameterError(f"{path}: {sec}.{k}: unknown key (known: {', '.join(SCHEMA[sec])})")
+    for k, (lo, hi, default) in SCHEMA[sec].items():
+        if k not in raw:
+            if default is None:
+                raise ParameterError(f"{path}: missing key '{sec}.{k}'")
+            out[k] = float(default)
+            continue
+        v = raw[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ParameterError(f"{path}: {sec}.{k}: must be a number (got {v!r})")
+        v = float(v)
+        if not (lo <= v <= hi):
+            raise ParameterError(f"{path}: {sec}.{k} = {v:g} outside [{lo:g}, {hi:g}]")
+        out[k] = v
+    return out
+
+
+def build_plant(doc: dict, path: str) -> PlantParams:
+    """Validate a plant document (already parsed) and load its component files.
+
+    :raises ParameterError: naming ``path`` and the key.
+    """
+    if doc.get("format") != FORMAT:
+        raise ParameterError(f"{path}: key 'format' must be '{FORMAT}' (got {doc.get('format')!r})")
+    allowed = {"format", "name", "description", "components", "notes"} | set(SCHEMA)
+    for k in doc:
+        if k not in allowed:
+            raise ParameterError(f"{path}: unknown top-level key '{k}' (known: {', '.join(sorted(allowed))})")
+    comps = doc.get("components")
+    if not isinstance(comps, dict):
+        raise ParameterError(f"{path}: missing section 'components' (one file per component)")
+    base = Path(path).parent
+    files: dict[str, Path] = {}
+    for c in comps:
+        if c not in REQUIRED_COMPONENTS + ("genset",):
+            raise ParameterError(f"{path}: components.{c}: unknown component (known: {', '.join(REQUIRED_COMPONENTS + ('genset',))})")
+    for c in REQUIRED_COMPONENTS + ("genset",):
+        if c not in comps:
+            if c == "genset":
+                continue
+            raise ParameterError(f"{path}: missing key 'components.{c}'")
+        f = Path(str(comps[c]))
+        f = f if f.is_absolute() else base / f
+        if not f.exists():
+            raise ParameterError(f"{path}: components.{c}: file not found: {f}")
+        files[c] = f
+    ch = _section(doc, "chassis", path)
+    dr = _section(doc, "driver", path)
+    mo = _section(doc, "motor", path, required=False)
+    ba = _section(doc, "battery", path, required=False)
+    if not mo["regen_soc_full"] < mo["regen_soc_none"]:
+        raise ParameterError(f"{path}: motor.regen_soc_full must be below motor.regen_soc_none")
+    regen = Table1D([mo["regen_soc_full"], mo["regen_soc_none"]], [1.0, 0.0], x_name="soc", y_name="factor",
+                    where=f"{path}: motor.regen_soc_*")
+    motor = Motor.load(files["motor"], torque_scale=mo["torque_scale"], regen_soc_factor=regen)
+    genset = None
+    if "genset" in files:
+        gs = _section(doc, "genset", path, required=False)
+        genset = Genset.load(files["genset"], soc_on=gs["soc_on"], soc_off=gs["soc_off"], where=path)
+    elif "genset" in doc:
+        raise ParameterError(f"{path}: section 'genset' given but no 'components.genset' file")
+    chassis = Chassis(
+        mass_kg=ch["mass_curb_kg"] + ch["mass_driver_kg"] + ch["mass_extra_kg"],
+        wheel_radius_m=ch["wheel_radius_m"], wheel_inertia_kgm2=ch["wheel_inertia_kgm2"],
+        brake_force_max_n=ch["brake_force_max_n"], drag=Drag.load(files["drag"]),
+    )
+    return PlantParams(
+        path=path, name=str(doc.get("name", Path(path).stem)), motor=motor, inverter=Inverter.load(files["inverter"]),
+        battery=Battery.load(files["battery"], cell_temp_c=ba["cell_temp_c"], soc_initial=ba["soc_initial"],
+                             capacity_scale=ba["capacity_scale"]),
+        transmission=Transmission.load(files["transmission"]), chassis=chassis,
+        driver=Driver(dr["kp_per_radps"], dr["ki_per_rad"]), genset=genset, raw=doc,
+    )
