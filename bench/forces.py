@@ -1,0 +1,530 @@
+"""The external road load F_ext from a logged drive, offline (thesis 4.1, 5.1).
+
+``T_ext = T_prop − T_brake − m·r·dv/dt`` (4.3–4.4), ``F_ext = T_ext / r`` (4.5),
+``T_brake = c·p_brake`` (4.6), with ``m`` and ``r`` those of the *logged* vehicle.
+
+Propulsion torque at the wheel axle
+    * electric (4.9): ``T_prop = T_motor·g·η`` while motoring and ``T_motor·g/η``
+      while regenerating: η is applied in the direction of power flow, so the
+      gearbox always loses power (wheel power < motor power when driving, motor
+      power < wheel power when braking on the motor).
+    * diesel (4.7–4.8): the ECU's propulsion-torque signal, which is the crankshaft
+      torque times the *measured* engine/wheel speed ratio and carries no clutch
+      information (thesis 4.3.1, 5.1.4). :class:`DieselTorqueCorrector` fixes it,
+      frame by frame, from the clutch switch and the speed ratio against the known
+      gear ratios (Table 4.1); see its docstring for the rules and the reasons.
+
+Offline processing (as the thesis did it, on a finer grid): every signal is put on
+a uniform grid (``dt_s``, default 10 ms; linear interpolation, switches held), then
+speed, T_prop and T_brake are all filtered with the *same* zero-phase Butterworth
+filter (``filtfilt``) and the acceleration is the central difference of the filtered
+speed. Because every term is filtered identically and the equation is linear, the
+result is exactly the low-passed F_ext: no term leads or lags another, and a fast
+torque change is never set against a smoothed acceleration.
+
+Standing still (filtered speed ≤ 1 km/h) F_ext is 0 by definition: the brakes hold the
+car, and the static brake torque (c·p of a driver waiting at a light) is no road load.
+
+Table 5.1 statistics (:func:`drive_stats`) are time statistics while moving
+(speed > 1 km/h). ``sum_f_ext_mn`` is the thesis's ΣF_ext: the sum of F_ext over the
+moving samples of a 0.1 s grid (its export rate, 4.3.4), i.e. ``∫F_ext dt / 0.1 s``;
+this reading reproduces its magnitudes (6.03 MN at a mean of 476.9 N is 12,644 samples,
+1,264 s at 67.7 km/h, ≈ 24 km; the N drives give ≈ 32 km on all three logs).
+``wheel_energy_kwh`` is ∫max(T_prop, 0)·ω_wheel dt: positive torque only, as the thesis
+did. The thesis's E values (12.9 kWh for drive S) are ≈ 4× what its own F_ext, speed
+and battery ΔSOC allow (ΔSOC 13.76 % of 22.7 kWh ≈ 3.1 kWh), so ours will not match them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy import signal as sps
+
+from bench.decode import DecodeStats, FrameDecoder, SignalSeries, decode_log
+from bench.errors import ParameterError, RecordingError
+
+__all__ = [
+    "ForceTrace",
+    "DriveStats",
+    "DieselTorqueCorrector",
+    "forces_from_log",
+    "drive_stats",
+    "prop_torque_electric",
+    "write_csv",
+    "G_MPS2",
+    "ROLLING_COEFF",
+    "MOVING_KMH",
+]
+
+G_MPS2 = 9.81
+#: Rolling-resistance coefficient used for mass compensation (thesis 5.1.2: asphalt, ≈ 0.013).
+ROLLING_COEFF = 0.013
+#: Speed above which the vehicle counts as moving for the Table 5.1 statistics [km/h].
+MOVING_KMH = 1.0
+#: Default low-pass cutoff of the offline zero-phase filter [Hz].
+DEFAULT_CUTOFF_HZ = 1.0
+#: Grid the thesis exported at (4.3.4); ΣF_ext is defined on it [s].
+THESIS_DT_S = 0.1
+
+
+def prop_torque_electric(t_motor_nm, gear_ratio: float, trans_eff: float):
+    """Wheel-axle torque from motor torque (4.9), η in the direction of power flow [Nm].
+
+    Motoring (``T_motor ≥ 0``): ``T·g·η``; regenerating: ``T·g/η``. Works on floats and arrays.
+    """
+    t = np.asarray(t_motor_nm, dtype=np.float64)
+    out = np.where(t >= 0.0, t * gear_ratio * trans_eff, t * gear_ratio / trans_eff)
+    return float(out) if out.ndim == 0 else out
+
+
+# --------------------------------------------------------------------------------------
+# Diesel propulsion torque: clutch and neutral artefacts
+
+
+#: Diesel corrector states (stored per sample in ForceTrace.diesel_state).
+LOCKED, CLUTCH, SLIP, NEUTRAL, STANDSTILL, NO_RATIO = 0, 1, 2, 3, 4, 5
+STATE_NAMES = {LOCKED: "locked", CLUTCH: "clutch_pressed", SLIP: "slip_reconstructed", NEUTRAL: "neutral",
+               STANDSTILL: "standstill", NO_RATIO: "no_ratio_signal"}
+
+
+class DieselTorqueCorrector:
+    """Correct a diesel ECU's propulsion-torque signal sample by sample (thesis 4.3.1, 5.1.4).
+
+    The signal is ``T_crank · ω_engine/ω_wheel``: right while a gear is engaged and the
+    clutch closed, wrong otherwise. With the engine/wheel speed ratio
+    ``g_act = ω_engine / (v / r)`` compared with each total ratio ``G_k = gear_k · final_drive``:
+
+    * **clutch pedal pressed** (switch): the drivetrain transmits no torque, ``T_prop = 0``
+      (the signal goes negative here in the thesis's Fig. 5.8: engine drag × a bogus ratio);
+    * **locked**: ``g_act`` within ``tol`` of some ``G_k`` → the signal is right, passed on,
+      and ``k`` remembered;
+    * **slip** (ratio matches no gear, clutch switch released, within ``slip_hold_s`` of the
+      last locked sample or of the clutch release, or launching below ``launch_kmh``): the
+      clutch is closing or not yet open. A slipping clutch passes the crankshaft torque, so
+      the wheel torque is ``T_crank·G_k``, while the signal used ``g_act > G_k`` (the
+      over-estimate just before a clutch press, Fig. 5.9). Reconstructed as
+      ``signal · G_k / g_act``, with ``k`` the last locked gear before a clutch press, the
+      nearest ratio below ``g_act`` after one (the gear being engaged), first gear when launching;
+    * **neutral** (no gear matches for longer than ``slip_hold_s``): ``T_prop = 0``;
+    * **standstill** (speed below ``standstill_kmh``; the ratio is undefined and the thesis
+      notes an idle error in the signal): ``T_prop = 0``.
+
+    Every rule is causal, so the real-time estimator uses this same class. Without an
+    engine-speed signal only the clutch rule applies (state ``no_ratio_signal``).
+
+    :param gear_ratios: forward gear ratios (Table 4.1), any order.
+    :param final_drive: final-drive ratio.
+    :param wheel_radius_m: logged wheel radius [m].
+    """
+
+    def __init__(self, gear_ratios: Sequence[float], final_drive: float, wheel_radius_m: float, *,
+                 tol: float = 0.05, slip_hold_s: float = 1.5, launch_kmh: float = 12.0,
+                 standstill_kmh: float = 1.0) -> None:
+        if not gear_ratios or final_drive is None or not final_drive > 0:
+            raise ParameterError("diesel torque correction needs gear_ratios and a positive final_drive")
+        self.total = sorted((float(g) * float(final_drive) for g in gear_ratios), reverse=True)
+        self.r = float(wheel_radius_m)
+        self.tol = tol
+        self.slip_hold_s = slip_hold_s
+        self.launch_mps = launch_kmh / 3.6
+        self.standstill_mps = standstill_kmh / 3.6
+        self.gear = 0  # index into self.total of the last locked gear (0 = first)
+        self.t_locked = -math.inf
+        self.shifted = False  # the clutch was pressed since the last locked sample
+        self.counts = {name: 0 for name in STATE_NAMES.values()}
+
+    def reset(self) -> None:
+        self.gear = 0
+        self.t_locked = -math.inf
+        self.shifted = False
+
+    def correct(self, t_s: float, signal_nm: float, speed_mps: float, clutch_pressed: bool,
+                engine_rpm: float | None) -> tuple[float, int]:
+        """Corrected wheel-axle torque [Nm] and the state code for one sample at ``t_s`` [s]."""
+        state, out = self._correct(t_s, signal_nm, speed_mps, clutch_pressed, engine_rpm)
+        self.counts[STATE_NAMES[state]] += 1
+        return out, state
+
+    def _correct(self, t_s, signal_nm, speed_mps, clutch_pressed, engine_rpm):
+        if clutch_pressed:
+            # a gear change may follow: the gear held so far is no longer known
+            self.shifted = True
+            self.t_locked = t_s  # the slip allowance counts from the clutch release
+            return CLUTCH, 0.0
+        if engine_rpm is None or engine_rpm != engine_rpm:
+            return NO_RATIO, signal_nm
+        if speed_mps < self.standstill_mps:
+            return STANDSTILL, 0.0
+        g_act = (engine_rpm * (math.pi / 30.0)) * self.r / speed_mps
+        total = self.total
+        tol = self.tol
+        for k, gk in enumerate(total):
+            if abs(g_act - gk) <= tol * gk:
+                self.gear = k
+                self.t_locked = t_s
+                self.shifted = False
+                return LOCKED, signal_nm
+        launching = speed_mps < self.launch_mps and g_act > total[0]
+        if launching:
+            self.gear, self.shifted, self.t_locked = 0, False, t_s
+        if launching or (t_s - self.t_locked) <= self.slip_hold_s:
+            if self.shifted:
+                # after a clutch press the engaged gear is the one the engine speed is
+                # converging on: the nearest ratio below g_act (slip makes the engine faster)
+                k = next((i for i, gk in enumerate(total) if gk <= g_act), len(total) - 1)
+            else:
+                k = self.gear  # slip before a clutch press: still the gear last locked
+            return SLIP, signal_nm * total[k] / g_act
+        return NEUTRAL, 0.0
+
+
+# --------------------------------------------------------------------------------------
+# The trace
+
+
+@dataclasses.dataclass
+class ForceTrace:
+    """F_ext and its parts for one drive on a uniform grid (SI units unless named)."""
+
+    t_s: np.ndarray  #: time since the first speed sample [s]
+    dist_m: np.ndarray
+    speed_mps: np.ndarray  #: filtered speed
+    accel_mps2: np.ndarray
+    t_prop_nm: np.ndarray  #: wheel-axle propulsion torque (filtered, corrected)
+    t_brake_nm: np.ndarray
+    t_ext_nm: np.ndarray
+    f_ext_n: np.ndarray
+    moving: np.ndarray  #: bool, speed > MOVING_KMH
+    valid: np.ndarray  #: bool, every needed signal fresh (no gap over stale_factor cycles)
+    i_aux_a: np.ndarray | None = None
+    soc_logged: np.ndarray | None = None  #: 0..1
+    batt_v_logged: np.ndarray | None = None
+    batt_i_logged: np.ndarray | None = None  #: [A], + discharge
+    fuel_ul: np.ndarray | None = None  #: cumulative since the start, counter resets handled [µl]
+    t_prop_raw_nm: np.ndarray | None = None  #: unfiltered, corrected (diesel: after correction)
+    t_prop_signal_nm: np.ndarray | None = None  #: diesel: the ECU's signal as logged, on the grid
+    diesel_state: np.ndarray | None = None  #: int8 state codes of DieselTorqueCorrector
+    source: list[str] = dataclasses.field(default_factory=list)
+    t0_log_s: float = 0.0  #: log timestamp of t_s = 0 [s]
+    profile: str = ""
+    kind: str = ""
+    dt_s: float = 0.01
+    cutoff_hz: float = DEFAULT_CUTOFF_HZ
+    mass_kg: float = 0.0
+    wheel_radius_m: float = 0.0
+    mass_compensation_n: float = 0.0  #: added to F_ext while moving (thesis 5.1.2)
+    notes: dict = dataclasses.field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+def _as_paths(paths) -> list[pathlib.Path]:
+    if isinstance(paths, (str, os.PathLike)):
+        return [pathlib.Path(paths)]
+    out = [pathlib.Path(p) for p in paths]
+    if not out:
+        raise RecordingError("no recording given")
+    return out
+
+
+def _required_roles(profile) -> list[str]:
+    if profile.kind == "electric":
+        return ["speed", "brake_pressure", "motor_torque"]
+    if profile.kind == "diesel":
+        return ["speed", "brake_pressure", "prop_torque"]
+    raise ParameterError(f"{profile.path}: unknown vehicle kind {profile.kind!r} (electric or diesel)")
+
+
+def _decode_files(paths: list[pathlib.Path], profile, lenient: bool) -> tuple[dict[str, SignalSeries], DecodeStats, list]:
+    """Decode each file, shifting a file whose time restarts so the segments follow each other."""
+    from bench.logio import ReadStats, read_log
+
+    merged: dict[str, list[SignalSeries]] = {}
+    total = DecodeStats()
+    read_stats = []
+    t_end_prev = None
+    for p in paths:
+        dec = FrameDecoder(profile)
+        rs = ReadStats()
+        series = decode_log(read_log(p, lenient=lenient, stats=rs), dec)
+        read_stats.append((str(p), rs))
+        _add_stats(total, dec.stats)
+        if not series:
+            raise RecordingError(f"{p}: no frame of the profile {profile.name!r} in this recording "
+                                 f"(ids {', '.join(f'0x{i:X}' for i in sorted(dec.frame_ids))})")
+        t_first = min(s.t_s[0] for s in series.values())
+        shift = 0.0
+        if t_end_prev is not None and t_first <= t_end_prev:
+            shift = t_end_prev + 0.01 - t_first
+        for role, s in series.items():
+            merged.setdefault(role, []).append(SignalSeries(role, s.t_s + shift, s.values))
+        t_end_prev = max(s.t_s[-1] for s in series.values()) + shift
+    out = {}
+    for role, parts in merged.items():
+        out[role] = SignalSeries(role, np.concatenate([s.t_s for s in parts]), np.concatenate([s.values for s in parts]))
+    return out, total, read_stats
+
+
+def _add_stats(total: DecodeStats, st: DecodeStats) -> None:
+    total.decoded += st.decoded
+    total.ignored += st.ignored
+    total.wrong_length += st.wrong_length
+    total.bad_value += st.bad_value
+    for k, v in st.wrong_length_by_id.items():
+        total.wrong_length_by_id[k] = total.wrong_length_by_id.get(k, 0) + v
+    for k, v in st.bad_value_by_role.items():
+        total.bad_value_by_role[k] = total.bad_value_by_role.get(k, 0) + v
+
+
+def _interp(series: SignalSeries | None, t: np.ndarray) -> np.ndarray | None:
+    if series is None or len(series) == 0:
+        return None
+    return np.interp(t, series.t_s, series.values)
+
+
+def _hold(series: SignalSeries | None, t: np.ndarray) -> np.ndarray | None:
+    """Zero-order hold of ``series`` on the grid ``t`` (first value before the first sample)."""
+    if series is None or len(series) == 0:
+        return None
+    idx = np.searchsorted(series.t_s, t, side="right") - 1
+    return series.values[np.clip(idx, 0, len(series) - 1)]
+
+
+def _fresh(series: SignalSeries, t: np.ndarray, max_age_s: float) -> np.ndarray:
+    """True where the last sample at or before each grid time is at most ``max_age_s`` old."""
+    idx = np.searchsorted(series.t_s, t, side="right") - 1
+    ok = idx >= 0
+    age = np.where(ok, t - series.t_s[np.clip(idx, 0, None)], np.inf)
+    return ok & (age <= max_age_s)
+
+
+def cumulative_fuel(values_ul: np.ndarray) -> tuple[np.ndarray, int]:
+    """Cumulative fuel [µl] from a counter that resets to zero at ignition on; and the reset count."""
+    v = np.asarray(values_ul, dtype=np.float64)
+    if v.size == 0:
+        return v, 0
+    d = np.diff(v, prepend=v[0])
+    resets = d < 0
+    d = np.where(resets, v, d)  # after a reset the counter restarted from 0
+    return np.cumsum(d), int(np.count_nonzero(resets))
+
+
+def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
+                    order: int = 2, lenient: bool = False, mass_compensate_kg: float | None = None,
+                    stale_factor: float = 10.0, correct_diesel: bool = True) -> ForceTrace:
+    """F_ext of one drive (one recording, or the consecutive files of one drive) [N].
+
+    :param paths: a recording path or a list of them (read through :func:`bench.logio.read_log`).
+    :param profile: the logged vehicle (:class:`bench.profile.VehicleProfile`).
+    :param dt_s: grid step [s].
+    :param cutoff_hz: cutoff of the zero-phase Butterworth filter applied to speed, T_prop, T_brake [Hz].
+    :param order: Butterworth order (``filtfilt`` doubles it in effect).
+    :param mass_compensate_kg: mass difference simulated − logged [kg]; adds the rolling
+        resistance of that mass, ``f_r·g·Δm`` (thesis 5.1.2, f_r = 0.013), to F_ext while moving.
+    :param stale_factor: a needed signal older than this many cycle times marks samples invalid.
+    :param correct_diesel: apply :class:`DieselTorqueCorrector` (False passes the raw signal on,
+        for comparison).
+    :raises RecordingError: unreadable file, or no valid frames of a needed signal.
+    :raises ParameterError: bad dt/cutoff or profile constants.
+    """
+    if not dt_s > 0:
+        raise ParameterError(f"dt_s must be > 0 (got {dt_s})")
+    if not 0 < cutoff_hz < 0.5 / dt_s:
+        raise ParameterError(f"cutoff_hz must be within (0, {0.5 / dt_s:g}) Hz for dt_s={dt_s:g} s (got {cutoff_hz})")
+    plist = _as_paths(paths)
+    needed = _required_roles(profile)
+    series, dstats, read_stats = _decode_files(plist, profile, lenient)
+    where = ", ".join(str(p) for p in plist)
+    for role in needed:
+        if role not in series or len(series[role]) < 2:
+            ref = profile.signals[role]
+            raise RecordingError(f"{where}: no valid frames of {ref.message}.{ref.signal} "
+                                 f"(0x{ref.frame_id:X}) for role {role!r}")
+    sp = series["speed"]
+    n = int(math.floor((sp.t_s[-1] - sp.t_s[0]) / dt_s)) + 1
+    if n < 10:
+        raise RecordingError(f"{where}: drive too short ({n} samples of {dt_s:g} s)")
+    t_abs = sp.t_s[0] + np.arange(n) * dt_s
+
+    r = float(profile.wheel_radius_m)
+    m = float(profile.mass_kg)
+    speed_mps_raw = _interp(sp, t_abs) / 3.6
+    p_brake = _interp(series["brake_pressure"], t_abs)
+    t_brake_raw = np.maximum(p_brake, 0.0) * float(profile.brake_c_nm_per_bar)
+
+    valid = np.ones(n, dtype=bool)
+    stale_counts = {}
+    for role in needed:
+        fresh = _fresh(series[role], t_abs, stale_factor * profile.signals[role].cycle_s)
+        stale_counts[role] = int(n - np.count_nonzero(fresh))
+        valid &= fresh
+
+    notes: dict = {"decode": dstats.as_dict(), "stale_samples": stale_counts,
+                   "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats}}
+    diesel_state = None
+    t_prop_signal = None
+    if profile.kind == "electric":
+        t_motor = _interp(series["motor_torque"], t_abs)
+        t_prop_raw = prop_torque_electric(t_motor, float(profile.gear_ratio), float(profile.trans_eff))
+        notes["efficiency_rule"] = "motoring T·g·η, regenerating T·g/η"
+    else:
+        t_prop_signal = _interp(series["prop_torque"], t_abs)
+        clutch = _hold(series.get("clutch"), t_abs)
+        eng = _interp(series.get("engine_speed"), t_abs)
+        if correct_diesel:
+            t_prop_raw, diesel_state, counts = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch, eng)
+            notes["diesel_states_s"] = {k: round(v * dt_s, 2) for k, v in counts.items()}
+        else:
+            t_prop_raw = t_prop_signal.copy()
+            notes["diesel_states_s"] = "correction off"
+        eff = getattr(profile, "trans_eff", None)
+        if eff:
+            # the ECU's signal is crankshaft torque × ratio: the gearbox losses are not in it (5.1.6)
+            t_prop_raw = np.where(t_prop_raw >= 0, t_prop_raw * eff, t_prop_raw / eff)
+            notes["efficiency_rule"] = f"signal × {eff} driving, ÷ {eff} overrun"
+
+    sos = sps.butter(order, cutoff_hz, fs=1.0 / dt_s, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1), n - 1)
+    v_f = sps.sosfiltfilt(sos, speed_mps_raw, padlen=padlen)
+    tp_f = sps.sosfiltfilt(sos, t_prop_raw, padlen=padlen)
+    tb_f = sps.sosfiltfilt(sos, t_brake_raw, padlen=padlen)
+    accel = np.gradient(v_f, dt_s)
+    speed_pos = np.maximum(v_f, 0.0)
+    moving = speed_pos * 3.6 > MOVING_KMH
+    # standing still, the brakes (and a creeping motor against them) hold the car: their
+    # static torque is no road load, so F_ext is 0 there by definition
+    t_ext = np.where(moving, tp_f - tb_f - m * r * accel, 0.0)
+    f_ext = t_ext / r
+    comp_n = 0.0
+    if mass_compensate_kg:
+        comp_n = ROLLING_COEFF * G_MPS2 * float(mass_compensate_kg)
+        f_ext = f_ext + np.where(moving, comp_n, 0.0)
+        t_ext = f_ext * r
+    dist = np.concatenate([[0.0], np.cumsum(0.5 * (speed_pos[1:] + speed_pos[:-1]) * dt_s)])
+
+    trace = ForceTrace(
+        t_s=t_abs - t_abs[0], dist_m=dist, speed_mps=speed_pos, accel_mps2=accel, t_prop_nm=tp_f,
+        t_brake_nm=tb_f, t_ext_nm=t_ext, f_ext_n=f_ext, moving=moving, valid=valid,
+        t_prop_raw_nm=t_prop_raw, t_prop_signal_nm=t_prop_signal, diesel_state=diesel_state,
+        source=[str(p) for p in plist], t0_log_s=float(t_abs[0]), profile=str(getattr(profile, "name", "")), kind=profile.kind,
+        dt_s=dt_s, cutoff_hz=cutoff_hz, mass_kg=m, wheel_radius_m=r, mass_compensation_n=comp_n, notes=notes,
+    )
+    if profile.kind == "electric":
+        ib, ii = _interp(series.get("batt_current"), t_abs), _interp(series.get("inv_current"), t_abs)
+        trace.batt_i_logged = ib
+        trace.batt_v_logged = _interp(series.get("batt_voltage"), t_abs)
+        if ib is not None and ii is not None:
+            trace.i_aux_a = ib - ii
+        soc = _hold(series.get("soc"), t_abs)
+        if soc is None and "dod" in series:
+            soc = 100.0 - _hold(series["dod"], t_abs)
+        trace.soc_logged = None if soc is None else soc / 100.0
+    if "fuel" in series:
+        cum, resets = cumulative_fuel(series["fuel"].values)
+        trace.fuel_ul = np.interp(t_abs, series["fuel"].t_s, cum)
+        notes["fuel_counter_resets"] = resets
+    return trace
+
+
+def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm):
+    corr = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, profile.wheel_radius_m)
+    out = np.empty_like(t_sig)
+    states = np.empty(len(t_sig), dtype=np.int8)
+    cl = clutch if clutch is not None else np.zeros(len(t_sig))
+    er = eng_rpm.tolist() if eng_rpm is not None else [None] * len(t_sig)
+    correct = corr.correct
+    for i, (t, x, v, c, e) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(), er)):
+        out[i], states[i] = correct(t, x, v, c >= 0.5, e)
+    return out, states, corr.counts
+
+
+# --------------------------------------------------------------------------------------
+# Table 5.1
+
+
+@dataclasses.dataclass
+class DriveStats:
+    """The thesis's Table 5.1 columns for one drive (time statistics while moving)."""
+
+    name: str
+    distance_m: float
+    duration_s: float
+    moving_s: float
+    v_mean_kmh: float
+    v_median_kmh: float
+    a_abs_mean_mps2: float
+    f_ext_mean_n: float
+    f_ext_median_n: float
+    f_ext_per_distance_n: float  #: ∫F_ext·v dt / ∫v dt
+    sum_f_ext_mn: float  #: Σ F_ext over moving samples of a 0.1 s grid [MN]
+    wheel_energy_kwh: float  #: ∫max(T_prop,0)·ω dt
+    mass_compensation_n: float = 0.0
+    valid_pct: float = 100.0
+    rls: dict = dataclasses.field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("name")
+        return d
+
+
+def drive_stats(trace: ForceTrace, name: str | None = None, *, rls: dict | None = None) -> DriveStats:
+    """Table 5.1 columns for ``trace`` (see the module docstring for ΣF_ext and E)."""
+    mv = trace.moving & trace.valid
+    if not np.any(mv):
+        raise RecordingError(f"{', '.join(trace.source)}: the vehicle never moves (speed ≤ {MOVING_KMH} km/h)")
+    dt = trace.dt_s
+    v = trace.speed_mps
+    f = trace.f_ext_n
+    tp = trace.t_prop_raw_nm if trace.t_prop_raw_nm is not None else trace.t_prop_nm
+    omega = v / trace.wheel_radius_m
+    e_wheel_j = float(np.sum(np.maximum(tp, 0.0) * omega) * dt)
+    vm = v[mv]
+    return DriveStats(
+        name=name or pathlib.Path(trace.source[0]).name,
+        distance_m=float(trace.dist_m[-1]),
+        duration_s=float(trace.t_s[-1]),
+        moving_s=float(np.count_nonzero(mv) * dt),
+        v_mean_kmh=float(np.mean(vm) * 3.6),
+        v_median_kmh=float(np.median(vm) * 3.6),
+        a_abs_mean_mps2=float(np.mean(np.abs(trace.accel_mps2[mv]))),
+        f_ext_mean_n=float(np.mean(f[mv])),
+        f_ext_median_n=float(np.median(f[mv])),
+        f_ext_per_distance_n=float(np.sum(f[mv] * vm) / np.sum(vm)),
+        sum_f_ext_mn=float(np.sum(f[mv]) * dt / THESIS_DT_S / 1e6),
+        wheel_energy_kwh=e_wheel_j / 3.6e6,
+        mass_compensation_n=trace.mass_compensation_n,
+        valid_pct=float(100.0 * np.count_nonzero(trace.valid) / len(trace)),
+        rls=dict(rls or {}),
+    )
+
+
+CSV_COLUMNS = ("time_s", "distance_m", "speed_kmh", "accel_mps2", "t_prop_nm", "t_brake_nm", "t_ext_nm", "f_ext_n")
+
+
+def write_csv(trace: ForceTrace, path: str | os.PathLike, *, every: int = 1) -> None:
+    """Write the trace as CSV with :data:`CSV_COLUMNS` (``every``-th sample)."""
+    cols = np.column_stack([trace.t_s, trace.dist_m, trace.speed_mps * 3.6, trace.accel_mps2, trace.t_prop_nm,
+                            trace.t_brake_nm, trace.t_ext_nm, trace.f_ext_n])[::every]
+    try:
+        np.savetxt(path, cols, delimiter=",", header=",".join(CSV_COLUMNS), comments="",
+                   fmt=["%.3f", "%.2f", "%.3f", "%.4f", "%.2f", "%.2f", "%.2f", "%.2f"])
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot write CSV: {exc.strerror or exc}") from None
+
+
+def series_1s(trace: ForceTrace, values: np.ndarray | None = None, window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Window averages of ``values`` (default F_ext) over consecutive ``window_s`` windows: (t_mid, mean)."""
+    x = trace.f_ext_n if values is None else values
+    k = max(1, int(round(window_s / trace.dt_s)))
+    m = len(x) // k
+    xs = x[: m * k].reshape(m, k).mean(axis=1)
+    ts = trace.t_s[: m * k].reshape(m, k).mean(axis=1)
+    return ts, xs

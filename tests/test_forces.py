@@ -1,0 +1,174 @@
+"""forces_from_log against synthetic drives with a known road load; Table 5.1 statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from bench.errors import ParameterError, RecordingError
+from bench.forces import (
+    CLUTCH,
+    LOCKED,
+    NEUTRAL,
+    SLIP,
+    DieselTorqueCorrector,
+    cumulative_fuel,
+    drive_stats,
+    forces_from_log,
+    prop_torque_electric,
+    series_1s,
+    write_csv,
+)
+
+from _fext_synth import DIESEL_FINAL, DIESEL_GEARS, make_drive
+
+
+@pytest.fixture(scope="module")
+def electric(tmp_path_factory):
+    p = tmp_path_factory.mktemp("fe") / "e.blf"
+    prof, truth = make_drive(p, "electric", duration_s=200, seed=4)
+    return p, prof, truth
+
+
+@pytest.fixture(scope="module")
+def diesel(tmp_path_factory):
+    p = tmp_path_factory.mktemp("fd") / "d.blf"
+    prof, truth = make_drive(p, "diesel", duration_s=200, seed=5)
+    return p, prof, truth
+
+
+def _rms_1s(trace, est, ref):
+    """RMS difference of 1-s window means over windows where the car moves throughout [N]."""
+    _, e = series_1s(trace, est)
+    _, r = series_1s(trace, ref)
+    _, mv = series_1s(trace, trace.moving.astype(float))
+    keep = mv == 1.0
+    return float(np.sqrt(np.mean((e[keep] - r[keep]) ** 2)))
+
+
+def _truth_on(trace, truth):
+    return np.interp(trace.t_s + trace.t0_log_s, truth.t_s, truth.f_ext_n)
+
+
+def test_electric_mean_and_1s_f_ext_match_truth(electric):
+    path, prof, truth = electric
+    tr = forces_from_log(path, prof)
+    f_true = _truth_on(tr, truth)
+    mv = tr.moving
+    assert tr.f_ext_n[mv].mean() == pytest.approx(f_true[mv].mean(), rel=0.01)
+    assert _rms_1s(tr, tr.f_ext_n, f_true) < 0.03 * f_true[mv].mean()
+    # T_ext = T_prop - T_brake - m r a holds sample by sample while moving (4.4)
+    lhs = tr.t_ext_nm[mv]
+    rhs = (tr.t_prop_nm - tr.t_brake_nm - tr.mass_kg * tr.wheel_radius_m * tr.accel_mps2)[mv]
+    np.testing.assert_allclose(lhs, rhs, atol=1e-6)
+    np.testing.assert_allclose(tr.f_ext_n, tr.t_ext_nm / tr.wheel_radius_m)
+    assert tr.i_aux_a is not None and np.median(tr.i_aux_a) == pytest.approx(8.0, abs=0.2)
+    assert tr.soc_logged is not None and 0.5 < tr.soc_logged[0] <= 1.0
+
+
+def test_standstill_is_zero_force(electric):
+    path, prof, _ = electric
+    tr = forces_from_log(path, prof)
+    assert np.all(tr.f_ext_n[~tr.moving] == 0.0)
+
+
+def test_efficiency_in_direction_of_power_flow():
+    assert prop_torque_electric(100.0, 8.0, 0.95) == pytest.approx(760.0)
+    assert prop_torque_electric(-100.0, 8.0, 0.95) == pytest.approx(-800.0 / 0.95)
+
+
+def test_diesel_correction_beats_raw_signal(diesel):
+    path, prof, truth = diesel
+    raw = forces_from_log(path, prof, correct_diesel=False)
+    cor = forces_from_log(path, prof)
+    f_true = _truth_on(cor, truth)
+    rms_c = _rms_1s(cor, cor.f_ext_n, f_true)
+    rms_r = _rms_1s(cor, raw.f_ext_n, f_true)
+    assert rms_c < 0.9 * rms_r
+    states = cor.notes["diesel_states_s"]
+    assert states["clutch_pressed"] > 0 and states["slip_reconstructed"] > 0
+
+
+def test_corrector_rules():
+    r = 0.3
+    c = DieselTorqueCorrector(DIESEL_GEARS, DIESEL_FINAL, r)
+    g3 = DIESEL_GEARS[2] * DIESEL_FINAL
+    v = 15.0
+    rpm_locked = v / r * g3 * 30 / math.pi
+    assert c.correct(0.0, 500.0, v, False, rpm_locked) == (500.0, LOCKED)
+    assert c.correct(0.1, -300.0, v, True, rpm_locked * 0.8) == (0.0, CLUTCH)
+    # slipping 10 % after the press: the signal used a ratio 10 % too high
+    t, st = c.correct(0.2, 550.0, v, False, rpm_locked * 1.1)
+    assert st == SLIP and t == pytest.approx(500.0)
+    # unmatched ratio for longer than the slip allowance: neutral, no torque
+    assert c.correct(5.0, 80.0, v, False, 800.0) == (0.0, NEUTRAL)
+
+
+def test_mass_compensation_adds_rolling_resistance(electric):
+    path, prof, _ = electric
+    base = drive_stats(forces_from_log(path, prof))
+    comp = drive_stats(forces_from_log(path, prof, mass_compensate_kg=357.0))
+    assert comp.mass_compensation_n == pytest.approx(0.013 * 9.81 * 357.0)
+    assert comp.f_ext_mean_n - base.f_ext_mean_n == pytest.approx(comp.mass_compensation_n, rel=1e-6)
+
+
+def test_stats_definitions(electric):
+    path, prof, _ = electric
+    tr = forces_from_log(path, prof)
+    st = drive_stats(tr)
+    mv = tr.moving
+    assert st.distance_m == pytest.approx(np.trapezoid(tr.speed_mps, dx=tr.dt_s), rel=1e-6)
+    assert st.sum_f_ext_mn == pytest.approx(tr.f_ext_n[mv].sum() * tr.dt_s / 0.1 / 1e6)
+    assert st.v_mean_kmh == pytest.approx(tr.speed_mps[mv].mean() * 3.6)
+    assert 0 < st.wheel_energy_kwh
+    d = st.as_json()
+    for key in ("distance_m", "v_mean_kmh", "v_median_kmh", "a_abs_mean_mps2", "f_ext_mean_n", "f_ext_median_n",
+                "f_ext_per_distance_n", "sum_f_ext_mn", "wheel_energy_kwh"):
+        assert isinstance(d[key], float)
+    json.dumps(d)
+
+
+def test_csv_columns(electric, tmp_path):
+    path, prof, _ = electric
+    tr = forces_from_log(path, prof)
+    out = tmp_path / "f.csv"
+    write_csv(tr, out, every=10)
+    lines = out.read_text().splitlines()
+    assert lines[0] == "time_s,distance_m,speed_kmh,accel_mps2,t_prop_nm,t_brake_nm,t_ext_nm,f_ext_n"
+    assert len(lines) == 1 + math.ceil(len(tr) / 10)
+
+
+def test_fuel_counter_resets():
+    cum, resets = cumulative_fuel(np.array([0, 10, 25, 3, 8, 20.0]))
+    assert resets == 1
+    np.testing.assert_allclose(cum, [0, 10, 25, 28, 33, 45])
+
+
+def test_corrupt_frames_are_counted(tmp_path):
+    p = tmp_path / "c.blf"
+    prof, _ = make_drive(p, "electric", duration_s=30, seed=2, corrupt_every=50)
+    tr = forces_from_log(p, prof)
+    assert tr.notes["decode"]["wrong_length"] > 0
+
+
+def test_gap_marks_invalid(tmp_path):
+    p = tmp_path / "g.blf"
+    prof, _ = make_drive(p, "electric", duration_s=30, seed=2, drop={"MCU_Torque": (10.0, 12.0)})
+    tr = forces_from_log(p, prof)
+    assert tr.notes["stale_samples"]["motor_torque"] > 150
+    assert not tr.valid[int(11.5 / tr.dt_s)]
+
+
+def test_bad_parameters_and_missing_signal(tmp_path, electric):
+    path, prof, _ = electric
+    with pytest.raises(ParameterError, match="cutoff_hz"):
+        forces_from_log(path, prof, cutoff_hz=80.0)
+    p = tmp_path / "nomotor.blf"
+    make_drive(p, "electric", duration_s=10, seed=2, drop={"MCU_Torque": (-1.0, 1e9)})
+    with pytest.raises(RecordingError, match="motor_torque"):
+        forces_from_log(p, prof)
+    with pytest.raises(RecordingError):
+        forces_from_log(tmp_path / "missing.blf", prof)
