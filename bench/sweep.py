@@ -412,17 +412,19 @@ class FileBundle:
     :param digest: the :class:`FileRef` digest (names the cache directory on the worker).
     :param main: the file's path relative to the bundle's root.
     :param files: relative path → bytes.
+    :param origin: the bundle's root directory where it was made (errors name it, not the copy).
     """
 
     digest: str
     main: str
     files: dict[str, bytes]
+    origin: str = ""
 
     @classmethod
     def of(cls, ref: FileRef) -> "FileBundle":
         root = _common_root(ref.files)
         files = {f.relative_to(root).as_posix(): f.read_bytes() for f in ref.files}
-        return cls(ref.digest, ref.path.relative_to(root).as_posix(), files)
+        return cls(ref.digest, ref.path.relative_to(root).as_posix(), files, str(root))
 
     def materialize(self, cache_dir: pathlib.Path | None = None) -> pathlib.Path:
         """Write the files under ``cache_dir/<digest>/`` (once; atomically); the main file's path."""
@@ -465,18 +467,24 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *bundles: FileBundl
     """
     t0 = time.perf_counter()
     fn = simulate or simulate_summary
+    copies: dict[str, str] = {}  # worker copy's directory → where the user has the files
     try:
         paths = [pathlib.Path(task.recording), pathlib.Path(task.vehicle), pathlib.Path(task.plant)]
         for i, b in enumerate(bundles[:3]):
             if b is not None:
                 paths[i] = b.materialize()
+                copies[str(paths[i].parents[len(pathlib.PurePosixPath(b.main).parts) - 1])] = b.origin
         figures = fn(paths[0], paths[1], paths[2], dict(task.overrides))
         if not isinstance(figures, dict):
             raise TypeError(f"simulation returned {type(figures).__name__}, not a dict of figures")
         row: dict[str, Any] = {"status": "ok", "error": None}
         row.update(flatten_figures(figures))
     except Exception as exc:  # noqa: BLE001 -- every failure becomes the combination's row
-        row = {"status": "error", "error": error_line(exc)}
+        msg = error_line(exc)
+        for copy, origin in copies.items():
+            if origin:
+                msg = msg.replace(copy, origin)
+        row = {"status": "error", "error": msg}
     row["worker"] = _worker_name()
     row["elapsed_s"] = time.perf_counter() - t0
     return row
@@ -643,7 +651,7 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
             args = [remote(b) for b in bundles.get(t.key, ())]
             f = client.submit(run_task, t, simulate, *args, key=f"bench-sweep-{t.key}-{os.urandom(4).hex()}", pure=False)
             futures[f] = t
-        for f in as_completed(list(futures)):
+        for f in as_completed(list(futures), loop=client.loop):
             t = futures.pop(f)
             if f.status == "error":
                 exc = f.exception()
@@ -821,6 +829,7 @@ def run_sweep(
     progress: bool | None = None,
     console: Any = None,
     dask_client: Any = None,
+    dask_timeout_s: float = 30.0,
 ) -> SweepReport:
     """Run every combination not already in ``out`` and write its row there.
 
@@ -833,6 +842,7 @@ def run_sweep(
     :param flush_every: rewrite the table after this many new results (and every ``flush_s`` [s]).
     :param progress: draw a progress bar (default: when the console is a terminal).
     :param dask_client: an existing ``dask.distributed.Client`` to use instead of connecting.
+    :param dask_timeout_s: how long to try to reach the scheduler [s].
     :raises BenchError: the table cannot be read/written, or the cluster cannot be used.
     :returns: the report; on Ctrl-C, after writing every finished result, with ``interrupted``.
     """
@@ -870,7 +880,8 @@ def run_sweep(
         return report
 
     if scheduler is not None or dask_client is not None:
-        results = execute_dask(tasks, scheduler or "", simulate, bundles, client=dask_client)
+        results = execute_dask(tasks, scheduler or "", simulate, bundles, client=dask_client,
+                               connect_timeout_s=dask_timeout_s)
         where = f"on {scheduler}" if scheduler else "on the Dask cluster"
     else:
         n = max(1, int(workers or os.cpu_count() or 1))
