@@ -231,7 +231,9 @@ def run(pk: Packed, st: list, acc: list, vref, fext, iaux, dt_in: float, t0_s: f
             else:
                 p_dis = 0.0
             p_av = p_dis + p_gen - p_aux
-            if wm > 1e-6:
+            if p_av <= 0.0:
+                tm = 0.0
+            elif wm > 1e-6:
                 loss = (l2(lmot, tm, wm) + l2(linv, tm, wm)) if wm >= w_cut else 0.0
                 if tm * wm + loss > p_av:
                     tm = (p_av - loss) / wm

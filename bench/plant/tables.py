@@ -33,14 +33,14 @@ def _axis(values, where: str) -> np.ndarray:
     try:
         a = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError(f"{where}: axis must be a list of numbers") from None
+        raise ParameterError(f"{where} must be a list of numbers") from None
     if a.ndim != 1 or a.size < 2:
-        raise ParameterError(f"{where}: axis must be a flat list of at least 2 numbers")
+        raise ParameterError(f"{where} must be a flat list of at least 2 numbers")
     if not np.all(np.isfinite(a)):
-        raise ParameterError(f"{where}: axis contains NaN or infinity")
+        raise ParameterError(f"{where} contains NaN or infinity")
     if not np.all(np.diff(a) > 0):
         k = int(np.argmax(np.diff(a) <= 0))
-        raise ParameterError(f"{where}: axis not strictly increasing at index {k + 1} ({a[k]:g} then {a[k + 1]:g})")
+        raise ParameterError(f"{where} not strictly increasing at index {k + 1} ({a[k]:g} then {a[k + 1]:g})")
     return a
 
 
