@@ -132,7 +132,26 @@ def read_log(path: str | os.PathLike, *, lenient: bool = False, stats: ReadStats
     """
     p, fmt, gz = check_log_path(path)
     st = stats if stats is not None else ReadStats()
+    if fmt == ".blf" and not gz and not lenient:
+        _probe_blf_header(p)
     return _read(p, fmt, gz, lenient, st)
+
+
+def _probe_blf_header(p: pathlib.Path) -> None:
+    """Fail before the first frame when a BLF header already shows the file is cut short."""
+    with open(p, "rb") as f:
+        head = f.read(_blf.FILE_HEADER_STRUCT.size)
+    if len(head) < _blf.FILE_HEADER_STRUCT.size or head[:4] != b"LOGG":
+        return  # reported with its reason when read
+    header = _blf.FILE_HEADER_STRUCT.unpack(head)
+    size_hdr, count = header[10], header[12]
+    actual = p.stat().st_size
+    if count == 0 and size_hdr == _blf.FILE_HEADER_SIZE and actual > size_hdr:
+        raise RecordingError(
+            f"{p}: truncated BLF: its header was never finalised (the logger did not close the file); --lenient replays the readable frames"
+        )
+    if size_hdr and size_hdr != actual:
+        raise RecordingError(f"{p}: truncated BLF: header says {size_hdr} bytes, the file has {actual} (--lenient replays the readable frames)")
 
 
 def _open(p: pathlib.Path, gz: bool, binary: bool):
@@ -608,6 +627,8 @@ def _parse_trc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Itera
             if msg is None:
                 st.ignored += 1
                 continue
+            if isinstance(msg.channel, int):
+                msg.channel -= 1  # TRC numbers buses from 1; python-can's BLF/ASC readers from 0
             problem = _check_frame(msg)
             if problem:
                 _emit_bad(st, lenient, p, where, problem)
