@@ -1,0 +1,347 @@
+"""Drawing a :class:`~bench.dashboard.model.Snapshot` with rich: panels, sparklines, layout.
+
+:func:`render` is a pure function of the snapshot and the terminal size, so tests print it
+on a recording ``Console`` and read the text back. Layouts by size:
+
+* **wide** (≥ 120 columns, ≥ 28 rows): vehicle, powertrain and battery side by side, the
+  60-s sparklines beside the health panel, the bus panel with one row per id below;
+* **compact** (80 × 24 and up): vehicle and battery, powertrain and health, and a short bus
+  panel (summary and the busiest ids); sparklines only when there are ≥ 32 rows;
+* **monitor** (no bench frame and no vehicle profile seen: a foreign bus decoded with a
+  DBC, like ``cantools monitor``): the bus summary and one row per id with its decoded
+  signals, as many as fit.
+
+Faults, silent nodes, invalid estimates and a bus load over 80 % are drawn in bold red.
+Sparklines use block characters, or ASCII (``.:-=+*#%@``) when the terminal is not UTF-8.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from rich import box
+from rich.console import Group, RenderableType
+from rich.layout import Layout
+from rich.panel import Panel
+from rich.table import Table
+from rich.text import Text
+
+from bench.dashboard.model import Reading, Snapshot
+
+BLOCKS = "▁▂▃▄▅▆▇█"
+ASCII_BLOCKS = " .:-=+*#%@"[1:]
+
+SPARK_LABELS = {
+    "speed_logged_kmh": "speed logged",
+    "speed_sim_kmh": "speed sim",
+    "f_ext_n": "F_ext",
+    "motor_trq_nm": "motor torque",
+    "soc_sim_pct": "SOC sim",
+    "soc_logged_pct": "SOC logged",
+    "batt_power_kw": "batt power",
+}
+SPARK_UNITS = {"speed_logged_kmh": "km/h", "speed_sim_kmh": "km/h", "f_ext_n": "N", "motor_trq_nm": "Nm",
+               "soc_sim_pct": "%", "soc_logged_pct": "%", "batt_power_kw": "kW"}
+BAD = "bold red"
+WARN = "yellow"
+
+
+def sparkline(values: Sequence[float], width: int, *, ascii_only: bool = False) -> str:
+    """``values`` (oldest first; NaN = no data, drawn as a space) as ``width`` characters,
+    scaled between their own minimum and maximum; the newest value is at the right."""
+    if width <= 0:
+        return ""
+    chars = ASCII_BLOCKS if ascii_only else BLOCKS
+    vals = list(values)
+    if len(vals) > width:  # average consecutive buckets down to the width, newest at the end
+        step = len(vals) / width
+        out = []
+        for i in range(width):
+            bucket = [v for v in vals[int(i * step):int((i + 1) * step)] if not math.isnan(v)]
+            out.append(sum(bucket) / len(bucket) if bucket else math.nan)
+        vals = out
+    good = [v for v in vals if not math.isnan(v)]
+    if not good:
+        return " " * width
+    lo, hi = min(good), max(good)
+    span = hi - lo
+    text = []
+    for v in vals:
+        if math.isnan(v):
+            text.append(" ")
+        elif span <= 0:
+            text.append(chars[len(chars) // 2 - 1])
+        else:
+            text.append(chars[min(len(chars) - 1, int((v - lo) / span * len(chars)))])
+    return "".join(text).rjust(width)
+
+
+def _fmt(r: Reading | None, digits: int = 1, *, width: int = 0) -> Text:
+    if r is None:
+        return Text("—".rjust(width), style="dim")
+    s = f"{r.value:.{digits}f} {r.unit}".strip()
+    t = Text(s.rjust(width))
+    if r.stale:
+        t.stylize("dim")
+        t.append(" stale", style="dim italic")
+    return t
+
+
+def _row(grid: Table, label: str, value: Text, extra: Text | str = "") -> None:
+    grid.add_row(Text(label, style="cyan"), value, extra if isinstance(extra, Text) else Text(extra, style="dim"))
+
+
+def _grid() -> Table:
+    g = Table.grid(padding=(0, 1))
+    g.add_column(no_wrap=True)
+    g.add_column(justify="right", no_wrap=True)
+    g.add_column(no_wrap=True, overflow="ellipsis")
+    return g
+
+
+def _delta(a: Reading | None, b: Reading | None, unit: str, digits: int = 1) -> str:
+    if a is None or b is None:
+        return ""
+    return f"Δ {a.value - b.value:+.{digits}f} {unit}"
+
+
+def vehicle_panel(s: Snapshot) -> Panel:
+    v = s.values.get
+    g = _grid()
+    _row(g, "speed logged", _fmt(v("speed_logged_kmh"), 1))
+    _row(g, "speed sim", _fmt(v("speed_sim_kmh"), 1), _delta(v("speed_sim_kmh"), v("speed_logged_kmh"), "km/h"))
+    valid = "" if s.est_valid is None else ("valid" if s.est_valid else "INVALID")
+    _row(g, "F_ext", _fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
+    _row(g, "T_ext", _fmt(v("t_ext_nm"), 0))
+    _row(g, "distance", _fmt(v("distance_km"), 2))
+    return Panel(g, title="vehicle", title_align="left", box=box.ROUNDED, padding=(0, 1))
+
+
+def powertrain_panel(s: Snapshot) -> Panel:
+    v = s.values.get
+    g = _grid()
+    req = v("motor_trq_req_nm")
+    _row(g, "motor torque", _fmt(v("motor_trq_nm"), 1), f"req {req.value:.1f}" if req else "")
+    _row(g, "motor speed", _fmt(v("motor_spd_rpm"), 0))
+    _row(g, "throttle", _fmt(v("throttle_pct"), 0))
+    brake = v("brake_pct")
+    _row(g, "brake", _fmt(brake, 0), "friction" if brake and brake.value < -50 else "")
+    logged = v("motor_trq_logged_nm") or v("brake_pressure_bar")
+    if logged is not None:
+        label = "torque logged" if v("motor_trq_logged_nm") else "brake logged"
+        _row(g, label, _fmt(logged, 1))
+    return Panel(g, title="powertrain", title_align="left", box=box.ROUNDED, padding=(0, 1))
+
+
+def battery_panel(s: Snapshot) -> Panel:
+    v = s.values.get
+    g = _grid()
+    _row(g, "SOC sim", _fmt(v("soc_sim_pct"), 2))
+    _row(g, "SOC logged", _fmt(v("soc_logged_pct"), 2), _delta(v("soc_sim_pct"), v("soc_logged_pct"), "%", 2))
+    il = v("batt_current_logged_a")
+    _row(g, "current", _fmt(v("batt_current_a"), 1), f"log {il.value:.1f} A" if il else "")
+    ul = v("batt_voltage_logged_v")
+    _row(g, "voltage", _fmt(v("batt_voltage_v"), 1), f"log {ul.value:.1f} V" if ul else "")
+    _row(g, "power", _fmt(v("batt_power_kw"), 2))
+    el = s.energy_logged_kwh
+    _row(g, "energy used", _fmt(v("energy_used_kwh"), 3), f"log {el:.3f} kWh" if el is not None else "")
+    k = s.kwh_per_100km
+    _row(g, "kWh/100 km", Text("—", style="dim") if k is None else Text(f"{k:.1f}"))
+    return Panel(g, title="battery", title_align="left", box=box.ROUNDED, padding=(0, 1))
+
+
+def spark_panel(s: Snapshot, width: int, *, ascii_only: bool = False) -> Panel:
+    g = Table.grid(padding=(0, 1))
+    g.add_column(no_wrap=True, style="cyan")
+    g.add_column(no_wrap=True)
+    g.add_column(justify="right", no_wrap=True)
+    spark_w = max(8, width - 4 - 13 - 16)
+    for key, label in SPARK_LABELS.items():
+        hist = s.history.get(key, ())
+        good = [x for x in hist if not math.isnan(x)]
+        rng = f"{min(good):.0f}…{max(good):.0f} {SPARK_UNITS[key]}" if good else "no data"
+        g.add_row(label, Text(sparkline(hist, spark_w, ascii_only=ascii_only), style="green"), Text(rng, style="dim"))
+    return Panel(g, title=f"last {s.history_s:.0f} s", title_align="left", box=box.ROUNDED, padding=(0, 1))
+
+
+def _node_detail(n) -> Text:
+    t = Text()
+    if n.faults:
+        t.append(f"{', '.join(n.faults)} ", style=BAD)
+    if n.silent:
+        t.append(f"no status for {n.age_s:.1f} s ", style=BAD)
+    if n.watchdog in ("WARN", "EXPIRED"):
+        t.append(f"watchdog {n.watchdog} ", style=BAD)
+    if n.lateness_us is not None:
+        t.append(f"late {n.lateness_us:.0f}µs ")
+    if n.misses is not None:
+        t.append(f"miss {n.misses} ", style=WARN if n.misses else "")
+    if n.step_p99_us is not None:
+        t.append(f"p99 {n.step_p99_us:.0f}µs ", style="dim")
+    if n.watchdog not in ("?", "DISABLED", "WARN", "EXPIRED"):
+        t.append(f"wd {n.watchdog} ", style="dim")
+    if n.counter_errors or n.checksum_errors:
+        t.append(f"ctr {n.counter_errors} crc {n.checksum_errors}", style=WARN)
+    return t
+
+
+def health_rows(s: Snapshot) -> list[tuple[Text, Text, Text]]:
+    """(label, state, detail) rows, the ones needing attention first."""
+    rows: list[tuple[bool, tuple[Text, Text, Text]]] = []
+    if s.est_valid is not None:
+        detail = Text(f"stale: {', '.join(s.stale_inputs)}", style=BAD) if s.stale_inputs else Text("")
+        rows.append((not s.est_valid, (Text("F_ext est", style="cyan"),
+                                       Text("valid" if s.est_valid else "INVALID", style="green" if s.est_valid else BAD), detail)))
+    for n in s.nodes:
+        state = "SILENT" if n.silent else ("FAULT" if n.faults and n.state == "RUN" else n.state)
+        rows.append((n.bad, (Text(n.node, style="cyan"), Text(state, style=BAD if n.bad else "green"), _node_detail(n))))
+    if s.bench_bad_frames or s.bench_counter_errors:
+        rows.append((True, (Text("frames", style="cyan"), Text("BAD", style=BAD),
+                            Text(f"{s.bench_bad_frames} bad checksum/length, {s.bench_counter_errors} counter errors", style=BAD))))
+    if not rows:
+        return [(Text("no bench node seen", style="dim"), Text(""), Text(""))]
+    rows.sort(key=lambda r: not r[0])  # stable: attention first, else DBC order
+    return [r for _, r in rows]
+
+
+def health_panel(s: Snapshot, max_rows: int | None = None) -> Panel:
+    rows = health_rows(s)
+    g = Table.grid(padding=(0, 1))
+    g.add_column(no_wrap=True, min_width=9)
+    g.add_column(no_wrap=True, min_width=7)
+    g.add_column(no_wrap=True, overflow="ellipsis", ratio=1)
+    shown = rows if max_rows is None or len(rows) <= max_rows else rows[:max(1, max_rows - 1)]
+    for r in shown:
+        g.add_row(*r)
+    if len(shown) < len(rows):
+        g.add_row(Text(f"+{len(rows) - len(shown)} more", style="dim"), Text(""), Text(""))
+    bad = any(n.bad for n in s.nodes) or s.est_valid is False or s.bench_bad_frames > 0
+    return Panel(g, title="health", title_align="left", box=box.ROUNDED,
+                 border_style=BAD if bad else "", padding=(0, 1))
+
+
+def bus_summary(s: Snapshot, *, compact: bool = False) -> Text:
+    b = s.bus
+    t = Text()
+    t.append(f"{b.total_fps:,.0f} frames/s", style="bold")
+    t.append("  load ")
+    t.append(f"{b.load_pct:.1f} %", style=BAD if b.load_pct > 80 else ("yellow" if b.load_pct > 50 else "green"))
+    rate = f"{b.bitrate / 1000:g} kbit/s"
+    if b.data_bitrate != b.bitrate:
+        rate += f"/{b.data_bitrate / 1000:g}"
+    t.append(f" @ {rate}" + ("" if compact else f" ({b.stuffing} stuffing)"), style="dim")
+    t.append("  err " if compact else "  error frames ")
+    t.append(str(b.error_frames), style=BAD if b.error_frames else "")
+    t.append(f"  unknown {len(b.unknown_ids)}" if compact else f"  unknown ids {len(b.unknown_ids)}", style=WARN if b.unknown_ids else "")
+    if b.unknown_ids and not compact:
+        shown = ", ".join(b.unknown_ids[:4]) + (" …" if len(b.unknown_ids) > 4 else "")
+        t.append(f" ({shown}; {b.unknown_frames} frames)", style="dim")
+    return t
+
+
+def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = False, compact: bool = False) -> Panel:
+    """The bus panel in ``lines`` lines of content: the summary, then one row per id."""
+    table = Table(box=None, padding=(0, 1), expand=True, show_edge=False, header_style="bold")
+    table.add_column("id", no_wrap=True)
+    table.add_column("message", no_wrap=True, overflow="ellipsis", max_width=22)
+    table.add_column("f/s", justify="right", no_wrap=True)
+    table.add_column("dlc", justify="right", no_wrap=True)
+    table.add_column("signals" if signals else "data", no_wrap=True, overflow="ellipsis", ratio=1)
+    id_rows = list(s.bus.rows)
+    if by_rate:
+        id_rows.sort(key=lambda r: -r.fps)
+    rows = max(0, lines - 2)  # summary and table header
+    if len(id_rows) > rows:
+        rows = max(0, rows - 1)  # room for the "… more" line
+    shown = id_rows[:rows]
+    for r in shown:
+        style = BAD if r.bad else ("dim" if r.fps == 0 else "")
+        name = r.name or "unknown"
+        table.add_row(r.id_text, Text(name, style=WARN if r.name is None else ""), f"{r.fps:.0f}", str(r.dlc),
+                      r.signals if signals and r.signals else r.data_hex, style=style)
+    more = len(id_rows) - len(shown)
+    parts: list[RenderableType] = [bus_summary(s, compact=compact)]
+    if rows > 0:
+        parts.append(table)
+    if more > 0 and lines > 1:
+        parts.append(Text(f"… {more} more ids", style="dim"))
+    return Panel(Group(*parts), title="bus", title_align="left", box=box.ROUNDED, padding=(0, 1))
+
+
+def header(s: Snapshot, bus_name: str) -> Text:
+    t = Text()
+    t.append(f" {s.title} ", style="bold reverse")
+    t.append(f" bus {bus_name}" if bus_name else "")
+    t.append(f"  t {s.elapsed_s:,.1f} s")
+    if s.operator.paused:
+        t.append("  PAUSED", style="bold yellow")
+    if s.operator.listen_only:
+        t.append("  listen-only", style="bold magenta")
+    if s.operator.note:
+        t.append(f"  {s.operator.note}", style="dim")
+    return t
+
+
+def footer(s: Snapshot) -> Text:
+    t = Text()
+    keys = [("space", "resume" if s.operator.paused else "pause"), ("r", "reset energy"), ("c", "clear fault")]
+    for k, label in keys:
+        t.append(f" {k} ", style="reverse dim" if s.operator.listen_only else "reverse")
+        t.append(f" {label} ", style="dim strike" if s.operator.listen_only else "")
+    t.append(" q ", style="reverse")
+    t.append(" quit ")
+    if s.operator.listen_only:
+        t.append(" (listen-only: nothing is sent)", style="magenta")
+    elif s.operator.last_command:
+        t.append(f" sent {s.operator.last_command}", style="dim")
+    return t
+
+
+def layout_kind(s: Snapshot, width: int, height: int) -> str:
+    """Which layout :func:`render` picks: ``wide``, ``compact`` or ``monitor``."""
+    if not s.has_bench:
+        return "monitor"
+    return "wide" if width >= 120 and height >= 28 else "compact"
+
+
+def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_only: bool = False) -> Layout:
+    """The whole screen for ``s`` at ``width`` × ``height`` characters."""
+    root = Layout()
+    kind = layout_kind(s, width, height)
+    top = Layout(header(s, bus_name), size=1)
+    bottom = Layout(footer(s), size=1)
+    body_h = max(0, height - 2)
+    if kind == "monitor":
+        body = Layout(bus_panel(s, max(1, body_h - 2), signals=True, compact=width < 100))
+        root.split_column(top, body, bottom)
+        return root
+    health_n = len(health_rows(s))
+    if kind == "wide":
+        row1 = Layout(size=9)
+        row1.split_row(Layout(vehicle_panel(s)), Layout(powertrain_panel(s)), Layout(battery_panel(s)))
+        row2_h = max(len(SPARK_LABELS), health_n) + 2
+        row2 = Layout(size=row2_h)
+        spark_w = int(width * 0.55)
+        row2.split_row(Layout(spark_panel(s, spark_w, ascii_only=ascii_only), size=spark_w), Layout(health_panel(s)))
+        bus_h = max(3, body_h - 9 - row2_h)
+        row3 = Layout(bus_panel(s, bus_h - 2, signals=True), size=bus_h)
+        root.split_column(top, row1, row2, row3, bottom)
+        return root
+    # compact
+    row1 = Layout(size=9)
+    row1.split_row(Layout(vehicle_panel(s)), Layout(battery_panel(s)))
+    pt_h = 6 + (1 if (s.values.get("motor_trq_logged_nm") or s.values.get("brake_pressure_bar")) else 0)
+    row2_h = max(pt_h, min(health_n, 5) + 2)
+    row2 = Layout(size=row2_h)
+    row2.split_row(Layout(powertrain_panel(s)), Layout(health_panel(s, max_rows=row2_h - 2)))
+    rows = [top, row1, row2]
+    used = 9 + row2_h
+    if height >= 32:
+        rows.append(Layout(spark_panel(s, width, ascii_only=ascii_only), size=len(SPARK_LABELS) + 2))
+        used += len(SPARK_LABELS) + 2
+    bus_h = max(3, body_h - used)
+    rows.append(Layout(bus_panel(s, bus_h - 2, signals=width >= 100, by_rate=True, compact=width < 100), size=bus_h))
+    rows.append(bottom)
+    root.split_column(*rows)
+    return root
