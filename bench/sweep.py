@@ -217,10 +217,13 @@ def _common_root(files: Sequence[pathlib.Path]) -> pathlib.Path:
     return pathlib.Path(os.path.commonpath([str(f.parent) for f in files]))
 
 
-def file_ref(path: str | os.PathLike, *, what: str, error: type[BenchError] = BenchError) -> FileRef:
+def file_ref(path: str | os.PathLike, *, what: str, error: type[BenchError] = BenchError,
+             also: Iterable[Any] = ()) -> FileRef:
     """Hash a sweep input and what it references.
 
     :param what: its role for the error message ("recording", "plant", "vehicle profile").
+    :param also: further names (e.g. override values like ``components.battery=b.yaml``)
+        taken as references when they name a file relative to this one.
     :raises BenchError: (of class ``error``) when the file is missing or unreadable.
     """
     p = pathlib.Path(path).expanduser()
@@ -229,6 +232,11 @@ def file_ref(path: str | os.PathLike, *, what: str, error: type[BenchError] = Be
     p = p.resolve()
     seen: set[pathlib.Path] = set()
     _referenced_files(p, seen)
+    for name in also:
+        if isinstance(name, str) and name and "\n" not in name:
+            cand = pathlib.Path(name) if pathlib.Path(name).is_absolute() else p.parent / name
+            if cand.is_file():
+                _referenced_files(cand, seen)
     files = (p, *sorted(seen - {p}))
     try:
         digest = _digest_files(files)
@@ -284,7 +292,9 @@ def build_grid(
             cache[k] = file_ref(p, what=what, error=err)
         return cache[k]
 
-    plant_refs = [ref(p, "plant", ParameterError) for p in plants]
+    # a --set value naming a file (components.battery=other.yaml) is part of the plant's inputs
+    set_names = [v for _, vals in sets for v in vals if isinstance(v, str)]
+    plant_refs = [file_ref(_plant_path(p), what="plant", error=ParameterError, also=set_names) for p in plants]
     keys = [k for k, _ in sets]
     value_lists = [vals for _, vals in sets]
     combos: list[Combination] = []
@@ -301,6 +311,18 @@ def build_grid(
                 seen.add(key)
                 combos.append(Combination(rec_ref, veh_ref, plant_ref, overrides, key))
     return combos
+
+
+def _plant_path(name_or_path: str | os.PathLike) -> str | os.PathLike:
+    # plant names as bench simulate takes them: "c30_electric" → plants/c30_electric.yaml
+    p = pathlib.Path(name_or_path)
+    if p.exists() or p.suffix:
+        return name_or_path
+    try:
+        from bench.plant.params import resolve_plant_path
+    except ImportError:
+        return name_or_path
+    return resolve_plant_path(name_or_path)
 
 
 def combination_key(rec: FileRef, vehicle: FileRef, plant: FileRef, overrides: Iterable[tuple[str, Any]]) -> str:

@@ -268,3 +268,14 @@ def test_error_line_is_one_line_with_the_place():
         line = sweep.error_line(exc)
     assert line.startswith("KeyError: 'missing' (at test_sweep.py:") and "\n" not in line
     assert sweep.error_line(RecordingError("a.blf: frame 3: truncated\n")) == "RecordingError: a.blf: frame 3: truncated"
+
+
+def test_set_values_naming_component_files_are_plant_inputs(inputs):
+    alt = inputs["dir"] / "plants" / "alt_battery.yaml"
+    alt.write_text("capacity: 1\n")
+    combos = grid(inputs, sets=("components.battery=alt_battery.yaml,../tables/gain.txt",))
+    a = combos[0].plant
+    assert {f.name for f in a.files} == {"a.yaml", "alt_battery.yaml", "gain.txt"}
+    before = {c.key for c in combos}
+    alt.write_text("capacity: 2\n")
+    assert not before & {c.key for c in grid(inputs, sets=("components.battery=alt_battery.yaml,../tables/gain.txt",))}
