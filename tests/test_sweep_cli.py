@@ -1,0 +1,78 @@
+"""`bench sweep` on the command line: bad input is one line and exit 2; validation before running."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+from rich.console import Console
+
+from bench import sweep
+from bench.cli import main
+
+import sweep_sim
+from test_sweep import grid, inputs, write_blf  # noqa: F401  (fixture)
+
+
+@pytest.fixture
+def rec(tmp_path):
+    return write_blf(tmp_path / "d.blf", n=20)
+
+
+def run_cli(capsys, *argv):
+    rc = main(["sweep", *map(str, argv)])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_bad_set_key_stops_before_running_naming_plant_and_key(capsys, root, rec, tmp_path):
+    out = tmp_path / "r.csv"
+    rc, _, err = run_cli(capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c30_electric",
+                         "--set", "motor.torq_scale=0.8,1.0", "--out", out)
+    assert rc == 2
+    assert err.startswith("error: ") and err.count("\n") == 1
+    assert "plants/c30_electric.yaml: override 'motor.torq_scale': unknown key" in err
+    assert "(with --set motor.torq_scale=0.8)" in err
+    assert not out.exists()
+
+
+def test_out_of_range_value_names_the_key(capsys, root, rec, tmp_path):
+    rc, _, err = run_cli(capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", root / "plants/c30_electric.yaml",
+                         "--set", "motor.torque_scale=1.0,50", "--out", tmp_path / "r.csv")
+    assert rc == 2 and "motor.torque_scale = 50 outside [0.01, 10]" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--set", "motor.torque_scale"], "--set 'motor.torque_scale': expected KEY=V1,V2,..."),
+    (["--workers", "0"], "--workers 0: must be at least 1"),
+    (["--out", "r.xlsx"], "must end in .parquet, .pq or .csv"),
+])
+def test_bad_flags_are_one_line(capsys, root, rec, tmp_path, argv, message):
+    base = [rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c30_electric"]
+    if "--out" not in argv:
+        base += ["--out", tmp_path / "r.csv"]
+    rc, _, err = run_cli(capsys, *base, *argv)
+    assert rc == 2 and err.startswith("error: ") and message in err and err.count("\n") == 1
+
+
+def test_missing_files_are_one_line(capsys, root, rec, tmp_path):
+    rc, _, err = run_cli(capsys, tmp_path / "nope.blf", "--vehicle", root / "dbc/c30_electric.yaml",
+                         "--plant", "c30_electric", "--out", tmp_path / "r.csv")
+    assert rc == 2 and "nope.blf: recording not found" in err
+    rc, _, err = run_cli(capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c31",
+                         "--out", tmp_path / "r.csv")
+    assert rc == 2 and "unknown plant 'c31'" in err
+
+
+def test_progress_bar_on_a_terminal(inputs, tmp_path):
+    buf = io.StringIO()
+    console = Console(file=buf, force_terminal=True, width=120)
+    report = sweep.run_sweep(grid(inputs, recs=inputs["recs"][:1]), tmp_path / "r.csv", workers=1,
+                             simulate=sweep_sim.simulate, console=console)
+    assert report.ok == 4
+    text = buf.getvalue()
+    assert "sweep" in text and "4/4" in text and "ok 4" in text
+    buf2 = io.StringIO()
+    sweep.run_sweep(grid(inputs, recs=inputs["recs"][1:2]), tmp_path / "r2.csv", workers=1,
+                    simulate=sweep_sim.simulate, console=Console(file=buf2, force_terminal=False))
+    assert buf2.getvalue() == ""  # not a terminal: no bar
