@@ -11,7 +11,9 @@ readable (a BLF gets its final container and header).
 from __future__ import annotations
 
 import collections
+import copy
 import os
+import pathlib
 import threading
 from typing import Any
 
@@ -34,6 +36,12 @@ class Recorder(can.Listener):
         self.path = path
         self.selector = selector if selector is not None and not selector.passes_all else None
         self.writer = open_writer(path, max_bytes=max_bytes, **writer_kw)
+        sfx = [x.lower() for x in pathlib.Path(path).suffixes]
+        fmt = sfx[-2] if sfx[-1:] == [".gz"] and len(sfx) > 1 else (sfx[-1] if sfx else "")
+        # BLF/ASC/TRC/MF4 store a channel number; python-can would parse digits out of a
+        # channel *name* (virtual:test-123 -> 124, overflowing BLF's 16-bit field), so frames
+        # whose channel is a name are written on the writer's default channel (CAN 1).
+        self._numeric_channels = fmt in (".blf", ".asc", ".trc", ".mf4")
         self._q: collections.deque[can.Message] = collections.deque()
         self._wake = threading.Event()
         self._stopping = threading.Event()
@@ -62,6 +70,7 @@ class Recorder(can.Listener):
         q = self._q
         sel = self.selector
         write = self.writer.on_message_received
+        numeric = self._numeric_channels
         try:
             while True:
                 self._wake.wait(0.1)
@@ -71,6 +80,9 @@ class Recorder(can.Listener):
                     if sel is not None and not msg.is_error_frame and not sel(msg.arbitration_id):
                         self.filtered += 1
                         continue
+                    if numeric and msg.channel is not None and not isinstance(msg.channel, int):
+                        msg = copy.copy(msg)  # the Notifier hands the same object to every listener
+                        msg.channel = None
                     write(msg)
                     self.recorded += 1
                     if self.first_ts is None:

@@ -171,6 +171,7 @@ class Replayer:
         if not self.sources:
             raise ValueError("nothing to replay: no sources")
         self.buses = buses
+        self._single = hasattr(buses, "send")  # one bus (or a bus-like wrapper) for every frame
         self.clock = clock
         self.options = options or ReplayOptions()
         self.on_progress = on_progress
@@ -190,7 +191,7 @@ class Replayer:
 
     def _bus_for(self, msg: can.Message) -> can.BusABC | None:
         buses = self.buses
-        if isinstance(buses, can.BusABC):
+        if self._single:
             return buses
         return buses.get(msg.channel)
 

@@ -25,6 +25,11 @@ from bench.logio import ReadStats, check_log_path, read_log
 from bench.replay import Replayer, ReplayOptions, ReplayStats
 
 
+#: Recordings up to this size [bytes] are read through once before replay starts, so a bad
+#: record fails the command before any frame is sent (about 1 s for a BLF this size here).
+PRECHECK_MAX_BYTES = 32 << 20
+
+
 def _speed(text: str) -> float:
     if text.lower() in ("max", "inf"):
         return math.inf
@@ -284,8 +289,13 @@ def run(args: argparse.Namespace) -> int:
             rs.__init__()  # a fresh count for every loop; the last pass's figures are reported
             return read_log(path, lenient=args.lenient, stats=rs)
 
-        # surface content errors detectable up front (e.g. a BLF header showing truncation)
-        read_log(path, lenient=args.lenient, stats=ReadStats()).close()
+        # Bad input should fail before the first frame goes out: small files are read through
+        # once up front; bigger ones are checked as they stream (a BLF's header still up front).
+        if args.lenient or path.stat().st_size > PRECHECK_MAX_BYTES:
+            read_log(path, lenient=args.lenient, stats=ReadStats()).close()
+        else:
+            for _ in read_log(path):
+                pass
         return source
 
     sources = [source_for(p) for p in paths]
