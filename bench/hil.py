@@ -107,77 +107,208 @@ class Cyclic:
         return msg
 
 
-class ExternalBms:
-    """The bench's side of an external BMS (dbc/ecu_bms.dbc by default names)."""
+#: unit a role wants → DBC units it accepts and their factor to the wanted unit
+_UNITS = {
+    "W": {"W": 1.0, "kW": 1e3},
+    "A": {"A": 1.0},
+    "V": {"V": 1.0},
+    "Nm": {"Nm": 1.0, "N.m": 1.0, "N*m": 1.0},
+    "rpm": {"rpm": 1.0, "1/min": 1.0},
+    "%": {"%": 1.0},
+    "degC": {"degC": 1.0, "°C": 1.0, "C": 1.0, "deg C": 1.0},
+    "": {"": 1.0},
+}
 
-    component = "battery"
 
-    def __init__(self, db: ProtectedDatabase, *, ecu: str = "bms", cfg: dict[str, MonitorConfig] | None = None,
-                 status: str = "BMS_Status", limits: str = "BMS_Limits", meas: str = "BMS_PackMeas") -> None:
+@dataclasses.dataclass(frozen=True)
+class Role:
+    """One quantity an adapter exchanges: its unit and whether a session must map it."""
+
+    unit: str
+    required: bool = True
+    default: str | None = None  # "Message.Signal" in the shipped ECU database
+
+
+class SignalMapError(ValueError):
+    """A role's signal mapping is wrong (the session loader turns it into a SessionError)."""
+
+    def __init__(self, role: str, text: str) -> None:
+        super().__init__(text)
+        self.role = role
+
+
+def resolve_roles(db: ProtectedDatabase, roles: dict[str, Role], mapping: dict[str, str] | None) -> dict[str, tuple[str, str, float]]:
+    """``role → (message, signal, factor to the role's unit)`` from ``mapping`` over the defaults.
+
+    :raises SignalMapError: unknown role, bad ``Message.Signal``, missing signal, unit that
+        cannot be converted, a required role unmapped.
+    """
+    mapping = dict(mapping or {})
+    for r in mapping:
+        if r not in roles:
+            raise SignalMapError(r, f"unknown role {r!r} (known: {', '.join(roles)})")
+    out = {}
+    for r, role in roles.items():
+        ref = mapping.get(r, role.default)
+        if ref is None:
+            if role.required:
+                raise SignalMapError(r, f"role {r} must be mapped to a Message.Signal")
+            continue
+        if not isinstance(ref, str) or ref.count(".") != 1:
+            raise SignalMapError(r, f"role {r}: {ref!r} is not 'Message.Signal'")
+        mname, sname = ref.split(".")
+        if mname not in db.by_name:
+            raise SignalMapError(r, f"role {r}: {db.path} has no message {mname!r} (known: {', '.join(sorted(db.by_name))})")
+        msg = db.by_name[mname].msg
+        try:
+            sig = msg.get_signal_by_name(sname)
+        except KeyError:
+            known = ", ".join(s.name for s in msg.signals)
+            raise SignalMapError(r, f"role {r}: message {mname} has no signal {sname!r} (known: {known})") from None
+        unit = (sig.unit or "").strip()
+        factors = _UNITS.get(role.unit, {role.unit: 1.0})
+        if unit not in factors and not (unit == "" and role.unit in ("%", "")):
+            raise SignalMapError(r, f"role {r}: signal {ref} is in {unit or 'no unit'!r}, expected {role.unit} ({'/'.join(factors)})")
+        out[r] = (mname, sname, factors.get(unit, 1.0))
+    return out
+
+
+class ExternalEcu:
+    """The bench's side of one external ECU: monitors what it sends, sends what it reads.
+
+    Subclasses declare ``IN_ROLES`` (read from the ECU) and ``OUT_ROLES`` (sent to it);
+    a session maps each role to a ``Message.Signal`` of the ECU's DBC (defaults: the
+    shipped dbc/ecu_*.dbc).
+
+    :param receive: extra messages to supervise besides those the roles read.
+    :param cfg: per-message supervision settings.
+    :raises SignalMapError: see :func:`resolve_roles`.
+    """
+
+    component = ""
+    IN_ROLES: dict[str, Role] = {}
+    OUT_ROLES: dict[str, Role] = {}
+
+    def __init__(self, db: ProtectedDatabase, *, ecu: str, signals: dict[str, str] | None = None,
+                 receive: Iterable[str] = (), cfg: dict[str, MonitorConfig] | None = None) -> None:
         cfg = cfg or {}
         self.ecu = ecu
-        self.status = MessageMonitor(db[status], ecu, cfg.get(status, MonitorConfig()))
-        self.limits_mon = MessageMonitor(db[limits], ecu, cfg.get(limits, MonitorConfig()))
-        self.monitors = [self.status, self.limits_mon]
-        self.meas = Cyclic(db[meas])
-        self.tx_messages = [db[meas]]
+        self.db = db
+        signals = dict(signals or {})
+        roles = {**self.IN_ROLES, **self.OUT_ROLES}
+        self.map = resolve_roles(db, roles, signals)
+        in_msgs = list(dict.fromkeys([self.map[r][0] for r in self.IN_ROLES if r in self.map] + list(receive)))
+        out_msgs = list(dict.fromkeys(self.map[r][0] for r in self.OUT_ROLES if r in self.map))
+        clash = set(in_msgs) & set(out_msgs)
+        if clash:
+            raise SignalMapError(next(iter(self.OUT_ROLES)), f"message(s) {', '.join(sorted(clash))} both read from and sent to {ecu}")
+        self.monitors = [MessageMonitor(db[n], ecu, cfg.get(n, MonitorConfig())) for n in in_msgs]
+        self._mon = {m.name: m for m in self.monitors}
+        self.cyclic = [Cyclic(db[n]) for n in out_msgs]
+        self.tx_messages = [c.pm for c in self.cyclic]
+
+    def read(self, role: str, default: float | None = None) -> float | None:
+        """Last good value of ``role`` in the role's unit (``default`` when unmapped or unseen)."""
+        ref = self.map.get(role)
+        if ref is None:
+            return default
+        v = self._mon[ref[0]].values
+        return default if v is None else v[ref[1]] * ref[2]
 
     def outgoing(self, t: float, sig: PlantSignals, safe: bool) -> list[can.Message]:
-        if not self.meas.due(t):
-            return []
-        return [self.meas.frame({
-            "PackCurrent": max(-1500.0, min(1500.0, sig.pack_current_a)),
-            "PackVoltage": max(0.0, min(800.0, sig.pack_voltage_v)),
-            "CellTemp": max(-40.0, min(100.0, sig.cell_temp_c)),
-        })]
-
-    def contribute(self, safe: bool, out: dict) -> None:
-        v = self.limits_mon.values
-        if safe or v is None:
-            out["battery_limits"] = ZERO_LIMITS
-        else:
-            out["battery_limits"] = BatteryLimits(
-                v["MaxDischargePower"] * 1e3, v["MaxChargePower"] * 1e3, v["MaxDischargeCurrent"], v["MaxChargeCurrent"]
-            )
-        s = self.status.values
-        out["bms_soc_pct"] = None if s is None else s["SOC"]
-
-
-class ExternalInverter:
-    """The bench's side of an external inverter controller (dbc/ecu_inverter.dbc names)."""
-
-    component = "motor"
-
-    def __init__(self, db: ProtectedDatabase, *, ecu: str = "inverter", cfg: dict[str, MonitorConfig] | None = None,
-                 status: str = "INV_Status", request: str = "INV_TrqReq", rig: str = "INV_RigState") -> None:
-        cfg = cfg or {}
-        self.ecu = ecu
-        self.status = MessageMonitor(db[status], ecu, cfg.get(status, MonitorConfig()))
-        self.monitors = [self.status]
-        self.request = Cyclic(db[request])
-        self.rig = Cyclic(db[rig])
-        self.tx_messages = [db[request], db[rig]]
-        self.last_torque_req_nm: float | None = None
-
-    def outgoing(self, t: float, sig: PlantSignals, safe: bool) -> list[can.Message]:
+        vals = self.out_values(sig, safe)
         out = []
-        if self.request.due(t):
-            trq = 0.0 if safe else max(-400.0, min(400.0, sig.torque_req_nm))
-            self.last_torque_req_nm = trq
-            out.append(self.request.frame({"TorqueReq": trq, "Enable": 0 if safe else 1}))
-        if self.rig.due(t):
-            out.append(self.rig.frame({
-                "MotorSpeed": max(-15000.0, min(15000.0, sig.motor_speed_rpm)),
-                "DcVoltage": max(0.0, min(800.0, sig.pack_voltage_v)),
-            }))
+        for c in self.cyclic:
+            if c.due(t):
+                frame = {}
+                for role, (m, s, f) in self.map.items():
+                    if m == c.pm.name and role in vals:
+                        frame[s] = _clamped(c.pm, s, vals[role] / f)
+                out.append(c.frame(frame))
         return out
 
+    def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def contribute(self, safe: bool, out: dict) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def _clamped(pm: ProtectedMessage, signal: str, v: float) -> float:
+    s = pm.msg.get_signal_by_name(signal)
+    if s.minimum is not None and v < s.minimum:
+        return float(s.minimum)
+    if s.maximum is not None and v > s.maximum:
+        return float(s.maximum)
+    return v
+
+
+class ExternalBms(ExternalEcu):
+    """An external BMS: the plant obeys its limits and shows its SOC (dbc/ecu_bms.dbc defaults)."""
+
+    component = "battery"
+    IN_ROLES = {
+        "soc_pct": Role("%", default="BMS_Status.SOC"),
+        "max_discharge_w": Role("W", default="BMS_Limits.MaxDischargePower"),
+        "max_charge_w": Role("W", default="BMS_Limits.MaxChargePower"),
+        "max_discharge_a": Role("A", required=False, default="BMS_Limits.MaxDischargeCurrent"),
+        "max_charge_a": Role("A", required=False, default="BMS_Limits.MaxChargeCurrent"),
+    }
+    OUT_ROLES = {
+        "pack_current_a": Role("A", default="BMS_PackMeas.PackCurrent"),
+        "pack_voltage_v": Role("V", default="BMS_PackMeas.PackVoltage"),
+        "cell_temp_c": Role("degC", required=False, default="BMS_PackMeas.CellTemp"),
+    }
+
+    def __init__(self, db: ProtectedDatabase, *, ecu: str = "bms", **kw) -> None:
+        super().__init__(db, ecu=ecu, **kw)
+
+    def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:
+        # the BMS keeps measuring in the safe state: its SOC must not lose track
+        return {"pack_current_a": sig.pack_current_a, "pack_voltage_v": sig.pack_voltage_v, "cell_temp_c": sig.cell_temp_c}
+
     def contribute(self, safe: bool, out: dict) -> None:
-        v = self.status.values
-        if safe or v is None:
-            out["motor"] = MotorActuals(0.0, (v or {}).get("MotorSpeed", 0.0), 0.0)
+        dis_w, chg_w = self.read("max_discharge_w"), self.read("max_charge_w")
+        if safe or dis_w is None or chg_w is None:
+            out["battery_limits"] = ZERO_LIMITS
         else:
-            out["motor"] = MotorActuals(v["TorqueAct"], v["MotorSpeed"], v["DcCurrent"])
+            inf = float("inf")
+            out["battery_limits"] = BatteryLimits(dis_w, chg_w, self.read("max_discharge_a", inf), self.read("max_charge_a", inf))
+        out["bms_soc_pct"] = self.read("soc_pct")
+
+
+class ExternalInverter(ExternalEcu):
+    """An external inverter controller: its actuals replace the plant's motor and inverter model."""
+
+    component = "motor"
+    IN_ROLES = {
+        "torque_nm": Role("Nm", default="INV_Status.TorqueAct"),
+        "speed_rpm": Role("rpm", default="INV_Status.MotorSpeed"),
+        "dc_current_a": Role("A", default="INV_Status.DcCurrent"),
+    }
+    OUT_ROLES = {
+        "torque_req_nm": Role("Nm", default="INV_TrqReq.TorqueReq"),
+        "enable": Role("", required=False, default="INV_TrqReq.Enable"),
+        "rig_speed_rpm": Role("rpm", required=False, default="INV_RigState.MotorSpeed"),
+        "dc_voltage_v": Role("V", required=False, default="INV_RigState.DcVoltage"),
+    }
+
+    def __init__(self, db: ProtectedDatabase, *, ecu: str = "inverter", **kw) -> None:
+        super().__init__(db, ecu=ecu, **kw)
+        self.last_torque_req_nm: float | None = None
+
+    def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:
+        trq = 0.0 if safe else sig.torque_req_nm
+        self.last_torque_req_nm = trq
+        return {"torque_req_nm": trq, "enable": 0.0 if safe else 1.0,
+                "rig_speed_rpm": sig.motor_speed_rpm, "dc_voltage_v": sig.pack_voltage_v}
+
+    def contribute(self, safe: bool, out: dict) -> None:
+        trq, spd, cur = self.read("torque_nm"), self.read("speed_rpm"), self.read("dc_current_a")
+        if safe or trq is None or spd is None or cur is None:
+            out["motor"] = MotorActuals(0.0, spd or 0.0, 0.0)
+        else:
+            out["motor"] = MotorActuals(trq, spd, cur)
 
 
 class HilNode:
