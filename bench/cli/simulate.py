@@ -1,0 +1,104 @@
+"""``bench simulate``: estimate F_ext from a recording and drive a simulated electric powertrain along it."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from bench.cli._common import command_parser
+
+
+def add_subparser(sub) -> None:
+    p = command_parser(
+        sub,
+        "simulate",
+        help="simulate an electric powertrain on a logged drive (offline, as fast as the CPU allows)",
+        description=(
+            "Estimate the road load F_ext from the recording (thesis 4.1), drive the plant's PI driver "
+            "along the logged speed against it, and compare with the log: SOC change simulated and "
+            "logged (Tables 5.5-5.8), battery energy simulated and logged (V*I), speed-tracking RMS, "
+            "energy per km, losses by component and the energy balance. A diesel log gives the electric "
+            "prediction beside the diesel's fuel energy (9.8 kWh/l, Fig. 5.18)."
+        ),
+        examples="""
+            bench simulate recordings/N.blf --vehicle dbc/c30_electric.yaml --plant c30_electric
+            bench simulate recordings/S2.blf --vehicle dbc/c30_diesel.yaml --plant c30_electric --aux-current 9.5 --mass-compensate 462
+            bench simulate recordings/N.blf --vehicle dbc/c30_electric.yaml --plant v60_ev --set motor.torque_scale=0.8 --json out.json --csv out.csv --plot soc.png
+        """,
+    )
+    p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s) of one drive (consecutive files are joined)")
+    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile (YAML, e.g. dbc/c30_electric.yaml)")
+    p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a plant parameter, e.g. motor.torque_scale=0.8 (repeatable)")
+    p.add_argument("--mass-compensate", type=float, default=0.0, metavar="KG",
+                   help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: f_r*g*KG)")
+    p.add_argument("--aux-current", type=float, default=None, metavar="A",
+                   help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
+    p.add_argument("--aux-mean", action="store_true", help="use the mean of the log's I_batt - I_inv instead of its samples")
+    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
+    p.add_argument("--dt", type=float, default=0.01, metavar="S", help="simulation step [s] (default 0.01)")
+    p.add_argument("--json", dest="json_out", default=None, metavar="FILE", help="write the summary as JSON ('-' for stdout)")
+    p.add_argument("--csv", dest="csv_out", default=None, metavar="FILE", help="write the time series (10 Hz) as CSV")
+    p.add_argument("--plot", default=None, metavar="PNG", help="plot SOC and energy over distance (needs the 'plot' extra)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from bench.plant.params import load_plant, parse_overrides
+    from bench.profile import load_profile
+    from bench.simulate import plot, simulate_recording, write_csv, write_json
+
+    profile = load_profile(args.vehicle)
+    overrides = parse_overrides(args.sets)
+    params = load_plant(args.plant)
+    sr = simulate_recording([Path(r) for r in args.recordings], profile, params, overrides, mass_compensate_kg=args.mass_compensate,
+                            dt_s=args.dt, aux_current_a=args.aux_current, aux_mode="mean" if args.aux_mean else "trace",
+                            soc_initial=args.soc_initial)
+    if args.json_out == "-":
+        print(write_json(sr, None))
+    else:
+        if args.json_out:
+            write_json(sr, args.json_out)
+        s = sr.summary()
+        t = Table(title=f"{Path(args.recordings[0]).name} on {s['plant']}", show_header=True)
+        t.add_column("figure")
+        t.add_column("value", justify="right")
+
+        def row(label, key, fmt="{:.3f}"):
+            v = s.get(key)
+            if isinstance(v, float) and v != v:
+                return
+            t.add_row(escape(label), escape(fmt.format(v) if isinstance(v, (int, float)) else str(v)))
+
+        row("distance [km]", "dist_km", "{:.2f}")
+        row("ΔSOC simulated [%]", "dsoc_sim_pct", "{:.2f}")
+        row("ΔSOC logged [%]", "dsoc_log_pct", "{:.2f}")
+        row("ΔSOC log − sim [%-points]", "dsoc_diff_pct", "{:.2f}")
+        row("(log − sim)/log [%]", "dsoc_rel_err_pct", "{:.2f}")
+        row("battery energy simulated [kWh]", "e_batt_sim_kwh")
+        row("battery energy logged [kWh]", "e_batt_log_kwh")
+        row("energy (sim − log)/log [%]", "e_batt_rel_err_pct", "{:.2f}")
+        row("diesel fuel [l]", "diesel_fuel_l")
+        row("diesel fuel energy [kWh]", "diesel_fuel_energy_kwh", "{:.2f}")
+        row("range-extender fuel [l]", "rex_fuel_l")
+        row("speed tracking RMS [km/h]", "speed_rms_kmh")
+        row("energy per km [Wh/km]", "wh_per_km", "{:.1f}")
+        row("work against F_ext [kWh]", "ext_work_kwh")
+        row("kinetic energy change [kWh]", "kinetic_change_kwh")
+        for k in ("motor", "inverter", "transmission", "battery", "brake", "drag", "aux", "engine", "generator"):
+            if s.get(f"loss_{k}_kwh"):
+                row(f"loss {k} [kWh]", f"loss_{k}_kwh")
+        row("energy balance error [%]", "balance_err_pct", "{:.2e}")
+        row("aux current mean [A]", "aux_current_mean_a", "{:.2f}")
+        row("aux current source", "aux_source", "{}")
+        Console(file=sys.stdout).print(t)
+    if args.csv_out:
+        write_csv(sr, args.csv_out)
+    if args.plot:
+        plot([sr], args.plot)
+    return 0

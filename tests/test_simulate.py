@@ -1,0 +1,92 @@
+"""bench simulate: estimation + plant on a synthetic BLF drive, summary figures, CLI outputs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from _fext_synth import make_drive
+from bench.cli import main
+from bench.plant.params import load_plant
+from bench.simulate import DIESEL_KWH_PER_L, simulate_recording
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def electric_drive(tmp_path_factory):
+    p = tmp_path_factory.mktemp("sim") / "e.blf"
+    prof, truth = make_drive(p, "electric", duration_s=150.0, seed=4)
+    return p, prof
+
+
+@pytest.fixture(scope="module")
+def diesel_drive(tmp_path_factory):
+    p = tmp_path_factory.mktemp("sim") / "d.blf"
+    prof, truth = make_drive(p, "diesel", duration_s=150.0, seed=5)
+    return p, prof
+
+
+def test_electric_summary(electric_drive):
+    path, prof = electric_drive
+    sr = simulate_recording([path], prof, load_plant("c30_electric"))
+    s = sr.summary()
+    assert s["kind"] == "electric"
+    assert s["speed_rms_kmh"] < 0.5
+    assert s["balance_err_pct"] < 0.1
+    assert s["aux_source"].startswith("log")
+    assert s["aux_current_mean_a"] == pytest.approx(8.0, abs=0.5)  # the synthetic log draws 8 A besides the inverter
+    assert math.isfinite(s["dsoc_log_pct"]) and math.isfinite(s["e_batt_log_kwh"])
+    assert s["soc_initial"] == pytest.approx(0.80, abs=0.01)  # taken from the log's first SOC
+    losses = sum(s[k] for k in s if k.startswith("loss_"))
+    assert s["e_batt_chem_sim_kwh"] == pytest.approx(s["ext_work_kwh"] + s["kinetic_change_kwh"] + losses, rel=1e-6)
+    assert s["dsoc_diff_pct"] == pytest.approx(s["dsoc_log_pct"] - s["dsoc_sim_pct"])
+
+
+def test_overrides_and_mass_compensation(electric_drive):
+    path, prof = electric_drive
+    p = load_plant("c30_electric")
+    base = simulate_recording([path], prof, p).summary()
+    heavy = simulate_recording([path], prof, p, {"chassis.mass_extra_kg": 400}).summary()
+    comp = simulate_recording([path], prof, p, mass_compensate_kg=400).summary()
+    assert heavy["set:chassis.mass_extra_kg"] == 400
+    assert heavy["e_batt_sim_kwh"] > base["e_batt_sim_kwh"]
+    assert comp["mass_compensation_n"] == pytest.approx(0.013 * 9.81 * 400)
+    assert comp["ext_work_kwh"] > base["ext_work_kwh"]
+
+
+def test_diesel_prediction_beside_fuel_energy(diesel_drive):
+    path, prof = diesel_drive
+    s = simulate_recording([path], prof, load_plant("c30_electric"), aux_current_a=9.0).summary()
+    assert s["kind"] == "diesel"
+    assert math.isnan(s["dsoc_log_pct"]) and math.isnan(s["e_batt_log_kwh"])
+    assert s["diesel_fuel_energy_kwh"] == pytest.approx(s["diesel_fuel_l"] * DIESEL_KWH_PER_L)
+    assert s["diesel_fuel_energy_kwh"] > 2 * s["e_batt_sim_kwh"]  # the electric drive uses far less (Fig. 5.18)
+    assert s["aux_current_mean_a"] == 9.0
+
+
+def test_cli_json_csv_plot(electric_drive, tmp_path, capsys):
+    path, _ = electric_drive
+    j, c, png = tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png"
+    rc = main(["simulate", str(path), "--vehicle", str(ROOT / "dbc" / "c30_electric.yaml"), "--plant", "c30_electric",
+               "--json", str(j), "--csv", str(c), "--plot", str(png), "--set", "motor.torque_scale=0.9"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "ΔSOC simulated" in out and "energy balance error" in out
+    d = json.loads(j.read_text())
+    assert d["set:motor.torque_scale"] == 0.9 and d["balance_err_pct"] < 0.1
+    header = c.read_text().splitlines()[0].split(",")
+    assert {"t_s", "dist_m", "soc_sim", "soc_log", "e_batt_sim_kwh", "e_batt_log_kwh"} <= set(header)
+    assert png.stat().st_size > 10_000
+
+
+def test_cli_bad_override_is_one_line(electric_drive, capsys):
+    path, _ = electric_drive
+    rc = main(["simulate", str(path), "--vehicle", str(ROOT / "dbc" / "c30_electric.yaml"), "--plant", "c30_electric",
+               "--set", "motor.nope=1"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and "motor.nope" in err[0]
