@@ -17,6 +17,7 @@ Sparklines use block characters, or ASCII (``.:-=+*#%@``) when the terminal is n
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Sequence
 
@@ -77,14 +78,15 @@ def sparkline(values: Sequence[float], width: int, *, ascii_only: bool = False) 
     return "".join(text).rjust(width)
 
 
-def _fmt(r: Reading | None, digits: int = 1, *, width: int = 0) -> Text:
+def _fmt(r: Reading | None, digits: int = 1, stale_word: bool = True) -> Text:
+    """``r`` with its unit; a stale reading is dim (and says so when ``stale_word``)."""
     if r is None:
-        return Text("—".rjust(width), style="dim")
-    s = f"{r.value:.{digits}f} {r.unit}".strip()
-    t = Text(s.rjust(width))
+        return Text("—", style="dim")
+    t = Text(f"{r.value:.{digits}f} {r.unit}".strip())
     if r.stale:
         t.stylize("dim")
-        t.append(" stale", style="dim italic")
+        if stale_word:
+            t.append(" stale", style="dim italic")
     return t
 
 
@@ -106,46 +108,49 @@ def _delta(a: Reading | None, b: Reading | None, unit: str, digits: int = 1) -> 
     return f"Δ {a.value - b.value:+.{digits}f} {unit}"
 
 
-def vehicle_panel(s: Snapshot) -> Panel:
+def vehicle_panel(s: Snapshot, words: bool = True) -> Panel:
     v = s.values.get
+    fmt = functools.partial(_fmt, stale_word=words)
     g = _grid()
-    _row(g, "speed logged", _fmt(v("speed_logged_kmh"), 1))
-    _row(g, "speed sim", _fmt(v("speed_sim_kmh"), 1), _delta(v("speed_sim_kmh"), v("speed_logged_kmh"), "km/h"))
+    _row(g, "speed logged", fmt(v("speed_logged_kmh"), 1))
+    _row(g, "speed sim", fmt(v("speed_sim_kmh"), 1), _delta(v("speed_sim_kmh"), v("speed_logged_kmh"), "km/h"))
     valid = "" if s.est_valid is None else ("valid" if s.est_valid else "INVALID")
-    _row(g, "F_ext", _fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
-    _row(g, "T_ext", _fmt(v("t_ext_nm"), 0))
-    _row(g, "distance", _fmt(v("distance_km"), 2))
+    _row(g, "F_ext", fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
+    _row(g, "T_ext", fmt(v("t_ext_nm"), 0))
+    _row(g, "distance", fmt(v("distance_km"), 2))
     return Panel(g, title="vehicle", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
-def powertrain_panel(s: Snapshot) -> Panel:
+def powertrain_panel(s: Snapshot, words: bool = True) -> Panel:
     v = s.values.get
+    fmt = functools.partial(_fmt, stale_word=words)
     g = _grid()
     req = v("motor_trq_req_nm")
-    _row(g, "motor torque", _fmt(v("motor_trq_nm"), 1), f"req {req.value:.1f}" if req else "")
-    _row(g, "motor speed", _fmt(v("motor_spd_rpm"), 0))
-    _row(g, "throttle", _fmt(v("throttle_pct"), 0))
+    _row(g, "motor torque", fmt(v("motor_trq_nm"), 1), f"req {req.value:.1f}" if req else "")
+    _row(g, "motor speed", fmt(v("motor_spd_rpm"), 0))
+    _row(g, "throttle", fmt(v("throttle_pct"), 0))
     brake = v("brake_pct")
-    _row(g, "brake", _fmt(brake, 0), "friction" if brake and brake.value < -50 else "")
+    _row(g, "brake", fmt(brake, 0), "friction" if brake and brake.value < -50 else "")
     logged = v("motor_trq_logged_nm") or v("brake_pressure_bar")
     if logged is not None:
         label = "torque logged" if v("motor_trq_logged_nm") else "brake logged"
-        _row(g, label, _fmt(logged, 1))
+        _row(g, label, fmt(logged, 1))
     return Panel(g, title="powertrain", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
-def battery_panel(s: Snapshot) -> Panel:
+def battery_panel(s: Snapshot, words: bool = True) -> Panel:
     v = s.values.get
+    fmt = functools.partial(_fmt, stale_word=words)
     g = _grid()
-    _row(g, "SOC sim", _fmt(v("soc_sim_pct"), 2))
-    _row(g, "SOC logged", _fmt(v("soc_logged_pct"), 2), _delta(v("soc_sim_pct"), v("soc_logged_pct"), "%", 2))
+    _row(g, "SOC sim", fmt(v("soc_sim_pct"), 2))
+    _row(g, "SOC logged", fmt(v("soc_logged_pct"), 2), _delta(v("soc_sim_pct"), v("soc_logged_pct"), "%", 2))
     il = v("batt_current_logged_a")
-    _row(g, "current", _fmt(v("batt_current_a"), 1), f"log {il.value:.1f} A" if il else "")
+    _row(g, "current", fmt(v("batt_current_a"), 1), f"log {il.value:.1f} A" if il else "")
     ul = v("batt_voltage_logged_v")
-    _row(g, "voltage", _fmt(v("batt_voltage_v"), 1), f"log {ul.value:.1f} V" if ul else "")
-    _row(g, "power", _fmt(v("batt_power_kw"), 2))
+    _row(g, "voltage", fmt(v("batt_voltage_v"), 1), f"log {ul.value:.1f} V" if ul else "")
+    _row(g, "power", fmt(v("batt_power_kw"), 2))
     el = s.energy_logged_kwh
-    _row(g, "energy used", _fmt(v("energy_used_kwh"), 3), f"log {el:.3f} kWh" if el is not None else "")
+    _row(g, "energy used", fmt(v("energy_used_kwh"), 3), f"log {el:.3f} kWh" if el is not None else "")
     k = s.kwh_per_100km
     _row(g, "kWh/100 km", Text("—", style="dim") if k is None else Text(f"{k:.1f}"))
     return Panel(g, title="battery", title_align="left", box=box.ROUNDED, padding=(0, 1))
@@ -272,12 +277,13 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
 def header(s: Snapshot, bus_name: str) -> Text:
     t = Text()
     t.append(f" {s.title} ", style="bold reverse")
-    t.append(f" bus {bus_name}" if bus_name else "")
-    t.append(f"  t {s.elapsed_s:,.1f} s")
     if s.operator.paused:
-        t.append("  PAUSED", style="bold yellow")
+        t.append(" PAUSED", style="bold yellow")
     if s.operator.listen_only:
-        t.append("  listen-only", style="bold magenta")
+        t.append(" listen-only", style="bold magenta")
+    t.append(f"  t {s.elapsed_s:,.1f} s")
+    if bus_name:
+        t.append(f"  {bus_name}")
     if s.operator.note:
         t.append(f"  {s.operator.note}", style="dim")
     return t
@@ -309,6 +315,7 @@ def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_on
     """The whole screen for ``s`` at ``width`` × ``height`` characters."""
     root = Layout()
     kind = layout_kind(s, width, height)
+    words = kind == "wide"  # the word "stale" only where there is room
     top = Layout(header(s, bus_name), size=1)
     bottom = Layout(footer(s), size=1)
     body_h = max(0, height - 2)
@@ -319,7 +326,7 @@ def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_on
     health_n = len(health_rows(s))
     if kind == "wide":
         row1 = Layout(size=9)
-        row1.split_row(Layout(vehicle_panel(s)), Layout(powertrain_panel(s)), Layout(battery_panel(s)))
+        row1.split_row(Layout(vehicle_panel(s, words)), Layout(powertrain_panel(s, words)), Layout(battery_panel(s, words)))
         row2_h = max(len(SPARK_LABELS), health_n) + 2
         row2 = Layout(size=row2_h)
         spark_w = int(width * 0.55)
@@ -330,11 +337,11 @@ def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_on
         return root
     # compact
     row1 = Layout(size=9)
-    row1.split_row(Layout(vehicle_panel(s)), Layout(battery_panel(s)))
+    row1.split_row(Layout(vehicle_panel(s, words)), Layout(battery_panel(s, words)))
     pt_h = 6 + (1 if (s.values.get("motor_trq_logged_nm") or s.values.get("brake_pressure_bar")) else 0)
     row2_h = max(pt_h, min(health_n, 5) + 2)
     row2 = Layout(size=row2_h)
-    row2.split_row(Layout(powertrain_panel(s)), Layout(health_panel(s, max_rows=row2_h - 2)))
+    row2.split_row(Layout(powertrain_panel(s, words)), Layout(health_panel(s, max_rows=row2_h - 2)))
     rows = [top, row1, row2]
     used = 9 + row2_h
     if height >= 32:
