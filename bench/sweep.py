@@ -53,9 +53,9 @@ import yaml
 from bench import __version__
 from bench.errors import BenchError, ParameterError, ProfileError, RecordingError
 
-#: Signature of a simulation run by a worker: (recording, vehicle profile, plant, overrides)
-#: → flat dict of figures. The production one is :func:`simulate_summary`.
-SimulateFn = Callable[[pathlib.Path, pathlib.Path, pathlib.Path, dict], dict]
+#: Signature of a simulation run by a worker: (recording, vehicle profile, plant, overrides,
+#: options) → flat dict of figures. The production one is :func:`simulate_summary`.
+SimulateFn = Callable[[pathlib.Path, pathlib.Path, pathlib.Path, dict, dict], dict]
 
 #: Columns every row has, in table order (override columns ``set.KEY`` follow them).
 INPUT_COLUMNS = (
@@ -67,6 +67,9 @@ INPUT_COLUMNS = (
 #: Columns about the run itself, last in the table.
 RUN_COLUMNS = ("worker", "elapsed_s")
 SET_PREFIX = "set."
+OPT_PREFIX = "opt."
+#: Simulation options of ``bench simulate`` a sweep passes on (same for every combination).
+SIM_OPTIONS = ("dt_s", "mass_compensate_kg", "aux_current_a", "aux_mode", "soc_initial")
 _YAML_SUFFIXES = (".yaml", ".yml")
 
 
@@ -96,6 +99,7 @@ class Combination:
     plant: FileRef
     overrides: tuple[tuple[str, Any], ...]
     key: str
+    options: tuple[tuple[str, Any], ...] = ()
 
     def inputs(self) -> dict[str, Any]:
         """The row's input columns (paths as given, digests, one ``set.KEY`` per override)."""
@@ -110,6 +114,8 @@ class Combination:
         }
         for k, v in self.overrides:
             row[SET_PREFIX + k] = v
+        for k, v in self.options:
+            row[OPT_PREFIX + k] = v
         return row
 
     def label(self) -> str:
@@ -269,12 +275,14 @@ def build_grid(
     vehicles: Sequence[str] | str,
     plants: Sequence[str | os.PathLike],
     sets: Sequence[tuple[str, list[Any]]] = (),
+    options: dict[str, Any] | None = None,
 ) -> list[Combination]:
     """Every recording × plant × override combination, in argument order, duplicates dropped.
 
     :param vehicles: one profile path for all recordings, or ``--vehicle`` values
         (``PATTERN=PROFILE`` entries and at most one plain default; see :func:`pick_vehicle`).
     :param sets: parsed ``--set`` lists (:func:`parse_sets`).
+    :param options: simulation options for every combination (:data:`SIM_OPTIONS`; None values dropped).
     :raises RecordingError: a recording is missing. :raises ProfileError: a profile is missing.
     :raises ParameterError: a plant is missing, or nothing to sweep.
     """
@@ -294,6 +302,10 @@ def build_grid(
 
     # a --set value naming a file (components.battery=other.yaml) is part of the plant's inputs
     set_names = [v for _, vals in sets for v in vals if isinstance(v, str)]
+    opts = tuple(sorted((k, v) for k, v in (options or {}).items() if v is not None))
+    for k, _ in opts:
+        if k not in SIM_OPTIONS:
+            raise ParameterError(f"unknown simulation option {k!r} (known: {', '.join(SIM_OPTIONS)})")
     plant_refs = [file_ref(_plant_path(p), what="plant", error=ParameterError, also=set_names) for p in plants]
     keys = [k for k, _ in sets]
     value_lists = [vals for _, vals in sets]
@@ -305,11 +317,11 @@ def build_grid(
         for plant_ref in plant_refs:
             for values in itertools.product(*value_lists):
                 overrides = tuple(zip(keys, values))
-                key = combination_key(rec_ref, veh_ref, plant_ref, overrides)
+                key = combination_key(rec_ref, veh_ref, plant_ref, overrides, opts)
                 if key in seen:
                     continue
                 seen.add(key)
-                combos.append(Combination(rec_ref, veh_ref, plant_ref, overrides, key))
+                combos.append(Combination(rec_ref, veh_ref, plant_ref, overrides, key, opts))
     return combos
 
 
@@ -325,24 +337,32 @@ def _plant_path(name_or_path: str | os.PathLike) -> str | os.PathLike:
     return resolve_plant_path(name_or_path)
 
 
-def combination_key(rec: FileRef, vehicle: FileRef, plant: FileRef, overrides: Iterable[tuple[str, Any]]) -> str:
+def combination_key(rec: FileRef, vehicle: FileRef, plant: FileRef, overrides: Iterable[tuple[str, Any]],
+                    options: Iterable[tuple[str, Any]] = ()) -> str:
     """The stable key of a combination: SHA-256 (first 32 hex digits) over file contents,
-    sorted override values and the bench version."""
-    payload = {
+    sorted override values, simulation options and the bench version."""
+    payload: dict[str, Any] = {
         "bench": __version__,
         "recording": rec.digest,
         "vehicle": vehicle.digest,
         "plant": plant.digest,
         "overrides": sorted((k, _canonical(v)) for k, v in overrides),
     }
+    opts = sorted((k, _canonical(v)) for k, v in options)
+    if opts:  # no options: the same key as before options existed
+        payload["options"] = opts
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:32]
 
 
 # --------------------------------------------------------------------------- the simulation
 
 
-def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict) -> dict:
-    """Run ``bench simulate`` on one combination; its flat figures (see :mod:`bench.simulate`).
+def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict,
+                     options: dict | None = None) -> dict:
+    """Run ``bench simulate`` on one combination; its flat figures (:meth:`bench.simulate.SimResult.summary`).
+
+    The plant is loaded with its overrides once per worker and reused; ``options`` are
+    :func:`bench.simulate.simulate_recording`'s keyword arguments (:data:`SIM_OPTIONS`).
 
     :raises BenchError: whatever loading or simulating raises (bad recording, bad parameter).
     """
@@ -350,8 +370,13 @@ def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: path
 
     profile = _load_profile_cached(str(vehicle), _stamp(vehicle))
     params = _load_plant_cached(str(plant), _stamp(plant), tuple(sorted(overrides.items(), key=lambda kv: kv[0])))
-    result = simulate_recording([recording], profile, params, overrides=dict(overrides) or None)
-    return dict(result.summary())
+    result = simulate_recording([recording], profile, params, **dict(options or {}))
+    figures = dict(result.summary())
+    # the inputs are columns already; the summary's "plant" is the plant's display name
+    figures.pop("recording", None)
+    if "plant" in figures:
+        figures["plant_name"] = figures.pop("plant")
+    return figures
 
 
 def validate_inputs(combos: Sequence[Combination]) -> None:
@@ -421,10 +446,11 @@ class Task:
     vehicle: str
     plant: str
     overrides: tuple[tuple[str, Any], ...]
+    options: tuple[tuple[str, Any], ...] = ()
 
     @classmethod
     def of(cls, c: Combination) -> "Task":
-        return cls(c.key, str(c.recording.path), str(c.vehicle.path), str(c.plant.path), c.overrides)
+        return cls(c.key, str(c.recording.path), str(c.vehicle.path), str(c.plant.path), c.overrides, c.options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -496,7 +522,7 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *bundles: FileBundl
             if b is not None:
                 paths[i] = b.materialize()
                 copies[str(paths[i].parents[len(pathlib.PurePosixPath(b.main).parts) - 1])] = b.origin
-        figures = fn(paths[0], paths[1], paths[2], dict(task.overrides))
+        figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
         if not isinstance(figures, dict):
             raise TypeError(f"simulation returned {type(figures).__name__}, not a dict of figures")
         row: dict[str, Any] = {"status": "ok", "error": None}
@@ -536,7 +562,7 @@ def flatten_figures(figures: dict, prefix: str = "") -> dict[str, Any]:
             v = json.dumps(v.tolist() if hasattr(v, "tolist") else list(v), default=str)
         elif v is not None and not isinstance(v, (bool, int, float, str)):
             v = str(v)
-        if name in INPUT_COLUMNS or name in RUN_COLUMNS or name.startswith(SET_PREFIX):
+        if name in INPUT_COLUMNS or name in RUN_COLUMNS or name.startswith((SET_PREFIX, OPT_PREFIX)):
             name = "sim." + name  # a figure never overwrites an input column
         out[name] = v
     return out
@@ -765,15 +791,16 @@ class ResultTable:
 
 
 def order_columns(rows: Sequence[dict]) -> list[str]:
-    """Inputs first, then ``set.*`` (first-seen order), figures (first-seen), run info."""
+    """Inputs first, then ``set.*`` and ``opt.*`` (first-seen order), figures (first-seen), run info."""
     seen: dict[str, None] = {}
     for r in rows:
         for k in r:
             seen.setdefault(k, None)
     sets = [k for k in seen if k.startswith(SET_PREFIX)]
-    fixed = set(INPUT_COLUMNS) | set(RUN_COLUMNS) | set(sets)
+    opts = [k for k in seen if k.startswith(OPT_PREFIX)]
+    fixed = set(INPUT_COLUMNS) | set(RUN_COLUMNS) | set(sets) | set(opts)
     figures = [k for k in seen if k not in fixed]
-    return [*INPUT_COLUMNS, *sets, *figures, *RUN_COLUMNS]
+    return [*INPUT_COLUMNS, *sets, *opts, *figures, *RUN_COLUMNS]
 
 
 def _pyarrow():

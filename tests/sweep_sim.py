@@ -18,7 +18,7 @@ from bench.errors import ParameterError, RecordingError
 KNOWN_KEYS = {"motor.torque_scale", "test.crash"}
 
 
-def simulate(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict) -> dict:
+def simulate(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict, options: dict | None = None) -> dict:
     """Figures from one combination; raises RecordingError/ParameterError like the real one."""
     for key in overrides:
         if key not in KNOWN_KEYS:
@@ -30,6 +30,7 @@ def simulate(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path
     if overrides.get("test.crash"):
         os._exit(3)  # a worker that dies (segfault, OOM kill)
     scale = float(overrides.get("motor.torque_scale", 1.0))
+    scale *= 1.0 + float((options or {}).get("mass_compensate_kg", 0.0)) / 1000.0
     table = pathlib.Path(plant.parent / doc["table"]) if "table" in doc else None
     gain = float(table.read_text().strip()) if table else 1.0
     profile = yaml.safe_load(vehicle.read_text())

@@ -279,3 +279,22 @@ def test_set_values_naming_component_files_are_plant_inputs(inputs):
     before = {c.key for c in combos}
     alt.write_text("capacity: 2\n")
     assert not before & {c.key for c in grid(inputs, sets=("components.battery=alt_battery.yaml,../tables/gain.txt",))}
+
+
+def test_simulation_options_are_inputs_and_reach_the_simulation(inputs, tmp_path):
+    plain = grid(inputs, recs=inputs["recs"][:1])
+    with_opt = sweep.build_grid(inputs["recs"][:1], str(inputs["vehicle"]), inputs["plants"],
+                                sweep.parse_sets(["motor.torque_scale=0.8,1.0"]), {"mass_compensate_kg": 500.0, "dt_s": None})
+    assert not {c.key for c in plain} & {c.key for c in with_opt}
+    assert with_opt[0].options == (("mass_compensate_kg", 500.0),)
+    # no options: the same keys as a grid built without the argument
+    assert [c.key for c in sweep.build_grid(inputs["recs"][:1], str(inputs["vehicle"]), inputs["plants"],
+                                            sweep.parse_sets(["motor.torque_scale=0.8,1.0"]), {"dt_s": None})] == [c.key for c in plain]
+    with pytest.raises(ParameterError, match="unknown simulation option 'dt'"):
+        sweep.build_grid(inputs["recs"][:1], str(inputs["vehicle"]), inputs["plants"], (), {"dt": 0.1})
+    out = tmp_path / "r.csv"
+    sweep.run_sweep(plain + with_opt, out, workers=1, simulate=sweep_sim.simulate, progress=False)
+    rows = {r["key"]: r for r in read_rows(out)}
+    for a, b in zip(plain, with_opt):
+        assert rows[b.key]["opt.mass_compensate_kg"] == "500.0" and rows[a.key]["opt.mass_compensate_kg"] is None
+        assert float(rows[b.key]["energy_wh"]) == pytest.approx(1.5 * float(rows[a.key]["energy_wh"]), rel=1e-12)

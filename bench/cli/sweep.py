@@ -40,6 +40,15 @@ def add_subparser(sub) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="override a plant parameter with each listed value (repeatable; the grid is the "
                         "cartesian product), e.g. motor.torque_scale=0.8,1.0,1.2")
+    p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
+                   help="as bench simulate: add the rolling resistance of KG more mass to F_ext (thesis 5.1.2)")
+    p.add_argument("--aux-current", type=float, default=None, metavar="A",
+                   help="as bench simulate: auxiliary current from the pack [A] for logs without one (diesel)")
+    p.add_argument("--aux-mean", action="store_true",
+                   help="as bench simulate: use the mean of the log's I_batt - I_inv instead of its samples")
+    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC",
+                   help="as bench simulate: start SOC 0..1 (default: the log's, else the plant's)")
+    p.add_argument("--dt", type=float, default=None, metavar="S", help="as bench simulate: simulation step [s] (default 0.01)")
     p.add_argument("--out", required=True, metavar="TABLE",
                    help="results table: .parquet (needs pyarrow, the 'dask' extra) or .csv")
     p.add_argument("--workers", type=int, default=None, metavar="N",
@@ -69,7 +78,13 @@ def run(args: argparse.Namespace) -> int:
     if args.flush_every < 1:
         raise ParameterError(f"--flush-every {args.flush_every}: must be at least 1")
     sets = sweep.parse_sets(args.sets)
-    combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets)
+    if args.dt is not None and not 0 < args.dt <= 1.0:
+        raise ParameterError(f"--dt {args.dt}: must be in (0, 1] s")
+    if args.soc_initial is not None and not 0.0 <= args.soc_initial <= 1.0:
+        raise ParameterError(f"--soc-initial {args.soc_initial}: must be in 0..1")
+    options = {"dt_s": args.dt, "mass_compensate_kg": args.mass_compensate or None, "aux_current_a": args.aux_current,
+               "aux_mode": "mean" if args.aux_mean else None, "soc_initial": args.soc_initial}
+    combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets, options)
     if args.validate:
         sweep.validate_inputs(combos)
     report = sweep.run_sweep(
