@@ -23,7 +23,10 @@ result is exactly the low-passed F_ext: no term leads or lags another, and a fas
 torque change is never set against a smoothed acceleration.
 
 Standing still (filtered speed ≤ 1 km/h) F_ext is 0 by definition: the brakes hold the
-car, and the static brake torque (c·p of a driver waiting at a light) is no road load.
+car, and the static brake torque (c·p of a driver waiting at a light) is no road load. For
+the same reason c·p counts only while the logged speed is above zero: the deceleration
+steps to zero when the wheels stop, and so must the brake torque, or the filter smears a
+held pedal into the last moving samples of every stop.
 
 Table 5.1 statistics (:func:`drive_stats`) are time statistics while moving
 (speed > 1 km/h). ``sum_f_ext_mn`` is the thesis's ΣF_ext: the sum of F_ext over the
@@ -67,6 +70,8 @@ G_MPS2 = 9.81
 ROLLING_COEFF = 0.013
 #: Speed above which the vehicle counts as moving for the Table 5.1 statistics [km/h].
 MOVING_KMH = 1.0
+#: Raw speed at or below which the wheels are taken as stopped (brake torque static) [km/h].
+STOPPED_KMH = 0.05
 #: Default low-pass cutoff of the offline zero-phase filter [Hz].
 DEFAULT_CUTOFF_HZ = 1.0
 #: Grid the thesis exported at (4.3.4); ΣF_ext is defined on it [s].
@@ -357,7 +362,9 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     m = float(profile.mass_kg)
     speed_mps_raw = _interp(sp, t_abs) / 3.6
     p_brake = _interp(series["brake_pressure"], t_abs)
-    t_brake_raw = np.maximum(p_brake, 0.0) * float(profile.brake_c_nm_per_bar)
+    # brakes dissipate only while the wheels turn; at rest their torque is static (a driver
+    # holding the pedal at a light) and steps to zero together with the deceleration
+    t_brake_raw = np.where(speed_mps_raw * 3.6 > STOPPED_KMH, np.maximum(p_brake, 0.0) * float(profile.brake_c_nm_per_bar), 0.0)
 
     valid = np.ones(n, dtype=bool)
     stale_counts = {}
@@ -391,7 +398,9 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
             notes["efficiency_rule"] = f"signal × {eff} driving, ÷ {eff} overrun"
 
     sos = sps.butter(order, cutoff_hz, fs=1.0 / dt_s, output="sos")
-    padlen = min(3 * (2 * len(sos) + 1), n - 1)
+    # odd-extension padding over two cutoff periods: scipy's default (a few samples) leaves a
+    # transient of about one period at each end of the drive
+    padlen = min(int(round(2.0 / (cutoff_hz * dt_s))), n - 1)
     v_f = sps.sosfiltfilt(sos, speed_mps_raw, padlen=padlen)
     tp_f = sps.sosfiltfilt(sos, t_prop_raw, padlen=padlen)
     tb_f = sps.sosfiltfilt(sos, t_brake_raw, padlen=padlen)

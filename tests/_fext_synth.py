@@ -105,6 +105,7 @@ class Truth:
     f_ext_n: np.ndarray
     a_n: float
     c_n_per_mps2: float
+    t_prop_nm: np.ndarray | None = None  #: true wheel-axle propulsion torque
 
 
 def speed_trace(duration_s: float, dt: float, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -129,19 +130,45 @@ def speed_trace(duration_s: float, dt: float, seed: int = 1) -> tuple[np.ndarray
     return t, np.maximum(v, 0.0)
 
 
-def _reintegrate(v_plan, x_plan, t_wheel_nm, m, r, A, C, dt):
-    """Forward-Euler speed under ``t_wheel_nm`` against the same road load [m/s]."""
-    v = np.empty_like(v_plan)
-    cur, x = 0.0, 0.0
+def _drive_manual(t_wheel_nm, t_brake_nm, m, r, A, C, dt):
+    """Forward-Euler speed of a manual car under the planned wheel torque [m/s], with shifts.
+
+    Returns (speed, gear index, clutch pressed, slip fraction) per step. The torque is lost
+    while the clutch is pressed, so the car coasts there (the truth stays consistent).
+    """
+    up = [0.0, 4.5, 8.5, 12.5, 16.5, 20.5]
+    n = len(t_wheel_nm)
+    v = np.empty(n)
+    gi = np.zeros(n, dtype=int)
+    clutch = np.zeros(n, dtype=bool)
+    slip = np.zeros(n)
+    cur = x = 0.0
+    gear, target, phase, left = 0, 0, "run", 0
     tw = (t_wheel_nm / r).tolist()
-    for i in range(len(v)):
-        if cur > 0.05 or tw[i] > A:
+    tb = (t_brake_nm / r).tolist()
+    for i in range(n):
+        want = max(k for k in range(6) if cur >= up[k])
+        if phase == "run" and want != gear:
+            phase, left, target = "pre", 200, want
+        elif phase == "pre" and left == 0:
+            phase, left = "clutch", 400
+        elif phase == "clutch" and left == 0:
+            gear, phase, left = target, "post", 300
+        elif phase == "post" and left == 0:
+            phase = "run"
+        left -= 1
+        pressed = phase == "clutch"
+        f_wheel = -tb[i] if pressed else tw[i]
+        if cur > 0.05 or f_wheel > A:
             grade = 0.03 * math.sin(2 * math.pi * x / 1500.0)
             f = A + C * cur * cur + m * G * math.sin(math.atan(grade))
-            cur = max(0.0, cur + (tw[i] - f) / m * dt)
+            cur = max(0.0, cur + (f_wheel - f) / m * dt)
         x += cur * dt
         v[i] = cur
-    return v
+        gi[i] = gear
+        clutch[i] = pressed
+        slip[i] = 0.12 if phase == "pre" else (0.2 * left / 300 if phase == "post" else 0.0)
+    return v, gi, clutch, slip
 
 
 def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed: int = 1,
@@ -183,22 +210,11 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         t_prop = np.maximum(t_wheel, -150.0)
         t_brake = np.where(stand, 0.0, t_brake)
         t_prop = np.where(stand, 0.0, t_prop)
-        # gear by speed; at each shift the clutch is pressed 0.4 s (no torque passes),
-        # with 0.2 s of slip before and 0.3 s after (engine faster than the gear allows)
+        # a 6-speed manual driven by speed thresholds: each shift is 0.2 s of slip in the old
+        # gear (engine 12 % fast), 0.4 s clutch pressed (no torque), 0.3 s of slip in the new gear
         gears = np.array(DIESEL_GEARS) * DIESEL_FINAL
-        up = np.array([0, 4.5, 8.5, 12.5, 16.5, 20.5])
-        gi = np.clip(np.searchsorted(up, v, side="right") - 1, 0, 5)
-        change = np.flatnonzero(np.diff(gi) != 0) + 1
-        clutch = np.zeros_like(v, dtype=bool)
-        slip = np.zeros_like(v)
-        for c in change:
-            clutch[max(0, c - 200):c + 200] = True
-            slip[max(0, c - 400):max(0, c - 200)] = 0.12
-            slip[c + 200:c + 500] = np.linspace(0.2, 0.0, len(slip[c + 200:c + 500]))
-        slip[clutch] = 0.0
+        v, gi, clutch, slip = _drive_manual(t_prop - t_brake, t_brake, prof.mass_kg, r, A, C, dt)
         t_prop = np.where(clutch, 0.0, t_prop)
-        # the car coasts while the clutch is open: integrate the speed again with this torque
-        v = _reintegrate(v, x, t_prop - t_brake, prof.mass_kg, r, A, C, dt)
         x = np.cumsum(v) * dt
         grade = 0.03 * np.sin(2 * math.pi * x / 1500.0)
         stand = v < 0.05
@@ -206,7 +222,8 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         wheel = v / r
         eng_rad = np.maximum(wheel * gears[gi] * (1.0 + slip), 80.0)
         eng_rad = np.where(clutch, np.maximum(eng_rad * 0.8, 80.0), eng_rad)
-        t_crank = np.where(clutch, -15.0, t_prop / gears[gi])
+        eff = prof.trans_eff or 1.0  # the gearbox loses (1 - eff) between crankshaft and wheels
+        t_crank = np.where(clutch, -15.0, np.where(t_prop >= 0, t_prop / eff, t_prop * eff) / gears[gi])
         sig = t_crank * eng_rad / np.maximum(wheel, 0.5)
         signals_t["prop_torque"] = np.clip(sig, -16000, 16000)
         signals_t["engine_speed"] = eng_rad * 30 / math.pi
@@ -254,4 +271,4 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
     with can.BLFWriter(str(path)) as w:
         for f in frames:
             w.on_message_received(f)
-    return prof, Truth(t, v, f_ext, A, C)
+    return prof, Truth(t, v, f_ext, A, C, t_prop)

@@ -87,7 +87,8 @@ def test_diesel_correction_beats_raw_signal(diesel):
     f_true = _truth_on(cor, truth)
     rms_c = _rms_1s(cor, cor.f_ext_n, f_true)
     rms_r = _rms_1s(cor, raw.f_ext_n, f_true)
-    assert rms_c < 0.9 * rms_r
+    assert rms_c < 0.5 * rms_r
+    assert cor.f_ext_n[cor.moving].mean() == pytest.approx(f_true[cor.moving].mean(), rel=0.02)
     states = cor.notes["diesel_states_s"]
     assert states["clutch_pressed"] > 0 and states["slip_reconstructed"] > 0
 

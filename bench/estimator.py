@@ -1,0 +1,354 @@
+"""The real-time F_ext estimator: a pure class with injected time.
+
+:class:`RealtimeEstimator` is what ``bench estimate`` runs on a bus, and what the
+benchmarks and tests drive with synthetic time. The node calls
+:meth:`~RealtimeEstimator.on_frame` for each received frame (with its receive time on
+the estimator's clock) and :meth:`~RealtimeEstimator.step` at the output rate.
+
+Alignment. Each input role keeps its latest valid value and its receive time (zero-order
+hold; age = now − receive time). Every step samples all roles at the same instant, so
+signals arriving at different rates and with jitter are aligned on the estimator's clock.
+
+Filtering. Speed, T_prop and T_brake each pass through their own copy of the *same*
+causal Butterworth low-pass (second-order sections, state kept between steps; cutoff
+``cutoff_hz``, default 2 Hz). Acceleration is the backward difference of the filtered
+speed, which lags half a step; T_prop, T_brake and the speed reference are averaged over
+the same two steps, which lags them half a step too, so every term of
+``T_ext = T_prop − T_brake − m·r·a`` has the same delay and the output is the causally
+low-passed F_ext, delayed by :attr:`RealtimeEstimator.delay_s` (the filter's group delay at
+low frequency plus half a step: ≈ 118 ms at 2 Hz and 100 Hz). Filtering only the speed
+would set a smoothed, 113 ms-late acceleration against a fresh torque: at 2 m/s³ of jerk
+that is ≈ 0.2 m/s² of error, ≈ 430 N on a 1,890 kg car. VehSpdRef is the filtered speed,
+so a plant reading F_ext and VehSpdRef from the same frame gets a consistent pair.
+
+Staleness. A needed role whose latest value is older than ``stale_factor`` × its
+GenMsgCycleTime (default 10, as the DBC's StaleMask comment says) sets its StaleMask bit
+and makes F_ext invalid until it returns; each transition to stale is counted, and so is
+every invalid step. When a stale role returns the filters restart from the current values
+and F_ext stays invalid for :attr:`RealtimeEstimator.warmup_steps` more steps (three
+filter delays), so no transient is published as valid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import can
+from scipy import signal as sps
+
+from bench.decode import FrameDecoder
+from bench.errors import ParameterError
+from bench.forces import LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, prop_torque_electric
+from bench.rls import RoadLoadRLS
+
+__all__ = ["FextSample", "RealtimeEstimator", "SosFilter", "STALE_BITS"]
+
+#: StaleMask bit of each role (dbc/bench.dbc, BENCH_FEXT): the diesel's engine speed shares
+#: the clutch bit, since both feed the clutch/neutral handling.
+STALE_BITS = {"speed": 0, "brake_pressure": 1, "motor_torque": 2, "prop_torque": 2, "clutch": 3, "engine_speed": 3}
+
+
+class SosFilter:
+    """A causal IIR filter (second-order sections, direct form II transposed) on scalars."""
+
+    __slots__ = ("_sections", "_z", "_dc")
+
+    def __init__(self, sos) -> None:
+        self._sections = [tuple(float(x) for x in row) for row in sos]
+        self._z = [[0.0, 0.0] for _ in self._sections]
+
+    def reset(self, x0: float) -> None:
+        """Set the state to the steady state of a constant input ``x0``."""
+        x = x0
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self._sections, self._z):
+            y = x * (b0 + b1 + b2) / (1.0 + a1 + a2)
+            z[1] = b2 * x - a2 * y
+            z[0] = b1 * x - a1 * y + z[1]
+            x = y
+
+    def __call__(self, x: float) -> float:
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self._sections, self._z):
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
+            x = y
+        return x
+
+
+@dataclasses.dataclass
+class FextSample:
+    """One estimator output. Times on the estimator's clock [s]."""
+
+    t_s: float
+    f_ext_n: float
+    t_ext_nm: float
+    speed_ref_kmh: float
+    accel_mps2: float
+    t_prop_nm: float
+    t_brake_nm: float
+    valid: bool
+    stale_mask: int
+    moving: bool
+    diesel_state: int | None = None
+    last_input_s: float = math.nan  #: receive time of the newest input frame this step used
+
+
+@dataclasses.dataclass
+class EstimatorCounts:
+    """What the estimator counted since start."""
+
+    steps: int = 0
+    valid_steps: int = 0
+    invalid_steps: int = 0
+    frames: int = 0
+    stale_events: dict = dataclasses.field(default_factory=dict)  #: role → transitions to stale
+    stale_steps: dict = dataclasses.field(default_factory=dict)  #: role → steps spent stale
+
+
+class RealtimeEstimator:
+    """F_ext in real time from the profile's signals (see the module docstring).
+
+    :param profile: the logged vehicle (:class:`bench.profile.VehicleProfile`).
+    :param rate_hz: output rate; the filters are designed for it [Hz].
+    :param cutoff_hz: Butterworth cutoff [Hz]; ``order`` its order.
+    :param stale_factor: a role older than this many of its cycle times is stale.
+    :param correct_diesel: apply :class:`~bench.forces.DieselTorqueCorrector`.
+    :param rls_every: update the road-load RLS every this many steps (0 = off).
+    :raises ParameterError: bad rate/cutoff/stale factor.
+    """
+
+    def __init__(self, profile, *, rate_hz: float = 100.0, cutoff_hz: float = 2.0, order: int = 2,
+                 stale_factor: float = 10.0, correct_diesel: bool = True, rls_every: int = 10,
+                 mass_compensate_kg: float | None = None) -> None:
+        if not rate_hz > 0:
+            raise ParameterError(f"rate_hz must be > 0 (got {rate_hz})")
+        if not 0 < cutoff_hz < rate_hz / 2:
+            raise ParameterError(f"cutoff_hz must be within (0, {rate_hz / 2:g}) Hz at {rate_hz:g} Hz (got {cutoff_hz})")
+        if not stale_factor >= 1:
+            raise ParameterError(f"stale_factor must be >= 1 (got {stale_factor})")
+        self.profile = profile
+        self.kind = profile.kind
+        self.rate_hz = float(rate_hz)
+        self.dt_s = 1.0 / self.rate_hz
+        self.cutoff_hz = cutoff_hz
+        self.r = float(profile.wheel_radius_m)
+        self.m = float(profile.mass_kg)
+        self.c_brake = float(profile.brake_c_nm_per_bar)
+        if self.kind == "electric":
+            self.torque_role = "motor_torque"
+            self.needed = ["speed", "brake_pressure", "motor_torque"]
+        elif self.kind == "diesel":
+            self.torque_role = "prop_torque"
+            self.needed = ["speed", "brake_pressure", "prop_torque"] + [r for r in ("clutch", "engine_speed") if r in profile.signals]
+        else:
+            raise ParameterError(f"{profile.path}: unknown vehicle kind {profile.kind!r}")
+        missing = [r for r in self.needed if r not in profile.signals]
+        if missing:
+            raise ParameterError(f"{profile.path}: the estimator needs signal(s) for {', '.join(missing)}")
+        self.aux_roles = [r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals]
+        self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + [r for r in ("engine_torque",) if r in profile.signals])
+        self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
+        self.stale_factor = stale_factor
+        self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
+        self.value: dict[str, float] = {}
+        self.rx_s: dict[str, float] = {}
+        sos = sps.butter(order, cutoff_hz, fs=self.rate_hz, output="sos")
+        self._lp = {k: SosFilter(sos) for k in ("v", "tp", "tb")}
+        w, gd = sps.group_delay(sps.sos2tf(sos), w=[0.05], fs=self.rate_hz)
+        self.filter_delay_s = float(gd[0]) / self.rate_hz
+        #: total delay of every output behind its inputs at low frequency [s]
+        self.delay_s = self.filter_delay_s + 0.5 * self.dt_s
+        self.warmup_steps = int(math.ceil(3 * self.delay_s * self.rate_hz))
+        self._warm = self.warmup_steps
+        self._primed = False
+        self._prev = (0.0, 0.0, 0.0)
+        self.mass_comp_n = 0.013 * 9.81 * float(mass_compensate_kg) if mass_compensate_kg else 0.0
+        self.corrector = None
+        if self.kind == "diesel" and correct_diesel:
+            self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r)
+        self.trans_eff_diesel = getattr(profile, "trans_eff", None) if self.kind == "diesel" else None
+        self.counts = EstimatorCounts(stale_events={r: 0 for r in self.needed}, stale_steps={r: 0 for r in self.needed})
+        self._was_stale = {r: True for r in self.needed}
+        self.rls = RoadLoadRLS(self.m) if rls_every else None
+        self.rls_every = rls_every
+        self.last: FextSample | None = None
+
+    # ----------------------------------------------------------------------------------
+    def on_frame(self, msg: can.Message, now_s: float | None = None) -> bool:
+        """Take one frame's values (receive time ``now_s``, default the frame's timestamp).
+
+        Returns True when the frame carried a needed input (the node may step on it).
+        """
+        pairs = self.decoder.decode(msg)
+        if not pairs:
+            return False
+        t = msg.timestamp if now_s is None else now_s
+        value, rx = self.value, self.rx_s
+        for role, v in pairs:
+            value[role] = v
+            rx[role] = t
+        self.counts.frames += 1
+        return msg.arbitration_id in self.needed_ids
+
+    def age_s(self, role: str, now_s: float) -> float:
+        """Age of ``role``'s latest value [s] (inf if never received)."""
+        t = self.rx_s.get(role)
+        return math.inf if t is None else now_s - t
+
+    # ----------------------------------------------------------------------------------
+    def step(self, now_s: float) -> FextSample:
+        """One output at ``now_s`` on the estimator's clock."""
+        c = self.counts
+        c.steps += 1
+        mask = 0
+        stale_any = False
+        last_in = -math.inf
+        for role in self.needed:
+            t = self.rx_s.get(role)
+            stale = t is None or now_s - t > self.max_age_s[role]
+            if stale:
+                mask |= 1 << STALE_BITS[role]
+                stale_any = True
+                c.stale_steps[role] += 1
+                if not self._was_stale[role]:
+                    c.stale_events[role] += 1
+            elif t > last_in:
+                last_in = t
+            self._was_stale[role] = stale
+        if mask & 1 or self.torque_role not in self.value:
+            # no speed: nothing to filter or differentiate; hold the last output, invalid,
+            # and restart the filters from the values that come back
+            self._warm = self.warmup_steps
+            self._primed = False
+            return self._emit_invalid(now_s, mask, last_in)
+
+        v_raw = self.value["speed"] / 3.6
+        p = self.value.get("brake_pressure", 0.0)
+        t_brake = self.c_brake * p if p > 0.0 and v_raw * 3.6 > STOPPED_KMH else 0.0  # see bench.forces
+        sig = self.value[self.torque_role]
+        state = None
+        if self.kind == "electric":
+            t_prop = prop_torque_electric(sig, self.profile.gear_ratio, self.profile.trans_eff)
+        else:
+            t_prop = sig
+            if self.corrector is not None:
+                clutch = self.value.get("clutch", 0.0) >= 0.5
+                t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, self.value.get("engine_speed"))
+            eff = self.trans_eff_diesel
+            if eff:
+                t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff
+
+        lp = self._lp
+        if not self._primed:
+            lp["v"].reset(v_raw)
+            lp["tp"].reset(t_prop)
+            lp["tb"].reset(t_brake)
+            self._prev = (v_raw, t_prop, t_brake)
+            self._primed = True
+        v_f, tp_f, tb_f = lp["v"](v_raw), lp["tp"](t_prop), lp["tb"](t_brake)
+        pv, ptp, ptb = self._prev
+        self._prev = (v_f, tp_f, tb_f)
+        accel = (v_f - pv) * self.rate_hz
+        # half-step averages: the same half-step lag as the backward difference
+        v_mid = 0.5 * (v_f + pv)
+        tp_mid = 0.5 * (tp_f + ptp)
+        tb_mid = 0.5 * (tb_f + ptb)
+        moving = v_mid * 3.6 > MOVING_KMH
+        if moving:
+            t_ext = tp_mid - tb_mid - self.m * self.r * accel
+            f_ext = t_ext / self.r + self.mass_comp_n
+            t_ext = f_ext * self.r
+        else:
+            t_ext = f_ext = 0.0
+        if stale_any:
+            self._warm = self.warmup_steps
+            valid = False
+        elif self._warm > 0:
+            self._warm -= 1
+            valid = False
+        else:
+            valid = True
+        if valid:
+            c.valid_steps += 1
+            if self.rls is not None and c.steps % self.rls_every == 0 and moving:
+                self.rls.update(v_mid, f_ext - (self.mass_comp_n if moving else 0.0), (tp_mid - tb_mid) / self.r, accel,
+                                braking=tb_mid > 1.0, mass_ok=state in (None, LOCKED))
+        else:
+            c.invalid_steps += 1
+        out = FextSample(now_s, f_ext, t_ext, max(v_mid, 0.0) * 3.6, accel, tp_mid, tb_mid, valid, mask, moving,
+                         state, last_in)
+        self.last = out
+        return out
+
+    def _emit_invalid(self, now_s: float, mask: int, last_in: float) -> FextSample:
+        self.counts.invalid_steps += 1
+        prev = self.last
+        if prev is None:
+            out = FextSample(now_s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, mask, False, None, last_in)
+        else:
+            out = dataclasses.replace(prev, t_s=now_s, valid=False, stale_mask=mask, last_input_s=last_in)
+        self.last = out
+        return out
+
+    # ----------------------------------------------------------------------------------
+    def aux(self, now_s: float) -> dict | None:
+        """BENCH_AUX values from an electric log (I_aux = I_batt − I_inv, thesis 4.10), or None."""
+        if self.kind != "electric":
+            return None
+        v = self.value
+        ib, ii = v.get("batt_current"), v.get("inv_current")
+        soc = v.get("soc")
+        if soc is None and "dod" in v:
+            soc = 100.0 - v["dod"]
+        ok = ib is not None and ii is not None
+        if ok:
+            for role in ("batt_current", "inv_current"):
+                if self.age_s(role, now_s) > self.stale_factor * self.profile.signals[role].cycle_s:
+                    ok = False
+        return {
+            "IAux": (ib - ii) if ib is not None and ii is not None else 0.0,
+            "SocLogged": soc if soc is not None else 0.0,
+            "BattVoltLogged": v.get("batt_voltage", 0.0),
+            "BattCurrLogged": ib if ib is not None else 0.0,
+            "AuxValid": int(ok),
+        }
+
+    def summary(self) -> dict:
+        """Counts for the exit report and --stats-json."""
+        c = self.counts
+        return {
+            "steps": c.steps, "valid_steps": c.valid_steps, "invalid_steps": c.invalid_steps, "frames": c.frames,
+            "stale_events": dict(c.stale_events), "stale_steps": dict(c.stale_steps),
+            "decode": self.decoder.stats.as_dict(), "delay_ms": round(self.delay_s * 1e3, 1),
+            "diesel_states_steps": dict(self.corrector.counts) if self.corrector is not None else None,
+        }
+
+
+def run_on_frames(frames, estimator: RealtimeEstimator, *, t0_s: float | None = None):
+    """Drive ``estimator`` through a log in log time: frames by timestamp, a step every ``dt``.
+
+    The deterministic twin of ``bench estimate``: each frame is taken at its timestamp and a
+    step is made at ``t0 + k·dt`` once every frame up to that time is in. Returns numpy
+    arrays ``t_s, f_ext_n, speed_kmh, valid`` (one element per step).
+    """
+    import numpy as np
+
+    dt = estimator.dt_s
+    ts, fs, vs, ok = [], [], [], []
+    k = 0
+    t_next = None
+    for msg in frames:
+        t = msg.timestamp
+        if t_next is None:
+            t_next = (t if t0_s is None else t0_s) + dt
+        while t > t_next:
+            s = estimator.step(t_next)
+            ts.append(s.t_s)
+            fs.append(s.f_ext_n)
+            vs.append(s.speed_ref_kmh)
+            ok.append(s.valid)
+            k += 1
+            t_next += dt
+        estimator.on_frame(msg, t)
+    return np.asarray(ts), np.asarray(fs), np.asarray(vs), np.asarray(ok, dtype=bool)
