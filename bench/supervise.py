@@ -129,15 +129,14 @@ class MessageMonitor:
         if RANGE in d.problems and self.cfg.check_range:
             bits |= FAULT_RANGE
             why.append(self._range_reason(msg.data))
-        if self.pm.counter_signal and self.cfg.check_counter and d.counter is not None:
-            if CHECKSUM in d.problems or LENGTH in d.problems:
-                self.last_counter = None  # counter of a corrupt frame means nothing: resync on the next
-            else:
-                exp = None if self.last_counter is None else (self.last_counter + 1) % self.pm.counter_modulo
-                if exp is not None and d.counter != exp:
-                    bits |= FAULT_COUNTER
-                    why.append(("stuck" if d.counter == self.last_counter else "skipped") + f" (got {d.counter}, expected {exp})")
-                self.last_counter = d.counter
+        if CHECKSUM in d.problems or LENGTH in d.problems:
+            self.last_counter = None  # the counter of a corrupt frame means nothing: resync on the next
+        elif self.pm.counter_signal and self.cfg.check_counter and d.counter is not None:
+            exp = None if self.last_counter is None else (self.last_counter + 1) % self.pm.counter_modulo
+            if exp is not None and d.counter != exp:
+                bits |= FAULT_COUNTER
+                why.append(("stuck" if d.counter == self.last_counter else "skipped") + f" (got {d.counter}, expected {exp})")
+            self.last_counter = d.counter
         ok = bits == 0
         if d.values is not None and not (bits & (FAULT_CHECKSUM | FAULT_RANGE)):
             if ok:
