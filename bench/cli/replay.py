@@ -97,6 +97,9 @@ def add_subparser(sub) -> None:
     f.add_argument("--exclude", metavar="IDS", help="never these ids (e.g. the ids of real ECUs on the bus)")
     f.add_argument("--tx-only", action="store_true", help="only frames the log marks as transmitted (Tx)")
     f.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
+    f.add_argument("--retry-for", type=_nonneg, default=0.5, metavar="S",
+                   help="keep retrying a frame the bus refuses (full transmit queue) for up to S seconds, "
+                   "with back-off, before counting it as not sent (default 0.5)")
     o = p.add_argument_group("output")
     o.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     o.add_argument("--stats-json", metavar="PATH", help="write the summary figures as JSON to PATH")
@@ -278,7 +281,8 @@ def run(args: argparse.Namespace) -> int:
     if args.end is not None and args.end <= args.start:
         raise ParameterError(f"--end {args.end:g} must be after --start {args.start:g}")
     options = ReplayOptions(speed=args.speed, loop=args.loop, start_s=args.start, end_s=args.end,
-                            skip_gaps_s=args.skip_gaps, selector=selector, tx_only=args.tx_only)
+                            skip_gaps_s=args.skip_gaps, selector=selector, tx_only=args.tx_only,
+                            retry_budget_s=args.retry_for)
     read_stats: list[tuple[str, ReadStats]] = []
 
     def source_for(path: pathlib.Path):
@@ -327,6 +331,9 @@ def run(args: argparse.Namespace) -> int:
         replayer = Replayer(sources, buses, MonotonicClock(), options, on_progress=progress.update if progress else None)
         error: BenchError | None = None
         with _signals(stop, pause), _Keys(pause, stop), (progress or contextlib.nullcontext()):
+            if not args.quiet:
+                keys = "space or SIGUSR1 pauses" if sys.stdin.isatty() else "SIGUSR1 pauses"
+                print(f"replaying {len(paths)} recording(s) ({keys}, Ctrl-C stops)", file=sys.stderr, flush=True)
             try:
                 st = replayer.run(stop, pause)
             except RecordingError as exc:
