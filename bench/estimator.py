@@ -352,3 +352,215 @@ def run_on_frames(frames, estimator: RealtimeEstimator, *, t0_s: float | None = 
             t_next += dt
         estimator.on_frame(msg, t)
     return np.asarray(ts), np.asarray(fs), np.asarray(vs), np.asarray(ok, dtype=bool)
+
+
+# --------------------------------------------------------------------------------------
+# The node: RealtimeEstimator on a bus
+
+
+class StampedQueue(can.Listener):
+    """A listener that only enqueues ``(frame, receive time on the node's clock)``.
+
+    It also sets :attr:`wake` when a frame with a needed input id arrives, so a node in
+    frame-synchronous mode steps right after its inputs instead of up to a period later.
+    """
+
+    def __init__(self, clock, wake_ids=frozenset(), maxlen: int = 100_000) -> None:
+        import collections
+        import threading
+
+        self._q = collections.deque(maxlen=maxlen)
+        self._maxlen = maxlen
+        self._now = clock.now
+        self.wake = threading.Event()
+        self.wake_ids = frozenset(wake_ids)
+        self.received = 0
+        self.overflows = 0
+        self.errors: list[Exception] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if len(self._q) == self._maxlen:
+            self.overflows += 1
+        self._q.append((msg, self._now()))
+        self.received += 1
+        if msg.arbitration_id in self.wake_ids:
+            self.wake.set()
+
+    def on_error(self, exc: Exception) -> None:
+        self.errors.append(exc)
+
+    def drain(self) -> list:
+        q = self._q
+        out = []
+        while q:
+            out.append(q.popleft())
+        return out
+
+
+#: bench.dbc messages the estimator node sends.
+NODE_MESSAGES = ("BENCH_FEXT", "BENCH_AUX", "BENCH_ROADLOAD", "BENCH_ROADLOAD_MG", "BENCH_STATUS_EST", "BENCH_HEALTH_EST")
+
+
+class EstimatorNode:
+    """``bench estimate``: a :class:`RealtimeEstimator` between a bus and BENCH_* frames.
+
+    ``sync="frame"`` (default) steps as soon as a frame with a needed input arrives, at
+    most once per 0.75 period, and on the clock when no input came for 1.5 periods (so a
+    dead input is still reported, at the nominal rate); the latency from the input to the
+    F_ext frame is then the step's compute time. ``sync="clock"`` steps strictly on
+    ``t0 + k·period`` (:class:`~bench.node.PeriodicRunner`); an input then waits up to a
+    period. Both publish BENCH_FEXT every step, BENCH_AUX every 100 ms (electric),
+    BENCH_ROADLOAD(_MG), BENCH_STATUS_EST and BENCH_HEALTH_EST at their cycle times.
+
+    :param tx: the node's :class:`~bench.node.TxGuard` (allow-list of :data:`NODE_MESSAGES`).
+    """
+
+    def __init__(self, estimator: RealtimeEstimator, tx, clock, *, codec=None, sync: str = "frame") -> None:
+        from bench.frames import BenchCodec
+        from bench.stats import Histogram
+
+        if sync not in ("frame", "clock"):
+            raise ParameterError(f"sync must be 'frame' or 'clock' (got {sync!r})")
+        self.est = estimator
+        self.tx = tx
+        self.clock = clock
+        self.codec = codec or BenchCodec()
+        self.sync = sync
+        self.period_s = estimator.dt_s
+        self.rx = StampedQueue(clock, estimator.needed_ids)
+        self.latency = Histogram()  #: newest needed input received → F_ext frame sent [µs]
+        self.compute = Histogram()
+        self._compute_1s = Histogram()
+        self.late_steps = 0
+        self._late_1s = 0
+        self.deadline_misses = 0
+        self.send_failures = 0
+        self.steps = 0
+        self._last_lateness_us = 0.0
+        self._next_slow = {}
+        self._fault_out_of_range = False
+
+    def ids(self) -> list[int]:
+        """Arbitration ids this node sends (its transmit allow-list)."""
+        return [self.codec.frame_id(n) for n in NODE_MESSAGES]
+
+    def _send(self, name: str, values: dict) -> None:
+        msg = self.codec.encode(name, values)
+        if not self.tx.send(msg):
+            self.send_failures += 1
+
+    def _due(self, name: str, now: float, period: float) -> bool:
+        t = self._next_slow.get(name)
+        if t is None or now >= t:
+            self._next_slow[name] = (now if t is None else t) + period
+            if t is not None and now >= t + period:  # fell behind: no bunching
+                self._next_slow[name] = now + period
+            return True
+        return False
+
+    def step(self, now: float, deadline: float | None = None) -> FextSample:
+        """Drain the queue, make one estimator step, publish; returns the sample."""
+        clock = self.clock
+        began = clock.now()
+        est = self.est
+        fresh_input = False
+        for msg, t_rx in self.rx.drain():
+            if est.on_frame(msg, t_rx):
+                fresh_input = True
+        s = est.step(now)
+        self._send("BENCH_FEXT", {"FExt": s.f_ext_n, "TExt": s.t_ext_nm, "VehSpdRef": s.speed_ref_kmh,
+                                  "FExtValid": int(s.valid), "StaleMask": s.stale_mask})
+        sent = clock.now()
+        if fresh_input and s.last_input_s == s.last_input_s:
+            self.latency.add_s(sent - s.last_input_s)
+        self.steps += 1
+        if est.kind == "electric" and self._due("BENCH_AUX", now, 0.1):
+            aux = est.aux(now)
+            if aux is not None:
+                self._send("BENCH_AUX", aux)
+        if est.rls is not None and self._due("BENCH_ROADLOAD", now, 1.0):
+            a, b, c = est.rls.coefficients
+            self._send("BENCH_ROADLOAD", {"RoadLoadA": a, "RoadLoadB": b, "RoadLoadC": c, "RoadLoadValid": int(est.rls.road_valid)})
+            self._send("BENCH_ROADLOAD_MG", {"MassEst": est.rls.mass_kg, "GradeEst": est.rls.grade_pct,
+                                             "MassValid": int(est.rls.mass_valid), "GradeValid": int(est.rls.grade_valid)})
+        if self._due("BENCH_STATUS_EST", now, 0.1):
+            faults = (1 if s.stale_mask else 0) | (8 if est.decoder.stats.bad_value else 0) | (32 if self._late_1s else 0)
+            state = 1 if est.counts.valid_steps else 0
+            self._send("BENCH_STATUS_EST", {"NodeState": state, "FaultFlags": faults,
+                                            "StepLateness": min(65535, self._last_lateness_us),
+                                            "DeadlineMisses": min(65535, self.deadline_misses), "WatchdogState": 3})
+        if self._due("BENCH_HEALTH_EST", now, 1.0):
+            h = self._compute_1s
+            self._send("BENCH_HEALTH_EST", {"StepTimeP50": h.percentile_us(50), "StepTimeP99": h.percentile_us(99),
+                                            "StepTimeMax": h.max_us, "LateSteps": self._late_1s})
+            from bench.stats import Histogram
+
+            self._compute_1s = Histogram()
+            self._late_1s = 0
+        ended = clock.now()
+        self.compute.add_s(ended - began)
+        self._compute_1s.add_s(ended - began)
+        if deadline is not None:
+            lateness = began - deadline
+            self._last_lateness_us = max(0.0, lateness * 1e6)
+            if lateness > self.period_s / 10:
+                self.late_steps += 1
+                self._late_1s += 1
+        return s
+
+    def run(self, bus: can.BusABC, stop, *, duration_s: float | None = None) -> dict:
+        """Run until ``stop`` (a threading.Event) is set or ``duration_s`` passed; returns the summary."""
+        notifier = can.Notifier(bus, [self.rx], timeout=0.05)
+        try:
+            if self.sync == "clock":
+                from bench.node import PeriodicRunner
+
+                runner = PeriodicRunner(self.period_s, self.clock)
+                max_steps = None if duration_s is None else int(duration_s / self.period_s)
+                st = runner.run(lambda t: self.step(t, t), stop, max_steps=max_steps)
+                self.deadline_misses = st.missed_deadlines
+            else:
+                self._run_frame_sync(stop, duration_s)
+        finally:
+            notifier.stop()
+        return self.summary()
+
+    def _run_frame_sync(self, stop, duration_s) -> None:
+        clock, period = self.clock, self.period_s
+        wake = self.rx.wake
+        t_start = clock.now()
+        t_end = math.inf if duration_s is None else t_start + duration_s
+        last = -math.inf
+        deadline = t_start + period
+        while not stop.is_set():
+            now = clock.now()
+            if now >= t_end:
+                break
+            fired = wake.is_set() or wake.wait(max(0.0, min(deadline, t_end) - now))
+            now = clock.now()
+            if fired:
+                earliest = last + 0.75 * period
+                if now < earliest:  # a second input inside the same period: take it at the slot
+                    clock.sleep_until(earliest)
+                    now = clock.now()
+                wake.clear()
+                self.step(now)
+            elif now >= deadline:
+                if now - deadline > period:
+                    self.deadline_misses += 1
+                self.step(now, deadline)
+            else:
+                continue
+            last = now
+            deadline = now + 1.5 * period
+
+    def summary(self) -> dict:
+        out = {"sync": self.sync, "steps": self.steps, "send_failures": self.send_failures,
+               "late_steps": self.late_steps, "deadline_misses": self.deadline_misses,
+               "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows}
+        out.update(self.latency.summary("latency_us_"))
+        out.update(self.compute.summary("compute_us_"))
+        out["estimator"] = self.est.summary()
+        if self.est.rls is not None:
+            out["rls"] = self.est.rls.as_dict()
+        return out

@@ -1,0 +1,191 @@
+"""``bench forces``: F_ext of whole recordings, offline, with the thesis's Table 5.1."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+
+from bench.cli._common import command_parser
+
+
+def add_subparser(sub) -> None:
+    p = command_parser(
+        sub,
+        "forces",
+        help="estimate F_ext offline for one or more recordings (CSV, Table 5.1, plot, JSON)",
+        description=(
+            "The road load F_ext of each recording, zero-phase filtered on a uniform grid as the thesis "
+            "did (filtfilt), with the thesis's Table 5.1 columns side by side (Tables 5.1/5.2): mean and "
+            "median speed, mean |a|, F_ext mean and median while moving, sum F_ext [MN] (moving samples "
+            "of a 0.1 s grid), wheel energy E [kWh] (positive torque only), plus F_ext per distance "
+            "and the road-load coefficients A, B, C by recursive least squares. Each REC is one drive."
+        ),
+        examples="""
+            bench forces recordings/S.blf recordings/S1.blf recordings/S2.blf --vehicle dbc/c30_electric.yaml --vehicle dbc/c30_diesel.yaml --vehicle dbc/c30_diesel.yaml
+            bench forces recordings/N1.blf recordings/N2.blf --vehicle dbc/c30_diesel.yaml --mass-compensate 400 --json n.json
+            bench forces recordings/S2.blf --vehicle dbc/c30_diesel.yaml --csv s2.csv --plot forces.png
+        """,
+    )
+    p.add_argument("recordings", nargs="+", metavar="REC", help="recordings, one drive each")
+    p.add_argument("--vehicle", required=True, action="append", metavar="PROFILE",
+                   help="the logged vehicle's profile (YAML); once for all recordings, or once per recording in order")
+    p.add_argument("--dt", type=float, default=0.01, metavar="S", help="grid step [s] (default 0.01)")
+    p.add_argument("--cutoff", type=float, default=1.0, metavar="HZ", help="zero-phase Butterworth cutoff [Hz] (default 1)")
+    p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
+                   help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
+    p.add_argument("--no-diesel-correction", action="store_true",
+                   help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)")
+    p.add_argument("--csv", default=None, metavar="PATH",
+                   help="write the time series: a file for one recording, a directory (NAME.forces.csv) for several")
+    p.add_argument("--csv-every", type=int, default=10, metavar="N", help="every N-th grid sample in the CSV (default 10: 0.1 s)")
+    p.add_argument("--plot", default=None, metavar="PNG", help="plot F_ext and speed over distance (needs the 'plot' extra)")
+    p.add_argument("--json", dest="json_out", default=None, metavar="PATH", help="write the table as JSON ('-' for stdout)")
+    p.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bench.errors import ParameterError
+    from bench.forces import drive_stats, forces_from_log, write_csv
+    from bench.profile import load_profile
+    from bench.rls import road_load_batch, run_on_trace
+
+    recs = [pathlib.Path(r) for r in args.recordings]
+    if len(args.vehicle) not in (1, len(recs)):
+        raise ParameterError(f"--vehicle given {len(args.vehicle)} times for {len(recs)} recordings: give it once, or once per recording")
+    if args.csv_every < 1:
+        raise ParameterError(f"--csv-every must be >= 1 (got {args.csv_every})")
+    profiles = {}
+    for v in args.vehicle:
+        if v not in profiles:
+            profiles[v] = load_profile(v)
+    vehicles = args.vehicle * len(recs) if len(args.vehicle) == 1 else args.vehicle
+    names = _unique_names(recs)
+    traces, stats = [], []
+    for rec, name, veh in zip(recs, names, vehicles):
+        prof = profiles[veh]
+        tr = forces_from_log(rec, prof, dt_s=args.dt, cutoff_hz=args.cutoff, lenient=args.lenient,
+                             mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction)
+        rls = run_on_trace(tr)
+        a, b, c = road_load_batch(tr.speed_mps[tr.moving & tr.valid], tr.f_ext_n[tr.moving & tr.valid])
+        extra = rls.as_dict()
+        extra.update({"ls_a_n": a, "ls_b_n_per_mps": b, "ls_c_n_per_mps2": c})
+        st = drive_stats(tr, name, rls=extra)
+        traces.append(tr)
+        stats.append(st)
+        if args.csv:
+            out = pathlib.Path(args.csv)
+            if len(recs) > 1 or out.is_dir():
+                out.mkdir(parents=True, exist_ok=True)
+                out = out / f"{pathlib.Path(name).stem}.forces.csv"
+            write_csv(tr, out, every=args.csv_every)
+    _print_table(stats, traces)
+    if args.json_out:
+        doc = {}
+        for st, tr in zip(stats, traces):
+            d = st.as_json()
+            rls = d.pop("rls")
+            d.update(rls)
+            d["diesel_states_s"] = tr.notes.get("diesel_states_s")
+            d["decode"] = tr.notes["decode"]
+            doc[st.name] = d
+        text = json.dumps(doc, indent=2)
+        if args.json_out == "-":
+            print(text)
+        else:
+            _write(args.json_out, text)
+    if args.plot:
+        plot(traces, names, args.plot)
+    return 0
+
+
+def _unique_names(recs: list[pathlib.Path]) -> list[str]:
+    names = [r.name for r in recs]
+    if len(set(names)) == len(names):
+        return names
+    return [str(r) for r in recs]
+
+
+def _write(path: str, text: str) -> None:
+    from bench.errors import BenchError
+
+    try:
+        pathlib.Path(path).write_text(text + "\n")
+    except OSError as exc:
+        raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+ROWS = [
+    ("distance [km]", lambda s: f"{s.distance_m / 1000:.2f}"),
+    ("v_mean [km/h]", lambda s: f"{s.v_mean_kmh:.1f}"),
+    ("v_median [km/h]", lambda s: f"{s.v_median_kmh:.1f}"),
+    ("|a|_mean [m/s²]", lambda s: f"{s.a_abs_mean_mps2:.3f}"),
+    ("F_ext,mean [N]", lambda s: f"{s.f_ext_mean_n:.1f}"),
+    ("F_ext,median [N]", lambda s: f"{s.f_ext_median_n:.1f}"),
+    ("F_ext per distance [N]", lambda s: f"{s.f_ext_per_distance_n:.1f}"),
+    ("ΣF_ext [MN]", lambda s: f"{s.sum_f_ext_mn:.2f}"),
+    ("E [kWh]", lambda s: f"{s.wheel_energy_kwh:.2f}"),
+    ("RLS A [N]", lambda s: f"{s.rls['rls_a_n']:.1f}"),
+    ("RLS B [N/(m/s)]", lambda s: f"{s.rls['rls_b_n_per_mps']:.2f}"),
+    ("RLS C [N/(m/s)²]", lambda s: f"{s.rls['rls_c_n_per_mps2']:.4f}"),
+    ("RLS mass [kg]", lambda s: f"{s.rls['rls_mass_kg']:.0f}" + ("" if s.rls["rls_mass_valid"] else " (n/v)")),
+]
+
+
+def _print_table(stats, traces) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    t = Table(title="F_ext per drive (time statistics while moving; thesis Tables 5.1/5.2)")
+    t.add_column("")
+    for st in stats:
+        t.add_column(escape(st.name), justify="right")
+    for label, fmt in ROWS:
+        t.add_row(escape(label), *[fmt(s) for s in stats])
+    if any(s.mass_compensation_n for s in stats):
+        t.add_row(escape("mass compensation [N]"), *[f"{s.mass_compensation_n:.1f}" for s in stats])
+        t.add_row(escape("increase of F_ext,mean [%]"),
+                  *[f"{100 * s.mass_compensation_n / max(s.f_ext_mean_n - s.mass_compensation_n, 1e-9):.1f}" for s in stats])
+    if any(tr.diesel_state is not None for tr in traces):
+        for key, label in (("clutch_pressed", "clutch pressed [s]"), ("slip_reconstructed", "slip reconstructed [s]"),
+                           ("neutral", "neutral [s]")):
+            t.add_row(escape(label), *[(f"{tr.notes['diesel_states_s'][key]:.1f}" if isinstance(tr.notes.get("diesel_states_s"), dict) else "")
+                               for tr in traces])
+    t.add_row(escape("valid samples [%]"), *[f"{s.valid_pct:.1f}" for s in stats])
+    Console(file=sys.stdout, width=max(100, 26 + 16 * len(stats))).print(t)
+
+
+def plot(traces, names, path: str) -> None:
+    """F_ext (1 s means) and speed over distance for every drive (thesis Fig. 5.1/5.2)."""
+    from bench.errors import BenchError
+    from bench.forces import series_1s
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise BenchError("--plot needs matplotlib: pip install 'xev-bench[plot]'") from None
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(11, 6.5))
+    for tr, name in zip(traces, names):
+        _, f1 = series_1s(tr)
+        _, d1 = series_1s(tr, tr.dist_m)
+        ax1.plot(d1 / 1000, f1, lw=0.8, label=name)
+        ax2.plot(tr.dist_m[::10] / 1000, tr.speed_mps[::10] * 3.6, lw=0.8, label=name)
+    ax1.set_ylabel("F_ext [N] (1 s mean)")
+    ax2.set_ylabel("speed [km/h]")
+    ax2.set_xlabel("distance [km]")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle("Estimated external force and speed over distance")
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise BenchError(f"{path}: cannot write plot: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
