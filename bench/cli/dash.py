@@ -42,7 +42,8 @@ def add_subparser(sub) -> None:
                    "(not vcan, not virtual); without it the dashboard is listen-only there")
     p.add_argument("--stuffing", choices=[s.value for s in Stuffing], default=Stuffing.WORST.value,
                    help="stuff bits counted in the bus load (default: worst)")
-    p.add_argument("--refresh", type=float, default=15.0, metavar="HZ", help="redraw rate, 1-60 Hz (default 15)")
+    p.add_argument("--refresh", type=float, default=10.0, metavar="HZ", help="redraw rate, 1-60 Hz (default 10; "
+                   "a 160x40 screen costs about 20 ms to draw)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     p.add_argument("--ascii", action="store_true", help="ASCII sparklines (for terminals without UTF-8)")
     g = p.add_argument_group("playing a log (no bus needed)")

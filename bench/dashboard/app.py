@@ -17,7 +17,7 @@ API for commands that run nodes (``bench run --dashboard``)::
                                    #   sets it itself when the operator presses q
         on_command=None,           # callable(name: str) called after each command is sent
                                    #   ("pause", "resume", "reset_energy", "clear_fault")
-        refresh_hz=15,             # redraw rate, 10–20 Hz
+        refresh_hz=10,             # redraw rate [Hz], 1–60; 10–20 Hz is the useful range
         bus_name="vcan0",          # shown in the header
     )                              # returns 0
 
@@ -36,6 +36,7 @@ counters too), ``c`` clears latched faults (ClearFault to all), ``q`` quits.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import select
 import sys
@@ -62,6 +63,8 @@ COMMANDS = {
 #: Timestamps further than this from the wall clock are not on the wall-clock timeline
 #: (an interface with its own time base): rates are then taken at the newest frame's time.
 WALL_CLOCK_SLACK_S = 86_400.0
+#: With no new frame and no key, redraw at most this often [s].
+IDLE_REDRAW_S = 0.5
 
 
 def command_frame(codec: Any, name: str) -> can.Message:
@@ -183,7 +186,7 @@ def run_dashboard(
     send: Callable[[can.Message], Any] | None = None,
     stop_event: threading.Event | None = None,
     on_command: Callable[[str], Any] | None = None,
-    refresh_hz: float = 15.0,
+    refresh_hz: float = 10.0,
     bus_name: str = "",
     console: Console | None = None,
     keys: KeyReader | None = None,
@@ -228,7 +231,6 @@ def run_dashboard(
         return w if last is None or abs(w - last) < WALL_CLOCK_SLACK_S else None
 
     def frame() -> Any:
-        model.feed_all(rxq.drain())
         return render(model.snapshot(now_for_model()), console.width, console.height, bus_name=bus_name, ascii_only=ascii_only)
 
     try:
@@ -236,15 +238,22 @@ def run_dashboard(
             if console.is_terminal else contextlib.nullcontext()
         with keys, live_ctx as live:
             next_t = time.monotonic()
+            last_draw = -math.inf
+            size = None
             while not stop.is_set():
-                for ch in keys.poll():
+                pressed = keys.poll()
+                for ch in pressed:
                     dash.key(ch, wall())
                 if dash.quit:
                     stop.set()
                     break
-                screen = frame()
-                if live is not None:
-                    live.update(screen, refresh=True)
+                fed = model.feed_all(rxq.drain())
+                t = time.monotonic()
+                # an idle bus is redrawn at IDLE_REDRAW_S only (ages and rates still move)
+                if live is not None and (fed or pressed or t - last_draw >= IDLE_REDRAW_S or size != console.size):
+                    size = console.size
+                    live.update(frame(), refresh=True)
+                    last_draw = t
                 if t_end is not None and time.monotonic() >= t_end:
                     break
                 next_t += period

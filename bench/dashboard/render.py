@@ -25,7 +25,6 @@ from rich import box
 from rich.console import Group, RenderableType
 from rich.layout import Layout
 from rich.panel import Panel
-from rich.table import Table
 from rich.text import Text
 
 from bench.dashboard.model import Reading, Snapshot
@@ -90,16 +89,63 @@ def _fmt(r: Reading | None, digits: int = 1, stale_word: bool = True) -> Text:
     return t
 
 
-def _row(grid: Table, label: str, value: Text, extra: Text | str = "") -> None:
-    grid.add_row(Text(label, style="cyan"), value, extra if isinstance(extra, Text) else Text(extra, style="dim"))
+def _cell(x: Text | str, style: str = "") -> Text:
+    return x.copy() if isinstance(x, Text) else Text(str(x), style=style)
 
 
-def _grid() -> Table:
-    g = Table.grid(padding=(0, 1))
-    g.add_column(no_wrap=True)
-    g.add_column(justify="right", no_wrap=True)
-    g.add_column(no_wrap=True, overflow="ellipsis")
-    return g
+def text_table(rows: Sequence[Sequence[Text | str]], *, justify: str = "", max_widths: Sequence[int | None] = (),
+               header: Sequence[str] | None = None, row_styles: Sequence[str] | None = None) -> Text:
+    """Rows of cells as one no-wrap ``Text``, columns padded to their widest cell (``justify``
+    has one letter per column, ``l``/``r``; ``max_widths`` truncates with an ellipsis). Much
+    cheaper to draw 15 times a second than a rich ``Table``; the last column is never padded."""
+    cells = [[_cell(c) for c in r] for r in rows]
+    if header is not None:
+        cells.insert(0, [Text(h, style="bold") for h in header])
+    if not cells:
+        return Text()
+    ncol = max(len(r) for r in cells)
+    widths = []
+    for c in range(ncol):
+        w = max((r[c].cell_len for r in cells if c < len(r)), default=0)
+        cap = max_widths[c] if c < len(max_widths) else None
+        widths.append(min(w, cap) if cap else w)
+    out = Text(no_wrap=True, overflow="ellipsis")
+    for k, r in enumerate(cells):
+        if k:
+            out.append("\n")
+        line = Text()
+        for c, cell in enumerate(r):
+            w = widths[c]
+            if cell.cell_len > w:
+                cell.truncate(w, overflow="ellipsis")
+            pad = " " * (w - cell.cell_len)
+            right = c < len(justify) and justify[c] == "r"
+            if c:
+                line.append(" ")
+            if right:
+                line.append(pad)
+            line.append_text(cell)
+            if not right and c < ncol - 1:
+                line.append(pad)
+        if row_styles is not None and k - (header is not None) >= 0:
+            st = row_styles[k - (header is not None)]
+            if st:
+                line.stylize(st)
+        out.append_text(line)
+    return out
+
+
+class _Rows:
+    """label / value / remark rows of a value panel."""
+
+    def __init__(self) -> None:
+        self.rows: list[list[Text | str]] = []
+
+    def add(self, label: str, value: Text, extra: Text | str = "") -> None:
+        self.rows.append([Text(label, style="cyan"), value, extra if isinstance(extra, Text) else Text(extra, style="dim")])
+
+    def text(self) -> Text:
+        return text_table(self.rows, justify="lrl")
 
 
 def _delta(a: Reading | None, b: Reading | None, unit: str, digits: int = 1) -> str:
@@ -111,63 +157,60 @@ def _delta(a: Reading | None, b: Reading | None, unit: str, digits: int = 1) -> 
 def vehicle_panel(s: Snapshot, words: bool = True) -> Panel:
     v = s.values.get
     fmt = functools.partial(_fmt, stale_word=words)
-    g = _grid()
-    _row(g, "speed logged", fmt(v("speed_logged_kmh"), 1))
-    _row(g, "speed sim", fmt(v("speed_sim_kmh"), 1), _delta(v("speed_sim_kmh"), v("speed_logged_kmh"), "km/h"))
+    g = _Rows()
+    g.add("speed logged", fmt(v("speed_logged_kmh"), 1))
+    g.add("speed sim", fmt(v("speed_sim_kmh"), 1), _delta(v("speed_sim_kmh"), v("speed_logged_kmh"), "km/h"))
     valid = "" if s.est_valid is None else ("valid" if s.est_valid else "INVALID")
-    _row(g, "F_ext", fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
-    _row(g, "T_ext", fmt(v("t_ext_nm"), 0))
-    _row(g, "distance", fmt(v("distance_km"), 2))
-    return Panel(g, title="vehicle", title_align="left", box=box.ROUNDED, padding=(0, 1))
+    g.add("F_ext", fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
+    g.add("T_ext", fmt(v("t_ext_nm"), 0))
+    g.add("distance", fmt(v("distance_km"), 2))
+    return Panel(g.text(), title="vehicle", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
 def powertrain_panel(s: Snapshot, words: bool = True) -> Panel:
     v = s.values.get
     fmt = functools.partial(_fmt, stale_word=words)
-    g = _grid()
+    g = _Rows()
     req = v("motor_trq_req_nm")
-    _row(g, "motor torque", fmt(v("motor_trq_nm"), 1), f"req {req.value:.1f}" if req else "")
-    _row(g, "motor speed", fmt(v("motor_spd_rpm"), 0))
-    _row(g, "throttle", fmt(v("throttle_pct"), 0))
+    g.add("motor torque", fmt(v("motor_trq_nm"), 1), f"req {req.value:.1f}" if req else "")
+    g.add("motor speed", fmt(v("motor_spd_rpm"), 0))
+    g.add("throttle", fmt(v("throttle_pct"), 0))
     brake = v("brake_pct")
-    _row(g, "brake", fmt(brake, 0), "friction" if brake and brake.value < -50 else "")
+    g.add("brake", fmt(brake, 0), "friction" if brake and brake.value < -50 else "")
     logged = v("motor_trq_logged_nm") or v("brake_pressure_bar")
     if logged is not None:
         label = "torque logged" if v("motor_trq_logged_nm") else "brake logged"
-        _row(g, label, fmt(logged, 1))
-    return Panel(g, title="powertrain", title_align="left", box=box.ROUNDED, padding=(0, 1))
+        g.add(label, fmt(logged, 1))
+    return Panel(g.text(), title="powertrain", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
 def battery_panel(s: Snapshot, words: bool = True) -> Panel:
     v = s.values.get
     fmt = functools.partial(_fmt, stale_word=words)
-    g = _grid()
-    _row(g, "SOC sim", fmt(v("soc_sim_pct"), 2))
-    _row(g, "SOC logged", fmt(v("soc_logged_pct"), 2), _delta(v("soc_sim_pct"), v("soc_logged_pct"), "%", 2))
+    g = _Rows()
+    g.add("SOC sim", fmt(v("soc_sim_pct"), 2))
+    g.add("SOC logged", fmt(v("soc_logged_pct"), 2), _delta(v("soc_sim_pct"), v("soc_logged_pct"), "%", 2))
     il = v("batt_current_logged_a")
-    _row(g, "current", fmt(v("batt_current_a"), 1), f"log {il.value:.1f} A" if il else "")
+    g.add("current", fmt(v("batt_current_a"), 1), f"log {il.value:.1f} A" if il else "")
     ul = v("batt_voltage_logged_v")
-    _row(g, "voltage", fmt(v("batt_voltage_v"), 1), f"log {ul.value:.1f} V" if ul else "")
-    _row(g, "power", fmt(v("batt_power_kw"), 2))
+    g.add("voltage", fmt(v("batt_voltage_v"), 1), f"log {ul.value:.1f} V" if ul else "")
+    g.add("power", fmt(v("batt_power_kw"), 2))
     el = s.energy_logged_kwh
-    _row(g, "energy used", fmt(v("energy_used_kwh"), 3), f"log {el:.3f} kWh" if el is not None else "")
+    g.add("energy used", fmt(v("energy_used_kwh"), 3), f"log {el:.3f} kWh" if el is not None else "")
     k = s.kwh_per_100km
-    _row(g, "kWh/100 km", Text("—", style="dim") if k is None else Text(f"{k:.1f}"))
-    return Panel(g, title="battery", title_align="left", box=box.ROUNDED, padding=(0, 1))
+    g.add("kWh/100 km", Text("—", style="dim") if k is None else Text(f"{k:.1f}"))
+    return Panel(g.text(), title="battery", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
 def spark_panel(s: Snapshot, width: int, *, ascii_only: bool = False) -> Panel:
-    g = Table.grid(padding=(0, 1))
-    g.add_column(no_wrap=True, style="cyan")
-    g.add_column(no_wrap=True)
-    g.add_column(justify="right", no_wrap=True)
     spark_w = max(8, width - 4 - 13 - 16)
+    rows = []
     for key, label in SPARK_LABELS.items():
         hist = s.history.get(key, ())
         good = [x for x in hist if not math.isnan(x)]
         rng = f"{min(good):.0f}…{max(good):.0f} {SPARK_UNITS[key]}" if good else "no data"
-        g.add_row(label, Text(sparkline(hist, spark_w, ascii_only=ascii_only), style="green"), Text(rng, style="dim"))
-    return Panel(g, title=f"last {s.history_s:.0f} s", title_align="left", box=box.ROUNDED, padding=(0, 1))
+        rows.append([Text(label, style="cyan"), Text(sparkline(hist, spark_w, ascii_only=ascii_only), style="green"), Text(rng, style="dim")])
+    return Panel(text_table(rows, justify="llr"), title=f"last {s.history_s:.0f} s", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
 def _node_detail(n) -> Text:
@@ -212,17 +255,12 @@ def health_rows(s: Snapshot) -> list[tuple[Text, Text, Text]]:
 
 def health_panel(s: Snapshot, max_rows: int | None = None) -> Panel:
     rows = health_rows(s)
-    g = Table.grid(padding=(0, 1))
-    g.add_column(no_wrap=True, min_width=9)
-    g.add_column(no_wrap=True, min_width=7)
-    g.add_column(no_wrap=True, overflow="ellipsis", ratio=1)
     shown = rows if max_rows is None or len(rows) <= max_rows else rows[:max(1, max_rows - 1)]
-    for r in shown:
-        g.add_row(*r)
+    cells = [list(r) for r in shown]
     if len(shown) < len(rows):
-        g.add_row(Text(f"+{len(rows) - len(shown)} more", style="dim"), Text(""), Text(""))
+        cells.append([Text(f"+{len(rows) - len(shown)} more", style="dim"), Text(""), Text("")])
     bad = any(n.bad for n in s.nodes) or s.est_valid is False or s.bench_bad_frames > 0
-    return Panel(g, title="health", title_align="left", box=box.ROUNDED,
+    return Panel(text_table(cells, justify="lll"), title="health", title_align="left", box=box.ROUNDED,
                  border_style=BAD if bad else "", padding=(0, 1))
 
 
@@ -247,12 +285,6 @@ def bus_summary(s: Snapshot, *, compact: bool = False) -> Text:
 
 def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = False, compact: bool = False) -> Panel:
     """The bus panel in ``lines`` lines of content: the summary, then one row per id."""
-    table = Table(box=None, padding=(0, 1), expand=True, show_edge=False, header_style="bold")
-    table.add_column("id", no_wrap=True)
-    table.add_column("message", no_wrap=True, overflow="ellipsis", max_width=22)
-    table.add_column("f/s", justify="right", no_wrap=True)
-    table.add_column("dlc", justify="right", no_wrap=True)
-    table.add_column("signals" if signals else "data", no_wrap=True, overflow="ellipsis", ratio=1)
     id_rows = list(s.bus.rows)
     if by_rate:
         id_rows.sort(key=lambda r: -r.fps)
@@ -260,15 +292,16 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
     if len(id_rows) > rows:
         rows = max(0, rows - 1)  # room for the "… more" line
     shown = id_rows[:rows]
+    cells, styles = [], []
     for r in shown:
-        style = BAD if r.bad else ("dim" if r.fps == 0 else "")
-        name = r.name or "unknown"
-        table.add_row(r.id_text, Text(name, style=WARN if r.name is None else ""), f"{r.fps:.0f}", str(r.dlc),
-                      r.signals if signals and r.signals else r.data_hex, style=style)
+        styles.append(BAD if r.bad else ("dim" if r.fps == 0 else ""))
+        cells.append([r.id_text, Text(r.name or "unknown", style=WARN if r.name is None else ""), f"{r.fps:.0f}", str(r.dlc),
+                      r.signals if signals and r.signals else r.data_hex])
     more = len(id_rows) - len(shown)
     parts: list[RenderableType] = [bus_summary(s, compact=compact)]
     if rows > 0:
-        parts.append(table)
+        parts.append(text_table(cells, justify="llrrl", max_widths=(8, 22), row_styles=styles,
+                                header=["id", "message", "f/s", "dlc", "signals" if signals else "data"]))
     if more > 0 and lines > 1:
         parts.append(Text(f"… {more} more ids", style="dim"))
     return Panel(Group(*parts), title="bus", title_align="left", box=box.ROUNDED, padding=(0, 1))
