@@ -115,6 +115,24 @@ def test_kwh_per_100km_and_reset(model):
     assert model.snapshot().kwh_per_100km == pytest.approx(19.24 / 72 * 100, rel=0.03)
 
 
+def test_kwh_per_100km_when_the_plant_restarts_its_counters():
+    codec = BenchCodec()
+    m = DashboardModel(bench_codec=codec)
+
+    def soc(ts, e_kwh, d_km):
+        m.feed(codec.encode("BENCH_SOC", {"SocSim": 80.0, "EnergyUsed": e_kwh, "Distance": d_km}, timestamp=ts))
+
+    soc(T0, 3.0, 20.0)
+    assert m.snapshot().kwh_per_100km == pytest.approx(15.0)
+    m.reset_energy()
+    soc(T0 + 0.1, 0.0, 0.0)  # the plant obeyed ResetEnergy: both counters restart
+    soc(T0 + 60.0, 0.2, 1.0)
+    assert m.snapshot().kwh_per_100km == pytest.approx(20.0)
+    m.reset_energy()  # a plant that keeps counting: the dashboard's baselines do the work
+    soc(T0 + 120.0, 0.5, 3.0)
+    assert m.snapshot().kwh_per_100km == pytest.approx(15.0)
+
+
 def test_render_wide_has_every_panel(model):
     text = screen(model.snapshot(), 160, 40, bus_name="virtual:test")
     for word in ("vehicle", "powertrain", "battery", "last 60 s", "health", "bus", "virtual:test"):

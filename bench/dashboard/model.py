@@ -337,7 +337,10 @@ class DashboardModel:
             st = _IdState(key[0], key[1], label_msg[1].name if label_msg else None, label_msg[1] if label_msg else None)
             self._ids[key] = st
         st.count += 1
-        st.times.append(ts)
+        times = st.times
+        times.append(ts)
+        while times[0] <= ts - self.window_s:  # bounded even when no snapshot is taken
+            times.popleft()
         st.last = msg
         if st.message is None:
             self.unknown_frames += 1
@@ -364,14 +367,25 @@ class DashboardModel:
         except DecodeError as exc:
             st.bad += 1
             self.bench_bad["checksum" if "checksum" in str(exc) else "length"] += 1
-            self.bench_bad[f"{st.name}:checksum"] += 1
+            self.bench_bad[f"{st.name}:bad"] += 1
             return
         counter = values.get("AliveCounter")
         if counter is not None:
             self.counters.check(name, int(counter))
+        if name == "BENCH_SOC":
+            self._check_counter_restart(values)
         self.bench_values[name] = (ts, values)
         st.decoded_for = bytes(msg.data)
         st.decoded = values
+
+    def _check_counter_restart(self, values: Mapping[str, float]) -> None:
+        # after ResetEnergy the plant restarts EnergyUsed (and maybe Distance) from zero;
+        # seeing that, the dashboard's own baselines go back to zero as well
+        d, e = values.get("Distance"), values.get("EnergyUsed")
+        if d is not None and d < self._distance_base_km - 0.005:
+            self._distance_base_km = 0.0
+        if e is not None and e < self._energy_base_kwh - 0.01 and abs(e) < 0.05:
+            self._energy_base_kwh = 0.0
 
     def _decoded(self, st: _IdState) -> dict[str, float]:
         """Signals of the newest good frame of ``st`` (decoded at most once per payload)."""
@@ -493,9 +507,6 @@ class DashboardModel:
         d, e = values.get("distance_km"), values.get("energy_used_kwh")
         if d is None or e is None:
             return None
-        if d.value < self._distance_base_km:  # the plant reset its distance too
-            self._distance_base_km = 0.0
-            self._energy_base_kwh = 0.0
         dist = d.value - self._distance_base_km
         if dist < 0.1:  # below 100 m the ratio is noise
             return None
@@ -571,7 +582,7 @@ class DashboardModel:
                 age_s=age,
                 silent=age > SILENT_CYCLES * cycle_s,
                 counter_errors=cerr,
-                checksum_errors=self.bench_bad.get(f"{name}:checksum", 0),
+                checksum_errors=self.bench_bad.get(f"{name}:bad", 0),
                 step_p99_us=h[1].get("StepTimeP99") if h else None,
                 late_steps=int(h[1]["LateSteps"]) if h and "LateSteps" in h[1] else None,
             ))
