@@ -305,3 +305,34 @@ def test_model_is_deterministic():
     a.feed_all(frames)
     b.feed_all(frames)
     assert screen(a.snapshot(), 120, 30) == screen(b.snapshot(), 120, 30)
+
+
+def test_external_bms_soc_and_limits_shown():
+    import cantools
+
+    bms_db = cantools.database.load_file("dbc/ecu_bms.dbc")
+    m = DashboardModel(dbs=[bms_db])
+    m.feed_all(synthetic_drive(1.0))
+    m.feed(_vehicle(bms_db, "BMS_Status", {"Checksum": 0, "AliveCounter": 0, "BmsState": 1, "SOC": 83.4,
+                                           "PackVoltage": 370.0, "PackCurrent": 52.0, "CellTempMax": 25}, T0 + 0.99))
+    m.feed(_vehicle(bms_db, "BMS_Limits", {"Checksum": 0, "AliveCounter": 0, "MaxDischargePower": 80.0, "MaxChargePower": 30.0,
+                                           "MaxDischargeCurrent": 200, "MaxChargeCurrent": 80}, T0 + 0.99))
+    s = m.snapshot()
+    assert s.get("soc_bms_pct").value == pytest.approx(83.4)
+    for w, h in ((80, 24), (160, 40)):
+        text = screen(s, w, h)
+        assert "SOC BMS" in text and "83.4 %" in text and "lim 80/30 kW" in text and "kWh/100 km" in text
+        assert len(text.rstrip("\n").split("\n")) == h
+
+
+def test_bms_soc_option_validated_at_load():
+    import cantools
+
+    from bench.errors import DatabaseError
+
+    bms_db = cantools.database.load_file("dbc/ecu_bms.dbc")
+    assert DashboardModel(dbs=[bms_db], bms_soc="BMS_Status.SOC").quantities["soc_bms_pct"][1] == (("dbc", "BMS_Status", "SOC"),)
+    with pytest.raises(DatabaseError, match="BMS_Status has no signal 'Soc'; it has: .*SOC"):
+        DashboardModel(dbs=[bms_db], bms_soc="BMS_Status.Soc")
+    with pytest.raises(DatabaseError, match="messages: .*BMS_Limits"):
+        DashboardModel(dbs=[bms_db], bms_soc="Nope.SOC")

@@ -37,6 +37,8 @@ def add_subparser(sub) -> None:
     add_bus_arguments(p)
     p.add_argument("--vehicle", metavar="PROFILE", help="logged-vehicle profile (YAML) whose signals are shown as 'logged'")
     p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="extra DBC to decode with (repeatable)")
+    p.add_argument("--bms-soc", metavar="MSG.SIGNAL", help="an external BMS's SOC [%%] in one of the --dbc files "
+                   "(default: BMS_Status.SOC when dbc/ecu_bms.dbc is given)")
     p.add_argument("--listen-only", action="store_true", help="never transmit: command keys are disabled")
     p.add_argument("--allow-tx", action="store_true", help="allow sending BENCH_CMD frames on a real interface "
                    "(not vcan, not virtual); without it the dashboard is listen-only there")
@@ -189,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
             listen_only=listen_only,
             refresh_hz=args.refresh,
             bus_name=bus_name,
+            bms_soc=args.bms_soc,
             duration_s=args.duration,
             ascii_only=True if args.ascii else None,
         )

@@ -19,6 +19,8 @@ API for commands that run nodes (``bench run --dashboard``)::
                                    #   ("pause", "resume", "reset_energy", "clear_fault")
         refresh_hz=10,             # redraw rate [Hz], 1–60; 10–20 Hz is the useful range
         bus_name="vcan0",          # shown in the header
+        bms_soc=None,              # "MSG.SIGNAL" of an external BMS's SOC in dbcs (default
+                                   #   BMS_Status.SOC of dbc/ecu_bms.dbc when given)
     )                              # returns 0
 
 It runs in the calling thread (main thread or a thread of its own); it only reads frames
@@ -194,6 +196,7 @@ def run_dashboard(
     ascii_only: bool | None = None,
     wall: Callable[[], float] = time.time,
     title: str = "xev-bench dash",
+    bms_soc: str | None = None,
 ) -> int:
     """Run the live dashboard until ``q``, ``stop_event`` or ``duration_s``; see module docstring.
 
@@ -207,7 +210,7 @@ def run_dashboard(
     from bench.node import RxQueue, TxGuard
 
     stop = stop_event if stop_event is not None else threading.Event()
-    model = DashboardModel(profile=profile, dbs=dbcs, bitrate=bitrate, data_bitrate=data_bitrate, stuffing=stuffing, title=title)
+    model = DashboardModel(profile=profile, dbs=dbcs, bitrate=bitrate, data_bitrate=data_bitrate, stuffing=stuffing, title=title, bms_soc=bms_soc)
     notifier = None
     if isinstance(source, can.BusABC):
         rxq = RxQueue()

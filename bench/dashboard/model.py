@@ -25,7 +25,7 @@ from typing import Any, Iterable, Mapping
 import can
 
 from bench.busload import BusLoadMeter, Stuffing
-from bench.errors import DecodeError
+from bench.errors import DatabaseError, DecodeError
 
 #: What FaultFlags bits mean in every BENCH_STATUS_* frame (dbc/bench.dbc).
 FAULT_BITS = {0: "input timeout", 1: "counter", 2: "checksum", 3: "range", 4: "ECU watchdog", 5: "overrun"}
@@ -68,6 +68,10 @@ QUANTITIES: dict[str, tuple[str, tuple[tuple[str, ...], ...]]] = {
     "batt_current_logged_a": ("A", (("bench", "BENCH_AUX", "BattCurrLogged"), ("role", "batt_current"))),
     "batt_voltage_logged_v": ("V", (("bench", "BENCH_AUX", "BattVoltLogged"), ("role", "batt_voltage"))),
     "energy_used_kwh": ("kWh", (("bench", "BENCH_SOC", "EnergyUsed"),)),
+    # an external BMS in the loop (names of the shipped dbc/ecu_bms.dbc; --bms-soc for others)
+    "soc_bms_pct": ("%", (("dbc", "BMS_Status", "SOC"),)),
+    "bms_max_dis_kw": ("kW", (("dbc", "BMS_Limits", "MaxDischargePower"),)),
+    "bms_max_chg_kw": ("kW", (("dbc", "BMS_Limits", "MaxChargePower"),)),
 }
 #: Quantities kept as a history for sparklines.
 HISTORY_KEYS = ("speed_logged_kmh", "speed_sim_kmh", "f_ext_n", "motor_trq_nm", "soc_sim_pct", "soc_logged_pct", "batt_power_kw")
@@ -219,6 +223,9 @@ class DashboardModel:
     :param window_s: rate and bus-load window [s].
     :param history_s: sparkline span [s]; ``sample_s`` its sample period [s].
     :param stale_after_s: a reading older than this is shown as stale [s].
+    :param bms_soc: ``MESSAGE.SIGNAL`` of an external BMS's SOC [%] in one of ``dbs``
+        (default: ``BMS_Status.SOC`` of ``dbc/ecu_bms.dbc`` when loaded).
+    :raises DatabaseError: ``bms_soc`` names a message or signal no database has.
     """
 
     def __init__(
@@ -235,6 +242,7 @@ class DashboardModel:
         sample_s: float = 0.5,
         stale_after_s: float = 2.0,
         title: str = "xev-bench",
+        bms_soc: str | None = None,
     ) -> None:
         from bench.frames import BenchCodec, CounterChecker
 
@@ -260,6 +268,12 @@ class DashboardModel:
             self._add_db("vehicle", profile.db)
         for i, db in enumerate(dbs):
             self._add_db(f"dbc{i + 1}", db)
+        self._by_name: dict[str, tuple[int, bool]] = {}
+        for key, (_, m) in self._messages.items():
+            self._by_name.setdefault(m.name, key)
+        self.quantities = dict(QUANTITIES)
+        if bms_soc is not None:
+            self.quantities["soc_bms_pct"] = ("%", (("dbc", *self._checked_signal(bms_soc, "--bms-soc")),))
         self._roles: dict[str, tuple[tuple[int, bool], str, float, float]] = {}
         if profile is not None:
             for role, ref in profile.signals.items():
@@ -288,6 +302,18 @@ class DashboardModel:
             key = (int(m.frame_id), bool(m.is_extended_frame))
             self._messages.setdefault(key, (label, m))
 
+    def _checked_signal(self, ref: str, what: str) -> tuple[str, str]:
+        msg_name, _, sig_name = ref.partition(".")
+        key = self._by_name.get(msg_name)
+        if key is None or not sig_name:
+            raise DatabaseError(f"{what} {ref!r}: expected MESSAGE.SIGNAL of a loaded DBC; messages: "
+                                f"{', '.join(sorted(self._by_name)) or 'none'}")
+        message = self._messages[key][1]
+        if sig_name not in {sg.name for sg in message.signals}:
+            raise DatabaseError(f"{what} {ref!r}: {msg_name} has no signal {sig_name!r}; it has: "
+                                f"{', '.join(sg.name for sg in message.signals)}")
+        return msg_name, sig_name
+
     @staticmethod
     def _role_scale(role: str, sig: Any) -> tuple[float, float]:
         """(factor, offset) turning a profile signal into the dashboard's unit."""
@@ -302,7 +328,7 @@ class DashboardModel:
     def _logged_power_ids(self) -> frozenset[tuple[int, bool]]:
         ids = set()
         for key in ("batt_current_logged_a", "batt_voltage_logged_v"):
-            for src in QUANTITIES[key][1]:
+            for src in self.quantities[key][1]:
                 fid = self._source_id(src)
                 if fid is not None:
                     ids.add(fid)
@@ -418,13 +444,22 @@ class DashboardModel:
             if v is None:
                 return None
             return float(v) * factor + offset, float(st.last.timestamp), f"role:{src[1]} {st.name}.{sig}"
+        if src[0] == "dbc":
+            key = self._by_name.get(src[1])
+            st = self._ids.get(key) if key is not None else None
+            if st is None or st.last is None:
+                return None
+            v = self._decoded(st).get(src[2])
+            if v is None:
+                return None
+            return float(v), float(st.last.timestamp), f"{src[1]}.{src[2]}"
         got = self.bench_values.get(src[1])
         if got is None or src[2] not in got[1]:
             return None
         return float(got[1][src[2]]), got[0], f"{src[1]}.{src[2]}"
 
     def _value(self, key: str) -> tuple[float, float, str] | None:
-        for src in QUANTITIES[key][1]:
+        for src in self.quantities[key][1]:
             got = self._read_source(src)
             if got is not None and not (isinstance(got[0], float) and math.isnan(got[0])):
                 v, ts, text = got
@@ -472,7 +507,7 @@ class DashboardModel:
         if now is None:
             now = self.meter.last_ts if self.meter.last_ts is not None else 0.0
         values: dict[str, Reading] = {}
-        for key, (unit, _) in QUANTITIES.items():
+        for key, (unit, _) in self.quantities.items():
             got = self._value(key)
             if got is not None:
                 v, ts, src = got

@@ -190,6 +190,10 @@ def battery_panel(s: Snapshot, words: bool = True) -> Panel:
     g = _Rows()
     g.add("SOC sim", fmt(v("soc_sim_pct"), 2))
     g.add("SOC logged", fmt(v("soc_logged_pct"), 2), _delta(v("soc_sim_pct"), v("soc_logged_pct"), "%", 2))
+    if v("soc_bms_pct") is not None:
+        lim_d, lim_c = v("bms_max_dis_kw"), v("bms_max_chg_kw")
+        lim = f"lim {lim_d.value:.0f}/{lim_c.value:.0f} kW" if lim_d and lim_c else ""
+        g.add("SOC BMS", fmt(v("soc_bms_pct"), 1), lim)
     il = v("batt_current_logged_a")
     g.add("current", fmt(v("batt_current_a"), 1), f"log {il.value:.1f} A" if il else "")
     ul = v("batt_voltage_logged_v")
@@ -357,26 +361,27 @@ def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_on
         root.split_column(top, body, bottom)
         return root
     health_n = len(health_rows(s))
+    row1_h = 9 + (1 if s.values.get("soc_bms_pct") is not None else 0)  # battery panel rows + borders
     if kind == "wide":
-        row1 = Layout(size=9)
+        row1 = Layout(size=row1_h)
         row1.split_row(Layout(vehicle_panel(s, words)), Layout(powertrain_panel(s, words)), Layout(battery_panel(s, words)))
         row2_h = max(len(SPARK_LABELS), health_n) + 2
         row2 = Layout(size=row2_h)
         spark_w = int(width * 0.55)
         row2.split_row(Layout(spark_panel(s, spark_w, ascii_only=ascii_only), size=spark_w), Layout(health_panel(s)))
-        bus_h = max(3, body_h - 9 - row2_h)
+        bus_h = max(3, body_h - row1_h - row2_h)
         row3 = Layout(bus_panel(s, bus_h - 2, signals=True), size=bus_h)
         root.split_column(top, row1, row2, row3, bottom)
         return root
     # compact
-    row1 = Layout(size=9)
+    row1 = Layout(size=row1_h)
     row1.split_row(Layout(vehicle_panel(s, words)), Layout(battery_panel(s, words)))
     pt_h = 6 + (1 if (s.values.get("motor_trq_logged_nm") or s.values.get("brake_pressure_bar")) else 0)
     row2_h = max(pt_h, min(health_n, 5) + 2)
     row2 = Layout(size=row2_h)
     row2.split_row(Layout(powertrain_panel(s, words)), Layout(health_panel(s, max_rows=row2_h - 2)))
     rows = [top, row1, row2]
-    used = 9 + row2_h
+    used = row1_h + row2_h
     if height >= 32:
         rows.append(Layout(spark_panel(s, width, ascii_only=ascii_only), size=len(SPARK_LABELS) + 2))
         used += len(SPARK_LABELS) + 2
