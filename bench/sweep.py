@@ -361,15 +361,23 @@ def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: path
                      options: dict | None = None) -> dict:
     """Run ``bench simulate`` on one combination; its flat figures (:meth:`bench.simulate.SimResult.summary`).
 
-    The plant is loaded with its overrides once per worker and reused; ``options`` are
-    :func:`bench.simulate.simulate_recording`'s keyword arguments (:data:`SIM_OPTIONS`).
+    ``vehicle`` and ``plant`` are paths (loaded here, once per worker, the plant with its
+    overrides) or objects already loaded (:func:`prepare_inputs`; the overrides already
+    applied). ``options`` are :func:`bench.simulate.simulate_recording`'s keyword arguments
+    (:data:`SIM_OPTIONS`).
 
     :raises BenchError: whatever loading or simulating raises (bad recording, bad parameter).
     """
     from bench.simulate import simulate_recording
 
-    profile = _load_profile_cached(str(vehicle), _stamp(vehicle))
-    params = _load_plant_cached(str(plant), _stamp(plant), tuple(sorted(overrides.items(), key=lambda kv: kv[0])))
+    if isinstance(vehicle, (str, os.PathLike)):
+        profile = _load_profile_cached(str(vehicle), _stamp(vehicle))
+    else:
+        profile = vehicle
+    if isinstance(plant, (str, os.PathLike)):
+        params = _load_plant_cached(str(plant), _stamp(plant), tuple(sorted(overrides.items(), key=lambda kv: kv[0])))
+    else:
+        params = plant
     result = simulate_recording([recording], profile, params, **dict(options or {}))
     figures = dict(result.summary())
     # the inputs are columns already; the summary's "plant" is the plant's display name
@@ -379,28 +387,51 @@ def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: path
     return figures
 
 
-def validate_inputs(combos: Sequence[Combination]) -> None:
+@dataclasses.dataclass
+class Prepared:
+    """Vehicle profiles and plants (with their overrides) loaded once, in the sweep's process.
+
+    Workers then get these objects (pickled, tens of kB) instead of parsing the files
+    again for every override set, and need neither the profiles nor the plant files.
+    """
+
+    vehicles: dict[str, Any] = dataclasses.field(default_factory=dict)
+    plants: dict[tuple, Any] = dataclasses.field(default_factory=dict)
+
+    def of(self, c: Combination) -> tuple[Any, Any]:
+        """(profile, plant) for a combination."""
+        return self.vehicles[c.vehicle.digest], self.plants[(c.plant.digest, c.overrides)]
+
+
+def prepare_inputs(combos: Sequence[Combination]) -> Prepared:
     """Load every vehicle profile and every plant with every override set once, before
     anything runs, so a bad key stops the sweep with the file and key named.
 
-    :raises BenchError: the loader's error (ProfileError, ParameterError).
+    :raises BenchError: the loader's error (ProfileError, ParameterError), naming the
+        ``--set`` values with which a plant failed.
     """
-    seen_v: set[pathlib.Path] = set()
-    seen_p: set[tuple[pathlib.Path, tuple]] = set()
+    from bench.plant.params import load_plant
+    from bench.profile import load_profile
+
+    prep = Prepared()
     for c in combos:
-        if c.vehicle.path not in seen_v:
-            seen_v.add(c.vehicle.path)
-            _load_profile_cached(str(c.vehicle.path), _stamp(c.vehicle.path))
-        k = (c.plant.path, c.overrides)
-        if k not in seen_p:
-            seen_p.add(k)
+        if c.vehicle.digest not in prep.vehicles:
+            prep.vehicles[c.vehicle.digest] = load_profile(c.vehicle.path)
+        k = (c.plant.digest, c.overrides)
+        if k not in prep.plants:
             try:
-                _load_plant_cached(str(c.plant.path), _stamp(c.plant.path), tuple(sorted(c.overrides, key=lambda kv: kv[0])))
+                prep.plants[k] = load_plant(c.plant.path, overrides=dict(c.overrides) or None)
             except BenchError as exc:
                 if c.overrides:
                     sets = ", ".join(f"{k}={v}" for k, v in c.overrides)
                     raise type(exc)(f"{exc} (with --set {sets})") from None
                 raise
+    return prep
+
+
+def validate_inputs(combos: Sequence[Combination]) -> None:
+    """:func:`prepare_inputs`, keeping nothing."""
+    prepare_inputs(combos)
 
 
 def _stamp(path: pathlib.Path) -> tuple[int, int]:
@@ -418,7 +449,8 @@ def _load_profile_cached(path: str, stamp: tuple[int, int]) -> Any:
     if key not in _PROFILE_CACHE:
         from bench.profile import load_profile
 
-        _PROFILE_CACHE.clear()
+        if len(_PROFILE_CACHE) > 16:
+            _PROFILE_CACHE.clear()
         _PROFILE_CACHE[key] = load_profile(path)
     return _PROFILE_CACHE[key]
 
@@ -505,11 +537,12 @@ def _worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def run_task(task: Task, simulate: SimulateFn | None = None, *bundles: FileBundle | None) -> dict:
+def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> dict:
     """Run one combination in a worker; never raises for the combination's own failure.
 
-    :param bundles: optional (recording, vehicle, plant) file bundles to use instead of
-        the paths (``ship_files``).
+    :param inputs: optional (recording, vehicle, plant) to use instead of the task's paths:
+        a :class:`FileBundle` (``ship_files``: written here, its path used), a loaded
+        object (:class:`Prepared`: passed to ``simulate`` as it is), or None (the path).
     :returns: ``status`` ("ok"/"error"), ``error`` (one line, or None), ``worker``,
         ``elapsed_s`` [s] and, when ok, every figure of the simulation's summary.
     """
@@ -518,10 +551,12 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *bundles: FileBundl
     copies: dict[str, str] = {}  # worker copy's directory → where the user has the files
     try:
         paths = [pathlib.Path(task.recording), pathlib.Path(task.vehicle), pathlib.Path(task.plant)]
-        for i, b in enumerate(bundles[:3]):
-            if b is not None:
+        for i, b in enumerate(inputs[:3]):
+            if isinstance(b, FileBundle):
                 paths[i] = b.materialize()
                 copies[str(paths[i].parents[len(pathlib.PurePosixPath(b.main).parts) - 1])] = b.origin
+            elif b is not None:
+                paths[i] = b
         figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
         if not isinstance(figures, dict):
             raise TypeError(f"simulation returned {type(figures).__name__}, not a dict of figures")
@@ -573,10 +608,15 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _local_pool(workers: int) -> cf.ProcessPoolExecutor:
+def _local_pool(workers: int, preload: Sequence[str] = ()) -> cf.ProcessPoolExecutor:
     methods = multiprocessing.get_all_start_methods()
-    # forkserver: children do not inherit the parent's threads (progress bar) mid-lock
-    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    # forkserver: children do not inherit the parent's threads (progress bar) mid-lock; and
+    # the server imports the simulation (scipy.signal & co., seconds) once for all workers
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["bench.sweep", *preload])  # no effect once the server runs
+    else:
+        ctx = multiprocessing.get_context("spawn")
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
 
 
@@ -609,7 +649,7 @@ def execute_local(tasks: Sequence[Task], workers: int, simulate: SimulateFn | No
     try:
         while pending or suspects or inflight:
             if pool is None:
-                pool = _local_pool(workers)
+                pool = _local_pool(workers, ["bench.simulate"] if simulate is None else [simulate.__module__])
             if suspects:
                 if not inflight:
                     t = suspects.popleft()
@@ -662,8 +702,8 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
                  wait_workers_s: float = 60.0, client: Any = None) -> Iterator[tuple[Task, dict]]:
     """Run tasks on the Dask cluster whose scheduler is at ``address``; yields (task, row).
 
-    File bundles are scattered to the cluster once each and shared by the tasks that
-    need them. A task whose worker keeps dying ends as an error row (Dask's KilledWorker).
+    File bundles and loaded inputs are scattered to the cluster once each and shared by
+    the tasks that need them. A task whose worker keeps dying ends as an error row (Dask's KilledWorker).
 
     :raises BenchError: dask is not installed, the scheduler cannot be reached, or no
         worker joins within ``wait_workers_s``.
@@ -687,12 +727,13 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
                              f"(start one with: dask worker {address})") from None
         scattered: dict[str, Any] = {}
 
-        def remote(b: FileBundle | None) -> Any:
+        def remote(b: Any) -> Any:
             if b is None:
                 return None
-            if b.digest not in scattered:
-                scattered[b.digest] = client.scatter(b, hash=False)
-            return scattered[b.digest]
+            k = b.digest if isinstance(b, FileBundle) else id(b)
+            if k not in scattered:
+                scattered[k] = client.scatter(b, hash=False)
+            return scattered[k]
 
         bundles = bundles or {}
         for t in tasks:
@@ -879,6 +920,7 @@ def run_sweep(
     console: Any = None,
     dask_client: Any = None,
     dask_timeout_s: float = 30.0,
+    prepared: Prepared | None = None,
 ) -> SweepReport:
     """Run every combination not already in ``out`` and write its row there.
 
@@ -892,6 +934,8 @@ def run_sweep(
     :param progress: draw a progress bar (default: when the console is a terminal).
     :param dask_client: an existing ``dask.distributed.Client`` to use instead of connecting.
     :param dask_timeout_s: how long to try to reach the scheduler [s].
+    :param prepared: profiles and plants already loaded (:func:`prepare_inputs`): sent to
+        the workers instead of their paths (then only recordings need shipping).
     :raises BenchError: the table cannot be read/written, or the cluster cannot be used.
     :returns: the report; on Ctrl-C, after writing every finished result, with ``interrupted``.
     """
@@ -909,16 +953,20 @@ def run_sweep(
     report.skipped = len(combos) - len(todo)
     by_key = {c.key: c for c in todo}
     tasks = [Task.of(c) for c in todo]
+    cache: dict[str, FileBundle] = {}
+
+    def bundle(ref: FileRef) -> FileBundle | None:
+        if not ship_files:
+            return None
+        if ref.digest not in cache:
+            cache[ref.digest] = FileBundle.of(ref)
+        return cache[ref.digest]
+
     bundles: dict[str, tuple] = {}
-    if ship_files:
-        cache: dict[str, FileBundle] = {}
-
-        def bundle(ref: FileRef) -> FileBundle:
-            if ref.digest not in cache:
-                cache[ref.digest] = FileBundle.of(ref)
-            return cache[ref.digest]
-
-        bundles = {c.key: (bundle(c.recording), bundle(c.vehicle), bundle(c.plant)) for c in todo}
+    if ship_files or prepared is not None:
+        for c in todo:
+            veh, plant = prepared.of(c) if prepared is not None else (bundle(c.vehicle), bundle(c.plant))
+            bundles[c.key] = (bundle(c.recording), veh, plant)
 
     console = console or Console(stderr=True)
     show = console.is_terminal if progress is None else progress

@@ -76,3 +76,59 @@ def test_progress_bar_on_a_terminal(inputs, tmp_path):
     sweep.run_sweep(grid(inputs, recs=inputs["recs"][1:2]), tmp_path / "r2.csv", workers=1,
                     simulate=sweep_sim.simulate, console=Console(file=buf2, force_terminal=False))
     assert buf2.getvalue() == ""  # not a terminal: no bar
+
+
+@pytest.fixture(scope="module")
+def drives(tmp_path_factory):
+    """Two short synthetic electric drives (30 s, 20 s) and a truncated copy of the first."""
+    from _fext_synth import make_drive
+
+    d = tmp_path_factory.mktemp("sweep_drives")
+    make_drive(d / "e1.blf", "electric", duration_s=30.0, seed=4)
+    make_drive(d / "e2.blf", "electric", duration_s=20.0, seed=7)
+    data = (d / "e1.blf").read_bytes()
+    (d / "cut.blf").write_bytes(data[: len(data) // 2])
+    return d
+
+
+@pytest.mark.slow
+def test_end_to_end_real_simulation_two_workers(capsys, root, drives, tmp_path):
+    from bench.plant.params import load_plant
+    from bench.profile import load_profile
+    from bench.simulate import simulate_recording
+
+    out = tmp_path / "r.parquet"
+    argv = [drives / "e1.blf", drives / "e2.blf", drives / "cut.blf", "--vehicle", root / "dbc/c30_electric.yaml",
+            "--plant", "c30_electric", "--set", "motor.torque_scale=0.8,1.0", "--workers", "2", "--out", out]
+    rc, stdout, err = run_cli(capsys, *argv)
+    assert rc == 1  # some combinations failed
+    assert "sweep: 6 combinations, 0 already in the table, 6 run (4 ok, 2 failed)" in stdout
+    assert err.count("failed: cut.blf × c30_electric.yaml") == 2 and "RecordingError" in err
+    rows = sweep.ResultTable(out).read()
+    assert len(rows) == 6
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert {pathlib_name(r["recording"]) for r in ok} == {"e1.blf", "e2.blf"}
+    for r in rows:
+        if r["status"] == "error":
+            assert pathlib_name(r["recording"]) == "cut.blf" and "cut.blf" in r["error"]
+    # every figure bench simulate reports, identical to running it directly
+    r = next(r for r in ok if r["recording"].endswith("e2.blf") and r["set.motor.torque_scale"] == 0.8)
+    direct = simulate_recording([drives / "e2.blf"], load_profile(root / "dbc/c30_electric.yaml"),
+                                load_plant("c30_electric", {"motor.torque_scale": 0.8})).summary()
+    direct.pop("recording")
+    direct["plant_name"] = direct.pop("plant")
+    for k, v in direct.items():
+        if isinstance(v, float) and v != v:
+            assert r[k] != r[k]
+        else:
+            assert r[k] == v, k
+    assert r["duration_s"] == pytest.approx(20.0, abs=0.1)
+    # resume: only the failed ones run again
+    rc, stdout, _ = run_cli(capsys, *argv)
+    assert rc == 1 and "6 combinations, 4 already in the table, 2 run (0 ok, 2 failed)" in stdout
+
+
+def pathlib_name(p: str) -> str:
+    import pathlib
+
+    return pathlib.Path(p).name

@@ -56,14 +56,16 @@ def add_subparser(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:8786; needs the 'dask' extra)")
     p.add_argument("--ship-files", action="store_true",
-                   help="send the recordings', profiles' and plants' file contents to the workers "
-                        "(for cluster workers that do not share this filesystem); default: send paths")
+                   help="send the recordings' contents to the workers (for cluster workers that do not "
+                        "share this filesystem; with --no-validate also the profiles' and plants' files); "
+                        "default: send paths")
     p.add_argument("--no-resume", dest="resume", action="store_false",
                    help="start a new table instead of skipping combinations already in it")
     p.add_argument("--flush-every", type=int, default=10, metavar="N",
                    help="rewrite the table after every N results (and at least every 30 s; default 10)")
     p.add_argument("--no-validate", dest="validate", action="store_false",
-                   help="do not load every profile and plant/override set before starting")
+                   help="do not load every profile and plant/override set here before starting; each worker "
+                        "loads them from their files instead (which it then needs)")
     p.add_argument("--progress", dest="progress", action="store_true", default=None,
                    help="always draw the progress bar (default: only on a terminal)")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="never draw the progress bar")
@@ -85,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
     options = {"dt_s": args.dt, "mass_compensate_kg": args.mass_compensate or None, "aux_current_a": args.aux_current,
                "aux_mode": "mean" if args.aux_mean else None, "soc_initial": args.soc_initial}
     combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets, options)
-    if args.validate:
-        sweep.validate_inputs(combos)
+    # loaded once here (a bad key stops everything now); the workers get the loaded objects
+    prepared = sweep.prepare_inputs(combos) if args.validate else None
     report = sweep.run_sweep(
         combos,
         args.out,
@@ -96,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         flush_every=args.flush_every,
         progress=args.progress,
+        prepared=prepared,
     )
     print(report.line())
     if report.interrupted:
