@@ -1,0 +1,100 @@
+"""``bench plant``: the simulated electric powertrain as a real-time node on a CAN bus."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+
+from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.cli._common import command_parser
+
+
+def add_subparser(sub) -> None:
+    p = command_parser(
+        sub,
+        "plant",
+        help="run a plant (simulated EV powertrain) in real time on the bus",
+        description=(
+            "Step the plant every --dt seconds on absolute deadlines. Inputs: BENCH_FEXT (F_ext and the "
+            "reference speed, from bench estimate) and BENCH_AUX (auxiliary current, optional). Outputs: "
+            "BENCH_DRIVER, BENCH_MOTOR, BENCH_BATT, BENCH_SOC, BENCH_STATUS_PLANT, BENCH_HEALTH_PLANT at "
+            "their dbc/bench.dbc cycle times. A missing BENCH_FEXT is held for --hold seconds, then the "
+            "plant goes safe (zero torque, NodeState SAFE, fault bit 0) until it returns. Ctrl-C or "
+            "SIGTERM stops and prints step compute time and lateness (p50/p99/max) and late steps."
+        ),
+        examples="""
+            bench plant --bus virtual:demo --plant c30_electric
+            bench plant --bus vcan0 --plant v60_ev --hold 0.3 --stats-json plant.json
+            bench plant --bus vcan0 --plant c30_range_extender --soc-initial 0.32 --set genset.soc_on=0.3
+        """,
+    )
+    p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
+    add_bus_arguments(p)
+    from bench.txsafety import add_tx_safety_arguments
+
+    add_tx_safety_arguments(p)
+    p.add_argument("--dt", type=float, default=0.01, metavar="S", help="fixed step [s] (default 0.01)")
+    p.add_argument("--hold", type=float, default=0.5, metavar="S", help="hold a missing input this long before the safe state (default 0.5)")
+    p.add_argument("--aux-current", type=float, default=0.0, metavar="A", help="aux current without BENCH_AUX [A] (default 0)")
+    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the plant's)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE", help="override a plant parameter (repeatable)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--stats-json", default=None, metavar="PATH", help="write the exit summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bench.clock import MonotonicClock
+    from bench.errors import BenchError, ParameterError
+    from bench.plant.params import load_plant, parse_overrides
+    from bench.plant.rtnode import PlantNode
+    from bench.txsafety import make_tx_guard
+
+    if not 0.0005 <= args.dt <= 1.0:
+        raise ParameterError(f"--dt must be within [0.0005, 1] s (got {args.dt})")
+    if not args.hold >= 0:
+        raise ParameterError(f"--hold must be >= 0 s (got {args.hold})")
+    if args.duration is not None and not args.duration > 0:
+        raise ParameterError(f"--duration must be > 0 s (got {args.duration})")
+    overrides = parse_overrides(args.sets)
+    if args.soc_initial is not None:
+        overrides["battery.soc_initial"] = args.soc_initial
+    params = load_plant(args.plant, overrides)
+    clock = MonotonicClock()
+    spec = parse_bus_spec(args.bus)
+    stop = threading.Event()
+    with bus_from_args(args) as bus:
+        node = PlantNode(params, None, clock, dt_s=args.dt, hold_s=args.hold, aux_default_a=args.aux_current)
+        node.tx = make_tx_guard(bus, spec, node.ids(), args, name="plant")
+        if not args.quiet:
+            print(f"plant: {params.name} on {spec}, step {args.dt * 1e3:g} ms, hold {args.hold:g} s", file=sys.stderr)
+        old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old[sig] = signal.signal(sig, lambda *_: stop.set())
+            except ValueError:  # not the main thread (tests)
+                pass
+        try:
+            max_steps = None if args.duration is None else int(round(args.duration / args.dt))
+            summary = node.run(bus, stop, max_steps=max_steps)
+        finally:
+            for sig, h in old.items():
+                signal.signal(sig, h)
+    if args.stats_json:
+        try:
+            with open(args.stats_json, "w") as f:
+                json.dump(summary, f, indent=2)
+        except OSError as exc:
+            raise BenchError(f"{args.stats_json}: cannot write: {exc.strerror or exc}") from None
+    if not args.quiet:
+        s = summary
+        print(f"steps {s['steps']} (safe {s['safe_steps']}), frames in {s['rx_frames']} (bad {s['bad_frames']}, "
+              f"counter errors {s['counter_errors']}), send failures {s['send_failures']}", file=sys.stderr)
+        print(f"step compute p50 {s['compute_us_p50']:.0f} us, p99 {s['compute_us_p99']:.0f} us, max {s['compute_us_max']:.0f} us; "
+              f"lateness p50 {s['lateness_us_p50']:.0f} us, p99 {s['lateness_us_p99']:.0f} us, max {s['lateness_us_max']:.0f} us; "
+              f"late steps {s['late_steps']}, deadline misses {s['deadline_misses']}", file=sys.stderr)
+        print(f"SOC {100 * s['soc']:.2f} %, {s['dist_km']:.3f} km, battery energy {s['energy_kwh']:.4f} kWh", file=sys.stderr)
+    return 0
