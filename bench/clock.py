@@ -76,3 +76,28 @@ class FakeClock:
         self.sleeps.append(deadline)
         if deadline > self._t:
             self._t = deadline
+
+
+class ScaledClock:
+    """A clock that runs ``factor`` times faster than ``base`` (replay time at ``--speed F``).
+
+    Nodes that follow a replay at speed F (``bench run --speed 10``) step in the
+    recording's time, not in wall time: a 10 ms plant step then takes 1 ms of wall
+    time and derivatives of logged speed stay physical.
+
+    :param base: the underlying clock (a :class:`MonotonicClock` in production).
+    :param factor: how many seconds of this clock pass per second of ``base`` (> 0).
+    """
+
+    def __init__(self, base: Clock, factor: float) -> None:
+        if not factor > 0:
+            raise ValueError("factor must be > 0")
+        self.base = base
+        self.factor = float(factor)
+        self._origin = base.now()
+
+    def now(self) -> float:
+        return self._origin + (self.base.now() - self._origin) * self.factor
+
+    def sleep_until(self, deadline: float) -> None:
+        self.base.sleep_until(self._origin + (deadline - self._origin) / self.factor)

@@ -38,3 +38,17 @@ def test_merge_and_summary():
     s = a.summary("lat_us_")
     assert s["lat_us_count"] == 4 and s["lat_us_max"] == 1000.0
     assert s["lat_us_p50"] == pytest.approx(20, rel=0.011)
+
+
+def test_scaled_clock_runs_factor_times_faster():
+    from bench.clock import FakeClock, ScaledClock
+
+    base = FakeClock(50.0)
+    c = ScaledClock(base, 10.0)
+    assert c.now() == 50.0
+    base.advance(0.1)
+    assert c.now() == pytest.approx(51.0)
+    c.sleep_until(53.0)  # 2 s of scaled time = 0.2 s of base time
+    assert base.now() == pytest.approx(50.3) and c.now() == pytest.approx(53.0)
+    with pytest.raises(ValueError):
+        ScaledClock(base, 0)
