@@ -34,7 +34,8 @@ import time
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-RUN_IN_GUEST = ROOT / "tests" / "vm" / "run-in-guest"
+#: The guest runner; XEV_GUEST_RUNNER replaces it (the plugin's own tests use a stand-in).
+RUN_IN_GUEST = pathlib.Path(os.environ.get("XEV_GUEST_RUNNER") or ROOT / "tests" / "vm" / "run-in-guest")
 GUEST_CACHE = pathlib.Path(os.environ.get("XEV_GUEST_CACHE") or ROOT / "tests" / "vm" / "cache")
 IN_GUEST = os.environ.get("XEV_IN_GUEST") == "1"
 #: Factor for timeouts of work done in subprocesses: the guest's CPU is emulated.
@@ -169,7 +170,12 @@ class GuestItem(pytest.Item):
         rec = self.runner.outcome(self.nodeid)
         outcome = rec.get("outcome")
         if outcome == "skipped":
-            pytest.skip(f"in the QEMU guest: {rec.get('reason', '')}")
+            reason = f"in the QEMU guest: {rec.get('reason', '')}"
+            try:  # report the skip at the test's own location, not here
+                exc = pytest.skip.Exception(reason, _use_item_location=True)
+            except TypeError:
+                exc = pytest.skip.Exception(reason)
+            raise exc
         if outcome == "xfailed":
             pytest.xfail(f"in the QEMU guest: {rec.get('reason', '')}")
         if outcome == "failed":
@@ -247,7 +253,8 @@ def pytest_runtest_logreport(report) -> None:
             rec.update(outcome="xfailed", reason=report.wasxfail)
         else:
             lr = report.longrepr
-            rec.update(outcome="skipped", reason=lr[2] if isinstance(lr, tuple) else str(lr))
+            reason = lr[2] if isinstance(lr, tuple) else str(lr)
+            rec.update(outcome="skipped", reason=reason.removeprefix("Skipped: "))
 
 
 def pytest_sessionfinish(session, exitstatus) -> None:
