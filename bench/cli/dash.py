@@ -9,10 +9,11 @@ import uuid
 
 import can
 
-from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.bus import BusSpec, add_bus_arguments, bus_from_args, parse_bus_spec
 from bench.busload import Stuffing
 from bench.cli._common import command_parser
 from bench.errors import DatabaseError, ParameterError
+from bench.txsafety import add_tx_safety_arguments, make_tx_guard
 
 DEFAULT_BITRATE = 500_000
 
@@ -35,13 +36,11 @@ def add_subparser(sub) -> None:
         """,
     )
     add_bus_arguments(p)
+    add_tx_safety_arguments(p)  # --listen-only, --allow-tx, --listen-before-tx (bench.txsafety)
     p.add_argument("--vehicle", metavar="PROFILE", help="logged-vehicle profile (YAML) whose signals are shown as 'logged'")
     p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="extra DBC to decode with (repeatable)")
     p.add_argument("--bms-soc", metavar="MSG.SIGNAL", help="an external BMS's SOC [%%] in one of the --dbc files "
                    "(default: BMS_Status.SOC when dbc/ecu_bms.dbc is given)")
-    p.add_argument("--listen-only", action="store_true", help="never transmit: command keys are disabled")
-    p.add_argument("--allow-tx", action="store_true", help="allow sending BENCH_CMD frames on a real interface "
-                   "(not vcan, not virtual); without it the dashboard is listen-only there")
     p.add_argument("--stuffing", choices=[s.value for s in Stuffing], default=Stuffing.WORST.value,
                    help="stuff bits counted in the bus load (default: worst)")
     p.add_argument("--refresh", type=float, default=10.0, metavar="HZ", help="redraw rate, 1-60 Hz (default 10; "
@@ -143,7 +142,8 @@ class LogFeeder:
     def close(self) -> None:
         self.stop.set()
         for t in self._threads:
-            t.join(timeout=2.0)
+            if t.ident is not None:  # started
+                t.join(timeout=2.0)
         self._notifier.stop()
         self.bus.shutdown()
 
@@ -165,30 +165,37 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--duration must be > 0 s")
     bitrate = args.bitrate or DEFAULT_BITRATE
     feeder = None
-    listen_only = args.listen_only
+    note = ""
     if args.from_log:
         feeder = LogFeeder(args.from_log, speed=args.speed, loop=args.loop)
-        bus = can.Bus(interface="virtual", channel=feeder.channel)
+        spec = BusSpec("virtual", feeder.channel)
         bus_name = f"log {pathlib.Path(args.from_log).name} x{args.speed:g}"
     else:
         spec = parse_bus_spec(args.bus)
-        if spec.is_real and not args.allow_tx:
-            listen_only = True  # a real bus may reach ECUs: transmitting needs --allow-tx
-        bus = bus_from_args(args)
         bus_name = str(spec)
+        if spec.is_real and not args.allow_tx and not args.listen_only:
+            # a real bus may reach ECUs: without --allow-tx the dashboard only listens
+            args.listen_only = True
+            note = "real bus: keys need --allow-tx"
     if not args.bitrate:
         bus_name += f" (bitrate assumed {bitrate / 1000:g} kbit/s)"
+    bus = can.Bus(interface="virtual", channel=feeder.channel) if feeder is not None else bus_from_args(args)
     try:
+        from bench.frames import BenchCodec
+
+        guard = make_tx_guard(bus, spec, [BenchCodec().frame_id("BENCH_CMD")], args, name="dashboard")
         if feeder is not None:
             feeder.start()
         run_dashboard(
             bus,
+            send=None if guard.listen_only else guard.send,
+            listen_only=guard.listen_only,
+            note=note,
             profile=profile,
             dbcs=dbcs,
             bitrate=bitrate,
             data_bitrate=args.data_bitrate,
             stuffing=args.stuffing,
-            listen_only=listen_only,
             refresh_hz=args.refresh,
             bus_name=bus_name,
             bms_soc=args.bms_soc,

@@ -15,6 +15,7 @@ API for commands that run nodes (``bench run --dashboard``)::
                                    #   BENCH_CMD frame (e.g. a TxGuard's send); None = listen-only
         stop_event=stop,           # threading.Event: set it to end the dashboard; the dashboard
                                    #   sets it itself when the operator presses q
+        note="",                   # shown in the header, e.g. why the keys are disabled
         on_command=None,           # callable(name: str) called after each command is sent
                                    #   ("pause", "resume", "reset_energy", "clear_fault")
         refresh_hz=10,             # redraw rate [Hz], 1–60; 10–20 Hz is the useful range
@@ -147,9 +148,12 @@ class Dashboard:
             return False
         frame = command_frame(self.model.codec, name)
         try:
-            self.send(frame)
+            ok = self.send(frame)
         except Exception as exc:  # noqa: BLE001 -- a refused or failed send is shown, not fatal
             self.model.set_operator(note=f"{name.replace('_', ' ')} not sent: {exc}")
+            return False
+        if ok is False:  # TxGuard.send: the bus did not take it (transmit queue full)
+            self.model.set_operator(note=f"{name.replace('_', ' ')} not sent: bus busy, press again")
             return False
         self.sent.append(name)
         changes: dict[str, Any] = {"last_command": name.replace("_", " "), "last_command_at": at, "note": ""}
@@ -197,6 +201,7 @@ def run_dashboard(
     wall: Callable[[], float] = time.time,
     title: str = "xev-bench dash",
     bms_soc: str | None = None,
+    note: str = "",
 ) -> int:
     """Run the live dashboard until ``q``, ``stop_event`` or ``duration_s``; see module docstring.
 
@@ -221,6 +226,8 @@ def run_dashboard(
     else:
         rxq = source
     dash = Dashboard(model, send=None if listen_only else send, listen_only=listen_only, on_command=on_command)
+    if note:
+        model.set_operator(note=note)
     console = console or Console()
     if ascii_only is None:
         ascii_only = not (console.encoding or "").lower().startswith("utf")
