@@ -336,3 +336,15 @@ def test_bms_soc_option_validated_at_load():
         DashboardModel(dbs=[bms_db], bms_soc="BMS_Status.Soc")
     with pytest.raises(DatabaseError, match="messages: .*BMS_Limits"):
         DashboardModel(dbs=[bms_db], bms_soc="Nope.SOC")
+
+
+def test_road_load_estimates_shown_with_validity():
+    codec = BenchCodec()
+    m = DashboardModel(bench_codec=codec)
+    m.feed_all(synthetic_drive(0.5, codec=codec))
+    m.feed(codec.encode("BENCH_ROADLOAD_MG", {"MassEst": 1841.0, "GradeEst": -0.6, "MassValid": 0, "GradeValid": 1}, timestamp=T0 + 0.5))
+    text = screen(m.snapshot(), 80, 24)
+    mass = [ln for ln in text.split("\n") if "mass est" in ln][0]
+    grade = [ln for ln in text.split("\n") if "grade est" in ln][0]
+    assert "1841 kg" in mass and "not yet valid" in mass
+    assert "-0.6 %" in grade and "not yet valid" not in grade

@@ -164,6 +164,12 @@ def vehicle_panel(s: Snapshot, words: bool = True) -> Panel:
     g.add("F_ext", fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
     g.add("T_ext", fmt(v("t_ext_nm"), 0))
     g.add("distance", fmt(v("distance_km"), 2))
+    for key, label, digits, valid_key in (("mass_est_kg", "mass est", 0, "mass_valid"), ("grade_est_pct", "grade est", 1, "grade_valid")):
+        r = v(key)
+        if r is not None:
+            ok = v(valid_key)
+            good = ok is not None and bool(ok.value)
+            g.add(label, fmt(r, digits) if good else Text(fmt(r, digits).plain, style="dim"), "" if good else "not yet valid")
     return Panel(g.text(), title="vehicle", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
