@@ -9,7 +9,8 @@ snapshots and renders them with rich to an in-memory console at 80×24 and 160×
 
 ``--json`` prints one object: ``feed_us_per_frame_bench``, ``feed_us_per_frame_foreign``,
 ``draw_ms_80x24``, ``draw_ms_160x40``, ``max_fps_one_core`` (frames/s the model alone
-could take on one core), ``core_pct_at_10hz_160x40``.
+could take on one core), ``core_pct_at_10hz_160x40``, ``frame_bits_us_worst`` and
+``frame_bits_us_exact`` (one frame length, formula vs. stuffing a new random payload).
 """
 
 from __future__ import annotations
@@ -51,6 +52,15 @@ def _draw_ms(model: DashboardModel, width: int, height: int, n: int = 30) -> flo
     return (time.process_time() - t) / n * 1e3
 
 
+def _bits_us(frames, stuffing: str) -> float:
+    from bench.busload import message_bits
+
+    t = time.process_time()
+    for f in frames:
+        message_bits(f, stuffing)
+    return (time.process_time() - t) / len(frames) * 1e6
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -62,6 +72,8 @@ def main() -> int:
                            data=bytes(rnd.getrandbits(8) for _ in range(8))) for f in frames]
     feed_bench = _feed_us(frames, profile)
     feed_foreign = _feed_us(foreign, profile)
+    bits_worst = _bits_us(foreign, "worst")
+    bits_exact = _bits_us(foreign, "exact")  # random payloads: every one is new to the cache
     model = DashboardModel(profile=profile)
     model.feed_all(frames)
     d80 = _draw_ms(model, 80, 24)
@@ -73,6 +85,8 @@ def main() -> int:
         "draw_ms_160x40": round(d160, 1),
         "max_fps_one_core": round(1e6 / max(feed_bench, feed_foreign)),
         "core_pct_at_10hz_160x40": round(d160 * 10 / 10, 1),
+        "frame_bits_us_worst": round(bits_worst, 1),
+        "frame_bits_us_exact": round(bits_exact, 1),
     }
     if args.json:
         print(json.dumps(out))
@@ -84,6 +98,8 @@ def main() -> int:
     print(f"  snapshot + draw, 160x40                            {d160:8.1f} ms")
     print(f"  frames/s the model alone could take on one core   {out['max_fps_one_core']:8d}")
     print(f"  one core at 10 Hz redraw, 160x40                   {out['core_pct_at_10hz_160x40']:8.1f} %")
+    print(f"  frame length, worst-case formula                   {bits_worst:8.1f} µs")
+    print(f"  frame length, exact stuffing of a new payload      {bits_exact:8.1f} µs")
     return 0
 
 

@@ -42,7 +42,8 @@ def add_subparser(sub) -> None:
     p.add_argument("--bms-soc", metavar="MSG.SIGNAL", help="an external BMS's SOC [%%] in one of the --dbc files "
                    "(default: BMS_Status.SOC when dbc/ecu_bms.dbc is given)")
     p.add_argument("--stuffing", choices=[s.value for s in Stuffing], default=Stuffing.WORST.value,
-                   help="stuff bits counted in the bus load (default: worst)")
+                   help="stuff bits counted in the bus load: worst (default, as canbusload), none, or exact "
+                   "(the frame's real stuff bits; about 25 µs of CPU per new payload)")
     p.add_argument("--refresh", type=float, default=10.0, metavar="HZ", help="redraw rate, 1-60 Hz (default 10; "
                    "a 160x40 screen costs about 20 ms to draw)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
