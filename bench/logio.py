@@ -161,10 +161,13 @@ def _open(p: pathlib.Path, gz: bool, binary: bool):
 
 
 _PARSERS: dict[str, Any] = {}
+_LINE_FORMATS = (".asc", ".log", ".csv", ".trc")
 
 
 def _read(p: pathlib.Path, fmt: str, gz: bool, lenient: bool, st: ReadStats) -> Iterator[can.Message]:
     parser = _PARSERS[fmt]
+    # parsers yield (frame, place): a line number for text formats, else a 1-based frame number
+    place = ":{}" if fmt in _LINE_FORMATS else ": frame {}"
     last_ts = -math.inf
     isfinite = math.isfinite
     yielded = 0
@@ -172,11 +175,12 @@ def _read(p: pathlib.Path, fmt: str, gz: bool, lenient: bool, st: ReadStats) -> 
         gen = parser(p, gz, st, lenient)
         while True:
             try:
-                for msg, where in gen:
+                for msg, loc in gen:
                     ts = msg.timestamp
                     if not isfinite(ts):
-                        raise _Bad(where, f"timestamp is {ts}")
+                        raise _Bad(place.format(loc), f"timestamp is {ts}")
                     if ts < last_ts:
+                        where = place.format(loc)
                         if not lenient:
                             raise _Bad(where, f"timestamp {ts:.6f} s goes back {last_ts - ts:.6f} s from the previous frame's (pass --lenient to clamp it)")
                         st.reordered += 1
@@ -247,7 +251,7 @@ def _check_frame(msg: can.Message) -> str | None:
 class _CheckedBLFReader(_blf.BLFReader):
     """python-can's BLFReader with its container layer checked (truncation, corruption)."""
 
-    def iter_checked(self, p: pathlib.Path, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+    def iter_checked(self, p: pathlib.Path, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
         f = self.file
         base = _blf.OBJ_HEADER_BASE_STRUCT
         frames = 0
@@ -301,11 +305,12 @@ class _CheckedBLFReader(_blf.BLFReader):
                     raise ValueError(f"container holds {len(plain)} bytes, its header says {size_uncompressed}")
                 for msg in self._parse_container(plain):
                     frames += 1
-                    problem = _check_frame(msg)
-                    if problem:
-                        _emit_bad(st, lenient, p, f": frame {frames}", problem)
-                        continue
-                    yield msg, f": frame {frames}"
+                    if len(msg.data) > 8 or msg.arbitration_id > 0x7FF:
+                        problem = _check_frame(msg)  # only frames that might be wrong pay for the check
+                        if problem:
+                            _emit_bad(st, lenient, p, f": frame {frames}", problem)
+                            continue
+                    yield msg, frames
             except (zlib.error, ValueError, struct.error, _blf.BLFParseError) as exc:
                 what = f"corrupt BLF container at byte {obj_offset} (after frame {frames}): {str(exc) or type(exc).__name__}"
                 if not lenient:
@@ -330,7 +335,7 @@ class _CheckedBLFReader(_blf.BLFReader):
                 truncated=True,
             )
 
-    def _salvage(self, obj_data: bytes, st: ReadStats, frames: int, p: pathlib.Path) -> Iterator[tuple[can.Message, str]]:
+    def _salvage(self, obj_data: bytes, st: ReadStats, frames: int, p: pathlib.Path) -> Iterator[tuple[can.Message, int]]:
         """Lenient: yield the whole frames of a container the file cut short."""
         try:
             method, _ = _blf.LOG_CONTAINER_STRUCT.unpack_from(obj_data)
@@ -339,7 +344,7 @@ class _CheckedBLFReader(_blf.BLFReader):
             for msg in self._parse_container(plain):
                 frames += 1
                 if _check_frame(msg) is None:
-                    yield msg, f": frame {frames}"
+                    yield msg, frames
         except (zlib.error, struct.error, _blf.BLFParseError):
             pass
         self._tail = b""
@@ -364,7 +369,7 @@ class _CheckedBLFReader(_blf.BLFReader):
             pos += len(chunk)
 
 
-def _parse_blf(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+def _parse_blf(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     f = _open(p, gz, binary=True)
     try:
         head = f.read(_blf.FILE_HEADER_STRUCT.size)
@@ -393,7 +398,7 @@ _ASC_FRAMELIKE = re.compile(r"\d+\.\d+\s+\d+\s+[0-9a-f]+x?(\s|$)", re.IGNORECASE
 _ASC_OTHER = re.compile(r"(//|end\s+triggerblock|\d+\.\d+\s)", re.IGNORECASE)
 
 
-def _parse_asc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+def _parse_asc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     # python-can's ASCReader.__iter__ skips every line it cannot parse; this loop
     # classifies each line instead and uses the reader's per-frame parsers.
     f = _open(p, gz, binary=False)
@@ -455,7 +460,7 @@ def _parse_asc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Itera
             if problem:
                 _emit_bad(st, lenient, p, where, problem)
                 continue
-            yield msg, where
+            yield msg, lineno
     finally:
         f.close()
 
@@ -512,7 +517,7 @@ def _candump_frame(temp: str) -> can.Message:
                        dlc=len(payload), data=payload, channel=channel)
 
 
-def _parse_candump(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+def _parse_candump(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     f = _open(p, gz, binary=False)
     try:
         for lineno, raw in enumerate(f, 1):
@@ -529,7 +534,7 @@ def _parse_candump(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> I
             if problem:
                 _emit_bad(st, lenient, p, where, problem)
                 continue
-            yield msg, where
+            yield msg, lineno
     finally:
         f.close()
 
@@ -540,7 +545,7 @@ _PARSERS[".log"] = _parse_candump
 # --------------------------------------------------------------------------- CSV
 
 
-def _parse_csv(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+def _parse_csv(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     f = _open(p, gz, binary=False)
     try:
         header = f.readline()
@@ -563,7 +568,7 @@ def _parse_csv(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Itera
             if problem:
                 _emit_bad(st, lenient, p, where, problem)
                 continue
-            yield msg, where
+            yield msg, lineno
     finally:
         f.close()
 
@@ -599,7 +604,7 @@ class _LineCounter:
         self.f.close()
 
 
-def _parse_trc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+def _parse_trc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     f = _LineCounter(_open(p, gz, binary=False))
     try:
         r = TRCReader(f)
@@ -633,7 +638,7 @@ def _parse_trc(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Itera
             if problem:
                 _emit_bad(st, lenient, p, where, problem)
                 continue
-            yield msg, where
+            yield msg, lineno
     finally:
         f.close()
 
@@ -644,7 +649,7 @@ _PARSERS[".trc"] = _parse_trc
 # --------------------------------------------------------------------------- MF4, SQLite
 
 
-def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, str]]:
+def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     try:
         reader = reader_factory()
     except ImportError as exc:
@@ -666,7 +671,7 @@ def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bo
             if problem:
                 _emit_bad(st, lenient, p, f": frame {frames}", problem)
                 continue
-            yield msg, f": frame {frames}"
+            yield msg, frames
     finally:
         try:
             reader.stop()

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import itertools
 import math
+import os
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
@@ -140,6 +142,27 @@ class ReplayStats:
             "sent_by_bus": dict(self.sent_by_bus),
             "errors": list(self.errors),
         }
+
+
+def set_realtime(priority: int = 50) -> None:
+    """Run the calling thread under ``SCHED_FIFO`` at ``priority`` (1-99), Linux only.
+
+    A real-time thread is woken as soon as its timer fires (the kernel applies no timer
+    slack to it) and is not preempted by ordinary processes, which is what keeps replay
+    lateness low on a busy machine. The kernel's RT throttling (by default 95 % of each
+    second) still leaves time to the rest of the system.
+
+    :raises ParameterError: not permitted (needs root or CAP_SYS_NICE) or not supported.
+    """
+    from bench.errors import ParameterError
+
+    if not 1 <= priority <= 99:
+        raise ParameterError(f"--realtime {priority}: priority must be within 1..99")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ParameterError(f"--realtime: cannot switch to SCHED_FIFO priority {priority}: {reason} (needs root or CAP_SYS_NICE)") from None
 
 
 def _retryable(exc: BaseException) -> bool:
@@ -334,9 +357,14 @@ class Replayer:
         lateness_add = st.lateness.add_us
         sent_by_bus = st.sent_by_bus
         bus_names: dict[int, str] = {}
+        single = self.buses if self._single else None
+        frames = self.frames()
+        # Open the file and decode the first container before the clock starts, so the
+        # first frames are not late by the time it takes to start reading.
+        first = next(frames, None)
         t0 = self._t0 = clock.now()
         shift = 0.0  # pause time added to the schedule [s]
-        for log_t, msg in self.frames():
+        for log_t, msg in itertools.chain(() if first is None else (first,), frames):
             if stop.is_set():
                 st.stopped = True
                 break
@@ -348,7 +376,7 @@ class Replayer:
             if (tx_only and msg.is_rx) or (selector is not None and not selector(msg.arbitration_id)):
                 st.frames_skipped += 1
                 continue
-            bus = self._bus_for(msg)
+            bus = single if single is not None else self._bus_for(msg)
             if bus is None:
                 st.unmapped += 1
                 st.frames_skipped += 1
@@ -374,14 +402,17 @@ class Replayer:
                 lateness_add((now - (t0 + shift + log_t * inv_speed)) * 1e6)
             if self._send(bus, msg, stop):
                 st.frames_sent += 1
-                key = id(bus)
-                name = bus_names.get(key)
-                if name is None:
-                    name = bus_names[key] = str(getattr(bus, "channel_info", "") or key)
-                sent_by_bus[name] = sent_by_bus.get(name, 0) + 1
+                if single is None:
+                    key = id(bus)
+                    name = bus_names.get(key)
+                    if name is None:
+                        name = bus_names[key] = str(getattr(bus, "channel_info", "") or key)
+                    sent_by_bus[name] = sent_by_bus.get(name, 0) + 1
             if self.on_progress is not None and (not asap or (st.frames_sent & 0xFF) == 0):
                 self._progress(t0)
         st.duration_s = clock.now() - t0 - st.paused_s
+        if single is not None and st.frames_sent:
+            sent_by_bus[str(getattr(single, "channel_info", "") or "bus")] = st.frames_sent
         if self.on_progress is not None:
             self.on_progress(st)
         return st

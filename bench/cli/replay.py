@@ -22,12 +22,20 @@ from bench.cli._common import command_parser
 from bench.errors import BenchError, ParameterError, RecordingError
 from bench.idfilter import selector_from_args
 from bench.logio import ReadStats, check_log_path, read_log
-from bench.replay import Replayer, ReplayOptions, ReplayStats
+from bench.replay import Replayer, ReplayOptions, ReplayStats, set_realtime
 
 
 #: Recordings up to this size [bytes] are read through once before replay starts, so a bad
 #: record fails the command before any frame is sent (about 1 s for a BLF this size here).
 PRECHECK_MAX_BYTES = 32 << 20
+
+
+#: The final busy-wait before a deadline [µs]. Long enough to absorb most of time.sleep's
+#: overshoot; short enough that the process still sleeps between frames, which keeps the
+#: kernel from treating it as a CPU hog on a busy machine (measured in
+#: benchmarks/replay_timing.py: at ~7,000 frames/s on a loaded 2-core VM, 300 µs gave
+#: p50/p99 lateness of 0.2–0.3/6.6–7.2 ms against 1.2–1.5/10–12 ms with 1.5 ms).
+DEFAULT_SPIN_US = 300.0
 
 
 def _speed(text: str) -> float:
@@ -100,6 +108,11 @@ def add_subparser(sub) -> None:
     f.add_argument("--retry-for", type=_nonneg, default=0.5, metavar="S",
                    help="keep retrying a frame the bus refuses (full transmit queue) for up to S seconds, "
                    "with back-off, before counting it as not sent (default 0.5)")
+    f.add_argument("--realtime", type=int, nargs="?", const=50, default=None, metavar="PRIO",
+                   help="send from a SCHED_FIFO real-time thread (priority PRIO, default 50; needs root or "
+                   "CAP_SYS_NICE): much lower lateness on a busy machine")
+    f.add_argument("--spin-us", type=_nonneg, default=DEFAULT_SPIN_US, metavar="US",
+                   help=f"busy-wait this long before each deadline instead of sleeping (default {DEFAULT_SPIN_US:g} µs)")
     o = p.add_argument_group("output")
     o.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     o.add_argument("--stats-json", metavar="PATH", help="write the summary figures as JSON to PATH")
@@ -328,7 +341,10 @@ def run(args: argparse.Namespace) -> int:
         progress = _Progress(args.speed) if show else None
         if progress is not None:
             progress.paused = pause
-        replayer = Replayer(sources, buses, MonotonicClock(), options, on_progress=progress.update if progress else None)
+        if args.realtime is not None:
+            set_realtime(args.realtime)
+        clock = MonotonicClock(spin_s=args.spin_us * 1e-6)
+        replayer = Replayer(sources, buses, clock, options, on_progress=progress.update if progress else None)
         error: BenchError | None = None
         with _signals(stop, pause), _Keys(pause, stop), (progress or contextlib.nullcontext()):
             if not args.quiet:

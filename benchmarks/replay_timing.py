@@ -1,0 +1,416 @@
+"""Replay timing: `bench replay`'s scheduler against python-can's player on the same bus.
+
+Generates (seeded) a BLF with real-traffic density — 150 ids (10 % 29-bit) at mixed
+periods from 10 ms to 1 s with random phases and ±30 µs jitter, plus a 20-frame burst
+every 100 ms, every frame spaced at least its wire time on a 1 Mbit/s bus from the one
+before (as a logger on a real bus records them), about 5,000 frames/s or 65 % bus load —
+and replays it on one bus, receiving on a second bus object:
+
+* ``bench``  — :class:`bench.replay.Replayer` reading through :func:`bench.logio.read_log`
+  on :class:`bench.clock.MonotonicClock`, exactly what ``bench replay REC --bus SPEC`` runs;
+* ``player`` — python-can's ``can.player`` loop (``MessageSync`` over ``can.LogReader``
+  with the player's defaults, ``gap`` 0.1 ms and ``skip`` 24 h, error frames not sent).
+
+Each tool runs in its own child process (so peak RSS is its own) that opens both the
+sending and the receiving bus (a python-can virtual bus cannot be shared between
+processes; ``--bus vcan0`` uses SocketCAN). Every frame carries its sequence number in
+its first four data bytes, so the receiver maps each frame to its scheduled time.
+
+Lateness of frame *i* = its bus timestamp at the receiver (python-can's virtual bus
+stamps ``time.time()`` at transmit; SocketCAN stamps in the kernel) − ``(ts_i − ts_0) /
+speed``, minus the smallest such value in the run (the least-late frame counts as on
+time). Drift = median lateness of the last 100 frames − that of the first 100.
+``max_fps``: a 200,000-frame recording at ``--speed max`` (the player: its
+``--ignore-timestamps --gap 0``, its fastest), frames received per second of sending,
+with ``received == sent`` required for the figure to count as loss-free.
+
+``--big N``: also replays an N-frame BLF (default 5,000,000, written straight into BLF
+containers) at ``--speed max`` with no receiver, sampling RSS along the way, and the same
+at N/10 frames: RSS must not grow with the file.
+
+    python benchmarks/replay_timing.py [--seconds 20] [--repeat 3] [--bus virtual:timing] [--big [N]] [--json]
+
+Figures are from a shared 2-core VM; each timing run is repeated (``--repeat``) and the
+median run (by bench p99) is reported, with the load average printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pathlib
+import random
+import resource
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import zlib
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+T0_UNIX = 1_700_000_000.0
+
+
+# ----------------------------------------------------------------------------- recordings
+
+
+def write_traffic_blf(path: pathlib.Path, seconds: float, seed: int = 1) -> int:
+    """A realistic-density recording (see module docstring); returns the frame count."""
+    import can
+
+    rng = random.Random(seed)
+    periods_ms = [10, 10, 20, 20, 20, 50, 50, 100, 100, 100, 200, 500, 1000]
+    events: list[tuple[float, int, bool]] = []
+    ids = rng.sample(range(0x080, 0x7F0), 135) + [0x18FF0000 + rng.randrange(0xFFFF) for _ in range(15)]
+    for arb in ids:
+        period = rng.choice(periods_ms) / 1000.0
+        t = rng.uniform(0, period)
+        ext = arb > 0x7FF
+        while t < seconds:
+            events.append((t + rng.uniform(-30e-6, 30e-6), arb, ext))
+            t += period
+    burst_t = 0.05
+    while burst_t < seconds:  # e.g. a gateway flushing 20 frames back to back
+        events.extend((burst_t, 0x700 + k, False) for k in range(20))
+        burst_t += 0.1
+    events.sort(key=lambda e: e[0])
+    # A bus carries one frame at a time: space frames by at least their time on a 1 Mbit/s
+    # wire (~125 µs standard, ~150 µs extended, 8 bytes), as a logger on a real bus sees them.
+    for i in range(1, len(events)):
+        t, arb, ext = events[i]
+        earliest = events[i - 1][0] + (150e-6 if events[i - 1][2] else 125e-6)
+        if t < earliest:
+            events[i] = (earliest, arb, ext)
+    t_first = events[0][0]
+    with can.io.BLFWriter(str(path)) as w:
+        for seq, (t, arb, ext) in enumerate(events):
+            data = seq.to_bytes(4, "little") + rng.randbytes(4)
+            w.on_message_received(can.Message(timestamp=T0_UNIX + (t - t_first), arbitration_id=arb,
+                                              is_extended_id=ext, data=data))
+    return len(events)
+
+
+def write_dense_blf(path: pathlib.Path, n: int, rate_fps: float = 10_000.0, seed: int = 2) -> int:
+    """``n`` frames at ``rate_fps``, packed straight into BLF containers with numpy (fast).
+
+    Same layout as python-can's BLFWriter: CAN_MESSAGE objects with v1 headers in
+    zlib-compressed LOG_CONTAINERs of at most 128 KiB, header finalised at the end.
+    """
+    from can.io import blf
+
+    per = 2730  # 2730 × 48 B objects ≈ 128 KiB per container
+    dt = np.dtype([("sig", "S4"), ("hsize", "<u2"), ("hver", "<u2"), ("osize", "<u4"), ("otype", "<u4"),
+                   ("flags", "<u4"), ("client", "<u2"), ("over", "<u2"), ("ts", "<u8"),
+                   ("chan", "<u2"), ("mflags", "u1"), ("dlc", "u1"), ("id", "<u4"), ("data", "u1", (8,))])
+    assert dt.itemsize == 48
+    rng = np.random.default_rng(seed)
+    ids = rng.choice(np.arange(0x080, 0x7F0), 200, replace=False).astype("<u4")
+    written = 0
+    uncompressed = blf.FILE_HEADER_SIZE
+    with open(path, "wb") as f:
+        f.write(b"\0" * blf.FILE_HEADER_SIZE)
+        while written < n:
+            k = min(per, n - written)
+            a = np.zeros(k, dtype=dt)
+            seq = np.arange(written, written + k, dtype="<u8")
+            a["sig"], a["hsize"], a["hver"], a["osize"], a["otype"] = b"LOBJ", 32, 1, 48, blf.CAN_MESSAGE
+            a["flags"] = blf.TIME_ONE_NANS
+            a["ts"] = (seq * (1e9 / rate_fps)).astype("<u8")
+            a["chan"], a["dlc"] = 1, 8
+            a["id"] = ids[seq % len(ids)]
+            a["data"][:, :4] = seq.astype("<u4").view("u1").reshape(-1, 4)
+            a["data"][:, 4:] = rng.integers(0, 256, (k, 4), dtype="u1")
+            raw = a.tobytes()
+            comp = zlib.compress(raw, 1)
+            osize = blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(comp)
+            f.write(blf.OBJ_HEADER_BASE_STRUCT.pack(b"LOBJ", blf.OBJ_HEADER_BASE_STRUCT.size, 1, osize, blf.LOG_CONTAINER))
+            f.write(blf.LOG_CONTAINER_STRUCT.pack(blf.ZLIB_DEFLATE, len(raw)))
+            f.write(comp)
+            f.write(b"\0" * (osize % 4))
+            uncompressed += blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(raw)
+            written += k
+        size = f.tell()
+        f.seek(0)
+        st = blf.timestamp_to_systemtime(T0_UNIX)
+        sp = blf.timestamp_to_systemtime(T0_UNIX + n / rate_fps)
+        header = [b"LOGG", blf.FILE_HEADER_SIZE, 5, 0, 0, 0, 2, 6, 8, 1, size, uncompressed, n, 0, *st, *sp]
+        f.write(blf.FILE_HEADER_STRUCT.pack(*header))
+    return n
+
+
+# ----------------------------------------------------------------------------- one run (child process)
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _open(spec: str, **kw):
+    from bench.bus import open_bus
+
+    return open_bus(spec, **kw)
+
+
+def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtime: int = 0) -> dict:
+    """Replay ``path`` with ``tool`` and measure at a receiver on the same bus."""
+    import can
+
+    from bench.clock import MonotonicClock
+    from bench.logio import read_log
+    from bench.replay import Replayer, ReplayOptions
+
+    asap = math.isinf(speed)
+    ts = None
+    if receive:
+        ts = np.fromiter((m.timestamp for m in read_log(path)), dtype=np.float64)
+    n = len(ts) if ts is not None else 0
+    tx = _open(spec)
+    rx = _open(spec) if receive else None
+    stamp = np.full(n, np.nan)
+    got = [0]
+    done = threading.Event()
+
+    def receiver():
+        recv = rx.recv
+        while True:
+            m = recv(0.2)
+            if m is None:
+                if done.is_set():
+                    return
+                continue
+            seq = int.from_bytes(m.data[:4], "little")
+            if seq < n:
+                stamp[seq] = m.timestamp
+            got[0] += 1
+
+    th = None
+    if receive:
+        th = threading.Thread(target=receiver, name="rx", daemon=True)
+        th.start()
+    if realtime:
+        from bench.replay import set_realtime
+
+        set_realtime(realtime)  # this (sending) thread only; the receiver thread keeps its priority
+    rss_samples: list[tuple[int, float]] = []
+    cpu0 = time.process_time()
+    t_wall0 = time.perf_counter()
+    sent = 0
+    try:
+        if tool == "bench":
+            def progress(st):
+                if not rss_samples or st.frames_sent - rss_samples[-1][0] >= 250_000:
+                    rss_samples.append((st.frames_sent, round(_rss_mb(), 1)))
+
+            opts = ReplayOptions(speed=speed, progress_interval_s=1.0)
+            from bench.cli.replay import DEFAULT_SPIN_US
+
+            clock = MonotonicClock(spin_s=float(os.environ.get("REPLAY_TIMING_SPIN_US", DEFAULT_SPIN_US)) * 1e-6)
+            st = Replayer(lambda: read_log(path), tx, clock, opts, on_progress=None if receive else progress).run()
+            sent = st.frames_sent
+            failed = st.frames_failed
+        else:
+            from can.io.player import MessageSync
+
+            failed = 0
+            with can.LogReader(path) as reader:
+                sync = MessageSync(reader, timestamps=not asap, gap=0.0 if asap else 0.0001, skip=86400)
+                k = 0
+                for message in sync:
+                    if message.is_error_frame:
+                        continue
+                    tx.send(message)
+                    sent += 1
+                    k += 1
+                    if not receive and (k % 250_000) == 0:
+                        rss_samples.append((k, round(_rss_mb(), 1)))
+        t_send = time.perf_counter() - t_wall0
+        cpu_s = time.process_time() - cpu0
+        if receive:
+            deadline = time.monotonic() + 30
+            while got[0] < sent and time.monotonic() < deadline:
+                time.sleep(0.01)
+            done.set()
+            th.join()
+            cpu_s = time.process_time() - cpu0
+    finally:
+        tx.shutdown()
+        if rx is not None:
+            rx.shutdown()
+    out = {"tool": tool, "sent": sent, "failed": failed, "send_s": round(t_send, 4), "peak_rss_mb": round(_peak_rss_mb(), 1)}
+    if not receive:
+        rss_samples.append((sent, round(_rss_mb(), 1)))
+        out["rss_samples"] = rss_samples
+        out["max_fps"] = round(sent / t_send, 1)
+        return out
+    ok = ~np.isnan(stamp)
+    out["received"] = int(got[0])
+    if asap:
+        t = stamp[ok]
+        span = float(t.max() - t.min()) if t.size > 1 else float("nan")
+        out["max_fps"] = round(out["received"] / span, 1) if span > 0 else float("nan")
+        out["cpu_us_per_frame"] = round(cpu_s / max(1, out["received"]) * 1e6, 2)  # sender + receiver threads
+        return out
+    sched = (ts - ts[0]) / speed
+    lat = stamp[ok] - sched[ok]
+    lat -= lat.min()
+    lat_us = lat * 1e6
+    out["lateness_us_p50"] = round(float(np.percentile(lat_us, 50)), 1)
+    out["lateness_us_p99"] = round(float(np.percentile(lat_us, 99)), 1)
+    out["lateness_us_max"] = round(float(lat_us.max()), 1)
+    k = min(100, max(1, lat.size // 10))
+    out["drift_ms"] = round(float(np.median(lat[-k:]) - np.median(lat[:k])) * 1e3, 3)
+    out["late_over_1ms_pct"] = round(float((lat_us > 1000).mean() * 100), 3)
+    return out
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+def _child(tool: str, path: pathlib.Path, speed: float, spec: str, receive: bool = True, realtime: int = 0) -> dict:
+    cmd = [sys.executable, __file__, "--worker", tool, "--path", str(path), "--speed", "max" if math.isinf(speed) else repr(speed),
+           "--bus", spec, "--realtime", str(realtime)] + ([] if receive else ["--no-receive"])
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    if res.returncode != 0:
+        raise SystemExit(f"worker {tool} failed:\n{res.stderr}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _load() -> str:
+    with open("/proc/loadavg") as f:
+        return " ".join(f.read().split()[:3])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="length of the timing recording [s] (default 20)")
+    ap.add_argument("--repeat", type=int, default=3, help="timing runs per tool; the median run is reported (default 3)")
+    ap.add_argument("--bus", default=None, help="bus spec for both tools (default: a fresh virtual bus per run)")
+    ap.add_argument("--big", nargs="?", const=5_000_000, type=int, default=0, metavar="N",
+                    help="also replay an N-frame BLF (default 5,000,000) and N/10 at --speed max, sampling RSS")
+    ap.add_argument("--json", action="store_true", help="print one JSON object {bench: {...}, player: {...}}")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--path", help=argparse.SUPPRESS)
+    ap.add_argument("--speed", default="1", help=argparse.SUPPRESS)
+    ap.add_argument("--no-receive", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--realtime", type=int, default=None, nargs="?", const=50, metavar="PRIO",
+                    help="also run both tools' sending threads under SCHED_FIFO PRIO (default 50; needs root)")
+    args = ap.parse_args()
+    if args.worker:
+        speed = math.inf if args.speed == "max" else float(args.speed)
+        print(json.dumps(worker(args.worker, args.path, speed, args.bus, not args.no_receive, args.realtime or 0)))
+        return 0
+
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="replay-timing-"))
+    load_before = _load()
+    traffic = tmp / "traffic.blf"
+    n = write_traffic_blf(traffic, args.seconds)
+    rate = n / args.seconds
+    dense = tmp / "dense.blf"
+    write_dense_blf(dense, 200_000)
+
+    def spec(i):
+        return args.bus or f"virtual:timing-{os.getpid()}-{i}"
+
+    modes = [0] + ([args.realtime] if args.realtime else [])
+    tools = [(t, rt) for rt in modes for t in ("bench", "player")]
+    runs: dict[tuple[str, int], list[dict]] = {k: [] for k in tools}
+    for r in range(args.repeat):
+        for tool, rt in tools:  # interleaved, so all see the same load
+            runs[(tool, rt)].append(_child(tool, traffic, 1.0, spec(f"{tool}{rt}-{r}"), realtime=rt))
+    maxrun = {tool: _child(tool, dense, math.inf, spec(f"{tool}max")) for tool in ("bench", "player")}
+
+    def median_run(rs):
+        order = sorted(rs, key=lambda d: d["lateness_us_p99"])
+        return order[len(order) // 2]
+
+    result: dict[str, dict] = {}
+    for tool, rt in tools:
+        m = dict(median_run(runs[(tool, rt)]))
+        mx = maxrun[tool]
+        lossless = mx["received"] == mx["sent"] and mx.get("failed", 0) == 0
+        result[tool + ("_realtime" if rt else "")] = {
+            "sent": m["sent"], "received": m["received"],
+            "lateness_us_p50": m["lateness_us_p50"], "lateness_us_p99": m["lateness_us_p99"],
+            "lateness_us_max": m["lateness_us_max"], "drift_ms": m["drift_ms"],
+            "max_fps": mx["max_fps"] if lossless else 0.0,
+            "max_fps_sent": mx["sent"], "max_fps_received": mx["received"],
+            "max_fps_cpu_us_per_frame": mx["cpu_us_per_frame"],
+            "peak_rss_mb": max(m["peak_rss_mb"], mx["peak_rss_mb"]),
+            "late_over_1ms_pct": m["late_over_1ms_pct"],
+            "p99_all_runs": [d["lateness_us_p99"] for d in runs[(tool, rt)]],
+        }
+    big = {}
+    if args.big:
+        for frames in (args.big // 10, args.big):
+            p = tmp / f"big-{frames}.blf"
+            write_dense_blf(p, frames)
+            mb = p.stat().st_size / 2**20
+            res = _child("bench", p, math.inf, spec(f"big{frames}"), receive=False)
+            big[str(frames)] = {"file_mb": round(mb, 1), "peak_rss_mb": res["peak_rss_mb"], "fps": res["max_fps"],
+                                "rss_samples": res["rss_samples"], "sent": res["sent"]}
+            p.unlink()
+        result["bench"]["big"] = big
+    meta = {"recording_frames": n, "recording_fps": round(rate, 1), "recording_s": args.seconds, "repeat": args.repeat,
+            "bus": args.bus or "virtual (fresh channel per run)", "load_before": load_before, "load_after": _load(),
+            "machine": "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]}
+    for f in tmp.iterdir():
+        f.unlink()
+    tmp.rmdir()
+
+    if args.json:
+        print(json.dumps({**result, "meta": meta}))
+        return 0
+    print(f"replay timing: {n:,} frames over {args.seconds:g} s ({rate:,.0f} frames/s, 150 ids, bursts of 20), "
+          f"bus {meta['bus']}, {args.repeat} runs each (median shown), load {load_before} -> {meta['load_after']}")
+    for rt in modes:
+        sfx = "_realtime" if rt else ""
+        if rt:
+            print(f"\nboth sending threads under SCHED_FIFO priority {rt}:")
+        _table(result["bench" + sfx], result["player" + sfx])
+    for frames, d in big.items():
+        samples = ", ".join(f"{k:,}: {v} MB" for k, v in d["rss_samples"])
+        print(f"big file: {int(frames):,} frames, {d['file_mb']:.0f} MB BLF at --speed max: {d['fps']:,.0f} frames/s, "
+              f"peak RSS {d['peak_rss_mb']:.1f} MB (RSS after frames sent — {samples})")
+    print("(shared 2-core VM: other jobs were running; see the load average above)")
+    return 0
+
+
+def _table(b: dict, p: dict) -> None:
+    print(f"{'':28}{'bench':>14}{'python-can player':>20}")
+    rows = [
+        ("frames sent / received", f"{b['sent']:,}/{b['received']:,}", f"{p['sent']:,}/{p['received']:,}"),
+        ("lateness p50 [µs]", f"{b['lateness_us_p50']:,.1f}", f"{p['lateness_us_p50']:,.1f}"),
+        ("lateness p99 [µs]", f"{b['lateness_us_p99']:,.1f}", f"{p['lateness_us_p99']:,.1f}"),
+        ("lateness max [µs]", f"{b['lateness_us_max']:,.1f}", f"{p['lateness_us_max']:,.1f}"),
+        ("frames > 1 ms late [%]", f"{b['late_over_1ms_pct']:.3f}", f"{p['late_over_1ms_pct']:.3f}"),
+        ("drift at end [ms]", f"{b['drift_ms']:.3f}", f"{p['drift_ms']:.3f}"),
+        ("max frames/s, no loss", f"{b['max_fps']:,.0f}", f"{p['max_fps']:,.0f}"),
+        ("  CPU per frame [µs] (tx+rx)", f"{b['max_fps_cpu_us_per_frame']:.2f}", f"{p['max_fps_cpu_us_per_frame']:.2f}"),
+        ("peak RSS [MB]", f"{b['peak_rss_mb']:.1f}", f"{p['peak_rss_mb']:.1f}"),
+        ("p99 of each run [µs]", " ".join(f"{x:,.0f}" for x in b["p99_all_runs"]), " ".join(f"{x:,.0f}" for x in p["p99_all_runs"])),
+    ]
+    for name, x, y in rows:
+        print(f"{name:28}{x:>14}{y:>20}")
+    ratio = p["lateness_us_p99"] / b["lateness_us_p99"] if b["lateness_us_p99"] > 0 else math.inf
+    print(f"targets: p99 bench <= player/5: {'met' if ratio >= 5 else 'NOT met'} (player/bench = {ratio:.1f}); "
+          f"zero loss: {'met' if b['sent'] == b['received'] and b['max_fps'] > 0 else 'NOT met'}; "
+          f">= 20,000 frames/s: {'met' if b['max_fps'] >= 20_000 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
