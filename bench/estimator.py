@@ -39,14 +39,16 @@ from scipy import signal as sps
 
 from bench.decode import FrameDecoder
 from bench.errors import ParameterError
-from bench.forces import LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, prop_torque_electric
+from bench.forces import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, _range_nm,
+                          prop_torque_electric)
 from bench.rls import RoadLoadRLS
 
 __all__ = ["FextSample", "RealtimeEstimator", "SosFilter", "STALE_BITS"]
 
 #: StaleMask bit of each role (dbc/bench.dbc, BENCH_FEXT): the diesel's engine speed shares
 #: the clutch bit, since both feed the clutch/neutral handling.
-STALE_BITS = {"speed": 0, "brake_pressure": 1, "motor_torque": 2, "prop_torque": 2, "clutch": 3, "engine_speed": 3}
+STALE_BITS = {"speed": 0, "brake_pressure": 1, "motor_torque": 2, "prop_torque": 2, "engine_torque": 2, "clutch": 3,
+              "engine_speed": 3}
 
 
 class SosFilter:
@@ -120,7 +122,8 @@ class RealtimeEstimator:
 
     def __init__(self, profile, *, rate_hz: float = 100.0, cutoff_hz: float = 2.0, order: int = 2,
                  stale_factor: float = 10.0, correct_diesel: bool = True, rls_every: int = 10,
-                 mass_compensate_kg: float | None = None) -> None:
+                 mass_compensate_kg: float | None = None, inertia: DriveInertia | None = None,
+                 auto_zero: bool = True, engine_balance: bool = True) -> None:
         if not rate_hz > 0:
             raise ParameterError(f"rate_hz must be > 0 (got {rate_hz})")
         if not 0 < cutoff_hz < rate_hz / 2:
@@ -141,13 +144,30 @@ class RealtimeEstimator:
         elif self.kind == "diesel":
             self.torque_role = "prop_torque"
             self.needed = ["speed", "brake_pressure", "prop_torque"] + [r for r in ("clutch", "engine_speed") if r in profile.signals]
+            if correct_diesel and engine_balance and "engine_torque" in profile.signals and "engine_speed" in profile.signals:
+                self.needed.append("engine_torque")
         else:
             raise ParameterError(f"{profile.path}: unknown vehicle kind {profile.kind!r}")
         missing = [r for r in self.needed if r not in profile.signals]
         if missing:
             raise ParameterError(f"{profile.path}: the estimator needs signal(s) for {', '.join(missing)}")
         self.aux_roles = [r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals]
-        self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + [r for r in ("engine_torque",) if r in profile.signals])
+        extra = [r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed]
+        self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + extra)
+        inertia = inertia or DriveInertia()
+        self.m_eff = self.m + inertia.wheels_kgm2 / self.r ** 2
+        if self.kind == "electric":
+            self.m_eff += inertia.drive_kgm2 * (float(profile.gear_ratio) / self.r) ** 2
+        self.balance = "engine_torque" in self.needed
+        # auto-zero of the torque signal at rest (see bench.forces.standstill_offset): running mean
+        self.auto_zero = auto_zero
+        self._zero_role = "motor_torque" if self.kind == "electric" else ("engine_torque" if "engine_torque" in profile.signals else None)
+        self._zero_limit = 0.01 * _range_nm(profile, self._zero_role) if self._zero_role else 0.0
+        self._zero_bin = 0.01
+        self._zero_hist = [0] * max(1, int(4.0 * self._zero_limit / self._zero_bin) + 1)
+        self._zero_n = 0
+        self.torque_offset_nm = 0.0
+        self._eng = (None, 0.0, 0.0)  # (rx time, rad/s, rad/s²) of the last engine-speed sample
         self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
         self.stale_factor = stale_factor
         self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
@@ -166,7 +186,8 @@ class RealtimeEstimator:
         self.mass_comp_n = 0.013 * 9.81 * float(mass_compensate_kg) if mass_compensate_kg else 0.0
         self.corrector = None
         if self.kind == "diesel" and correct_diesel:
-            self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r)
+            self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r,
+                                                   engine_inertia_kgm2=inertia.drive_kgm2)
         self.trans_eff_diesel = getattr(profile, "trans_eff", None) if self.kind == "diesel" else None
         self.counts = EstimatorCounts(stale_events={r: 0 for r in self.needed}, stale_steps={r: 0 for r in self.needed})
         self._was_stale = {r: True for r in self.needed}
@@ -228,13 +249,19 @@ class RealtimeEstimator:
         t_brake = self.c_brake * p if p > 0.0 and v_raw * 3.6 > STOPPED_KMH else 0.0  # see bench.forces
         sig = self.value[self.torque_role]
         state = None
+        if self.auto_zero and self._zero_role is not None:
+            self._learn_zero(v_raw)
         if self.kind == "electric":
-            t_prop = prop_torque_electric(sig, self.profile.gear_ratio, self.profile.trans_eff)
+            t_prop = prop_torque_electric(sig - self.torque_offset_nm, self.profile.gear_ratio, self.profile.trans_eff)
         else:
             t_prop = sig
             if self.corrector is not None:
                 clutch = self.value.get("clutch", 0.0) >= 0.5
-                t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, self.value.get("engine_speed"))
+                rpm = self.value.get("engine_speed")
+                alpha = self._engine_accel()
+                self.corrector.crank_offset_nm = self.torque_offset_nm
+                t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
+                                                       self.value.get("engine_torque") if self.balance else None)
             eff = self.trans_eff_diesel
             if eff:
                 t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff
@@ -256,7 +283,7 @@ class RealtimeEstimator:
         tb_mid = 0.5 * (tb_f + ptb)
         moving = v_mid * 3.6 > MOVING_KMH
         if moving:
-            t_ext = tp_mid - tb_mid - self.m * self.r * accel
+            t_ext = tp_mid - tb_mid - self.m_eff * self.r * accel
             f_ext = t_ext / self.r + self.mass_comp_n
             t_ext = f_ext * self.r
         else:
@@ -280,6 +307,50 @@ class RealtimeEstimator:
                          state, last_in)
         self.last = out
         return out
+
+    def _learn_zero(self, v_raw: float) -> None:
+        """Median of the torque signal over samples at rest; adopted after 1 s if it is small."""
+        if v_raw * 3.6 > STOPPED_KMH:
+            return
+        x = self.value.get(self._zero_role)
+        if x is None:
+            return
+        if self.kind == "electric":
+            w = self.value.get("motor_speed")
+            if w is not None and abs(w) >= 10.0:
+                return
+        else:
+            rpm = self.value.get("engine_speed")
+            if rpm is None or not 500.0 < rpm < 1100.0:
+                return
+        # median by a fixed histogram (0.01 Nm bins over ±2× the accepted range; outside: end bins)
+        h = self._zero_hist
+        nb = len(h)
+        i = int((x + 2.0 * self._zero_limit) / self._zero_bin)
+        h[0 if i < 0 else (nb - 1 if i >= nb else i)] += 1
+        self._zero_n += 1
+        if self._zero_n >= self.rate_hz and self._zero_n % int(self.rate_hz) == 0:
+            half = self._zero_n / 2.0
+            acc = 0
+            for k, c in enumerate(h):
+                acc += c
+                if acc >= half:
+                    med = (k + 0.5) * self._zero_bin - 2.0 * self._zero_limit
+                    self.torque_offset_nm = med if abs(med) <= self._zero_limit else 0.0
+                    break
+
+    def _engine_accel(self) -> float:
+        """dω_e/dt from the last two engine-speed frames, by their receive times [rad/s²]."""
+        t = self.rx_s.get("engine_speed")
+        if t is None:
+            return 0.0
+        t_prev, w_prev, alpha = self._eng
+        if t != t_prev:
+            w = self.value["engine_speed"] * (math.pi / 30.0)
+            if t_prev is not None and t - t_prev > 1e-4:
+                alpha = (w - w_prev) / (t - t_prev)
+            self._eng = (t, w, alpha)
+        return self._eng[2]
 
     def _emit_invalid(self, now_s: float, mask: int, last_in: float) -> FextSample:
         self.counts.invalid_steps += 1
@@ -322,6 +393,7 @@ class RealtimeEstimator:
             "stale_events": dict(c.stale_events), "stale_steps": dict(c.stale_steps),
             "decode": self.decoder.stats.as_dict(), "delay_ms": round(self.delay_s * 1e3, 1),
             "diesel_states_steps": dict(self.corrector.counts) if self.corrector is not None else None,
+            "torque_zero_offset_nm": self.torque_offset_nm, "effective_mass_kg": round(self.m_eff, 1),
         }
 
 

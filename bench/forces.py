@@ -54,6 +54,8 @@ from bench.errors import ParameterError, RecordingError
 
 __all__ = [
     "ForceTrace",
+    "DriveInertia",
+    "standstill_offset",
     "DriveStats",
     "DieselTorqueCorrector",
     "forces_from_log",
@@ -130,7 +132,7 @@ class DieselTorqueCorrector:
 
     def __init__(self, gear_ratios: Sequence[float], final_drive: float, wheel_radius_m: float, *,
                  tol: float = 0.05, slip_hold_s: float = 1.5, launch_kmh: float = 12.0,
-                 standstill_kmh: float = 1.0) -> None:
+                 standstill_kmh: float = 1.0, engine_inertia_kgm2: float = 0.0) -> None:
         if not gear_ratios or final_drive is None or not final_drive > 0:
             raise ParameterError("diesel torque correction needs gear_ratios and a positive final_drive")
         self.total = sorted((float(g) * float(final_drive) for g in gear_ratios), reverse=True)
@@ -142,6 +144,10 @@ class DieselTorqueCorrector:
         self.gear = 0  # index into self.total of the last locked gear (0 = first)
         self.t_locked = -math.inf
         self.shifted = False  # the clutch was pressed since the last locked sample
+        self.j_engine = float(engine_inertia_kgm2)
+        self.lock_tol = 0.01  # ratio match that overrides a pressed clutch switch
+        self.crank_offset_nm = 0.0  #: zero offset of the ECU's crank torque (auto-zero at idle)
+        self.ratio_used = 0.0  #: total ratio the last sample's torque was carried through (0: none)
         self.counts = {name: 0 for name in STATE_NAMES.values()}
 
     def reset(self) -> None:
@@ -150,30 +156,94 @@ class DieselTorqueCorrector:
         self.shifted = False
 
     def correct(self, t_s: float, signal_nm: float, speed_mps: float, clutch_pressed: bool,
-                engine_rpm: float | None) -> tuple[float, int]:
-        """Corrected wheel-axle torque [Nm] and the state code for one sample at ``t_s`` [s]."""
+                engine_rpm: float | None, engine_accel_radps2: float = 0.0,
+                engine_torque_nm: float | None = None) -> tuple[float, int]:
+        """Corrected wheel-axle torque [Nm] and the state code for one sample at ``t_s`` [s].
+
+        ``engine_accel_radps2`` (dω_e/dt) removes the torque that accelerates the engine's own
+        inertia (``engine_inertia_kgm2``) from what reaches the wheels; the ECU's signal keeps it.
+
+        With ``engine_torque_nm`` (the ECU's crank-torque estimate) the torque is rebuilt by the
+        engine's own balance instead: the clutch passes ``T_crank − J_e·dω_e/dt`` whatever the
+        pedal switch says (an open clutch passes ≈ 0 by that balance, a slipping one its
+        capacity, a closed one everything), times the ratio of the engaged gear: the matched
+        one, first gear when starting off, the held or next gear through a shift (rules as
+        above), none in neutral. This also covers the bite point the "rough" switch still
+        reports as pressed, and starting off, where the speed ratio is meaningless.
+        """
+        self.ratio_used = 0.0
+        if engine_torque_nm is not None and engine_rpm is not None and engine_rpm == engine_rpm:
+            state, ratio = self._balance_ratio(t_s, speed_mps, clutch_pressed, engine_rpm)
+            self.counts[STATE_NAMES[state]] += 1
+            self.ratio_used = ratio
+            t_clutch = engine_torque_nm - self.crank_offset_nm - self.j_engine * engine_accel_radps2
+            return t_clutch * ratio, state
         state, out = self._correct(t_s, signal_nm, speed_mps, clutch_pressed, engine_rpm)
         self.counts[STATE_NAMES[state]] += 1
+        if self.ratio_used:
+            # out was T_est·G; take off the offset and the engine's inertia torque, both at the crank
+            out -= (self.crank_offset_nm + self.j_engine * engine_accel_radps2) * self.ratio_used
         return out, state
 
-    def _correct(self, t_s, signal_nm, speed_mps, clutch_pressed, engine_rpm):
+    def _balance_ratio(self, t_s, speed_mps, clutch_pressed, engine_rpm) -> tuple[int, float]:
+        """State and the total ratio the clutch torque reaches the wheels through (engine balance)."""
+        total = self.total
+        w_e = engine_rpm * (math.pi / 30.0)
+        if speed_mps < self.launch_mps:
+            g_act = w_e * self.r / speed_mps if speed_mps > 0.05 else math.inf
+            if abs(g_act - total[0]) <= self.tol * total[0]:
+                self._lock(t_s, 0)
+                return LOCKED, g_act
+            # starting off (or creeping) in first; an open clutch passes ~0 by the balance itself
+            self.gear, self.shifted, self.t_locked = 0, False, t_s
+            return (STANDSTILL if speed_mps < self.standstill_mps else SLIP), total[0]
+        g_act = w_e * self.r / speed_mps
+        for k, gk in enumerate(total):
+            if abs(g_act - gk) <= self.tol * gk:
+                self._lock(t_s, k)
+                return LOCKED, g_act
         if clutch_pressed:
-            # a gear change may follow: the gear held so far is no longer known
             self.shifted = True
-            self.t_locked = t_s  # the slip allowance counts from the clutch release
-            return CLUTCH, 0.0
+            self.t_locked = t_s
+        if (t_s - self.t_locked) <= self.slip_hold_s:
+            if self.shifted:
+                k = next((i for i, gk in enumerate(total) if gk <= g_act), len(total) - 1)
+            else:
+                k = self.gear
+            return (CLUTCH if clutch_pressed else SLIP), total[k]
+        return NEUTRAL, 0.0
+
+    def _lock(self, t_s: float, k: int) -> None:
+        self.gear = k
+        self.t_locked = t_s
+        self.shifted = False
+
+    def _correct(self, t_s, signal_nm, speed_mps, clutch_pressed, engine_rpm):
         if engine_rpm is None or engine_rpm != engine_rpm:
+            if clutch_pressed:
+                return CLUTCH, 0.0
             return NO_RATIO, signal_nm
         if speed_mps < self.standstill_mps:
             return STANDSTILL, 0.0
         g_act = (engine_rpm * (math.pi / 30.0)) * self.r / speed_mps
         total = self.total
         tol = self.tol
+        if clutch_pressed:
+            # the switch is rough (thesis 4.3.1): it reads pressed through part of the bite
+            # point. A ratio that matches a gear means the plates grip; else torque is 0.
+            for k, gk in enumerate(total):
+                if abs(g_act - gk) <= self.lock_tol * gk:
+                    self.ratio_used = g_act
+                    return LOCKED, signal_nm
+            self.shifted = True  # a gear change may follow: the held gear is no longer known
+            self.t_locked = t_s  # the slip allowance counts from the clutch release
+            return CLUTCH, 0.0
         for k, gk in enumerate(total):
             if abs(g_act - gk) <= tol * gk:
                 self.gear = k
                 self.t_locked = t_s
                 self.shifted = False
+                self.ratio_used = g_act
                 return LOCKED, signal_nm
         launching = speed_mps < self.launch_mps and g_act > total[0]
         if launching:
@@ -185,6 +255,7 @@ class DieselTorqueCorrector:
                 k = next((i for i, gk in enumerate(total) if gk <= g_act), len(total) - 1)
             else:
                 k = self.gear  # slip before a clutch press: still the gear last locked
+            self.ratio_used = total[k]
             return SLIP, signal_nm * total[k] / g_act
         return NEUTRAL, 0.0
 
@@ -323,7 +394,9 @@ def cumulative_fuel(values_ul: np.ndarray) -> tuple[np.ndarray, int]:
 
 def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
                     order: int = 2, lenient: bool = False, mass_compensate_kg: float | None = None,
-                    stale_factor: float = 10.0, correct_diesel: bool = True) -> ForceTrace:
+                    stale_factor: float = 10.0, correct_diesel: bool = True,
+                    inertia: "DriveInertia | None" = None, auto_zero: bool = True,
+                    engine_balance: bool = True) -> ForceTrace:
     """F_ext of one drive (one recording, or the consecutive files of one drive) [N].
 
     :param paths: a recording path or a list of them (read through :func:`bench.logio.read_log`).
@@ -336,6 +409,13 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     :param stale_factor: a needed signal older than this many cycle times marks samples invalid.
     :param correct_diesel: apply :class:`DieselTorqueCorrector` (False passes the raw signal on,
         for comparison).
+    :param inertia: rotating inertias of the logged car (:class:`DriveInertia`); None is the
+        thesis's method (body mass only).
+    :param auto_zero: remove the torque signal's zero offset, read while standing still
+        (see :func:`standstill_offset`).
+    :param engine_balance: diesel with an engine-torque signal: rebuild the wheel torque from
+        the engine's balance (:meth:`DieselTorqueCorrector.correct`) instead of the ECU's
+        propulsion-torque signal.
     :raises RecordingError: unreadable file, or no valid frames of a needed signal.
     :raises ParameterError: bad dt/cutoff or profile constants.
     """
@@ -377,8 +457,19 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
                    "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats}}
     diesel_state = None
     t_prop_signal = None
+    inertia = inertia or DriveInertia()
+    m_eff = m + inertia.wheels_kgm2 / r ** 2
+    stopped = speed_mps_raw * 3.6 <= STOPPED_KMH
     if profile.kind == "electric":
         t_motor = _interp(series["motor_torque"], t_abs)
+        m_eff += inertia.drive_kgm2 * (float(profile.gear_ratio) / r) ** 2
+        if auto_zero:
+            mspd = _interp(series.get("motor_speed"), t_abs)
+            at_rest = stopped if mspd is None else stopped & (np.abs(mspd) < 10.0)
+            off, why = standstill_offset(t_motor, at_rest, dt_s, _range_nm(profile, "motor_torque"))
+            notes["torque_zero_offset_nm"] = off if why is None else why
+            if why is None:
+                t_motor = t_motor - off
         t_prop_raw = prop_torque_electric(t_motor, float(profile.gear_ratio), float(profile.trans_eff))
         notes["efficiency_rule"] = "motoring T·g·η, regenerating T·g/η"
     else:
@@ -386,7 +477,19 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
         clutch = _hold(series.get("clutch"), t_abs)
         eng = _interp(series.get("engine_speed"), t_abs)
         if correct_diesel:
-            t_prop_raw, diesel_state, counts = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch, eng)
+            offset = 0.0
+            if auto_zero and "engine_torque" in series and eng is not None:
+                idle = stopped & (eng > 500.0) & (eng < 1100.0)
+                off, why = standstill_offset(_interp(series["engine_torque"], t_abs), idle, dt_s,
+                                             _range_nm(profile, "engine_torque"))
+                notes["torque_zero_offset_nm"] = off if why is None else why
+                offset = off if why is None else 0.0
+            alpha_e = None if eng is None else np.gradient(eng * (math.pi / 30.0), dt_s)
+            t_eng = _interp(series.get("engine_torque"), t_abs) if engine_balance else None
+            notes["diesel_method"] = "engine balance (EngTrq − J_e·dω/dt) × gear" if t_eng is not None and eng is not None \
+                else "propulsion-torque signal, clutch/slip/neutral rules"
+            t_prop_raw, diesel_state, counts = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch, eng,
+                                                               alpha_e, inertia.drive_kgm2, offset, t_eng)
             notes["diesel_states_s"] = {k: round(v * dt_s, 2) for k, v in counts.items()}
         else:
             t_prop_raw = t_prop_signal.copy()
@@ -409,7 +512,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     moving = speed_pos * 3.6 > MOVING_KMH
     # standing still, the brakes (and a creeping motor against them) hold the car: their
     # static torque is no road load, so F_ext is 0 there by definition
-    t_ext = np.where(moving, tp_f - tb_f - m * r * accel, 0.0)
+    t_ext = np.where(moving, tp_f - tb_f - m_eff * r * accel, 0.0)
+    notes["effective_mass_kg"] = round(m_eff, 1)
     f_ext = t_ext / r
     comp_n = 0.0
     if mass_compensate_kg:
@@ -419,7 +523,7 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (speed_pos[1:] + speed_pos[:-1]) * dt_s)])
 
     trace = ForceTrace(
-        t_s=t_abs - t_abs[0], dist_m=dist, speed_mps=speed_pos, accel_mps2=accel, t_prop_nm=tp_f,
+        t_s=np.arange(n) * dt_s, dist_m=dist, speed_mps=speed_pos, accel_mps2=accel, t_prop_nm=tp_f,
         t_brake_nm=tb_f, t_ext_nm=t_ext, f_ext_n=f_ext, moving=moving, valid=valid,
         t_prop_raw_nm=t_prop_raw, t_prop_signal_nm=t_prop_signal, diesel_state=diesel_state,
         source=[str(p) for p in plist], t0_log_s=float(t_abs[0]), profile=str(getattr(profile, "name", "")), kind=profile.kind,
@@ -442,16 +546,59 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     return trace
 
 
-def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm):
-    corr = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, profile.wheel_radius_m)
+def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm, alpha_e, j_engine, offset_nm, t_eng=None):
+    corr = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, profile.wheel_radius_m,
+                                 engine_inertia_kgm2=j_engine)
+    corr.crank_offset_nm = offset_nm
     out = np.empty_like(t_sig)
     states = np.empty(len(t_sig), dtype=np.int8)
-    cl = clutch if clutch is not None else np.zeros(len(t_sig))
-    er = eng_rpm.tolist() if eng_rpm is not None else [None] * len(t_sig)
+    n = len(t_sig)
+    cl = clutch if clutch is not None else np.zeros(n)
+    er = eng_rpm.tolist() if eng_rpm is not None else [None] * n
+    al = alpha_e.tolist() if alpha_e is not None else [0.0] * n
+    te = t_eng.tolist() if t_eng is not None else [None] * n
     correct = corr.correct
-    for i, (t, x, v, c, e) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(), er)):
-        out[i], states[i] = correct(t, x, v, c >= 0.5, e)
+    for i, (t, x, v, c, e, a, q) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(), er, al, te)):
+        out[i], states[i] = correct(t, x, v, c >= 0.5, e, a, q)
     return out, states, corr.counts
+
+
+@dataclasses.dataclass(frozen=True)
+class DriveInertia:
+    """Rotating inertias of the logged car, which the thesis's m·a leaves out [kg·m²].
+
+    ``wheels_kgm2``: all wheels with tyres (adds J/r² to the mass). ``drive_kgm2``: electric,
+    the motor rotor and reduction input (adds J·(g/r)²); diesel, the crankshaft and flywheel,
+    whose torque ``J·dω_e/dt`` is in the ECU's crank torque but never reaches the wheels.
+    """
+
+    wheels_kgm2: float = 0.0
+    drive_kgm2: float = 0.0
+
+
+def _range_nm(profile, role: str) -> float:
+    ref = profile.signals[role]
+    sig = profile.db.get_message_by_name(ref.message).get_signal_by_name(ref.signal)
+    return max(abs(sig.minimum or 0.0), abs(sig.maximum or 0.0)) or 1000.0
+
+
+def standstill_offset(values: np.ndarray, at_rest: np.ndarray, dt_s: float, range_nm: float,
+                      *, min_s: float = 1.0, max_frac: float = 0.01) -> tuple[float, str | None]:
+    """Zero offset of a torque signal from samples where the machine delivers none [Nm].
+
+    At rest (car stopped, electric machine not turning; diesel idling at a standstill, whose
+    governor holds the crank's net torque at zero) the signal should read 0, so its median
+    there is its offset. Returns ``(offset, None)``, or ``(0.0, reason)`` when there is less
+    than ``min_s`` of rest, or the reading exceeds ``max_frac`` of the signal's range (a
+    creeping car, not an offset).
+    """
+    n = int(np.count_nonzero(at_rest))
+    if n * dt_s < min_s:
+        return 0.0, f"not applied: {n * dt_s:.1f} s at rest"
+    off = float(np.median(values[at_rest]))
+    if abs(off) > max_frac * range_nm:
+        return 0.0, f"not applied: {off:.2f} Nm at rest exceeds {max_frac:.0%} of the range (creep torque?)"
+    return off, None
 
 
 # --------------------------------------------------------------------------------------
