@@ -22,7 +22,7 @@ class Histogram:
     geometric centre (±0.5 %), ``max_us``/``min_us`` are exact.
     """
 
-    __slots__ = ("_counts", "count", "max_us", "min_us", "sum_us")
+    __slots__ = ("_counts", "count", "max_us", "min_us", "nonfinite", "sum_us")
 
     def __init__(self) -> None:
         self._counts = [0] * _N_BUCKETS
@@ -30,10 +30,12 @@ class Histogram:
         self.sum_us = 0.0
         self.max_us = 0.0
         self.min_us = math.inf
+        self.nonfinite = 0  #: NaN/inf values offered and not recorded (a caller's bug, counted)
 
     def add_us(self, value_us: float) -> None:
-        """Record one value [µs]; negative values count as 0."""
-        if value_us != value_us:  # NaN is a caller bug; don't poison the figures
+        """Record one value [µs]; negative values count as 0, NaN and inf are only counted."""
+        if not math.isfinite(value_us):  # don't poison the figures; visible in .nonfinite
+            self.nonfinite += 1
             return
         v = value_us if value_us > 0.0 else 0.0
         i = int(math.log(v) / _LOG_RATIO) + 1 if v >= 1.0 else 0
@@ -57,6 +59,7 @@ class Histogram:
             if c:
                 self._counts[i] += c
         self.count += other.count
+        self.nonfinite += other.nonfinite
         self.sum_us += other.sum_us
         self.max_us = max(self.max_us, other.max_us)
         self.min_us = min(self.min_us, other.min_us)

@@ -24,6 +24,9 @@ def test_empty_sub_microsecond_and_negative():
     assert h.percentile_us(99) == 0.0
     h.add_us(-5.0)
     h.add_us(0.2)
+    h.add_us(float("inf"))
+    h.add_s(float("nan"))
+    assert h.nonfinite == 2
     assert h.count == 2 and h.max_us == 0.2 and h.percentile_us(50) <= 0.5
     with pytest.raises(ValueError):
         h.percentile_us(101)
