@@ -245,3 +245,26 @@ def test_tmux_wide_terminal_shows_every_panel(recording, tmp_path):
         assert rc_file.read_text().strip() == "0"
     finally:
         session.close()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
+def test_sigterm_stops_the_dashboard_cleanly(recording, tmp_path):
+    import os
+    import signal as _signal
+
+    pid_file = tmp_path / "pid"
+    cmd = (f"echo $$ > {shlex.quote(str(pid_file))}; exec env -u COLUMNS -u LINES {shlex.quote(sys.executable)} "
+           f"-m bench dash --from-log {shlex.quote(str(recording))} --loop 0")
+    session = Tmux(cmd, 80, 24)
+    try:
+        session.run("set-option", "-t", "dash", "remain-on-exit", "on")
+        _wait_for(session, lambda t: "BENCH_FEXT" in t)
+        os.kill(int(pid_file.read_text()), _signal.SIGTERM)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and session.run("display", "-p", "-t", "dash", "#{pane_dead}").strip() != "1":
+            time.sleep(0.1)
+        assert session.run("display", "-p", "-t", "dash", "#{pane_dead_status}").strip() == "0"
+        assert "BENCH_FEXT" not in session.capture()  # the alternate screen was left
+    finally:
+        session.close()

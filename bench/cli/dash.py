@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import signal
 import threading
 import uuid
 
@@ -181,6 +182,12 @@ def run(args: argparse.Namespace) -> int:
     if not args.bitrate:
         bus_name += f" (bitrate assumed {bitrate / 1000:g} kbit/s)"
     bus = can.Bus(interface="virtual", channel=feeder.channel) if feeder is not None else bus_from_args(args)
+    stop = threading.Event()
+    old_term = None
+    try:
+        old_term = signal.signal(signal.SIGTERM, lambda *_: stop.set())  # leave the terminal as it was
+    except ValueError:  # not the main thread (tests)
+        pass
     try:
         from bench.frames import BenchCodec
 
@@ -189,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
             feeder.start()
         run_dashboard(
             bus,
+            stop_event=stop,
             send=None if guard.listen_only else guard.send,
             listen_only=guard.listen_only,
             note=note,
@@ -204,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
             ascii_only=True if args.ascii else None,
         )
     finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
         if feeder is not None:
             feeder.close()
         bus.shutdown()
