@@ -5,10 +5,11 @@
 * :class:`TxGuard` is the only way a node transmits: it refuses, in code, any frame
   whose id is not in the node's allow-list, and everything when listen-only.
 * :class:`PeriodicRunner` calls ``step(t)`` at ``t0 + k·period`` on an injected
-  :class:`~bench.clock.Clock` (absolute deadlines, so no drift), measures lateness
-  and compute time in constant memory, and when it falls more than a whole period
-  behind it skips the missed ticks (counted as deadline misses) instead of
-  bunching them up.
+  :class:`~bench.clock.Clock` (absolute deadlines, so no drift) and measures lateness
+  and compute time in constant memory. After a short stall (GC, the GIL, the OS) it
+  catches up, running the overdue ticks back to back, so a plant's simulated time
+  stays equal to the clock's; after a stall longer than ``max_catch_up_s`` it skips
+  the overdue ticks instead (counted as deadline misses).
 * :func:`check_ids_free` listens before a node first transmits on a bus that is
   not virtual, and refuses to start if another node already sends an id we own.
 """
@@ -150,18 +151,22 @@ class PeriodicRunner:
     """Call ``step(t)`` every ``period_s`` against absolute deadlines on ``clock``.
 
     A step that starts more than ``late_s`` after its deadline counts as late (default:
-    a tenth of the period). When a step ends after the next deadline has already
-    passed by a whole period, the ticks in between are skipped and counted in
-    ``missed_deadlines``; ``step`` receives the deadline it serves, so simulated time
-    stays on the grid.
+    a tenth of the period). Ticks that are overdue after a step are run back to back
+    (each late) while the backlog is at most ``max_catch_up_s``; a larger backlog is
+    skipped and counted in ``missed_deadlines`` (``max_catch_up_s=0``: always skip).
+    ``step`` receives the deadline it serves, so simulated time stays on the grid.
     """
 
-    def __init__(self, period_s: float, clock: Clock, *, late_s: float | None = None) -> None:
+    def __init__(self, period_s: float, clock: Clock, *, late_s: float | None = None,
+                 max_catch_up_s: float = 0.5) -> None:
         if not period_s > 0:
             raise ValueError("period_s must be > 0")
+        if max_catch_up_s < 0:
+            raise ValueError("max_catch_up_s must be >= 0")
         self.period_s = float(period_s)
         self.clock = clock
         self.late_s = self.period_s / 10 if late_s is None else late_s
+        self.max_catch_up_s = float(max_catch_up_s)
         self.stats = RunnerStats(self.period_s)
 
     def run(
@@ -189,8 +194,8 @@ class PeriodicRunner:
             st.compute.add_s(ended - began)
             st.steps += 1
             k += 1
-            behind = int((ended - start) / period) - k
-            if behind >= 1:
+            behind = int((ended - start) / period) - k  # ticks whose deadline is a period past
+            if behind >= 1 and behind * period > self.max_catch_up_s:
                 st.missed_deadlines += behind
                 k += behind
         return st

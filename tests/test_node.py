@@ -22,16 +22,27 @@ def test_runner_hits_absolute_deadlines_without_drift():
     assert st.compute.percentile_us(50) == pytest.approx(400, rel=0.011)
 
 
-def test_runner_skips_and_counts_missed_deadlines():
-    clock = FakeClock(0.0)
-    seen = []
-
+def _overrun_at_third_step(clock, seen):
     def step(t):
         seen.append(round(t, 6))
         if len(seen) == 3:
             clock.advance(0.035)  # overruns 3.5 periods
 
-    st = PeriodicRunner(0.01, clock).run(step, max_steps=6)
+    return step
+
+
+def test_runner_catches_up_after_a_short_stall():
+    clock, seen = FakeClock(0.0), []
+    st = PeriodicRunner(0.01, clock).run(_overrun_at_third_step(clock, seen), max_steps=7)
+    # every tick is served, the overdue ones back to back at 0.055 (late), then on time again
+    assert seen == [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+    assert st.missed_deadlines == 0 and st.late_steps == 3
+    assert clock.now() == pytest.approx(0.06)
+
+
+def test_runner_skips_and_counts_missed_deadlines_past_the_catch_up_budget():
+    clock, seen = FakeClock(0.0), []
+    st = PeriodicRunner(0.01, clock, max_catch_up_s=0.0).run(_overrun_at_third_step(clock, seen), max_steps=6)
     assert seen[:3] == [0.0, 0.01, 0.02]
     # ended at 0.055: ticks 0.03 and 0.04 are over a period late and skipped; 0.05 runs late
     assert seen[3] == 0.05 and seen[4] == 0.06
