@@ -249,3 +249,43 @@ def test_nan_input_is_named(c30):
     f[42] = math.nan
     with pytest.raises(ParameterError, match="f_ext_n is NaN or infinite at sample 42"):
         simulate_arrays(c30, t, np.ones(t.size), f)
+
+
+def test_batch_matches_scalar(c30):
+    from bench.plant.batch import simulate_batch
+
+    t, v, f = drive(duration_s=120.0, seed=11)
+    variants = [c30, c30.with_overrides({"motor.torque_scale": 0.8}), c30.with_overrides({"chassis.mass_extra_kg": 250})]
+    b = simulate_batch(variants, t, v, f, 4.0, soc_initial=0.7)
+    for j, p in enumerate(variants):
+        r = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7)
+        assert b.soc_final[j] == pytest.approx(r.soc_final, abs=1e-12)
+        for k in ("batt_chem_j", "motor_loss_j", "brake_loss_j", "ext_work_j"):
+            assert b.energies_j[k][j] == pytest.approx(r.energies_j[k], rel=1e-9, abs=1e-6)
+    assert b.balance_error_pct.max() < 1e-6
+
+
+def test_batch_refuses_mixed_grids(tmp_path, c30):
+    from bench.plant.batch import simulate_batch
+
+    plant = _copy_plant(tmp_path)
+    f = tmp_path / "components" / "c30e_axle_drag_100c.yaml"
+    doc = yaml.safe_load(f.read_text())
+    doc["axes"]["wheel_speed_radps"] = [x * 2 for x in doc["axes"]["wheel_speed_radps"]]
+    f.write_text(yaml.safe_dump(doc))
+    t = np.arange(0, 5.0, 0.1)
+    with pytest.raises(ParameterError, match="different 'drag' table grids"):
+        simulate_batch([c30, load_plant(plant)], t, np.ones(t.size), np.zeros(t.size))
+
+
+def test_numba_engine_matches_python(c30):
+    pytest.importorskip("numba")
+    from bench.plant.batch import simulate_batch
+
+    t, v, f = drive(duration_s=120.0, seed=13)
+    a = simulate_arrays(c30, t, v, f, 4.0, soc_initial=0.7)
+    b = simulate_arrays(c30, t, v, f, 4.0, soc_initial=0.7, engine="numba")
+    assert b.soc_final == pytest.approx(a.soc_final, abs=1e-12)
+    assert np.allclose(a.history["v_mps"], b.history["v_mps"], atol=1e-9)
+    nb = simulate_batch([c30, c30.with_overrides({"motor.torque_scale": 0.9})], t, v, f, 4.0, soc_initial=0.7, engine="numba")
+    assert nb.soc_final[0] == pytest.approx(a.soc_final, abs=1e-12)

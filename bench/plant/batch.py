@@ -111,15 +111,21 @@ class _T1v:
 
 
 def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
-                   soc_initial=None) -> BatchResult:
+                   soc_initial=None, engine: str = "numpy") -> BatchResult:
     """Simulate every plant in ``variants`` along the same drive; figures per variant.
 
     :param soc_initial: start SOC, one number or one per variant (default: each plant's).
+    :param engine: ``"numpy"`` (vectorised over variants, the default) or ``"numba"`` (each
+        variant through the compiled step function, the optional ``fast`` extra).
     :raises ParameterError: as :func:`bench.plant.offline.simulate_arrays`, or mismatched table grids.
     """
     if not variants:
         raise ParameterError("batch: no variants")
     vr_in, fe_in, ia_in, dt_in = _check_inputs(t_s, v_ref_mps, f_ext_n, i_aux_a)
+    if engine == "numba":
+        return _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial)
+    if engine != "numpy":
+        raise ParameterError(f"batch: engine must be 'numpy' or 'numba' (got {engine!r})")
     pks = [kernel.pack(p) for p in variants]
     N = len(pks)
     P = {k: np.array([getattr(pk, k) for pk in pks], dtype=float) for k in _SCALARS}
@@ -252,3 +258,41 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
     acc["kinetic_change_j"] = 0.5 * m_eq * (v * v - v_start * v_start)
     return BatchResult(energies_j=acc, soc_initial=soc0, soc_final=soc, dist_m=dist,
                        speed_rms_kmh=np.sqrt(sq_err / max(n, 1)) * 3.6, n_steps=n, dt_s=dt_s)
+
+
+def _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> BatchResult:
+    from bench.plant import accel
+
+    N = len(variants)
+    n = int(round((vr_in.size - 1) * dt_in / dt_s))
+    socs = np.broadcast_to(np.asarray(soc_initial if soc_initial is not None else np.nan, dtype=float), (N,))
+    names = kernel.ACC_NAMES
+    acc_all = {k: np.zeros(N) for k in names}
+    acc_all["kinetic_change_j"] = np.zeros(N)
+    soc0, soc1, dist, rms = (np.zeros(N) for _ in range(4))
+    rec = np.zeros((n + 1, len(kernel.REC_NAMES)))
+    cache: dict[int, tuple] = {}
+    for j, p in enumerate(variants):
+        pk = kernel.pack(p)
+        key = hash(pk)
+        if key not in cache:
+            cache.clear()
+            cache[key] = accel.pack_arrays(pk)
+        pka = cache[key]
+        st = np.array(kernel.initial_state(p), dtype=float)
+        if np.isfinite(socs[j]):
+            st[1] = socs[j]
+            st[3] = pk.vmax - pk.dod * (1.0 - st[1])
+        st[0] = vr_in[0]
+        soc0[j] = st[1]
+        acc = np.zeros(len(names))
+        rows = accel.run(pka, st, acc, vr_in, fe_in, ia_in, dt_in, 0.0, dt_s, n, 1, rec)
+        for i, k in enumerate(names):
+            acc_all[k][j] = acc[i]
+        acc_all["kinetic_change_j"][j] = 0.5 * pk.m_eq * (st[0] ** 2 - vr_in[0] ** 2)
+        soc1[j] = st[1]
+        dist[j] = st[5]
+        h = rec[:rows]
+        rms[j] = np.sqrt(np.mean((h[:, 1] - h[:, 2]) ** 2)) * 3.6 if rows else 0.0
+    return BatchResult(energies_j=acc_all, soc_initial=soc0, soc_final=soc1, dist_m=dist, speed_rms_kmh=rms,
+                       n_steps=n, dt_s=dt_s)

@@ -147,22 +147,47 @@ def _l2(t, x, y):
     return lo + ax * (z10 + ay * (z11 - z10) - lo)
 
 
-def run(pk: Packed, st: list, acc: list, vref, fext, iaux, dt_in: float, t0_s: float, dt: float, n: int,
-        rec_every: int = 0, rec: tuple | None = None) -> None:
+def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: float, n: int,
+        rec_every: int, rec) -> int:
     """Advance the plant ``n`` steps of ``dt`` [s], updating ``st`` and ``acc`` in place.
 
     Inputs ``vref`` [m/s], ``fext`` [N], ``iaux`` [A] are sequences sampled every ``dt_in`` [s]
     from time 0; step k uses them linearly interpolated at ``t0_s + k·dt``, held after the end.
-    Every ``rec_every`` steps (0: never) one value per :data:`REC_NAMES` is appended to ``rec``.
+    Every ``rec_every`` steps (0: never) a row of :data:`REC_NAMES` values is written to the
+    2-D array ``rec`` (rows ≥ n // rec_every + 1). Returns the number of rows written.
+    Written so that numba can compile it unchanged (:mod:`bench.plant.accel`): plain indexing,
+    no allocation, helpers resolved as module globals.
     """
     (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
      regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
      ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t) = pk
-    l1 = _l1
-    l2 = _l2
-    v, soc, integ, vb, gen_on, dist, ib, tm, us, fb_act, fault = st
-    (e_chem, e_ext, e_mot, e_inv, e_tr, e_bat, e_brk, e_drg, e_aux, e_term, e_fuel, e_eng, e_gen, fuel_g,
-     e_regen, e_mdc) = acc
+    v = st[0]
+    soc = st[1]
+    integ = st[2]
+    vb = st[3]
+    gen_on = st[4]
+    dist = st[5]
+    ib = st[6]
+    tm = st[7]
+    us = st[8]
+    fb_act = st[9]
+    fault = st[10]
+    e_chem = acc[0]
+    e_ext = acc[1]
+    e_mot = acc[2]
+    e_inv = acc[3]
+    e_tr = acc[4]
+    e_bat = acc[5]
+    e_brk = acc[6]
+    e_drg = acc[7]
+    e_aux = acc[8]
+    e_term = acc[9]
+    e_fuel = acc[10]
+    e_eng = acc[11]
+    e_gen = acc[12]
+    fuel_g = acc[13]
+    e_regen = acc[14]
+    e_mdc = acc[15]
     n_in = len(vref)
     last = n_in - 1
     inv_dt_in = 1.0 / dt_in
@@ -172,11 +197,10 @@ def run(pk: Packed, st: list, acc: list, vref, fext, iaux, dt_in: float, t0_s: f
     two_r = 2.0 * r_pack
     regen_span = 1.0 / (regen_none - regen_full)
     inv_q = dt / q_as
-    if rec is not None and rec_every > 0:
-        (r_t, r_v, r_vr, r_soc, r_vb, r_ib, r_tm, r_u, r_d, r_e, r_et, r_g) = rec
-        next_rec = 0
-    else:
-        next_rec = -1
+    l1 = _l1
+    l2 = _l2
+    rows = 0
+    next_rec = 0 if rec_every > 0 else -1
     for k in range(n):
         # inputs, linearly interpolated at this step's time
         f = (t0_s + k * dt) * inv_dt_in
@@ -336,20 +360,47 @@ def run(pk: Packed, st: list, acc: list, vref, fext, iaux, dt_in: float, t0_s: f
         fault = 1.0 if soc <= soc_min else 0.0
         if next_rec >= 0:
             if next_rec == 0:
-                r_t.append(t0_s + (k + 1) * dt)
-                r_v.append(v)
-                r_vr.append(vr)
-                r_soc.append(soc)
-                r_vb.append(vb)
-                r_ib.append(ib)
-                r_tm.append(tm)
-                r_u.append(us)
-                r_d.append(dist)
-                r_e.append(e_chem)
-                r_et.append(e_term)
-                r_g.append(gen_on)
+                row = rec[rows]
+                row[0] = t0_s + (k + 1) * dt
+                row[1] = v
+                row[2] = vr
+                row[3] = soc
+                row[4] = vb
+                row[5] = ib
+                row[6] = tm
+                row[7] = us
+                row[8] = dist
+                row[9] = e_chem
+                row[10] = e_term
+                row[11] = gen_on
+                rows += 1
                 next_rec = rec_every
             next_rec -= 1
-    st[:] = [v, soc, integ, vb, gen_on, dist, ib, tm, us, fb_act, fault]
-    acc[:] = [e_chem, e_ext, e_mot, e_inv, e_tr, e_bat, e_brk, e_drg, e_aux, e_term, e_fuel, e_eng, e_gen, fuel_g,
-              e_regen, e_mdc]
+    st[0] = v
+    st[1] = soc
+    st[2] = integ
+    st[3] = vb
+    st[4] = gen_on
+    st[5] = dist
+    st[6] = ib
+    st[7] = tm
+    st[8] = us
+    st[9] = fb_act
+    st[10] = fault
+    acc[0] = e_chem
+    acc[1] = e_ext
+    acc[2] = e_mot
+    acc[3] = e_inv
+    acc[4] = e_tr
+    acc[5] = e_bat
+    acc[6] = e_brk
+    acc[7] = e_drg
+    acc[8] = e_aux
+    acc[9] = e_term
+    acc[10] = e_fuel
+    acc[11] = e_eng
+    acc[12] = e_gen
+    acc[13] = fuel_g
+    acc[14] = e_regen
+    acc[15] = e_mdc
+    return rows

@@ -45,6 +45,8 @@ class Plant:
         self._t = 0.0
         self._v0 = 0.0
         self._rec = tuple([] for _ in kernel.REC_NAMES) if self.record_every else None
+        self._no_rec: list = []
+        self._k = 0
         self._vr = [0.0, 0.0]
         self._fe = [0.0, 0.0]
         self._ia = [0.0, 0.0]
@@ -54,11 +56,14 @@ class Plant:
         self._vr[0] = self._vr[1] = v_ref_mps
         self._fe[0] = self._fe[1] = f_ext_n
         self._ia[0] = self._ia[1] = i_aux_a
-        kernel.run(self._pk, self._st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1,
-                   self.record_every, self._rec)
+        kernel.run(self._pk, self._st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
         self._t += dt_s
-        if self._rec is not None:
-            self._rec[0][-1] = self._t
+        self._k += 1
+        if self._rec is not None and self._k % self.record_every == 0:
+            st = self._st
+            for col, x in zip(self._rec, (self._t, st[0], v_ref_mps, st[1], st[3], st[6], st[7], st[8], st[5],
+                                          self._acc[0], self._acc[9], st[4])):
+                col.append(x)
         return self.state
 
     def safe_step(self, dt_s: float) -> PlantState:
@@ -69,7 +74,7 @@ class Plant:
         self._vr[0] = self._vr[1] = st[0]
         self._fe[0] = self._fe[1] = 0.0
         self._ia[0] = self._ia[1] = 0.0
-        kernel.run(pk, st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, None)
+        kernel.run(pk, st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
         self._t += dt_s
         return self.state
 

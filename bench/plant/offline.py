@@ -75,12 +75,14 @@ def _check_inputs(t_s, v_ref, f_ext, i_aux) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
-                    record_dt_s: float = 0.1, soc_initial: float | None = None) -> OfflineResult:
+                    record_dt_s: float = 0.1, soc_initial: float | None = None, engine: str = "python") -> OfflineResult:
     """Drive ``params`` along ``v_ref_mps`` against ``f_ext_n`` (+ ``i_aux_a`` from the pack).
 
     :param t_s: uniform time grid of the inputs [s] (any start; only its spacing is used).
     :param dt_s: simulation step [s].
     :param record_dt_s: history decimation [s] (0: record nothing).
+    :param engine: ``"python"`` (default, no extra dependency) or ``"numba"`` (the same step
+        function compiled by numba, the optional ``fast`` extra; see :mod:`bench.plant.accel`).
     :raises ParameterError: non-uniform grid, NaN in an input, bad step.
     """
     if not (0 < dt_s <= 1.0):
@@ -97,12 +99,24 @@ def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, 
     st[0] = v0 = float(v[0])
     acc = [0.0] * len(kernel.ACC_NAMES)
     every = max(1, int(round(record_dt_s / dt_s))) if record_dt_s else 0
-    rec = tuple([] for _ in kernel.REC_NAMES) if every else None
-    # plain lists index fastest from Python
-    kernel.run(pk, st, acc, v.tolist(), fe.tolist(), ia.tolist(), dt_in, 0.0, dt_s, n, every, rec)
+    n_rows = n // every + 1 if every else 0
+    if engine == "numba":
+        from bench.plant import accel
+
+        st_a, acc_a = np.array(st, dtype=float), np.zeros(len(kernel.ACC_NAMES))
+        rec = np.zeros((max(n_rows, 1), len(kernel.REC_NAMES)))
+        rows = accel.run(accel.pack_arrays(pk), st_a, acc_a, v, fe, ia, dt_in, 0.0, dt_s, n, every, rec)
+        st, acc = st_a.tolist(), acc_a.tolist()
+        cols = rec[:rows].T
+    elif engine == "python":
+        rec_l = [[0.0] * len(kernel.REC_NAMES) for _ in range(n_rows)]
+        # plain lists index fastest from Python
+        rows = kernel.run(pk, st, acc, v.tolist(), fe.tolist(), ia.tolist(), dt_in, 0.0, dt_s, n, every, rec_l)
+        cols = np.asarray(rec_l[:rows], dtype=float).reshape(rows, len(kernel.REC_NAMES)).T
+    else:
+        raise ParameterError(f"simulate: engine must be 'python' or 'numba' (got {engine!r})")
     energies = dict(zip(kernel.ACC_NAMES, acc))
     energies["kinetic_change_j"] = 0.5 * pk.m_eq * (st[0] ** 2 - v0 * v0)
-    hist = {k: np.asarray(c, dtype=float) for k, c in zip(kernel.REC_NAMES, rec)} if rec else \
-        {k: np.zeros(0) for k in kernel.REC_NAMES}
+    hist = {k: np.ascontiguousarray(c) for k, c in zip(kernel.REC_NAMES, cols)}
     return OfflineResult(energies_j=energies, history=hist, soc_initial=soc0, soc_final=st[1], duration_s=n * dt_s,
                          dist_m=st[5], n_steps=n, dt_s=dt_s)
