@@ -169,3 +169,20 @@ def test_sigusr1_pauses_and_sigterm_stops_with_a_summary(data_dir, tmp_path):
     assert "paused " in out
     doc = json.loads(stats.read_text())
     assert doc["stopped"] is True and doc["paused_s"] > 0 and 0 < doc["frames_sent"] < 2000
+
+
+def test_realtime_priority_is_validated(data_dir, vchannel, capsys):
+    rc = main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--realtime", "120"])
+    assert rc == 2
+    assert "--realtime 120: priority must be within 1..99" in capsys.readouterr().err
+
+
+def test_spin_and_speed_flags_are_validated(data_dir, vchannel, capsys):
+    for flags, msg in ((["--speed", "0"], "speed must be a positive number or 'max'"),
+                       (["--speed", "fast"], "'fast' is not a number or 'max'"),
+                       (["--spin-us", "-1"], "must be a number >= 0"),
+                       (["--loop", "-2"], "must be >= 0 (0 = forever)")):
+        with pytest.raises(SystemExit) as ei:
+            main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", *flags])
+        assert ei.value.code == 2
+        assert msg in capsys.readouterr().err
