@@ -46,9 +46,20 @@ class Frame:
                    b"" if msg.is_remote_frame else bytes(msg.data))
 
 
-def bench(*args: str) -> list[str]:
-    """The ``bench`` command line run with this interpreter."""
-    return [sys.executable, "-m", "bench", *args]
+# `bench COMMAND ...` through bench.cli.main, with only COMMAND's module registered: the
+# console script imports every subcommand (cantools, scipy, rich, ...) to build its help,
+# which costs about 45 s more per process on the guest's emulated CPU than the command's own.
+_ONE_COMMAND = (
+    "import sys, bench.cli as c\n"
+    "if hasattr(c, '_command_modules'): c._command_modules = lambda: [sys.argv[1]]\n"
+    "sys.exit(c.main(sys.argv[1:]))"
+)
+
+
+def bench(command: str, *args: str) -> list[str]:
+    """The command line of ``bench COMMAND ARGS`` run with this interpreter (same parser,
+    same error handling and exit codes as the console script)."""
+    return [sys.executable, "-c", _ONE_COMMAND, command, *args]
 
 
 def timeout_s(host_s: float, realtime_s: float = 0.0) -> float:
