@@ -194,10 +194,13 @@ class DieselTruth:
                     target_gear = min(target_gear, gear - 1)
                 elif gear < 6 and not decel:
                     accel = out.a_des_mps2 > 0.25
-                    if (accel and rpm_e > tr.shift_up_rpm) or (not accel and self._gear_for(v, 1250.0) > gear
-                                                               and rpm_e > 1700.0):
-                        target_gear = gear + 1 if accel else self._gear_for(v, 1250.0)
-                        mode, mode_t = "press", 0.0
+                    floor = max(1300.0, tr.shift_down_rpm * 1.2)  # never upshift into an immediate downshift
+                    rpm_next = rpm_e * GEARS[gear] / GEARS[gear - 1]
+                    cruise_gear = self._gear_for(v, floor)
+                    if accel and rpm_e > tr.shift_up_rpm and rpm_next > floor:
+                        target_gear, mode, mode_t = gear + 1, "press", 0.0
+                    elif not accel and cruise_gear > gear and rpm_e > 1700.0 and rpm_next > floor:
+                        target_gear, mode, mode_t = cruise_gear, "press", 0.0
                 elif thr_cmd > 0.9 and gear > 2 and rpm_e < 1500.0:
                     target_gear, mode, mode_t = gear - 1, "press", 0.0
             elif mode == "press":

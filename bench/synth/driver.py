@@ -3,7 +3,7 @@
 Not a PI speed controller. The driver:
 
 - picks a cruise speed per road as ``limit * k_cruise + drift`` (``k_cruise`` per driver
-  0.96-1.06, drift an Ornstein-Uhlenbeck process ±≈4 km/h, τ 40 s), and follows slower
+  1.00-1.09, drift an Ornstein-Uhlenbeck process ±≈4 km/h, τ 40 s), and follows slower
   traffic for random stretches (a lead car at 65-90 % of the limit for 200-900 m);
 - anticipates lower limits, roundabouts and stops by looking ahead (replanned every
   0.1 s) and braking with the deceleration the remaining distance requires, shaped by a
@@ -48,7 +48,7 @@ class DriverTraits:
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> "DriverTraits":
-        return cls(k_cruise=float(rng.uniform(0.96, 1.06)), a_max_mps2=float(rng.uniform(1.0, 2.0)),
+        return cls(k_cruise=float(rng.uniform(1.0, 1.09)), a_max_mps2=float(rng.uniform(1.0, 2.0)),
                    b_comf_mps2=float(rng.uniform(1.1, 2.0)), reaction_s=float(rng.uniform(0.3, 0.7)),
                    pedal_lag_s=float(rng.uniform(0.15, 0.25)), mass_guess_factor=float(rng.uniform(0.9, 1.1)),
                    res_guess_factor=float(rng.uniform(0.8, 1.2)), shift_up_rpm=float(rng.uniform(1900, 2500)),
@@ -121,7 +121,7 @@ class HumanDriver:
         s = 0.0
         L = route.length_m
         while s < L:
-            s += float(rng.exponential(6000.0))
+            s += float(rng.exponential(9000.0))
             if s >= L:
                 break
             n = int(rng.uniform(200, 900))

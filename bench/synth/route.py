@@ -8,9 +8,9 @@ work of its grade force. Reversing a route gives the same road driven the other 
 Built-in routes (:data:`ROUTES`):
 
 - ``torslanda-saro``: Volvo Torslanda to Särö (thesis Appendix B), approximated from
-  the public road network: Torslandavägen (70 km/h) east, the Älvsborg bridge
+  the public road network: Torslandavägen (70-80 km/h) east, the Älvsborg bridge
   (+40 m at ~5.5 %), Västerleden/Söderleden south (90 km/h, cuttings and crests of
-  20-55 m), Särövägen (road 158, 70 km/h with 50 km/h through Billdal, Kullavik
+  20-55 m), Särövägen (road 158, 70-80 km/h with 50 km/h through Billdal, Kullavik
   and Särö), 27.0 km. Direction ``S`` = Torslanda→Särö, ``N`` = the same road reversed.
 - ``city``: 8.6 km of urban streets, 30/40/50 km/h, traffic lights every 300-600 m.
 - ``highway``: 32 km motorway, 110/120 km/h with a 100 km/h stretch, grades within ±3 %.
@@ -136,8 +136,8 @@ def torslanda_saro() -> Route:
     elev = [(0, 12), (1.0, 18), (2.5, 10), (4.0, 25), (5.5, 15), (7.0, 8), (7.7, 9), (8.5, 49), (9.3, 12),
             (10.5, 30), (11.5, 22), (13.0, 45), (14.2, 30), (15.5, 55), (16.8, 35), (18.0, 20), (19.0, 28),
             (20.5, 15), (21.5, 35), (22.8, 20), (24.0, 40), (25.2, 18), (26.2, 12), (27.0, 8)]
-    limits = [(0, 30), (0.5, 50), (1.3, 70), (9.5, 90), (17.8, 70), (20.9, 50), (21.9, 70), (24.4, 50),
-              (25.2, 70), (26.1, 50), (26.7, 30)]
+    limits = [(0, 30), (0.5, 50), (1.3, 70), (3.0, 80), (7.3, 70), (9.5, 90), (17.8, 70), (18.6, 80), (20.9, 50),
+              (21.9, 70), (24.4, 50), (25.2, 70), (26.1, 50), (26.7, 30)]
     heading = [(0, 90), (4, 100), (7.5, 120), (8.0, 175), (9.5, 200), (13, 170), (18, 200), (22, 220), (27, 200)]
     exposure = [(0, 0.8), (7.6, 0.9), (7.9, 1.4), (9.2, 1.4), (9.5, 0.9), (18, 0.9), (20.9, 0.6), (21.9, 1.0),
                 (24.4, 0.6), (25.2, 1.0), (26.1, 0.6), (27, 0.6)]

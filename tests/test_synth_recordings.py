@@ -1,0 +1,70 @@
+"""The committed thesis drives: present, small, replayable, every frame known to its DBC, truth beside them."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import can
+import cantools
+import numpy as np
+import pytest
+
+from bench.cli import main
+from bench.logio import read_log
+
+DRIVES = {"N": "electric", "S": "electric", "N1": "diesel", "N2": "diesel", "S1": "diesel", "S2": "diesel"}
+
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def dbs():
+    return {k: cantools.database.load_file(str(ROOT / "dbc" / f"c30_{k}.dbc"), strict=True) for k in ("electric", "diesel")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(DRIVES))
+def test_recording_reads_and_every_frame_is_known(root, dbs, name):
+    blf = root / "recordings" / f"{name}.blf"
+    assert blf.stat().st_size < 5.5e6
+    db = dbs[DRIVES[name]]
+    lengths = {m.frame_id: m.length for m in db.messages}
+    n = 0
+    last = -1.0
+    rng = np.random.default_rng(0)
+    for msg in read_log(blf):
+        assert lengths.get(msg.arbitration_id) == msg.dlc, f"{name}: frame {n} id 0x{msg.arbitration_id:X}"
+        assert msg.timestamp >= last
+        last = msg.timestamp
+        if rng.random() < 0.01:
+            db.decode_message(msg.arbitration_id, msg.data)
+        n += 1
+    tr = json.loads((root / "recordings" / f"{name}.truth.json").read_text())
+    assert tr["vehicle"] == DRIVES[name] and tr["route"] == "torslanda-saro" and tr["direction"] == name[0]
+    assert 26.5e3 < tr["distance_m"] < 27.5e3
+    assert abs(tr["energy_balance"]["residual_rel"]) < 1e-3
+    assert 200 < tr["f_ext"]["mean_moving_n"] < 800
+    ts = np.load(root / "recordings" / f"{name}.truth.npz")
+    assert ts["t"][-1] == pytest.approx(tr["duration_s"], abs=0.2)
+    assert n > 100_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["S", "S2"])
+def test_recording_replays_onto_a_bus_and_decodes(root, dbs, vchannel, name, capsys):
+    db = dbs[DRIVES[name]]
+    rx = can.Bus(interface="virtual", channel=vchannel, receive_own_messages=False)
+    try:
+        rc = main(["replay", str(root / "recordings" / f"{name}.blf"), "--bus", f"virtual:{vchannel}",
+                   "--speed", "max", "--end", "20", "-q"])
+        assert rc == 0
+        got = []
+        while (m := rx.recv(0)) is not None:
+            got.append(m)
+    finally:
+        rx.shutdown()
+    assert len(got) > 3000
+    for m in got:
+        db.decode_message(m.arbitration_id, m.data)
