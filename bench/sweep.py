@@ -41,9 +41,11 @@ import os
 import pathlib
 import signal
 import socket
+import sys
 import tempfile
 import time
 import traceback
+import types
 from collections import deque
 from fnmatch import fnmatch
 from typing import Any, Callable, Iterable, Iterator, Sequence
@@ -608,16 +610,59 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+#: What the default simulation imports (some lazily); preloaded once in the forkserver.
+_SIM_MODULES = ("bench.simulate", "bench.forces", "bench.decode", "bench.logio", "bench.profile", "bench.plant.params")
+
+
+def _main_imports() -> list[str]:
+    # a forkserver child re-runs the main script (python -m pytest, bin/bench), importing what
+    # it imports unless the server already has it; preloading those once saves seconds a worker
+    main = sys.modules.get("__main__")
+    names: set[str] = set()
+    for v in vars(main).values() if main is not None else ():
+        mod = v.__name__ if isinstance(v, types.ModuleType) else getattr(v, "__module__", None)
+        if isinstance(mod, str) and mod not in ("__main__", "__mp_main__", "builtins") and mod in sys.modules:
+            names.add(mod)
+    return sorted(names)
+
+
+def _start_forkserver(preload: Sequence[str]) -> bool:
+    """Start multiprocessing's forkserver (if not running) with ``preload`` imported once.
+
+    A forkserver child re-runs the main script (``bin/bench``, ``python -m pytest``) and
+    imports the simulation (scipy.signal & co., seconds); with those preloaded in the
+    server, each worker starts in milliseconds. Python < 3.12 does not give the server the
+    parent's ``sys.path``, so it is passed in ``PYTHONPATH`` for the server's start.
+    :returns: False where there is no forkserver (then use spawn).
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    from multiprocessing import forkserver
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["bench.sweep", *preload, *_main_imports()])  # no effect once running
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
+    try:
+        forkserver.ensure_running()
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = old
+    return True
+
+
 def _local_pool(workers: int, preload: Sequence[str] = ()) -> cf.ProcessPoolExecutor:
-    methods = multiprocessing.get_all_start_methods()
-    # forkserver: children do not inherit the parent's threads (progress bar) mid-lock; and
-    # the server imports the simulation (scipy.signal & co., seconds) once for all workers
-    if "forkserver" in methods:
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["bench.sweep", *preload])  # no effect once the server runs
-    else:
-        ctx = multiprocessing.get_context("spawn")
+    # forkserver: children do not inherit the parent's threads (progress bar) mid-lock
+    ctx = multiprocessing.get_context("forkserver" if _start_forkserver(preload) else "spawn")
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+
+
+def warm_up_local(simulate: SimulateFn | None = None) -> None:
+    """Start the forkserver now, so that it imports the simulation while this process still
+    loads profiles and plants (call before :func:`prepare_inputs`; harmless if it runs)."""
+    _start_forkserver([*_SIM_MODULES, *([simulate.__module__] if simulate else [])])
 
 
 def _kill_pool(pool: cf.ProcessPoolExecutor) -> None:
@@ -649,7 +694,7 @@ def execute_local(tasks: Sequence[Task], workers: int, simulate: SimulateFn | No
     try:
         while pending or suspects or inflight:
             if pool is None:
-                pool = _local_pool(workers, ["bench.simulate"] if simulate is None else [simulate.__module__])
+                pool = _local_pool(workers, [*_SIM_MODULES, *([simulate.__module__] if simulate else [])])
             if suspects:
                 if not inflight:
                     t = suspects.popleft()

@@ -80,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
     if args.flush_every < 1:
         raise ParameterError(f"--flush-every {args.flush_every}: must be at least 1")
     sets = sweep.parse_sets(args.sets)
+    if args.scheduler is None:
+        sweep.warm_up_local()
     if args.dt is not None and not 0 < args.dt <= 1.0:
         raise ParameterError(f"--dt {args.dt}: must be in (0, 1] s")
     if args.soc_initial is not None and not 0.0 <= args.soc_initial <= 1.0:
