@@ -365,9 +365,12 @@ class HilNode:
             }))
         self._last_state, self._last_flags = state, flags
         if self.tx is not None:
-            for f in out:
-                if self.tx.send(f):
-                    self.sent += 1
+            if self.tx.listen_only:  # nothing may leave; the guard counts what was held back
+                self.tx.refused += len(out)
+            else:
+                for f in out:
+                    if self.tx.send(f):
+                        self.sent += 1
         res: dict = {}
         for a in self.adapters:
             a.contribute(safe, res)

@@ -98,3 +98,23 @@ def test_negative_listen_time_is_refused(vchannel):
     with open_bus(f"virtual:{vchannel}") as bus:
         with pytest.raises(SessionError, match="must be >= 0"):
             make_tx_guard(bus, VCAN0, [1], argparse.Namespace(listen_before_tx=-1.0))
+
+
+def test_listen_only_nodes_run_and_send_nothing(vchannel):
+    """An emulator and the HIL node under --listen-only: they step normally, the bus stays silent."""
+    from _hil_rig import DBS, drain
+    from bench.ecu.bms import BmsEmulator
+    from bench.hil import ExternalBms, HilNode, PlantSignals
+    from bench.supervise import EventLog
+
+    with open_bus(f"virtual:{vchannel}") as a, open_bus(f"virtual:{vchannel}") as b, \
+            open_bus(f"virtual:{vchannel}") as listener:
+        emu = BmsEmulator(DBS["bms"], make_tx_guard(a, f"virtual:{vchannel}", [0x510, 0x511], _args("--listen-only")))
+        node = HilNode([ExternalBms(DBS["bms"])], DBS["bench"], None, log=EventLog())
+        node.tx = make_tx_guard(b, f"virtual:{vchannel}", node.tx_ids, _args("--listen-only"))
+        for k in range(100):
+            emu.step(k * 0.01)
+            node.step(k * 0.01, drain(b), PlantSignals(10.0, 360.0))
+        assert drain(listener) == []
+        assert emu.tx.refused == 70 and emu.sent == 0  # 50 BMS_Status + 20 BMS_Limits held back
+        assert node.tx.refused >= 100 and node.sent == 0

@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
         emu = cls(db, tx, faults=faults, **kw)
         old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
         try:
-            print(f"bench ecu {args.kind}: on {spec}, sending {', '.join(pm.name for pm in emu.outputs)}"
+            what = "listen-only, sending nothing" if tx.listen_only else "sending " + ", ".join(pm.name for pm in emu.outputs)
+            print(f"bench ecu {args.kind}: on {spec}, {what}"
                   + (f"; fault {args.fault} at {args.fault_at:g} s" if args.fault else ""), file=sys.stderr)
             emu.run(bus, MonotonicClock(), stop, duration_s=args.duration)
         except KeyboardInterrupt:
@@ -90,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         finally:
             signal.signal(signal.SIGTERM, old)
         injected = sum(i.injected for i in emu.injectors)
-        print(f"bench ecu {args.kind}: sent {tx.sent} frames ({tx.failed} failed), {injected} altered by the fault, "
+        held = f", {tx.refused} held back (listen-only)" if tx.listen_only else ""
+        print(f"bench ecu {args.kind}: sent {tx.sent} frames ({tx.failed} failed{held}), {injected} altered by the fault, "
               f"{emu.bad_inputs} bad input frames", file=sys.stderr)
     return 0

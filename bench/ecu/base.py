@@ -122,7 +122,12 @@ class EcuEmulator:
         return out
 
     def _send(self, msg: can.Message) -> None:
-        if self.tx is not None and self.tx.send(msg):
+        if self.tx is None:
+            return
+        if self.tx.listen_only:  # --listen-only: the emulator runs, nothing leaves (counted by the guard)
+            self.tx.refused += 1
+            return
+        if self.tx.send(msg):
             self.sent += 1
 
     def run(self, bus: can.BusABC, clock: Clock, stop: threading.Event | None = None, *, duration_s: float | None = None) -> RunnerStats:
