@@ -232,6 +232,21 @@ class Session:
         """Healthy time before leaving the safe state: the longest any external ECU asks for [s]."""
         return max((e.recover_s for e in self.external_ecus()), default=1.0)
 
+    def open_event_log(self):
+        """The session's :class:`~bench.supervise.EventLog`: appending to ``event_log`` (its folder
+        made), or to stderr. :raises SessionError: the file cannot be opened."""
+        import sys
+
+        from bench.supervise import EventLog
+
+        if self.event_log is None:
+            return EventLog(sys.stderr)
+        try:
+            self.event_log.parent.mkdir(parents=True, exist_ok=True)
+            return EventLog(open(self.event_log, "a", encoding="utf-8"))  # noqa: SIM115 - lives with the session
+        except OSError as e:
+            raise SessionError(f"{self.path}: key event_log: cannot open {self.event_log} ({e.strerror})") from None
+
     def emulator_faults(self, node: str) -> list[FaultSpec]:
         return list(self.nodes[node].options.get("faults", []))
 

@@ -145,3 +145,12 @@ def test_missing_and_invalid_files(tmp_path):
     p.write_text("format: [\n")
     with pytest.raises(SessionError, match=r"bad.yaml:2: invalid YAML"):
         load_session(p)
+
+
+def test_event_log_file(tmp_path):
+    p = _write(tmp_path, BASE.replace("buses:", "event_log: out/events.log\nbuses:", 1))
+    s = load_session(p)
+    log = s.open_event_log()
+    log.add(1.5, "FAULT", "bms/BMS_Status", "timeout")
+    log.stream.close()
+    assert (tmp_path / "out" / "events.log").read_text().split() == ["1.500", "FAULT", "bms/BMS_Status:", "timeout"]

@@ -7,7 +7,10 @@ Kinds (``KINDS``):
 * ``skip_counter`` — the alive counter advances by 2 per frame;
 * ``bad_checksum`` — the checksum byte is inverted;
 * ``out_of_range`` — one signal is sent at a raw value outside its DBC range;
-* ``delay`` — every frame goes out ``delay_s`` late (default 5 cycle times);
+* ``delay`` — every frame goes out ``delay_s`` late (default 5 cycle times). The gap at the
+  onset is a timeout; a stream that then runs steadily late cannot be told from a healthy
+  one (these frames carry no timestamp), and when the fault ends old and new frames
+  interleave, which the alive counter shows;
 * ``babble`` — the id is flooded: the last frame is repeated ``babble_hz`` times a second.
 
 A fault is active for ``at_s <= t - t0 < at_s + for_s`` (``for_s`` None = until the end),
