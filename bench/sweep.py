@@ -67,7 +67,7 @@ INPUT_COLUMNS = (
     "plant", "plant_sha256",
 )
 #: Columns about the run itself, last in the table.
-RUN_COLUMNS = ("worker", "elapsed_s")
+RUN_COLUMNS = ("worker", "elapsed_s", "cpu_s")
 SET_PREFIX = "set."
 OPT_PREFIX = "opt."
 #: Simulation options of ``bench simulate`` a sweep passes on (same for every combination).
@@ -546,9 +546,11 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
         a :class:`FileBundle` (``ship_files``: written here, its path used), a loaded
         object (:class:`Prepared`: passed to ``simulate`` as it is), or None (the path).
     :returns: ``status`` ("ok"/"error"), ``error`` (one line, or None), ``worker``,
-        ``elapsed_s`` [s] and, when ok, every figure of the simulation's summary.
+        ``elapsed_s`` (wall) and ``cpu_s`` (this process's CPU time) [s] and, when ok, every
+        figure of the simulation's summary.
     """
     t0 = time.perf_counter()
+    c0 = time.process_time()
     fn = simulate or simulate_summary
     copies: dict[str, str] = {}  # worker copy's directory → where the user has the files
     try:
@@ -572,6 +574,7 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
         row = {"status": "error", "error": msg}
     row["worker"] = _worker_name()
     row["elapsed_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0
     return row
 
 
@@ -719,7 +722,7 @@ def execute_local(tasks: Sequence[Task], workers: int, simulate: SimulateFn | No
                     else:
                         suspects.append(t)
                 else:  # a result that would not unpickle, and the like
-                    yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None}
+                    yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None, "cpu_s": None}
             if broken:
                 for f, t in list(inflight.items()):
                     if f.done() and f.exception() is None:
@@ -739,7 +742,7 @@ def execute_local(tasks: Sequence[Task], workers: int, simulate: SimulateFn | No
 
 def _died_row(exc: BaseException) -> dict:
     return {"status": "error", "error": f"worker process died while simulating this combination ({type(exc).__name__})",
-            "worker": None, "elapsed_s": None}
+            "worker": None, "elapsed_s": None, "cpu_s": None}
 
 
 def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | None = None,
@@ -789,9 +792,9 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
             t = futures.pop(f)
             if f.status == "error":
                 exc = f.exception()
-                yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None}
+                yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None, "cpu_s": None}
             elif f.status == "cancelled":
-                yield t, {"status": "error", "error": "cancelled on the cluster", "worker": None, "elapsed_s": None}
+                yield t, {"status": "error", "error": "cancelled on the cluster", "worker": None, "elapsed_s": None, "cpu_s": None}
             else:
                 yield t, f.result()
             f.release()

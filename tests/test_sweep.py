@@ -136,7 +136,7 @@ def test_local_pool_two_workers_writes_every_figure(inputs, tmp_path, suffix):
         assert float(r["set.motor.torque_scale"]) == dict(c.overrides)["motor.torque_scale"]
         assert r["recording"] == str(c.recording.path) and r["plant_sha256"] == c.plant.digest
     header = list(rows[0])
-    assert header[:9] == list(sweep.INPUT_COLUMNS) and header[-2:] == list(sweep.RUN_COLUMNS)
+    assert header[:9] == list(sweep.INPUT_COLUMNS) and header[-len(sweep.RUN_COLUMNS):] == list(sweep.RUN_COLUMNS)
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
