@@ -41,3 +41,23 @@ def _no_leaked_virtual_bus():
             if ch not in before:
                 virtual.channels[ch].clear()
         pytest.fail(f"virtual buses left open: {leaked}")
+
+
+@pytest.fixture(scope="session")
+def short_drives(tmp_path_factory):
+    """Two short synthetic city drives shared by the whole session: ``{"electric": Path, "diesel": Path}``.
+
+    Made with bench.synth (seeded, so the same bytes every run) and written as BLF with
+    their truth files beside them.
+    """
+    from bench.synth.drive import DriveSpec, synthesize, write_drive
+
+    d = tmp_path_factory.mktemp("short_drives")
+    out = {}
+    for kind, seed, km in (("electric", 21, 0.6), ("diesel", 22, 0.8)):
+        spec = DriveSpec("city", None, kind, seed, "2013-04-09T08:00:00Z", 0.8)
+        drive = synthesize(spec, f"short_{kind}", max_distance_m=km * 1000)
+        path = d / f"short_{kind}.blf"
+        write_drive(drive, path)
+        out[kind] = path
+    return out

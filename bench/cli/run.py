@@ -1,0 +1,105 @@
+"""``bench run``: the whole bench in one command."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from bench.bus import add_bus_arguments
+from bench.cli._common import command_parser
+
+
+def add_subparser(sub) -> None:
+    p = command_parser(
+        sub,
+        "run",
+        help="replay + estimator + plant (+ recorder, dashboard) together; prints real-time vs offline results",
+        description=(
+            "Start the replay, the F_ext estimator and the plant together, optionally with a recorder and "
+            "the dashboard. Without --bus everything runs in this process on a private virtual bus (no "
+            "hardware needed). With --bus each node is its own process (bench replay/estimate/plant/record), "
+            "supervised: a node that dies is reported and the run stops with exit 1. With --listen-only "
+            "nothing is ever sent on --bus: the estimator and plant run on a private bus fed by a copy of "
+            "the live traffic (a test drive). At --speed F estimator and plant run in recording time. At the "
+            "end the real-time figures are printed beside the offline 'bench simulate' figures of the same "
+            "recording, with their differences. Ctrl-C or SIGTERM stops all nodes and leaves the recording "
+            "readable."
+        ),
+        examples="""
+            bench run recordings/S2.blf --vehicle dbc/c30_diesel.yaml --plant plants/c30_electric.yaml --speed 10
+            bench run recordings/S.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --record out.blf --dashboard
+            bench run recordings/N.blf --vehicle dbc/c30_electric.yaml --plant v60_ev --bus vcan0 --speed 5
+            bench run --bus can0 --listen-only --vehicle dbc/c30_diesel.yaml --plant plants/c30_electric.yaml --dashboard
+        """,
+    )
+    p.add_argument("recordings", nargs="*", metavar="REC", help="recording(s) to replay, one after the other")
+    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile (e.g. dbc/c30_diesel.yaml)")
+    p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
+    add_bus_arguments(p, help_suffix=". Omitted: an in-process virtual bus")
+    p.add_argument("--speed", type=float, default=1.0, metavar="F", help="replay speed factor (default 1; estimator and plant follow it)")
+    p.add_argument("--record", metavar="OUT", help="record the bus (every frame, bench frames included) to OUT (format by suffix)")
+    p.add_argument("--dashboard", action="store_true", help="show the live dashboard in this terminal")
+    p.add_argument("--listen-only", action="store_true", help="never send on --bus (a live car): nodes run on a private bus")
+    p.add_argument("--allow-tx", action="store_true", help="allow the nodes to transmit on a real interface (not vcan/virtual)")
+    p.add_argument("--listen-before-tx", type=float, default=1.0, metavar="S",
+                   help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are taken (default 1)")
+    p.add_argument("--aux-current", type=float, default=None, metavar="A",
+                   help="auxiliary current drawn from the pack when the log has none (diesel logs) [A]")
+    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE", help="override a plant parameter (repeatable)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds of recording time")
+    p.add_argument("--no-offline", action="store_true", help="skip the offline comparison")
+    p.add_argument("--json", dest="json_path", metavar="PATH", help="write real-time, offline and comparison figures as JSON")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors and the final table")
+    p.set_defaults(func=run)
+
+
+def _clean(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    from bench.errors import BenchError
+    from bench.run import Run, RunConfig, print_report
+
+    cfg = RunConfig(
+        recordings=list(args.recordings), vehicle_path=args.vehicle, plant=args.plant, bus=args.bus, speed=args.speed,
+        record=args.record, dashboard=args.dashboard, listen_only=args.listen_only, allow_tx=args.allow_tx,
+        listen_before_tx_s=args.listen_before_tx, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
+        aux_current_a=args.aux_current, soc_initial=args.soc_initial, sets=list(args.sets), offline=not args.no_offline,
+        duration_s=args.duration, quiet=args.quiet,
+    )
+    console = Console()
+    r = Run(cfg, out=console)
+    rc = 0
+    interrupted = False
+    try:
+        rc = r.execute()
+    except KeyboardInterrupt:
+        interrupted = True
+        rc = 130
+    except BenchError as exc:
+        if getattr(exc, "exit_code", 2) != 1:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        rc = 1
+    rep = r.report()
+    print_report(rep, console)
+    if args.json_path:
+        try:
+            with open(args.json_path, "w") as f:
+                json.dump(_clean(rep), f, indent=2)
+        except OSError as exc:
+            raise BenchError(f"{args.json_path}: cannot write: {exc.strerror or exc}") from None
+    if interrupted:
+        print("interrupted: all nodes stopped", file=sys.stderr)
+    return rc
