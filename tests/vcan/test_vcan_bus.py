@@ -108,7 +108,7 @@ def test_replay_to_vcan0_and_record_is_a_round_trip(tmp_path, small_log, vcan0):
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     watch = StderrWatcher(rec)
     try:
-        assert watch.wait_for("recording", host_s=10), f"bench record did not start: {watch.text}"
+        assert watch.wait_for("recording", host_s=4), f"bench record did not start: {watch.text}"
         res = run(bench("replay", str(path), "--bus", vcan0, "--fd", "--stats-json", str(tmp_path / "s.json")),
                   host_s=5, realtime_s=_span(msgs))
         assert res.returncode == 0, res.stderr
@@ -142,7 +142,7 @@ def test_recorder_reads_what_cangen_sends(tmp_path, vcan0):
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     watch = StderrWatcher(rec)
     try:
-        assert watch.wait_for("recording", host_s=10), f"bench record did not start: {watch.text}"
+        assert watch.wait_for("recording", host_s=4), f"bench record did not start: {watch.text}"
         gen = run(["cangen", vcan0, "-m", "-n", str(n), "-g", "4", "-p", "100"], host_s=10)
         assert gen.returncode == 0, gen.stderr
         seen = dump.stop()
@@ -189,13 +189,13 @@ def test_bus_going_down_mid_replay_is_reported_not_hung(tmp_path, net_admin):
     """`ip link set vcan0 down` during a replay: the frames not sent are counted and named,
     the exit code is 1, and the replay ends instead of hanging."""
     _need_command("replay")
-    msgs = make_messages(2400, 300.0, seed=3, fd=False)  # ~8 s of log
+    msgs = make_messages(1500, 300.0, seed=3, fd=False)  # ~5 s of log
     log = write_blf(tmp_path / "long.blf", msgs)
     stats_path = tmp_path / "s.json"
     proc = subprocess.Popen(bench("replay", str(log), "--bus", net_admin, "--stats-json", str(stats_path)),
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert wait_frames(net_admin, 100, host_s=10) == 100, "the replay never got going"
+        assert wait_frames(net_admin, 100, host_s=4) == 100, "the replay never got going"
         down = subprocess.run(["ip", "link", "set", net_admin, "down"], capture_output=True, text=True)
         assert down.returncode == 0, down.stderr
         out, err = proc.communicate(timeout=timeout_s(10, _span(msgs)))

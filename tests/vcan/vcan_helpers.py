@@ -213,7 +213,7 @@ class Candump:
         return self
 
     def _await(self, data: bytes, what: str) -> None:
-        end = time.monotonic() + timeout_s(10)
+        end = time.monotonic() + timeout_s(3)
         while time.monotonic() < end:
             raw_send(self.channel, SENTINEL_ID, data)
             time.sleep(0.05)
