@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import can
 from scipy import signal as sps
@@ -171,6 +172,9 @@ class RealtimeEstimator:
         self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
         self.stale_factor = stale_factor
         self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
+        fastest = min(profile.signals[r].cycle_s for r in self.needed)
+        #: frames of the fastest needed message(s): a frame-synchronous node steps on these
+        self.trigger_ids = frozenset(profile.signals[r].frame_id for r in self.needed if profile.signals[r].cycle_s == fastest)
         self.value: dict[str, float] = {}
         self.rx_s: dict[str, float] = {}
         sos = sps.butter(order, cutoff_hz, fs=self.rate_hz, output="sos")
@@ -476,10 +480,11 @@ NODE_MESSAGES = ("BENCH_FEXT", "BENCH_AUX", "BENCH_ROADLOAD", "BENCH_ROADLOAD_MG
 class EstimatorNode:
     """``bench estimate``: a :class:`RealtimeEstimator` between a bus and BENCH_* frames.
 
-    ``sync="frame"`` (default) steps as soon as a frame with a needed input arrives, at
-    most once per 0.75 period, and on the clock when no input came for 1.5 periods (so a
-    dead input is still reported, at the nominal rate); the latency from the input to the
-    F_ext frame is then the step's compute time. ``sync="clock"`` steps strictly on
+    ``sync="frame"`` (default) steps as soon as a frame of the fastest needed message
+    arrives (e.g. MCU_Torque, 10 ms: the output follows its rate; slower inputs are taken
+    with their age, zero-order hold), at most once per half period, and on the clock when no
+    such frame came for 1.5 periods (so a dead input is still reported, at the nominal
+    rate); the latency from that input to the F_ext frame is then the step's compute time. ``sync="clock"`` steps strictly on
     ``t0 + k·period`` (:class:`~bench.node.PeriodicRunner`); an input then waits up to a
     period. Both publish BENCH_FEXT every step, BENCH_AUX every 100 ms (electric),
     BENCH_ROADLOAD(_MG), BENCH_STATUS_EST and BENCH_HEALTH_EST at their cycle times.
@@ -499,7 +504,8 @@ class EstimatorNode:
         self.codec = codec or BenchCodec()
         self.sync = sync
         self.period_s = estimator.dt_s
-        self.rx = StampedQueue(clock, estimator.needed_ids)
+        self.spin_s = min(0.002, 0.25 * estimator.dt_s)  #: frame sync: poll this long before a trigger is due
+        self.rx = StampedQueue(clock, estimator.trigger_ids)
         self.latency = Histogram()  #: newest needed input received → F_ext frame sent [µs]
         self.compute = Histogram()
         self._compute_1s = Histogram()
@@ -608,10 +614,20 @@ class EstimatorNode:
             now = clock.now()
             if now >= t_end:
                 break
-            fired = wake.is_set() or wake.wait(max(0.0, min(deadline, t_end) - now))
+            fired = wake.is_set()
+            if not fired:
+                # block until shortly before the trigger frame is due, then poll with a GIL-yielding
+                # spin: a thread woken from a blocking wait can take milliseconds to get a CPU on a
+                # loaded machine, a spinning one is already running (as MonotonicClock does)
+                spin_from = min(deadline, t_end, last + period - self.spin_s)
+                if spin_from - now > 0:
+                    fired = wake.wait(spin_from - now)
+                while not fired and clock.now() < min(deadline, t_end):
+                    time.sleep(0)
+                    fired = wake.is_set()
             now = clock.now()
             if fired:
-                earliest = last + 0.75 * period
+                earliest = last + 0.5 * period
                 if now < earliest:  # a second input inside the same period: take it at the slot
                     clock.sleep_until(earliest)
                     now = clock.now()

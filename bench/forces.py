@@ -173,7 +173,7 @@ class DieselTorqueCorrector:
         """
         self.ratio_used = 0.0
         if engine_torque_nm is not None and engine_rpm is not None and engine_rpm == engine_rpm:
-            state, ratio = self._balance_ratio(t_s, speed_mps, clutch_pressed, engine_rpm)
+            state, ratio = self._balance_ratio(t_s, speed_mps, clutch_pressed, engine_rpm, engine_accel_radps2)
             self.counts[STATE_NAMES[state]] += 1
             self.ratio_used = ratio
             t_clutch = engine_torque_nm - self.crank_offset_nm - self.j_engine * engine_accel_radps2
@@ -185,7 +185,7 @@ class DieselTorqueCorrector:
             out -= (self.crank_offset_nm + self.j_engine * engine_accel_radps2) * self.ratio_used
         return out, state
 
-    def _balance_ratio(self, t_s, speed_mps, clutch_pressed, engine_rpm) -> tuple[int, float]:
+    def _balance_ratio(self, t_s, speed_mps, clutch_pressed, engine_rpm, alpha_e) -> tuple[int, float]:
         """State and the total ratio the clutch torque reaches the wheels through (engine balance)."""
         total = self.total
         w_e = engine_rpm * (math.pi / 30.0)
@@ -207,7 +207,16 @@ class DieselTorqueCorrector:
             self.t_locked = t_s
         if (t_s - self.t_locked) <= self.slip_hold_s:
             if self.shifted:
-                k = next((i for i, gk in enumerate(total) if gk <= g_act), len(total) - 1)
+                # the gear being engaged pulls the engine towards its ratio: up (a downshift,
+                # engine too slow: the ratio above g_act) or down (an upshift: the one below)
+                below = next((i for i, gk in enumerate(total) if gk <= g_act), len(total) - 1)
+                above = max(0, below - 1) if total[below] < g_act else below
+                if alpha_e > 20.0:
+                    k = above
+                elif alpha_e < -20.0:
+                    k = below
+                else:
+                    k = below if math.log(g_act / total[below]) <= math.log(total[above] / g_act) else above
             else:
                 k = self.gear
             return (CLUTCH if clutch_pressed else SLIP), total[k]

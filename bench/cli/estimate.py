@@ -48,6 +48,16 @@ def add_subparser(sub) -> None:
                         "or strictly on the clock")
     p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
                    help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: 0.013*g*KG)")
+    p.add_argument("--wheel-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass (default 0: thesis)")
+    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
+                        "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
+    p.add_argument("--no-auto-zero", action="store_true",
+                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
+    p.add_argument("--no-engine-balance", action="store_true",
+                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
+                        "from the engine torque and the engine's balance")
     p.add_argument("--no-diesel-correction", action="store_true", help="pass the diesel propulsion-torque signal on uncorrected")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     p.add_argument("--stats-json", default=None, metavar="PATH", help="write the exit summary as JSON")
@@ -69,7 +79,8 @@ def run(args) -> int:
     profile = load_profile(args.vehicle)
     est = RealtimeEstimator(profile, rate_hz=args.rate, cutoff_hz=args.cutoff, order=args.order,
                             stale_factor=args.stale_factor, correct_diesel=not args.no_diesel_correction,
-                            mass_compensate_kg=args.mass_compensate)
+                            mass_compensate_kg=args.mass_compensate, inertia=_inertia(args),
+                            auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance)
     clock = MonotonicClock()
     spec = parse_bus_spec(args.bus)
     stop = threading.Event()
@@ -102,6 +113,12 @@ def run(args) -> int:
     if not args.quiet:
         _print_summary(summary)
     return 0
+
+
+def _inertia(args):
+    from bench.cli.forces import _inertia as parse
+
+    return parse(args)
 
 
 def _print_summary(s: dict) -> None:

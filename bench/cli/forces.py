@@ -34,6 +34,16 @@ def add_subparser(sub) -> None:
     p.add_argument("--cutoff", type=float, default=1.0, metavar="HZ", help="zero-phase Butterworth cutoff [Hz] (default 1)")
     p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
                    help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
+    p.add_argument("--wheel-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass (default 0: thesis)")
+    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
+                        "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
+    p.add_argument("--no-auto-zero", action="store_true",
+                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
+    p.add_argument("--no-engine-balance", action="store_true",
+                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
+                        "from the engine torque and the engine's balance")
     p.add_argument("--no-diesel-correction", action="store_true",
                    help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)")
     p.add_argument("--csv", default=None, metavar="PATH",
@@ -66,7 +76,9 @@ def run(args) -> int:
     for rec, name, veh in zip(recs, names, vehicles):
         prof = profiles[veh]
         tr = forces_from_log(rec, prof, dt_s=args.dt, cutoff_hz=args.cutoff, lenient=args.lenient,
-                             mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction)
+                             mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction,
+                             inertia=_inertia(args), auto_zero=not args.no_auto_zero,
+                             engine_balance=not args.no_engine_balance)
         rls = run_on_trace(tr)
         a, b, c = road_load_batch(tr.speed_mps[tr.moving & tr.valid], tr.f_ext_n[tr.moving & tr.valid])
         extra = rls.as_dict()
@@ -98,6 +110,16 @@ def run(args) -> int:
     if args.plot:
         plot(traces, names, args.plot)
     return 0
+
+
+def _inertia(args):
+    from bench.errors import ParameterError
+    from bench.forces import DriveInertia
+
+    for flag, v in (("--wheel-inertia", args.wheel_inertia), ("--drive-inertia", args.drive_inertia)):
+        if not v >= 0:
+            raise ParameterError(f"{flag} must be >= 0 kg m^2 (got {v})")
+    return DriveInertia(args.wheel_inertia, args.drive_inertia)
 
 
 def _unique_names(recs: list[pathlib.Path]) -> list[str]:

@@ -1,0 +1,272 @@
+"""F_ext accuracy on the generated drives against their ground truth, and estimator latency.
+
+For every drive in recordings/ with a NAME.truth.json/.npz beside it (the thesis's six:
+N, S electric; N1, N2, S1, S2 diesel):
+
+* offline ``forces_from_log`` against the truth's F_ext = F_roll + F_aero + F_grade on the
+  same time samples (the truth's 10 Hz series interpolated onto the estimator's grid):
+  ``mean_err_pct`` — mean while moving; ``rms_1s_err_pct`` — RMS of the 1-s window means
+  (windows where the car moves throughout) relative to the truth's mean;
+* the same for the thesis's method (body mass only, no auto-zero; diesel: the ECU's
+  propulsion-torque signal as logged) and, for diesel, the signal rules without the engine
+  balance, to show what each step does;
+* ``realtime_vs_offline_pct``: :class:`RealtimeEstimator` run through the log in log time
+  (frames at their timestamps, a step every 10 ms), mean of its valid moving outputs vs the
+  offline trace at the same instants (shifted by the real-time filter delay);
+* road-load RLS A, C against the truth's fit for this drive;
+* F_ext of N vs N1/N2 and S vs S1/S2 as the thesis's Tables 5.1-5.3 (with 400 kg compensation).
+
+``latency_us_p99``: ``bench estimate``'s node in-process on a python-can virtual bus with the
+real clock; a sender thread replays S.blf at real speed, a receiver thread stamps every
+BENCH_FEXT frame; latency = its bus timestamp − that of the newest needed input frame before
+it (python-can's virtual bus stamps a frame when it is sent, so the receiver's own wake-up
+delay is not counted). Measured for the frame-synchronous mode (default) and the fixed-rate clock mode.
+The machine is a shared 2-core VM: other processes run at the same time.
+
+    .venv/bin/python benchmarks/forces_accuracy.py [--json] [--dir recordings] [--latency-s 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import pathlib
+import sys
+import threading
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bench.estimator import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
+from bench.forces import DriveInertia, drive_stats, forces_from_log, series_1s  # noqa: E402
+from bench.logio import read_log  # noqa: E402
+from bench.profile import load_profile  # noqa: E402
+from bench.rls import run_on_trace  # noqa: E402
+
+#: Rotating inertias of the logged cars [kg m^2]. Electric: Brusa HSM1 rotor 0.035 + reduction
+#: input 0.006 (plants/components/brusa_hsm1_motor.yaml, c30e_reduction.yaml); wheels: four
+#: 205/55R16 wheels with tyres, 0.9 each. Diesel: crankshaft + dual-mass flywheel of a 1.6 l
+#: diesel, 0.20 (typical value); wheels 0.9 each. These are also the truth model's values, so
+#: the figures show the method's error given the right vehicle data, like the profile's mass.
+INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.6, 0.20)}
+DRIVES = ("S", "S1", "S2", "N", "N1", "N2")
+
+
+def truth_on(trace, truth_json, npz):
+    t0 = datetime.datetime.fromisoformat(truth_json["start_utc"].replace("Z", "+00:00")).timestamp()
+    tt = trace.t_s + trace.t0_log_s - t0
+    return np.interp(tt, npz["t"], npz["f_ext"])
+
+
+def errors(trace, f_true):
+    mv = trace.moving
+    mean_t = float(f_true[mv].mean())
+    mean_e = float(trace.f_ext_n[mv].mean())
+    _, e1 = series_1s(trace)
+    _, t1 = series_1s(trace, f_true)
+    _, m1 = series_1s(trace, mv.astype(float))
+    keep = m1 == 1.0
+    rms = float(np.sqrt(np.mean((e1[keep] - t1[keep]) ** 2)))
+    return 100.0 * (mean_e / mean_t - 1.0), 100.0 * rms / mean_t, mean_e, mean_t
+
+
+def evaluate(path: pathlib.Path, quick: bool) -> dict:
+    tj = json.loads((path.parent / f"{path.stem}.truth.json").read_text())
+    npz = np.load(path.parent / f"{path.stem}.truth.npz")
+    kind = tj["vehicle"]
+    prof = load_profile(ROOT / "dbc" / f"c30_{kind}.yaml")
+    inertia = INERTIA[kind]
+    out: dict = {"vehicle": kind}
+    t = time.perf_counter()
+    tr = forces_from_log(path, prof, inertia=inertia)
+    out["offline_s"] = round(time.perf_counter() - t, 2)
+    f_true = truth_on(tr, tj, npz)
+    m, r, est, tru = errors(tr, f_true)
+    out.update(mean_err_pct=round(m, 2), rms_1s_err_pct=round(r, 2), f_ext_mean_n=round(est, 1), truth_f_ext_mean_n=round(tru, 1))
+    out["torque_zero_offset_nm"] = tr.notes.get("torque_zero_offset_nm")
+    if kind == "diesel":
+        out["diesel_states_s"] = tr.notes["diesel_states_s"]
+    # the thesis's method, and (diesel) the signal rules alone
+    variants = {"thesis": dict(auto_zero=False, correct_diesel=False)}
+    if kind == "diesel":
+        variants["signal_rules"] = dict(inertia=inertia, engine_balance=False)
+    for label, kw in variants.items():
+        if quick:
+            break
+        v = forces_from_log(path, prof, **kw)
+        vm, vr, _, _ = errors(v, f_true)
+        out[f"{label}_mean_err_pct"] = round(vm, 2)
+        out[f"{label}_rms_1s_err_pct"] = round(vr, 2)
+    # real time, in log time
+    rt = RealtimeEstimator(prof, inertia=inertia)
+    t = time.perf_counter()
+    ts, f, v, ok = run_on_frames(read_log(path), rt)
+    out["realtime_run_s"] = round(time.perf_counter() - t, 2)
+    sel = ok & (v > 1.0)
+    f_off = np.interp(ts - rt.delay_s - tr.t0_log_s, tr.t_s, tr.f_ext_n)
+    out["realtime_vs_offline_pct"] = round(100.0 * (f[sel].mean() / f_off[sel].mean() - 1.0), 3)
+    out["realtime_valid_pct"] = round(100.0 * ok.mean(), 2)
+    # road load
+    rls = run_on_trace(tr)
+    a, b, c = rls.coefficients
+    fit = tj["road_load"]["this_drive_fit"]
+    out["rls"] = {"a_n": round(a, 1), "b_n_per_mps": round(b, 3), "c_n_per_mps2": round(c, 4),
+                  "truth_a_n": round(fit["a_n"], 1), "truth_b_n_per_mps": round(fit["b_n_per_mps"], 3),
+                  "truth_c_n_per_mps2": round(fit["c_n_per_mps2"], 4),
+                  "a_err_pct": round(100 * (a / fit["a_n"] - 1), 1), "c_err_pct": round(100 * (c / fit["c_n_per_mps2"] - 1), 1),
+                  "mass_kg": round(rls.mass_kg, 0), "mass_valid": rls.mass_valid}
+    st = drive_stats(tr, path.name)
+    out["table_5_1"] = {k: round(v, 3) for k, v in st.as_json().items() if isinstance(v, float)}
+    return out
+
+
+def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
+    """p50/p99/max latency [µs] from the newest needed input frame to the BENCH_FEXT frame."""
+    import can
+
+    from bench.clock import MonotonicClock
+    from bench.frames import BenchCodec
+    from bench.node import TxGuard
+
+    prof = load_profile(ROOT / "dbc" / "c30_electric.yaml")
+    est = RealtimeEstimator(prof, inertia=INERTIA["electric"])
+    chan = f"h5-latency-{sync}-{time.monotonic_ns()}"
+    node_bus = can.Bus(interface="virtual", channel=chan)
+    tx_bus = can.Bus(interface="virtual", channel=chan)
+    rx_bus = can.Bus(interface="virtual", channel=chan)
+    codec = BenchCodec()
+    node = EstimatorNode(est, None, MonotonicClock(), codec=codec, sync=sync)
+    node.tx = TxGuard(node_bus, node.ids(), name="estimate")
+    fext_id = codec.frame_id("BENCH_FEXT")
+    needed = est.needed_ids
+    stop = threading.Event()
+    sent: list[float] = []
+    got: list[float] = []
+
+    def receiver():
+        # bus timestamps (the virtual bus stamps a frame with time.time() when it is sent), so
+        # the receiver's own wake-up delay is not counted: the F_ext frame "on the bus"
+        while not stop.is_set():
+            m = rx_bus.recv(timeout=0.05)
+            if m is None:
+                continue
+            if m.arbitration_id == fext_id:
+                got.append(m.timestamp)
+            elif m.arbitration_id in needed:
+                sent.append(m.timestamp)
+
+    th_node = threading.Thread(target=node.run, args=(node_bus, stop), daemon=True)
+    th_rx = threading.Thread(target=receiver, daemon=True)
+    th_rx.start()
+    th_node.start()
+    time.sleep(0.3)
+    clock = MonotonicClock()
+    t0 = clock.now()
+    first = None
+    for msg in read_log(rec):
+        if first is None:
+            first = msg.timestamp
+        rel = msg.timestamp - first
+        if rel > seconds:
+            break
+        clock.sleep_until(t0 + rel)
+        tx_bus.send(msg)
+    time.sleep(0.05)
+    stop.set()
+    th_node.join(5)
+    th_rx.join(5)
+    for b in (node_bus, tx_bus, rx_bus):
+        b.shutdown()
+    s = np.asarray(sent)
+    g = np.asarray(got)
+    g = g[(g > s[0]) & (g < s[-1])]
+    idx = np.searchsorted(s, g, side="right") - 1
+    lat_us = (g - s[idx]) * 1e6
+    return {"frames": int(len(lat_us)), "p50": round(float(np.percentile(lat_us, 50)), 1),
+            "p99": round(float(np.percentile(lat_us, 99)), 1), "max": round(float(lat_us.max()), 1),
+            "node_compute_us_p99": node.compute.percentile_us(99)}
+
+
+def compare(results: dict) -> dict:
+    """N vs N1/N2 and S vs S1/S2 as the thesis did (Tables 5.1-5.3): F_ext means and differences."""
+    comp = 0.013 * 9.81 * (1890.0 - 1490.0)
+    out = {}
+    for e, ds in (("S", ("S1", "S2")), ("N", ("N1", "N2"))):
+        if e not in results:
+            continue
+        row = {e: {"f_ext_mean_n": results[e]["f_ext_mean_n"], "truth_n": results[e]["truth_f_ext_mean_n"]}}
+        for d in ds:
+            if d not in results:
+                continue
+            f = results[d]["f_ext_mean_n"]
+            row[d] = {"f_ext_mean_n": f, "truth_n": results[d]["truth_f_ext_mean_n"],
+                      "vs_electric_pct": round(100 * (f / results[e]["f_ext_mean_n"] - 1), 1),
+                      "compensated_n": round(f + comp, 1),
+                      "compensated_vs_electric_pct": round(100 * ((f + comp) / results[e]["f_ext_mean_n"] - 1), 1)}
+        out[e] = row
+    out["mass_compensation_n"] = round(comp, 1)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dir", default=str(ROOT / "recordings"), help="folder with NAME.blf + NAME.truth.json/.npz")
+    ap.add_argument("--drives", nargs="*", default=list(DRIVES))
+    ap.add_argument("--latency-s", type=float, default=30.0, help="seconds of S.blf replayed for the latency figure")
+    ap.add_argument("--quick", action="store_true", help="skip the thesis-method comparison runs")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    args = ap.parse_args()
+    d = pathlib.Path(args.dir)
+    results = {}
+    for name in args.drives:
+        p = d / f"{name}.blf"
+        if not p.exists() or not (d / f"{name}.truth.json").exists():
+            print(f"skipping {name}: {p} or its truth is missing", file=sys.stderr)
+            continue
+        results[name] = evaluate(p, args.quick)
+    lat = {}
+    if args.latency_s > 0 and (d / "S.blf").exists():
+        lat = {sync: latency(d / "S.blf", args.latency_s, sync) for sync in ("frame", "clock")}
+    doc = dict(results)
+    doc["comparison"] = compare(results)
+    if lat:
+        doc["latency_us_p99"] = lat["frame"]["p99"]
+        doc["latency"] = lat
+    doc["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
+    if args.json:
+        print(json.dumps(doc, indent=1))
+        return 0
+    print("F_ext against ground truth (time statistics while moving)")
+    hdr = f"{'drive':6} {'mean err %':>10} {'1-s RMS %':>10} {'thesis mean %':>13} {'thesis RMS %':>12} {'rt vs off %':>11} {'RLS A N (truth)':>17} {'RLS C (truth)':>17}"
+    print(hdr)
+    for name, r in results.items():
+        rl = r["rls"]
+        print(f"{name:6} {r['mean_err_pct']:>10.2f} {r['rms_1s_err_pct']:>10.2f} {r.get('thesis_mean_err_pct', float('nan')):>13.2f} "
+              f"{r.get('thesis_rms_1s_err_pct', float('nan')):>12.2f} {r['realtime_vs_offline_pct']:>11.3f} "
+              f"{rl['a_n']:>8.1f} ({rl['truth_a_n']:.1f}) {rl['c_n_per_mps2']:>8.4f} ({rl['truth_c_n_per_mps2']:.4f})")
+    for name, r in results.items():
+        if "signal_rules_mean_err_pct" in r:
+            print(f"  {name}: diesel signal rules without engine balance: mean {r['signal_rules_mean_err_pct']:+.2f} %, "
+                  f"RMS {r['signal_rules_rms_1s_err_pct']:.2f} %; states [s] {r['diesel_states_s']}")
+    c = doc["comparison"]
+    print(f"\nN vs N1/N2 and S vs S1/S2 (mass compensation {c['mass_compensation_n']} N, thesis 5.1.2)")
+    for e in ("S", "N"):
+        if e in c:
+            for dname, row in c[e].items():
+                extra = "" if dname == e else (f"  {row['vs_electric_pct']:+.1f} % vs {e}; compensated {row['compensated_n']:.1f} N "
+                                               f"({row['compensated_vs_electric_pct']:+.1f} %)")
+                print(f"  {dname:3} F_ext mean {row['f_ext_mean_n']:7.1f} N (truth {row['truth_n']:7.1f}){extra}")
+    if lat:
+        for sync, l in lat.items():
+            print(f"\nlatency input frame -> BENCH_FEXT ({sync} sync, {l['frames']} frames): p50 {l['p50']:.0f} us, "
+                  f"p99 {l['p99']:.0f} us, max {l['max']:.0f} us; node step compute p99 {l['node_compute_us_p99']:.0f} us")
+    print(f"\n{doc['machine']} (other helpers running at the same time)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
