@@ -34,7 +34,7 @@ import can
 
 from bench.ecu.codec import ProtectedDatabase, ProtectedMessage
 from bench.node import TxGuard
-from bench.supervise import INIT, RUN, SAFE, EventLog, MessageMonitor, MonitorConfig, Supervisor
+from bench.supervise import EventLog, MessageMonitor, MonitorConfig, Supervisor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -318,10 +318,12 @@ class HilNode:
     :param bench_db: dbc/bench.dbc, for ``BENCH_STATUS_SESSION`` (sent) and ``BENCH_CMD`` (read).
     :param tx: the node's transmit guard; its allow-list must hold :attr:`tx_ids`.
     :param recover_s: healthy time before leaving the safe state [s].
+    :param step_s: the calling node's step [s] (a step later than half of it bunches arrivals).
     """
 
     def __init__(self, adapters: Iterable, bench_db: ProtectedDatabase, tx: TxGuard | None, *,
-                 recover_s: float = 1.0, log: EventLog | None = None) -> None:
+                 recover_s: float = 1.0, log: EventLog | None = None, step_s: float = 0.01) -> None:
+        self.step_s = step_s
         self.adapters = list(adapters)
         self.supervisor = Supervisor([m for a in self.adapters for m in a.monitors], recover_s=recover_s, log=log)
         self.tx = tx
@@ -339,15 +341,19 @@ class HilNode:
     def log(self) -> EventLog:
         return self.supervisor.log
 
-    def step(self, t: float, frames: Iterable[can.Message], sig: PlantSignals) -> HilInputs:
-        """One step at ``t`` [s]: check frames, update the safe state, send what is due."""
+    def step(self, t: float, frames: Iterable[can.Message], sig: PlantSignals, *, late_s: float = 0.0) -> HilInputs:
+        """One step at ``t`` [s] (its deadline): check frames, update the safe state, send what is due.
+
+        :param late_s: how late this step started [s] (the node's clock minus ``t``).
+        """
         sup = self.supervisor
         cmd_id = self.cmd.frame_id
+        bunched = late_s > self.step_s / 2
         for m in frames:
             if m.arbitration_id == cmd_id:
                 self._command(m, t)
             else:
-                sup.feed(m, t)
+                sup.feed(m, t, bunched=bunched)
         state = sup.update(t)
         safe = sup.safe
         out: list[can.Message] = []

@@ -33,7 +33,7 @@ One file describes a session (``format: xev-bench-session/1``)::
         supervision:
           recover_s: 1.0               # healthy time before leaving the safe state
           messages:                    # optional, per message
-            BMS_Status: {timeout_ms: 60, alive_counter: true, checksum: true, range: true, babble_frames: 4}
+            BMS_Status: {timeout_ms: 60, alive_counter: true, checksum: true, range: true, babble_factor: 2}
 
 Paths are relative to the session file. Everything is checked here, once: unknown keys,
 types, buses, DBC files and the messages and signals the ECUs exchange, plant files,
@@ -445,7 +445,7 @@ def load_session(path: str | pathlib.Path) -> Session:
             if mn not in db.by_name:
                 raise doc.error(mk, f"{dbc_path} has no message {mn!r} (known: {', '.join(sorted(db.by_name))})")
             _expect(doc, mk, mc, dict, "a mapping")
-            _keys(doc, mk, mc, {"timeout_ms", "alive_counter", "checksum", "range", "babble_frames"})
+            _keys(doc, mk, mc, {"timeout_ms", "alive_counter", "checksum", "range", "babble_factor"})
             for flag in ("alive_counter", "checksum", "range"):
                 if flag in mc:
                     _expect(doc, mk + (flag,), mc[flag], bool, "true or false")
@@ -453,7 +453,7 @@ def load_session(path: str | pathlib.Path) -> Session:
                 timeout_s=_number(doc, mk + ("timeout_ms",), mc["timeout_ms"], 1, 600_000) / 1000.0 if "timeout_ms" in mc else None,
                 check_counter=mc.get("alive_counter", True), check_checksum=mc.get("checksum", True),
                 check_range=mc.get("range", True),
-                babble_frames=int(_number(doc, mk + ("babble_frames",), mc.get("babble_frames", 4), 2, 10_000)),
+                babble_factor=_number(doc, mk + ("babble_factor",), mc.get("babble_factor", 2.0), 1.1, 1000),
             )
         ecus[str(en)] = EcuConfig(str(en), e["kind"], dbc_path, db, bus_of(k + ("bus",), e["bus"]), dict(signals),
                                   list(receive), recover_s, monitors)

@@ -4,8 +4,11 @@ Every external message gets a :class:`MessageMonitor`: a timeout (default 3× it
 time, counted from the last frame, or from the start until the first), an alive-counter
 check (+1 mod 2^n per frame: a repeat is *stuck*, a jump is *skipped*), a checksum check
 and a range check where its DBC defines them (:mod:`bench.ecu.codec`), and a babbling
-check (``babble_frames`` or more frames within one cycle time). A bad frame's values are
-discarded; the last good values are kept.
+check (more than ``babble_factor`` × the expected frames within ``babble_window_cycles``
+cycle times, plus 2). A bad frame's values are discarded; the last good values are kept.
+Arrivals are stamped with the step that drains them, so a step that ran late (the node
+says so with ``bunched=True``) bunches frames: the babbling check skips such a step, and
+its window is long enough that shorter stalls cannot look like a flood.
 
 The :class:`Supervisor` turns those into the session's state: ``INIT`` (not every message
 seen yet), ``RUN``, or ``SAFE``. The first fault latches ``SAFE`` at the step it is seen
@@ -62,7 +65,8 @@ class MonitorConfig:
     """Per-message supervision settings (what a session file may override).
 
     :param timeout_s: silence that is a fault [s]; None = ``timeout_cycles`` × cycle time.
-    :param babble_frames: this many frames within one cycle time is babbling.
+    :param babble_factor: more than this many times the expected frames over
+        ``babble_window_cycles`` cycle times (plus 2) is babbling.
     """
 
     timeout_s: float | None = None
@@ -70,7 +74,8 @@ class MonitorConfig:
     check_counter: bool = True
     check_checksum: bool = True
     check_range: bool = True
-    babble_frames: int = 4
+    babble_factor: float = 2.0
+    babble_window_cycles: int = 10
 
 
 class MessageMonitor:
@@ -89,7 +94,9 @@ class MessageMonitor:
             self.timeout_s = cfg.timeout_cycles * pm.cycle_s
         else:
             raise ValueError(f"message {pm.name} has no GenMsgCycleTime: give its timeout")
-        self.window_s = pm.cycle_s or self.timeout_s / 3
+        cyc = pm.cycle_s or self.timeout_s / 3
+        self.window_s = cfg.babble_window_cycles * cyc
+        self.babble_limit = int(cfg.babble_factor * cfg.babble_window_cycles) + 2
         self.values: dict[str, float] | None = None
         self.last_rx_t: float | None = None
         self.last_good_t: float | None = None
@@ -107,16 +114,23 @@ class MessageMonitor:
     def start(self, t: float) -> None:
         self._start_t = t
 
-    def on_frame(self, msg: can.Message, t: float) -> tuple[int, str]:
-        """Check one frame received at ``t`` [s]; returns (fault bits, reason text)."""
+    def on_frame(self, msg: can.Message, t: float, *, bunched: bool = False) -> tuple[int, str]:
+        """Check one frame received by ``t`` [s]; returns (fault bits, reason text).
+
+        :param bunched: the step draining this frame ran late, so arrivals are bunched
+            (no babbling verdict from this step).
+        """
         self.frames += 1
         self.last_rx_t = t
         bits, why = 0, []
         arr = self._arrivals
-        arr.append(t)
+        if bunched:
+            arr.clear()  # a late step's arrivals say nothing about the sender's rate: start afresh
+        else:
+            arr.append(t)
         while arr and arr[0] <= t - self.window_s:
             arr.popleft()
-        if len(arr) >= self.cfg.babble_frames:
+        if len(arr) > self.babble_limit:
             bits |= FAULT_BABBLE
             why.append(f"{len(arr)} frames within {self.window_s * 1e3:.0f} ms")
         d = self.pm.check(msg.data)
@@ -231,14 +245,14 @@ class Supervisor:
             m.start(t)
         self._started = True
 
-    def feed(self, msg: can.Message, t: float) -> MessageMonitor | None:
+    def feed(self, msg: can.Message, t: float, *, bunched: bool = False) -> MessageMonitor | None:
         """Check one received frame (ignored unless it is a monitored id); returns its monitor."""
         m = self.by_id.get(msg.arbitration_id)
         if m is None or msg.is_error_frame or msg.is_remote_frame:
             return None
         if not self._started:
             self.start(t)
-        bits, why = m.on_frame(msg, t)
+        bits, why = m.on_frame(msg, t, bunched=bunched)
         if bits:
             self._fault(t, m, bits, why)
         return m

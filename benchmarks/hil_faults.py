@@ -111,7 +111,7 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
         prev = [node.supervisor.state]
 
         def bench_step(t: float) -> None:
-            hin = node.step(t, rxq.drain(), hp.signals())
+            hin = node.step(t, rxq.drain(), hp.signals(), late_s=clock.now() - t)
             hp.step(STEP_S, V_REF_MPS, F_EXT_N, 0.0, hin)
             node.deadline_misses = runner.stats.missed_deadlines
             state = node.supervisor.state

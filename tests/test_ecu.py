@@ -3,7 +3,6 @@
 import subprocess
 import sys
 
-import can
 import pytest
 from cantools.autosar import check_profile2_crc
 

@@ -54,7 +54,8 @@ def test_fault_detected_safe_within_two_cycles_and_recovered(vchannel, ecu, kind
         assert all(h.battery_limits == ZERO_LIMITS for t, h in rig.inputs if t_det <= t < t_rec and h.battery_limits is not None)
         # recovery only after the healthy time, and not long after the fault ended
         assert t_rec - sup.last_bad_t >= RECOVER_S - 1e-9
-        assert t_rec <= T_FAULT + FOR_S + 6 * cyc + RECOVER_S + 2 * STEP_S
+        # (a delayed stream drains 5 cycles late; the babbling window is 10 cycles long)
+        assert t_rec <= T_FAULT + FOR_S + 10 * cyc + RECOVER_S + 2 * STEP_S
         assert rig.log.of_kind("RECOVERED")
         # torque comes back after recovery
         assert any(v["TorqueReq"] > 0 for t, v in req if t > t_rec)
@@ -154,3 +155,32 @@ def test_supervisor_logs_one_line_per_fault_kind():
     assert len(log.of_kind("FAULT")) == 1 and len(log.of_kind("SAFE")) == 1
     line = log.of_kind("FAULT")[0].line()
     assert "inv/INV_Status" in line and "checksum mismatch" in line
+
+
+def test_a_stalled_bench_is_not_a_babbling_ecu():
+    """Frames that queued up while the bench's step was late arrive together: not babbling."""
+    pm = DBS["inverter"]["INV_Status"]
+    mon = MessageMonitor(pm, "inv")
+    k = 0
+    for step in range(20):  # 10 ms cycle, on time
+        assert mon.on_frame(pm.encode({}, k % 16), step * 0.01)[0] == 0
+        k += 1
+    # a 90 ms stall shorter than the 100 ms window: 9 frames drained in one step
+    for _ in range(9):
+        assert mon.on_frame(pm.encode({}, k % 16), 0.29)[0] == 0
+        k += 1
+    # a 300 ms stall, reported by the node as a late step (bunched): still no verdict
+    for _ in range(30):
+        assert mon.on_frame(pm.encode({}, k % 16), 0.59, bunched=True)[0] == 0
+        k += 1
+    # the next on-time steps: the bunched frames do not count against the sender
+    for step in range(3):
+        assert mon.on_frame(pm.encode({}, k % 16), 0.60 + step * 0.01)[0] == 0
+        k += 1
+    # a real flood: many frames per step, on time
+    bits = 0
+    for step in range(3):
+        for _ in range(20):
+            bits |= mon.on_frame(pm.encode({}, k % 16), 0.63 + step * 0.01)[0]
+            k += 1
+    assert bits == FAULT_BABBLE
