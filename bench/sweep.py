@@ -9,8 +9,9 @@ figure the simulation reports.
 
 * **Keys.** A combination's key is a SHA-256 over the *contents* of the recording, the
   vehicle profile, the plant file (each with the files it references: DBC, component
-  tables) and the override values, plus the bench version. A file changed since the last
-  run therefore gives a new key and is simulated again; a moved or renamed one does not.
+  tables), the override values and simulation options, plus the bench version. A file
+  changed since the last run therefore gives a new key and is simulated again; a moved or
+  renamed one does not.
 * **Resume.** Rows already in the table with ``status == "ok"`` are skipped; error rows
   are run again; rows of combinations no longer asked for are kept.
 * **Failures.** A combination that raises becomes a row with ``status == "error"`` and
@@ -20,10 +21,13 @@ figure the simulation reports.
 * **Writes** are atomic (temporary file + rename) every ``flush_every`` results, every
   ``flush_s`` seconds and at the end, so an interrupted sweep (Ctrl-C) leaves a readable
   table holding every finished result.
-* **Files on the workers.** By default tasks carry absolute paths (workers share the
-  filesystem). With ``ship_files`` each file's bytes go to the workers once (scattered on
-  Dask) and are written into a cache directory there, keeping their relative layout so
-  that a plant still finds its tables and a profile its DBC.
+* **Inputs on the workers.** Profiles and plants are loaded (and validated) once in the
+  sweep's process (:func:`prepare_inputs`) and sent to the workers as objects; recordings
+  go as absolute paths (a shared filesystem). With ``ship_files`` each file's bytes go to
+  the workers once (scattered on Dask) and are written into a cache directory there,
+  keeping their relative layout so that a plant still finds its tables and a profile its DBC.
+* **Worker start.** Local workers come from multiprocessing's forkserver, started early
+  with the simulation's modules preloaded, so a worker starts in milliseconds.
 """
 
 from __future__ import annotations
@@ -104,7 +108,7 @@ class Combination:
     options: tuple[tuple[str, Any], ...] = ()
 
     def inputs(self) -> dict[str, Any]:
-        """The row's input columns (paths as given, digests, one ``set.KEY`` per override)."""
+        """The row's input columns (absolute paths, digests, ``set.KEY`` per override, ``opt.KEY`` per option)."""
         row: dict[str, Any] = {
             "key": self.key,
             "recording": str(self.recording.path),

@@ -11,6 +11,7 @@ from bench.errors import BenchError
 
 import sweep_sim
 from test_sweep import grid, inputs, read_rows, write_blf  # noqa: F401  (fixture)
+from test_sweep_cli import drives  # noqa: F401  (fixture)
 
 distributed = pytest.importorskip("dask.distributed")
 
@@ -72,3 +73,21 @@ def test_missing_dask_names_the_extra(inputs, tmp_path, monkeypatch):
     with pytest.raises(BenchError, match=r"pip install 'xev-bench\[dask\]'"):
         sweep.run_sweep(grid(inputs), tmp_path / "r.csv", scheduler="tcp://127.0.0.1:9", simulate=sweep_sim.simulate,
                         progress=False)
+
+
+@pytest.mark.slow
+def test_cli_on_the_cluster_with_the_real_simulation(capsys, root, drives, tmp_path, scheduler):
+    from bench.cli import main
+
+    out = tmp_path / "r.csv"
+    rc = main(["sweep", str(drives / "e2.blf"), "--vehicle", str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric",
+               "--set", "motor.torque_scale=0.8,1.0", "--scheduler", scheduler, "--ship-files", "--out", str(out)])
+    stdout = capsys.readouterr().out
+    assert rc == 0, stdout
+    assert "2 run (2 ok, 0 failed)" in stdout
+    rows = read_rows(out)
+    assert {r["status"] for r in rows} == {"ok"}
+    by_scale = {float(r["set.motor.torque_scale"]): r for r in rows}
+    assert float(by_scale[0.8]["duration_s"]) == pytest.approx(20.0, abs=0.1)
+    assert float(by_scale[0.8]["balance_err_pct"]) < 0.1
+    assert by_scale[0.8]["e_batt_sim_kwh"] != by_scale[1.0]["e_batt_sim_kwh"]
