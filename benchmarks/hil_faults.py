@@ -19,6 +19,10 @@ saw NodeState RUN again after the fault ended, and enabled torque requests),
 ``frames_outside_allowlist`` (bench frames with an id outside its allow-list, from the
 listener; must be 0). Each trial also tries to send a foreign id through the guard and
 straight on the bus (``tx_refused`` counts the refusals; none may reach the listener).
+A fault the supervisor reports *before* the onset is a false alarm for this figure (on a
+loaded machine an emulator thread can be starved, and then its ECU really is silent on the
+bus for a while); such a trial is repeated (``--attempts``), and ``false_alarms`` counts them
+(``false_alarm_events`` says what they were).
 
     python benchmarks/hil_faults.py [--json] [--kinds silence,babble] [--ecus bms]
 
@@ -200,20 +204,23 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
         "bench_lateness_us_p99": st.lateness.summary()["p99"],
         "bench_missed_deadlines": st.missed_deadlines,
         "spurious_faults": len(spurious),
+        "false_alarm_events": [f"{e.t - onset:+.3f} s {e.source}: {e.text}" for e in spurious],
         "events": [f"{e.t - onset:+.3f} s {e.kind} {e.source}: {e.text}" for e in log.events],
     }
 
 
 def measured(ecu: str, kind: str, dbs: dict, params, *, attempts: int, **kw) -> dict:
     """:func:`trial` until one has no false alarm before the onset (at most ``attempts``)."""
-    spurious = 0
+    spurious, events = 0, []
     for i in range(attempts):
         r = trial(ecu, kind, dbs, params, **kw)
         if not r["spurious_faults"]:
             break
         spurious += r["spurious_faults"]
+        events += r["false_alarm_events"]
     r["attempts"] = i + 1
-    r["spurious_faults"] = spurious + r["spurious_faults"]
+    r["spurious_faults"] = spurious  # over every attempt (the last one included when all had some)
+    r["false_alarm_events"] = events
     return r
 
 
