@@ -179,7 +179,10 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
     f_ext = np.where(trace.moving, trace.f_ext_n, 0.0)
     res = simulate_arrays(params, trace.t_s, trace.speed_mps, f_ext, i_aux, dt_s=dt_s, record_dt_s=record_dt_s,
                           soc_initial=soc_initial)
-    rec = paths if isinstance(paths, (str, Path)) else ",".join(str(p) for p in paths)
+    if paths is None:
+        rec = ",".join(getattr(trace, "source", []) or ["(trace)"])
+    else:
+        rec = paths if isinstance(paths, (str, Path)) else ",".join(str(p) for p in paths)
     return SimResult(recording=str(rec), plant=params.name, kind=str(getattr(trace, "kind", "")), trace=trace, result=res,
                      aux_source=aux_source, aux_mean_a=float(np.mean(i_aux)), overrides=ov,
                      fuel_density_g_per_l=params.genset.fuel_density_g_per_l if params.genset else 745.0)

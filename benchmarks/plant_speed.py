@@ -82,12 +82,24 @@ def bench_single(repeats: int) -> dict:
         r = simulate_arrays(p, t, v, f, 0.7, dt_s=0.01)
         cpu.append(time.process_time() - c0)
     c = statistics.median(cpu)
-    return {"single_rt_factor": r.duration_s / c, "single_cpu_s": c, "single_steps": r.n_steps,
-            "single_duration_s": r.duration_s, "single_us_per_step": c / r.n_steps * 1e6,
-            "single_balance_err_pct": r.balance_error_pct, "single_speed_rms_kmh": r.speed_rms_kmh}
+    out = {"single_rt_factor": r.duration_s / c, "single_cpu_s": c, "single_steps": r.n_steps,
+           "single_duration_s": r.duration_s, "single_us_per_step": c / r.n_steps * 1e6,
+           "single_balance_err_pct": r.balance_error_pct, "single_speed_rms_kmh": r.speed_rms_kmh}
+    from bench.plant import accel
+
+    if accel.available():
+        simulate_arrays(p, t[:100], v[:100], f[:100], engine="numba")  # compile once, outside the timing
+        cpu = []
+        for _ in range(repeats):
+            c0 = time.process_time()
+            rn = simulate_arrays(p, t, v, f, 0.7, dt_s=0.01, engine="numba")
+            cpu.append(time.process_time() - c0)
+        out["single_rt_factor_numba"] = rn.duration_s / statistics.median(cpu)
+        out["single_numba_same_soc"] = abs(rn.soc_final - r.soc_final) < 1e-9
+    return out
 
 
-def bench_batch(n_variants: int, seconds: float, dt_s: float) -> dict:
+def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "numpy") -> dict:
     p = load_plant("c30_electric")
     tu, vu = cycle("udds")
     t, v = on_grid(tu, vu)
@@ -97,7 +109,7 @@ def bench_batch(n_variants: int, seconds: float, dt_s: float) -> dict:
                 for k in range(min(n_variants, 220))]
     variants = (variants * (n_variants // len(variants) + 1))[:n_variants]
     c0 = time.process_time()
-    b = simulate_batch(variants, t, v, leaf_f_ext(v), 0.7, dt_s=dt_s)
+    b = simulate_batch(variants, t, v, leaf_f_ext(v), 0.7, dt_s=dt_s, engine=engine)
     c = time.process_time() - c0
     dur = b.n_steps * dt_s
     return {"vehicle_s_per_cpu_s": n_variants * dur / c, "cpu_s": c, "n_variants": n_variants, "drive_s": dur,
@@ -200,22 +212,37 @@ def main() -> int:
         a.batch_n, a.batch_seconds, a.rt_seconds = 50, 20.0, 2.0
     out: dict = {}
     out.update(bench_single(1 if a.quick else 3))
+    from bench.plant import accel
+
     b = bench_batch(a.batch_n, a.batch_seconds, 0.01)
-    out["batch_vehicle_s_per_cpu_s"] = b["vehicle_s_per_cpu_s"]
-    out.update({f"batch_{k}": v for k, v in b.items() if k != "vehicle_s_per_cpu_s"})
+    out["batch_numpy_vehicle_s_per_cpu_s"] = b["vehicle_s_per_cpu_s"]
+    out.update({f"batch_numpy_{k}": v for k, v in b.items() if k != "vehicle_s_per_cpu_s"})
     b2 = bench_batch(a.batch_n, a.batch_seconds * 5, 0.1)
-    out["batch_vehicle_s_per_cpu_s_dt100ms"] = b2["vehicle_s_per_cpu_s"]
+    out["batch_numpy_vehicle_s_per_cpu_s_dt100ms"] = b2["vehicle_s_per_cpu_s"]
+    out["batch_engine"] = "numpy"
+    out["batch_vehicle_s_per_cpu_s"] = b["vehicle_s_per_cpu_s"]
+    if accel.available():
+        bn = bench_batch(a.batch_n, 60.0 if a.quick else 1369.0, 0.01, engine="numba")  # numba: the whole UDDS
+        out["batch_numba_vehicle_s_per_cpu_s"] = bn["vehicle_s_per_cpu_s"]
+        out["batch_numba_balance_err_pct_max"] = bn["balance_err_pct_max"]
+        if bn["vehicle_s_per_cpu_s"] > b["vehicle_s_per_cpu_s"]:
+            out["batch_engine"] = "numba"
+            out["batch_vehicle_s_per_cpu_s"] = bn["vehicle_s_per_cpu_s"]
     out.update(bench_fastsim(3 if a.quick else 10))
     out.update(bench_rt(a.rt_seconds))
     out["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
     if a.json:
         print(json.dumps(out, indent=2))
         return 0
-    rows = [
-        ("one 30-min drive at 10 ms (pure Python)", f"{out['single_rt_factor']:,.0f}x real time ({out['single_us_per_step']:.2f} us/step)"),
-        (f"batch of {a.batch_n} variants at 10 ms (numpy)", f"{out['batch_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"),
-        (f"batch of {a.batch_n} variants at 0.1 s (numpy)", f"{out['batch_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s"),
+    rows = [("one 30-min drive at 10 ms (pure Python)", f"{out['single_rt_factor']:,.0f}x real time ({out['single_us_per_step']:.2f} us/step)")]
+    if "single_rt_factor_numba" in out:
+        rows.append(("one 30-min drive at 10 ms (numba, 'fast' extra)", f"{out['single_rt_factor_numba']:,.0f}x real time"))
+    rows += [
+        (f"batch of {a.batch_n} variants at 10 ms (numpy)", f"{out['batch_numpy_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"),
+        (f"batch of {a.batch_n} variants at 0.1 s (numpy)", f"{out['batch_numpy_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s"),
     ]
+    if "batch_numba_vehicle_s_per_cpu_s" in out:
+        rows.append((f"batch of {a.batch_n} variants at 10 ms (numba)", f"{out['batch_numba_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"))
     if out.get("fastsim_vehicle_s_per_cpu_s"):
         rows += [
             ("FASTSim 3.1 UDDS, 2016 Leaf, 1 s step (Rust)", f"{out['fastsim_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"),

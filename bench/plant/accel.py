@@ -44,15 +44,28 @@ def _compile():
     return _compiled
 
 
+_ARRAYS: dict[int, tuple] = {}
+
+
+def _array(values: tuple) -> np.ndarray:
+    # the uniform tables are cached objects (bench.plant.tables), so their identity is a good key
+    hit = _ARRAYS.get(id(values))
+    if hit is None or hit[0] is not values:
+        if len(_ARRAYS) > 256:
+            _ARRAYS.clear()
+        hit = _ARRAYS[id(values)] = (values, np.asarray(values, dtype=float))
+    return hit[1]
+
+
 def pack_arrays(pk: kernel.Packed) -> kernel.Packed:
     """``pk`` with every table's values as a float64 array (what numba wants)."""
     rep = {}
     for name in ("ttrac", "treg", "lmot", "linv"):
         t = getattr(pk, name)
-        rep[name] = (float(t[0]), float(t[1]), int(t[2]), float(t[3]), float(t[4]), int(t[5]), np.asarray(t[6], dtype=float))
+        rep[name] = (float(t[0]), float(t[1]), int(t[2]), float(t[3]), float(t[4]), int(t[5]), _array(t[6]))
     for name in ("pdis", "pchg", "eta", "drag"):
         t = getattr(pk, name)
-        rep[name] = (float(t[0]), float(t[1]), int(t[2]), np.asarray(t[3], dtype=float))
+        rep[name] = (float(t[0]), float(t[1]), int(t[2]), _array(t[3]))
     return pk._replace(**{k: float(getattr(pk, k)) for k in kernel.Packed._fields if k not in rep}, **rep)
 
 

@@ -271,14 +271,9 @@ def _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> Bat
     acc_all["kinetic_change_j"] = np.zeros(N)
     soc0, soc1, dist, rms = (np.zeros(N) for _ in range(4))
     rec = np.zeros((n + 1, len(kernel.REC_NAMES)))
-    cache: dict[int, tuple] = {}
     for j, p in enumerate(variants):
         pk = kernel.pack(p)
-        key = hash(pk)
-        if key not in cache:
-            cache.clear()
-            cache[key] = accel.pack_arrays(pk)
-        pka = cache[key]
+        pka = accel.pack_arrays(pk)
         st = np.array(kernel.initial_state(p), dtype=float)
         if np.isfinite(socs[j]):
             st[1] = socs[j]

@@ -87,6 +87,17 @@ class Uniform2D:
     values: tuple[float, ...]
 
 
+#: uniform copies by table content (a sweep rebuilds equal tables for every override set)
+_UNIFORM_CACHE: dict = {}
+
+
+def _remember(key, value):
+    if len(_UNIFORM_CACHE) > 256:
+        _UNIFORM_CACHE.clear()
+    _UNIFORM_CACHE[key] = value
+    return value
+
+
 class Table1D:
     """``y(x)``, linear between breakpoints, clamped outside.
 
@@ -105,9 +116,13 @@ class Table1D:
         return Table1D(self.x, self.y * k, x_name=self.x_name, y_name=self.y_name, where=self.where)
 
     def uniform(self, max_points: int = 2001) -> Uniform1D:
-        xu = _uniform_axis(self.x, max_points)
-        yu = np.interp(xu, self.x, self.y)
-        return Uniform1D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), tuple(float(v) for v in yu))
+        key = (1, self.x.tobytes(), self.y.tobytes(), max_points)
+        u = _UNIFORM_CACHE.get(key)
+        if u is None:
+            xu = _uniform_axis(self.x, max_points)
+            yu = np.interp(xu, self.x, self.y)
+            u = _remember(key, Uniform1D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), tuple(float(v) for v in yu)))
+        return u
 
 
 class Table2D:
@@ -137,12 +152,16 @@ class Table2D:
         return Table2D(self.x, self.y, self.z * k, x_name=self.x_name, y_name=self.y_name, z_name=self.z_name, where=self.where)
 
     def uniform(self, max_points: int = 401) -> Uniform2D:
-        xu = _uniform_axis(self.x, max_points)
-        yu = _uniform_axis(self.y, max_points)
-        zu = self(xu[:, None], yu[None, :])
-        return Uniform2D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), int(xu.size),
-                         float(yu[0]), float((yu.size - 1) / (yu[-1] - yu[0])), int(yu.size),
-                         tuple(float(v) for v in np.ravel(zu)))
+        key = (2, self.x.tobytes(), self.y.tobytes(), self.z.tobytes(), max_points)
+        u = _UNIFORM_CACHE.get(key)
+        if u is None:
+            xu = _uniform_axis(self.x, max_points)
+            yu = _uniform_axis(self.y, max_points)
+            zu = self(xu[:, None], yu[None, :])
+            u = _remember(key, Uniform2D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), int(xu.size),
+                                         float(yu[0]), float((yu.size - 1) / (yu[-1] - yu[0])), int(yu.size),
+                                         tuple(float(v) for v in np.ravel(zu))))
+        return u
 
 
 def table_from_doc(doc: dict, name: str, path: str, axes: dict) -> Table1D | Table2D:

@@ -1,0 +1,136 @@
+"""How well the plant reproduces the logged C30 Electric, and what it predicts from the diesel logs.
+
+Run: ``.venv/bin/python benchmarks/plant_accuracy.py [--dir recordings] [--json]``
+
+The recordings are the thesis's six drives made by ``bench synth --thesis DIR`` (electric N, S;
+diesel N1, N2, S1, S2), each with ``NAME.truth.json``. For each drive: F_ext estimated from the
+BLF (``bench.forces``), the plant ``plants/c30_electric.yaml`` driven along the logged speed,
+and compared with
+
+* electric drives: their own truth (``electric.batt_energy_kwh`` = ∫V·I at the pack terminals,
+  ``electric.delta_soc_pct`` = the true SOC change) and the logged BMS SOC, as Tables 5.5–5.6;
+* diesel drives: the electric drive of the same direction (as the thesis did, Tables 5.5–5.8;
+  a different drive, so not an error of the plant alone), without and with the rolling-
+  resistance mass compensation f_r·g·Δm of thesis 5.1.2 (Tables 5.7–5.8), and beside their own
+  diesel fuel energy at 9.8 kWh/l (Fig. 5.18). Diesel runs draw the mean auxiliary current of
+  the electric log of the same direction (thesis 5.2.3).
+
+``--json``: one object with a key per drive holding ``energy_err_pct`` (sim − reference)/reference,
+``dsoc_err_pct`` (sim − reference)/reference, ``speed_rms_kmh`` and ``balance_err_pct``, plus the
+figures behind them. Targets for N and S: energy within 2 %, ΔSOC within 3 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.forces import forces_from_log  # noqa: E402
+from bench.plant.params import load_plant  # noqa: E402
+from bench.profile import load_profile  # noqa: E402
+from bench.simulate import simulate_recording  # noqa: E402
+
+ELECTRIC = ("N", "S")
+DIESEL = ("N1", "N2", "S1", "S2")
+
+
+def pct(a: float, b: float) -> float:
+    return 100.0 * (a - b) / b if b else math.nan
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--dir", default=str(ROOT / "recordings"), help="folder with the six drives (default recordings/)")
+    ap.add_argument("--plant", default="c30_electric", help="plant (default c30_electric)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    a = ap.parse_args()
+    d = Path(a.dir)
+    missing = [n for n in ELECTRIC + DIESEL if not (d / f"{n}.blf").exists() or not (d / f"{n}.truth.json").exists()]
+    if missing:
+        print(f"error: {d}: missing {', '.join(n + '.blf/.truth.json' for n in missing)} "
+              f"(make them with: bench synth --thesis {d})", file=sys.stderr)
+        return 2
+    prof_e = load_profile(ROOT / "dbc" / "c30_electric.yaml")
+    prof_d = load_profile(ROOT / "dbc" / "c30_diesel.yaml")
+    plant = load_plant(a.plant)
+    out: dict = {}
+    ref: dict = {}
+    for name in ELECTRIC:
+        truth = json.loads((d / f"{name}.truth.json").read_text())
+        c0 = time.process_time()
+        sr = simulate_recording([d / f"{name}.blf"], prof_e, plant)
+        s = sr.summary()
+        e_true = truth["electric"]["batt_energy_kwh"]
+        dsoc_true = truth["electric"]["delta_soc_pct"]
+        out[name] = {
+            "energy_err_pct": pct(s["e_batt_sim_kwh"], e_true),
+            "dsoc_err_pct": pct(s["dsoc_sim_pct"], dsoc_true),
+            "speed_rms_kmh": s["speed_rms_kmh"],
+            "balance_err_pct": s["balance_err_pct"],
+            "reference": "own truth",
+            "e_batt_sim_kwh": s["e_batt_sim_kwh"], "e_batt_true_kwh": e_true, "e_batt_log_kwh": s["e_batt_log_kwh"],
+            "energy_err_vs_log_pct": s["e_batt_rel_err_pct"],
+            "dsoc_sim_pct": s["dsoc_sim_pct"], "dsoc_true_pct": dsoc_true, "dsoc_log_pct": s["dsoc_log_pct"],
+            "dsoc_thesis_rel_err_pct": s["dsoc_rel_err_pct"],
+            "dist_km": s["dist_km"], "wh_per_km": s["wh_per_km"], "aux_current_mean_a": s["aux_current_mean_a"],
+            "cpu_s": time.process_time() - c0,
+        }
+        ref[name[0]] = {"e": e_true, "dsoc": dsoc_true, "dsoc_log": s["dsoc_log_pct"], "aux_a": s["aux_current_mean_a"],
+                        "soc0": s["soc_initial"]}
+    dm = plant.chassis.mass_kg - float(prof_d.mass_kg)
+    for name in DIESEL:
+        r = ref[name[0]]
+        c0 = time.process_time()
+        tr = forces_from_log([d / f"{name}.blf"], prof_d)
+        s = simulate_recording(None, prof_d, plant, aux_current_a=r["aux_a"], soc_initial=r["soc0"], trace=tr).summary()
+        trc = forces_from_log([d / f"{name}.blf"], prof_d, mass_compensate_kg=dm)
+        sc = simulate_recording(None, prof_d, plant, aux_current_a=r["aux_a"], soc_initial=r["soc0"], trace=trc).summary()
+        out[name] = {
+            "energy_err_pct": pct(s["e_batt_sim_kwh"], r["e"]),
+            "dsoc_err_pct": pct(s["dsoc_sim_pct"], r["dsoc"]),
+            "speed_rms_kmh": s["speed_rms_kmh"],
+            "balance_err_pct": s["balance_err_pct"],
+            "reference": f"electric drive {name[0]} (same route, another drive)",
+            "e_batt_sim_kwh": s["e_batt_sim_kwh"], "dsoc_sim_pct": s["dsoc_sim_pct"],
+            "dsoc_thesis_rel_err_pct": 100.0 * (r["dsoc_log"] - s["dsoc_sim_pct"]) / r["dsoc_log"],
+            "mass_compensation_kg": dm, "mass_compensation_n": sc["mass_compensation_n"],
+            "energy_err_pct_mass_comp": pct(sc["e_batt_sim_kwh"], r["e"]),
+            "dsoc_err_pct_mass_comp": pct(sc["dsoc_sim_pct"], r["dsoc"]),
+            "dsoc_sim_pct_mass_comp": sc["dsoc_sim_pct"],
+            "dsoc_thesis_rel_err_pct_mass_comp": 100.0 * (r["dsoc_log"] - sc["dsoc_sim_pct"]) / r["dsoc_log"],
+            "diesel_fuel_l": s["diesel_fuel_l"], "diesel_fuel_energy_kwh": s["diesel_fuel_energy_kwh"],
+            "dist_km": s["dist_km"], "wh_per_km": s["wh_per_km"], "aux_current_mean_a": s["aux_current_mean_a"],
+            "cpu_s": time.process_time() - c0,
+        }
+    if a.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"plant accuracy: {plant.name} on {d} (shared 2-core x86_64 VM)")
+    print("electric drives vs their truth (targets: energy within 2 %, dSOC within 3 %)")
+    print(f"  {'drive':5} {'E sim':>7} {'E true':>7} {'err %':>6} {'dSOC sim':>8} {'true':>6} {'err %':>6} {'BMS log':>7} "
+          f"{'(log-sim)/log':>13} {'v RMS':>6} {'balance %':>9}")
+    for n in ELECTRIC:
+        o = out[n]
+        print(f"  {n:5} {o['e_batt_sim_kwh']:7.3f} {o['e_batt_true_kwh']:7.3f} {o['energy_err_pct']:6.2f} {o['dsoc_sim_pct']:8.2f} "
+              f"{o['dsoc_true_pct']:6.2f} {o['dsoc_err_pct']:6.2f} {o['dsoc_log_pct']:7.2f} {o['dsoc_thesis_rel_err_pct']:13.2f} "
+              f"{o['speed_rms_kmh']:6.3f} {o['balance_err_pct']:9.1e}")
+    print("diesel drives: electric prediction vs the electric drive of the same direction (Tables 5.5-5.8)")
+    print(f"  {'drive':5} {'dSOC sim':>8} {'(log-sim)/log':>13} {'+mass comp':>10} {'(log-sim)/log':>13} {'E sim':>7} "
+          f"{'err %':>6} {'diesel fuel':>11} {'v RMS':>6}")
+    for n in DIESEL:
+        o = out[n]
+        print(f"  {n:5} {o['dsoc_sim_pct']:8.2f} {o['dsoc_thesis_rel_err_pct']:13.2f} {o['dsoc_sim_pct_mass_comp']:10.2f} "
+              f"{o['dsoc_thesis_rel_err_pct_mass_comp']:13.2f} {o['e_batt_sim_kwh']:7.3f} {o['energy_err_pct']:6.2f} "
+              f"{o['diesel_fuel_energy_kwh']:8.2f} kWh {o['speed_rms_kmh']:6.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
