@@ -112,7 +112,8 @@ class GuestSession:
         if self.config.inipath:
             argv += ["-c", str(self.config.inipath)]
         argv += self.nodeids
-        cmd = [str(RUN_IN_GUEST), "-v", "--timeout", f"{self.timeout_s:g}", "--rw", str(share)]
+        # run with this interpreter: through a pyenv shim, '#!/usr/bin/env python3' would change PATH
+        cmd = [sys.executable, str(RUN_IN_GUEST), "-v", "--timeout", f"{self.timeout_s:g}", "--rw", str(share)]
         for mod in GUEST_BLOCKED_MODULES:
             cmd += ["--block-module", mod]
         cmd += ["--", *argv]
