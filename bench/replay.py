@@ -219,15 +219,18 @@ class Replayer:
         return buses.get(msg.channel)
 
     def _send(self, bus: can.BusABC, msg: can.Message, stop: threading.Event) -> bool:
-        st = self.stats
         try:
             bus.send(msg)
             self._consecutive_failures = 0
             return True
         except Exception as exc:  # noqa: BLE001 -- every interface raises its own type
-            if not _retryable(exc):
-                raise
-            first = exc
+            return self._retry(bus, msg, stop, exc)
+
+    def _retry(self, bus: can.BusABC, msg: can.Message, stop: threading.Event, first: BaseException) -> bool:
+        """The bus refused ``msg`` with ``first``: retry with back-off; False if it never went out."""
+        if not _retryable(first):
+            raise first
+        st = self.stats
         clock = self.clock
         # after several frames in a row failed for good, give each new frame one retry only,
         # so a dead bus does not stall the run for retry_budget_s per frame
@@ -400,7 +403,14 @@ class Replayer:
                     shift += self._paused(stop, pause)
                     now = clock.now()
                 lateness_add((now - (t0 + shift + log_t * inv_speed)) * 1e6)
-            if self._send(bus, msg, stop):
+            try:  # the common case inline; _retry handles a refusing bus
+                bus.send(msg)
+                sent = True
+                if self._consecutive_failures:
+                    self._consecutive_failures = 0
+            except Exception as exc:  # noqa: BLE001 -- every interface raises its own type
+                sent = self._retry(bus, msg, stop, exc)
+            if sent:
                 st.frames_sent += 1
                 if single is None:
                     key = id(bus)
