@@ -49,8 +49,9 @@ def _span(msgs) -> float:
 
 @pytest.fixture(scope="module")
 def small_log(tmp_path_factory):
-    """1,000 frames at ~250 frames/s (4 s): 11/29-bit ids, DLC 0-8, remote and CAN FD frames."""
-    msgs = make_messages(1000, 250.0, seed=11)
+    """800 frames at ~150 frames/s (5.3 s): 11/29-bit ids, DLC 0-8, remote and CAN FD frames.
+    The rate leaves a python-can receiver in the loaded guest (~400 frames/s) a margin."""
+    msgs = make_messages(800, 150.0, seed=11)
     return write_blf(tmp_path_factory.mktemp("log") / "small.blf", msgs), msgs
 
 
@@ -143,7 +144,7 @@ def test_recorder_reads_what_cangen_sends(tmp_path, vcan0):
     watch = StderrWatcher(rec)
     try:
         assert watch.wait_for("recording", host_s=4), f"bench record did not start: {watch.text}"
-        gen = run(["cangen", vcan0, "-m", "-n", str(n), "-g", "4", "-p", "100"], host_s=10)
+        gen = run(["cangen", vcan0, "-m", "-n", str(n), "-g", "6", "-p", "100"], host_s=4, realtime_s=n * 0.006)
         assert gen.returncode == 0, gen.stderr
         seen = dump.stop()
         time.sleep(max(0.5, timeout_s(0.1)))
