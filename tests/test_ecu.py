@@ -205,3 +205,21 @@ def test_bench_ecu_cli_fault_and_errors(vchannel, capsys):
 def test_bench_ecu_help_has_examples():
     out = subprocess.run([sys.executable, "-m", "bench", "ecu", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "examples:" in out.stdout and "--fault-at" in out.stdout and "--listen-only" in out.stdout
+
+
+def test_bench_ecu_runs_a_session_emulator_node(vchannel, tmp_path, capsys, root):
+    text = (root / "sessions" / "bench_bms_hil.yaml").read_text().replace("virtual:hil", f"virtual:{vchannel}")
+    text = text.replace("../", f"{root}/").replace("at_s: 30, for_s: 2", "at_s: 0.0, for_s: 10")
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    with open_bus(f"virtual:{vchannel}") as listener:
+        assert main(["ecu", "--session", str(p), "--duration", "0.3"]) == 0
+        frames = drain(listener)
+    # the session's fault: BMS_Status silent, BMS_Limits still sent
+    assert frames and {m.arbitration_id for m in frames} == {0x511}
+    assert "fault silence at 0 s for 10 s" in capsys.readouterr().err
+    assert main(["ecu", "--session", str(p), "--node", "plant"]) == 2
+    assert "no emulator node 'plant' (emulator nodes: bms_emulator)" in capsys.readouterr().err
+    assert main(["ecu", "inverter", "--session", str(p)]) == 2
+    assert "emulates kind bms, not inverter" in capsys.readouterr().err
+    assert main(["ecu"]) == 2

@@ -13,6 +13,7 @@ from bench.cli._common import command_parser
 from bench.clock import MonotonicClock
 from bench.ecu.codec import ProtectedDatabase
 from bench.ecu.faults import KINDS, FaultSpec
+from bench.errors import SessionError
 from bench.session import DEFAULT_DBC, ECU_NODE, emulator_class
 from bench.txsafety import add_tx_safety_arguments, make_tx_guard
 
@@ -42,9 +43,13 @@ def add_subparser(sub) -> None:
         bench ecu inverter --bus vcan0 --fault silence --fault-at 10 --fault-for 2
         bench ecu bms --bus virtual:hil --fault out_of_range --fault-signal SOC --fault-at 5
         bench ecu bms --bus virtual:hil --fault babble --babble-hz 5000 --duration 20
+        bench ecu --session sessions/bench_bms_hil.yaml --node bms_emulator
         """,
     )
-    p.add_argument("kind", choices=("bms", "inverter"), help="which ECU")
+    p.add_argument("kind", nargs="?", choices=("bms", "inverter"), help="which ECU (or take it from --session)")
+    p.add_argument("--session", metavar="FILE", help="run the emulator node NODE of this session file "
+                   "(its ECU, DBC, bus and faults; command-line flags add to them)")
+    p.add_argument("--node", metavar="NODE", help="with --session: which emulator node (default: the only one)")
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
     p.add_argument("--dbc", metavar="FILE", help="the ECU's database (default: dbc/ecu_bms.dbc or dbc/ecu_inverter.dbc)")
@@ -61,12 +66,47 @@ def add_subparser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _from_session(args: argparse.Namespace) -> tuple[ProtectedDatabase, list[FaultSpec]]:
+    """Kind, bus and faults of an emulator node of ``--session`` (sets them on ``args``)."""
+    from bench.session import load_session
+
+    s = load_session(args.session)
+    emus = [n for n in s.nodes.values() if n.kind == "ecu"]
+    if args.node is None:
+        if len(emus) != 1:
+            names = ", ".join(n.name for n in emus) or "none"
+            raise SessionError(f"{args.session}: name the emulator node with --node (emulator nodes: {names})")
+        node = emus[0]
+    else:
+        node = s.nodes.get(args.node)
+        if node is None or node.kind != "ecu":
+            names = ", ".join(n.name for n in emus) or "none"
+            raise SessionError(f"{args.session}: no emulator node {args.node!r} (emulator nodes: {names})")
+    kind = node.options["emulate"]
+    if args.kind is not None and args.kind != kind:
+        raise SessionError(f"{args.session}: node {node.name} emulates kind {kind}, not {args.kind}")
+    args.kind = kind
+    bus = s.buses[node.bus]
+    if args.bus is None:
+        args.bus = str(bus.spec)
+        args.bitrate = args.bitrate or bus.bitrate
+    args.listen_only = args.listen_only or bus.listen_only
+    args.allow_tx = args.allow_tx or bus.allow_tx
+    e = s.ecus.get(node.options.get("ecu", ""))
+    db = e.db if e is not None else node.options["_db"]
+    return db, s.emulator_faults(node.name)
+
+
 def run(args: argparse.Namespace) -> int:
-    db = ProtectedDatabase(args.dbc or DEFAULT_DBC[args.kind])
-    faults = []
+    if args.session:
+        db, faults = _from_session(args)
+    elif args.kind is None:
+        raise SessionError("name the ECU (bms or inverter), or give --session FILE")
+    else:
+        db, faults = ProtectedDatabase(args.dbc or DEFAULT_DBC[args.kind]), []
     if args.fault:
-        faults.append(FaultSpec(args.fault, at_s=args.fault_at, for_s=args.fault_for or None, message=args.fault_message,
-                                signal=args.fault_signal, delay_s=args.delay, babble_hz=args.babble_hz))
+        faults = faults + [FaultSpec(args.fault, at_s=args.fault_at, for_s=args.fault_for or None, message=args.fault_message,
+                                signal=args.fault_signal, delay_s=args.delay, babble_hz=args.babble_hz)]
     kw = {}
     if args.kind == "bms" and args.soc0 is not None:
         from bench.ecu.bms import BmsParams
@@ -83,8 +123,8 @@ def run(args: argparse.Namespace) -> int:
         old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
         try:
             what = "listen-only, sending nothing" if tx.listen_only else "sending " + ", ".join(pm.name for pm in emu.outputs)
-            print(f"bench ecu {args.kind}: on {spec}, {what}"
-                  + (f"; fault {args.fault} at {args.fault_at:g} s" if args.fault else ""), file=sys.stderr)
+            plan = "; ".join(f"fault {f.kind} at {f.at_s:g} s" + (f" for {f.for_s:g} s" if f.for_s else "") for f in faults)
+            print(f"bench ecu {args.kind}: on {spec}, {what}" + (f"; {plan}" if plan else ""), file=sys.stderr)
             emu.run(bus, MonotonicClock(), stop, duration_s=args.duration)
         except KeyboardInterrupt:
             pass
