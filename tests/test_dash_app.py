@@ -253,18 +253,20 @@ def test_sigterm_stops_the_dashboard_cleanly(recording, tmp_path):
     import os
     import signal as _signal
 
-    pid_file = tmp_path / "pid"
-    cmd = (f"echo $$ > {shlex.quote(str(pid_file))}; exec env -u COLUMNS -u LINES {shlex.quote(sys.executable)} "
-           f"-m bench dash --from-log {shlex.quote(str(recording))} --loop 0")
+    rc_file = tmp_path / "rc"
+    cmd = (f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} "
+           f"--loop 0; echo $? > {shlex.quote(str(rc_file))}; sleep 60")
     session = Tmux(cmd, 80, 24)
     try:
-        session.run("set-option", "-t", "dash", "remain-on-exit", "on")
         _wait_for(session, lambda t: "BENCH_FEXT" in t)
-        os.kill(int(pid_file.read_text()), _signal.SIGTERM)
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and session.run("display", "-p", "-t", "dash", "#{pane_dead}").strip() != "1":
-            time.sleep(0.1)
-        assert session.run("display", "-p", "-t", "dash", "#{pane_dead_status}").strip() == "0"
+        shell_pid = session.run("display", "-p", "-t", "dash", "#{pane_pid}").strip()
+        child = subprocess.run(["pgrep", "-P", shell_pid], capture_output=True, text=True).stdout.split()
+        assert len(child) == 1  # the dashboard, a child of the pane's shell
+        os.kill(int(child[0]), _signal.SIGTERM)
+        deadline = time.monotonic() + 60  # generous: the suite may share the CPU with a QEMU guest
+        while not rc_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert rc_file.read_text().strip() == "0"
         assert "BENCH_FEXT" not in session.capture()  # the alternate screen was left
     finally:
         session.close()
