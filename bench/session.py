@@ -228,6 +228,20 @@ class Session:
             out.append(cls(e.db, ecu=e.name, signals=e.signals, receive=e.receive, cfg=e.monitors))
         return out
 
+    def make_hil_node(self, tx, *, log=None):
+        """The plant node's :class:`~bench.hil.HilNode` for this session (None: no external ECU).
+
+        :param tx: the plant node's transmit guard (allow-list :meth:`allow_list` ``("plant")``).
+        :param log: event log (default :meth:`open_event_log`).
+        """
+        from bench.hil import HilNode
+
+        adapters = self.make_adapters()
+        if not adapters:
+            return None
+        return HilNode(adapters, self.bench_db, tx, recover_s=self.recover_s(),
+                       log=log if log is not None else self.open_event_log(), step_s=self.step_s)
+
     def recover_s(self) -> float:
         """Healthy time before leaving the safe state: the longest any external ECU asks for [s]."""
         return max((e.recover_s for e in self.external_ecus()), default=1.0)
@@ -528,6 +542,8 @@ def load_session(path: str | pathlib.Path) -> Session:
             s.make_adapters()
         except SignalMapError as exc:
             raise doc.error(("ecus", en, "signals", exc.role), str(exc)) from None
+        except ValueError as exc:  # a supervised message without cycle time or timeout
+            raise doc.error(("ecus", en, "supervision", "messages"), str(exc)) from None
         if buses[e.bus].listen_only:
             raise doc.error(("ecus", en, "bus"), f"bus {e.bus} is listen_only, but the bench must send to {en}")
         plant_nodes = [x for x in nodes.values() if x.kind == "plant"]

@@ -93,7 +93,7 @@ class MessageMonitor:
         elif pm.cycle_s:
             self.timeout_s = cfg.timeout_cycles * pm.cycle_s
         else:
-            raise ValueError(f"message {pm.name} has no GenMsgCycleTime: give its timeout")
+            raise ValueError(f"message {pm.name} has no GenMsgCycleTime: give its timeout_ms")
         cyc = pm.cycle_s or self.timeout_s / 3
         self.window_s = cfg.babble_window_cycles * cyc
         self.babble_limit = int(cfg.babble_factor * cfg.babble_window_cycles) + 2

@@ -154,3 +154,19 @@ def test_event_log_file(tmp_path):
     log.add(1.5, "FAULT", "bms/BMS_Status", "timeout")
     log.stream.close()
     assert (tmp_path / "out" / "events.log").read_text().split() == ["1.500", "FAULT", "bms/BMS_Status:", "timeout"]
+
+
+def test_a_message_without_cycle_time_needs_a_timeout(tmp_path):
+    dbc = (ROOT / "dbc" / "ecu_bms.dbc").read_text().replace('BA_ "GenMsgCycleTime" BO_ 1296 20;\n', "")
+    (tmp_path / "bms.dbc").write_text(dbc)
+    text = BASE.replace("ecus:\n  bms: {kind: bms, bus: b}", "ecus:\n  bms: {kind: bms, bus: b, dbc: bms.dbc}")
+    with pytest.raises(SessionError, match=r"s.yaml:10: key ecus.bms.supervision.messages: message BMS_Status has no GenMsgCycleTime"):
+        load_session(_write(tmp_path, text))
+    text = text.replace("dbc: bms.dbc}", "dbc: bms.dbc, supervision: {messages: {BMS_Status: {timeout_ms: 100}}}}")
+    s = load_session(_write(tmp_path, text))
+    node = s.make_hil_node(None)
+    assert node.supervisor.monitors[0].timeout_s == 0.1 and node.step_s == 0.01
+
+
+def test_make_hil_node_only_with_external_ecus():
+    assert load_session(SESSIONS / "virtual_all_simulated.yaml").make_hil_node(None) is None
