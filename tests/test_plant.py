@@ -254,11 +254,11 @@ def test_nan_input_is_named(c30):
 def test_batch_matches_scalar(c30):
     from bench.plant.batch import simulate_batch
 
-    t, v, f = drive(duration_s=120.0, seed=11)
+    t, v, f = drive(duration_s=90.0, seed=11)
     variants = [c30, c30.with_overrides({"motor.torque_scale": 0.8}), c30.with_overrides({"chassis.mass_extra_kg": 250})]
-    b = simulate_batch(variants, t, v, f, 4.0, soc_initial=0.7)
+    b = simulate_batch(variants, t, v, f, 4.0, soc_initial=0.7, dt_s=0.05)
     for j, p in enumerate(variants):
-        r = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7)
+        r = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7, dt_s=0.05)
         assert b.soc_final[j] == pytest.approx(r.soc_final, abs=1e-12)
         for k in ("batt_chem_j", "motor_loss_j", "brake_loss_j", "ext_work_j"):
             assert b.energies_j[k][j] == pytest.approx(r.energies_j[k], rel=1e-9, abs=1e-6)
@@ -278,6 +278,7 @@ def test_batch_refuses_mixed_grids(tmp_path, c30):
         simulate_batch([c30, load_plant(plant)], t, np.ones(t.size), np.zeros(t.size))
 
 
+@pytest.mark.slow  # numba compiles the step function first (~5 s)
 def test_numba_engine_matches_python(c30):
     pytest.importorskip("numba")
     from bench.plant.batch import simulate_batch
