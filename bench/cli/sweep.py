@@ -23,11 +23,11 @@ def add_subparser(sub) -> None:
             "rewritten atomically every few results, so Ctrl-C leaves it readable."
         ),
         examples="""
-            bench sweep recordings/*.blf --vehicle profiles/c30_electric.yaml --plant plants/c30_electric.yaml --out results.parquet
-            bench sweep recordings/N.blf recordings/S.blf --vehicle profiles/c30_electric.yaml \\
-                --plant plants/c30_electric.yaml plants/v60_ev.yaml --set motor.torque_scale=0.8,1.0,1.2 --out sweep.csv
-            bench sweep logs/*.blf --vehicle 'N?.blf=profiles/v70_diesel.yaml' --vehicle profiles/c30_electric.yaml \\
-                --plant plants/*.yaml --scheduler tcp://scheduler-host:8786 --ship-files --out fleet.parquet
+            bench sweep recordings/N.blf recordings/S.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --out results.parquet
+            bench sweep recordings/*.blf --vehicle 'N?.blf=dbc/c30_diesel.yaml' --vehicle 'S?.blf=dbc/c30_diesel.yaml' \\
+                --vehicle dbc/c30_electric.yaml --plant c30_electric v60_ev --set motor.torque_scale=0.8,1.0,1.2 --out sweep.csv
+            bench sweep logs/*.blf --vehicle dbc/c30_electric.yaml --plant plants/*.yaml \\
+                --scheduler tcp://scheduler-host:8786 --ship-files --out fleet.parquet
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings (.blf .asc .log .trc .mf4 ...)")
