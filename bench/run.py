@@ -234,6 +234,31 @@ class RunConfig:
                 raise ParameterError(f"{rec}: is a directory, not a recording")
 
 
+class _ReplayStatus:
+    """BENCH_STATUS_REPLAY every 100 ms for an in-process replay (the dashboard's health panel)."""
+
+    PERIOD_S = 0.1
+
+    def __init__(self, replayer, bus) -> None:
+        from bench.frames import BenchCodec
+
+        self.replayer = replayer
+        self.codec = BenchCodec()
+        self.tx = TxGuard(bus, [self.codec.frame_id("BENCH_STATUS_REPLAY")], name="replay")
+        self._next = -math.inf
+
+    def tick(self, now: float) -> None:
+        if now < self._next:
+            return
+        self._next = now + self.PERIOD_S
+        st = self.replayer.stats
+        state = 4 if st.stopped else 1  # STOPPED / RUN (bench.dbc has no paused state; BENCH_CMD tells the dashboard)
+        self.tx.send(self.codec.encode("BENCH_STATUS_REPLAY", {
+            "NodeState": state, "FaultFlags": 1 if st.frames_failed else 0,
+            "StepLateness": min(65535.0, st.lateness.percentile_us(99)),
+            "DeadlineMisses": min(65535, st.frames_failed), "WatchdogState": 3}))
+
+
 class _Thread(threading.Thread):
     """A node thread that keeps the exception that ended it."""
 
@@ -274,6 +299,8 @@ class Run:
         self.offline_summary: dict | None = None
         self.node_summaries: dict[str, Any] = {}
         self.events: list[str] = []
+        self._replay_status: _ReplayStatus | None = None
+        self._on_pause: Callable[[bool], None] | None = None
         from bench.plant.params import load_plant, parse_overrides
 
         self.overrides = parse_overrides(cfg.sets)
@@ -318,12 +345,13 @@ class Run:
         cmds = self.results.commands
         while cmds:
             c = cmds.pop(0)
-            if c == "Pause":
-                self.pause.set()
-                self.events.append("operator: pause")
-            elif c == "Resume":
-                self.pause.clear()
-                self.events.append("operator: resume")
+            if c in ("Pause", "Resume"):
+                want = c == "Pause"
+                if want != self.pause.is_set():
+                    (self.pause.set if want else self.pause.clear)()
+                    self.events.append(f"operator: {c.lower()}")
+                    if self._on_pause is not None:
+                        self._on_pause(want)
 
     def _make_nodes(self, clock, bus):
         from bench.estimator import EstimatorNode, RealtimeEstimator
@@ -385,6 +413,7 @@ class Run:
                 sources = [(lambda p=p: read_log(p)) for p in cfg.recordings]
                 replayer = Replayer(sources, hub, base, ReplayOptions(speed=cfg.speed))
                 threads.append(_Thread("replay", lambda: replayer.run(self.stop, self.pause)))
+                self._replay_status = _ReplayStatus(replayer, hub)
             if cfg.listen_only:
                 ext_bus = open_bus(parse_bus_spec(cfg.bus), bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
                 threads.append(_Thread("bridge", lambda: self._bridge(ext_bus, hub)))
@@ -460,6 +489,8 @@ class Run:
                     break
                 if progress is not None:
                     progress(replayer)
+                if self._replay_status is not None:
+                    self._replay_status.tick(time.monotonic())
         finally:
             if progress is not None:
                 progress(None)
@@ -572,6 +603,12 @@ class Run:
             if cfg.recordings:
                 start("replay", self._bench_cmd("replay", *cfg.recordings, *self._bus_args(), "--speed", repr(cfg.speed),
                                                 "--quiet", "--stats-json", str(tmp / "replay.json")))
+
+                def pause_replay(_paused: bool) -> None:  # bench replay toggles its pause on SIGUSR1
+                    if procs["replay"].poll() is None:
+                        procs["replay"].send_signal(signal.SIGUSR1)
+
+                self._on_pause = pause_replay
             rc = self._supervise_processes(procs, logs, col_q)
         finally:
             self.stop.set()
