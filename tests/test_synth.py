@@ -55,7 +55,7 @@ def test_frames_decode_at_dbc_cycle_times(short, root, name, dbc):
     assert 1365e6 < t[0] < 1366e6  # April 2013, absolute
     by_id = {}
     for m in msgs:
-        assert m.channel == 1 and not m.is_extended_id
+        assert m.channel == 0 and not m.is_extended_id  # BLF channel 1 (CAN 1), python-can counts from 0
         msg = db.get_message_by_frame_id(m.arbitration_id)
         assert m.dlc == msg.length
         db.decode_message(m.arbitration_id, m.data)

@@ -42,7 +42,7 @@ def add_subparser(sub) -> None:
         help="make a synthetic drive (BLF + ground truth) with a truth vehicle model",
         description="Drive a truth vehicle (C30 Electric or C30 Diesel) along a route (distance-indexed elevation, "
         "speed limits, stops), with a seeded human driver and weather, and write every signal of its DBC at the "
-        "DBC's cycle times to a BLF (python-can BLFWriter, channel 1, absolute timestamps), with NAME.truth.json "
+        "DBC's cycle times to a BLF (python-can BLFWriter, BLF channel 1 = CAN 1, absolute timestamps), with NAME.truth.json "
         "(scalars: F_ext and its parts, road-load coefficients, wind, energies, energy balance) and NAME.truth.npz "
         "(10 Hz series) beside it. Same seed, same bytes. --thesis DIR makes the thesis's six drives "
         "(N, S electric; N1, N2, S1, S2 diesel).",

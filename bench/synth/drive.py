@@ -1,7 +1,7 @@
 """One synthetic drive: truth run, CAN frames, BLF and ground truth files.
 
 :func:`synthesize` runs a truth vehicle along a route and returns its CAN frames and
-ground truth; :func:`write_drive` writes ``NAME.blf`` (python-can BLFWriter, channel 1,
+ground truth; :func:`write_drive` writes ``NAME.blf`` (python-can BLFWriter, BLF channel 1 = CAN 1,
 absolute timestamps), ``NAME.truth.json`` (scalars) and ``NAME.truth.npz`` (10 Hz time
 series). :data:`THESIS_DRIVES` are the thesis's six drives (5: N, S electric; N1, N2, S1,
 S2 diesel), each with its own seed, date and weather.

@@ -93,8 +93,7 @@ class Route:
         stops = [Stop(L - st.s_m, st.kind, st.p_stop, st.v_pass_kmh, st.dwell_s) for st in self.stops if st.kind != "end"]
         stops.append(Stop(L, "end", 1.0, 0.0))
         stops.sort(key=lambda st: st.s_m)
-        # the starting place (s = 0 originally 'end'-less start) becomes the end: first stop at 0 dropped
-        stops = [st for st in stops if st.s_m > 1.0]
+        stops = [st for st in stops if st.s_m > 1.0]  # the old end is the new start
         return _finish(self.name, _other(self.direction), self.s_m, self.elevation_m[::-1].copy(),
                        self.limit_kmh[::-1].copy(), (self.heading_deg[::-1] + 180.0) % 360.0,
                        self.exposure[::-1].copy(), stops, grade=-self.grade[::-1].copy())
