@@ -68,3 +68,28 @@ def test_recording_replays_onto_a_bus_and_decodes(root, dbs, vchannel, name, cap
     assert len(got) > 3000
     for m in got:
         db.decode_message(m.arbitration_id, m.data)
+
+
+@pytest.mark.slow
+def test_logged_signals_agree_with_the_truth(root, dbs):
+    """Battery energy from the logged BMS V and I, and the logged fuel counter, match the truth."""
+    tr = json.loads((root / "recordings" / "S.truth.json").read_text())
+    db = dbs["electric"]
+    pack = db.get_message_by_name("BMS_Pack")
+    t, p = [], []
+    for m in read_log(root / "recordings" / "S.blf"):
+        if m.arbitration_id == pack.frame_id:
+            d = pack.decode(m.data)
+            t.append(m.timestamp)
+            p.append(d["BattVolt"] * d["BattCurr"])
+    e_kwh = float(np.sum(np.diff(t) * np.array(p[:-1]))) / 3.6e6
+    # 100 ms samples, 0.15 A current-sensor offset: within 1 % of the true terminal energy
+    assert e_kwh == pytest.approx(tr["electric"]["batt_energy_kwh"], rel=0.01)
+    tr2 = json.loads((root / "recordings" / "S2.truth.json").read_text())
+    fuel = dbs["diesel"].get_message_by_name("ECM_Fuel")
+    last = None
+    for m in read_log(root / "recordings" / "S2.blf"):
+        if m.arbitration_id == fuel.frame_id:
+            last = fuel.decode(m.data)["FuelCons"]
+    assert last == pytest.approx(tr2["diesel"]["fuel_counter_end_ul"], abs=1500)  # last 100 ms of idling
+    assert last / 1e6 == pytest.approx(tr2["diesel"]["fuel_l"], rel=0.002)
