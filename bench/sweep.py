@@ -364,13 +364,17 @@ def combination_key(rec: FileRef, vehicle: FileRef, plant: FileRef, overrides: I
 
 
 def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict,
-                     options: dict | None = None) -> dict:
+                     options: dict | None = None, *, trace_key: tuple | None = None) -> dict:
     """Run ``bench simulate`` on one combination; its flat figures (:meth:`bench.simulate.SimResult.summary`).
 
     ``vehicle`` and ``plant`` are paths (loaded here, once per worker, the plant with its
     overrides) or objects already loaded (:func:`prepare_inputs`; the overrides already
     applied). ``options`` are :func:`bench.simulate.simulate_recording`'s keyword arguments
     (:data:`SIM_OPTIONS`).
+
+    The F_ext estimate of a recording is the same for every powertrain (it is ~2/3 of the
+    CPU time of a combination), so a worker keeps the last two, by ``trace_key`` (content
+    digests of the recording and profile) and the options it depends on.
 
     :raises BenchError: whatever loading or simulating raises (bad recording, bad parameter).
     """
@@ -384,7 +388,22 @@ def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: path
         params = _load_plant_cached(str(plant), _stamp(plant), tuple(sorted(overrides.items(), key=lambda kv: kv[0])))
     else:
         params = plant
-    result = simulate_recording([recording], profile, params, **dict(options or {}))
+    opts = dict(options or {})
+    trace = None
+    if trace_key and all(trace_key):
+        from bench.forces import forces_from_log
+
+        dt_s = float(opts.get("dt_s", 0.01))
+        mass_kg = opts.get("mass_compensate_kg") or None
+        tk = (*trace_key, dt_s, mass_kg)
+        trace = _TRACE_CACHE.get(tk)
+        if trace is None:
+            # exactly as simulate_recording estimates it when given no trace
+            trace = forces_from_log([recording], profile, dt_s=dt_s, mass_compensate_kg=mass_kg)
+            if len(_TRACE_CACHE) >= 2:
+                _TRACE_CACHE.pop(next(iter(_TRACE_CACHE)))
+            _TRACE_CACHE[tk] = trace
+    result = simulate_recording([recording], profile, params, trace=trace, **opts)
     figures = dict(result.summary())
     # the inputs are columns already; the summary's "plant" is the plant's display name
     figures.pop("recording", None)
@@ -446,6 +465,7 @@ def _stamp(path: pathlib.Path) -> tuple[int, int]:
 
 
 _PROFILE_CACHE: dict[tuple, Any] = {}
+_TRACE_CACHE: dict[tuple, Any] = {}
 _PLANT_CACHE: dict[tuple, Any] = {}
 
 
@@ -485,10 +505,13 @@ class Task:
     plant: str
     overrides: tuple[tuple[str, Any], ...]
     options: tuple[tuple[str, Any], ...] = ()
+    #: (recording digest, vehicle digest): what the F_ext estimate depends on besides options
+    trace_key: tuple[str, str] | None = None
 
     @classmethod
     def of(cls, c: Combination) -> "Task":
-        return cls(c.key, str(c.recording.path), str(c.vehicle.path), str(c.plant.path), c.overrides, c.options)
+        return cls(c.key, str(c.recording.path), str(c.vehicle.path), str(c.plant.path), c.overrides, c.options,
+                   (c.recording.digest, c.vehicle.digest))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -565,7 +588,10 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
                 copies[str(paths[i].parents[len(pathlib.PurePosixPath(b.main).parts) - 1])] = b.origin
             elif b is not None:
                 paths[i] = b
-        figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
+        if fn is simulate_summary:
+            figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options), trace_key=task.trace_key)
+        else:
+            figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
         if not isinstance(figures, dict):
             raise TypeError(f"simulation returned {type(figures).__name__}, not a dict of figures")
         row: dict[str, Any] = {"status": "ok", "error": None}
