@@ -132,3 +132,28 @@ def pathlib_name(p: str) -> str:
     import pathlib
 
     return pathlib.Path(p).name
+
+
+def test_worker_estimates_each_drive_once_for_all_powertrains(root, drives, monkeypatch):
+    import bench.forces
+    from bench.simulate import simulate_recording
+
+    calls = []
+    real = bench.forces.forces_from_log
+
+    def counting(*a, **k):
+        calls.append(a[0])
+        return real(*a, **k)
+
+    monkeypatch.setattr(bench.forces, "forces_from_log", counting)
+    monkeypatch.setattr(sweep, "_TRACE_CACHE", {})
+    combos = sweep.build_grid([drives / "e2.blf"], str(root / "dbc/c30_electric.yaml"), ["c30_electric", "v60_ev"],
+                              sweep.parse_sets(["motor.torque_scale=0.8,1.0"]))
+    prep = sweep.prepare_inputs(combos)
+    rows = [sweep.run_task(sweep.Task.of(c), None, None, *prep.of(c)) for c in combos]
+    assert len(calls) == 1 and all(r["status"] == "ok" for r in rows)
+    monkeypatch.setattr(bench.forces, "forces_from_log", real)
+    for c, r in zip(combos, rows):
+        direct = simulate_recording([drives / "e2.blf"], *prep.of(c)).summary()
+        assert r["e_batt_sim_kwh"] == direct["e_batt_sim_kwh"] and r["soc_final_sim"] == direct["soc_final_sim"]
+    assert len({r["e_batt_sim_kwh"] for r in rows}) == 4
