@@ -8,6 +8,8 @@ import uuid
 import can
 import pytest
 
+pytest_plugins = ["vcan_support"]  # -m vcan tests anywhere in tests/ run natively or in the QEMU guest
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
 

@@ -77,3 +77,15 @@ def test_console_script_bad_bus_exit_2():
     # any command with --bus: the error is one line on stderr, exit 2, no traceback
     r = subprocess.run([sys.executable, "-m", "bench", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "commands" in r.stdout
+
+
+def test_only_the_chosen_subcommand_is_imported():
+    from bench.cli import _chosen_command, build_parser
+
+    assert _chosen_command(["--debug", "replay", "x.blf"]) == "replay"
+    assert _chosen_command(["--help"]) is None and _chosen_command([]) is None
+    assert _chosen_command(["nosuch"]) is None
+    sub = next(a for a in build_parser("record")._actions if a.dest == "command")
+    assert list(sub.choices) == ["record"]
+    full = next(a for a in build_parser()._actions if a.dest == "command")
+    assert {"replay", "record", "run"} <= set(full.choices)

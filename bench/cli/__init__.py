@@ -27,7 +27,21 @@ def _command_modules() -> list[str]:
     return sorted(names, key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen_command(argv: list[str]) -> str | None:
+    """The subcommand named in ``argv`` (after global flags), if it is one of ours."""
+    for a in argv:
+        if a.startswith("-"):
+            if a in ("-h", "--help", "--version"):
+                return None
+            continue
+        return a if a in _command_modules() else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``bench`` parser; with ``only``, just that subcommand is imported (a node's
+    start-up then skips every other command's imports, which matters in the slow vcan guest
+    and for ``bench run``'s node processes)."""
     parser = argparse.ArgumentParser(
         prog="bench",
         description="xev-bench: replay CAN recordings, estimate the road load F_ext, and drive a "
@@ -37,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"xev-bench {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
-    for name in _command_modules():
+    for name in [only] if only else _command_modules():
         module = importlib.import_module(f"bench.cli.{name}")
         module.add_subparser(sub)
     return parser
@@ -46,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bench`` console script; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
+    parser = build_parser(_chosen_command(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
