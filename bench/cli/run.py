@@ -50,6 +50,8 @@ def add_subparser(sub) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE", help="override a plant parameter (repeatable)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds of recording time")
     p.add_argument("--no-offline", action="store_true", help="skip the offline comparison")
+    p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
+                   help="separate processes: how long the estimator and plant may take to start publishing (default 60)")
     p.add_argument("--json", dest="json_path", metavar="PATH", help="write real-time, offline and comparison figures as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors and the final table")
     p.set_defaults(func=run)
@@ -76,7 +78,7 @@ def run(args) -> int:
         record=args.record, dashboard=args.dashboard, listen_only=args.listen_only, allow_tx=args.allow_tx,
         listen_before_tx_s=args.listen_before_tx, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
         aux_current_a=args.aux_current, soc_initial=args.soc_initial, sets=list(args.sets), offline=not args.no_offline,
-        duration_s=args.duration, quiet=args.quiet,
+        duration_s=args.duration, quiet=args.quiet, startup_timeout_s=args.startup_timeout,
     )
     console = Console()
     r = Run(cfg, out=console)
