@@ -30,7 +30,8 @@ at N/10 frames: RSS must not grow with the file.
 
     python benchmarks/replay_timing.py [--seconds 20] [--repeat 3] [--bus virtual:timing] [--big [N]] [--json]
 
-Figures are from a shared 2-core VM; each timing run is repeated (``--repeat``) and the
+``REPLAY_TIMING_SPIN_US`` overrides bench's final spin (default: ``bench replay``'s
+``--spin-us`` default), for comparing wait strategies. Figures are from a shared 2-core VM; each timing run is repeated (``--repeat``) and the
 median run (by bench p99) is reported, with the load average printed.
 """
 
