@@ -13,7 +13,9 @@ N, S electric; N1, N2, S1, S2 diesel):
 * ``realtime_vs_offline_pct``: :class:`RealtimeEstimator` run through the log in log time
   (frames at their timestamps, a step every 10 ms), mean of its valid moving outputs vs the
   offline trace at the same instants (shifted by the real-time filter delay);
-* road-load RLS A, C against the truth's fit for this drive;
+* road-load RLS A, C against the truth's fit for this drive (rolling + aero, flat road), and
+  against the same least-squares fit of the truth's own F_ext (grade included): on a hilly
+  route without an inclination signal only the latter is identifiable;
 * F_ext of N vs N1/N2 and S vs S1/S2 as the thesis's Tables 5.1-5.3 (with 400 kg compensation).
 
 ``latency_us_p99``: ``bench estimate``'s node in-process on a python-can virtual bus with the
@@ -114,7 +116,11 @@ def evaluate(path: pathlib.Path, quick: bool) -> dict:
     rls = run_on_trace(tr)
     a, b, c = rls.coefficients
     fit = tj["road_load"]["this_drive_fit"]
+    keep = npz["v"] > 3.0
+    vt = npz["v"][keep]
+    fx = np.linalg.lstsq(np.column_stack([np.ones_like(vt), vt, vt * vt]), npz["f_ext"][keep], rcond=None)[0]
     out["rls"] = {"a_n": round(a, 1), "b_n_per_mps": round(b, 3), "c_n_per_mps2": round(c, 4),
+                  "truth_f_ext_fit_a_n": round(float(fx[0]), 1), "truth_f_ext_fit_c_n_per_mps2": round(float(fx[2]), 4),
                   "truth_a_n": round(fit["a_n"], 1), "truth_b_n_per_mps": round(fit["b_n_per_mps"], 3),
                   "truth_c_n_per_mps2": round(fit["c_n_per_mps2"], 4),
                   "a_err_pct": round(100 * (a / fit["a_n"] - 1), 1), "c_err_pct": round(100 * (c / fit["c_n_per_mps2"] - 1), 1),
@@ -191,6 +197,35 @@ def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
             "node_compute_us_p99": node.compute.percentile_us(99)}
 
 
+def decode_speed(rec: pathlib.Path, n: int = 60000) -> dict:
+    """CPU cost per frame [µs]: FrameDecoder.decode vs cantools decode_message, and decode_log bulk."""
+    from bench.decode import FrameDecoder, decode_log
+
+    prof = load_profile(ROOT / "dbc" / "c30_electric.yaml")
+    frames = []
+    for m in read_log(rec):
+        frames.append(m)
+        if len(frames) >= n:
+            break
+    dec = FrameDecoder(prof)
+    ids = dec.frame_ids
+    ours = [m for m in frames if m.arbitration_id in ids]
+    t = time.process_time()
+    for m in ours:
+        dec.decode(m)
+    fast_us = (time.process_time() - t) / len(ours) * 1e6
+    db = prof.db
+    t = time.process_time()
+    for m in ours:
+        db.decode_message(m.arbitration_id, m.data, decode_choices=False)
+    cantools_us = (time.process_time() - t) / len(ours) * 1e6
+    t = time.process_time()
+    decode_log(iter(frames), FrameDecoder(prof))
+    bulk_us = (time.process_time() - t) / len(frames) * 1e6
+    return {"fast_decode_us": round(fast_us, 2), "cantools_decode_us": round(cantools_us, 2),
+            "bulk_decode_us_per_frame": round(bulk_us, 2), "frames": len(ours)}
+
+
 def compare(results: dict) -> dict:
     """N vs N1/N2 and S vs S1/S2 as the thesis did (Tables 5.1-5.3): F_ext means and differences."""
     comp = 0.013 * 9.81 * (1890.0 - 1490.0)
@@ -233,6 +268,8 @@ def main() -> int:
         lat = {sync: latency(d / "S.blf", args.latency_s, sync) for sync in ("frame", "clock")}
     doc = dict(results)
     doc["comparison"] = compare(results)
+    if (d / "S.blf").exists():
+        doc["decode"] = decode_speed(d / "S.blf")
     if lat:
         doc["latency_us_p99"] = lat["frame"]["p99"]
         doc["latency"] = lat
@@ -264,6 +301,10 @@ def main() -> int:
         for sync, l in lat.items():
             print(f"\nlatency input frame -> BENCH_FEXT ({sync} sync, {l['frames']} frames): p50 {l['p50']:.0f} us, "
                   f"p99 {l['p99']:.0f} us, max {l['max']:.0f} us; node step compute p99 {l['node_compute_us_p99']:.0f} us")
+    if "decode" in doc:
+        dd = doc["decode"]
+        print(f"\ndecode per frame (CPU): compiled {dd['fast_decode_us']:.1f} us, cantools {dd['cantools_decode_us']:.1f} us; "
+              f"bulk decode_log {dd['bulk_decode_us_per_frame']:.2f} us/frame of the log")
     print(f"\n{doc['machine']} (other helpers running at the same time)")
     return 0
 

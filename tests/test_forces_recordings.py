@@ -1,0 +1,71 @@
+"""Regression figures on the committed thesis drives (recordings/) against their ground truth."""
+
+from __future__ import annotations
+
+import datetime
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from bench.estimator import RealtimeEstimator, run_on_frames
+from bench.forces import DriveInertia, forces_from_log, series_1s
+from bench.logio import read_log
+from bench.profile import load_profile
+
+from _fext_synth import ROOT
+
+REC = ROOT / "recordings"
+INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.6, 0.20)}
+
+
+def _load(name):
+    if not (REC / f"{name}.blf").exists():
+        pytest.skip(f"recordings/{name}.blf not present")
+    tj = json.loads((REC / f"{name}.truth.json").read_text())
+    return tj, np.load(REC / f"{name}.truth.npz"), load_profile(ROOT / "dbc" / f"c30_{tj['vehicle']}.yaml")
+
+
+def _errors(trace, tj, npz):
+    t0 = datetime.datetime.fromisoformat(tj["start_utc"].replace("Z", "+00:00")).timestamp()
+    f_true = np.interp(trace.t_s + trace.t0_log_s - t0, npz["t"], npz["f_ext"])
+    mv = trace.moving
+    _, e = series_1s(trace)
+    _, t = series_1s(trace, f_true)
+    _, m = series_1s(trace, mv.astype(float))
+    keep = m == 1.0
+    mean_t = f_true[mv].mean()
+    return 100 * (trace.f_ext_n[mv].mean() / mean_t - 1), 100 * np.sqrt(np.mean((e[keep] - t[keep]) ** 2)) / mean_t
+
+
+@pytest.mark.slow
+def test_electric_drive_against_truth():
+    tj, npz, prof = _load("S")
+    mean_err, rms = _errors(forces_from_log(REC / "S.blf", prof, inertia=INERTIA["electric"]), tj, npz)
+    # measured 2026-12-14: +1.2 % (the logged torque reads 1 % high), 3.8 %
+    assert abs(mean_err) < 2.0 and rms < 6.0
+
+
+@pytest.mark.slow
+def test_diesel_drive_against_truth():
+    tj, npz, prof = _load("S2")
+    mean_err, rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"]), tj, npz)
+    raw_err, raw_rms = _errors(forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False), tj, npz)
+    # measured 2026-12-14: +7.6 % / 13 % (ECM torque 3 % high, axle drag inside F_ext) vs +27 % / 58 % raw
+    assert abs(mean_err) < 10.0 and rms < 20.0
+    assert raw_rms > 2 * rms and abs(raw_err) > 2 * abs(mean_err)
+
+
+@pytest.mark.slow
+def test_realtime_matches_offline_on_a_real_drive():
+    _, _, prof = _load("S")
+    frames = list(itertools.takewhile(lambda m, t0=[None]: (t0.__setitem__(0, t0[0] if t0[0] is not None else m.timestamp)
+                                                             or m.timestamp - t0[0] < 120.0), read_log(REC / "S.blf")))
+    off = forces_from_log(REC / "S.blf", prof, inertia=INERTIA["electric"])
+    est = RealtimeEstimator(prof, inertia=INERTIA["electric"])
+    t, f, v, ok = run_on_frames(iter(frames), est)
+    sel = ok & (v > 1.0)
+    f_off = np.interp(t - est.delay_s - off.t0_log_s, off.t_s, off.f_ext_n)
+    assert f[sel].mean() == pytest.approx(f_off[sel].mean(), rel=0.01)
+    assert est.counts.stale_events == {r: 0 for r in est.needed}
