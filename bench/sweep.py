@@ -711,54 +711,73 @@ def _kill_pool(pool: cf.ProcessPoolExecutor) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
 
 
+def plan_units(tasks: Sequence[Task], slots: int) -> list[list[Task]]:
+    """Group the tasks of one drive (same F_ext estimate) into units run by one worker, so
+    the drive is estimated once per unit; units hold at most ⌈N / (2·slots)⌉ tasks, so
+    that there are enough of them to keep ``slots`` workers busy."""
+    size = max(1, math.ceil(len(tasks) / (2 * max(1, slots))))
+    groups: dict[Any, list[Task]] = {}
+    for t in tasks:
+        groups.setdefault(t.trace_key or t.key, []).append(t)
+    return [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+
+
+def run_unit(tasks: Sequence[Task], simulate: SimulateFn | None, inputs: Sequence[tuple]) -> list[dict]:
+    """:func:`run_task` for each task of a unit, in order (the worker's caches shared)."""
+    return [run_task(t, simulate, *inp) for t, inp in zip(tasks, inputs)]
+
+
 def execute_local(tasks: Sequence[Task], workers: int, simulate: SimulateFn | None = None,
                   bundles: dict[str, tuple] | None = None) -> Iterator[tuple[Task, dict]]:
     """Run tasks in ``workers`` local processes; yields (task, row) as they finish.
 
-    At most ``2·workers`` tasks are queued at once. When a worker process dies the pool
-    is replaced and the tasks that were in flight are retried one at a time; one that
-    kills its worker alone gets an error row.
+    Tasks go in units (:func:`plan_units`), at most ``2·workers`` units queued at once.
+    When a worker process dies the pool is replaced and the tasks that were in flight are
+    retried one at a time; one that kills its worker alone gets an error row.
     """
-    pending: deque[Task] = deque(tasks)
+    pending: deque[list[Task]] = deque(plan_units(tasks, workers))
     suspects: deque[Task] = deque()
-    inflight: dict[cf.Future, Task] = {}
+    inflight: dict[cf.Future, list[Task]] = {}
     pool: cf.ProcessPoolExecutor | None = None
     bundles = bundles or {}
+
+    def submit(unit: list[Task]) -> None:
+        inflight[pool.submit(run_unit, unit, simulate, [bundles.get(t.key, ()) for t in unit])] = unit
+
     try:
         while pending or suspects or inflight:
             if pool is None:
                 pool = _local_pool(workers, [*_SIM_MODULES, *([simulate.__module__] if simulate else [])])
             if suspects:
                 if not inflight:
-                    t = suspects.popleft()
-                    inflight[pool.submit(run_task, t, simulate, *bundles.get(t.key, ()))] = t
+                    submit([suspects.popleft()])
             else:
                 while pending and len(inflight) < 2 * workers:
-                    t = pending.popleft()
-                    inflight[pool.submit(run_task, t, simulate, *bundles.get(t.key, ()))] = t
+                    submit(pending.popleft())
             # a pool that breaks with a single task in it was broken by that task
-            solo = len(inflight) == 1
+            solo = len(inflight) == 1 and len(next(iter(inflight.values()))) == 1
             done, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
             broken = False
             for f in done:
-                t = inflight.pop(f)
+                unit = inflight.pop(f)
                 exc = f.exception()
                 if exc is None:
-                    yield t, f.result()
+                    yield from zip(unit, f.result())
                 elif isinstance(exc, cf.process.BrokenProcessPool):
                     broken = True
                     if solo:
-                        yield t, _died_row(exc)
+                        yield unit[0], _died_row(exc)
                     else:
-                        suspects.append(t)
+                        suspects.extend(unit)
                 else:  # a result that would not unpickle, and the like
-                    yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None, "cpu_s": None}
+                    for t in unit:
+                        yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None, "cpu_s": None}
             if broken:
-                for f, t in list(inflight.items()):
+                for f, unit in list(inflight.items()):
                     if f.done() and f.exception() is None:
-                        yield t, f.result()
+                        yield from zip(unit, f.result())
                     else:
-                        suspects.append(t)
+                        suspects.extend(unit)
                 inflight.clear()
                 _kill_pool(pool)
                 pool = None
@@ -796,7 +815,7 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
             client = Client(address, timeout=connect_timeout_s, set_as_default=False)
         except (OSError, TimeoutError) as exc:
             raise BenchError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-    futures: dict[Any, Task] = {}
+    futures: dict[Any, list[Task]] = {}
     try:
         try:
             client.wait_for_workers(1, timeout=wait_workers_s)
@@ -814,19 +833,24 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
             return scattered[k]
 
         bundles = bundles or {}
-        for t in tasks:
-            args = [remote(b) for b in bundles.get(t.key, ())]
-            f = client.submit(run_task, t, simulate, *args, key=f"bench-sweep-{t.key}-{os.urandom(4).hex()}", pure=False)
-            futures[f] = t
+        slots = sum(client.nthreads().values()) or 1
+        for unit in plan_units(tasks, slots):
+            args = [[remote(b) for b in bundles.get(t.key, ())] for t in unit]
+            f = client.submit(run_unit, unit, simulate, args, key=f"bench-sweep-{unit[0].key}-{os.urandom(4).hex()}",
+                              pure=False)
+            futures[f] = unit
         for f in as_completed(list(futures), loop=client.loop):
-            t = futures.pop(f)
+            unit = futures.pop(f)
             if f.status == "error":
                 exc = f.exception()
-                yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None, "cpu_s": None}
+                for t in unit:
+                    yield t, {"status": "error", "error": error_line(exc), "worker": None, "elapsed_s": None, "cpu_s": None}
             elif f.status == "cancelled":
-                yield t, {"status": "error", "error": "cancelled on the cluster", "worker": None, "elapsed_s": None, "cpu_s": None}
+                for t in unit:
+                    yield t, {"status": "error", "error": "cancelled on the cluster", "worker": None, "elapsed_s": None,
+                              "cpu_s": None}
             else:
-                yield t, f.result()
+                yield from zip(unit, f.result())
             f.release()
     finally:
         if futures:

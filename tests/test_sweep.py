@@ -155,10 +155,11 @@ def test_failed_combination_keeps_its_inputs_and_error(inputs, tmp_path):
     assert all(r["set.motor.torque_scale"] is not None and r["plant"] for r in failed)
 
 
-def test_a_worker_that_dies_fails_only_its_own_combination(inputs, tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])  # 1: units of two tasks, 2: of one
+def test_a_worker_that_dies_fails_only_its_own_combination(inputs, tmp_path, workers):
     combos = grid(inputs, sets=("test.crash=false,true",), recs=inputs["recs"][:1])
     out = tmp_path / "r.parquet"
-    report = sweep.run_sweep(combos, out, workers=2, simulate=sweep_sim.simulate, progress=False)
+    report = sweep.run_sweep(combos, out, workers=workers, simulate=sweep_sim.simulate, progress=False)
     rows = read_rows(out)
     assert len(rows) == 4
     died = [r for r in rows if r["status"] == "error"]
@@ -298,3 +299,15 @@ def test_simulation_options_are_inputs_and_reach_the_simulation(inputs, tmp_path
     for a, b in zip(plain, with_opt):
         assert rows[b.key]["opt.mass_compensate_kg"] == "500.0" and rows[a.key]["opt.mass_compensate_kg"] is None
         assert float(rows[b.key]["energy_wh"]) == pytest.approx(1.5 * float(rows[a.key]["energy_wh"]), rel=1e-12)
+
+
+def test_units_group_a_drive_and_keep_workers_busy():
+    def tasks(n_recs, n_var):
+        return [sweep.Task(f"k{r}-{v}", f"r{r}", "v", "p", (), (), (f"r{r}", "v")) for r in range(n_recs) for v in range(n_var)]
+
+    units = sweep.plan_units(tasks(6, 2), 2)  # 12 tasks, at most 3 a unit: one unit per drive
+    assert [[t.key for t in u] for u in units] == [[f"k{r}-0", f"k{r}-1"] for r in range(6)]
+    units = sweep.plan_units(tasks(1, 100), 2)  # one drive, many variants: 4 units of 25
+    assert [len(u) for u in units] == [25] * 4 and {t.recording for u in units for t in u} == {"r0"}
+    assert [len(u) for u in sweep.plan_units(tasks(3, 1), 8)] == [1, 1, 1]
+    assert sweep.plan_units([], 2) == []
