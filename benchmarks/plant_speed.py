@@ -161,6 +161,7 @@ def bench_rt(seconds: float) -> dict:
     from bench.frames import BenchCodec
     from bench.node import TxGuard
     from bench.plant.rtnode import PlantNode
+    from bench.stats import Histogram
 
     ch = f"plant_speed_{time.monotonic_ns()}"
     bus = can.Bus(interface="virtual", channel=ch)
@@ -189,6 +190,17 @@ def bench_rt(seconds: float) -> dict:
     try:
         node = PlantNode(load_plant("c30_electric"), None, MonotonicClock(), dt_s=0.01)
         node.tx = TxGuard(bus, node.ids(), name="plant")
+        # beside the node's own (wall-clock) compute time: the CPU time of the step itself,
+        # which other jobs on the machine cannot inflate by preempting the thread
+        cpu = Histogram()
+        step = node.step
+
+        def timed(now, deadline=None):
+            c0 = time.thread_time()
+            step(now, deadline)
+            cpu.add_s(time.thread_time() - c0)
+
+        node.step = timed
         s = node.run(bus, max_steps=int(seconds / 0.01))
     finally:
         stop.set()
@@ -197,7 +209,8 @@ def bench_rt(seconds: float) -> dict:
             b.shutdown()
     return {"rt_step_us_p99": s["compute_us_p99"], "rt_step_us_p50": s["compute_us_p50"], "rt_step_us_max": s["compute_us_max"],
             "rt_lateness_us_p99": s["lateness_us_p99"], "rt_late_steps": s["late_steps"], "rt_steps": s["steps"],
-            "rt_deadline_misses": s["deadline_misses"]}
+            "rt_deadline_misses": s["deadline_misses"], "rt_step_cpu_us_p50": cpu.percentile_us(50),
+            "rt_step_cpu_us_p99": cpu.percentile_us(99)}
 
 
 def main() -> int:
@@ -251,6 +264,7 @@ def main() -> int:
         ]
     rows.append(("real-time node step compute p50 / p99 / max",
                  f"{out['rt_step_us_p50']:.0f} / {out['rt_step_us_p99']:.0f} / {out['rt_step_us_max']:.0f} us (budget 1000 us = 10 % of 10 ms)"))
+    rows.append(("real-time step CPU time (thread) p50 / p99", f"{out['rt_step_cpu_us_p50']:.0f} / {out['rt_step_cpu_us_p99']:.0f} us"))
     rows.append(("real-time lateness p99, late steps", f"{out['rt_lateness_us_p99']:.0f} us, {out['rt_late_steps']} of {out['rt_steps']}"))
     w = max(len(r[0]) for r in rows)
     print(f"plant speed ({out['machine']}; figures vary with other load)")

@@ -180,12 +180,15 @@ class PlantNode:
                 self._late_1s += 1
 
     def _torque_request(self, u: float, s) -> float:
-        m = self.params.motor
+        """Torque the pedal asks for before the battery limits [Nm] (uniform tables, no numpy per tick)."""
+        from bench.plant.kernel import _l2
+
+        pk = self.plant._pk
         w, vb = s.motor_speed_radps, s.v_batt_v
         if u > 0:
-            return float(u * m.torque_tractive_max(w, vb))
+            return u * _l2(pk.ttrac, w, vb)
         if u < 0:
-            return float(-min(-2.0 * u, 1.0) * m.torque_regen_max(w, vb))
+            return -min(-2.0 * u, 1.0) * _l2(pk.treg, w, vb)
         return 0.0
 
     def _send(self, name: str, values: dict) -> None:
