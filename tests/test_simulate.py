@@ -90,3 +90,13 @@ def test_cli_bad_override_is_one_line(electric_drive, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "motor.nope" in err[0]
+
+
+def test_accuracy_benchmark_names_missing_drives(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "plant_accuracy.py"), "--dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.startswith("error:") and "N.blf" in r.stderr and "bench synth --thesis" in r.stderr
