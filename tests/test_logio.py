@@ -95,7 +95,12 @@ def test_bad_file_is_one_line_naming_file_and_place(data_dir, name):
     with pytest.raises(RecordingError) as ei:
         for _ in read_log(data_dir / name):
             pass
-    assert str(ei.value) == f"{data_dir / name}{BAD[name][len(name):]}"
+    want = f"{data_dir / name}{BAD[name][len(name):]}"
+    if name == "bad_corrupt.blf":  # the tail is zlib's own wording, which depends on the zlib build
+        want = want.split(": Error -3")[0]
+        assert str(ei.value).startswith(want + ": Error -3 while decompressing data: ")
+    else:
+        assert str(ei.value) == want
     assert "\n" not in str(ei.value)
 
 
