@@ -10,7 +10,7 @@ from bench import sweep
 from bench.errors import BenchError
 
 import sweep_sim
-from test_sweep import grid, inputs, read_rows, write_blf  # noqa: F401  (fixture)
+from test_sweep import grid, inputs, read_rows  # noqa: F401  (fixture)
 from test_sweep_cli import drives  # noqa: F401  (fixture)
 
 distributed = pytest.importorskip("dask.distributed")
