@@ -33,6 +33,7 @@ figure the simulation reports.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -47,6 +48,7 @@ import signal
 import socket
 import sys
 import tempfile
+import threading
 import time
 import traceback
 import types
@@ -507,11 +509,13 @@ class Task:
     options: tuple[tuple[str, Any], ...] = ()
     #: (recording digest, vehicle digest): what the F_ext estimate depends on besides options
     trace_key: tuple[str, str] | None = None
+    #: give up on the combination after this long [s] (local workers only; see :func:`run_task`)
+    timeout_s: float | None = None
 
     @classmethod
-    def of(cls, c: Combination) -> "Task":
+    def of(cls, c: Combination, timeout_s: float | None = None) -> "Task":
         return cls(c.key, str(c.recording.path), str(c.vehicle.path), str(c.plant.path), c.overrides, c.options,
-                   (c.recording.digest, c.vehicle.digest))
+                   (c.recording.digest, c.vehicle.digest), timeout_s)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -575,6 +579,10 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
     :returns: ``status`` ("ok"/"error"), ``error`` (one line, or None), ``worker``,
         ``elapsed_s`` (wall) and ``cpu_s`` (this process's CPU time) [s] and, when ok, every
         figure of the simulation's summary.
+
+    ``task.timeout_s`` is enforced with SIGALRM, so only where tasks run on a process's
+    main thread (local workers; not Dask's worker threads): the simulation is interrupted
+    and the combination gets an error row, the worker goes on.
     """
     t0 = time.perf_counter()
     c0 = time.process_time()
@@ -588,10 +596,11 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
                 copies[str(paths[i].parents[len(pathlib.PurePosixPath(b.main).parts) - 1])] = b.origin
             elif b is not None:
                 paths[i] = b
-        if fn is simulate_summary:
-            figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options), trace_key=task.trace_key)
-        else:
-            figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
+        with _time_limit(task.timeout_s):
+            if fn is simulate_summary:
+                figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options), trace_key=task.trace_key)
+            else:
+                figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
         if not isinstance(figures, dict):
             raise TypeError(f"simulation returned {type(figures).__name__}, not a dict of figures")
         row: dict[str, Any] = {"status": "ok", "error": None}
@@ -608,10 +617,32 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
     return row
 
 
+class CombinationTimeout(Exception):
+    """A combination ran longer than its ``timeout_s``."""
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    if not seconds or threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        raise CombinationTimeout(f"gave up after {seconds:g} s (--timeout)")
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def error_line(exc: BaseException) -> str:
     """``Type: message`` on one line; BenchError messages already name the file and place."""
     msg = " ".join(str(exc).split()) or repr(exc)
-    if isinstance(exc, BenchError):
+    if isinstance(exc, (BenchError, CombinationTimeout)):
         return f"{type(exc).__name__}: {msg}"
     tb = traceback.extract_tb(exc.__traceback__)
     where = f" (at {pathlib.Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
@@ -1023,6 +1054,7 @@ def run_sweep(
     dask_client: Any = None,
     dask_timeout_s: float = 30.0,
     prepared: Prepared | None = None,
+    timeout_s: float | None = None,
 ) -> SweepReport:
     """Run every combination not already in ``out`` and write its row there.
 
@@ -1038,6 +1070,8 @@ def run_sweep(
     :param dask_timeout_s: how long to try to reach the scheduler [s].
     :param prepared: profiles and plants already loaded (:func:`prepare_inputs`): sent to
         the workers instead of their paths (then only recordings need shipping).
+    :param timeout_s: give up on a combination after this long [s] (error row); local
+        workers only (Dask runs tasks on threads, where it is not enforced).
     :raises BenchError: the table cannot be read/written, or the cluster cannot be used.
     :returns: the report; on Ctrl-C, after writing every finished result, with ``interrupted``.
     """
@@ -1054,7 +1088,7 @@ def run_sweep(
     todo = [c for c in combos if rows.get(c.key, {}).get("status") != "ok"]
     report.skipped = len(combos) - len(todo)
     by_key = {c.key: c for c in todo}
-    tasks = [Task.of(c) for c in todo]
+    tasks = [Task.of(c, timeout_s) for c in todo]
     cache: dict[str, FileBundle] = {}
 
     def bundle(ref: FileRef) -> FileBundle | None:

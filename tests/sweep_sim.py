@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import os
 import pathlib
+import time
 
 import can
 import yaml
 
 from bench.errors import ParameterError, RecordingError
 
-KNOWN_KEYS = {"motor.torque_scale", "test.crash"}
+KNOWN_KEYS = {"motor.torque_scale", "test.crash", "test.sleep_s"}
 
 
 def simulate(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict, options: dict | None = None) -> dict:
@@ -27,6 +28,8 @@ def simulate(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path
     marker = doc.get("fail_marker_dir")
     if marker and (pathlib.Path(marker) / "FAIL").exists():
         raise ParameterError(f"{plant}: fail marker present")
+    if overrides.get("test.sleep_s"):
+        time.sleep(float(overrides["test.sleep_s"]))  # a simulation that hangs
     if overrides.get("test.crash"):
         os._exit(3)  # a worker that dies (segfault, OOM kill)
     scale = float(overrides.get("motor.torque_scale", 1.0))

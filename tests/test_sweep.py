@@ -310,3 +310,14 @@ def test_units_group_a_drive_and_keep_workers_busy():
     assert [len(u) for u in units] == [25] * 4 and {t.recording for u in units for t in u} == {"r0"}
     assert [len(u) for u in sweep.plan_units(tasks(3, 1), 8)] == [1, 1, 1]
     assert sweep.plan_units([], 2) == []
+
+
+def test_a_combination_over_its_timeout_gets_an_error_row_and_the_worker_goes_on(inputs, tmp_path):
+    combos = grid(inputs, sets=("test.sleep_s=0,30",), recs=inputs["recs"][:1])
+    out = tmp_path / "r.csv"
+    report = sweep.run_sweep(combos, out, workers=1, simulate=sweep_sim.simulate, progress=False, timeout_s=1.0)
+    assert (report.ok, report.errors) == (2, 2)
+    rows = read_rows(out)
+    slow = [r for r in rows if r["set.test.sleep_s"] == "30"]
+    assert len(slow) == 2 and all(r["error"] == "CombinationTimeout: gave up after 1 s (--timeout)" for r in slow)
+    assert len({r["worker"] for r in rows}) == 1  # the same worker process went on

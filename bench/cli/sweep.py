@@ -59,6 +59,8 @@ def add_subparser(sub) -> None:
                    help="send the recordings' contents to the workers (for cluster workers that do not "
                         "share this filesystem; with --no-validate also the profiles' and plants' files); "
                         "default: send paths")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up on a combination after S seconds (an error row; local workers only)")
     p.add_argument("--no-resume", dest="resume", action="store_false",
                    help="start a new table instead of skipping combinations already in it")
     p.add_argument("--flush-every", type=int, default=10, metavar="N",
@@ -77,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be at least 1")
+    if args.timeout is not None and not args.timeout > 0:
+        raise ParameterError(f"--timeout {args.timeout}: must be positive")
+    if args.timeout is not None and args.scheduler is not None:
+        print("warning: --timeout is not enforced on Dask workers (their tasks run on threads)", file=sys.stderr)
     if args.flush_every < 1:
         raise ParameterError(f"--flush-every {args.flush_every}: must be at least 1")
     sets = sweep.parse_sets(args.sets)
@@ -101,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         flush_every=args.flush_every,
         progress=args.progress,
         prepared=prepared,
+        timeout_s=args.timeout,
     )
     print(report.line())
     if report.interrupted:
