@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import threading
@@ -59,6 +60,8 @@ def add_subparser(sub) -> None:
                    help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
                         "from the engine torque and the engine's balance")
     p.add_argument("--no-diesel-correction", action="store_true", help="pass the diesel propulsion-torque signal on uncorrected")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="F",
+                   help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     p.add_argument("--stats-json", default=None, metavar="PATH", help="write the exit summary as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -66,7 +69,7 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.clock import MonotonicClock
+    from bench.clock import MonotonicClock, ScaledClock
     from bench.errors import ParameterError
     from bench.estimator import EstimatorNode, RealtimeEstimator
     from bench.profile import load_profile
@@ -81,7 +84,9 @@ def run(args) -> int:
                             stale_factor=args.stale_factor, correct_diesel=not args.no_diesel_correction,
                             mass_compensate_kg=args.mass_compensate, inertia=_inertia(args),
                             auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance)
-    clock = MonotonicClock()
+    if not (args.time_scale > 0 and math.isfinite(args.time_scale)):
+        raise ParameterError(f"--time-scale must be a finite number > 0 (got {args.time_scale})")
+    clock = MonotonicClock() if args.time_scale == 1.0 else ScaledClock(MonotonicClock(), args.time_scale)
     spec = parse_bus_spec(args.bus)
     stop = threading.Event()
     with bus_from_args(args) as bus:
