@@ -739,5 +739,11 @@ def print_report(rep: dict, console) -> None:
         for k, unit in COMPARED:
             t.add_row(f"{k} [{unit}]" if unit else k, _fmt(rep["realtime"].get(k, math.nan), unit))
         console.print(t)
+    off = rep.get("offline") or {}
+    fuel_l = off.get("diesel_fuel_l")
+    if fuel_l is not None and math.isfinite(fuel_l):
+        console.print(f"logged diesel: {fuel_l:.3f} l = {off['diesel_fuel_energy_kwh']:.2f} kWh of fuel (9.8 kWh/l); "
+                      f"the simulated electric powertrain: {rep['realtime']['e_batt_sim_kwh']:.2f} kWh at the battery "
+                      "(thesis Fig. 5.18)")
     for e in rep.get("events", []):
         console.print(f"event: {e}")
