@@ -15,8 +15,8 @@ external ECUs say (:class:`HilInputs`) and uses it in place of its own model:
 The plant hook (what the plant's step needs to accept), in the plant node's loop::
 
     hil_in = hil.step(t, frames, PlantSignals(i_batt_a, v_batt_v, temp_c, trq_req_nm, speed_rpm))
-    plant.step(dt, limits_override=hil_in.battery_limits, motor_override=hil_in.motor,
-               safe=hil_in.safe)
+    plant.step(dt, v_ref, f_ext, i_aux, limits=hil_in.battery_limits, motor=hil_in.motor)
+    # or plant.safe_step(dt) when hil_in.safe (bench.plant_hil.HilPlant does this)
 
 On any fault (:mod:`bench.supervise`) the node is in its safe state at the step it sees the
 fault: the torque request it sends is 0 with Enable 0, ``HilInputs.safe`` is True (the
@@ -34,6 +34,7 @@ import can
 
 from bench.ecu.codec import ProtectedDatabase, ProtectedMessage
 from bench.node import TxGuard
+from bench.plant.external import ZERO_LIMITS, BatteryLimits, MotorActuals  # noqa: F401 - re-exported
 from bench.supervise import EventLog, MessageMonitor, MonitorConfig, Supervisor
 
 
@@ -46,28 +47,6 @@ class PlantSignals:
     cell_temp_c: float = 25.0
     torque_req_nm: float = 0.0  # the driver's request after the plant's own limits
     motor_speed_rpm: float = 0.0
-
-
-@dataclasses.dataclass(frozen=True)
-class BatteryLimits:
-    """What the BMS allows now; positive magnitudes [W], [A]."""
-
-    max_discharge_w: float
-    max_charge_w: float
-    max_discharge_a: float
-    max_charge_a: float
-
-
-ZERO_LIMITS = BatteryLimits(0.0, 0.0, 0.0, 0.0)
-
-
-@dataclasses.dataclass(frozen=True)
-class MotorActuals:
-    """What the inverter reports: shaft torque [Nm], speed [rpm], DC current [A] (+ = drawn)."""
-
-    torque_nm: float
-    speed_rpm: float
-    dc_current_a: float
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,8 +6,7 @@ import pytest
 from _hil_rig import STEP_S, Rig
 from bench.ecu.bms import BmsParams
 from bench.ecu.faults import FaultSpec
-from bench.errors import SessionError
-from bench.hil import BatteryLimits, HilInputs
+from bench.hil import BatteryLimits, HilInputs, MotorActuals
 from bench.plant.model import Plant
 from bench.plant.params import load_plant
 from bench.plant_hil import HilPlant
@@ -47,6 +46,9 @@ def test_zero_limits_mean_no_traction(params):
     assert st.t_motor_nm == 0.0 and st.i_batt_a == pytest.approx(0.0, abs=1e-9)
 
 
-def test_external_inverter_needs_the_plant_hook(params):
-    with pytest.raises(SessionError, match="motor_override"):
-        HilPlant(Plant(params), external_motor=True)
+def test_external_inverter_torque_replaces_the_motor_model(params):
+    hp = HilPlant(Plant(params), external_motor=True)
+    hin = HilInputs(safe=False, motor=MotorActuals(torque_nm=50.0, speed_rpm=0.0, dc_current_a=12.0))
+    st = hp.step(0.01, 20.0, 0.0, 0.0, hin)
+    assert st.t_motor_nm == 50.0 and st.i_batt_a == pytest.approx(12.0)
+    assert hp.signals().torque_req_nm > 50.0  # the driver asks the inverter for more (full throttle)

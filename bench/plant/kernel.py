@@ -404,3 +404,227 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     acc[14] = e_regen
     acc[15] = e_mdc
     return rows
+
+
+def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
+             lim_dis_w: float, lim_chg_w: float, lim_dis_a: float, lim_chg_a: float, has_limits: bool,
+             ext_torque_nm: float, ext_dc_a: float, has_motor: bool) -> float:
+    """One step of ``dt`` [s] with external ECUs in the loop; returns the driver's torque request [Nm].
+
+    The real-time path for hardware in the loop (pure Python; :func:`run` keeps the
+    no-override path, and the numba/batch engines have no overrides). Same equations as
+    :func:`run` with inputs held over the step, except:
+
+    * ``has_limits`` (an external BMS): the discharge/charge power limits are ``lim_dis_w`` /
+      ``lim_chg_w`` [W] and the current limits ``lim_dis_a`` / ``lim_chg_a`` [A] (``inf``: none)
+      instead of the plant's tables, and the plant's own SOC window does not cut power.
+    * ``has_motor`` (an external inverter): the torque on the shaft is ``ext_torque_nm`` and the
+      inverter's DC current ``ext_dc_a`` [A, + drawn] is the battery's load current, so the DC
+      power is ``V_batt·ext_dc_a`` with ``V_batt = OCV − R·(ext_dc_a + i_aux)``; its difference
+      to the shaft power ``T·ω_m(mid-step)`` is booked as ``motor_loss_j`` (the external drive's
+      motor+inverter loss, which can be transiently negative when the reported torque and
+      current disagree) and ``inverter_loss_j`` gets nothing. The books still close exactly.
+      The torque request (returned) is what the plant's own motor model would have given
+      within the battery limits: that is what the inverter is asked for.
+    """
+    (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
+     regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
+     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t) = pk
+    v, soc, integ, vb, gen_on = st[0], st[1], st[2], st[3], st[4]
+    inv_r = 1.0 / r
+    if has_limits:
+        soc_lo, soc_hi = -1.0, 2.0
+        i_dis_max = lim_dis_a
+        i_chg_max = lim_chg_a
+    else:
+        soc_lo, soc_hi = soc_min, soc_max
+    # driver
+    err = (vr - v) * inv_r
+    u = kp * err + integ
+    if u > 1.0:
+        us = 1.0
+        if err < 0.0:
+            integ += ki * err * dt
+    elif u < -1.0:
+        us = -1.0
+        if err > 0.0:
+            integ += ki * err * dt
+    else:
+        us = u
+        integ += ki * err * dt
+    ww = v * inv_r
+    wm = ww * ratio
+    ocv = vmax - dod * (1.0 - soc)
+    if gen_present > 0.0:
+        if gen_on > 0.0:
+            if soc >= gen_soc_off:
+                gen_on = 0.0
+        elif soc <= gen_soc_on:
+            gen_on = 1.0
+    p_gen = gen_pe * gen_on
+    p_aux = vb * ia
+    fb = 0.0
+    if us > 0.0:
+        tm = us * _l2(ttrac, wm, vb)
+        if soc > soc_lo:
+            p_dis = lim_dis_w if has_limits else _l1(pdis, soc)
+            x = vb * i_dis_max
+            if x < p_dis:
+                p_dis = x
+        else:
+            p_dis = 0.0
+        p_av = p_dis + p_gen - p_aux
+        if p_av <= 0.0:
+            tm = 0.0
+        elif wm > 1e-6:
+            loss = (_l2(lmot, tm, wm) + _l2(linv, tm, wm)) if wm >= w_cut else 0.0
+            if tm * wm + loss > p_av:
+                tm = (p_av - loss) / wm
+                if tm < 0.0:
+                    tm = 0.0
+    elif us < 0.0:
+        b = -us
+        if b >= 0.5:
+            frac = 1.0
+            fb = (b - 0.5) * 2.0 * f_brake_max
+        else:
+            frac = b * 2.0
+        if soc <= regen_full:
+            fac = 1.0
+        elif soc >= regen_none:
+            fac = 0.0
+        else:
+            fac = (regen_none - soc) / (regen_none - regen_full)
+        if wm < w_cut:
+            fac *= wm / w_cut
+        tm = -frac * fac * _l2(treg, wm, vb)
+        if tm < 0.0 and wm > 1e-6:
+            if soc < soc_hi:
+                p_chg = lim_chg_w if has_limits else _l1(pchg, soc)
+                x = vb * i_chg_max
+                if x < p_chg:
+                    p_chg = x
+            else:
+                p_chg = 0.0
+            p_av = p_chg - p_gen + p_aux
+            if p_av < 0.0:
+                p_av = 0.0
+            loss = (_l2(lmot, tm, wm) + _l2(linv, tm, wm)) if wm >= w_cut else 0.0
+            if -(tm * wm + loss) > p_av:
+                tm = -(p_av + loss) / wm
+                if tm > 0.0:
+                    tm = 0.0
+    else:
+        tm = 0.0
+    t_req = tm
+    if has_motor:
+        tm = ext_torque_nm
+    eta = _l1(eta_t, ww)
+    fb0 = fb
+    # the limits were applied at the step's start; the books use the mid-step speed, which can
+    # pass them by a fraction of a percent: an external BMS's limit is hard, so correct the torque
+    for _it in range(4):
+        fb = fb0
+        t_w = tm * ratio * eta if tm >= 0.0 else tm * ratio / eta
+        f_drive = t_w * inv_r
+        if v > 0.0:
+            f_drag = _l1(drag_t, ww) * inv_r
+        else:
+            f_drag = 0.0
+            if fb > 0.0 and f_drive - fe <= fb:
+                fb = 0.0
+        f_oth = f_drive - fe - f_drag
+        v1 = v + (f_oth - fb) * dt / m_eq
+        if v1 < 0.0:
+            v1 = 0.0
+            fb = f_oth + v * m_eq / dt
+        vm = 0.5 * (v + v1)
+        wwm = vm * inv_r
+        wmm = wwm * ratio
+        c = ocv - r_pack * ia
+        two_r = 2.0 * r_pack
+        if has_motor:
+            # the inverter draws ext_dc_a at the DC bus (= pack terminal) voltage vb1 = c − R·x, the
+            # genset feeds p_gen, the pack gives x: (c − R·x)·(x − e) + p_gen = 0, the smaller root
+            e = ext_dc_a
+            if r_pack > 0.0:
+                q = c + r_pack * e
+                i_inv = (q - math.sqrt((c - r_pack * e) ** 2 + 4.0 * r_pack * p_gen)) / two_r
+                if i_inv > c / two_r:
+                    i_inv = c / two_r  # more than the pack can pass: clamp at its maximum power
+            else:
+                i_inv = e - p_gen / c
+            p_dc = (c - r_pack * i_inv) * i_inv + p_gen  # the inverter's DC power (= V_batt·e unclamped)
+            lm = p_dc - tm * wmm
+            li = 0.0
+            ib = i_inv + ia
+            vb = ocv - r_pack * ib
+        else:
+            if wmm >= w_cut:
+                lm = _l2(lmot, tm, wmm)
+                li = _l2(linv, tm, wmm)
+            else:
+                lm = 0.0
+                li = 0.0
+            p_dc = tm * wmm + lm + li
+            p_bus = p_dc - p_gen
+            disc = c * c - 2.0 * two_r * p_bus
+            if disc < 0.0:
+                disc = 0.0
+            i_inv = (c - math.sqrt(disc)) / two_r if r_pack > 0.0 else p_bus / c
+            ib = i_inv + ia
+            vb = ocv - r_pack * ib
+        if not has_limits or has_motor or wmm < 1e-6 or _it == 3:
+            break
+        p_term = vb * ib
+        if tm > 0.0:
+            ex = p_term - lim_dis_w
+            x = (ib - lim_dis_a) * vb
+        elif tm < 0.0:
+            ex = -lim_chg_w - p_term
+            x = (-lim_chg_a - ib) * vb
+        else:
+            break
+        if x > ex:
+            ex = x
+        if ex <= 0.0:
+            break
+        # dP/dT ≈ ω_m; aim 1e-6 below the limit
+        d = (ex + 1e-6 * (lim_dis_w if tm > 0.0 else lim_chg_w) + 1e-3) / wmm
+        tm = tm - d if tm > 0.0 else tm + d
+        if (tm < 0.0) != (t_req < 0.0) or tm == 0.0:
+            tm = 0.0
+        t_req = tm
+    acc[0] += ocv * ib * dt
+    acc[9] += vb * ib * dt
+    acc[5] += r_pack * ib * ib * dt
+    acc[8] += vb * ia * dt
+    acc[2] += lm * dt
+    acc[3] += li * dt
+    if p_dc < 0.0:
+        acc[14] -= p_dc * dt
+    else:
+        acc[15] += p_dc * dt
+    acc[4] += (tm * ratio - t_w) * wwm * dt
+    acc[1] += fe * vm * dt
+    acc[6] += fb * vm * dt
+    acc[7] += f_drag * vm * dt
+    if gen_on > 0.0:
+        fg = gen_fuel_gps * dt
+        acc[13] += fg
+        acc[10] += fg * gen_lhv
+        acc[11] += fg * gen_lhv - gen_pm * dt
+        acc[12] += (gen_pm - gen_pe) * dt
+    soc -= ib * dt / q_as
+    st[0] = v1
+    st[1] = soc
+    st[2] = integ
+    st[3] = vb
+    st[4] = gen_on
+    st[5] += vm * dt
+    st[6] = ib
+    st[7] = tm
+    st[8] = us
+    st[9] = fb
+    st[10] = 1.0 if soc <= soc_min else 0.0
+    return t_req

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from bench.plant import kernel
+from bench.plant.external import BatteryLimits, MotorActuals
 from bench.plant.params import PlantParams
 
 
@@ -50,13 +51,33 @@ class Plant:
         self._vr = [0.0, 0.0]
         self._fe = [0.0, 0.0]
         self._ia = [0.0, 0.0]
+        self.torque_request_nm = 0.0
 
-    def step(self, dt_s: float, v_ref_mps: float, f_ext_n: float, i_aux_a: float = 0.0) -> PlantState:
-        """Advance ``dt_s`` with the inputs held over the step; returns the new state."""
-        self._vr[0] = self._vr[1] = v_ref_mps
-        self._fe[0] = self._fe[1] = f_ext_n
-        self._ia[0] = self._ia[1] = i_aux_a
-        kernel.run(self._pk, self._st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
+    def step(self, dt_s: float, v_ref_mps: float, f_ext_n: float, i_aux_a: float = 0.0, *,
+             limits: BatteryLimits | None = None, motor: MotorActuals | None = None) -> PlantState:
+        """Advance ``dt_s`` with the inputs held over the step; returns the new state.
+
+        :param limits: an external BMS's limits: obeyed for this step instead of the plant's
+            own power tables and SOC window.
+        :param motor: an external inverter's actuals: its torque drives the transmission and its
+            DC current loads the battery, in place of the motor and inverter model
+            (:func:`bench.plant.kernel.step_ext`; the energy books still close).
+        With neither, the step is :func:`bench.plant.kernel.run` (the offline path). The
+        driver's torque request is :attr:`torque_request_nm` after the step.
+        """
+        if limits is None and motor is None:
+            self._vr[0] = self._vr[1] = v_ref_mps
+            self._fe[0] = self._fe[1] = f_ext_n
+            self._ia[0] = self._ia[1] = i_aux_a
+            kernel.run(self._pk, self._st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
+            self.torque_request_nm = self._st[7]
+        else:
+            lim = limits
+            self.torque_request_nm = kernel.step_ext(
+                self._pk, self._st, self._acc, v_ref_mps, f_ext_n, i_aux_a, dt_s,
+                lim.max_discharge_w if lim else 0.0, lim.max_charge_w if lim else 0.0,
+                lim.max_discharge_a if lim else 0.0, lim.max_charge_a if lim else 0.0, lim is not None,
+                motor.torque_nm if motor else 0.0, motor.dc_current_a if motor else 0.0, motor is not None)
         self._t += dt_s
         self._k += 1
         if self._rec is not None and self._k % self.record_every == 0:
@@ -75,6 +96,7 @@ class Plant:
         self._fe[0] = self._fe[1] = 0.0
         self._ia[0] = self._ia[1] = 0.0
         kernel.run(pk, st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
+        self.torque_request_nm = 0.0
         self._t += dt_s
         return self.state
 

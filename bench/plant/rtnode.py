@@ -39,10 +39,16 @@ class PlantNode:
     :param dt_s: the fixed step [s].
     :param hold_s: how long a missing input is held before the safe state [s].
     :param aux_default_a: auxiliary current without BENCH_AUX [A].
+    :param hil: a :class:`bench.hil.HilNode` (external BMS/inverter, e.g. from
+        :meth:`bench.session.Session.make_hil_node`), stepped every tick with the frames
+        received; the plant then obeys the BMS's limits / uses the inverter's torque and DC
+        current (:class:`bench.plant_hil.HilPlant`), and holds zero torque while it is safe.
+        ``tx``'s allow-list must then also hold ``hil.tx_ids``.
+    :param external_motor: the session's motor is the external inverter of ``hil``.
     """
 
     def __init__(self, params: PlantParams, tx, clock, *, codec=None, dt_s: float = 0.01, hold_s: float = 0.5,
-                 aux_default_a: float = 0.0) -> None:
+                 aux_default_a: float = 0.0, hil=None, external_motor: bool = False) -> None:
         from bench.frames import BenchCodec, CounterChecker
         from bench.node import RxQueue
 
@@ -84,10 +90,21 @@ class PlantNode:
         self._compute_1s = Histogram()
         self._last_lateness_us = 0.0
         self._e0_j = 0.0
+        self.hil = hil
+        self.hil_plant = None
+        self.hil_in = None
+        self.hil_safe_steps = 0
+        if hil is not None:
+            from bench.plant_hil import HilPlant
+
+            self.hil_plant = HilPlant(self.plant, external_motor=external_motor)
 
     def ids(self) -> list[int]:
-        """Arbitration ids this node sends (its transmit allow-list)."""
-        return [self.codec.frame_id(n) for n in NODE_MESSAGES]
+        """Arbitration ids this node sends (its transmit allow-list, with the HIL node's)."""
+        ids = [self.codec.frame_id(n) for n in NODE_MESSAGES]
+        if self.hil is not None:
+            ids += sorted(set(self.hil.tx_ids) - set(ids))
+        return ids
 
     # ---- input --------------------------------------------------------------------------
     def _take(self, msg: can.Message, now: float) -> None:
@@ -125,12 +142,24 @@ class PlantNode:
         """Drain the queue, step the plant (or hold it safe), send what is due."""
         clock = self.clock
         began = clock.now()
-        for msg in self.rx.drain():
+        frames = self.rx.drain()
+        for msg in frames:
             self._take(msg, now)
         if now - self._t_aux > self.hold_s:
             self.i_aux_a = self.aux_default_a
         fresh = now - self._t_fext <= self.hold_s
-        if fresh:
+        hin = None
+        if self.hil is not None:
+            late = 0.0 if deadline is None else max(0.0, began - deadline)
+            hin = self.hil_in = self.hil.step(now, frames, self.hil_plant.signals(), late_s=late)
+        if fresh and hin is not None:
+            # external ECUs: the session's safe state (fault flags in BENCH_STATUS_SESSION) → torque 0
+            self.state = STATE_SAFE if hin.safe else STATE_RUN
+            if hin.safe:
+                self.hil_safe_steps += 1
+                self.safe_steps += 1
+            s = self.hil_plant.step(self.dt_s, self.v_ref_mps, self.f_ext_n, self.i_aux_a, hin)
+        elif fresh:
             self.state = STATE_RUN
             s = self.plant.step(self.dt_s, self.v_ref_mps, self.f_ext_n, self.i_aux_a)
         elif self.state == STATE_INIT:
@@ -156,7 +185,8 @@ class PlantNode:
             e = (self.plant.energies_j["batt_terminal_j"] - self._e0_j) / 3.6e6
             self._send("BENCH_SOC", {"SocSim": 100.0 * s.soc, "EnergyUsed": e, "Distance": s.dist_m / 1000.0})
         if k % ev["BENCH_STATUS_PLANT"] == 0:
-            faults = self._faults_latched | (FAULT_INPUT_TIMEOUT if self.state == STATE_SAFE else 0)
+            timed_out = self.state == STATE_SAFE and not fresh
+            faults = self._faults_latched | (FAULT_INPUT_TIMEOUT if timed_out else 0)
             faults |= FAULT_OVERRUN if self._late_1s else 0
             faults |= FAULT_RANGE if s.soc_low_fault else 0
             self._send("BENCH_STATUS_PLANT", {"NodeState": self.state, "FaultFlags": faults,
@@ -217,6 +247,15 @@ class PlantNode:
                "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows,
                "soc": s.soc, "dist_km": s.dist_m / 1000.0,
                "energy_kwh": self.plant.energies_j["batt_terminal_j"] / 3.6e6}
+        if self.hil is not None:
+            hin = self.hil_in
+            out.update({"hil_safe_steps": self.hil_safe_steps, "hil_frames_sent": self.hil.sent,
+                        "hil_state": self.hil.supervisor.state, "hil_fault_flags": self.hil.supervisor.fault_flags,
+                        "tx_refused": getattr(self.tx, "refused", 0)})
+            if any(a.component == "battery" for a in self.hil.adapters):
+                # the BMS's own SOC beside the simulated one (None: never received)
+                bms = None if hin is None or hin.bms_soc_pct is None else hin.bms_soc_pct / 100.0
+                out["soc_bms"] = bms
         out.update(self.compute.summary("compute_us_"))
         out.update(self.lateness.summary("lateness_us_"))
         return out
