@@ -186,3 +186,63 @@ def test_bms_silence_gives_zero_torque_within_two_cycles_and_recovers(vchannel):
     finally:
         for b in (bus, emu_bus, feed.bus, probe):
             b.shutdown()
+
+
+def test_bench_plant_session_end_to_end_with_the_bms_emulator(vchannel, tmp_path, capsys):
+    """``bench plant --session sessions/bench_bms_hil.yaml`` on a virtual bus, the BMS emulator
+    and an F_ext source beside it, 3 s of real time (300 plant steps)."""
+    import json
+
+    from bench.cli import main
+
+    s = load_session(ROOT / "sessions" / "bench_bms_hil.yaml")
+    db = s.ecus["bms"].db
+    stop = threading.Event()
+    buses = [can.Bus(interface="virtual", channel=vchannel) for _ in range(3)]
+    emu_bus, feed_bus, probe = buses
+    emu = BmsEmulator(db, TxGuard(emu_bus, [pm.frame_id for pm in db.sent_by("BMS")], name="bms"), step_s=0.02,
+                      params=BmsParams(max_discharge_kw=25.0, soc0_pct=75.0))
+    codec = BenchCodec()
+
+    def feed():
+        clock = MonotonicClock()
+        t = clock.now()
+        while not stop.is_set():
+            feed_bus.send(codec.encode("BENCH_FEXT", {"FExt": 250.0, "TExt": 75.0, "VehSpdRef": 100.0,
+                                                      "FExtValid": 1, "StaleMask": 0}))
+            t += 0.01
+            clock.sleep_until(t)
+
+    threads = [threading.Thread(target=emu.run, args=(emu_bus, MonotonicClock(), stop), daemon=True),
+               threading.Thread(target=feed, daemon=True)]
+    out = tmp_path / "plant.json"
+    try:
+        for th in threads:
+            th.start()
+        rc = main(["plant", "--session", str(ROOT / "sessions" / "bench_bms_hil.yaml"), "--bus", f"virtual:{vchannel}",
+                   "--duration", "3", "--stats-json", str(out)])
+        stop.set()
+        for th in threads:
+            th.join(5)
+        seen = []
+        while (m := probe.recv(0)) is not None:
+            seen.append(m)
+    finally:
+        stop.set()
+        for b in buses:
+            b.shutdown()
+    assert rc == 0
+    summ = json.loads(out.read_text())
+    assert summ["steps"] == 300
+    assert summ["soc_bms"] == pytest.approx(0.75, abs=0.01)      # the BMS's SOC beside the simulated one
+    assert summ["soc"] == pytest.approx(0.9, abs=0.01)
+    assert summ["tx_refused"] == 0 and summ["hil_frames_sent"] > 100
+    # everything the bench sent is in the session's plant allow-list; it sent the BMS its measurements
+    mine = {m.arbitration_id for m in seen} - {pm.frame_id for pm in db.sent_by("BMS")} - {codec.frame_id("BENCH_FEXT")}
+    assert mine <= set(s.allow_list("plant"))
+    assert db["BMS_PackMeas"].frame_id in mine and s.bench_db["BENCH_STATUS_SESSION"].frame_id in mine
+    batt = [codec.decode(m)[1] for m in seen if m.arbitration_id == codec.frame_id("BENCH_BATT")]
+    assert max(b["BattCurrent"] * b["BattVoltage"] for b in batt) <= 25e3 * 1.01  # BENCH_BATT is scaled
+    import re
+
+    assert re.search(r"HIL: \d+ safe steps, .* BMS SOC 7[45]\.\d\d %", capsys.readouterr().err)
