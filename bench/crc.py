@@ -23,6 +23,8 @@ def _make_table(poly: int) -> tuple[int, ...]:
 
 
 _TABLE = _make_table(POLY)
+#: The 256-entry lookup table (MSB first): ``crc = TABLE[crc ^ byte]`` per byte, for inlined loops.
+TABLE = _TABLE
 
 
 def crc8_sae_j1850(data: bytes | bytearray | memoryview, init: int = INIT, xorout: int = XOROUT) -> int:
