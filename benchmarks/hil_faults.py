@@ -4,8 +4,8 @@ For every fault kind (:data:`bench.ecu.faults.KINDS`) and each emulated ECU (BMS
 one trial runs, in real time (:class:`bench.clock.MonotonicClock`) on python-can virtual buses:
 
 * the bench node (its own thread, 10 ms :class:`~bench.node.PeriodicRunner`): the C30 Electric
-  plant (:class:`bench.plant_hil.HilPlant`: the BMS's limits replace the plant's tables)
-  with :class:`bench.hil.HilNode` supervising both ECUs and sending ``BMS_PackMeas``,
+  plant (:class:`bench.plant_hil.HilPlant`: the BMS's limits replace the plant's tables, and
+  the inverter's actual torque and DC current replace its motor and inverter model) with :class:`bench.hil.HilNode` supervising both ECUs and sending ``BMS_PackMeas``,
   ``INV_TrqReq``, ``INV_RigState`` and ``BENCH_STATUS_SESSION`` through its allow-list guard;
 * a BMS and an inverter emulator (:mod:`bench.ecu`, a thread each, 10 ms steps); one of them
   gets the fault ``--fault-at`` s after its start for ``--fault-for`` s;
@@ -107,16 +107,18 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
             emus[name] = (emu, erx)
         rxq = RxQueue()
         notifiers.append(can.Notifier(bench_rx, [rxq], timeout=0.05))
-        hp = HilPlant(Plant(params))
+        hp = HilPlant(Plant(params), external_motor=True)
         runner = PeriodicRunner(STEP_S, clock)
         faulty = emus[ecu][0]
         transitions: list[float] = []  # when the session entered SAFE [perf_counter s]
 
         prev = [node.supervisor.state]
+        trace: list[tuple[float, float, float, bool, bool]] = []  # (time, v_mps, plant torque, safe, torque from the inverter)
 
         def bench_step(t: float) -> None:
             hin = node.step(t, rxq.drain(), hp.signals(), late_s=clock.now() - t)
-            hp.step(STEP_S, V_REF_MPS, F_EXT_N, 0.0, hin)
+            ps = hp.step(STEP_S, V_REF_MPS, F_EXT_N, 0.0, hin)
+            trace.append((clock.now(), ps.v_mps, ps.t_motor_nm, hin.safe, hin.motor is not None and not hin.safe))
             node.deadline_misses = runner.stats.missed_deadlines
             state = node.supervisor.state
             if state == SAFE and prev[0] != SAFE:
@@ -192,6 +194,7 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
     spurious = [e for e in log.of_kind("FAULT") if e.t < onset - 1e-9]
     safe = max(t_req0, t_st_safe) if t_req0 is not None and t_st_safe is not None else None
     st = runner.stats
+    before = [x for x in trace if x[0] < onset]
     return {
         "detect_ms": None if detect is None else round((detect - onset) * 1e3, 1),
         "safe_ms": None if safe is None else round((safe - onset) * 1e3, 1),
@@ -200,6 +203,11 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
         "fault_flags": next((e.text.split(":")[0] for e in log.of_kind("FAULT")), None),
         "frames_outside_allowlist": outside,
         "bench_frames": len(stamper.frames),
+        # the plant runs on the inverter's torque (external motor path): the speed it reached from rest
+        # by the onset (reference 15 m/s), and its torque while safe (must be 0)
+        "plant_speed_at_onset_mps": None if not before else round(before[-1][1], 2),
+        "steps_on_inverter_torque": sum(1 for x in trace if x[4]),
+        "plant_torque_max_in_safe_nm": max((abs(x[2]) for x in trace if x[3]), default=0.0),
         "tx_refused": refused,
         "bench_lateness_us_p99": st.lateness.summary()["p99"],
         "bench_missed_deadlines": st.missed_deadlines,
@@ -275,15 +283,18 @@ def main() -> int:
     print(f"HIL fault handling, real time on virtual buses ({out['machine']}); bench step {STEP_S * 1e3:g} ms,")
     print(f"fault {args.fault_for:g} s from {args.fault_at:g} s, healthy time to recover {args.recover:g} s. Times from fault onset.")
     print(f"{'fault':<14}{'ECU':<10}{'detect ms':>10}{'safe ms':>9}{'recovered':>10}{'recover ms*':>12}{'outside':>8}"
-          f"{'refused':>8}{'late p99 us':>12}{'false alarms':>13}")
+          f"{'refused':>8}{'late p99 us':>12}{'false alarms':>13}{'v@onset m/s':>12}{'T safe Nm':>10}")
     for kind, ecu, r in rows:
         def f(x):
             return "—" if x is None else f"{x:.1f}"
         print(f"{kind:<14}{ecu:<10}{f(r['detect_ms']):>10}{f(r['safe_ms']):>9}{('yes' if r['recovered'] else 'NO'):>10}"
               f"{f(r['recover_ms_after_fault_end']):>12}{r['frames_outside_allowlist']:>8}{r['tx_refused']:>8}"
-              f"{r['bench_lateness_us_p99']:>12.0f}{r['spurious_faults']:>13}")
+              f"{r['bench_lateness_us_p99']:>12.0f}{r['spurious_faults']:>13}"
+              f"{f(r['plant_speed_at_onset_mps']):>12}{r['plant_torque_max_in_safe_nm']:>10.1f}")
     print(f"frames the bench sent outside its allow-list: {total_outside}   (* after the fault ended)")
     print(f"false alarms (faults before the onset, trial repeated): {out['false_alarms']}")
+    print("v@onset: the plant's speed at the onset, from rest towards 15 m/s on the inverter's torque;"
+          " T safe: its largest torque while safe")
     return 0
 
 
