@@ -12,6 +12,10 @@ from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
 
+#: libyaml's loader when PyYAML has it (~7x faster on the 20 kB motor/inverter maps); its
+#: errors carry the same problem_mark line as the pure-Python SafeLoader's.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 
 class ComponentFile:
     """A loaded component file: ``scalar(name)``, ``table(name)``; every error names the file and key.
@@ -26,7 +30,7 @@ class ComponentFile:
         except OSError as e:
             raise ParameterError(f"{path}: cannot read component file ({e.strerror})") from None
         try:
-            doc = yaml.safe_load(text)
+            doc = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             at = f":{mark.line + 1}" if mark is not None else ""
