@@ -104,11 +104,14 @@ class RealtimeResults:
         self._t_aux: float | None = None
         self._p_log_w = 0.0
         self.commands: list[str] = []
+        self.first_other_s: float | None = None  #: monotonic time the first non-bench frame was fed
 
     def feed(self, msg: can.Message) -> None:
         """Take one frame (any id)."""
         name = self._ids.get(msg.arbitration_id)
         if name is None or msg.is_error_frame:
+            if self.first_other_s is None and not self.codec.knows(msg.arbitration_id):
+                self.first_other_s = time.monotonic()  # the replay (or the live car) has begun
             return
         try:
             _, v = self.codec.decode(msg)
@@ -462,9 +465,14 @@ class Run:
             n += 1
         return n
 
+    def _duration_over(self) -> bool:
+        """--duration counts recording time from the first replayed (or live) frame seen."""
+        t0 = self.results.first_other_s
+        return self.cfg.duration_s is not None and t0 is not None and \
+            (time.monotonic() - t0) * self.cfg.speed >= self.cfg.duration_s
+
     def _supervise_threads(self, threads: list[_Thread], col_q: RxQueue, replayer) -> int:
         """Watch node threads; end when the replay ends (plus settling) or on stop."""
-        t_start = time.monotonic()
         settle_wall_s = max(0.3, 1.0 / self.cfg.speed)
         replay_done_at = None
         progress = self._progress_display()
@@ -485,7 +493,7 @@ class Run:
                             replay_done_at = time.monotonic()
                 if replay_done_at is not None and time.monotonic() - replay_done_at > settle_wall_s:
                     break
-                if self.cfg.duration_s is not None and (time.monotonic() - t_start) * self.cfg.speed >= self.cfg.duration_s:
+                if self._duration_over():
                     break
                 if progress is not None:
                     progress(replayer)
@@ -660,7 +668,6 @@ class Run:
             time.sleep(0.05)
 
     def _supervise_processes(self, procs, logs, col_q: RxQueue) -> int:
-        t_start = time.monotonic()
         settle_wall_s = max(0.5, 1.0 / self.cfg.speed)
         done_at = None
         while not self.stop.is_set():
@@ -682,7 +689,7 @@ class Run:
                     raise NodeDied(f"node {name} died (exit {code}): {self._last_error(logs[name])}")
             if done_at is not None and time.monotonic() - done_at > settle_wall_s:
                 break
-            if self.cfg.duration_s is not None and (time.monotonic() - t_start) * self.cfg.speed >= self.cfg.duration_s:
+            if self._duration_over():
                 break
         rp = procs.get("replay")
         return 1 if rp is not None and rp.poll() == 1 else 0

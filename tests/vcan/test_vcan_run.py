@@ -33,7 +33,7 @@ def test_bench_run_separate_processes_on_vcan0(vcan0, root, tmp_path):
 
     rec = tmp_path / "run.blf"
     out = tmp_path / "run.json"
-    r = subprocess.run(_run_argv(root, tmp_path, "--duration", "6", "--record", str(rec), "--json", str(out)),
+    r = subprocess.run(_run_argv(root, tmp_path, "--duration", "12", "--record", str(rec), "--json", str(out)),
                        capture_output=True, text=True, timeout=timeout_s(60, 1200), stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr[-2000:]
     rep = json.loads(out.read_text())
