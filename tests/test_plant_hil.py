@@ -22,6 +22,7 @@ from bench.plant.params import load_plant
 from bench.plant.rtnode import STATE_RUN, STATE_SAFE, PlantNode
 from bench.plant_hil import HilPlant
 from bench.session import ROOT, load_session
+from bench.supervise import EventLog
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +133,7 @@ def test_plant_follows_speed_with_an_emulated_inverter(vchannel, c30):
 def _session_node(vchannel, session_file, clock):
     s = load_session(ROOT / "sessions" / session_file)
     bus = can.Bus(interface="virtual", channel=vchannel)
-    hil = s.make_hil_node(None, log=__import__("bench.supervise", fromlist=["EventLog"]).EventLog())
+    hil = s.make_hil_node(None, log=EventLog())
     node = PlantNode(load_plant(s.nodes["plant"].options["plant"]), None, clock, dt_s=s.step_s, hil=hil,
                      external_motor=s.plant_sources["motor"] is not None)
     assert set(node.ids()) == set(s.allow_list("plant"))

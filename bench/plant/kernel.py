@@ -14,6 +14,9 @@ inverter's DC power is ``T_m·ω_m(vm) + losses``; the battery current solves
 step's voltage), so ``OCV·i = P_dc + V·i_aux + R·i²`` holds per step. The chemical energy out is
 ``OCV(SOC at step start)·i·dt``.
 
+:func:`step_ext` is one step of the same equations with an external BMS's limits and/or an
+external inverter's torque and DC current (hardware in the loop; pure Python only).
+
 State list ``st``: [v_mps, soc, integ, v_batt_v, gen_on, dist_m, i_batt_a, t_motor_nm, u, f_brake_n, fault].
 Energy list ``acc`` [J]: see :data:`ACC_NAMES`.
 """
