@@ -221,6 +221,8 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
             from bench.cli.replay import DEFAULT_SPIN_US
 
             clock = MonotonicClock(spin_s=float(os.environ.get("REPLAY_TIMING_SPIN_US", DEFAULT_SPIN_US)) * 1e-6)
+            if os.environ.get("REPLAY_TIMING_SWITCH_US"):
+                sys.setswitchinterval(float(os.environ["REPLAY_TIMING_SWITCH_US"]) * 1e-6)
             st = Replayer(lambda: read_log(path), tx, clock, opts, on_progress=None if receive else progress).run()
             sent = st.frames_sent
             failed = st.frames_failed

@@ -13,7 +13,7 @@ Tests marked ``vcan`` need a kernel SocketCAN stack with ``vcan0``/``vcan1`` up.
 * Without either they are skipped, with the reason.
 
 Environment: ``XEV_VCAN=auto|native|guest|skip`` (default auto),
-``XEV_VCAN_GUEST_TIMEOUT`` [s] for the whole guest session (default 600), and
+``XEV_VCAN_GUEST_TIMEOUT`` [s] for the whole guest session (default 1800: a hang guard; the session takes 4–10 min), and
 ``XEV_VCAN_SLOWDOWN`` (time factor for subprocess timeouts; 30 in the guest, else 1).
 
 Loaded by ``tests/vcan/conftest.py``; registering it from the top-level conftest
@@ -94,7 +94,7 @@ class GuestSession:
     def __init__(self, config: pytest.Config, nodeids: list[str]) -> None:
         self.config = config
         self.nodeids = nodeids
-        self.timeout_s = float(os.environ.get("XEV_VCAN_GUEST_TIMEOUT") or 600)
+        self.timeout_s = float(os.environ.get("XEV_VCAN_GUEST_TIMEOUT") or 1800)
         self.results: dict[str, dict] | None = None
         self.error = ""
         self.summary = ""

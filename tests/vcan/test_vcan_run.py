@@ -17,7 +17,8 @@ import pytest
 
 from vcan_helpers import bench, timeout_s
 
-pytestmark = [pytest.mark.vcan, pytest.mark.slow]
+# each node process imports numpy/scipy/cantools on the guest's emulated CPU: minutes, not seconds
+pytestmark = [pytest.mark.vcan, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 STARTUP_S = "600"  # node processes importing numpy/scipy in the guest
 
@@ -33,7 +34,7 @@ def test_bench_run_separate_processes_on_vcan0(vcan0, root, tmp_path):
 
     rec = tmp_path / "run.blf"
     out = tmp_path / "run.json"
-    r = subprocess.run(_run_argv(root, tmp_path, "--duration", "12", "--record", str(rec), "--json", str(out)),
+    r = subprocess.run(_run_argv(root, tmp_path, "--duration", "4", "--record", str(rec), "--json", str(out)),
                        capture_output=True, text=True, timeout=timeout_s(60, 1200), stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr[-2000:]
     rep = json.loads(out.read_text())
