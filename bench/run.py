@@ -212,6 +212,8 @@ class RunConfig:
     aux_current_a: float | None = None
     soc_initial: float | None = None
     sets: list[str] = dataclasses.field(default_factory=list)
+    session: str | None = None
+    node: str | None = None
     offline: bool = True
     duration_s: float | None = None
     quiet: bool = False
@@ -227,6 +229,11 @@ class RunConfig:
             raise ParameterError("nothing to run: give a recording, or --bus for live traffic")
         if self.listen_only and self.recordings:
             raise ParameterError("--listen-only replays nothing: drop the recording(s) or --listen-only")
+        if self.session is not None and (self.bus is None or self.listen_only):
+            raise ParameterError("--session needs --bus (the bus the session's ECUs are on) and no --listen-only: "
+                                 "its plant node talks to real or emulated ECUs there")
+        if self.session is not None and not Path(self.session).is_file():
+            raise ParameterError(f"{self.session}: no such session file")
         if self.duration_s is not None and not self.duration_s > 0:
             raise ParameterError(f"--duration must be > 0 s (got {self.duration_s})")
         for rec in self.recordings:
@@ -604,6 +611,8 @@ class Run:
                 plant_argv += ["--aux-current", repr(cfg.aux_current_a)]
             for item in cfg.sets:
                 plant_argv += ["--set", item]
+            if cfg.session:  # the plant runs the session's plant node: external BMS/inverter, allow-list
+                plant_argv += ["--session", cfg.session] + (["--node", cfg.node] if cfg.node else [])
             start("plant", plant_argv)
             start("estimate", self._bench_cmd("estimate", *self._bus_args(), *self._tx_args(), "--vehicle", cfg.vehicle_path,
                                               *scale, "--quiet", "--stats-json", str(tmp / "estimate.json")))

@@ -78,6 +78,8 @@ def test_compare_rows():
         (dict(recordings=[]), "nothing to run"),
         (dict(listen_only=True, recordings=[]), "needs --bus"),
         (dict(recordings=["nosuch.blf"]), "nosuch.blf: no such file"),
+        (dict(session="sessions/bench_bms_hil.yaml"), "--session needs --bus"),
+        (dict(session="nosuch.yaml", bus="vcan0"), "nosuch.yaml: no such session file"),
     ],
 )
 def test_config_errors(kw, match, tmp_path):

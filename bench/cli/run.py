@@ -31,6 +31,7 @@ def add_subparser(sub) -> None:
             bench run recordings/S.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --record out.blf --dashboard
             bench run recordings/N.blf --vehicle dbc/c30_electric.yaml --plant v60_ev --bus vcan0 --speed 5
             bench run --bus can0 --listen-only --vehicle dbc/c30_diesel.yaml --plant plants/c30_electric.yaml --dashboard
+            bench run recordings/S.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --bus vcan0 --session sessions/bench_bms_hil.yaml
         """,
     )
     p.add_argument("recordings", nargs="*", metavar="REC", help="recording(s) to replay, one after the other")
@@ -44,6 +45,9 @@ def add_subparser(sub) -> None:
     p.add_argument("--allow-tx", action="store_true", help="allow the nodes to transmit on a real interface (not vcan/virtual)")
     p.add_argument("--listen-before-tx", type=float, default=1.0, metavar="S",
                    help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are taken (default 1)")
+    p.add_argument("--session", metavar="FILE",
+                   help="with --bus: the plant runs this session's plant node (external BMS/inverter ECUs, its allow-list)")
+    p.add_argument("--node", metavar="NAME", help="with --session: which plant node (default: the only one)")
     p.add_argument("--aux-current", type=float, default=None, metavar="A",
                    help="auxiliary current drawn from the pack when the log has none (diesel logs) [A]")
     p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
@@ -79,6 +83,7 @@ def run(args) -> int:
         listen_before_tx_s=args.listen_before_tx, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
         aux_current_a=args.aux_current, soc_initial=args.soc_initial, sets=list(args.sets), offline=not args.no_offline,
         duration_s=args.duration, quiet=args.quiet, startup_timeout_s=args.startup_timeout,
+        session=args.session, node=args.node,
     )
     console = Console()
     r = Run(cfg, out=console)
