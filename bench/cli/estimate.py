@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
-import signal
 import sys
 import threading
 
 from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, stop_on_signals, write_stats_json
 
 
 def add_subparser(sub) -> None:
@@ -96,25 +94,10 @@ def run(args) -> int:
             print(f"estimate: {profile.name} on {spec}, {args.rate:g} Hz, cutoff {args.cutoff:g} Hz, "
                   f"output delay {est.delay_s * 1e3:.0f} ms, stale after {args.stale_factor:g} cycles, sync {args.sync}",
                   file=sys.stderr)
-        old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                old[sig] = signal.signal(sig, lambda *_: stop.set())
-            except ValueError:  # not the main thread (tests)
-                pass
-        try:
+        with stop_on_signals(stop):
             summary = node.run(bus, stop, duration_s=args.duration)
-        finally:
-            for sig, h in old.items():
-                signal.signal(sig, h)
     if args.stats_json:
-        from bench.errors import BenchError
-
-        try:
-            with open(args.stats_json, "w") as f:
-                json.dump(summary, f, indent=2)
-        except OSError as exc:
-            raise BenchError(f"{args.stats_json}: cannot write: {exc.strerror or exc}") from None
+        write_stats_json(args.stats_json, summary)
     if not args.quiet:
         _print_summary(summary)
     return 0

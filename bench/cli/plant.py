@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
-import signal
 import sys
 import threading
 
 from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, stop_on_signals, write_stats_json
 
 
 def add_subparser(sub) -> None:
@@ -112,24 +110,11 @@ def run(args) -> int:
         if not args.quiet:
             ext = "" if hil is None else "; in the loop: " + ", ".join(f"{a.component} = ECU {a.ecu}" for a in hil.adapters)
             print(f"plant: {params.name} on {spec}, step {args.dt * 1e3:g} ms, hold {args.hold:g} s{ext}", file=sys.stderr)
-        old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                old[sig] = signal.signal(sig, lambda *_: stop.set())
-            except ValueError:  # not the main thread (tests)
-                pass
-        try:
+        with stop_on_signals(stop):
             max_steps = None if args.duration is None else int(round(args.duration / args.dt))
             summary = node.run(bus, stop, max_steps=max_steps)
-        finally:
-            for sig, h in old.items():
-                signal.signal(sig, h)
     if args.stats_json:
-        try:
-            with open(args.stats_json, "w") as f:
-                json.dump(summary, f, indent=2)
-        except OSError as exc:
-            raise BenchError(f"{args.stats_json}: cannot write: {exc.strerror or exc}") from None
+        write_stats_json(args.stats_json, summary)
     if not args.quiet:
         s = summary
         print(f"steps {s['steps']} (safe {s['safe_steps']}), frames in {s['rx_frames']} (bad {s['bad_frames']}, "

@@ -5,12 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 import pathlib
-import signal
 import sys
 import threading
 
 from bench.bus import add_bus_arguments, bus_from_args
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, stop_on_signals
 from bench.errors import ParameterError
 from bench.idfilter import selector_from_args
 from bench.logio import READ_SUFFIXES
@@ -76,18 +75,13 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"{args.out}: unknown log format {fmt or '(no suffix)'!r} (known: {', '.join(READ_SUFFIXES)})")
     stop = threading.Event()
     bus = bus_from_args(args)
-    old = {}
     try:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                old[sig] = signal.signal(sig, lambda s, f: stop.set())
-        if not args.quiet:
-            until = f" for {args.duration:g} s" if args.duration else " (Ctrl-C to stop)"
-            print(f"recording {bus.channel_info} to {args.out}{until}", file=sys.stderr, flush=True)
-        rec = record(bus, args.out, stop, duration_s=args.duration, selector=selector, max_bytes=args.max_bytes)
+        with stop_on_signals(stop):
+            if not args.quiet:
+                until = f" for {args.duration:g} s" if args.duration else " (Ctrl-C to stop)"
+                print(f"recording {bus.channel_info} to {args.out}{until}", file=sys.stderr, flush=True)
+            rec = record(bus, args.out, stop, duration_s=args.duration, selector=selector, max_bytes=args.max_bytes)
     finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
         bus.shutdown()
     if not args.quiet:
         span = (rec.last_ts - rec.first_ts) if rec.first_ts is not None else 0.0
