@@ -1,9 +1,10 @@
 """`bench run` on a kernel SocketCAN bus: replay, estimator, plant and recorder as separate processes.
 
 Natively where vcan0 exists, otherwise in the QEMU guest. The guest's Python is 20-30x
-slower and each node process imports numpy/scipy/cantools, so the drive is cut to a few
-seconds (--duration) and the offline comparison is skipped; the tests assert that the
-processes talk over the kernel bus, and that a node that dies stops the run with exit 1.
+slower and each node process imports numpy/scipy/cantools, so one run does everything:
+the nodes must talk over the kernel bus (the recorder, a process of its own, sees the
+estimator's and the plant's frames), then the plant process is killed, and the run must
+report it, stop every node with exit code 1 and leave the recording readable.
 """
 
 from __future__ import annotations
@@ -20,57 +21,40 @@ from vcan_helpers import bench, timeout_s
 # each node process imports numpy/scipy/cantools on the guest's emulated CPU: minutes, not seconds
 pytestmark = [pytest.mark.vcan, pytest.mark.slow, pytest.mark.timeout(1200)]
 
-STARTUP_S = "600"  # node processes importing numpy/scipy in the guest
 
-
-def _run_argv(root, tmp_path, *extra):
-    return bench("run", str(root / "recordings" / "N.blf"), "--vehicle", str(root / "dbc/c30_electric.yaml"),
-                 "--plant", "c30_electric", "--bus", "vcan0", "--speed", "1", "--no-offline",
-                 "--listen-before-tx", "0.2", "--startup-timeout", STARTUP_S, "--quiet", *extra)
-
-
-def test_bench_run_separate_processes_on_vcan0(vcan0, root, tmp_path):
-    import json
-
-    rec = tmp_path / "run.blf"
-    out = tmp_path / "run.json"
-    r = subprocess.run(_run_argv(root, tmp_path, "--duration", "4", "--record", str(rec), "--json", str(out)),
-                       capture_output=True, text=True, timeout=timeout_s(60, 1200), stdin=subprocess.DEVNULL)
-    assert r.returncode == 0, r.stderr[-2000:]
-    rep = json.loads(out.read_text())
-    nodes = rep["nodes"]
-    assert nodes["plant"]["steps"] > 0 and nodes["estimate"]["steps"] > 0
-    assert nodes["plant"]["rx_frames"] > 0  # BENCH_FEXT crossed the kernel bus from the estimator's process
-    assert rep["realtime"]["e_batt_sim_kwh"] > 0
+def test_bench_run_as_processes_on_vcan0_and_a_killed_node(vcan0, root, tmp_path):
     from bench.frames import BenchCodec
 
     codec = BenchCodec()
-    with can.BLFReader(str(rec)) as rd:
-        ids = {m.arbitration_id for m in rd}
-    for name in ("BENCH_FEXT", "BENCH_SOC", "BENCH_BATT", "BENCH_STATUS_PLANT"):
-        assert codec.frame_id(name) in ids, name
-
-
-def test_a_killed_node_stops_the_run_with_exit_1(vcan0, root, tmp_path):
-    p = subprocess.Popen(_run_argv(root, tmp_path, "--duration", "600"), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    rec = tmp_path / "run.blf"
+    argv = bench("run", str(root / "recordings" / "N.blf"), "--vehicle", str(root / "dbc/c30_electric.yaml"),
+                 "--plant", "c30_electric", "--bus", "vcan0", "--speed", "1", "--no-offline",
+                 "--listen-before-tx", "0.2", "--startup-timeout", "600", "--quiet", "--record", str(rec))
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
+        want = {codec.frame_id("BENCH_SOC"), codec.frame_id("BENCH_FEXT")}
+        seen: set[int] = set()
         deadline = time.monotonic() + timeout_s(60, 600)
-        from bench.frames import BenchCodec
-
-        soc_id = BenchCodec().frame_id("BENCH_SOC")
         with can.Bus(interface="socketcan", channel="vcan0") as bus:
-            while time.monotonic() < deadline:
+            while seen != want and time.monotonic() < deadline and p.poll() is None:
                 m = bus.recv(1.0)
-                if m is not None and m.arbitration_id == soc_id:
-                    break
-            else:
-                pytest.fail("the plant never published BENCH_SOC")
+                if m is not None and m.arbitration_id in want:
+                    seen.add(m.arbitration_id)
+        assert seen == want, f"estimator/plant frames never on vcan0 (exit {p.poll()})"
         subprocess.run(["pkill", "-KILL", "-f", "bench plant --bus vcan0"], check=False)
-        _, err = p.communicate(timeout=timeout_s(30, 60))
+        _, err = p.communicate(timeout=timeout_s(30, 120))
     finally:
         if p.poll() is None:
             p.send_signal(signal.SIGKILL)
             p.wait()
-    assert p.returncode == 1
+    assert p.returncode == 1, err[-2000:]
     assert "node plant died" in err
+    with can.BLFReader(str(rec)) as rd:  # stopped by the supervisor: complete and readable
+        frames = list(rd)
+    ids = {m.arbitration_id for m in frames}
+    for name in ("BENCH_FEXT", "BENCH_SOC", "BENCH_STATUS_PLANT", "BENCH_STATUS_EST"):
+        assert codec.frame_id(name) in ids, name
+    # the plant ran (NodeState RUN) only on BENCH_FEXT that crossed the kernel bus from the estimator's process
+    st = codec.frame_id("BENCH_STATUS_PLANT")
+    states = {codec.decode(m)[1]["NodeState"] for m in frames if m.arbitration_id == st}
+    assert 1 in states, states
