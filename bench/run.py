@@ -626,7 +626,10 @@ class Run:
                         procs["replay"].send_signal(signal.SIGUSR1)
 
                 self._on_pause = pause_replay
-            rc = self._supervise_processes(procs, logs, col_q)
+            if cfg.dashboard:
+                rc = self._dashboard_beside(lambda: self._supervise_processes(procs, logs, col_q), spec)
+            else:
+                rc = self._supervise_processes(procs, logs, col_q)
         finally:
             self.stop.set()
             self._terminate(procs)
@@ -645,6 +648,30 @@ class Run:
             for f in logs.values():
                 f.close()
         return rc
+
+    def _dashboard_beside(self, supervise: Callable[[], int], spec) -> int:
+        """Separate processes with ``--dashboard``: the dashboard owns this thread and the
+        terminal, the supervisor runs in a thread; the dashboard listens on a bus of its own and
+        sends its keys as BENCH_CMD frames (through its own transmit guard)."""
+        from bench.dashboard import run_dashboard
+
+        cfg = self.cfg
+        sup = _Thread("supervise", supervise)
+        sup.start()
+        dash_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+        try:
+            watcher = threading.Thread(target=lambda: (sup.join(), self.stop.set()), daemon=True)
+            watcher.start()  # the run ending (replay done, a node died) closes the dashboard too
+            # operator keys transmit BENCH_CMD: on a real interface only with --allow-tx
+            run_dashboard(dash_bus, profile=self.profile, bitrate=cfg.bitrate or 500_000, stop_event=self.stop,
+                          listen_only=spec.is_real and not cfg.allow_tx, bus_name=str(spec))
+        finally:
+            self.stop.set()
+            sup.join()
+            dash_bus.shutdown()
+        if sup.error is not None:
+            raise sup.error
+        return sup.result or 0
 
     @staticmethod
     def _last_error(log) -> str:

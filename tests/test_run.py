@@ -172,3 +172,62 @@ def test_cli_bad_input_one_line(capsys, root):
     assert main(["run", "--vehicle", str(root / "dbc/c30_electric.yaml"), "--plant", "nosuch_plant", "--bus", "virtual:x",
                  "--listen-only"]) == 2
     assert "nosuch_plant" in capsys.readouterr().err
+
+
+def test_dashboard_beside_supervisor_ends_with_the_run(monkeypatch, root, vchannel):
+    """Separate processes with --dashboard: the dashboard closes when the run ends, errors surface."""
+    import io
+    import time as _time
+
+    import bench.dashboard as dashboard
+    from rich.console import Console
+
+    from bench.bus import parse_bus_spec
+
+    real = dashboard.run_dashboard
+    shown = []
+
+    def quiet_dashboard(source, **kw):
+        shown.append(kw.get("listen_only"))
+        return real(source, console=Console(file=io.StringIO(), width=100), **kw)
+
+    monkeypatch.setattr(dashboard, "run_dashboard", quiet_dashboard)
+    cfg = RunConfig(recordings=[], bus=f"virtual:{vchannel}", vehicle_path=str(root / "dbc/c30_electric.yaml"),
+                    plant="c30_electric", quiet=True)
+    r = Run(cfg)
+    spec = parse_bus_spec(cfg.bus)
+    assert r._dashboard_beside(lambda: (_time.sleep(0.3), 0)[1], spec) == 0
+    assert shown == [False]  # a virtual bus: the operator keys may transmit
+
+    r2 = Run(cfg)
+
+    def dies():
+        _time.sleep(0.2)
+        raise NodeDied("node plant died (exit -9): killed")
+
+    with pytest.raises(NodeDied, match="node plant died"):
+        r2._dashboard_beside(dies, spec)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_every_node_and_leaves_the_recording_readable(short_drives, root, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time as _time
+
+    out = tmp_path / "cut.blf"
+    p = subprocess.Popen([sys.executable, "-m", "bench", "run", str(short_drives["electric"]), "--vehicle",
+                          str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric", "--no-offline",
+                          "--record", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = _time.monotonic() + 60
+    while _time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 50_000):
+        _time.sleep(0.2)  # BLF blocks are flushed as they fill: the run is under way
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 130, stderr
+    assert "interrupted: all nodes stopped" in stderr
+    assert "bench run: real-time results" in stdout  # the figures so far are still printed
+    with can.BLFReader(str(out)) as rd:
+        n = sum(1 for _ in rd)
+    assert n > 1000
