@@ -52,22 +52,25 @@ def test_recording_reads_and_every_frame_is_known(root, dbs, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["S", "S2"])
-def test_recording_replays_onto_a_bus_and_decodes(root, dbs, vchannel, name, capsys):
+@pytest.mark.parametrize("name", list(DRIVES))
+def test_recording_replays_onto_a_bus_and_decodes(root, dbs, vchannel, name, capsys, tmp_path):
+    """The whole drive through `bench replay`; every frame on the bus decodes with its DBC."""
     db = dbs[DRIVES[name]]
     rx = can.Bus(interface="virtual", channel=vchannel, receive_own_messages=False)
+    stats = tmp_path / "stats.json"
+    n = 0
     try:
         rc = main(["replay", str(root / "recordings" / f"{name}.blf"), "--bus", f"virtual:{vchannel}",
-                   "--speed", "max", "--end", "20", "-q"])
+                   "--speed", "max", "-q", "--stats-json", str(stats)])
         assert rc == 0
-        got = []
         while (m := rx.recv(0)) is not None:
-            got.append(m)
+            db.decode_message(m.arbitration_id, m.data)  # raises on an unknown id or a malformed frame
+            n += 1
     finally:
         rx.shutdown()
-    assert len(got) > 3000
-    for m in got:
-        db.decode_message(m.arbitration_id, m.data)
+    sent = json.loads(stats.read_text())
+    assert sent["frames_failed"] == 0 and sent["frames_skipped"] == 0
+    assert n == sent["frames_sent"] > 400_000
 
 
 @pytest.mark.slow
