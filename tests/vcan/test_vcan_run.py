@@ -32,15 +32,17 @@ def test_bench_run_as_processes_on_vcan0_and_a_killed_node(vcan0, root, tmp_path
                  "--listen-before-tx", "0.2", "--startup-timeout", "600", "--quiet", "--record", str(rec))
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
-        want = {codec.frame_id("BENCH_SOC"), codec.frame_id("BENCH_FEXT")}
-        seen: set[int] = set()
+        # the plant reports RUN only once BENCH_FEXT crossed the kernel bus from the estimator's
+        # process, which needs the replay's frames to have reached the estimator's
+        status_id = codec.frame_id("BENCH_STATUS_PLANT")
+        running = False
         deadline = time.monotonic() + timeout_s(60, 600)
         with can.Bus(interface="socketcan", channel="vcan0") as bus:
-            while seen != want and time.monotonic() < deadline and p.poll() is None:
+            while not running and time.monotonic() < deadline and p.poll() is None:
                 m = bus.recv(1.0)
-                if m is not None and m.arbitration_id in want:
-                    seen.add(m.arbitration_id)
-        assert seen == want, f"estimator/plant frames never on vcan0 (exit {p.poll()})"
+                if m is not None and m.arbitration_id == status_id:
+                    running = codec.decode(m)[1]["NodeState"] == 1
+        assert running, f"the plant never ran on estimator frames over vcan0 (exit {p.poll()})"
         subprocess.run(["pkill", "-KILL", "-f", "bench plant --bus vcan0"], check=False)
         _, err = p.communicate(timeout=timeout_s(30, 120))
     finally:
@@ -54,7 +56,5 @@ def test_bench_run_as_processes_on_vcan0_and_a_killed_node(vcan0, root, tmp_path
     ids = {m.arbitration_id for m in frames}
     for name in ("BENCH_FEXT", "BENCH_SOC", "BENCH_STATUS_PLANT", "BENCH_STATUS_EST"):
         assert codec.frame_id(name) in ids, name
-    # the plant ran (NodeState RUN) only on BENCH_FEXT that crossed the kernel bus from the estimator's process
-    st = codec.frame_id("BENCH_STATUS_PLANT")
-    states = {codec.decode(m)[1]["NodeState"] for m in frames if m.arbitration_id == st}
-    assert 1 in states, states
+    states = {codec.decode(m)[1]["NodeState"] for m in frames if m.arbitration_id == status_id}
+    assert 1 in states, states  # the recorder, a process of its own, saw it too
