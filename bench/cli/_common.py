@@ -56,3 +56,46 @@ def write_stats_json(path: str, summary: dict) -> None:
             json.dump(summary, f, indent=2)
     except OSError as exc:
         raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
+    """The F_ext corrections shared by ``bench estimate`` (real time) and ``bench forces`` (offline)."""
+    p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
+                   help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
+    p.add_argument("--wheel-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass (default 0: thesis)")
+    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
+                        "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
+    p.add_argument("--no-auto-zero", action="store_true",
+                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
+    p.add_argument("--no-engine-balance", action="store_true",
+                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
+                        "from the engine torque and the engine's balance")
+    p.add_argument("--no-diesel-correction", action="store_true",
+                   help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)")
+
+
+def add_node_run_arguments(p: argparse.ArgumentParser) -> None:
+    """``--time-scale``, ``--duration``, ``--stats-json`` and ``--quiet`` of the real-time node commands."""
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="F",
+                   help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--stats-json", default=None, metavar="PATH", help="write the exit summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def node_clock(args: argparse.Namespace):
+    """The node's clock: wall time, or recording time at ``--time-scale F``.
+
+    :raises ParameterError: ``--time-scale`` is not a finite number > 0.
+    """
+    import math
+
+    from bench.clock import MonotonicClock, ScaledClock
+    from bench.errors import ParameterError
+
+    f = args.time_scale
+    if not (f > 0 and math.isfinite(f)):
+        raise ParameterError(f"--time-scale must be a finite number > 0 (got {f})")
+    return MonotonicClock() if f == 1.0 else ScaledClock(MonotonicClock(), f)

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
 import sys
 import threading
 
 from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.cli._common import command_parser, stop_on_signals, write_stats_json
+from bench.cli._common import add_estimator_arguments, add_node_run_arguments, command_parser, node_clock, stop_on_signals, write_stats_json
 
 
 def add_subparser(sub) -> None:
@@ -45,29 +44,12 @@ def add_subparser(sub) -> None:
     p.add_argument("--sync", choices=("frame", "clock"), default="frame",
                    help="step right after a needed input frame (default; falls back to the clock after 1.5 periods) "
                         "or strictly on the clock")
-    p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
-                   help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: 0.013*g*KG)")
-    p.add_argument("--wheel-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass (default 0: thesis)")
-    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
-                        "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
-    p.add_argument("--no-auto-zero", action="store_true",
-                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
-    p.add_argument("--no-engine-balance", action="store_true",
-                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
-                        "from the engine torque and the engine's balance")
-    p.add_argument("--no-diesel-correction", action="store_true", help="pass the diesel propulsion-torque signal on uncorrected")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="F",
-                   help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
-    p.add_argument("--stats-json", default=None, metavar="PATH", help="write the exit summary as JSON")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_estimator_arguments(p)
+    add_node_run_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from bench.clock import MonotonicClock, ScaledClock
     from bench.errors import ParameterError
     from bench.estimator import EstimatorNode, RealtimeEstimator
     from bench.profile import load_profile
@@ -82,9 +64,7 @@ def run(args) -> int:
                             stale_factor=args.stale_factor, correct_diesel=not args.no_diesel_correction,
                             mass_compensate_kg=args.mass_compensate, inertia=_inertia(args),
                             auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance)
-    if not (args.time_scale > 0 and math.isfinite(args.time_scale)):
-        raise ParameterError(f"--time-scale must be a finite number > 0 (got {args.time_scale})")
-    clock = MonotonicClock() if args.time_scale == 1.0 else ScaledClock(MonotonicClock(), args.time_scale)
+    clock = node_clock(args)
     spec = parse_bus_spec(args.bus)
     stop = threading.Event()
     with bus_from_args(args) as bus:

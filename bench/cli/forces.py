@@ -6,7 +6,7 @@ import json
 import pathlib
 import sys
 
-from bench.cli._common import command_parser
+from bench.cli._common import add_estimator_arguments, command_parser
 
 
 def add_subparser(sub) -> None:
@@ -32,20 +32,7 @@ def add_subparser(sub) -> None:
                    help="the logged vehicle's profile (YAML); once for all recordings, or once per recording in order")
     p.add_argument("--dt", type=float, default=0.01, metavar="S", help="grid step [s] (default 0.01)")
     p.add_argument("--cutoff", type=float, default=1.0, metavar="HZ", help="zero-phase Butterworth cutoff [Hz] (default 1)")
-    p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
-                   help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
-    p.add_argument("--wheel-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass (default 0: thesis)")
-    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
-                        "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
-    p.add_argument("--no-auto-zero", action="store_true",
-                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
-    p.add_argument("--no-engine-balance", action="store_true",
-                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
-                        "from the engine torque and the engine's balance")
-    p.add_argument("--no-diesel-correction", action="store_true",
-                   help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)")
+    add_estimator_arguments(p)
     p.add_argument("--csv", default=None, metavar="PATH",
                    help="write the time series: a file for one recording, a directory (NAME.forces.csv) for several")
     p.add_argument("--csv-every", type=int, default=10, metavar="N", help="every N-th grid sample in the CSV (default 10: 0.1 s)")

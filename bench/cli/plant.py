@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
 import sys
 import threading
 
 from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.cli._common import command_parser, stop_on_signals, write_stats_json
+from bench.cli._common import add_node_run_arguments, command_parser, node_clock, stop_on_signals, write_stats_json
 
 
 def add_subparser(sub) -> None:
@@ -45,16 +44,11 @@ def add_subparser(sub) -> None:
     p.add_argument("--aux-current", type=float, default=0.0, metavar="A", help="aux current without BENCH_AUX [A] (default 0)")
     p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the plant's)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE", help="override a plant parameter (repeatable)")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="F",
-                   help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
-    p.add_argument("--stats-json", default=None, metavar="PATH", help="write the exit summary as JSON")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_node_run_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from bench.clock import MonotonicClock, ScaledClock
     from bench.errors import BenchError, ParameterError
     from bench.plant.params import load_plant, parse_overrides
     from bench.plant.rtnode import PlantNode
@@ -81,9 +75,7 @@ def run(args) -> int:
     if args.soc_initial is not None:
         overrides["battery.soc_initial"] = args.soc_initial
     params = load_plant(args.plant, overrides)
-    if not (args.time_scale > 0 and math.isfinite(args.time_scale)):
-        raise ParameterError(f"--time-scale must be a finite number > 0 (got {args.time_scale})")
-    clock = MonotonicClock() if args.time_scale == 1.0 else ScaledClock(MonotonicClock(), args.time_scale)
+    clock = node_clock(args)
     spec = parse_bus_spec(args.bus)
     stop = threading.Event()
     with bus_from_args(args) as bus:
