@@ -26,6 +26,8 @@ out at once (besides its 100 ms cycle), so the dashboard shows it.
 
 from __future__ import annotations
 
+import abc
+
 import dataclasses
 import math
 from typing import Iterable
@@ -152,7 +154,7 @@ def resolve_roles(db: ProtectedDatabase, roles: dict[str, Role], mapping: dict[s
     return out
 
 
-class ExternalEcu:
+class ExternalEcu(abc.ABC):
     """The bench's side of one external ECU: monitors what it sends, sends what it reads.
 
     Subclasses declare ``IN_ROLES`` (read from the ECU) and ``OUT_ROLES`` (sent to it);
@@ -206,11 +208,13 @@ class ExternalEcu:
                 out.append(c.frame(frame))
         return out
 
-    def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:
+        """Subclass hook."""
 
-    def contribute(self, safe: bool, out: dict) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def contribute(self, safe: bool, out: dict) -> None:
+        """Subclass hook."""
 
 
 def _clamped(pm: ProtectedMessage, signal: str, v: float) -> float:

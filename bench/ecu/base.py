@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import abc
+
 import math
 import threading
 from typing import Iterable
@@ -18,7 +20,7 @@ from bench.node import PeriodicRunner, RunnerStats, RxQueue, TxGuard
 BENCH_NODE = "BENCH_SESSION"
 
 
-class EcuEmulator:
+class EcuEmulator(abc.ABC):
     """Base of the emulators. Subclasses set ``node``, ``main_message``, ``main_signal`` and
     implement :meth:`on_input` (a checked input frame) and :meth:`values` (what to send).
 
@@ -62,11 +64,13 @@ class EcuEmulator:
         self.sent = 0
 
     # -- subclass hooks ---------------------------------------------------------------------
-    def on_input(self, name: str, values: dict[str, float], t: float) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def on_input(self, name: str, values: dict[str, float], t: float) -> None:
+        """Subclass hook."""
 
-    def values(self, name: str, t: float) -> dict[str, float]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def values(self, name: str, t: float) -> dict[str, float]:
+        """Subclass hook."""
 
     def update(self, t: float) -> None:
         """Advance the ECU's own model to ``t`` (called once per step before sending)."""
