@@ -37,9 +37,11 @@ def add_tx_safety_arguments(parser: argparse.ArgumentParser) -> None:
                    help="allow transmitting on a real interface (anything but vcan* and virtual:)")
     m.add_argument("--listen-only", action="store_true",
                    help="never transmit anything (e.g. dashboard or estimator on a live car)")
-    g.add_argument("--listen-before-tx", type=float, default=DEFAULT_LISTEN_S, metavar="S",
+    # default None: a session file's listen_before_tx_s applies unless the flag is given
+    g.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
                    help="on a bus that is not virtual, listen this long before transmitting and refuse "
-                        "to start if an id this node sends is already there (default %(default)s s; 0 = off)")
+                        "to start if an id this node sends is already there (default: the session's "
+                        f"listen_before_tx_s, else {DEFAULT_LISTEN_S:g} s; 0 = off)")
 
 
 def seal_bus(bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool, name: str = "node") -> None:

@@ -69,6 +69,18 @@ def test_policy_and_command_line():
     assert pol.as_args(argparse.Namespace(allow_tx=True, listen_before_tx=0.2)).allow_tx
 
 
+def test_session_listen_time_applies_unless_the_flag_is_given(tmp_path):
+    from bench.txsafety import add_tx_safety_arguments
+
+    s = load_session(_write(tmp_path, BASE.replace("  b: virtual:x", "  b: {spec: virtual:x, listen_before_tx_s: 0.3}")))
+    parser = argparse.ArgumentParser()
+    add_tx_safety_arguments(parser)
+    pol = s.tx_policy("plant")
+    assert pol.listen_before_tx_s == 0.3
+    assert pol.as_args(parser.parse_args([])).listen_before_tx == 0.3
+    assert pol.as_args(parser.parse_args(["--listen-before-tx", "0"])).listen_before_tx == 0.0
+
+
 def _write(tmp_path, text):
     p = tmp_path / "s.yaml"
     p.write_text(textwrap.dedent(text).replace("ROOT", str(ROOT)))

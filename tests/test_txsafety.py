@@ -31,7 +31,8 @@ def _count(bus):
 
 def test_flags_parse_and_exclude_each_other():
     a = _args()
-    assert (a.allow_tx, a.listen_only, a.listen_before_tx) == (False, False, 1.0)
+    # not given: None, so a session's listen_before_tx_s can apply (make_tx_guard falls back to 1 s)
+    assert (a.allow_tx, a.listen_only, a.listen_before_tx) == (False, False, None)
     assert _args("--listen-before-tx", "0.2").listen_before_tx == 0.2
     with pytest.raises(SystemExit):
         _args("--allow-tx", "--listen-only")
