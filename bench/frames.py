@@ -30,9 +30,10 @@ from bench.crc import INIT as _CRC_INIT
 from bench.crc import TABLE as _CRC_TABLE
 from bench.crc import XOROUT as _CRC_XOROUT
 from bench.errors import DatabaseError, DecodeError
+from bench.resources import data_dir
 
 #: The bench's database, shipped in the repository's ``dbc/`` folder.
-BENCH_DBC_PATH = Path(__file__).resolve().parent.parent / "dbc" / "bench.dbc"
+BENCH_DBC_PATH = data_dir("dbc") / "bench.dbc"
 #: Identifier range reserved for bench frames (inclusive).
 BENCH_ID_RANGE = (0x6A0, 0x6BF)
 

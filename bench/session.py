@@ -62,11 +62,12 @@ from bench.ecu.codec import ProtectedDatabase
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.errors import BenchError, SessionError
+from bench.resources import data_dir
 from bench.supervise import MonitorConfig
 
 FORMAT = "xev-bench-session/1"
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-DEFAULT_DBC = {"bms": ROOT / "dbc" / "ecu_bms.dbc", "inverter": ROOT / "dbc" / "ecu_inverter.dbc", "bench": ROOT / "dbc" / "bench.dbc"}
+_DBC_DIR = data_dir("dbc")
+DEFAULT_DBC = {"bms": _DBC_DIR / "ecu_bms.dbc", "inverter": _DBC_DIR / "ecu_inverter.dbc", "bench": _DBC_DIR / "bench.dbc"}
 NODE_KINDS = ("replay", "estimator", "plant", "recorder", "dashboard", "ecu")
 ECU_KINDS = ("bms", "inverter")
 COMPONENTS = {"battery": "bms", "motor": "inverter"}  # plant component -> ECU kind that can replace it

@@ -21,7 +21,8 @@ from bench.plant.offline import LOSS_KEYS
 from bench.plant.params import load_plant
 from bench.plant.rtnode import STATE_RUN, STATE_SAFE, PlantNode
 from bench.plant_hil import HilPlant
-from bench.session import ROOT, load_session
+from bench.resources import data_dir
+from bench.session import load_session
 from bench.supervise import EventLog
 
 
@@ -131,7 +132,7 @@ def test_plant_follows_speed_with_an_emulated_inverter(vchannel, c30):
 
 
 def _session_node(vchannel, session_file, clock):
-    s = load_session(ROOT / "sessions" / session_file)
+    s = load_session(data_dir("sessions") / session_file)
     bus = can.Bus(interface="virtual", channel=vchannel)
     hil = s.make_hil_node(None, log=EventLog())
     node = PlantNode(load_plant(s.nodes["plant"].options["plant"]), None, clock, dt_s=s.step_s, hil=hil,
@@ -196,7 +197,7 @@ def test_bench_plant_session_end_to_end_with_the_bms_emulator(vchannel, tmp_path
 
     from bench.cli import main
 
-    s = load_session(ROOT / "sessions" / "bench_bms_hil.yaml")
+    s = load_session(data_dir("sessions") / "bench_bms_hil.yaml")
     db = s.ecus["bms"].db
     stop = threading.Event()
     buses = [can.Bus(interface="virtual", channel=vchannel) for _ in range(3)]
@@ -220,7 +221,7 @@ def test_bench_plant_session_end_to_end_with_the_bms_emulator(vchannel, tmp_path
     try:
         for th in threads:
             th.start()
-        rc = main(["plant", "--session", str(ROOT / "sessions" / "bench_bms_hil.yaml"), "--bus", f"virtual:{vchannel}",
+        rc = main(["plant", "--session", str(data_dir("sessions") / "bench_bms_hil.yaml"), "--bus", f"virtual:{vchannel}",
                    "--duration", "3", "--stats-json", str(out)])
         stop.set()
         for th in threads:

@@ -26,10 +26,10 @@ from bench.plant.motor import Inverter, Motor
 from bench.plant.rex import Genset
 from bench.plant.tables import Table1D
 from bench.plant.transmission import Transmission
+from bench.resources import data_dir
 
 FORMAT = "xev-bench-plant/1"
-ROOT = Path(__file__).resolve().parents[2]
-PLANTS_DIR = ROOT / "plants"
+PLANTS_DIR = data_dir("plants")
 
 REQUIRED_COMPONENTS = ("motor", "inverter", "battery", "transmission", "drag")
 #: section -> key -> (lower bound, upper bound, default or None if required)
