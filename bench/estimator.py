@@ -40,8 +40,8 @@ from scipy import signal as sps
 
 from bench.decode import FrameDecoder
 from bench.errors import ParameterError
-from bench.forces import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, _range_nm,
-                          prop_torque_electric)
+from bench.forces import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, MotorGainCalibrator,
+                          _range_nm, brake_torque_nm)
 from bench.rls import RoadLoadRLS
 
 __all__ = ["FextSample", "RealtimeEstimator", "SosFilter", "STALE_BITS"]
@@ -124,7 +124,8 @@ class RealtimeEstimator:
     def __init__(self, profile, *, rate_hz: float = 100.0, cutoff_hz: float = 2.0, order: int = 2,
                  stale_factor: float = 10.0, correct_diesel: bool = True, rls_every: int = 10,
                  mass_compensate_kg: float | None = None, inertia: DriveInertia | None = None,
-                 auto_zero: bool = True, engine_balance: bool = True) -> None:
+                 auto_zero: bool = True, engine_balance: bool = True, self_calibrate: bool = True,
+                 cal_min_samples: int = 100) -> None:
         if not rate_hz > 0:
             raise ParameterError(f"rate_hz must be > 0 (got {rate_hz})")
         if not 0 < cutoff_hz < rate_hz / 2:
@@ -139,6 +140,12 @@ class RealtimeEstimator:
         self.r = float(profile.wheel_radius_m)
         self.m = float(profile.mass_kg)
         self.c_brake = float(profile.brake_c_nm_per_bar)
+        # the profile's optional corrections (bench.profile; the same as bench.forces applies offline)
+        self.pushout_bar = float(getattr(profile, "brake_pushout_bar", 0.0) or 0.0)
+        self.torque_gain = float(getattr(profile, "torque_gain", 1.0) or 1.0)
+        self.drag = getattr(profile, "driveline_drag", None)
+        self.gearbox_drag = getattr(profile, "gearbox_drag", None)
+        self.eff_curve = getattr(profile, "trans_eff_curve", None)
         if self.kind == "electric":
             self.torque_role = "motor_torque"
             self.needed = ["speed", "brake_pressure", "motor_torque"]
@@ -153,6 +160,14 @@ class RealtimeEstimator:
         if missing:
             raise ParameterError(f"{profile.path}: the estimator needs signal(s) for {', '.join(missing)}")
         self.aux_roles = [r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals]
+        #: electric: online self-calibration of the motor-torque gain from V·I (bench.forces.MotorGainCalibrator)
+        self.calibrator = None
+        self._cal_roles = ("motor_speed", "inv_voltage", "inv_current")
+        if (self.kind == "electric" and self_calibrate and getattr(profile, "loss_maps", None)
+                and all(r in profile.signals for r in self._cal_roles)):
+            self.calibrator = MotorGainCalibrator(profile.loss_maps, min_samples=cal_min_samples)
+            self.aux_roles += [r for r in ("inv_voltage",) if r not in self.aux_roles]
+            self._cal_age = {r: stale_factor * profile.signals[r].cycle_s for r in self._cal_roles}
         extra = [r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed]
         self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + extra)
         inertia = inertia or DriveInertia()
@@ -250,13 +265,27 @@ class RealtimeEstimator:
 
         v_raw = self.value["speed"] / 3.6
         p = self.value.get("brake_pressure", 0.0)
-        t_brake = self.c_brake * p if p > 0.0 and v_raw * 3.6 > STOPPED_KMH else 0.0  # see bench.forces
-        sig = self.value[self.torque_role]
+        turning = v_raw * 3.6 > STOPPED_KMH
+        t_brake = brake_torque_nm(p, self.c_brake, self.pushout_bar) if turning else 0.0  # see bench.forces
+        sig = self.value[self.torque_role] / self.torque_gain
         state = None
         if self.auto_zero and self._zero_role is not None:
             self._learn_zero(v_raw)
+        w_wheel = v_raw / self.r
         if self.kind == "electric":
-            t_prop = prop_torque_electric(sig - self.torque_offset_nm, self.profile.gear_ratio, self.profile.trans_eff)
+            t_m = sig - self.torque_offset_nm
+            cal = self.calibrator
+            if cal is not None:
+                if c.steps % 10 == 0 and turning:
+                    ages = self.rx_s
+                    if all(r in ages and now_s - ages[r] <= self._cal_age[r] for r in self._cal_roles):
+                        val = self.value
+                        cal.add(t_m, val["motor_speed"] * (math.pi / 30.0), val["inv_voltage"], val["inv_current"])
+                if cal.gain is not None:
+                    t_m = t_m / cal.gain
+            eff = self.eff_curve.at(w_wheel) if self.eff_curve is not None else self.profile.trans_eff
+            g = self.profile.gear_ratio
+            t_prop = t_m * g * eff if t_m >= 0.0 else t_m * g / eff
         else:
             t_prop = sig
             if self.corrector is not None:
@@ -264,11 +293,18 @@ class RealtimeEstimator:
                 rpm = self.value.get("engine_speed")
                 alpha = self._engine_accel()
                 self.corrector.crank_offset_nm = self.torque_offset_nm
+                t_eng = self.value.get("engine_torque") if self.balance else None
                 t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
-                                                       self.value.get("engine_torque") if self.balance else None)
+                                                       None if t_eng is None else t_eng / self.torque_gain)
             eff = self.trans_eff_diesel
             if eff:
                 t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff
+            if self.gearbox_drag is not None and self.corrector is not None and turning:
+                ratio = self.corrector.ratio_used
+                if ratio > 0.0:
+                    t_prop -= self.gearbox_drag.at(w_wheel * ratio) * ratio
+        if self.drag is not None and turning:
+            t_prop -= self.drag.at(w_wheel)  # the logged car's own driveline drag is no road load
 
         lp = self._lp
         if not self._primed:
@@ -319,6 +355,7 @@ class RealtimeEstimator:
         x = self.value.get(self._zero_role)
         if x is None:
             return
+        x /= self.torque_gain
         if self.kind == "electric":
             w = self.value.get("motor_speed")
             if w is not None and abs(w) >= 10.0:

@@ -61,6 +61,8 @@ __all__ = [
     "forces_from_log",
     "drive_stats",
     "prop_torque_electric",
+    "brake_torque_nm",
+    "MotorGainCalibrator",
     "write_csv",
     "G_MPS2",
     "ROLLING_COEFF",
@@ -88,6 +90,126 @@ def prop_torque_electric(t_motor_nm, gear_ratio: float, trans_eff: float):
     t = np.asarray(t_motor_nm, dtype=np.float64)
     out = np.where(t >= 0.0, t * gear_ratio * trans_eff, t * gear_ratio / trans_eff)
     return float(out) if out.ndim == 0 else out
+
+
+def brake_torque_nm(p_bar, c_nm_per_bar: float, pushout_bar: float = 0.0):
+    """Friction-brake torque ``c·max(0, p − p_pushout)`` [Nm] (4.6 with the push-out pressure).
+
+    Below the push-out pressure the pistons only take up the pad clearance (and the sensor's
+    noise around zero never becomes torque). Works on floats and arrays.
+    """
+    if isinstance(p_bar, float):
+        return c_nm_per_bar * (p_bar - pushout_bar) if p_bar > pushout_bar else 0.0
+    return c_nm_per_bar * np.maximum(np.asarray(p_bar, dtype=np.float64) - pushout_bar, 0.0)
+
+
+class MotorGainCalibrator:
+    """Self-calibration of the motor-torque signal's gain from the inverter's DC power (electric).
+
+    The inverter's DC power is the machine's shaft power plus the motor's and the inverter's
+    losses: ``V·I = τ·ω + L_m(τ, ω) + L_i(τ, ω)`` with the loss maps of the same machine
+    (the profile's ``loss_maps``). With the signal ``T = k·τ`` (a gain error ``k``), the
+    least-squares line ``p = x/k + b`` over ``x = T·ω``, ``p = V·I − L(T/k, ω)`` (losses taken at
+    the current estimate, refined by iterating) gives ``k``; the intercept ``b`` takes a constant
+    offset of the DC power (a current-sensor offset × the bus voltage), which would otherwise
+    pull the motoring and the regenerating samples' gains apart. Only samples where the
+    machine delivers or takes ``min_power_w`` at ``min_speed_radps`` or more are used (at low
+    power the maps' error dominates). :meth:`add` is the causal, one-sample form (the
+    real-time path), :meth:`fit` the batch form (offline).
+
+    :raises ParameterError: unreadable or malformed loss-map files.
+    """
+
+    def __init__(self, loss_maps: dict, *, min_power_w: float = 5000.0, min_speed_radps: float = 100.0,
+                 min_samples: int = 600, gain_range: tuple[float, float] = (0.9, 1.1)) -> None:
+        from bench.plant.component_file import ComponentFile
+
+        self.l_motor = ComponentFile(loss_maps["motor"], "motor").table("loss_w", 2)
+        self.l_inv = ComponentFile(loss_maps["inverter"], "inverter").table("loss_w", 2)
+        self.min_power_w = float(min_power_w)
+        self.min_speed_radps = float(min_speed_radps)
+        self.min_samples = int(min_samples)
+        self.gain_range = gain_range
+        self._k = 1.0  # estimate used for the loss lookup
+        self._sxp = self._sxx = self._sx = self._sp = 0.0
+        self.n = 0
+        #: the gain in use once ``min_samples`` samples are in (None before)
+        self.gain: float | None = None
+
+    def _losses(self, tau, w):
+        return self.l_motor(tau, w) + self.l_inv(tau, w)
+
+    def add(self, t_signal_nm: float, w_radps: float, v_dc_v: float, i_dc_a: float) -> bool:
+        """Take one sample (signal torque [Nm], motor speed [rad/s], DC voltage [V], current [A, + discharge])."""
+        x = t_signal_nm * w_radps
+        if abs(w_radps) < self.min_speed_radps or abs(x) < self.min_power_w:
+            return False
+        p = v_dc_v * i_dc_a - float(self._losses(t_signal_nm / self._k, w_radps))
+        self._sxp += x * p
+        self._sxx += x * x
+        self._sx += x
+        self._sp += p
+        self.n += 1
+        n = self.n
+        if n >= self.min_samples:
+            cov = self._sxp - self._sx * self._sp / n
+            if cov <= 0:
+                return True
+            k = (self._sxx - self._sx * self._sx / n) / cov
+            lo, hi = self.gain_range
+            if lo <= k <= hi:
+                self._k = self.gain = k
+        return True
+
+    def fit(self, t_signal_nm, w_radps, v_dc_v, i_dc_a, use=None, iterations: int = 3) -> dict:
+        """Batch fit over arrays (``use``: bool mask of samples allowed); returns the figures.
+
+        Keys: ``gain`` (None when too few samples or outside ``gain_range``), ``samples``, and the
+        same fit on the motoring, regenerating, first- and second-half samples alone (its spread
+        shows how robust the gain is), ``residual_w`` (RMS of the power balance).
+        """
+        t = np.asarray(t_signal_nm, dtype=np.float64)
+        w = np.asarray(w_radps, dtype=np.float64)
+        p_dc = np.asarray(v_dc_v, dtype=np.float64) * np.asarray(i_dc_a, dtype=np.float64)
+        x = t * w
+        sel = (np.abs(w) >= self.min_speed_radps) & (np.abs(x) >= self.min_power_w) & np.isfinite(p_dc)
+        if use is not None:
+            sel &= use
+        idx = np.flatnonzero(sel)
+
+        def one(ii):
+            if len(ii) < self.min_samples:
+                return None, None
+            k, b = 1.0, 0.0
+            xi = x[ii]
+            xc = xi - xi.mean()
+            if float(np.dot(xc, xc)) <= 0:
+                return None, None
+            for _ in range(iterations):
+                p = p_dc[ii] - self._losses(t[ii] / k, w[ii])
+                cov = float(np.dot(xc, p - p.mean()))
+                if cov <= 0:
+                    return None, None
+                k = float(np.dot(xc, xc)) / cov
+                b = float(p.mean() - xi.mean() / k)
+            res = float(np.sqrt(np.mean((p_dc[ii] - self._losses(t[ii] / k, w[ii]) - xi / k - b) ** 2)))
+            return k, (res, b)
+
+        k, rb = one(idx)
+        res, b = rb if rb is not None else (None, None)
+        half = len(idx) // 2
+        parts = {"motoring": idx[x[idx] > 0], "regenerating": idx[x[idx] < 0], "first_half": idx[:half], "second_half": idx[half:]}
+        out = {"samples": int(len(idx)), "fitted": None if k is None else round(k, 5),
+               "residual_w": None if res is None else round(res, 1),
+               "offset_w": None if b is None else round(b, 1)}
+        for name, ii in parts.items():
+            kk, _ = one(ii)
+            out[name] = None if kk is None else round(kk, 5)
+        lo, hi = self.gain_range
+        out["gain"] = k if k is not None and lo <= k <= hi else None
+        if k is not None and out["gain"] is None:
+            out["rejected"] = f"fitted gain {k:.4f} outside [{lo}, {hi}]"
+        return out
 
 
 # --------------------------------------------------------------------------------------
@@ -405,7 +527,7 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
                     order: int = 2, lenient: bool = False, mass_compensate_kg: float | None = None,
                     stale_factor: float = 10.0, correct_diesel: bool = True,
                     inertia: "DriveInertia | None" = None, auto_zero: bool = True,
-                    engine_balance: bool = True) -> ForceTrace:
+                    engine_balance: bool = True, self_calibrate: bool = True) -> ForceTrace:
     """F_ext of one drive (one recording, or the consecutive files of one drive) [N].
 
     :param paths: a recording path or a list of them (read through :func:`bench.logio.read_log`).
@@ -425,6 +547,14 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     :param engine_balance: diesel with an engine-torque signal: rebuild the wheel torque from
         the engine's balance (:meth:`DieselTorqueCorrector.correct`) instead of the ECU's
         propulsion-torque signal.
+    :param self_calibrate: electric with ``loss_maps`` in the profile: fit the motor-torque
+        signal's gain from the inverter's DC power (:class:`MotorGainCalibrator`) and divide it out.
+
+    The profile's optional corrections (see :mod:`bench.profile`): ``torque_gain`` divides the
+    torque signals; ``brake_pushout_bar`` (brake torque ``c·max(0, p − p_0)``); the reduction's
+    ``trans_eff_curve``; ``driveline_drag`` at the wheels and (diesel) ``gearbox_drag`` at the
+    gearbox input are taken off T_prop, being losses of the logged car downstream of its torque
+    signal rather than road load.
     :raises RecordingError: unreadable file, or no valid frames of a needed signal.
     :raises ParameterError: bad dt/cutoff or profile constants.
     """
@@ -453,7 +583,12 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     p_brake = _interp(series["brake_pressure"], t_abs)
     # brakes dissipate only while the wheels turn; at rest their torque is static (a driver
     # holding the pedal at a light) and steps to zero together with the deceleration
-    t_brake_raw = np.where(speed_mps_raw * 3.6 > STOPPED_KMH, np.maximum(p_brake, 0.0) * float(profile.brake_c_nm_per_bar), 0.0)
+    pushout = float(getattr(profile, "brake_pushout_bar", 0.0) or 0.0)
+    t_brake_raw = np.where(speed_mps_raw * 3.6 > STOPPED_KMH,
+                           brake_torque_nm(p_brake, float(profile.brake_c_nm_per_bar), pushout), 0.0)
+    gain = float(getattr(profile, "torque_gain", 1.0) or 1.0)
+    w_wheel = speed_mps_raw / r
+    turning = speed_mps_raw * 3.6 > STOPPED_KMH
 
     valid = np.ones(n, dtype=bool)
     stale_counts = {}
@@ -470,35 +605,49 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     m_eff = m + inertia.wheels_kgm2 / r ** 2
     stopped = speed_mps_raw * 3.6 <= STOPPED_KMH
     if profile.kind == "electric":
-        t_motor = _interp(series["motor_torque"], t_abs)
+        t_motor = _interp(series["motor_torque"], t_abs) / gain
         m_eff += inertia.drive_kgm2 * (float(profile.gear_ratio) / r) ** 2
+        mspd = _interp(series.get("motor_speed"), t_abs)
         if auto_zero:
-            mspd = _interp(series.get("motor_speed"), t_abs)
             at_rest = stopped if mspd is None else stopped & (np.abs(mspd) < 10.0)
             off, why = standstill_offset(t_motor, at_rest, dt_s, _range_nm(profile, "motor_torque"))
             notes["torque_zero_offset_nm"] = off if why is None else why
             if why is None:
                 t_motor = t_motor - off
-        t_prop_raw = prop_torque_electric(t_motor, float(profile.gear_ratio), float(profile.trans_eff))
-        notes["efficiency_rule"] = "motoring T·g·η, regenerating T·g/η"
+        loss_maps = getattr(profile, "loss_maps", None)
+        if self_calibrate and loss_maps and mspd is not None and "inv_voltage" in series and "inv_current" in series:
+            cal = MotorGainCalibrator(loss_maps)
+            fit = cal.fit(t_motor, mspd * (math.pi / 30.0), _interp(series["inv_voltage"], t_abs),
+                          _interp(series["inv_current"], t_abs), use=~stopped & valid)
+            notes["motor_gain_self_calibration"] = fit
+            if fit["gain"] is not None:
+                t_motor = t_motor / fit["gain"]
+        eff = float(profile.trans_eff)
+        curve = getattr(profile, "trans_eff_curve", None)
+        if curve is not None:
+            eff = curve.over(w_wheel)
+        t_prop_raw = prop_torque_electric(t_motor, float(profile.gear_ratio), eff)
+        notes["efficiency_rule"] = "motoring T·g·η, regenerating T·g/η" + (" (η vs wheel speed)" if curve is not None else "")
     else:
-        t_prop_signal = _interp(series["prop_torque"], t_abs)
+        t_prop_signal = _interp(series["prop_torque"], t_abs) / gain
         clutch = _hold(series.get("clutch"), t_abs)
         eng = _interp(series.get("engine_speed"), t_abs)
         if correct_diesel:
             offset = 0.0
             if auto_zero and "engine_torque" in series and eng is not None:
                 idle = stopped & (eng > 500.0) & (eng < 1100.0)
-                off, why = standstill_offset(_interp(series["engine_torque"], t_abs), idle, dt_s,
+                off, why = standstill_offset(_interp(series["engine_torque"], t_abs) / gain, idle, dt_s,
                                              _range_nm(profile, "engine_torque"))
                 notes["torque_zero_offset_nm"] = off if why is None else why
                 offset = off if why is None else 0.0
             alpha_e = None if eng is None else np.gradient(eng * (math.pi / 30.0), dt_s)
             t_eng = _interp(series.get("engine_torque"), t_abs) if engine_balance else None
+            if t_eng is not None:
+                t_eng = t_eng / gain
             notes["diesel_method"] = "engine balance (EngTrq − J_e·dω/dt) × gear" if t_eng is not None and eng is not None \
                 else "propulsion-torque signal, clutch/slip/neutral rules"
-            t_prop_raw, diesel_state, counts = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch, eng,
-                                                               alpha_e, inertia.drive_kgm2, offset, t_eng)
+            t_prop_raw, diesel_state, counts, ratio = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch,
+                                                                      eng, alpha_e, inertia.drive_kgm2, offset, t_eng)
             notes["diesel_states_s"] = {k: round(v * dt_s, 2) for k, v in counts.items()}
         else:
             t_prop_raw = t_prop_signal.copy()
@@ -508,6 +657,19 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
             # the ECU's signal is crankshaft torque × ratio: the gearbox losses are not in it (5.1.6)
             t_prop_raw = np.where(t_prop_raw >= 0, t_prop_raw * eff, t_prop_raw / eff)
             notes["efficiency_rule"] = f"signal × {eff} driving, ÷ {eff} overrun"
+        gb = getattr(profile, "gearbox_drag", None)
+        if gb is not None and diesel_state is not None:
+            # spin losses at the gearbox input while a gear is in, carried to the wheels by its ratio
+            t_gb = np.where((ratio > 0) & turning, gb.over(w_wheel * ratio) * ratio, 0.0)
+            t_prop_raw = t_prop_raw - t_gb
+            notes["gearbox_drag_mean_nm"] = round(float(np.mean(t_gb[turning])), 3) if np.any(turning) else 0.0
+    drag = getattr(profile, "driveline_drag", None)
+    if drag is not None:
+        # drag downstream of the torque signal (axle, reduction spin losses): the logged car's,
+        # not the road's, so it leaves F_ext (the plant adds its own car's drag back)
+        t_drag = np.where(turning, drag.over(w_wheel), 0.0)
+        t_prop_raw = t_prop_raw - t_drag
+        notes["driveline_drag_mean_nm"] = round(float(np.mean(t_drag[turning])), 3) if np.any(turning) else 0.0
 
     sos = sps.butter(order, cutoff_hz, fs=1.0 / dt_s, output="sos")
     # odd-extension padding over two cutoff periods: scipy's default (a few samples) leaves a
@@ -560,6 +722,7 @@ def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm, alpha_e, 
                                  engine_inertia_kgm2=j_engine)
     corr.crank_offset_nm = offset_nm
     out = np.empty_like(t_sig)
+    ratio = np.zeros_like(t_sig)
     states = np.empty(len(t_sig), dtype=np.int8)
     n = len(t_sig)
     cl = clutch if clutch is not None else np.zeros(n)
@@ -569,7 +732,8 @@ def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm, alpha_e, 
     correct = corr.correct
     for i, (t, x, v, c, e, a, q) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(), er, al, te)):
         out[i], states[i] = correct(t, x, v, c >= 0.5, e, a, q)
-    return out, states, corr.counts
+        ratio[i] = corr.ratio_used
+    return out, states, corr.counts, ratio
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,6 +17,21 @@ their own car writes one profile and one DBC and nothing else. Schema
     final_drive: 3.611             # diesel: optional
     signals:                       # role: MESSAGE.SIGNAL, or {message:, signal:, cycle_ms:}
       speed: ABS_VehSpd.VehSpd
+    # optional properties of the logged car the torque signals do not contain:
+    brake_pushout_bar: 0.3         # master-cylinder pressure below which the brakes give no torque
+    driveline_drag:                # drag torque at the wheels downstream of the torque signal [Nm]
+      wheel_speed_radps: [0, 10, ...]   # vs wheel speed (from a spin-down test / the manufacturer)
+      torque_nm: [0.0, 1.01, ...]
+    gearbox_drag:                  # diesel: gearbox spin loss at its input shaft [Nm], while a gear is in
+      input_speed_radps: [0, 500]
+      torque_nm: [0.5, 1.5]
+    trans_eff_curve:               # electric: reduction efficiency vs wheel speed (overrides trans_eff)
+      wheel_speed_radps: [0, 10, ...]
+      efficiency: [0.912, 0.954, ...]
+    torque_gain: 1.0               # calibration of the torque signal(s): signal = gain × true (a dyno)
+    loss_maps:                     # electric: motor and inverter loss maps (component files, relative
+      motor: ../plants/components/brusa_hsm1_motor.yaml   # to this file): self-calibrate the motor
+      inverter: ../plants/components/brusa_inverter.yaml  # torque's gain from the DC power V·I
 
 Units are the DBC's and are checked where the DBC gives one: speed km/h, pressure
 bar, torques Nm, speeds rpm, currents A (+ discharge), voltages V, SOC/DOD %, fuel µl.
@@ -24,6 +39,7 @@ bar, torques Nm, speeds rpm, currents A (+ discharge), voltages V, SOC/DOD %, fu
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,11 +76,42 @@ REQUIRED_ROLES = {
     "electric": ("speed", "brake_pressure", "motor_torque"),
     "diesel": ("speed", "brake_pressure", "prop_torque"),
 }
-_KEYS_COMMON = {"format", "name", "kind", "dbc", "mass_kg", "wheel_radius_m", "brake_c_nm_per_bar", "signals"}
+_KEYS_COMMON = {"format", "name", "kind", "dbc", "mass_kg", "wheel_radius_m", "brake_c_nm_per_bar", "signals",
+                "brake_pushout_bar", "driveline_drag", "torque_gain"}
 _KEYS_KIND = {
-    "electric": {"gear_ratio": True, "trans_eff": True},
-    "diesel": {"gear_ratios": False, "final_drive": False, "trans_eff": False},
+    "electric": {"gear_ratio": True, "trans_eff": True, "trans_eff_curve": False, "loss_maps": False},
+    "diesel": {"gear_ratios": False, "final_drive": False, "trans_eff": False, "gearbox_drag": False},
 }
+#: curve keys -> (axis name, value name, value range)
+_CURVES = {
+    "driveline_drag": ("wheel_speed_radps", "torque_nm", (0.0, 500.0)),
+    "gearbox_drag": ("input_speed_radps", "torque_nm", (0.0, 200.0)),
+    "trans_eff_curve": ("wheel_speed_radps", "efficiency", (0.5, 1.0)),
+}
+
+
+@dataclass(frozen=True)
+class Curve:
+    """A piecewise-linear ``y(x)`` from a profile, clamped outside its axis."""
+
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+
+    def at(self, x: float) -> float:
+        """``y`` at one ``x`` (scalar, for the real-time path)."""
+        xs = self.x
+        if x <= xs[0]:
+            return self.y[0]
+        if x >= xs[-1]:
+            return self.y[-1]
+        i = bisect.bisect_right(xs, x) - 1
+        return self.y[i] + (x - xs[i]) * (self.y[i + 1] - self.y[i]) / (xs[i + 1] - xs[i])
+
+    def over(self, x):
+        """``y`` at an array of ``x`` (numpy)."""
+        import numpy as np
+
+        return np.interp(x, self.x, self.y)
 
 
 @dataclass(frozen=True)
@@ -95,6 +142,12 @@ class VehicleProfile:
     trans_eff: float | None = None
     gear_ratios: tuple[float, ...] | None = None
     final_drive: float | None = None
+    brake_pushout_bar: float = 0.0
+    driveline_drag: Curve | None = None  #: wheel speed [rad/s] -> drag torque at the wheels [Nm]
+    gearbox_drag: Curve | None = None  #: diesel: input-shaft speed [rad/s] -> spin loss at the input [Nm]
+    trans_eff_curve: Curve | None = None  #: electric: wheel speed [rad/s] -> reduction efficiency
+    torque_gain: float = 1.0  #: torque signal = gain × true torque (calibration, e.g. from a dyno)
+    loss_maps: dict | None = None  #: electric: {'motor': Path, 'inverter': Path} component files
 
     def ref(self, role: str) -> SignalRef:
         """The signal bound to ``role``; raises ProfileError naming the file and the roles it has."""
@@ -194,6 +247,41 @@ def load_profile(path: str | Path) -> VehicleProfile:
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': must decrease from 1st gear to top gear")
         gear_ratios = tuple(float(x) for x in g)
 
+    pushout = number("brake_pushout_bar", 0.0, 5.0, False) or 0.0
+    torque_gain = number("torque_gain", 0.8, 1.2, False) or 1.0
+    curves = {}
+    for key, (xname, yname, (lo, hi)) in _CURVES.items():
+        if key not in allowed or data.get(key) is None:
+            continue
+        c = data[key]
+        where = f"{at(key)}: key {key!r}"
+        if not isinstance(c, dict) or set(c) != {xname, yname}:
+            raise ProfileError(f"{where}: a mapping with exactly {xname!r} and {yname!r} (lists)")
+        xs, ys = c[xname], c[yname]
+        for nm, arr in ((xname, xs), (yname, ys)):
+            if (not isinstance(arr, list) or len(arr) < 2
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in arr)):
+                raise ProfileError(f"{where}.{nm}: a list of at least 2 finite numbers")
+        if len(xs) != len(ys):
+            raise ProfileError(f"{where}: {xname} has {len(xs)} points, {yname} {len(ys)}")
+        if xs[0] < 0 or any(b <= a for a, b in zip(xs, xs[1:])):
+            raise ProfileError(f"{where}.{xname}: must start at >= 0 and increase strictly")
+        bad = next((y for y in ys if not lo <= y <= hi), None)
+        if bad is not None:
+            raise ProfileError(f"{where}.{yname}: {bad} outside [{lo}, {hi}]")
+        curves[key] = Curve(tuple(float(x) for x in xs), tuple(float(y) for y in ys))
+    loss_maps = None
+    if kind == "electric" and data.get("loss_maps") is not None:
+        lm = data["loss_maps"]
+        if not isinstance(lm, dict) or set(lm) != {"motor", "inverter"} or not all(isinstance(v, str) for v in lm.values()):
+            raise ProfileError(f"{at('loss_maps')}: key 'loss_maps': a mapping with 'motor' and 'inverter' component files")
+        loss_maps = {}
+        for k, rel in lm.items():
+            fp = (path.parent / rel).resolve()
+            if not fp.is_file():
+                raise ProfileError(f"{at('loss_maps')}: key 'loss_maps.{k}': {fp} does not exist")
+            loss_maps[k] = fp
+
     dbc_rel = need("dbc")
     if not isinstance(dbc_rel, str):
         raise ProfileError(f"{at('dbc')}: key 'dbc': must be a file name")
@@ -246,4 +334,6 @@ def load_profile(path: str | Path) -> VehicleProfile:
     return VehicleProfile(path=path, name=name.strip(), kind=kind, dbc_path=dbc_path, db=db, signals=signals,
                           mass_kg=mass_kg, wheel_radius_m=wheel_radius_m, brake_c_nm_per_bar=brake_c,
                           gear_ratio=gear_ratio, trans_eff=trans_eff, gear_ratios=gear_ratios,
-                          final_drive=final_drive)
+                          final_drive=final_drive, brake_pushout_bar=pushout, torque_gain=torque_gain,
+                          driveline_drag=curves.get("driveline_drag"), gearbox_drag=curves.get("gearbox_drag"),
+                          trans_eff_curve=curves.get("trans_eff_curve"), loss_maps=loss_maps)

@@ -7,6 +7,15 @@
 # gear_ratios, final_drive: thesis Table 4.1 (B6 D2 manual). There is no gear signal on the bus.
 # trans_eff: 0.97, the gearbox losses of thesis Table 5.4 (2.9-3.4 % of engine power); the propulsion-torque
 #   signal does not include them.
+# The ECM's torque signals (EngTrq, and PropTrq = EngTrq x engine/wheel speed ratio) are crankshaft torque net of the
+# alternator and AC (thesis 4.7): every loss after the crank is missing from them, so the profile names them:
+# driveline_drag: wheel-axle drag at the wheels (bearings, seals, CV joints, residual pad drag), 1.5 Nm + 0.02 Nm per
+#   rad/s, and gearbox_drag: the B6 gearbox's spin (churning) loss at its input shaft while a gear is in,
+#   0.5 Nm + 0.002 Nm per rad/s. Source: the C30 D2 of the synthetic logs (bench/synth/diesel.py, the car's data as
+#   a spin-down test on a chassis dyno would give it: wheels driven with the engine off, in neutral and in gear).
+#   trans_eff (above) stays the load-dependent part (thesis Table 5.4).
+# brake_pushout_bar: 0.3 bar, the push-out pressure of the same C1-platform brakes (see c30_electric.yaml).
+# No torque_gain: the ECM's crank-torque calibration is not known from any data this profile may use.
 format: xev-bench-profile/1
 name: Volvo C30 D2 DRIVe (1.6 diesel, 6-speed manual), thesis logs N1 N2 S1 S2
 kind: diesel
@@ -17,6 +26,13 @@ brake_c_nm_per_bar: 64.9
 gear_ratios: [3.727, 2.048, 1.258, 0.919, 0.738, 0.622]
 final_drive: 3.611
 trans_eff: 0.97
+driveline_drag:
+  wheel_speed_radps: [0.0, 150.0]
+  torque_nm: [1.5, 4.5]
+gearbox_drag:
+  input_speed_radps: [0.0, 600.0]
+  torque_nm: [0.5, 1.7]
+brake_pushout_bar: 0.3
 signals:
   speed: ABS_VehSpd.VehSpd
   brake_pressure: ABS_Brake.BrkPress

@@ -10,6 +10,16 @@
 # gear_ratio: 9.3, the single-speed reduction of plants/components/c30e_reduction.yaml (no public source;
 #   derived there from the 130 km/h top speed, the machine's speed limit and 0-50 km/h in 4.0 s).
 # trans_eff: 0.965, the constant cog efficiency of eq. 4.9 (mean of the reduction's efficiency table 50-120 rad/s).
+# trans_eff_curve: the reduction's efficiency vs wheel speed, plants/components/c30e_reduction.yaml (the same car's
+#   reduction the plant simulates; lower at crawl, where oil shear dominates); it overrides trans_eff.
+# driveline_drag: wheel-axle drag (bearings, seals, CV joints, residual pad drag) downstream of the motor-torque
+#   signal, at 100 degC, from plants/components/c30e_axle_drag_100c.yaml (the C30 Electric's axle-drag data; on a
+#   car of your own: a spin-down test on a chassis dyno with the motor unpowered).
+# brake_pushout_bar: 0.3 bar, the push-out (cut-in) pressure of the C1-platform hydraulic brakes: below it the
+#   pistons only take up the pad clearance (0.2-0.5 bar is usual for sliding-caliper disc brakes).
+# loss_maps: the Brusa machine's and inverter's loss maps (plants/components), for the self-calibration of the
+#   motor-torque signal's gain from the inverter's DC power V*I (bench.forces.MotorGainCalibrator).
+#   No torque_gain here: the gain is fitted from each log, not taken from anywhere else.
 format: xev-bench-profile/1
 name: Volvo C30 Electric (Brusa drive), thesis logs N and S
 kind: electric
@@ -19,6 +29,16 @@ wheel_radius_m: 0.3067
 brake_c_nm_per_bar: 64.9
 gear_ratio: 9.3
 trans_eff: 0.965
+trans_eff_curve:
+  wheel_speed_radps: [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0]
+  efficiency: [0.912, 0.9538, 0.9651, 0.9676, 0.9676, 0.9669, 0.966, 0.965, 0.964, 0.963, 0.962, 0.961, 0.96, 0.959]
+driveline_drag:
+  wheel_speed_radps: [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0]
+  torque_nm: [0.0, 1.01, 1.24, 1.49, 1.76, 2.05, 2.36, 2.69, 3.04, 3.41, 3.8, 4.21, 4.64, 5.09]
+brake_pushout_bar: 0.3
+loss_maps:
+  motor: ../plants/components/brusa_hsm1_motor.yaml
+  inverter: ../plants/components/brusa_inverter.yaml
 signals:
   speed: ABS_VehSpd.VehSpd
   brake_pressure: ABS_Brake.BrkPress

@@ -48,6 +48,12 @@ class Profile:
     trans_eff: float | None = None
     gear_ratios: tuple | None = None
     final_drive: float | None = None
+    brake_pushout_bar: float = 0.0
+    driveline_drag: object = None
+    gearbox_drag: object = None
+    trans_eff_curve: object = None
+    torque_gain: float = 1.0
+    loss_maps: dict | None = None
 
 
 ELECTRIC_ROLES = {
@@ -130,7 +136,7 @@ def speed_trace(duration_s: float, dt: float, seed: int = 1) -> tuple[np.ndarray
     return t, np.maximum(v, 0.0)
 
 
-def _drive_manual(t_wheel_nm, t_brake_nm, m, r, A, C, dt):
+def _drive_manual(t_wheel_nm, t_brake_nm, m, r, A, C, dt, drag=None):
     """Forward-Euler speed of a manual car under the planned wheel torque [m/s], with shifts.
 
     Returns (speed, gear index, clutch pressed, slip fraction) per step. The torque is lost
@@ -162,6 +168,8 @@ def _drive_manual(t_wheel_nm, t_brake_nm, m, r, A, C, dt):
         if cur > 0.05 or f_wheel > A:
             grade = 0.03 * math.sin(2 * math.pi * x / 1500.0)
             f = A + C * cur * cur + m * G * math.sin(math.atan(grade))
+            if drag is not None and cur > 0.05:
+                f += drag.at(cur / r) / r
             cur = max(0.0, cur + (f_wheel - f) / m * dt)
         x += cur * dt
         v[i] = cur
@@ -172,9 +180,16 @@ def _drive_manual(t_wheel_nm, t_brake_nm, m, r, A, C, dt):
 
 
 def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed: int = 1,
-               jitter_s: float = 0.0015, drop: dict | None = None, corrupt_every: int = 0) -> tuple[object, Truth]:
-    """Write a synthetic drive to ``path`` (BLF); returns (profile, truth)."""
-    prof = load_profile(kind)
+               jitter_s: float = 0.0015, drop: dict | None = None, corrupt_every: int = 0,
+               profile=None, motor_gain: float = 1.0) -> tuple[object, Truth]:
+    """Write a synthetic drive to ``path`` (BLF); returns (profile, truth).
+
+    The car has the profile's driveline (and gearbox) drag, brake push-out pressure and
+    reduction efficiency curve, so its torque and pressure signals carry them as a real
+    car's would; with ``loss_maps`` the inverter's DC current is shaft power plus the maps'
+    losses. ``motor_gain`` scales the logged motor torque (a calibration error).
+    """
+    prof = profile if profile is not None else load_profile(kind)
     db = prof.db
     dt = 0.001
     t, v = speed_trace(duration_s, dt, seed)
@@ -186,24 +201,36 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
     f_ext = np.where(v > 0.05, A + C * v * v, 0.0) + m_true * G * np.sin(np.arctan(grade)) * (v > 0.05)
     r = prof.wheel_radius_m
     t_wheel = (f_ext + m_true * a) * r
+    drag = getattr(prof, "driveline_drag", None)
+    if drag is not None:  # the car's own drag: the torque at the wheels must cover it too
+        t_wheel = t_wheel + np.where(v > 0.05, drag.over(v / r), 0.0)
     rng = np.random.default_rng(seed + 100)
     signals_t: dict[str, np.ndarray] = {}
     stand = v < 0.05
     if kind == "electric":
         g, eta = prof.gear_ratio, prof.trans_eff
+        if getattr(prof, "trans_eff_curve", None) is not None:
+            eta = prof.trans_eff_curve.over(v / r)
         regen_wheel_max = 600.0
         t_regen = np.maximum(t_wheel, -regen_wheel_max)
         t_brake = np.where(t_wheel < -regen_wheel_max, -(t_wheel + regen_wheel_max), 0.0)
         t_brake = np.where(stand, 0.0, t_brake)
         t_prop = np.where(stand, 0.0, t_regen)
         t_motor = np.where(t_prop >= 0, t_prop / (g * eta), t_prop * eta / g)
-        signals_t["motor_torque"] = t_motor
+        signals_t["motor_torque"] = t_motor * motor_gain
         signals_t["motor_speed"] = v / r * g * 30 / math.pi
-        i_inv = t_motor * (v / r * g) / 350.0
+        p_inv = t_motor * (v / r * g)
+        if getattr(prof, "loss_maps", None):
+            from bench.forces import MotorGainCalibrator
+
+            cal = MotorGainCalibrator(prof.loss_maps)
+            p_inv = p_inv + cal._losses(t_motor, v / r * g)
+        v_inv = 350.0 - 0.05 * p_inv / 350.0
+        i_inv = p_inv / v_inv  # the inverter's DC power is V·I exactly
         signals_t["inv_current"] = i_inv
         signals_t["batt_current"] = i_inv + 8.0
-        signals_t["batt_voltage"] = 350.0 - 0.05 * i_inv
-        signals_t["inv_voltage"] = 350.0 - 0.05 * i_inv
+        signals_t["batt_voltage"] = v_inv
+        signals_t["inv_voltage"] = v_inv
         signals_t["soc"] = 80.0 - np.cumsum(i_inv + 8.0) * dt / 3600 / 66 * 100
     else:
         t_brake = np.where(t_wheel < -150.0, -(t_wheel + 150.0), 0.0)
@@ -213,7 +240,7 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         # a 6-speed manual driven by speed thresholds: each shift is 0.2 s of slip in the old
         # gear (engine 12 % fast), 0.4 s clutch pressed (no torque), 0.3 s of slip in the new gear
         gears = np.array(DIESEL_GEARS) * DIESEL_FINAL
-        v, gi, clutch, slip = _drive_manual(t_prop - t_brake, t_brake, prof.mass_kg, r, A, C, dt)
+        v, gi, clutch, slip = _drive_manual(t_prop - t_brake, t_brake, prof.mass_kg, r, A, C, dt, drag)
         t_prop = np.where(clutch, 0.0, t_prop)
         x = np.cumsum(v) * dt
         grade = 0.03 * np.sin(2 * math.pi * x / 1500.0)
@@ -223,7 +250,10 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         eng_rad = np.maximum(wheel * gears[gi] * (1.0 + slip), 80.0)
         eng_rad = np.where(clutch, np.maximum(eng_rad * 0.8, 80.0), eng_rad)
         eff = prof.trans_eff or 1.0  # the gearbox loses (1 - eff) between crankshaft and wheels
-        t_crank = np.where(clutch, -15.0, np.where(t_prop >= 0, t_prop / eff, t_prop * eff) / gears[gi])
+        t_prop_gb = t_prop
+        if getattr(prof, "gearbox_drag", None) is not None:  # spin loss at the gearbox input, in gear
+            t_prop_gb = t_prop + prof.gearbox_drag.over(wheel * gears[gi]) * gears[gi] * (v > 0.05)
+        t_crank = np.where(clutch, -15.0, np.where(t_prop_gb >= 0, t_prop_gb / eff, t_prop_gb * eff) / gears[gi])
         sig = t_crank * eng_rad / np.maximum(wheel, 0.5)
         signals_t["prop_torque"] = np.clip(sig, -16000, 16000)
         signals_t["engine_speed"] = eng_rad * 30 / math.pi
@@ -231,7 +261,8 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         signals_t["clutch"] = clutch.astype(float)
         signals_t["fuel"] = np.cumsum(np.maximum(t_crank, 0) * eng_rad * dt / 0.4 / 36e6 * 1e6 / 0.84 * 1.19) % 16777215
     signals_t["speed"] = v * 3.6
-    signals_t["brake_pressure"] = t_brake / prof.brake_c_nm_per_bar
+    p0 = getattr(prof, "brake_pushout_bar", 0.0) or 0.0
+    signals_t["brake_pressure"] = np.where(t_brake > 0, t_brake / prof.brake_c_nm_per_bar + p0, 0.0)
     by_msg: dict[str, dict[str, str]] = {}
     for role, ref in prof.signals.items():
         if role in signals_t:

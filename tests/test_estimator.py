@@ -57,7 +57,10 @@ def test_steady_state_force_and_delay():
     _feed_constant(est, prof, 0.0, 3.0)
     s = est.last
     assert s.valid and s.stale_mask == 0
-    expected = 40.0 * prof.gear_ratio * prof.trans_eff / prof.wheel_radius_m
+    w_wheel = 50.0 / 3.6 / prof.wheel_radius_m
+    eff = prof.trans_eff_curve.at(w_wheel) if prof.trans_eff_curve is not None else prof.trans_eff
+    drag = prof.driveline_drag.at(w_wheel) if prof.driveline_drag is not None else 0.0
+    expected = (40.0 * prof.gear_ratio * eff - drag) / prof.wheel_radius_m
     assert s.f_ext_n == pytest.approx(expected, rel=1e-3)
     assert s.speed_ref_kmh == pytest.approx(50.0, abs=0.01)
     # 2nd-order Butterworth at 2 Hz, 100 Hz: sqrt(2)/(2 pi 2 Hz) = 112.5 ms, plus half a step

@@ -30,7 +30,8 @@ def test_shipped_profiles_load(root):
 def edit(tmp_path, root):
     """Copy the electric profile and its DBC to tmp, apply a text edit, return the path."""
     shutil.copy(root / "dbc" / "c30_electric.dbc", tmp_path / "c30_electric.dbc")
-    text = (root / "dbc" / "c30_electric.yaml").read_text()
+    # the loss maps are named relative to the profile: point the copy at the repository's
+    text = (root / "dbc" / "c30_electric.yaml").read_text().replace("../plants/", f"{root}/plants/")
 
     def _edit(old: str, new: str):
         assert old in text
