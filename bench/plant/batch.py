@@ -21,8 +21,6 @@ from bench.plant.params import PlantParams
 _SCALARS = ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut", "vmax", "dod", "r_pack", "q_as",
             "soc_min", "soc_max", "i_dis_max", "i_chg_max", "regen_full", "regen_none", "gen_present", "gen_soc_on",
             "gen_soc_off", "gen_pe", "gen_pm", "gen_fuel_gps", "gen_lhv")
-_T2 = ("ttrac", "treg", "lmot", "linv")
-_T1 = ("pdis", "pchg", "eta", "drag")
 
 
 @dataclass
@@ -47,67 +45,118 @@ class BatchResult:
         return 100.0 * np.abs(e["batt_chem_j"] + e["fuel_j"] - out) / np.where(gross > 0, gross, 1.0)
 
 
-def _dedupe(values: list[tuple], size: int) -> tuple[np.ndarray, np.ndarray]:
-    """One flat copy of each distinct table and each variant's offset into it (shared tables stay in cache)."""
-    ids: dict[tuple, int] = {}
-    off = np.empty(len(values), dtype=np.intp)
-    for n, vals in enumerate(values):
-        off[n] = ids.setdefault(vals, len(ids)) * size
-    flat = np.empty(len(ids) * size)
-    for vals, k in ids.items():
-        flat[k * size:(k + 1) * size] = vals
-    return flat, off
+class _Lut:
+    """Uniform-grid lookups of one or more tables sharing a grid, for N variants at once.
 
+    Each distinct table is stored as cell coefficients, one row per cell: 1-D ``(v[i], v[i+1]−v[i])``
+    (plus a last row ``(v[n−1], 0)``, so the upper clamp is exact), 2-D ``(z00, z01−z00, z10, z11−z10)``
+    at row ``i·ny + j``; one ``take`` then fetches a cell's four numbers, and the interpolation is
+    the scalar kernel's expression (:func:`bench.plant.kernel._l1` / ``_l2``) on the same operands.
+    Tables of the ``kinds`` share the cell index (computed once); kind ``q`` of variant ``n`` is at
+    row offset ``off[q][n]``. Variants with equal tables share rows (they stay in cache).
+    """
 
-class _T2v:
-    def __init__(self, tabs: list[tuple], name: str) -> None:
-        grid = {t[:6] for t in tabs}
-        if len(grid) != 1:
-            raise ParameterError(f"batch: variants use different '{name}' table grids; simulate them in separate batches")
-        self.x0, self.ix, self.nx, self.y0, self.iy, self.ny = tabs[0][:6]
-        self.hi_x = self.nx - 1.000000001
-        self.hi_y = self.ny - 1.000000001
-        self.v, self.off = _dedupe([t[6] for t in tabs], self.nx * self.ny)
+    def __init__(self, kinds: list[list[tuple]], dim: int) -> None:
+        self.dim = dim
+        if dim == 1:
+            self.x0, self.ix, self.nx = kinds[0][0][:3]
+            self.hi_x = float(self.nx - 1)
+            cells = self.nx
+        else:
+            self.x0, self.ix, self.nx, self.y0, self.iy, self.ny = kinds[0][0][:6]
+            self.hi_x = self.nx - 1.000000001  # the scalar kernel's clamp
+            self.hi_y = self.ny - 1.000000001
+            cells = self.nx * self.ny
+        by_id: dict[int, int] = {}  # equal tables are usually one object (the uniform-grid cache)
+        ids: dict[tuple, int] = {}
+        rows, ext = [], []
+        self.off = []
+        self.lo, self.hi = [], []  # per kind: smallest and largest table value over the variants
+        for kind in kinds:
+            off = np.empty(len(kind), dtype=np.intp)
+            lo, hi = np.inf, -np.inf
+            for n, t in enumerate(kind):
+                vals = t[-1]
+                q = by_id.get(id(vals))
+                if q is None:
+                    q = ids.get(vals)
+                    if q is None:
+                        q = ids[vals] = len(rows)
+                        a = np.asarray(vals, dtype=float)
+                        rows.append(self._cells(a))
+                        ext.append((float(a.min()), float(a.max())))
+                    by_id[id(vals)] = q
+                off[n] = q * cells
+                lo, hi = min(lo, ext[q][0]), max(hi, ext[q][1])
+            self.off.append(off)
+            self.lo.append(lo)
+            self.hi.append(hi)
+        self.c = np.concatenate(rows)
 
-    def __call__(self, x, y):
-        fx = (x - self.x0) * self.ix
-        np.clip(fx, 0.0, self.hi_x, out=fx)
-        fy = (y - self.y0) * self.iy
-        np.clip(fy, 0.0, self.hi_y, out=fy)
+    def _cells(self, v: np.ndarray) -> np.ndarray:
+        if self.dim == 1:
+            c = np.zeros((self.nx, 2))
+            c[:, 0] = v
+            c[:-1, 1] = v[1:] - v[:-1]
+            return c
+        z = v.reshape(self.nx, self.ny)
+        c = np.zeros((self.nx, self.ny, 4))
+        c[:-1, :-1, 0] = z[:-1, :-1]
+        c[:-1, :-1, 1] = z[:-1, 1:] - z[:-1, :-1]
+        c[:-1, :-1, 2] = z[1:, :-1]
+        c[:-1, :-1, 3] = z[1:, 1:] - z[1:, :-1]
+        return c.reshape(-1, 4)
+
+    def index(self, x, y=None):
+        """Cell row (without the table offset) and fractions: ``(k, fx)`` in 1-D, ``(k, fx, fy)`` in 2-D."""
+        if self.x0 != 0.0:
+            fx = x - self.x0
+            fx *= self.ix
+        else:
+            fx = x * self.ix
+        np.maximum(fx, 0.0, out=fx)
+        np.minimum(fx, self.hi_x, out=fx)
         i = fx.astype(np.intp)
-        j = fy.astype(np.intp)
         fx -= i
+        if self.dim == 1:
+            return i, fx
+        if self.y0 != 0.0:
+            fy = y - self.y0
+            fy *= self.iy
+        else:
+            fy = y * self.iy
+        np.maximum(fy, 0.0, out=fy)
+        np.minimum(fy, self.hi_y, out=fy)
+        j = fy.astype(np.intp)
         fy -= j
-        k = i * self.ny
-        k += j
-        k += self.off
-        v = self.v
-        z00 = v.take(k)
-        z01 = v.take(k + 1)
-        k += self.ny
-        z10 = v.take(k)
-        z11 = v.take(k + 1)
-        lo = z00 + fy * (z01 - z00)
-        return lo + fx * (z10 + fy * (z11 - z10) - lo)
+        i *= self.ny
+        i += j
+        return i, fx, fy
+
+    def value(self, k, fx, fy=None, out=None):
+        """Interpolated values at cell rows ``k`` (offset included) and fractions ``fx`` (, ``fy``)."""
+        z = self.c.take(k, axis=0)
+        if self.dim == 1:
+            return np.add(z[:, 0], np.multiply(fx, z[:, 1]), out=out)
+        lo = z[:, 1] * fy
+        lo += z[:, 0]
+        hi = z[:, 3] * fy
+        hi += z[:, 2]
+        hi -= lo
+        hi *= fx
+        return np.add(lo, hi, out=out)
 
 
-class _T1v:
-    def __init__(self, tabs: list[tuple], name: str) -> None:
-        grid = {t[:3] for t in tabs}
-        if len(grid) != 1:
+def _luts(pks, a: str, b: str, dim: int) -> tuple:
+    """One :class:`_Lut` for tables ``a`` and ``b`` if they share a grid, else one each."""
+    ta = [getattr(pk, a) for pk in pks]
+    tb = [getattr(pk, b) for pk in pks]
+    for name, tabs in ((a, ta), (b, tb)):
+        if len({t[:-1] for t in tabs}) != 1:
             raise ParameterError(f"batch: variants use different '{name}' table grids; simulate them in separate batches")
-        self.x0, self.ix, self.n = tabs[0][:3]
-        self.hi = self.n - 1.000000001
-        self.v, self.off = _dedupe([t[3] for t in tabs], self.n)
-
-    def __call__(self, x):
-        f = (x - self.x0) * self.ix
-        np.clip(f, 0.0, self.hi, out=f)
-        i = f.astype(np.intp)
-        f -= i
-        i += self.off
-        a = self.v.take(i)
-        return a + f * (self.v.take(i + 1) - a)
+    if ta[0][:-1] == tb[0][:-1]:
+        return (_Lut([ta, tb], dim),)
+    return _Lut([ta], dim), _Lut([tb], dim)
 
 
 def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
@@ -127,38 +176,68 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
     if engine != "numpy":
         raise ParameterError(f"batch: engine must be 'numpy' or 'numba' (got {engine!r})")
     pks = [kernel.pack(p) for p in variants]
+    soc = np.array([p.battery.soc_initial for p in variants], dtype=float)
+    if soc_initial is not None:
+        soc = np.broadcast_to(np.asarray(soc_initial, dtype=float), (len(pks),)).copy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in, dt_s)
+
+
+def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> BatchResult:
+    """The numpy engine: :func:`bench.plant.kernel.run`'s step for all variants, ~190 array operations a step.
+
+    Traction and regeneration are one path with a sign ``s`` (+1 traction, −1 regeneration):
+    the maximum-torque and power-limit tables are picked per variant by the sign (one lookup
+    each, not two), and the loss maps at the start of the step are only looked up for the
+    variants whose torque could exceed the battery's power limit given the maps' largest loss
+    (a bound, so the result is the scalar kernel's). Energies are summed as powers × dt in one
+    stacked array, one in-place add per step.
+    """
     N = len(pks)
     P = {k: np.array([getattr(pk, k) for pk in pks], dtype=float) for k in _SCALARS}
-    T2 = {k: _T2v([getattr(pk, k) for pk in pks], k) for k in _T2}
-    T1 = {k: _T1v([getattr(pk, k) for pk in pks], k) for k in _T1}
-    ttrac, treg, lmot, linv = (T2[k] for k in _T2)
-    pdis, pchg, eta_t, drag_t = (T1[k] for k in _T1)
     kp, ki, r, m_eq, f_brake_max, ratio, w_cut = (P[k] for k in ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut"))
     vmax, dod, r_pack, q_as = P["vmax"], P["dod"], P["r_pack"], P["q_as"]
     soc_min, soc_max, i_dis_max, i_chg_max = P["soc_min"], P["soc_max"], P["i_dis_max"], P["i_chg_max"]
-    regen_full, regen_none = P["regen_full"], P["regen_none"]
-    gen_present, gen_soc_on, gen_soc_off = P["gen_present"] > 0, P["gen_soc_on"], P["gen_soc_off"]
-    gen_pe, gen_pm, gen_fuel, gen_lhv = P["gen_pe"], P["gen_pm"], P["gen_fuel_gps"], P["gen_lhv"]
+    regen_none = P["regen_none"]
+    gen_present = P["gen_present"] > 0
+    any_gen = bool(gen_present.any())
+    gen_soc_on, gen_soc_off, gen_pe = P["gen_soc_on"], P["gen_soc_off"], P["gen_pe"]
+    zero_r = r_pack <= 0.0
+    any_zero_r = bool(zero_r.any())
     inv_r = 1.0 / r
     dt = dt_s
     dt_over_m = dt / m_eq
     m_over_dt = m_eq / dt
     two_r = 2.0 * r_pack
-    regen_span = 1.0 / (regen_none - regen_full)
+    four_r = 2.0 * two_r
+    regen_span = 1.0 / (P["regen_none"] - P["regen_full"])
     inv_q = dt / q_as
+    # lookups: maximum torque (traction | regeneration) on (motor speed, battery voltage),
+    # power limit (discharge | charge) on SOC, losses (motor, inverter) on (torque, speed),
+    # transmission efficiency and drag torque on wheel speed
+    lt = _luts(pks, "ttrac", "treg", 2)
+    lp = _luts(pks, "pdis", "pchg", 1)
+    ll = _luts(pks, "lmot", "linv", 2)
+    lw = _luts(pks, "eta", "drag", 1)
+    # the loss at the step start matters only where the torque might exceed the power limit: a bound
+    # (motor + inverter loss lies between the sums of the maps' extremes; a margin for rounding)
+    l_hi = sum(h for x in ll for h in x.hi)
+    l_lo = sum(h for x in ll for h in x.lo)
+    l_hi = max(l_hi, 0.0) * (1 + 1e-9) + 1e-6
+    l_lo = min(l_lo, 0.0) * (1 + 1e-9) - 1e-6
 
-    soc = np.array([p.battery.soc_initial for p in variants], dtype=float)
-    if soc_initial is not None:
-        soc = np.broadcast_to(np.asarray(soc_initial, dtype=float), (N,)).copy()
-    soc0 = soc.copy()
     v = np.full(N, float(vr_in[0]))
     v_start = v.copy()
+    soc0 = soc.copy()
     integ = np.zeros(N)
     vb = vmax - dod * (1.0 - soc)
     gen_on = np.zeros(N, dtype=bool)
-    dist = np.zeros(N)
-    names = kernel.ACC_NAMES
-    acc = {k: np.zeros(N) for k in names}
+    p_gen = 0.0
+    on_steps = np.zeros(N)
+    # powers summed every step (× dt each, as the scalar kernel): rows of one array, one add per step
+    W = np.zeros((13, N))
+    A = np.zeros((13, N))
+    (w_chem, w_term, w_bat, w_aux, w_mot, w_inv, w_regen, w_mdc, w_tr, w_ext, w_brk, w_drg, w_dist) = W
     sq_err = np.zeros(N)
     n = int(round((vr_in.size - 1) * dt_in / dt))
     last = vr_in.size - 1
@@ -172,92 +251,221 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
             vr = vr_in[i] + a * (vr_in[i + 1] - vr_in[i])
             fe = fe_in[i] + a * (fe_in[i + 1] - fe_in[i])
             ia = ia_in[i] + a * (ia_in[i + 1] - ia_in[i])
-        err = (vr - v) * inv_r
-        u = kp * err + integ
-        us = np.clip(u, -1.0, 1.0)
-        grow = (us == u) | ((u > 1.0) & (err < 0.0)) | ((u < -1.0) & (err > 0.0))
-        integ = integ + np.where(grow, ki * err * dt, 0.0)
+        # driver: PI with conditional integration (grow unless saturated and the error pushes further)
+        err = vr - v
+        err *= inv_r
+        u = kp * err
+        u += integ
+        us = np.maximum(u, -1.0)
+        np.minimum(us, 1.0, out=us)
+        grow = us == u
+        u *= err
+        grow |= u < 0.0
+        inc = ki * err
+        inc *= dt
+        inc *= grow
+        integ += inc
         ww = v * inv_r
         wm = ww * ratio
-        ocv = vmax - dod * (1.0 - soc)
-        gen_on = gen_present & np.where(gen_on, soc < gen_soc_off, soc <= gen_soc_on)
-        p_gen = np.where(gen_on, gen_pe, 0.0)
+        ocv = 1.0 - soc
+        ocv *= dod
+        np.subtract(vmax, ocv, out=ocv)
+        if any_gen:
+            gen_on = gen_present & np.where(gen_on, soc < gen_soc_off, soc <= gen_soc_on)
+            p_gen = np.where(gen_on, gen_pe, 0.0)
+            on_steps += gen_on
         p_aux = vb * ia
+        pos = us > 0.0
+        s = np.where(pos, 1.0, -1.0)
+        # maximum torque (traction or regeneration table by the sign)
+        if len(lt) == 1:
+            kk, fx, fy = lt[0].index(wm, vb)
+            kk += np.where(pos, lt[0].off[0], lt[0].off[1])
+            t_max = lt[0].value(kk, fx, fy)
+        else:
+            t_max = np.where(pos, lt[0].value(*_off(lt[0].index(wm, vb), lt[0].off[0])),
+                             lt[1].value(*_off(lt[1].index(wm, vb), lt[1].off[0])))
+        # battery power limit at the terminals: discharge (traction) or charge (regeneration)
+        if len(lp) == 1:
+            kk, fx = lp[0].index(soc)
+            kk += np.where(pos, lp[0].off[0], lp[0].off[1])
+            p_lim = lp[0].value(kk, fx)
+        else:
+            p_lim = np.where(pos, lp[0].value(*_off(lp[0].index(soc), lp[0].off[0])),
+                             lp[1].value(*_off(lp[1].index(soc), lp[1].off[0])))
+        x = vb * np.where(pos, i_dis_max, i_chg_max)
+        np.minimum(p_lim, x, out=p_lim)
+        p_lim *= np.where(pos, soc > soc_min, soc < soc_max)
+        # available: traction (p_dis + p_gen) − p_aux; regeneration max((p_chg − p_gen) + p_aux, 0)
+        p_av = p_lim + s * p_gen if any_gen else p_lim
+        p_av -= s * p_aux
+        p_avc = np.maximum(p_av, 0.0)
+        drive = p_av > 0.0
+        drive &= pos
+        # regeneration: pedal fraction (−0.5..0 scaled, beyond full) × SOC factor × low-speed fade
+        us2 = us * 2.0
+        sc = np.minimum(us2, 0.0)
+        np.maximum(sc, -1.0, out=sc)
+        fac = regen_none - soc
+        fac *= regen_span
+        np.minimum(fac, 1.0, out=fac)
+        np.maximum(fac, 0.0, out=fac)
+        fac *= np.fmin(wm / w_cut, 1.0)
+        sc *= fac
+        tm = np.where(drive, us, sc)
+        tm *= t_max
+        # power limit: only where the torque with the maps' largest loss could exceed it
         moving_m = wm > 1e-6
-        above_cut = wm >= w_cut
-        # traction
-        t_tr = np.maximum(us, 0.0) * ttrac(wm, vb)
-        p_dis = np.where(soc > soc_min, np.minimum(pdis(soc), vb * i_dis_max), 0.0)
-        p_av = p_dis + p_gen - p_aux
-        loss_tr = np.where(above_cut, lmot(t_tr, wm) + linv(t_tr, wm), 0.0)
-        over = moving_m & (t_tr * wm + loss_tr > p_av)
-        t_tr = np.where(p_av <= 0.0, 0.0, np.where(over, np.maximum((p_av - loss_tr) / np.where(moving_m, wm, 1.0), 0.0), t_tr))
-        # regeneration and friction brakes
-        b = np.maximum(-us, 0.0)
-        frac = np.minimum(b * 2.0, 1.0)
-        fb = np.where(b >= 0.5, (b - 0.5) * 2.0 * f_brake_max, 0.0)
-        fac = np.clip((regen_none - soc) * regen_span, 0.0, 1.0)
-        fac = np.where(wm < w_cut, fac * wm / w_cut, fac)
-        t_rg = -frac * fac * treg(wm, vb)
-        p_chg = np.where(soc < soc_max, np.minimum(pchg(soc), vb * i_chg_max), 0.0)
-        p_avr = np.maximum(p_chg - p_gen + p_aux, 0.0)
-        loss_rg = np.where(above_cut, lmot(t_rg, wm) + linv(t_rg, wm), 0.0)
-        over = (t_rg < 0.0) & moving_m & (-(t_rg * wm + loss_rg) > p_avr)
-        t_rg = np.where(over, np.minimum(-(p_avr + loss_rg) / np.where(moving_m, wm, 1.0), 0.0), t_rg)
-        tm = np.where(us > 0.0, t_tr, np.where(us < 0.0, t_rg, 0.0))
-        fb = np.where(us < 0.0, fb, 0.0)
+        x = tm * wm
+        x += np.where(pos, l_hi, l_lo)
+        x *= s
+        cand = x > p_avc
+        cand &= moving_m
+        if cand.any():
+            _limit(np.flatnonzero(cand), tm, wm, s, p_avc, w_cut, ll)
+        # friction brakes beyond half pedal
+        fb = np.subtract(-1.0, us2)
+        np.maximum(fb, 0.0, out=fb)
+        fb *= f_brake_max
         # transmission and chassis
-        eta = eta_t(ww)
-        t_w = np.where(tm >= 0.0, tm * ratio * eta, tm * ratio / eta)
+        if len(lw) == 1:
+            kk, fx = lw[0].index(ww)
+            eta = lw[0].value(kk + lw[0].off[0], fx)
+            kk += lw[0].off[1]
+            drag = lw[0].value(kk, fx)
+        else:
+            eta = lw[0].value(*_off(lw[0].index(ww), lw[0].off[0]))
+            drag = lw[1].value(*_off(lw[1].index(ww), lw[1].off[0]))
+        tr = tm * ratio
+        t_w = np.where(tm >= 0.0, tr * eta, tr / eta)
         f_drive = t_w * inv_r
         moving = v > 0.0
-        f_drag = np.where(moving, drag_t(ww) * inv_r, 0.0)
-        fb = np.where(~moving & (fb > 0.0) & (f_drive - fe <= fb), 0.0, fb)
-        f_oth = f_drive - fe - f_drag
-        v1 = v + (f_oth - fb) * dt_over_m
+        f_drag = drag
+        f_drag *= inv_r
+        f_drag *= moving
+        fd = f_drive - fe
+        hold = fd > fb  # at standstill the brakes only hold (below), they do no work
+        hold |= moving
+        fb *= hold
+        f_oth = fd
+        f_oth -= f_drag
+        v1 = f_oth - fb
+        v1 *= dt_over_m
+        v1 += v
         stop = v1 < 0.0
-        fb = np.where(stop, f_oth + v * m_over_dt, fb)
-        v1 = np.where(stop, 0.0, v1)
-        vm = 0.5 * (v + v1)
+        if stop.any():
+            # the car cannot roll backwards: brakes hold it, taking exactly the rest
+            fb = np.where(stop, f_oth + v * m_over_dt, fb)
+            v1[stop] = 0.0
+        vm = np.add(v, v1, out=w_dist)
+        vm *= 0.5
         wwm = vm * inv_r
         wmm = wwm * ratio
+        # losses over the step at the mid-step speed
+        lm, li = _losses(ll, tm, wmm, w_mot, w_inv)
         cut = wmm >= w_cut
-        lm = np.where(cut, lmot(tm, wmm), 0.0)
-        li = np.where(cut, linv(tm, wmm), 0.0)
-        p_dc = tm * wmm + lm + li
-        p_bus = p_dc - p_gen
+        lm *= cut
+        li *= cut
+        p_dc = tm * wmm
+        p_dc += lm
+        p_dc += li
+        p_bus = p_dc - p_gen if any_gen else p_dc
         c = ocv - r_pack * ia
-        disc = c * c - 2.0 * two_r * p_bus
-        neg = disc < 0.0
-        disc = np.where(neg, 0.0, disc)
-        i_inv = (c - np.sqrt(disc)) / two_r
-        ib = i_inv + ia
-        vb = ocv - r_pack * ib
-        acc["batt_chem_j"] += ocv * ib * dt
-        acc["batt_terminal_j"] += vb * ib * dt
-        acc["battery_loss_j"] += r_pack * ib * ib * dt
-        acc["aux_j"] += vb * ia * dt
-        acc["motor_loss_j"] += lm * dt
-        acc["inverter_loss_j"] += li * dt
-        acc["regen_dc_j"] += np.where(p_dc < 0.0, -p_dc * dt, 0.0)
-        acc["motor_dc_j"] += np.where(p_dc < 0.0, 0.0, p_dc * dt)
-        acc["transmission_loss_j"] += (tm * ratio - t_w) * wwm * dt
-        acc["ext_work_j"] += fe * vm * dt
-        acc["brake_loss_j"] += fb * vm * dt
-        acc["drag_loss_j"] += f_drag * vm * dt
-        if gen_on.any():
-            fg = np.where(gen_on, gen_fuel * dt, 0.0)
-            acc["fuel_g"] += fg
-            acc["fuel_j"] += fg * gen_lhv
-            acc["engine_loss_j"] += np.where(gen_on, fg * gen_lhv - gen_pm * dt, 0.0)
-            acc["generator_loss_j"] += np.where(gen_on, (gen_pm - gen_pe) * dt, 0.0)
-        soc = soc - ib * inv_q
-        dist += vm * dt
+        disc = c * c
+        disc -= four_r * p_bus
+        np.maximum(disc, 0.0, out=disc)
+        i_inv = np.sqrt(disc)
+        np.subtract(c, i_inv, out=i_inv)
+        i_inv /= two_r
+        if any_zero_r:
+            i_inv = np.where(zero_r, p_bus / c, i_inv)
+        ib = i_inv
+        ib += ia
+        vb = r_pack * ib
+        np.subtract(ocv, vb, out=vb)
+        np.multiply(ocv, ib, out=w_chem)
+        np.multiply(vb, ib, out=w_term)
+        np.multiply(r_pack, ib, out=w_bat)
+        w_bat *= ib
+        np.multiply(vb, ia, out=w_aux)
+        np.minimum(p_dc, 0.0, out=w_regen)
+        np.maximum(p_dc, 0.0, out=w_mdc)
+        np.subtract(tr, t_w, out=w_tr)
+        w_tr *= wwm
+        np.multiply(fe, vm, out=w_ext)
+        np.multiply(fb, vm, out=w_brk)
+        np.multiply(f_drag, vm, out=w_drg)
+        W *= dt
+        A += W
+        x = ib * inv_q
+        soc -= x
         v = v1
-        sq_err += (v - vr) ** 2
+        x = v1 - vr
+        x *= x
+        sq_err += x
+    names = ("batt_chem_j", "batt_terminal_j", "battery_loss_j", "aux_j", "motor_loss_j", "inverter_loss_j", "regen_dc_j",
+             "motor_dc_j", "transmission_loss_j", "ext_work_j", "brake_loss_j", "drag_loss_j")
+    acc = {k: A[q].copy() for q, k in enumerate(names)}
+    acc["regen_dc_j"] = -acc["regen_dc_j"]
+    dist = A[12].copy()
+    fg = P["gen_fuel_gps"] * dt
+    acc["fuel_g"] = on_steps * fg
+    acc["fuel_j"] = on_steps * (fg * P["gen_lhv"])
+    acc["engine_loss_j"] = on_steps * (fg * P["gen_lhv"] - P["gen_pm"] * dt)
+    acc["generator_loss_j"] = on_steps * ((P["gen_pm"] - P["gen_pe"]) * dt)
+    acc = {k: acc[k] for k in kernel.ACC_NAMES}
     acc["kinetic_change_j"] = 0.5 * m_eq * (v * v - v_start * v_start)
     return BatchResult(energies_j=acc, soc_initial=soc0, soc_final=soc, dist_m=dist,
                        speed_rms_kmh=np.sqrt(sq_err / max(n, 1)) * 3.6, n_steps=n, dt_s=dt_s)
+
+
+def _off(idx: tuple, off) -> tuple:
+    """``(k, fx[, fy])`` with the table offset added to ``k``."""
+    return (idx[0] + off,) + idx[1:]
+
+
+def _losses(ll: tuple, tm, w, out_m=None, out_i=None, off=None) -> tuple:
+    """Motor and inverter loss [W] at torque ``tm`` and speed ``w`` (rows ``off`` of the variants, or all)."""
+    if len(ll) == 1:
+        lut = ll[0]
+        kk, fx, fy = lut.index(tm, w)
+        om, oi = lut.off
+        if off is not None:
+            om, oi = om[off], oi[off]
+        lm = lut.value(kk + om, fx, fy, out=out_m)
+        kk += oi
+        return lm, lut.value(kk, fx, fy, out=out_i)
+    om, oi = ll[0].off[0], ll[1].off[0]
+    if off is not None:
+        om, oi = om[off], oi[off]
+    return (ll[0].value(*_off(ll[0].index(tm, w), om), out=out_m),
+            ll[1].value(*_off(ll[1].index(tm, w), oi), out=out_i))
+
+
+def _limit(idx, tm, wm, s, p_av, w_cut, ll) -> None:
+    """Cap the torque ``tm`` (in place, variants ``idx``) so the DC power with losses stays within ``p_av``.
+
+    Traction: ``tm·wm + loss > p_av`` → ``max((p_av − loss)/wm, 0)``; regeneration (s = −1):
+    ``−(tm·wm + loss) > p_av`` → ``min(−(p_av + loss)/wm, 0)``; no losses below the cut-off speed.
+    """
+    t = tm[idx]
+    w = wm[idx]
+    ss = s[idx]
+    pa = p_av[idx]
+    lm, li = _losses(ll, t, w, off=idx)
+    loss = lm + li
+    loss *= w >= w_cut[idx]
+    x = t * w
+    x += loss
+    x *= ss
+    over = x > pa
+    x = ss * pa
+    x -= loss
+    x /= w
+    x *= ss
+    np.maximum(x, 0.0, out=x)
+    x *= ss
+    tm[idx] = np.where(over, x, t)
 
 
 def _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> BatchResult:
