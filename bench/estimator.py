@@ -40,8 +40,8 @@ from scipy import signal as sps
 
 from bench.decode import FrameDecoder
 from bench.errors import ParameterError
-from bench.forces import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, MotorGainCalibrator,
-                          _range_nm, brake_torque_nm)
+from bench.forces import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, EngineGainCalibrator,
+                          MotorGainCalibrator, _range_nm, brake_torque_nm)
 from bench.rls import RoadLoadRLS
 
 __all__ = ["FextSample", "RealtimeEstimator", "SosFilter", "STALE_BITS"]
@@ -208,6 +208,12 @@ class RealtimeEstimator:
             self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r,
                                                    engine_inertia_kgm2=inertia.drive_kgm2)
         self.trans_eff_diesel = getattr(profile, "trans_eff", None) if self.kind == "diesel" else None
+        #: diesel: online self-calibration of the ECM torque's gain from the declutched engine
+        self.engine_calibrator = None
+        self._eng_cal_rx = None
+        if (self.corrector is not None and self_calibrate and inertia.drive_kgm2 > 0
+                and all(r in profile.signals for r in ("engine_torque", "engine_speed", "clutch"))):
+            self.engine_calibrator = EngineGainCalibrator(inertia.drive_kgm2)
         self.counts = EstimatorCounts(stale_events={r: 0 for r in self.needed}, stale_steps={r: 0 for r in self.needed})
         self._was_stale = {r: True for r in self.needed}
         self.rls = RoadLoadRLS(self.m) if rls_every else None
@@ -292,10 +298,20 @@ class RealtimeEstimator:
                 clutch = self.value.get("clutch", 0.0) >= 0.5
                 rpm = self.value.get("engine_speed")
                 alpha = self._engine_accel()
-                self.corrector.crank_offset_nm = self.torque_offset_nm
+                k = 1.0
+                ecal = self.engine_calibrator
+                if ecal is not None:
+                    t_rx = self.rx_s.get("engine_torque")
+                    if t_rx is not None and t_rx != self._eng_cal_rx and rpm is not None:
+                        self._eng_cal_rx = t_rx
+                        ecal.add(t_rx, clutch, self.value["engine_torque"] / self.torque_gain, rpm)
+                    if ecal.gain is not None:
+                        k = ecal.gain
+                        sig = sig / k
+                self.corrector.crank_offset_nm = self.torque_offset_nm / k
                 t_eng = self.value.get("engine_torque") if self.balance else None
                 t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
-                                                       None if t_eng is None else t_eng / self.torque_gain)
+                                                       None if t_eng is None else t_eng / (self.torque_gain * k))
             eff = self.trans_eff_diesel
             if eff:
                 t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff

@@ -63,6 +63,7 @@ __all__ = [
     "prop_torque_electric",
     "brake_torque_nm",
     "MotorGainCalibrator",
+    "EngineGainCalibrator",
     "write_csv",
     "G_MPS2",
     "ROLLING_COEFF",
@@ -205,6 +206,123 @@ class MotorGainCalibrator:
         for name, ii in parts.items():
             kk, _ = one(ii)
             out[name] = None if kk is None else round(kk, 5)
+        lo, hi = self.gain_range
+        out["gain"] = k if k is not None and lo <= k <= hi else None
+        if k is not None and out["gain"] is None:
+            out["rejected"] = f"fitted gain {k:.4f} outside [{lo}, {hi}]"
+        return out
+
+
+class EngineGainCalibrator:
+    """Self-calibration of a diesel ECM's crank-torque gain from the engine's own inertia.
+
+    With the clutch open the engine's torque only accelerates its own crank and flywheel:
+    ``T_crank = J_e·dω_e/dt``. The ECM's estimate reads ``T = k·T_crank + b``, so the slope of
+    ``J_e·α`` against ``T`` over the samples with the clutch surely open is ``1/k`` (the offset
+    ``b`` drops out). The pedal switch is "rough" (thesis 4.3.1): it reads pressed through part
+    of the bite point, so only samples ``pre_s`` after the switch closed and ``post_s`` before it
+    opens again count (a launch slips for ≈ 0.45 s with the switch still pressed). Torque and
+    speed are averaged over ``window`` consecutive frames (centred) before ``α`` is taken as
+    the central difference, which keeps the noise of the torque signal (the regressor) from
+    biasing the slope. :meth:`add` is the causal form (a sample is used once ``post_s`` of
+    pressed switch follow it), :meth:`fit` the batch form; both give the same numbers.
+
+    :param j_engine_kgm2: crank + flywheel inertia of the logged engine [kg·m²] (the gain is as
+        accurate as this figure).
+    """
+
+    def __init__(self, j_engine_kgm2: float, *, pre_s: float = 0.15, post_s: float = 0.6, window: int = 5,
+                 min_samples: int = 300, gain_range: tuple[float, float] = (0.9, 1.1)) -> None:
+        if not j_engine_kgm2 > 0:
+            raise ParameterError(f"engine inertia must be > 0 for the gain calibration (got {j_engine_kgm2})")
+        self.j = float(j_engine_kgm2)
+        self.pre_s, self.post_s, self.window = float(pre_s), float(post_s), int(window)
+        self.min_samples = int(min_samples)
+        self.gain_range = gain_range
+        self._sum = [0.0] * 5  # n, Σx, Σy, Σxy, Σx²
+        self._buf: list[tuple[float, float, float]] = []  # (t, T, ω) of the current press
+        self._next = 0
+        self.n = 0
+        self.gain: float | None = None
+
+    def _update(self, x: float, y: float) -> None:
+        s = self._sum
+        s[0] += 1.0
+        s[1] += x
+        s[2] += y
+        s[3] += x * y
+        s[4] += x * x
+        self.n = int(s[0])
+        if self.n >= self.min_samples:
+            n, sx, sy, sxy, sxx = s
+            var = sxx - sx * sx / n
+            cov = sxy - sx * sy / n
+            if var > 0 and cov > 0:
+                k = var / cov
+                if self.gain_range[0] <= k <= self.gain_range[1]:
+                    self.gain = k
+
+    def add(self, t_s: float, clutch_pressed: bool, torque_nm: float, engine_rpm: float) -> None:
+        """One ECM frame's torque and engine speed at ``t_s`` [s], with the clutch switch's state."""
+        buf = self._buf
+        if not clutch_pressed:
+            buf.clear()
+            self._next = 0
+            return
+        buf.append((t_s, torque_nm, engine_rpm * (math.pi / 30.0)))
+        h = self.window // 2
+        t_first = buf[0][0]
+        while self._next + h + 1 < len(buf) and buf[self._next][0] <= t_s - self.post_s:
+            i = self._next
+            self._next += 1
+            if i - h - 1 < 0 or buf[i][0] - t_first < self.pre_s:
+                continue
+            win = self.window
+            x = sum(b[1] for b in buf[i - h:i + h + 1]) / win
+            w_after = sum(b[2] for b in buf[i + 1 - h:i + h + 2]) / win
+            w_before = sum(b[2] for b in buf[i - 1 - h:i + h]) / win
+            y = self.j * (w_after - w_before) / (buf[i + 1][0] - buf[i - 1][0])
+            self._update(x, y)
+        if self._next > 4 * self.window and self._next > len(buf) // 2:
+            drop = self._next - 2 * self.window
+            del buf[:drop]
+            self._next -= drop
+
+    def fit(self, t_s, clutch_pressed, torque_nm, engine_rpm) -> dict:
+        """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures."""
+        t = np.asarray(t_s, dtype=np.float64)
+        cs = np.asarray(clutch_pressed, dtype=bool)
+        tq = np.asarray(torque_nm, dtype=np.float64)
+        w = np.asarray(engine_rpm, dtype=np.float64) * (math.pi / 30.0)
+        n = len(t)
+        ker = np.ones(self.window) / self.window
+        x_all = np.convolve(tq, ker, mode="same")
+        w_ma = np.convolve(w, ker, mode="same")
+        y_all = np.zeros(n)
+        if n > 2:
+            y_all[1:-1] = self.j * (w_ma[2:] - w_ma[:-2]) / (t[2:] - t[:-2])
+        # time since the switch closed and until it opens, per sample
+        edges = np.diff(np.concatenate([[0], cs.astype(np.int8), [0]]))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+        sel = np.zeros(n, dtype=bool)
+        h = self.window // 2
+        for a, b in zip(starts, ends):
+            ii = np.arange(a, b + 1)
+            ok = (t[ii] - t[a] >= self.pre_s) & (t[b] - t[ii] >= self.post_s) & (ii - h - 1 >= a) & (ii + h + 1 <= b)
+            sel[ii[ok]] = True
+        out = {"samples": int(np.count_nonzero(sel)), "clutch_open_s": round(float(np.count_nonzero(sel)) * (
+            float(np.median(np.diff(t))) if n > 1 else 0.0), 1), "j_engine_kgm2": self.j}
+        half = np.flatnonzero(sel)
+        parts = {"all": half, "first_half": half[:len(half) // 2], "second_half": half[len(half) // 2:]}
+        for name, ii in parts.items():
+            k = None
+            if len(ii) >= self.min_samples:
+                xc = x_all[ii] - x_all[ii].mean()
+                cov = float(np.dot(xc, y_all[ii] - y_all[ii].mean()))
+                if cov > 0:
+                    k = float(np.dot(xc, xc)) / cov
+            out["fitted" if name == "all" else name] = None if k is None else round(k, 5)
+        k = out["fitted"]
         lo, hi = self.gain_range
         out["gain"] = k if k is not None and lo <= k <= hi else None
         if k is not None and out["gain"] is None:
@@ -548,7 +666,9 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
         the engine's balance (:meth:`DieselTorqueCorrector.correct`) instead of the ECU's
         propulsion-torque signal.
     :param self_calibrate: electric with ``loss_maps`` in the profile: fit the motor-torque
-        signal's gain from the inverter's DC power (:class:`MotorGainCalibrator`) and divide it out.
+        signal's gain from the inverter's DC power (:class:`MotorGainCalibrator`) and divide it out;
+        diesel with an engine inertia (``inertia.drive_kgm2``) and engine torque, speed and clutch
+        signals: fit the ECM torque's gain from the declutched engine (:class:`EngineGainCalibrator`).
 
     The profile's optional corrections (see :mod:`bench.profile`): ``torque_gain`` divides the
     torque signals; ``brake_pushout_bar`` (brake torque ``c·max(0, p − p_0)``); the reduction's
@@ -642,8 +762,18 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
                 offset = off if why is None else 0.0
             alpha_e = None if eng is None else np.gradient(eng * (math.pi / 30.0), dt_s)
             t_eng = _interp(series.get("engine_torque"), t_abs) if engine_balance else None
+            k_cal = 1.0
+            if self_calibrate and inertia.drive_kgm2 > 0 and all(r in series for r in ("engine_torque", "engine_speed", "clutch")):
+                te = series["engine_torque"]
+                fit = EngineGainCalibrator(inertia.drive_kgm2).fit(
+                    te.t_s, _hold(series["clutch"], te.t_s) >= 0.5, te.values / gain, _interp(series["engine_speed"], te.t_s))
+                notes["engine_gain_self_calibration"] = fit
+                if fit["gain"] is not None:
+                    k_cal = fit["gain"]
+                    t_prop_signal = t_prop_signal / k_cal
+                    offset = offset / k_cal
             if t_eng is not None:
-                t_eng = t_eng / gain
+                t_eng = t_eng / (gain * k_cal)
             notes["diesel_method"] = "engine balance (EngTrq − J_e·dω/dt) × gear" if t_eng is not None and eng is not None \
                 else "propulsion-torque signal, clutch/slip/neutral rules"
             t_prop_raw, diesel_state, counts, ratio = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch,

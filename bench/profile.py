@@ -192,7 +192,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
     keys = _lines(root)
 
     def at(key: str) -> str:
-        return f"{path}:{keys[key][0][1].start_mark.line + 1}" if key in keys else str(path)
+        return f"{path}:{keys[key][0][0]}" if key in keys else str(path)
 
     for k, occ in keys.items():
         if len(occ) > 1:

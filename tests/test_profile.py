@@ -42,6 +42,9 @@ def edit(tmp_path, root):
 
 
 def _lineno(path, needle):
+    """Line of the first line containing ``needle`` (a leading newline: the line starts with it)."""
+    if needle.startswith("\n"):
+        return next(i for i, line in enumerate(path.read_text().splitlines(), 1) if line.startswith(needle[1:]))
     return next(i for i, line in enumerate(path.read_text().splitlines(), 1) if needle in line)
 
 
@@ -101,4 +104,76 @@ def test_bad_dbc_is_a_profile_error(edit, tmp_path):
                                                ' SG_ A : 0|8@1+ (1,0) [0|255] "" Y\n'
                                                ' SG_ B : 4|8@1+ (1,0) [0|255] "" Y\n')
     with pytest.raises(ProfileError, match="key 'dbc': .*does not load"):
+        load_profile(p)
+
+
+# ---- optional corrections: drag, push-out, efficiency curve, torque gain, loss maps
+
+def test_shipped_profiles_carry_the_cars_corrections_but_no_gain(root):
+    el = load_profile(root / "dbc" / "c30_electric.yaml")
+    di = load_profile(root / "dbc" / "c30_diesel.yaml")
+    assert el.brake_pushout_bar == pytest.approx(0.3) and di.brake_pushout_bar == pytest.approx(0.3)
+    assert el.driveline_drag.at(100.0) == pytest.approx(3.8) and el.driveline_drag.at(0.0) == 0.0
+    assert di.driveline_drag.at(50.0) == pytest.approx(1.5 + 0.02 * 50.0)
+    assert di.gearbox_drag.at(250.0) == pytest.approx(0.5 + 0.002 * 250.0)
+    assert el.trans_eff_curve.at(0.0) == pytest.approx(0.912) and el.gearbox_drag is None
+    assert set(el.loss_maps) == {"motor", "inverter"} and all(p.is_file() for p in el.loss_maps.values())
+    # a gain must come from the log (self-calibration) or a dyno, never be committed from elsewhere
+    assert el.torque_gain == 1.0 and di.torque_gain == 1.0
+    assert "torque_gain" not in (root / "dbc" / "c30_electric.yaml").read_text().split("\nsignals:")[0].replace(
+        "# ", "#").split("#")[0]
+
+
+def test_profile_without_the_optional_keys_has_no_corrections(edit):
+    p = edit("\nbrake_pushout_bar: 0.3\n", "\n")
+    text = p.read_text()
+    for key in ("trans_eff_curve", "driveline_drag", "loss_maps"):
+        start = text.index(f"\n{key}:")
+        end = text.index("\n", text.index("\n  ", start) + 1)
+        while text[end + 1:end + 3] == "  ":
+            end = text.index("\n", end + 1)
+        text = text[:start] + text[end:]
+    p.write_text(text)
+    prof = load_profile(p)
+    assert prof.brake_pushout_bar == 0.0 and prof.driveline_drag is None and prof.trans_eff_curve is None
+    assert prof.loss_maps is None and prof.torque_gain == 1.0
+
+
+def test_curve_scalar_and_array_agree():
+    import numpy as np
+
+    from bench.profile import Curve
+
+    c = Curve((0.0, 10.0, 30.0), (1.0, 2.0, 4.0))
+    xs = [-5.0, 0.0, 5.0, 10.0, 20.0, 30.0, 99.0]
+    assert [c.at(x) for x in xs] == pytest.approx([1.0, 1.0, 1.5, 2.0, 3.0, 4.0, 4.0])
+    np.testing.assert_allclose(c.over(np.array(xs)), [c.at(x) for x in xs])
+
+
+@pytest.mark.parametrize("old,new,msg", [
+    ("\nbrake_pushout_bar: 0.3", "\nbrake_pushout_bar: -0.1", r"key 'brake_pushout_bar': -0.1 outside"),
+    ("\nbrake_pushout_bar: 0.3", "\nbrake_pushout_bar: 0.3\ntorque_gain: 1.5", r"key 'torque_gain': 1.5 outside"),
+    ("  torque_nm: [0.0, 1.01,", "  torque_nm: [1.01,", r"key 'driveline_drag': wheel_speed_radps has 14 points, torque_nm 13"),
+    ("  torque_nm: [0.0, 1.01,", "  torque_nm: [-1.0, 1.01,", r"key 'driveline_drag'.torque_nm: -1.0 outside"),
+    ("  torque_nm: [0.0, 1.01,", "  drag_nm: [0.0, 1.01,", r"key 'driveline_drag': a mapping with exactly"),
+    ("  efficiency: [0.912,", "  efficiency: [1.2,", r"key 'trans_eff_curve'.efficiency: 1.2 outside"),
+    ("\nbrake_pushout_bar: 0.3", "\nbrake_pushout_bar: 0.3\ngearbox_drag: {input_speed_radps: [0, 1], torque_nm: [0, 1]}",
+     r"unknown key 'gearbox_drag' for a electric profile"),
+    ("  motor: ", "  motor: nope.yaml #", r"key 'loss_maps.motor': .*nope.yaml does not exist"),
+    ("  motor: ", "  engine: ", r"key 'loss_maps': a mapping with 'motor' and 'inverter'"),
+])
+def test_bad_correction_keys_are_named(edit, old, new, msg):
+    p = edit(old, new)
+    with pytest.raises(ProfileError, match=msg) as exc:
+        load_profile(p)
+    assert "p.yaml:" in str(exc.value)
+
+
+def test_curve_axis_must_increase(edit):
+    p = edit("wheel_speed_radps: [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0]\n"
+             "  torque_nm", "wheel_speed_radps: [0.0, 10.0, 5.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0]\n"
+             "  torque_nm")
+    line = _lineno(p, "\ndriveline_drag")
+    with pytest.raises(ProfileError, match=rf"p.yaml:{line}: key 'driveline_drag'.wheel_speed_radps: "
+                                           r"must start at >= 0 and increase strictly"):
         load_profile(p)
