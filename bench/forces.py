@@ -242,6 +242,8 @@ class EngineGainCalibrator:
         self._sum = [0.0] * 5  # n, Σx, Σy, Σxy, Σx²
         self._buf: list[tuple[float, float, float]] = []  # (t, T, ω) of the current press
         self._next = 0
+        self._t_press = 0.0
+        self._trimmed = False
         self.n = 0
         self.gain: float | None = None
 
@@ -268,14 +270,17 @@ class EngineGainCalibrator:
         if not clutch_pressed:
             buf.clear()
             self._next = 0
+            self._trimmed = False
             return
+        if not buf:
+            self._t_press = t_s
         buf.append((t_s, torque_nm, engine_rpm * (math.pi / 30.0)))
         h = self.window // 2
-        t_first = buf[0][0]
-        while self._next + h + 1 < len(buf) and buf[self._next][0] <= t_s - self.post_s:
+        t_first = self._t_press
+        while self._next + h + 1 < len(buf) and t_s - buf[self._next][0] >= self.post_s:
             i = self._next
             self._next += 1
-            if i - h - 1 < 0 or buf[i][0] - t_first < self.pre_s:
+            if (i - h - 1 < 0 and not self._trimmed) or buf[i][0] - t_first < self.pre_s:
                 continue
             win = self.window
             x = sum(b[1] for b in buf[i - h:i + h + 1]) / win
@@ -287,6 +292,7 @@ class EngineGainCalibrator:
             drop = self._next - 2 * self.window
             del buf[:drop]
             self._next -= drop
+            self._trimmed = True
 
     def fit(self, t_s, clutch_pressed, torque_nm, engine_rpm) -> dict:
         """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import can
@@ -133,3 +134,34 @@ def test_parameters_validated():
         RealtimeEstimator(prof, cutoff_hz=60.0)
     with pytest.raises(ParameterError, match="stale_factor"):
         RealtimeEstimator(prof, stale_factor=0.5)
+
+
+def test_brake_pushout_and_drag_in_real_time():
+    prof = load_profile("electric")
+    est = RealtimeEstimator(prof, rls_every=0)
+    _feed_constant(est, prof, 0.0, 3.0, torque=40.0, pressure=0.25)  # below the push-out: no brake torque
+    assert est.last.t_brake_nm == pytest.approx(0.0, abs=1e-9)
+    _feed_constant(est, prof, 3.0, 6.0, torque=40.0, pressure=1.3)
+    assert est.last.t_brake_nm == pytest.approx(prof.brake_c_nm_per_bar * (1.3 - prof.brake_pushout_bar), rel=1e-3)
+    bare = RealtimeEstimator(dataclasses.replace(prof, driveline_drag=None), rls_every=0)
+    _feed_constant(bare, prof, 0.0, 3.0)
+    est2 = RealtimeEstimator(prof, rls_every=0)
+    _feed_constant(est2, prof, 0.0, 3.0)
+    w_wheel = 50.0 / 3.6 / prof.wheel_radius_m
+    assert bare.last.f_ext_n - est2.last.f_ext_n == pytest.approx(prof.driveline_drag.at(w_wheel) / prof.wheel_radius_m,
+                                                                  rel=1e-3)
+
+
+def test_motor_gain_calibrated_online_matches_offline(tmp_path):
+    p = tmp_path / "g.blf"
+    prof, truth = make_drive(p, "electric", duration_s=150, seed=9, motor_gain=1.025)
+    off = forces_from_log(p, prof)
+    est = RealtimeEstimator(prof)
+    t, f, v, ok = run_on_frames(read_log(p), est)
+    assert est.calibrator is not None and est.calibrator.n >= 100
+    assert est.calibrator.gain == pytest.approx(1.025, abs=0.003)
+    assert est.calibrator.gain == pytest.approx(off.notes["motor_gain_self_calibration"]["gain"], abs=0.003)
+    sel = ok & (v > 1.0)
+    assert f[sel].mean() == pytest.approx(off.f_ext_n[off.moving].mean(), rel=0.02)
+    plain = RealtimeEstimator(prof, self_calibrate=False)
+    assert plain.calibrator is None and plain.engine_calibrator is None

@@ -24,6 +24,7 @@ from bench.forces import (
 )
 
 from _fext_synth import DIESEL_FINAL, DIESEL_GEARS, make_drive
+from _fext_synth import load_profile as _fext_profile
 
 
 @pytest.fixture(scope="module")
@@ -208,3 +209,143 @@ def test_bad_parameters_and_missing_signal(tmp_path, electric):
         forces_from_log(p, prof)
     with pytest.raises(RecordingError):
         forces_from_log(tmp_path / "missing.blf", prof)
+
+
+# ---- the profile's corrections: drag, push-out, gains (bench.profile optional keys)
+
+import dataclasses  # noqa: E402
+
+from bench.forces import EngineGainCalibrator, MotorGainCalibrator, brake_torque_nm  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def electric_gain(tmp_path_factory):
+    """An EV drive whose motor-torque signal reads 2 % high."""
+    p = tmp_path_factory.mktemp("fg") / "g.blf"
+    prof, truth = make_drive(p, "electric", duration_s=200, seed=4, motor_gain=1.02)
+    return p, prof, truth
+
+
+def _mean_err(tr, truth):
+    f_true = _truth_on(tr, truth)
+    return tr.f_ext_n[tr.moving].mean() / f_true[tr.moving].mean() - 1.0
+
+
+def test_brake_torque_has_no_torque_below_the_pushout():
+    assert brake_torque_nm(0.25, 64.9, 0.3) == 0.0
+    assert brake_torque_nm(1.3, 64.9, 0.3) == pytest.approx(64.9)
+    np.testing.assert_allclose(brake_torque_nm(np.array([0.0, 0.3, 2.3]), 10.0, 0.3), [0.0, 0.0, 20.0])
+    assert brake_torque_nm(2.0, 10.0) == pytest.approx(20.0)
+
+
+def test_driveline_drag_is_taken_off_by_its_amount(electric):
+    path, prof, truth = electric
+    assert prof.driveline_drag is not None
+    tr = forces_from_log(path, prof)
+    bare = forces_from_log(path, dataclasses.replace(prof, driveline_drag=None))
+    mv = tr.moving
+    drag_n = prof.driveline_drag.over(tr.speed_mps / prof.wheel_radius_m) / prof.wheel_radius_m
+    # without the table the logged car's drag stays inside F_ext, by exactly its size
+    assert (bare.f_ext_n - tr.f_ext_n)[mv].mean() == pytest.approx(drag_n[mv].mean(), rel=0.03)
+    assert drag_n[mv].mean() > 3.0
+    assert abs(_mean_err(tr, truth)) < 0.005
+    assert tr.notes["driveline_drag_mean_nm"] > 0
+
+
+def test_pushout_pressure_gives_no_brake_torque(electric):
+    path, prof, truth = electric
+    assert prof.brake_pushout_bar == pytest.approx(0.3)
+    tr = forces_from_log(path, prof)
+    no_po = forces_from_log(path, dataclasses.replace(prof, brake_pushout_bar=0.0))
+    braking = tr.moving & (tr.t_brake_nm > 1.0)
+    assert np.any(braking)
+    # taken as torque, the push-out pressure is c·0.3 bar of brake torque too many while braking
+    extra = (no_po.t_brake_nm - tr.t_brake_nm)[braking]
+    assert np.median(extra) == pytest.approx(prof.brake_c_nm_per_bar * 0.3, rel=0.05)
+    assert _mean_err(no_po, truth) < _mean_err(tr, truth) - 0.001
+
+
+def test_motor_gain_self_calibrated_from_dc_power(electric_gain):
+    path, prof, truth = electric_gain
+    tr = forces_from_log(path, prof)
+    cal = tr.notes["motor_gain_self_calibration"]
+    assert cal["gain"] == pytest.approx(1.02, abs=0.002)
+    for part in ("motoring", "regenerating", "first_half", "second_half"):
+        assert cal[part] == pytest.approx(1.02, abs=0.004), part
+    assert abs(_mean_err(tr, truth)) < 0.005
+    raw = forces_from_log(path, prof, self_calibrate=False)
+    assert "motor_gain_self_calibration" not in raw.notes
+    assert _mean_err(raw, truth) > 0.01
+
+
+def test_profile_torque_gain_divides_the_signal(electric_gain):
+    path, prof, truth = electric_gain
+    dyno = dataclasses.replace(prof, torque_gain=1.02, loss_maps=None)
+    assert abs(_mean_err(forces_from_log(path, dyno), truth)) < 0.005
+
+
+def test_motor_calibrator_online_matches_batch():
+    """add() one sample at a time ends where fit() does (same data, no noise)."""
+    prof = _fext_profile("electric")
+    cal = MotorGainCalibrator(prof.loss_maps, min_samples=50)
+    rng = np.random.default_rng(3)
+    tau = rng.uniform(-150, 200, 400)
+    w = rng.uniform(150, 900, 400)
+    p_dc = tau * w + cal._losses(tau, w) + 60.0  # a 60 W offset of the DC power
+    t_sig = 1.015 * tau
+    for i in range(400):
+        cal.add(float(t_sig[i]), float(w[i]), float(p_dc[i]), 1.0)
+    fit = MotorGainCalibrator(prof.loss_maps, min_samples=50).fit(t_sig, w, p_dc, np.ones(400))
+    assert fit["gain"] == pytest.approx(1.015, abs=1e-4) and fit["offset_w"] == pytest.approx(60.0, abs=2.0)
+    assert cal.gain == pytest.approx(1.015, abs=2e-3)
+
+
+def _engine_log(k=1.03, b=2.0, seed=0):
+    """ECM frames at 10 ms of an engine that is declutched for 1.2 s every 4 s.
+
+    Clutch open: T_crank = J·α exactly. The first 0.1 s and the last 0.45 s of each press
+    the clutch still grips (the switch reads pressed through the bite point): there the
+    engine follows the wheels instead, which a calibration must not take for J·α.
+    """
+    rng = np.random.default_rng(seed)
+    dt, j = 0.01, 0.2
+    t = np.arange(0.0, 200.0, dt)
+    phase = t % 4.0
+    pressed = phase < 1.2
+    open_ = (phase >= 0.1) & (phase < 0.75)
+    # a smooth torque (the engine's 0.12 s response): revs falling after a lift, then a blip
+    t_true = np.where(open_, -20.0 + 45.0 * np.sin(2 * np.pi * t / 3.3), 40.0 * np.sin(t / 2.0))
+    w = np.empty_like(t)
+    w[0] = 200.0
+    for i in range(1, len(t)):
+        if open_[i - 1]:
+            w[i] = w[i - 1] + t_true[i - 1] / j * dt
+        else:
+            w[i] = w[i - 1] + (220.0 - w[i - 1]) * 0.05  # held by the driveline
+    sig = k * t_true + b + rng.normal(0, 0.8, len(t))
+    rpm = w * 30 / math.pi + rng.normal(0, 2.0, len(t))
+    return t, pressed, sig, rpm
+
+
+def test_engine_gain_from_the_declutched_engine():
+    t, pressed, sig, rpm = _engine_log(k=1.03)
+    fit = EngineGainCalibrator(0.2, post_s=0.6).fit(t, pressed, sig, rpm)
+    assert fit["gain"] == pytest.approx(1.03, abs=0.01)
+    online = EngineGainCalibrator(0.2, post_s=0.6)
+    for ti, c, x, r in zip(t.tolist(), pressed.tolist(), sig.tolist(), rpm.tolist()):
+        online.add(ti, c, x, r)
+    assert online.n == fit["samples"]
+    assert online.gain == pytest.approx(fit["gain"], abs=1e-6)
+    # trusting the switch up to its release takes the gripping clutch for engine inertia
+    naive = EngineGainCalibrator(0.2, pre_s=0.0, post_s=0.0).fit(t, pressed, sig, rpm)
+    assert naive["fitted"] is None or abs(naive["fitted"] - 1.03) > 0.03
+
+
+def test_diesel_gearbox_drag_taken_off_while_in_gear(diesel):
+    path, prof, truth = diesel
+    assert prof.gearbox_drag is not None
+    tr = forces_from_log(path, prof)
+    bare = forces_from_log(path, dataclasses.replace(prof, gearbox_drag=None))
+    diff = (bare.f_ext_n - tr.f_ext_n)[tr.moving].mean()
+    assert tr.notes["gearbox_drag_mean_nm"] > 0
+    assert diff == pytest.approx(tr.notes["gearbox_drag_mean_nm"] / prof.wheel_radius_m, rel=0.2)
