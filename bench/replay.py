@@ -21,10 +21,11 @@ kept in :attr:`ReplayStats.errors`.
 Threads: ``run`` is meant for its own thread next to other nodes of the same process
 (python-can's virtual bus is in-process). Waiting is done by the clock:
 :class:`~bench.clock.MonotonicClock` sleeps with ``time.sleep`` (GIL released) and
-spins only the last ``spin_s`` before a deadline, calling ``time.sleep(0)`` on every
-spin iteration, which releases the GIL so other threads keep running. Long waits
-are cut into slices of at most :data:`WAIT_SLICE_S` so that stop and pause are seen
-promptly.
+spins only the last ``spin_s`` before a deadline, releasing the GIL on every spin
+iteration (``time.sleep(0)`` naps, then ``sched_yield``) except for the last ``hold_s``
+(``bench replay``: 20–30 µs), so other threads keep running and wait at most that
+long for the GIL. Long waits are cut into slices of at most :data:`WAIT_SLICE_S` so
+that stop and pause are seen promptly.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import errno
 import itertools
 import math
 import os
+import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
@@ -163,6 +165,28 @@ def set_realtime(priority: int = 50) -> None:
     except (AttributeError, OSError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise ParameterError(f"--realtime: cannot switch to SCHED_FIFO priority {priority}: {reason} (needs root or CAP_SYS_NICE)") from None
+
+
+#: ``prctl`` option that sets the calling thread's timer slack (linux/prctl.h).
+_PR_SET_TIMERSLACK = 29
+
+
+def set_timer_slack(slack_ns: int = 1) -> bool:
+    """Set the calling thread's timer slack [ns] (Linux; default 50,000 ns); False where unsupported.
+
+    The kernel may fire an ordinary (``SCHED_OTHER``) thread's timers up to its slack late,
+    so every ``time.sleep`` overshoots by about that much (measured p50 72 µs for a 100 µs
+    sleep on the shared 2-core VM, 21 µs with 1 ns). ``SCHED_FIFO`` threads get no slack.
+    """
+    if not sys.platform.startswith("linux") or slack_ns < 1:
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def _retryable(exc: BaseException) -> bool:

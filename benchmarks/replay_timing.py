@@ -30,8 +30,13 @@ at N/10 frames: RSS must not grow with the file.
 
     python benchmarks/replay_timing.py [--seconds 20] [--repeat 3] [--bus virtual:timing] [--big [N]] [--json]
 
-``REPLAY_TIMING_SPIN_US`` overrides bench's final spin (default: ``bench replay``'s
-``--spin-us`` default), for comparing wait strategies. Figures are from a shared 2-core VM; each timing run is repeated (``--repeat``) and the
+``REPLAY_TIMING_SPIN_US``, ``REPLAY_TIMING_FINE_US`` and ``REPLAY_TIMING_HOLD_US`` override
+bench's wait windows (default: ``bench replay``'s ``--spin-us/--fine-us/--hold-us`` for the
+priority), for comparing wait strategies; bench's sending thread is set up as ``bench
+replay`` sets it up (1 ns timer slack; ``SCHED_FIFO`` with ``--realtime``). With
+``--realtime`` the receiver thread runs under ``SCHED_FIFO`` one priority below the senders,
+for both tools (``REPLAY_TIMING_RX_REALTIME=0``: at normal priority), so that a receiver
+preempted while it holds the GIL does not stall the sender it measures. Figures are from a shared 2-core VM; each timing run is repeated (``--repeat``) and the
 median run (by bench p99) is reported, with the load average printed.
 """
 
@@ -167,11 +172,10 @@ def _open(spec: str, **kw):
     return open_bus(spec, **kw)
 
 
-def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtime: int = 0) -> dict:
+def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtime: int = 0, rx_realtime: bool = True) -> dict:
     """Replay ``path`` with ``tool`` and measure at a receiver on the same bus."""
     import can
 
-    from bench.clock import MonotonicClock
     from bench.logio import read_log
     from bench.replay import Replayer, ReplayOptions
 
@@ -187,6 +191,10 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
     done = threading.Event()
 
     def receiver():
+        if realtime and rx_realtime:
+            from bench.replay import set_realtime
+
+            set_realtime(max(1, realtime - 1))  # below the sender, above every ordinary process
         recv = rx.recv
         while True:
             m = recv(0.2)
@@ -203,7 +211,12 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
     if receive:
         th = threading.Thread(target=receiver, name="rx", daemon=True)
         th.start()
-    if realtime:
+    if tool == "bench":
+        from bench.cli.replay import prepare_sender_thread
+
+        # exactly what bench replay does: this (sending) thread only; the receiver keeps its own
+        prepare_sender_thread(realtime or None)
+    elif realtime:
         from bench.replay import set_realtime
 
         set_realtime(realtime)  # this (sending) thread only; the receiver thread keeps its priority
@@ -218,9 +231,14 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
                     rss_samples.append((st.frames_sent, round(_rss_mb(), 1)))
 
             opts = ReplayOptions(speed=speed, progress_interval_s=1.0)
-            from bench.cli.replay import DEFAULT_SPIN_US
+            from bench.cli.replay import replay_clock
 
-            clock = MonotonicClock(spin_s=float(os.environ.get("REPLAY_TIMING_SPIN_US", DEFAULT_SPIN_US)) * 1e-6)
+            def env_us(name):
+                v = os.environ.get(name)
+                return None if v is None else float(v)
+
+            clock = replay_clock(bool(realtime), env_us("REPLAY_TIMING_SPIN_US"), env_us("REPLAY_TIMING_FINE_US"),
+                                 env_us("REPLAY_TIMING_HOLD_US"))
             if os.environ.get("REPLAY_TIMING_SWITCH_US"):
                 sys.setswitchinterval(float(os.environ["REPLAY_TIMING_SWITCH_US"]) * 1e-6)
             st = Replayer(lambda: read_log(path), tx, clock, opts, on_progress=None if receive else progress).run()
@@ -273,6 +291,8 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
     lat -= lat.min()
     lat_us = lat * 1e6
     out["lateness_us_p50"] = round(float(np.percentile(lat_us, 50)), 1)
+    out["lateness_us_p90"] = round(float(np.percentile(lat_us, 90)), 1)
+    out["lateness_us_p95"] = round(float(np.percentile(lat_us, 95)), 1)
     out["lateness_us_p99"] = round(float(np.percentile(lat_us, 99)), 1)
     out["lateness_us_max"] = round(float(lat_us.max()), 1)
     k = min(100, max(1, lat.size // 10))
@@ -315,7 +335,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.worker:
         speed = math.inf if args.speed == "max" else float(args.speed)
-        print(json.dumps(worker(args.worker, args.path, speed, args.bus, not args.no_receive, args.realtime or 0)))
+        print(json.dumps(worker(args.worker, args.path, speed, args.bus, not args.no_receive, args.realtime or 0,
+                               rx_realtime=os.environ.get("REPLAY_TIMING_RX_REALTIME", "1") != "0")))
         return 0
 
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="replay-timing-"))

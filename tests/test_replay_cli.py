@@ -181,6 +181,8 @@ def test_spin_and_speed_flags_are_validated(data_dir, vchannel, capsys):
     for flags, msg in ((["--speed", "0"], "speed must be a positive number or 'max'"),
                        (["--speed", "fast"], "'fast' is not a number or 'max'"),
                        (["--spin-us", "-1"], "must be a number >= 0"),
+                       (["--fine-us", "x"], "'x' is not a number"),
+                       (["--hold-us", "-5"], "must be a number >= 0"),
                        (["--loop", "-2"], "must be >= 0 (0 = forever)")):
         with pytest.raises(SystemExit) as ei:
             main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", *flags])

@@ -22,7 +22,7 @@ from bench.cli._common import command_parser
 from bench.errors import BenchError, ParameterError, RecordingError
 from bench.idfilter import selector_from_args
 from bench.logio import ReadStats, check_log_path, read_log
-from bench.replay import Replayer, ReplayOptions, ReplayStats, set_realtime
+from bench.replay import Replayer, ReplayOptions, ReplayStats, set_realtime, set_timer_slack
 
 
 #: Recordings up to this size [bytes] are read through once before replay starts, so a bad
@@ -30,12 +30,45 @@ from bench.replay import Replayer, ReplayOptions, ReplayStats, set_realtime
 PRECHECK_MAX_BYTES = 32 << 20
 
 
-#: The final busy-wait before a deadline [µs]. Long enough to absorb most of time.sleep's
-#: overshoot; short enough that the process still sleeps between frames, which keeps the
-#: kernel from treating it as a CPU hog on a busy machine (measured in
-#: benchmarks/replay_timing.py: at ~7,000 frames/s on a loaded 2-core VM, 300 µs gave
-#: p50/p99 lateness of 0.2–0.3/6.6–7.2 ms against 1.2–1.5/10–12 ms with 1.5 ms).
-DEFAULT_SPIN_US = 300.0
+#: How the sender waits before each deadline, as (spin, fine, hold) windows [µs] (see
+#: bench.clock.MonotonicClock): stop sleeping ``spin`` before the deadline, nap with
+#: sleep(0) until ``fine`` before it, spin with sched_yield until ``hold`` before it, and keep
+#: the GIL for the last ``hold``. Chosen per priority from benchmarks/replay_timing.py runs on
+#: the shared 2-core VM (2026-12-15, load 5-8):
+#:
+#: * under SCHED_FIFO: a 300 µs window covers the wake-up latency (sleep overshoot p99
+#:   ≈ 200 µs there); p50/p90/p95 lateness 1.4/4/16 µs, against 2.4/29-38/55-82 µs with a
+#:   plain sched_yield spin and no hold (other threads grab the GIL at the deadline);
+#: * at normal priority every yield or nap hands the CPU to other processes and every
+#:   µs spun is charged by the fair scheduler, so one sleep (1 ns timer slack) and a 30 µs
+#:   GIL-holding spin: p50 55 µs against 570-680 µs with 60-100 µs spins and 520-730 µs
+#:   with 300 µs of naps or sched_yield.
+WAIT_US_REALTIME = (300.0, 60.0, 20.0)
+WAIT_US_NORMAL = (30.0, 30.0, 30.0)
+
+
+def replay_clock(realtime: bool, spin_us: float | None = None, fine_us: float | None = None,
+                 hold_us: float | None = None) -> MonotonicClock:
+    """The clock ``bench replay`` waits on: the windows for its priority, any of them overridden [µs].
+
+    Each window is capped by the one it is part of (hold <= fine <= spin).
+    """
+    d_spin, d_fine, d_hold = WAIT_US_REALTIME if realtime else WAIT_US_NORMAL
+    spin = d_spin if spin_us is None else spin_us
+    fine = min(spin, d_fine if fine_us is None else fine_us)
+    hold = min(fine, d_hold if hold_us is None else hold_us)
+    return MonotonicClock(spin_s=spin * 1e-6, fine_s=fine * 1e-6, hold_s=hold * 1e-6)
+
+
+def prepare_sender_thread(realtime: int | None) -> None:
+    """Set up the calling (sending) thread: ``SCHED_FIFO`` at ``realtime`` if given, and a
+    1 ns timer slack either way (what the benchmark also does for bench).
+
+    :raises ParameterError: ``realtime`` given but not permitted.
+    """
+    if realtime is not None:
+        set_realtime(realtime)
+    set_timer_slack(1)
 
 
 def _speed(text: str) -> float:
@@ -111,8 +144,15 @@ def add_subparser(sub) -> None:
     f.add_argument("--realtime", type=int, nargs="?", const=50, default=None, metavar="PRIO",
                    help="send from a SCHED_FIFO real-time thread (priority PRIO, default 50; needs root or "
                    "CAP_SYS_NICE): much lower lateness on a busy machine")
-    f.add_argument("--spin-us", type=_nonneg, default=DEFAULT_SPIN_US, metavar="US",
-                   help=f"busy-wait this long before each deadline instead of sleeping (default {DEFAULT_SPIN_US:g} µs)")
+    f.add_argument("--spin-us", type=_nonneg, default=None, metavar="US",
+                   help="stop sleeping this long before each deadline and spin (default %g µs, %g with --realtime)"
+                   % (WAIT_US_NORMAL[0], WAIT_US_REALTIME[0]))
+    f.add_argument("--fine-us", type=_nonneg, default=None, metavar="US",
+                   help="of the spin, the last US µs yield with sched_yield; before that the sender naps with "
+                   "sleep(0) (default %g µs, %g with --realtime)" % (WAIT_US_NORMAL[1], WAIT_US_REALTIME[1]))
+    f.add_argument("--hold-us", type=_nonneg, default=None, metavar="US",
+                   help="of the spin, the last US µs keep the GIL, so no other thread of the process holds it at "
+                   "the deadline (default %g µs, %g with --realtime)" % (WAIT_US_NORMAL[2], WAIT_US_REALTIME[2]))
     o = p.add_argument_group("output")
     o.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     o.add_argument("--stats-json", metavar="PATH", help="write the summary figures as JSON to PATH")
@@ -341,9 +381,8 @@ def run(args: argparse.Namespace) -> int:
         progress = _Progress(args.speed) if show else None
         if progress is not None:
             progress.paused = pause
-        if args.realtime is not None:
-            set_realtime(args.realtime)
-        clock = MonotonicClock(spin_s=args.spin_us * 1e-6)
+        prepare_sender_thread(args.realtime)
+        clock = replay_clock(args.realtime is not None, args.spin_us, args.fine_us, args.hold_us)
         replayer = Replayer(sources, buses, clock, options, on_progress=progress.update if progress else None)
         error: BenchError | None = None
         with _signals(stop, pause), _Keys(pause, stop), (progress or contextlib.nullcontext()):
