@@ -208,6 +208,8 @@ class RealtimeEstimator:
             self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r,
                                                    engine_inertia_kgm2=inertia.drive_kgm2)
         self.trans_eff_diesel = getattr(profile, "trans_eff", None) if self.kind == "diesel" else None
+        self.j_gearbox_in = inertia.gearbox_input_kgm2 if self.kind == "diesel" else 0.0
+        self._w_wheel_prev = 0.0
         #: diesel: online self-calibration of the ECM torque's gain from the declutched engine
         self.engine_calibrator = None
         self._eng_cal_rx = None
@@ -304,7 +306,7 @@ class RealtimeEstimator:
                     t_rx = self.rx_s.get("engine_torque")
                     if t_rx is not None and t_rx != self._eng_cal_rx and rpm is not None:
                         self._eng_cal_rx = t_rx
-                        ecal.add(t_rx, clutch, self.value["engine_torque"] / self.torque_gain, rpm)
+                        ecal.add(t_rx, clutch, self.value["engine_torque"] / self.torque_gain, rpm, v_raw * 3.6)
                     if ecal.gain is not None:
                         k = ecal.gain
                         sig = sig / k
@@ -315,10 +317,15 @@ class RealtimeEstimator:
             eff = self.trans_eff_diesel
             if eff:
                 t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff
-            if self.gearbox_drag is not None and self.corrector is not None and turning:
+            if self.corrector is not None:
                 ratio = self.corrector.ratio_used
-                if ratio > 0.0:
+                if self.gearbox_drag is not None and turning and ratio > 0.0:
                     t_prop -= self.gearbox_drag.at(w_wheel * ratio) * ratio
+                if self.j_gearbox_in:
+                    # see bench.forces: the input shaft's share of the car's acceleration, before the filter
+                    if self._primed:
+                        t_prop -= self.j_gearbox_in * ratio * ratio * (w_wheel - self._w_wheel_prev) * self.rate_hz
+            self._w_wheel_prev = w_wheel
         if self.drag is not None and turning:
             t_prop -= self.drag.at(w_wheel)  # the logged car's own driveline drag is no road load
 

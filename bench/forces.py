@@ -221,7 +221,9 @@ class EngineGainCalibrator:
     ``J_e·α`` against ``T`` over the samples with the clutch surely open is ``1/k`` (the offset
     ``b`` drops out). The pedal switch is "rough" (thesis 4.3.1): it reads pressed through part
     of the bite point, so only samples ``pre_s`` after the switch closed and ``post_s`` before it
-    opens again count (a launch slips for ≈ 0.45 s with the switch still pressed). Torque and
+    opens again count, and none once the car has stood still during the press (a launch from
+    standstill slips for seconds with the switch still pressed: the driver holds the pedal at
+    the bite point; the samples before the stop, coasting in, are kept). Torque and
     speed are averaged over ``window`` consecutive frames (centred) before ``α`` is taken as
     the central difference, which keeps the noise of the torque signal (the regressor) from
     biasing the slope. :meth:`add` is the causal form (a sample is used once ``post_s`` of
@@ -229,9 +231,14 @@ class EngineGainCalibrator:
 
     :param j_engine_kgm2: crank + flywheel inertia of the logged engine [kg·m²] (the gain is as
         accurate as this figure).
+    :param pre_s: skip this long after the switch closes: a slow press (0.3 s pedal travel) takes
+        ≈ 0.1 s from the switch point through the bite zone, plus the engine's torque response
+        to the lifted throttle and the averaging window.
+    :param post_s: skip this long before the switch opens: a slow release (0.6 s) grips ≈ 0.2 s
+        before the switch opens, a hesitant one longer.
     """
 
-    def __init__(self, j_engine_kgm2: float, *, pre_s: float = 0.15, post_s: float = 0.6, window: int = 5,
+    def __init__(self, j_engine_kgm2: float, *, pre_s: float = 0.25, post_s: float = 0.6, window: int = 5,
                  min_samples: int = 300, gain_range: tuple[float, float] = (0.9, 1.1)) -> None:
         if not j_engine_kgm2 > 0:
             raise ParameterError(f"engine inertia must be > 0 for the gain calibration (got {j_engine_kgm2})")
@@ -244,6 +251,8 @@ class EngineGainCalibrator:
         self._next = 0
         self._t_press = 0.0
         self._trimmed = False
+        self._stood = False
+        self.stop_kmh = 2.0
         self.n = 0
         self.gain: float | None = None
 
@@ -264,13 +273,21 @@ class EngineGainCalibrator:
                 if self.gain_range[0] <= k <= self.gain_range[1]:
                     self.gain = k
 
-    def add(self, t_s: float, clutch_pressed: bool, torque_nm: float, engine_rpm: float) -> None:
-        """One ECM frame's torque and engine speed at ``t_s`` [s], with the clutch switch's state."""
+    def add(self, t_s: float, clutch_pressed: bool, torque_nm: float, engine_rpm: float,
+            speed_kmh: float | None = None) -> None:
+        """One ECM frame's torque and engine speed at ``t_s`` [s], with the clutch switch's state
+        and the vehicle speed [km/h] (None: not known, never standing)."""
         buf = self._buf
         if not clutch_pressed:
             buf.clear()
             self._next = 0
             self._trimmed = False
+            self._stood = False
+            return
+        if self._stood:
+            return
+        if speed_kmh is not None and speed_kmh < self.stop_kmh:
+            self._stood = True
             return
         if not buf:
             self._t_press = t_s
@@ -294,8 +311,11 @@ class EngineGainCalibrator:
             self._next -= drop
             self._trimmed = True
 
-    def fit(self, t_s, clutch_pressed, torque_nm, engine_rpm) -> dict:
-        """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures."""
+    def fit(self, t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh=None) -> dict:
+        """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures.
+
+        ``speed_kmh``: the vehicle speed at the same instants (None: never standing).
+        """
         t = np.asarray(t_s, dtype=np.float64)
         cs = np.asarray(clutch_pressed, dtype=bool)
         tq = np.asarray(torque_nm, dtype=np.float64)
@@ -312,9 +332,14 @@ class EngineGainCalibrator:
         starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
         sel = np.zeros(n, dtype=bool)
         h = self.window // 2
+        stood = np.zeros(n, dtype=bool) if speed_kmh is None else np.asarray(speed_kmh, dtype=np.float64) < self.stop_kmh
         for a, b in zip(starts, ends):
-            ii = np.arange(a, b + 1)
-            ok = (t[ii] - t[a] >= self.pre_s) & (t[b] - t[ii] >= self.post_s) & (ii - h - 1 >= a) & (ii + h + 1 <= b)
+            stop = np.flatnonzero(stood[a:b + 1])
+            last = b if len(stop) == 0 else a + int(stop[0]) - 1  # the last sample before the car stood
+            if last < a:
+                continue
+            ii = np.arange(a, last + 1)
+            ok = (t[ii] - t[a] >= self.pre_s) & (t[last] - t[ii] >= self.post_s) & (ii - h - 1 >= a) & (ii + h + 1 <= last)
             sel[ii[ok]] = True
         out = {"samples": int(np.count_nonzero(sel)), "clutch_open_s": round(float(np.count_nonzero(sel)) * (
             float(np.median(np.diff(t))) if n > 1 else 0.0), 1), "j_engine_kgm2": self.j}
@@ -772,7 +797,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
             if self_calibrate and inertia.drive_kgm2 > 0 and all(r in series for r in ("engine_torque", "engine_speed", "clutch")):
                 te = series["engine_torque"]
                 fit = EngineGainCalibrator(inertia.drive_kgm2).fit(
-                    te.t_s, _hold(series["clutch"], te.t_s) >= 0.5, te.values / gain, _interp(series["engine_speed"], te.t_s))
+                    te.t_s, _hold(series["clutch"], te.t_s) >= 0.5, te.values / gain, _interp(series["engine_speed"], te.t_s),
+                    _interp(series["speed"], te.t_s))
                 notes["engine_gain_self_calibration"] = fit
                 if fit["gain"] is not None:
                     k_cal = fit["gain"]
@@ -799,6 +825,11 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
             t_gb = np.where((ratio > 0) & turning, gb.over(w_wheel * ratio) * ratio, 0.0)
             t_prop_raw = t_prop_raw - t_gb
             notes["gearbox_drag_mean_nm"] = round(float(np.mean(t_gb[turning])), 3) if np.any(turning) else 0.0
+        if inertia.gearbox_input_kgm2 and diesel_state is not None:
+            # the torque that spins the input shaft up with the car never reaches the road: taken off
+            # T_prop before the filter (ratio steps at shifts, so not as a constant mass)
+            dw_dt = np.gradient(speed_mps_raw, dt_s) / r
+            t_prop_raw = t_prop_raw - inertia.gearbox_input_kgm2 * ratio * ratio * dw_dt
     drag = getattr(profile, "driveline_drag", None)
     if drag is not None:
         # drag downstream of the torque signal (axle, reduction spin losses): the logged car's,
@@ -883,6 +914,9 @@ class DriveInertia:
 
     wheels_kgm2: float = 0.0
     drive_kgm2: float = 0.0
+    #: diesel: gearbox input shaft with the clutch disc, spun with the wheels through the engaged
+    #: gear whatever the clutch does: adds ``J·(G/r)²`` to the mass while gear ``G`` is in
+    gearbox_input_kgm2: float = 0.0
 
 
 def _range_nm(profile, role: str) -> float:

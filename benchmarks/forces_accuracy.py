@@ -52,9 +52,11 @@ from bench.rls import run_on_trace  # noqa: E402
 #: Rotating inertias of the logged cars [kg m^2]. Electric: Brusa HSM1 rotor 0.035 + reduction
 #: input 0.006 (plants/components/brusa_hsm1_motor.yaml, c30e_reduction.yaml); wheels: four
 #: 205/55R16 wheels with tyres, 0.9 each. Diesel: crankshaft + dual-mass flywheel of a 1.6 l
-#: diesel, 0.20 (typical value); wheels 0.9 each. These are also the truth model's values, so
+#: diesel, 0.20 (typical value); four 195/45R15 wheels with tyres, 0.75 each; gearbox input
+#: shaft with the clutch disc 0.015 (typical value). These are also the truth model's values, so
 #: the figures show the method's error given the right vehicle data, like the profile's mass.
-INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.6, 0.20)}
+#: (Until 2026-12-15 the diesel's wheels were given as 3.6, the EV's figure; the truth's are 3.0.)
+INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.0, 0.20, 0.015)}
 DRIVES = ("S", "S1", "S2", "N", "N1", "N2")
 
 

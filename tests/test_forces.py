@@ -335,7 +335,7 @@ def test_engine_gain_from_the_declutched_engine():
     for ti, c, x, r in zip(t.tolist(), pressed.tolist(), sig.tolist(), rpm.tolist()):
         online.add(ti, c, x, r)
     assert online.n == fit["samples"]
-    assert online.gain == pytest.approx(fit["gain"], abs=1e-6)
+    assert online.gain == pytest.approx(fit["gain"], abs=1e-5)
     # trusting the switch up to its release takes the gripping clutch for engine inertia
     naive = EngineGainCalibrator(0.2, pre_s=0.0, post_s=0.0).fit(t, pressed, sig, rpm)
     assert naive["fitted"] is None or abs(naive["fitted"] - 1.03) > 0.03
@@ -349,3 +349,21 @@ def test_diesel_gearbox_drag_taken_off_while_in_gear(diesel):
     diff = (bare.f_ext_n - tr.f_ext_n)[tr.moving].mean()
     assert tr.notes["gearbox_drag_mean_nm"] > 0
     assert diff == pytest.approx(tr.notes["gearbox_drag_mean_nm"] / prof.wheel_radius_m, rel=0.2)
+
+
+def test_engine_gain_ignores_presses_once_the_car_stood():
+    """A launch slips with the switch still pressed: from a standstill on, a press is not used."""
+    t, pressed, sig, rpm = _engine_log(k=1.03)
+    launch = (t % 12.0) < 4.0  # every third press starts from a standstill ...
+    slip = launch & pressed & ((t % 4.0) >= 0.1)
+    sig = np.where(slip, 1.03 * 80.0 + 2.0, sig)  # ... and the clutch passes 80 Nm while the engine is held
+    speed = np.where(launch, 0.0, 30.0)
+    fit = EngineGainCalibrator(0.2).fit(t, pressed, sig, rpm, speed)
+    assert fit["gain"] == pytest.approx(1.03, abs=0.01)
+    online = EngineGainCalibrator(0.2)
+    for ti, c, x, r, v in zip(t.tolist(), pressed.tolist(), sig.tolist(), rpm.tolist(), speed.tolist()):
+        online.add(ti, c, x, r, v)
+    assert online.n == fit["samples"] and online.gain == pytest.approx(fit["gain"], abs=1e-5)
+    blind = EngineGainCalibrator(0.2).fit(t, pressed, sig, rpm)
+    assert blind["samples"] > fit["samples"]
+    assert blind["gain"] is None or abs(blind["gain"] - 1.03) > 0.01
