@@ -45,19 +45,28 @@ class BatchResult:
         return 100.0 * np.abs(e["batt_chem_j"] + e["fuel_j"] - out) / np.where(gross > 0, gross, 1.0)
 
 
-class _Lut:
-    """Uniform-grid lookups of one or more tables sharing a grid, for N variants at once.
+try:  # the clip ufunc itself: np.clip's Python wrapper costs more than the clipping on 1,000 numbers
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - other numpy layouts
+    _clip = np.clip
 
-    Each distinct table is stored as cell coefficients, one row per cell: 1-D ``(v[i], v[i+1]−v[i])``
-    (plus a last row ``(v[n−1], 0)``, so the upper clamp is exact), 2-D ``(z00, z01−z00, z10, z11−z10)``
-    at row ``i·ny + j``; one ``take`` then fetches a cell's four numbers, and the interpolation is
-    the scalar kernel's expression (:func:`bench.plant.kernel._l1` / ``_l2``) on the same operands.
-    Tables of the ``kinds`` share the cell index (computed once); kind ``q`` of variant ``n`` is at
-    row offset ``off[q][n]``. Variants with equal tables share rows (they stay in cache).
+
+class _Lut:
+    """Uniform-grid lookups of one or two tables sharing a grid, for N variants at once.
+
+    A table is stored as cell coefficients, one row per cell: 1-D ``(v[i], v[i+1]−v[i])`` (plus a
+    last row ``(v[n−1], 0)``, so the upper clamp is exact), 2-D ``(z00, z01−z00, z10, z11−z10)`` at
+    row ``i·ny + j``; one ``take`` fetches a cell's numbers and the interpolation is the scalar
+    kernel's expression (:func:`bench.plant.kernel._l1` / ``_l2``) on the same operands, so the
+    results are the same to the last bit. The kinds share the cell index (computed once).
+    ``paired``: both kinds are needed at once (losses of motor and inverter): a row holds both
+    tables' cells and ``off[0]`` is each variant's first row; else (traction or regeneration
+    torque, picked per variant) each kind has its rows and ``off[q]``. Equal tables share rows.
     """
 
-    def __init__(self, kinds: list[list[tuple]], dim: int) -> None:
+    def __init__(self, kinds: list[list[tuple]], dim: int, paired: bool = False) -> None:
         self.dim = dim
+        self.w = 2 * dim  # coefficients per cell and table
         if dim == 1:
             self.x0, self.ix, self.nx = kinds[0][0][:3]
             self.hi_x = float(self.nx - 1)
@@ -67,30 +76,30 @@ class _Lut:
             self.hi_x = self.nx - 1.000000001  # the scalar kernel's clamp
             self.hi_y = self.ny - 1.000000001
             cells = self.nx * self.ny
-        by_id: dict[int, int] = {}  # equal tables are usually one object (the uniform-grid cache)
+        # per kind: smallest and largest value over the variants' tables
+        ext = {id(t[-1]): t[-1] for kind in kinds for t in kind}
+        ext = {k: (min(v), max(v)) for k, v in ext.items()}
+        self.lo = [min(ext[id(t[-1])][0] for t in kind) for kind in kinds]
+        self.hi = [max(ext[id(t[-1])][1] for t in kind) for kind in kinds]
+        groups = [list(zip(*kinds))] if paired else [[(t,) for t in kind] for kind in kinds]
+        by_id: dict[tuple, int] = {}  # equal tables are usually one object (the uniform-grid cache)
         ids: dict[tuple, int] = {}
-        rows, ext = [], []
+        rows = []
         self.off = []
-        self.lo, self.hi = [], []  # per kind: smallest and largest table value over the variants
-        for kind in kinds:
-            off = np.empty(len(kind), dtype=np.intp)
-            lo, hi = np.inf, -np.inf
-            for n, t in enumerate(kind):
-                vals = t[-1]
-                q = by_id.get(id(vals))
+        for group in groups:
+            off = np.empty(len(group), dtype=np.intp)
+            for n, tabs in enumerate(group):
+                key = tuple(id(t[-1]) for t in tabs)
+                q = by_id.get(key)
                 if q is None:
+                    vals = tuple(t[-1] for t in tabs)
                     q = ids.get(vals)
                     if q is None:
                         q = ids[vals] = len(rows)
-                        a = np.asarray(vals, dtype=float)
-                        rows.append(self._cells(a))
-                        ext.append((float(a.min()), float(a.max())))
-                    by_id[id(vals)] = q
+                        rows.append(np.hstack([self._cells(np.asarray(v, dtype=float)) for v in vals]))
+                    by_id[key] = q
                 off[n] = q * cells
-                lo, hi = min(lo, ext[q][0]), max(hi, ext[q][1])
             self.off.append(off)
-            self.lo.append(lo)
-            self.hi.append(hi)
         self.c = np.concatenate(rows)
 
     def _cells(self, v: np.ndarray) -> np.ndarray:
@@ -107,17 +116,17 @@ class _Lut:
         c[:-1, :-1, 3] = z[1:, 1:] - z[1:, :-1]
         return c.reshape(-1, 4)
 
-    def index(self, x, y=None):
+    def index(self, x, y=None) -> tuple:
         """Cell row (without the table offset) and fractions: ``(k, fx)`` in 1-D, ``(k, fx, fy)`` in 2-D."""
         if self.x0 != 0.0:
             fx = x - self.x0
             fx *= self.ix
         else:
             fx = x * self.ix
-        np.maximum(fx, 0.0, out=fx)
-        np.minimum(fx, self.hi_x, out=fx)
-        i = fx.astype(np.intp)
+        _clip(fx, 0.0, self.hi_x, out=fx)
+        i = np.floor(fx)
         fx -= i
+        i = i.astype(np.intp)
         if self.dim == 1:
             return i, fx
         if self.y0 != 0.0:
@@ -125,38 +134,72 @@ class _Lut:
             fy *= self.iy
         else:
             fy = y * self.iy
-        np.maximum(fy, 0.0, out=fy)
-        np.minimum(fy, self.hi_y, out=fy)
-        j = fy.astype(np.intp)
+        _clip(fy, 0.0, self.hi_y, out=fy)
+        j = np.floor(fy)
         fy -= j
         i *= self.ny
-        i += j
+        i += j.astype(np.intp)
         return i, fx, fy
 
-    def value(self, k, fx, fy=None, out=None):
-        """Interpolated values at cell rows ``k`` (offset included) and fractions ``fx`` (, ``fy``)."""
+    def values(self, k, fx, fy=None, outs=(None, None)) -> list:
+        """Interpolated values of every table in a row (one per kind if paired) at rows ``k``."""
         z = self.c.take(k, axis=0)
-        if self.dim == 1:
-            return np.add(z[:, 0], np.multiply(fx, z[:, 1]), out=out)
-        lo = z[:, 1] * fy
-        lo += z[:, 0]
-        hi = z[:, 3] * fy
-        hi += z[:, 2]
-        hi -= lo
-        hi *= fx
-        return np.add(lo, hi, out=out)
+        res = []
+        for q in range(z.shape[1] // self.w):
+            c = q * self.w
+            if self.dim == 1:
+                res.append(np.add(z[:, c], np.multiply(fx, z[:, c + 1]), out=outs[q]))
+                continue
+            lo = z[:, c + 1] * fy
+            lo += z[:, c]
+            hi = z[:, c + 3] * fy
+            hi += z[:, c + 2]
+            hi -= lo
+            hi *= fx
+            res.append(np.add(lo, hi, out=outs[q]))
+        return res
+
+    def at(self, off, x, y=None, outs=(None, None)) -> list:
+        """:meth:`values` at ``x`` (, ``y``) for table rows ``off`` (one entry per variant)."""
+        idx = self.index(x, y)
+        k = idx[0]
+        k += off
+        return self.values(*idx, outs=outs)
 
 
-def _luts(pks, a: str, b: str, dim: int) -> tuple:
-    """One :class:`_Lut` for tables ``a`` and ``b`` if they share a grid, else one each."""
+def _luts(pks, a: str, b: str, dim: int, paired: bool) -> tuple:
+    """Tables ``a`` and ``b`` of every variant: one :class:`_Lut` if they share a grid, else one each.
+
+    :raises ParameterError: the variants' ``a`` (or ``b``) tables have different grids.
+    """
     ta = [getattr(pk, a) for pk in pks]
     tb = [getattr(pk, b) for pk in pks]
     for name, tabs in ((a, ta), (b, tb)):
         if len({t[:-1] for t in tabs}) != 1:
             raise ParameterError(f"batch: variants use different '{name}' table grids; simulate them in separate batches")
     if ta[0][:-1] == tb[0][:-1]:
-        return (_Lut([ta, tb], dim),)
+        return (_Lut([ta, tb], dim, paired),)
     return _Lut([ta], dim), _Lut([tb], dim)
+
+
+def _pick(luts: tuple, pos, x, y=None):
+    """Table ``a`` where ``pos``, else ``b`` (see :func:`_luts`), at ``x`` (, ``y``)."""
+    if len(luts) == 1:
+        lut = luts[0]
+        return lut.at(np.where(pos, lut.off[0], lut.off[1]), x, y)[0]
+    return np.where(pos, luts[0].at(luts[0].off[0], x, y)[0], luts[1].at(luts[1].off[0], x, y)[0])
+
+
+def _both(luts: tuple, x, y=None, outs=(None, None), sel=None) -> list:
+    """Tables ``a`` and ``b`` (see :func:`_luts`) at ``x`` (, ``y``), of variants ``sel`` (default all)."""
+    if len(luts) == 1:
+        off = luts[0].off[0]
+        return luts[0].at(off if sel is None else off[sel], x, y, outs)
+    res = []
+    for lut, out in zip(luts, outs):
+        off = lut.off[0]
+        res += lut.at(off if sel is None else off[sel], x, y, (out,))
+    return res
 
 
 def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
@@ -175,7 +218,8 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
         return _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial)
     if engine != "numpy":
         raise ParameterError(f"batch: engine must be 'numpy' or 'numba' (got {engine!r})")
-    pks = [kernel.pack(p) for p in variants]
+    packed: dict[int, kernel.Packed] = {}  # a variant listed several times is packed once
+    pks = [packed[id(p)] if id(p) in packed else packed.setdefault(id(p), kernel.pack(p)) for p in variants]
     soc = np.array([p.battery.soc_initial for p in variants], dtype=float)
     if soc_initial is not None:
         soc = np.broadcast_to(np.asarray(soc_initial, dtype=float), (len(pks),)).copy()
@@ -215,10 +259,10 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     # lookups: maximum torque (traction | regeneration) on (motor speed, battery voltage),
     # power limit (discharge | charge) on SOC, losses (motor, inverter) on (torque, speed),
     # transmission efficiency and drag torque on wheel speed
-    lt = _luts(pks, "ttrac", "treg", 2)
-    lp = _luts(pks, "pdis", "pchg", 1)
-    ll = _luts(pks, "lmot", "linv", 2)
-    lw = _luts(pks, "eta", "drag", 1)
+    lt = _luts(pks, "ttrac", "treg", 2, False)
+    lp = _luts(pks, "pdis", "pchg", 1, False)
+    ll = _luts(pks, "lmot", "linv", 2, True)
+    lw = _luts(pks, "eta", "drag", 1, True)
     # the loss at the step start matters only where the torque might exceed the power limit: a bound
     # (motor + inverter loss lies between the sums of the maps' extremes; a margin for rounding)
     l_hi = sum(h for x in ll for h in x.hi)
@@ -241,8 +285,9 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     sq_err = np.zeros(N)
     n = int(round((vr_in.size - 1) * dt_in / dt))
     last = vr_in.size - 1
+    inv_dt_in = 1.0 / dt_in
     for k in range(n):
-        f = k * dt / dt_in
+        f = (k * dt) * inv_dt_in  # as the scalar kernel, to the bit
         i = int(f)
         if i >= last:
             vr, fe, ia = vr_in[last], fe_in[last], ia_in[last]
@@ -256,8 +301,7 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         err *= inv_r
         u = kp * err
         u += integ
-        us = np.maximum(u, -1.0)
-        np.minimum(us, 1.0, out=us)
+        us = _clip(u, -1.0, 1.0)
         grow = us == u
         u *= err
         grow |= u < 0.0
@@ -276,23 +320,11 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
             on_steps += gen_on
         p_aux = vb * ia
         pos = us > 0.0
-        s = np.where(pos, 1.0, -1.0)
+        s = np.copysign(1.0, us)  # us == ±0 gives zero torque on either path
         # maximum torque (traction or regeneration table by the sign)
-        if len(lt) == 1:
-            kk, fx, fy = lt[0].index(wm, vb)
-            kk += np.where(pos, lt[0].off[0], lt[0].off[1])
-            t_max = lt[0].value(kk, fx, fy)
-        else:
-            t_max = np.where(pos, lt[0].value(*_off(lt[0].index(wm, vb), lt[0].off[0])),
-                             lt[1].value(*_off(lt[1].index(wm, vb), lt[1].off[0])))
+        t_max = _pick(lt, pos, wm, vb)
         # battery power limit at the terminals: discharge (traction) or charge (regeneration)
-        if len(lp) == 1:
-            kk, fx = lp[0].index(soc)
-            kk += np.where(pos, lp[0].off[0], lp[0].off[1])
-            p_lim = lp[0].value(kk, fx)
-        else:
-            p_lim = np.where(pos, lp[0].value(*_off(lp[0].index(soc), lp[0].off[0])),
-                             lp[1].value(*_off(lp[1].index(soc), lp[1].off[0])))
+        p_lim = _pick(lp, pos, soc)
         x = vb * np.where(pos, i_dis_max, i_chg_max)
         np.minimum(p_lim, x, out=p_lim)
         p_lim *= np.where(pos, soc > soc_min, soc < soc_max)
@@ -304,12 +336,10 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         drive &= pos
         # regeneration: pedal fraction (−0.5..0 scaled, beyond full) × SOC factor × low-speed fade
         us2 = us * 2.0
-        sc = np.minimum(us2, 0.0)
-        np.maximum(sc, -1.0, out=sc)
+        sc = _clip(us2, -1.0, 0.0)
         fac = regen_none - soc
         fac *= regen_span
-        np.minimum(fac, 1.0, out=fac)
-        np.maximum(fac, 0.0, out=fac)
+        _clip(fac, 0.0, 1.0, out=fac)
         fac *= np.fmin(wm / w_cut, 1.0)
         sc *= fac
         tm = np.where(drive, us, sc)
@@ -328,25 +358,19 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         np.maximum(fb, 0.0, out=fb)
         fb *= f_brake_max
         # transmission and chassis
-        if len(lw) == 1:
-            kk, fx = lw[0].index(ww)
-            eta = lw[0].value(kk + lw[0].off[0], fx)
-            kk += lw[0].off[1]
-            drag = lw[0].value(kk, fx)
-        else:
-            eta = lw[0].value(*_off(lw[0].index(ww), lw[0].off[0]))
-            drag = lw[1].value(*_off(lw[1].index(ww), lw[1].off[0]))
+        eta, drag = _both(lw, ww)
         tr = tm * ratio
         t_w = np.where(tm >= 0.0, tr * eta, tr / eta)
         f_drive = t_w * inv_r
-        moving = v > 0.0
         f_drag = drag
         f_drag *= inv_r
-        f_drag *= moving
         fd = f_drive - fe
-        hold = fd > fb  # at standstill the brakes only hold (below), they do no work
-        hold |= moving
-        fb *= hold
+        moving = v > 0.0
+        if not moving.all():
+            f_drag *= moving
+            hold = fd > fb  # at standstill the brakes only hold (below), they do no work
+            hold |= moving
+            fb *= hold
         f_oth = fd
         f_oth -= f_drag
         v1 = f_oth - fb
@@ -362,7 +386,7 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         wwm = vm * inv_r
         wmm = wwm * ratio
         # losses over the step at the mid-step speed
-        lm, li = _losses(ll, tm, wmm, w_mot, w_inv)
+        lm, li = _both(ll, tm, wmm, (w_mot, w_inv))
         cut = wmm >= w_cut
         lm *= cut
         li *= cut
@@ -419,29 +443,6 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
                        speed_rms_kmh=np.sqrt(sq_err / max(n, 1)) * 3.6, n_steps=n, dt_s=dt_s)
 
 
-def _off(idx: tuple, off) -> tuple:
-    """``(k, fx[, fy])`` with the table offset added to ``k``."""
-    return (idx[0] + off,) + idx[1:]
-
-
-def _losses(ll: tuple, tm, w, out_m=None, out_i=None, off=None) -> tuple:
-    """Motor and inverter loss [W] at torque ``tm`` and speed ``w`` (rows ``off`` of the variants, or all)."""
-    if len(ll) == 1:
-        lut = ll[0]
-        kk, fx, fy = lut.index(tm, w)
-        om, oi = lut.off
-        if off is not None:
-            om, oi = om[off], oi[off]
-        lm = lut.value(kk + om, fx, fy, out=out_m)
-        kk += oi
-        return lm, lut.value(kk, fx, fy, out=out_i)
-    om, oi = ll[0].off[0], ll[1].off[0]
-    if off is not None:
-        om, oi = om[off], oi[off]
-    return (ll[0].value(*_off(ll[0].index(tm, w), om), out=out_m),
-            ll[1].value(*_off(ll[1].index(tm, w), oi), out=out_i))
-
-
 def _limit(idx, tm, wm, s, p_av, w_cut, ll) -> None:
     """Cap the torque ``tm`` (in place, variants ``idx``) so the DC power with losses stays within ``p_av``.
 
@@ -452,7 +453,7 @@ def _limit(idx, tm, wm, s, p_av, w_cut, ll) -> None:
     w = wm[idx]
     ss = s[idx]
     pa = p_av[idx]
-    lm, li = _losses(ll, t, w, off=idx)
+    lm, li = _both(ll, t, w, sel=idx)
     loss = lm + li
     loss *= w >= w_cut[idx]
     x = t * w
