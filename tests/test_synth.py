@@ -11,9 +11,11 @@ import pytest
 
 from bench.cli import main
 from bench.synth.canwriter import pack
-from bench.synth.diesel import bsfc_g_per_kwh
+from bench.synth.diesel import RPM, DieselTruth, bsfc_g_per_kwh
 from bench.synth.drive import DriveSpec, synthesize, write_drive
+from bench.synth.driver import HumanDriver
 from bench.synth.route import get_route
+from bench.synth.weather import draw_weather
 
 EL = DriveSpec("city", None, "electric", 11, "2013-04-09T08:00:00Z", 0.8)
 DI = DriveSpec("city", None, "diesel", 12, "2013-04-11T07:30:00Z")
@@ -166,3 +168,42 @@ def test_cli_writes_blf_and_truth(tmp_path, capsys):
     assert (tmp_path / "h.truth.json").exists() and (tmp_path / "h.truth.npz").exists()
     ids = {m.arbitration_id for m in can.BLFReader(str(out))}
     assert {0x500, 0x501, 0x502} <= ids
+
+
+def _diesel_run(seed: int, km: float) -> tuple[DieselTruth, dict]:
+    route = get_route("city").truncated(km * 1000)
+    car = DieselTruth(route, draw_weather(np.random.default_rng([seed, 1])), np.random.default_rng([seed, 3]))
+    driver = HumanDriver(route, np.random.default_rng([seed, 2]), car.body.mass_kg, car.feel, dt_s=2 * car.dt)
+    return car, car.run(driver)
+
+
+def test_diesel_launch_slips_the_clutch_at_the_drivers_acceleration():
+    """Regression (issue #5): launches let the clutch out on a fixed 1.3 s ramp, 0-21 km/h at 5-12 m/s²."""
+    car, h = _diesel_run(13, 1.3)
+    v, a, gear, x, w_e, a_des = h["v"], h["a"], h["gear"], h["clutch_x"], h["w_e"], h["a_des"]
+    a_100ms = np.convolve(a, np.ones(20) / 20, mode="same")
+    launches = 0
+    for j0 in np.flatnonzero((v[1:] > 0) & (v[:-1] == 0)) + 1:
+        j1 = j0
+        while j1 < len(v) and gear[j1] == 1 and v[j1] > 0:
+            j1 += 1
+        if v[j1 - 1] < 5 / 3.6:
+            continue  # the car only twitched at the bite point
+        launches += 1
+        seg = slice(j0, j1)
+        assert a_100ms[seg].max() < 3.0  # a 1.6 l diesel C30 in normal driving
+        slipping = np.flatnonzero((x[seg] > 0.1) & (x[seg] < 0.55))  # between full engagement and the bite
+        assert len(slipping) * car.dt > 1.0  # slipped, not dumped
+        sl = j0 + slipping
+        assert 0.6 * a_des[sl].mean() < a[sl].mean() < 1.3 * a_des[sl].mean()
+        assert w_e[seg].min() * RPM > 900  # held up with the throttle, never bogged towards a stall
+    assert launches >= 3
+    assert abs(car.balance()["residual_rel"]) < 1e-4
+
+
+def test_diesel_truth_is_deterministic():
+    h1 = _diesel_run(5, 0.25)[1]
+    h2 = _diesel_run(5, 0.25)[1]
+    assert h1.keys() == h2.keys()
+    for k in h1:
+        np.testing.assert_array_equal(h1[k], h2[k])

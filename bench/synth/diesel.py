@@ -18,8 +18,13 @@ Models:
   input-shaft inertia 0.015 kg·m², synchroniser losses on gear selection;
 - the driver's shifts (up at 1900-2500 rpm when accelerating, cruise in the highest gear
   above 1250 rpm, down under 1050-1250 rpm, clutch in 0.15-0.3 s, lever 0.25-0.5 s, clutch out
-  0.3-0.6 s, throttle lifted while shifting; clutch in and neutral when stopping, a slipping
-  launch in first);
+  0.3-0.6 s, throttle lifted while shifting; clutch in and neutral when stopping);
+- the driver's launch in first (:class:`ClutchLaunch`, style drawn per driver): the clutch
+  pedal let out quickly to where the driver believes the clutch passes the torque for the
+  wanted acceleration (a_des from the driver, plus a guessed road load; a misjudged bite
+  point, a gain error, foot lag and tremor), corrected from the acceleration felt, the
+  engine held at 1050-1450 rpm with the throttle while the clutch slips, and the pedal let
+  fully out once engine and input shaft meet; peak launch accelerations ≈ 1-2.5 m/s²;
 - the ECM's propulsion torque signal (4.7-4.8): its crank-torque estimate (3 % gain
   error, +2 Nm) times ω_ICE/ω_wheel with ω_wheel from the ABS speed (floored at 2 rad/s),
   so it is wrong whenever the clutch slips or is open: negative when the driver lifts
@@ -32,6 +37,7 @@ friction, driveline torsional compliance (shuffle), reverse gear.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -90,10 +96,116 @@ def bsfc_g_per_kwh(w: float, t_brake: float, t_acc: float = 0.0) -> float:
     return fuel_rate_gps(w, t_ind) * 3.6e6 / (t_brake * w)
 
 
+BITE_TRAVEL = 0.55      # clutch pedal travel where the plates start to bite (1 = pressed)
+FULL_TRAVEL = 0.10      # travel below which the clutch is fully engaged
+
+
+def clutch_engagement(x: float) -> float:
+    """Clutch engagement 0..1 (capacity = cap_max · engagement) at pedal travel ``x`` (1 = pressed)."""
+    return min(1.0, max(0.0, (BITE_TRAVEL - x) / (BITE_TRAVEL - FULL_TRAVEL))) ** 1.5
+
+
+@dataclass(frozen=True)
+class LaunchStyle:
+    """How one driver launches the car from standstill (seeded per driver)."""
+
+    rpm_launch: float       # engine speed held with the throttle while the clutch slips [rpm]
+    bite_err: float         # misjudged bite point [pedal travel; + = believed higher than it is]
+    k_torque: float         # gain error of the driver's idea of the clutch torque needed
+    tau_foot_s: float       # clutch-foot lag [s]
+    slip_done_radps: float  # engine − input-shaft slip at which the pedal is let fully out [rad/s]
+    t_out_s: float          # time to let the pedal fully out from there [s]
+    tremor: float           # pedal tremor σ [travel]
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator) -> "LaunchStyle":
+        return cls(rpm_launch=float(rng.uniform(1050, 1450)), bite_err=float(rng.uniform(-0.02, 0.02)),
+                   k_torque=float(rng.uniform(0.85, 1.15)), tau_foot_s=float(rng.uniform(0.12, 0.22)),
+                   slip_done_radps=float(rng.uniform(3.0, 8.0)), t_out_s=float(rng.uniform(0.3, 0.6)),
+                   tremor=float(rng.uniform(0.002, 0.006)))
+
+
+class ClutchLaunch:
+    """The driver's feet on clutch and throttle while launching in first gear.
+
+    The clutch pedal goes quickly (rate-limited, with the foot's lag) to the travel where
+    the driver believes the clutch passes T = k·(m·a + F_res,guess)·r/i (a = the driver's
+    a_des, 0.4-2.5 m/s²; believed engagement curve with a misjudged bite point), a slow trim
+    from the acceleration felt (0.3 s lag) corrects grade and misjudgement, and a pedal
+    tremor (OU, τ 0.3 s) adds the unevenness. The throttle holds the engine at ``rpm_launch``
+    (load it feels plus a proportional correction); the idle governor keeps it from stalling.
+    Once the slip is below ``slip_done_radps`` the pedal is let fully out in ``t_out_s`` with
+    the throttle giving the wanted acceleration through the locked driveline.
+    """
+
+    RATE_OUT = 2.0   # fastest pedal release [travel/s]
+    TAU_FELT_S = 0.3
+    TAU_TREMOR_S = 0.3
+
+    def __init__(self, style: LaunchStyle, rng: np.random.Generator, mass_kg: float, r_m: float,
+                 j_e: float, cap_max_nm: float):
+        self.style, self.rng = style, rng
+        self.m, self.r, self.j_e, self.cap_max = mass_kg, r_m, j_e, cap_max_nm
+        self.start(1.0)
+
+    def start(self, x_now: float) -> None:
+        """A new launch from pedal travel ``x_now``: this launch's own small variation."""
+        st, rng = self.style, self.rng
+        self.k = st.k_torque * float(rng.uniform(0.93, 1.07))
+        self.w_launch = (st.rpm_launch + float(rng.uniform(-60.0, 60.0))) / RPM
+        self.x = x_now
+        self.trim_nm = 0.0
+        self.a_felt = 0.0
+        self.tremor = 0.0
+        self.releasing = False
+        self.rate_out = 0.0
+
+    def step(self, dt: float, a_des: float, v: float, a: float, w_e: float, w_in: float, g_tot: float,
+             t_drag_nm: float, t_max_nm: float, thr_driver: float) -> tuple[float, float]:
+        """One step [s]; returns (pedal travel, throttle 0..1).
+
+        ``t_drag_nm`` = engine friction + accessories, ``t_max_nm`` = full-load + friction
+        (what throttle 1 commands) at ``w_e``; ``thr_driver`` the throttle the driver's usual
+        foot gives (taken over while the pedal is let fully out).
+        """
+        st = self.style
+        a_tgt = min(2.5, max(0.4, a_des))
+        k_r = self.r / g_tot
+        t_ff = self.k * (self.m * a_tgt + 0.013 * self.m * G + 0.35 * v * v) * k_r
+        self.a_felt += (a - self.a_felt) * dt / self.TAU_FELT_S
+        if v > 0.0:  # nothing to feel before the car moves; slow (τ ≈ 3 s): grade and misjudgement
+            self.trim_nm += (a_tgt - self.a_felt) * self.m * k_r * dt / 3.0
+        lim = 0.6 * t_ff + 20.0
+        self.trim_nm = min(lim, max(-lim, self.trim_nm))
+        t_want = max(0.0, t_ff + self.trim_nm)
+        if not self.releasing and w_e - w_in < st.slip_done_radps:
+            self.releasing = True
+            self.x_out = max(self.x, 0.05)
+            self.rate_out = self.x_out / st.t_out_s
+        if self.releasing:
+            self.x = max(0.0, self.x - self.rate_out * dt)
+            t_eng = t_want + self.j_e * a_tgt / k_r          # the engine now accelerates with the car
+            f = 1.0 - self.x / self.x_out                     # hand the throttle back to the driver's usual foot
+            thr = (1.0 - f) * (t_eng + t_drag_nm) / t_max_nm + f * thr_driver
+        else:
+            span = BITE_TRAVEL - FULL_TRAVEL
+            x_cmd = BITE_TRAVEL + st.bite_err - span * (min(t_want, self.cap_max) / self.cap_max) ** (2.0 / 3.0)
+            step = (x_cmd - self.x) * dt / st.tau_foot_s
+            self.x += max(step, -self.RATE_OUT * dt)
+            kt = dt / self.TAU_TREMOR_S
+            self.tremor += -self.tremor * kt + st.tremor * math.sqrt(2.0 * kt) * float(self.rng.standard_normal())
+            x_out = min(1.0, max(0.0, self.x + self.tremor))
+            t_cl = self.cap_max * clutch_engagement(x_out)
+            thr = (t_cl + t_drag_nm) / t_max_nm + (self.w_launch - w_e) * RPM / 1500.0
+            return x_out, min(0.8, max(0.0, thr))
+        return self.x, min(0.8, max(0.0, thr))
+
+
 class DieselTruth:
     """The C30 D2 on ``route`` in ``weather``, driven (and shifted) by a seeded human driver."""
 
     W_IDLE = 800.0 / RPM
+    V_LAUNCH = 1.5  # [m/s] below this, first gear is engaged with a slipping launch (input shaft < idle)
 
     def __init__(self, route: Route, weather: Weather, rng: np.random.Generator,
                  mass_kg: float = 1490.0, r_wheel_m: float = 0.2701):
@@ -106,6 +218,7 @@ class DieselTruth:
         self.dt = DT_S
         self.gear = 0
         self.ratio_now = 0.0
+        self.w_heard = 0.0
 
     def feel(self, f_n: float, v: float):
         """The driver's idea of this car in the current gear."""
@@ -113,8 +226,14 @@ class DieselTruth:
             if self.gear == 0:
                 return 0.15, 0.0
             g = GEARS[self.gear - 1] * FINAL_DRIVE
-            w_e = max(v / self.body.r_wheel_m * g, self.W_IDLE)
-            return min(1.0, f_n * self.body.r_wheel_m / (g * 0.95 * max(t_full_load_nm(w_e), 60.0))), 0.0
+            r = self.body.r_wheel_m
+            w_e = max(self.w_heard if self.w_heard > 0.0 else v / r * g, self.W_IDLE)  # the revs it hears
+            # the car feels heavier in the low gears (engine and input shaft spun up through the ratio)
+            heavy = 1.0 + (self.j_e + self.j_in) * g * g / (r * r * self.body.mass_kg)
+            # throttle 1 commands full load + friction (see run); the driver allows ≈ 8 Nm for the accessories
+            t_fr = t_friction_nm(w_e)
+            t_need = heavy * f_n * r / (g * 0.97) + t_fr + 8.0
+            return min(1.0, t_need / (max(t_full_load_nm(w_e), 60.0) + t_fr)), 0.0
         f_drag = 300.0 if (self.gear and v > 3) else 0.0
         if -f_n <= f_drag:
             return 0.0, 0.0
@@ -137,7 +256,7 @@ class DieselTruth:
         books = Books(TERMS)
         hist = History(("t", "s", "v", "a", "grade", "elev", "headwind", "f_roll", "f_aero", "f_grade", "w_e",
                         "t_crank", "t_est", "prop_trq", "w_wheel", "p_brake", "clutch_sw", "clutch_x", "gear",
-                        "fuel_ul", "thr", "brk", "pedal_pct"))
+                        "fuel_ul", "thr", "brk", "pedal_pct", "a_des"))
         v = s = t = a = 0.0
         w_e = self.W_IDLE
         t_ind = t_friction_nm(w_e) + 5.0
@@ -153,6 +272,8 @@ class DieselTruth:
         fuel_frac_ul = 0.0
         alt_w = float(rng.uniform(350, 600)) / 0.6  # 12 V load through a 60 % efficient alternator
         ac_w = 2500.0 if w.temp_c > 18.0 else 0.0
+        # drawn after the accessory load, so the draws before it are those of the earlier model
+        launch = ClutchLaunch(LaunchStyle.draw(rng), rng, b.mass_kg, r, self.j_e, self.cap_max)
         h0 = route.elevation_at(0.0)
         out = None
         n_max = int(t_max_s / dt)
@@ -160,6 +281,9 @@ class DieselTruth:
         while k < n_max:
             if k % 2 == 0:
                 self.gear = gear if mode in ("drive", "launch") else 0
+                self.w_heard = w_e
+                # the driver adapts the pedal to grade and load only while the driveline answers it
+                driver.adapting = mode in ("drive", "coast_in")
                 out = driver.step(v, a, s)
                 if out.done:
                     break
@@ -178,12 +302,15 @@ class DieselTruth:
                 gear = 0
                 if thr_cmd > 0.0 and not out.holding:
                     gear, mode, mode_t = 1, "launch", 0.0
+                    launch.start(x_clutch)
             elif mode == "launch":
-                x_clutch = max(0.0, 1.0 - mode_t / 1.3)
-                thr_cmd = max(thr_cmd, 0.18) if x_clutch > 0.05 else thr_cmd
+                t_fr = t_friction_nm(w_e)
+                x_clutch, thr_cmd = launch.step(dt, out.a_des_mps2, v, a, w_e, w_in, GEARS[0] * FINAL_DRIVE,
+                                                t_fr + (alt_w + ac_w) / max(w_e, 30.0), t_full_load_nm(w_e) + t_fr,
+                                                thr_cmd)
                 if x_clutch <= 0.0 and locked:
                     mode = "drive"
-                if brk > 0.0 and v < 1.0:
+                if decel:
                     mode, mode_t = "coast_in", 0.0
             elif mode == "drive":
                 x_clutch = 0.0
@@ -224,6 +351,9 @@ class DieselTruth:
                     books.add("synchro", 0.5 * (m_old * v * v - m_new * v_syn * v_syn) / dt, dt)
                     v = v_syn
                     mode, mode_t = "release", 0.0
+                    if gear == 1 and v < self.V_LAUNCH:  # nearly stopped: the engine would stall, slip it
+                        mode = "launch"
+                        launch.start(x_clutch)
             elif mode == "release":
                 x_clutch = max(0.0, 1.0 - mode_t / tr.clutch_out_s)
                 thr_scale = min(1.0, mode_t / tr.clutch_out_s)
@@ -248,7 +378,7 @@ class DieselTruth:
                 locked = False
             g_tot = GEARS[gear - 1] * FINAL_DRIVE if gear else 0.0
             w_in = v / r * g_tot
-            e_cl = min(1.0, max(0.0, (0.55 - x_clutch) / 0.45)) ** 1.5 if gear else 0.0
+            e_cl = clutch_engagement(x_clutch) if gear else 0.0
             cap = self.cap_max * e_cl
             # ---- engine torque
             t_fr = t_friction_nm(w_e)
@@ -338,7 +468,8 @@ class DieselTruth:
                         f_roll=f_roll if v > 0 else 0.0, f_aero=f_aero, f_grade=f_grade, w_e=w_e, t_crank=t_crank,
                         t_est=t_est, prop_trq=prop, w_wheel=v_abs / r, p_brake=p_master,
                         clutch_sw=1.0 if x_clutch > 0.2 else 0.0, clutch_x=x_clutch, gear=float(gear),
-                        fuel_ul=float(fuel_ul_counter), thr=thr, brk=brk, pedal_pct=thr * 100.0)
+                        fuel_ul=float(fuel_ul_counter), thr=thr, brk=brk, pedal_pct=thr * 100.0,
+                        a_des=out.a_des_mps2)
         m_v = b.mass_kg + b.j_wheels_kgm2 / r ** 2 + (self.j_in * (GEARS[gear - 1] * FINAL_DRIVE) ** 2 / r ** 2 if gear else 0.0)
         books.e["kinetic"] = 0.5 * m_v * v * v + 0.5 * self.j_e * (w_e ** 2 - self.W_IDLE ** 2)
         books.e["potential_route"] = b.mass_kg * G * (route.elevation_at(s) - h0)

@@ -107,6 +107,8 @@ class HumanDriver:
         self.foot_busy = 0.0
         self.time = 0.0
         self.start_wait = 2.0
+        #: False while the car cannot answer the pedal (a manual car's launch or shift): no trim then
+        self.adapting = True
 
     @staticmethod
     def _speed_caps(route: Route, rng: np.random.Generator) -> np.ndarray:
@@ -205,7 +207,8 @@ class HumanDriver:
             self._replan(v, s)
         a_des = self.a_plan
         # slow trim from the felt acceleration error (humans adapt to grade and load)
-        self.trim += (a_des - a) * self.mass_guess * dt / 3.0
+        if self.adapting:
+            self.trim += (a_des - a) * self.mass_guess * dt / 3.0
         self.trim *= math.exp(-dt / 20.0)
         self.trim = max(-2500.0, min(2500.0, self.trim))
         f_res_guess = self.t.res_guess_factor * (0.013 * self.mass_guess * G + 0.35 * v * v)
