@@ -5,8 +5,13 @@ Run: ``.venv/bin/python benchmarks/plant_speed.py [--json] [--quick]``
 * ``single_rt_factor``: simulated seconds per CPU second for one 30-minute drive at the real-time
   step (10 ms), :func:`bench.plant.offline.simulate_arrays` (pure Python).
 * ``batch_vehicle_s_per_cpu_s``: vehicle-seconds simulated per CPU second by
-  :func:`bench.plant.batch.simulate_batch` (numpy, N variants of mass and torque scale) at 10 ms,
-  and (``batch_vehicle_s_per_cpu_s_dt100ms``) at 0.1 s, the thesis's log rate.
+  :func:`bench.plant.batch.simulate_batch` at 10 ms (the faster engine: numpy, core dependencies
+  only, or numba if installed); ``batch_numpy_vehicle_s_per_cpu_s`` is the numpy engine's, over
+  ``--batch-n`` variants (default 1,000: 220 distinct plants of mass and torque scale, repeated)
+  on the first ``--batch-seconds`` of UDDS, median of ``--batch-repeats`` runs, setup included;
+  ``batch_numpy_scaling`` the same for each of ``--batch-sizes`` (one run each: how the
+  throughput changes with the batch size, cache effects included); and
+  (``batch_numpy_vehicle_s_per_cpu_s_dt100ms``) at 0.1 s, the thesis's log rate.
 * ``fastsim_vehicle_s_per_cpu_s``: NREL FASTSim 3 (the ``fastsim`` extra) on UDDS with its
   2016 Nissan Leaf at its own 1 s step; its battery energy beside ours on the same trace, our
   C30 Electric drive given the Leaf's road load and mass.
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import threading
@@ -99,7 +105,7 @@ def bench_single(repeats: int) -> dict:
     return out
 
 
-def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "numpy") -> dict:
+def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "numpy", repeats: int = 1) -> dict:
     p = load_plant("c30_electric")
     tu, vu = cycle("udds")
     t, v = on_grid(tu, vu)
@@ -108,9 +114,12 @@ def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "num
     variants = [p.with_overrides({"chassis.mass_extra_kg": float(k % 20) * 15.0, "motor.torque_scale": 0.8 + 0.02 * (k % 11)})
                 for k in range(min(n_variants, 220))]
     variants = (variants * (n_variants // len(variants) + 1))[:n_variants]
-    c0 = time.process_time()
-    b = simulate_batch(variants, t, v, leaf_f_ext(v), 0.7, dt_s=dt_s, engine=engine)
-    c = time.process_time() - c0
+    cpu = []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        b = simulate_batch(variants, t, v, leaf_f_ext(v), 0.7, dt_s=dt_s, engine=engine)
+        cpu.append(time.process_time() - c0)
+    c = statistics.median(cpu)
     dur = b.n_steps * dt_s
     return {"vehicle_s_per_cpu_s": n_variants * dur / c, "cpu_s": c, "n_variants": n_variants, "drive_s": dur,
             "balance_err_pct_max": float(b.balance_error_pct.max())}
@@ -219,17 +228,27 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     ap.add_argument("--batch-n", type=int, default=1000, help="variants in the batch (default 1000)")
     ap.add_argument("--batch-seconds", type=float, default=120.0, help="drive length of the batch run [s] (default 120)")
+    ap.add_argument("--batch-repeats", type=int, default=3, help="runs of the numpy batch, median taken (default 3)")
+    ap.add_argument("--batch-sizes", default="1000,5000,10000",
+                    help="comma-separated batch sizes for the numpy scaling table ('' to skip; default 1000,5000,10000)")
     ap.add_argument("--rt-seconds", type=float, default=20.0, help="real-time node run [s] (default 20)")
     a = ap.parse_args()
     if a.quick:
-        a.batch_n, a.batch_seconds, a.rt_seconds = 50, 20.0, 2.0
+        a.batch_n, a.batch_seconds, a.rt_seconds, a.batch_repeats, a.batch_sizes = 50, 20.0, 2.0, 1, "50,100"
+    try:
+        sizes = [int(x) for x in a.batch_sizes.split(",") if x.strip()]
+    except ValueError:
+        ap.error(f"--batch-sizes: expected comma-separated integers, got {a.batch_sizes!r}")
+    if a.batch_n < 1 or any(n < 1 for n in sizes) or a.batch_repeats < 1:
+        ap.error("--batch-n, --batch-sizes and --batch-repeats must be positive")
     out: dict = {}
     out.update(bench_single(1 if a.quick else 3))
     from bench.plant import accel
 
-    b = bench_batch(a.batch_n, a.batch_seconds, 0.01)
+    b = bench_batch(a.batch_n, a.batch_seconds, 0.01, repeats=a.batch_repeats)
     out["batch_numpy_vehicle_s_per_cpu_s"] = b["vehicle_s_per_cpu_s"]
     out.update({f"batch_numpy_{k}": v for k, v in b.items() if k != "vehicle_s_per_cpu_s"})
+    out["batch_numpy_scaling"] = {str(n): bench_batch(n, a.batch_seconds, 0.01)["vehicle_s_per_cpu_s"] for n in sizes}
     b2 = bench_batch(a.batch_n, a.batch_seconds * 5, 0.1)
     out["batch_numpy_vehicle_s_per_cpu_s_dt100ms"] = b2["vehicle_s_per_cpu_s"]
     out["batch_engine"] = "numpy"
@@ -244,6 +263,9 @@ def main() -> int:
     out.update(bench_fastsim(3 if a.quick else 10))
     out.update(bench_rt(a.rt_seconds))
     out["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
+    if out.get("fastsim_vehicle_s_per_cpu_s"):
+        out["batch_numpy_over_fastsim"] = out["batch_numpy_vehicle_s_per_cpu_s"] / out["fastsim_vehicle_s_per_cpu_s"]
+    out["load_average"] = list(os.getloadavg())
     if a.json:
         print(json.dumps(out, indent=2))
         return 0
@@ -254,6 +276,8 @@ def main() -> int:
         (f"batch of {a.batch_n} variants at 10 ms (numpy)", f"{out['batch_numpy_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"),
         (f"batch of {a.batch_n} variants at 0.1 s (numpy)", f"{out['batch_numpy_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s"),
     ]
+    rows += [(f"batch of {n} variants at 10 ms (numpy, one run)", f"{x:,.0f} vehicle-s per CPU-s")
+             for n, x in out["batch_numpy_scaling"].items()]
     if "batch_numba_vehicle_s_per_cpu_s" in out:
         rows.append((f"batch of {a.batch_n} variants at 10 ms (numba)", f"{out['batch_numba_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"))
     if out.get("fastsim_vehicle_s_per_cpu_s"):
@@ -266,8 +290,11 @@ def main() -> int:
                  f"{out['rt_step_us_p50']:.0f} / {out['rt_step_us_p99']:.0f} / {out['rt_step_us_max']:.0f} us (budget 1000 us = 10 % of 10 ms)"))
     rows.append(("real-time step CPU time (thread) p50 / p99", f"{out['rt_step_cpu_us_p50']:.0f} / {out['rt_step_cpu_us_p99']:.0f} us"))
     rows.append(("real-time lateness p99, late steps", f"{out['rt_lateness_us_p99']:.0f} us, {out['rt_late_steps']} of {out['rt_steps']}"))
+    if "batch_numpy_over_fastsim" in out:
+        rows.append((f"numpy batch ({a.batch_n} at 10 ms) / FASTSim", f"{out['batch_numpy_over_fastsim']:.2f}x"))
     w = max(len(r[0]) for r in rows)
-    print(f"plant speed ({out['machine']}; figures vary with other load)")
+    la = out["load_average"]
+    print(f"plant speed ({out['machine']}; load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; figures vary with other load)")
     for k, v in rows:
         print(f"  {k:<{w}}  {v}")
     return 0
