@@ -215,7 +215,7 @@ class RealtimeEstimator:
         self._eng_cal_rx = None
         if (self.corrector is not None and self_calibrate and inertia.drive_kgm2 > 0
                 and all(r in profile.signals for r in ("engine_torque", "engine_speed", "clutch"))):
-            self.engine_calibrator = EngineGainCalibrator(inertia.drive_kgm2)
+            self.engine_calibrator = EngineGainCalibrator(inertia.drive_kgm2, min_samples=cal_min_samples)
         self.counts = EstimatorCounts(stale_events={r: 0 for r in self.needed}, stale_steps={r: 0 for r in self.needed})
         self._was_stale = {r: True for r in self.needed}
         self.rls = RoadLoadRLS(self.m) if rls_every else None
@@ -321,7 +321,7 @@ class RealtimeEstimator:
                 ratio = self.corrector.ratio_used
                 if self.gearbox_drag is not None and turning and ratio > 0.0:
                     t_prop -= self.gearbox_drag.at(w_wheel * ratio) * ratio
-                if self.j_gearbox_in:
+                if self.j_gearbox_in and state == LOCKED:
                     # see bench.forces: the input shaft's share of the car's acceleration, before the filter
                     if self._primed:
                         t_prop -= self.j_gearbox_in * ratio * ratio * (w_wheel - self._w_wheel_prev) * self.rate_hz

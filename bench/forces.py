@@ -829,7 +829,10 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
             # the torque that spins the input shaft up with the car never reaches the road: taken off
             # T_prop before the filter (ratio steps at shifts, so not as a constant mass)
             dw_dt = np.gradient(speed_mps_raw, dt_s) / r
-            t_prop_raw = t_prop_raw - inertia.gearbox_input_kgm2 * ratio * ratio * dw_dt
+            # only where the gear is known (locked): a guessed ratio through a shift, squared, adds more
+            # error than the term removes
+            g_in = np.where(diesel_state == LOCKED, ratio, 0.0)
+            t_prop_raw = t_prop_raw - inertia.gearbox_input_kgm2 * g_in * g_in * dw_dt
     drag = getattr(profile, "driveline_drag", None)
     if drag is not None:
         # drag downstream of the torque signal (axle, reduction spin losses): the logged car's,

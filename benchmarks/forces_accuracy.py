@@ -7,9 +7,14 @@ N, S electric; N1, N2, S1, S2 diesel):
   same time samples (the truth's 10 Hz series interpolated onto the estimator's grid):
   ``mean_err_pct`` — mean while moving; ``rms_1s_err_pct`` — RMS of the 1-s window means
   (windows where the car moves throughout) relative to the truth's mean;
-* the same for the thesis's method (body mass only, no auto-zero; diesel: the ECU's
-  propulsion-torque signal as logged) and, for diesel, the signal rules without the engine
+* the same for the thesis's method (body mass only, no auto-zero, no drag, push-out or
+  gain corrections, constant η; diesel: the ECU's propulsion-torque signal as logged) and, for diesel, the signal rules without the engine
   balance, to show what each step does;
+* the torque-gain self-calibrations (EV: from the inverter's V·I and the loss maps; diesel:
+  from the declutched engine) with their split-sample figures, and with ``--ablation`` the
+  offline figures with each of the 2026-12-15 corrections switched off in turn (driveline and
+  gearbox drag, brake push-out, gain self-calibration, the reduction's efficiency curve, the
+  gearbox input inertia) and all of them off (``before``);
 * ``realtime_vs_offline_pct``: :class:`RealtimeEstimator` run through the log in log time
   (frames at their timestamps, a step every 10 ms), mean of its valid moving outputs vs the
   offline trace at the same instants (shifted by the real-time filter delay);
@@ -44,6 +49,8 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bench.estimator import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
+import dataclasses  # noqa: E402
+
 from bench.forces import DriveInertia, drive_stats, forces_from_log, series_1s  # noqa: E402
 from bench.logio import read_log  # noqa: E402
 from bench.profile import load_profile  # noqa: E402
@@ -78,7 +85,19 @@ def errors(trace, f_true):
     return 100.0 * (mean_e / mean_t - 1.0), 100.0 * rms / mean_t, mean_e, mean_t
 
 
-def evaluate(path: pathlib.Path, quick: bool) -> dict:
+#: --ablation: (profile fields replaced, forces_from_log keywords, inertia) per variant
+ABLATIONS = {
+    "no_drag": ({"driveline_drag": None, "gearbox_drag": None}, {}, None),
+    "no_pushout": ({"brake_pushout_bar": 0.0}, {}, None),
+    "no_gain_calibration": ({}, {"self_calibrate": False}, None),
+    "no_eff_curve": ({"trans_eff_curve": None}, {}, None),
+    "no_gearbox_inertia": ({}, {}, "no_gearbox_inertia"),
+    "before": ({"driveline_drag": None, "gearbox_drag": None, "brake_pushout_bar": 0.0, "trans_eff_curve": None},
+               {"self_calibrate": False}, "no_gearbox_inertia"),
+}
+
+
+def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False) -> dict:
     tj = json.loads((path.parent / f"{path.stem}.truth.json").read_text())
     npz = np.load(path.parent / f"{path.stem}.truth.npz")
     kind = tj["vehicle"]
@@ -92,16 +111,34 @@ def evaluate(path: pathlib.Path, quick: bool) -> dict:
     m, r, est, tru = errors(tr, f_true)
     out.update(mean_err_pct=round(m, 2), rms_1s_err_pct=round(r, 2), f_ext_mean_n=round(est, 1), truth_f_ext_mean_n=round(tru, 1))
     out["torque_zero_offset_nm"] = tr.notes.get("torque_zero_offset_nm")
+    cal = tr.notes.get("motor_gain_self_calibration") or tr.notes.get("engine_gain_self_calibration")
+    if cal is not None:
+        out["gain_self_calibration"] = cal
+    out["driveline_drag_mean_nm"] = tr.notes.get("driveline_drag_mean_nm")
+    out["gearbox_drag_mean_nm"] = tr.notes.get("gearbox_drag_mean_nm")
+    if ablation:
+        out["ablation"] = {}
+        for label, (fields, kw, inert) in ABLATIONS.items():
+            if kind == "electric" and label == "no_gearbox_inertia":
+                continue
+            if kind == "diesel" and label == "no_eff_curve":
+                continue
+            pr = dataclasses.replace(prof, **fields)
+            ine = dataclasses.replace(inertia, gearbox_input_kgm2=0.0) if inert else inertia
+            v = forces_from_log(path, pr, inertia=ine, **kw)
+            vm, vr, _, _ = errors(v, f_true)
+            out["ablation"][label] = {"mean_err_pct": round(vm, 2), "rms_1s_err_pct": round(vr, 2)}
     if kind == "diesel":
         out["diesel_states_s"] = tr.notes["diesel_states_s"]
     # the thesis's method, and (diesel) the signal rules alone
-    variants = {"thesis": dict(auto_zero=False, correct_diesel=False)}
+    bare = dataclasses.replace(prof, **ABLATIONS["before"][0])
+    variants = {"thesis": (bare, dict(auto_zero=False, correct_diesel=False, self_calibrate=False))}
     if kind == "diesel":
-        variants["signal_rules"] = dict(inertia=inertia, engine_balance=False)
-    for label, kw in variants.items():
+        variants["signal_rules"] = (prof, dict(inertia=inertia, engine_balance=False))
+    for label, (pr, kw) in variants.items():
         if quick:
             break
-        v = forces_from_log(path, prof, **kw)
+        v = forces_from_log(path, pr, **kw)
         vm, vr, _, _ = errors(v, f_true)
         out[f"{label}_mean_err_pct"] = round(vm, 2)
         out[f"{label}_rms_1s_err_pct"] = round(vr, 2)
@@ -110,6 +147,9 @@ def evaluate(path: pathlib.Path, quick: bool) -> dict:
     t = time.perf_counter()
     ts, f, v, ok = run_on_frames(read_log(path), rt)
     out["realtime_run_s"] = round(time.perf_counter() - t, 2)
+    rc = rt.calibrator or rt.engine_calibrator
+    if rc is not None:
+        out["realtime_gain"] = None if rc.gain is None else round(rc.gain, 5)
     sel = ok & (v > 1.0)
     f_off = np.interp(ts - rt.delay_s - tr.t0_log_s, tr.t_s, tr.f_ext_n)
     out["realtime_vs_offline_pct"] = round(100.0 * (f[sel].mean() / f_off[sel].mean() - 1.0), 3)
@@ -255,6 +295,7 @@ def main() -> int:
     ap.add_argument("--drives", nargs="*", default=list(DRIVES))
     ap.add_argument("--latency-s", type=float, default=30.0, help="seconds of S.blf replayed for the latency figure")
     ap.add_argument("--quick", action="store_true", help="skip the thesis-method comparison runs")
+    ap.add_argument("--ablation", action="store_true", help="also run each 2026-12-15 correction switched off")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = ap.parse_args()
     d = pathlib.Path(args.dir)
@@ -264,7 +305,7 @@ def main() -> int:
         if not p.exists() or not (d / f"{name}.truth.json").exists():
             print(f"skipping {name}: {p} or its truth is missing", file=sys.stderr)
             continue
-        results[name] = evaluate(p, args.quick)
+        results[name] = evaluate(p, args.quick, args.ablation)
     lat = {}
     if args.latency_s > 0 and (d / "S.blf").exists():
         lat = {sync: latency(d / "S.blf", args.latency_s, sync) for sync in ("frame", "clock")}
@@ -287,6 +328,15 @@ def main() -> int:
         print(f"{name:6} {r['mean_err_pct']:>10.2f} {r['rms_1s_err_pct']:>10.2f} {r.get('thesis_mean_err_pct', float('nan')):>13.2f} "
               f"{r.get('thesis_rms_1s_err_pct', float('nan')):>12.2f} {r['realtime_vs_offline_pct']:>11.3f} "
               f"{rl['a_n']:>8.1f} ({rl['truth_a_n']:.1f}) {rl['c_n_per_mps2']:>8.4f} ({rl['truth_c_n_per_mps2']:.4f})")
+    for name, r in results.items():
+        cal = r.get("gain_self_calibration")
+        if cal:
+            print(f"  {name}: torque gain self-calibration {cal.get('gain')} (split: "
+                  + ", ".join(f"{k} {cal.get(k)}" for k in ("motoring", "regenerating", "first_half", "second_half") if k in cal)
+                  + f"; {cal['samples']} samples), real time {r.get('realtime_gain')}")
+        if "ablation" in r:
+            print(f"  {name}: with one correction off (mean / 1-s RMS %): "
+                  + "; ".join(f"{k} {v['mean_err_pct']:+.2f} / {v['rms_1s_err_pct']:.2f}" for k, v in r["ablation"].items()))
     for name, r in results.items():
         if "signal_rules_mean_err_pct" in r:
             print(f"  {name}: diesel signal rules without engine balance: mean {r['signal_rules_mean_err_pct']:+.2f} %, "
