@@ -33,7 +33,8 @@ at N/10 frames: RSS must not grow with the file.
 ``REPLAY_TIMING_SPIN_US``, ``REPLAY_TIMING_FINE_US`` and ``REPLAY_TIMING_HOLD_US`` override
 bench's wait windows (default: ``bench replay``'s ``--spin-us/--fine-us/--hold-us`` for the
 priority), for comparing wait strategies; bench's sending thread is set up as ``bench
-replay`` sets it up (1 ns timer slack; ``SCHED_FIFO`` with ``--realtime``). With
+replay`` sets it up (1 ns timer slack; ``SCHED_FIFO`` with ``--realtime``; start-up objects
+frozen out of the garbage collector during the replay). With
 ``--realtime`` the receiver thread runs under ``SCHED_FIFO`` one priority below the senders,
 for both tools (``REPLAY_TIMING_RX_REALTIME=0``: at normal priority), so that a receiver
 preempted while it holds the GIL does not stall the sender it measures. Figures are from a shared 2-core VM; each timing run is repeated (``--repeat``) and the
@@ -241,7 +242,10 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
                                  env_us("REPLAY_TIMING_HOLD_US"))
             if os.environ.get("REPLAY_TIMING_SWITCH_US"):
                 sys.setswitchinterval(float(os.environ["REPLAY_TIMING_SWITCH_US"]) * 1e-6)
-            st = Replayer(lambda: read_log(path), tx, clock, opts, on_progress=None if receive else progress).run()
+            from bench.cli.replay import frozen_heap
+
+            with frozen_heap():  # as bench replay does
+                st = Replayer(lambda: read_log(path), tx, clock, opts, on_progress=None if receive else progress).run()
             sent = st.frames_sent
             failed = st.frames_failed
         else:

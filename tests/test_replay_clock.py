@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import ctypes
+import gc
 import sys
 import threading
 
 import pytest
 
 import bench.clock as clock_mod
-from bench.cli.replay import WAIT_US_NORMAL, WAIT_US_REALTIME, prepare_sender_thread, replay_clock
+from bench.cli.replay import WAIT_US_NORMAL, WAIT_US_REALTIME, frozen_heap, prepare_sender_thread, replay_clock
 from bench.clock import MonotonicClock
 from bench.replay import set_timer_slack
 
@@ -137,3 +138,19 @@ def test_sender_thread_gets_a_1ns_timer_slack_and_keeps_its_priority():
     assert seen["policy"] == __import__("os").SCHED_OTHER
     assert seen["again"] == 5000
     assert set_timer_slack(0) is False  # 0 would mean "the process default", refused
+
+
+def test_the_replay_runs_with_the_start_up_heap_frozen_and_unfreezes_after():
+    assert gc.get_freeze_count() == 0
+    with frozen_heap():
+        inside = gc.get_freeze_count()
+        garbage = [[]]
+        garbage[0].append(garbage)  # a cycle made during the replay is still collected
+        del garbage
+        found = gc.collect()
+    assert inside > 0 and found >= 1
+    assert gc.get_freeze_count() == 0
+    with pytest.raises(KeyError):
+        with frozen_heap():
+            raise KeyError("x")  # unfrozen on the way out of an error too
+    assert gc.get_freeze_count() == 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import math
 import os
@@ -58,6 +59,22 @@ def replay_clock(realtime: bool, spin_us: float | None = None, fine_us: float | 
     fine = min(spin, d_fine if fine_us is None else fine_us)
     hold = min(fine, d_hold if hold_us is None else hold_us)
     return MonotonicClock(spin_s=spin * 1e-6, fine_s=fine * 1e-6, hold_s=hold * 1e-6)
+
+
+@contextlib.contextmanager
+def frozen_heap():
+    """No full garbage collection over the start-up objects while the block runs.
+
+    ``gc.freeze()`` moves every object alive now (python-can's, and asammdf's and pandas' when
+    python-can imports them) out of the collector's reach: a full collection over them costs
+    ≈ 200 ms on the shared 2-core VM, and the collector would run one at an arbitrary frame
+    of a long replay. Objects made later are collected as usual; ``gc.unfreeze()`` at the end.
+    """
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def prepare_sender_thread(realtime: int | None) -> None:
@@ -390,7 +407,8 @@ def run(args: argparse.Namespace) -> int:
                 keys = "space or SIGUSR1 pauses" if sys.stdin.isatty() else "SIGUSR1 pauses"
                 print(f"replaying {len(paths)} recording(s) ({keys}, Ctrl-C stops)", file=sys.stderr, flush=True)
             try:
-                st = replayer.run(stop, pause)
+                with frozen_heap():
+                    st = replayer.run(stop, pause)
             except RecordingError as exc:
                 error = exc
                 st = replayer.stats
