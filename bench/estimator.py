@@ -21,6 +21,13 @@ would set a smoothed, 113 ms-late acceleration against a fresh torque: at 2 m/s�
 that is ≈ 0.2 m/s² of error, ≈ 430 N on a 1,890 kg car. VehSpdRef is the filtered speed,
 so a plant reading F_ext and VehSpdRef from the same frame gets a consistent pair.
 
+Corrections. The profile's brake push-out pressure, driveline and gearbox drag, reduction
+efficiency curve and torque gain are applied exactly as :func:`bench.forces.forces_from_log`
+applies them; the torque-gain self-calibrations (:class:`~bench.forces.MotorGainCalibrator`,
+:class:`~bench.forces.EngineGainCalibrator`) run causally on the samples seen so far and take
+effect once they have ``cal_min_samples``, so the first minutes of a drive carry the signal's
+own gain.
+
 Staleness. A needed role whose latest value is older than ``stale_factor`` × its
 GenMsgCycleTime (default 10, as the DBC's StaleMask comment says) sets its StaleMask bit
 and makes F_ext invalid until it returns; each transition to stale is counted, and so is

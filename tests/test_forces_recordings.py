@@ -17,7 +17,7 @@ from bench.profile import load_profile
 from _fext_synth import ROOT
 
 REC = ROOT / "recordings"
-INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.6, 0.20)}
+INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.0, 0.20, 0.015)}  # as benchmarks/forces_accuracy.py
 
 
 def _load(name):
@@ -43,8 +43,8 @@ def _errors(trace, tj, npz):
 def test_electric_drive_against_truth():
     tj, npz, prof = _load("S")
     mean_err, rms = _errors(forces_from_log(REC / "S.blf", prof, inertia=INERTIA["electric"]), tj, npz)
-    # measured 2026-12-14: +1.2 % (the logged torque reads 1 % high), 3.8 %
-    assert abs(mean_err) < 2.0 and rms < 6.0
+    # measured 2026-12-15: +0.01 %, 1.3 % (drag, push-out, gain fitted from V·I); 2026-12-14: +1.2 %, 3.8 %
+    assert abs(mean_err) < 1.0 and rms < 3.0
 
 
 @pytest.mark.slow
@@ -52,8 +52,9 @@ def test_diesel_drive_against_truth():
     tj, npz, prof = _load("S2")
     mean_err, rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"]), tj, npz)
     raw_err, raw_rms = _errors(forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False), tj, npz)
-    # measured 2026-12-14: +7.6 % / 13 % (ECM torque 3 % high, axle drag inside F_ext) vs +27 % / 58 % raw
-    assert abs(mean_err) < 10.0 and rms < 20.0
+    # measured 2026-12-15 (regenerated S2): +1.4 % / 8.5 % (drag, push-out, ECM gain fitted from the
+    # declutched engine); 2026-12-14: +7.6 % / 13 %; raw signal +24 % / 69 %
+    assert abs(mean_err) < 3.0 and rms < 12.0
     assert raw_rms > 2 * rms and abs(raw_err) > 2 * abs(mean_err)
 
 
