@@ -1,10 +1,12 @@
 """Many plant variants along one drive at once: the step equations of :mod:`bench.plant.kernel`, vectorised.
 
 Each numpy operation works on all N variants (different plants or parameter overrides), so the
-per-step interpreter cost is shared: ~100 array operations per step whatever N is. The
-equations are those of :func:`bench.plant.kernel.run`, branch for branch (``np.where``);
-tests check both give the same results. Variants must share table grids (the same component
-files, scaled or not); they may differ in every scalar parameter and in table values.
+per-step interpreter cost is shared: ~190 array operations per step whatever N is (about half
+of a step's cost at N = 1,000, so larger batches run faster). The equations are those of
+:func:`bench.plant.kernel.run`, branch for branch (sign arithmetic, ``np.where``, masks), on the
+same operands in the same order; tests check both give the same results. Variants must share
+table grids (the same component files, scaled or not); they may differ in every scalar
+parameter and in table values.
 """
 
 from __future__ import annotations
