@@ -48,6 +48,7 @@ import cantools
 import yaml
 
 from bench.errors import ProfileError
+from bench.resources import data_dir
 
 FORMAT = "xev-bench-profile/1"
 
@@ -166,13 +167,32 @@ def _lines(node) -> dict:
     return out
 
 
+def resolve_profile(name_or_path: str | Path) -> Path:
+    """The profile file for a path, or for a bare name of a shipped profile.
+
+    :raises ProfileError: a bare name that is no shipped profile (the known names listed).
+    """
+    p = Path(name_or_path)
+    if p.suffix or p.exists() or len(p.parts) > 1:
+        return p
+    shipped = data_dir("dbc")
+    cand = shipped / f"{p.name}.yaml"
+    if cand.is_file():
+        return cand
+    known = sorted(q.stem for q in shipped.glob("*.yaml"))
+    raise ProfileError(f"unknown profile '{name_or_path}' (shipped: {', '.join(known)}; or give a path to a .yaml)")
+
+
 def load_profile(path: str | Path) -> VehicleProfile:
     """Load and validate a profile and its DBC.
+
+    ``path`` is a YAML file, or the name of a shipped profile (``c30_diesel`` for
+    ``dbc/c30_diesel.yaml``, see :func:`bench.resources.data_dir`).
 
     Raises ProfileError naming the file, the key (and its line) and, for a signal
     the DBC lacks, the messages or signals the DBC does have.
     """
-    path = Path(path)
+    path = resolve_profile(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -177,3 +177,15 @@ def test_curve_axis_must_increase(edit):
     with pytest.raises(ProfileError, match=rf"p.yaml:{line}: key 'driveline_drag'.wheel_speed_radps: "
                                            r"must start at >= 0 and increase strictly"):
         load_profile(p)
+
+
+def test_a_shipped_profile_loads_by_name_and_an_unknown_name_lists_them():
+    from bench.profile import resolve_profile
+    from bench.resources import data_dir
+
+    assert resolve_profile("c30_diesel") == data_dir("dbc") / "c30_diesel.yaml"
+    assert load_profile("c30_electric").kind == "electric"
+    with pytest.raises(ProfileError, match=r"unknown profile 'c40'.*c30_diesel, c30_electric"):
+        load_profile("c40")
+    with pytest.raises(ProfileError, match="no such profile"):
+        load_profile("missing.yaml")

@@ -33,7 +33,7 @@ def add_subparser(sub) -> None:
             bench estimate --bus vcan0 --vehicle dbc/c30_electric.yaml --sync clock --rate 50 --duration 60
         """,
     )
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile (YAML, e.g. dbc/c30_electric.yaml)")
+    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
     p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="output rate and filter design rate (default 100)")

@@ -29,7 +29,7 @@ def add_subparser(sub) -> None:
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings, one drive each")
     p.add_argument("--vehicle", required=True, action="append", metavar="PROFILE",
-                   help="the logged vehicle's profile (YAML); once for all recordings, or once per recording in order")
+                   help="the logged vehicle's profile (YAML, or a shipped name such as c30_diesel); once for all recordings, or once per recording in order")
     p.add_argument("--dt", type=float, default=0.01, metavar="S", help="grid step [s] (default 0.01)")
     p.add_argument("--cutoff", type=float, default=1.0, metavar="HZ", help="zero-phase Butterworth cutoff [Hz] (default 1)")
     add_estimator_arguments(p)

@@ -35,7 +35,7 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="*", metavar="REC", help="recording(s) to replay, one after the other")
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile (e.g. dbc/c30_diesel.yaml)")
+    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile: a YAML file (e.g. dbc/c30_diesel.yaml) or a shipped name (c30_diesel)")
     p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
     add_bus_arguments(p, help_suffix=". Omitted: an in-process virtual bus")
     p.add_argument("--speed", type=float, default=1.0, metavar="F", help="replay speed factor (default 1; estimator and plant follow it)")

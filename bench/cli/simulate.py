@@ -27,7 +27,7 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s) of one drive (consecutive files are joined)")
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile (YAML, e.g. dbc/c30_electric.yaml)")
+    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
     p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a plant parameter, e.g. motor.torque_scale=0.8 (repeatable)")
