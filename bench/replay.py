@@ -189,6 +189,36 @@ def set_timer_slack(slack_ns: int = 1) -> bool:
         return False
 
 
+#: ``BENCH_CMD.CmdTarget`` values a replay obeys (dbc/bench.dbc: 0 ALL, 3 REPLAY)
+CMD_TARGETS = (0, 3)
+
+
+def obey_command(codec, msg: can.Message, pause: threading.Event) -> str | None:
+    """Apply a ``BENCH_CMD`` frame's Pause/Resume to ``pause``; what was done, or None.
+
+    Frames of other ids, for another target, or failing the bench frame checks (length,
+    CRC-8) are ignored, as a node ignores them.
+    :param codec: a :class:`bench.frames.BenchCodec`.
+    """
+    from bench.errors import DecodeError
+
+    if msg.is_extended_id or msg.arbitration_id != codec.frame_id("BENCH_CMD"):
+        return None
+    try:
+        _, v = codec.decode(msg)
+    except DecodeError:
+        return None
+    if v.get("CmdTarget") not in CMD_TARGETS:
+        return None
+    if v.get("Pause"):
+        pause.set()
+        return "pause"
+    if v.get("Resume"):
+        pause.clear()
+        return "resume"
+    return None
+
+
 def _retryable(exc: BaseException) -> bool:
     return isinstance(exc, (can.CanError, OSError)) or getattr(exc, "errno", None) == errno.ENOBUFS
 

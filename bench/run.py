@@ -618,8 +618,9 @@ class Run:
                                               *scale, "--quiet", "--stats-json", str(tmp / "estimate.json")))
             self._wait_ready(procs, logs, col_q)
             if cfg.recordings:
+                # --no-commands: the dashboard's BENCH_CMD reaches the replay as SIGUSR1 below, once
                 start("replay", self._bench_cmd("replay", *cfg.recordings, *self._bus_args(), "--speed", repr(cfg.speed),
-                                                "--quiet", "--stats-json", str(tmp / "replay.json")))
+                                                "--quiet", "--no-commands", "--stats-json", str(tmp / "replay.json")))
 
                 def pause_replay(_paused: bool) -> None:  # bench replay toggles its pause on SIGUSR1
                     if procs["replay"].poll() is None:

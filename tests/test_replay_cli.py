@@ -188,3 +188,80 @@ def test_spin_and_speed_flags_are_validated(data_dir, vchannel, capsys):
             main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", *flags])
         assert ei.value.code == 2
         assert msg in capsys.readouterr().err
+
+
+def _cmd(codec, **values):
+    base = {"CmdTarget": 0, "Pause": 0, "Resume": 0, "ResetEnergy": 0, "ClearFault": 0}
+    base.update(values)
+    return codec.encode("BENCH_CMD", base)
+
+
+def test_replay_obeys_bench_cmd_pause_and_resume_for_it_only(vchannel):
+    import threading
+
+    from bench.cli.replay import _BusCommands
+    from bench.frames import BenchCodec
+
+    codec = BenchCodec()
+    pause, stop = threading.Event(), threading.Event()
+    with can.Bus(interface="virtual", channel=vchannel) as replay_bus, can.Bus(interface="virtual", channel=vchannel) as ops:
+        with _BusCommands([replay_bus], pause, stop) as cmds:
+            def sent(msg, want):
+                ops.send(msg)
+                deadline = time.monotonic() + 5.0
+                while pause.is_set() != want and time.monotonic() < deadline:
+                    time.sleep(0.005)
+                return pause.is_set() == want
+
+            assert sent(_cmd(codec, Pause=1), True)
+            assert sent(_cmd(codec, Resume=1), False)
+            assert sent(_cmd(codec, CmdTarget=3, Pause=1), True)      # REPLAY
+            bad = _cmd(codec, Resume=1)
+            bad.data[7] ^= 0xFF                                       # CRC-8 wrong: ignored
+            ops.send(bad)
+            ops.send(_cmd(codec, CmdTarget=2, Resume=1))              # for the PLANT: ignored
+            ops.send(can.Message(arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False))
+            assert sent(_cmd(codec, CmdTarget=0, Resume=1), False)  # only this one resumes
+        assert cmds.obeyed == ["pause", "resume", "pause", "resume"]
+
+
+def test_replay_cli_pauses_on_a_bench_cmd_frame(data_dir, vchannel, tmp_path, capsys):
+    import threading
+
+    from bench.frames import BenchCodec
+
+    codec = BenchCodec()
+    stats = tmp_path / "s.json"
+    out = {}
+    with can.Bus(interface="virtual", channel=vchannel) as ops:
+        t = threading.Thread(target=lambda: out.setdefault("rc", main(
+            ["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--quiet",
+             "--stats-json", str(stats)])))
+        t.start()
+        assert ops.recv(30.0) is not None  # the first replayed frame: the replay listens by now
+        ops.send(_cmd(codec, Pause=1))
+        time.sleep(0.3)
+        ops.send(_cmd(codec, Resume=1))
+        t.join(timeout=60)
+    assert out["rc"] == 0
+    doc = json.loads(stats.read_text())
+    assert doc["paused_s"] > 0 and doc["frames_sent"] == 299 and doc["frames_failed"] == 0  # one error frame
+
+
+def test_no_commands_ignores_bench_cmd(data_dir, vchannel, tmp_path):
+    import threading
+
+    from bench.frames import BenchCodec
+
+    codec = BenchCodec()
+    stats = tmp_path / "s.json"
+    out = {}
+    with can.Bus(interface="virtual", channel=vchannel) as ops:
+        t = threading.Thread(target=lambda: out.setdefault("rc", main(
+            ["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--quiet", "--no-commands",
+             "--stats-json", str(stats)])))
+        t.start()
+        assert ops.recv(30.0) is not None
+        ops.send(_cmd(codec, Pause=1))
+        t.join(timeout=60)
+    assert out["rc"] == 0 and json.loads(stats.read_text())["paused_s"] == 0

@@ -123,23 +123,11 @@ class LogFeeder:
             self.done.set()
 
     def _commands(self) -> None:
-        from bench.errors import DecodeError
+        from bench.replay import obey_command
 
-        cmd_id = self.codec.frame_id("BENCH_CMD")
         while not self.stop.wait(0.02):
             for msg in self._rx.drain():
-                if msg.arbitration_id != cmd_id or msg.is_extended_id:
-                    continue
-                try:
-                    _, v = self.codec.decode(msg)
-                except DecodeError:
-                    continue  # a bad command frame is ignored, as a node would
-                if v.get("CmdTarget") not in (0, 3):  # ALL or REPLAY
-                    continue
-                if v.get("Pause"):
-                    self.pause.set()
-                if v.get("Resume"):
-                    self.pause.clear()
+                obey_command(self.codec, msg, self.pause)
 
     def close(self) -> None:
         self.stop.set()

@@ -129,7 +129,8 @@ def add_subparser(sub) -> None:
         "optionally .gz) onto a bus, sending each frame at its absolute deadline "
         "t0 + (timestamp - first timestamp) / speed. Several files play back to back. "
         "Frames are streamed, so any size of log replays in constant memory. "
-        "Pause/resume: SIGUSR1, or the space key on a terminal; Ctrl-C/SIGTERM stop and print the summary. "
+        "Pause/resume: SIGUSR1, the space key on a terminal, or BENCH_CMD frames on the bus (bench dash --commands); "
+        "Ctrl-C/SIGTERM stop and print the summary. "
         "Exit code: 0 all frames sent, 1 some could not be sent, 2 bad input.",
         examples="""
         bench replay drive.blf --bus vcan0
@@ -170,6 +171,9 @@ def add_subparser(sub) -> None:
     f.add_argument("--hold-us", type=_nonneg, default=None, metavar="US",
                    help="of the spin, the last US µs keep the GIL, so no other thread of the process holds it at "
                    "the deadline (default %g µs, %g with --realtime)" % (WAIT_US_NORMAL[2], WAIT_US_REALTIME[2]))
+    f.add_argument("--no-commands", dest="commands", action="store_false",
+                   help="ignore BENCH_CMD Pause/Resume frames on the bus (by default the replay obeys those "
+                   "for ALL or REPLAY, e.g. the space key of `bench dash --commands` on another terminal)")
     o = p.add_argument_group("output")
     o.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     o.add_argument("--stats-json", metavar="PATH", help="write the summary figures as JSON to PATH")
@@ -256,6 +260,50 @@ class _Keys:
             import termios
 
             termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
+
+
+class _BusCommands:
+    """Obey ``BENCH_CMD`` Pause/Resume frames arriving on the replay's buses.
+
+    One thread per bus blocks in ``recv`` (the GIL is free meanwhile); the bus is filtered
+    to the BENCH_CMD id, in the kernel on SocketCAN, so the replay's traffic costs nothing.
+    """
+
+    def __init__(self, buses: list[can.BusABC], pause: threading.Event, stop: threading.Event) -> None:
+        from bench.frames import BenchCodec
+
+        self.codec, self.pause, self.stop = BenchCodec(), pause, stop
+        self.buses = buses
+        self.obeyed: list[str] = []
+        self._threads: list[threading.Thread] = []
+
+    def __enter__(self) -> "_BusCommands":
+        cmd_id = self.codec.frame_id("BENCH_CMD")
+        for bus in self.buses:
+            try:
+                bus.set_filters([{"can_id": cmd_id, "can_mask": 0x7FF, "extended": False}])
+            except (can.CanError, NotImplementedError, OSError):
+                pass  # unfiltered: obey_command still ignores every other frame
+            t = threading.Thread(target=self._loop, args=(bus,), name="replay-commands", daemon=True)
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def _loop(self, bus: can.BusABC) -> None:
+        from bench.replay import obey_command
+
+        while not self.stop.is_set():
+            try:
+                msg = bus.recv(0.1)
+            except (can.CanError, OSError, ValueError):
+                return  # the bus went away: the replay's own send reports it
+            if msg is not None and (done := obey_command(self.codec, msg, self.pause)):
+                self.obeyed.append(done)
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        for t in self._threads:
+            t.join(timeout=1.0)
 
 
 @contextlib.contextmanager
@@ -402,7 +450,9 @@ def run(args: argparse.Namespace) -> int:
         clock = replay_clock(args.realtime is not None, args.spin_us, args.fine_us, args.hold_us)
         replayer = Replayer(sources, buses, clock, options, on_progress=progress.update if progress else None)
         error: BenchError | None = None
-        with _signals(stop, pause), _Keys(pause, stop), (progress or contextlib.nullcontext()):
+        unique = list({id(b): b for b in opened}.values())
+        commands = _BusCommands(unique, pause, threading.Event()) if args.commands else contextlib.nullcontext()
+        with _signals(stop, pause), _Keys(pause, stop), commands, (progress or contextlib.nullcontext()):
             if not args.quiet:
                 keys = "space or SIGUSR1 pauses" if sys.stdin.isatty() else "SIGUSR1 pauses"
                 print(f"replaying {len(paths)} recording(s) ({keys}, Ctrl-C stops)", file=sys.stderr, flush=True)
