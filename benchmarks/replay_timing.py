@@ -317,6 +317,46 @@ def _child(tool: str, path: pathlib.Path, speed: float, spec: str, receive: bool
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+def spin_floor(realtime: int = 0, chunks: int = 3, chunk_s: float = 0.8) -> dict:
+    """What the machine takes from a thread that never sleeps: a Python loop reading
+    ``perf_counter`` (under ``SCHED_FIFO`` ``realtime`` if given) records every gap over 20 µs.
+
+    Spins in chunks of ``chunk_s`` with 0.2 s pauses, so the kernel's real-time throttling
+    (95 % of each second) does not enter. Such gaps (interrupts, the hypervisor running
+    something else on this vCPU) are a floor under any sender's lateness tail.
+    """
+    out: dict = {}
+
+    def body():
+        if realtime:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
+        pc = time.perf_counter
+        gaps: list[float] = []
+        spun = 0.0
+        for _ in range(chunks):
+            t0 = last = pc()
+            t_end = t0 + chunk_s
+            while last < t_end:
+                now = pc()
+                if now - last > 20e-6:
+                    gaps.append(now - last)
+                last = now
+            spun += last - t0
+            time.sleep(0.2)
+        g = np.array(gaps) * 1e6
+        out.update({"spun_s": round(spun, 2), "gaps_over_20us_per_s": round(len(g) / spun, 1),
+                    "gaps_over_100us_per_s": round(float(np.sum(g > 100)) / spun, 1),
+                    "time_lost_pct": round(float(g.sum()) / (spun * 1e6) * 100, 2),
+                    "gap_us_p50": round(float(np.percentile(g, 50)), 1) if g.size else 0.0,
+                    "gap_us_p99": round(float(np.percentile(g, 99)), 1) if g.size else 0.0,
+                    "gap_us_max": round(float(g.max()), 1) if g.size else 0.0})
+
+    th = threading.Thread(target=body, name="spin-floor")
+    th.start()
+    th.join()
+    return out
+
+
 def _load() -> str:
     with open("/proc/loadavg") as f:
         return " ".join(f.read().split()[:3])
@@ -393,7 +433,11 @@ def main() -> int:
                                 "rss_samples": res["rss_samples"], "sent": res["sent"]}
             p.unlink()
         result["bench"]["big"] = big
+    floor = {"default": spin_floor(0)}
+    if args.realtime:
+        floor["realtime"] = spin_floor(args.realtime)
     meta = {"recording_frames": n, "recording_fps": round(rate, 1), "recording_s": args.seconds, "repeat": args.repeat,
+            "spin_floor": floor,
             "bus": args.bus or "virtual (fresh channel per run)", "load_before": load_before, "load_after": _load(),
             "machine": "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]}
     for f in tmp.iterdir():
@@ -414,6 +458,11 @@ def main() -> int:
         samples = ", ".join(f"{k:,}: {v} MB" for k, v in d["rss_samples"])
         print(f"big file: {int(frames):,} frames, {d['file_mb']:.0f} MB BLF at --speed max: {d['fps']:,.0f} frames/s, "
               f"peak RSS {d['peak_rss_mb']:.1f} MB (RSS after frames sent — {samples})")
+    for mode, f in floor.items():
+        print(f"machine floor ({mode} priority, a thread spinning {f['spun_s']:g} s without sleeping): "
+              f"{f['gaps_over_20us_per_s']:g} gaps > 20 µs per s ({f['gaps_over_100us_per_s']:g} > 100 µs), "
+              f"{f['time_lost_pct']:g} % of the time lost, gap p50/p99/max {f['gap_us_p50']:g}/{f['gap_us_p99']:g}/"
+              f"{f['gap_us_max']:g} µs")
     print("(shared 2-core VM: other jobs were running; see the load average above)")
     return 0
 
