@@ -26,6 +26,7 @@ their differences.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -309,6 +310,8 @@ class Run:
         self.offline_summary: dict | None = None
         self.node_summaries: dict[str, Any] = {}
         self.events: list[str] = []
+        #: the signal (SIGINT/SIGTERM) that stopped the run, if one did
+        self.signalled: int | None = None
         self._replay_status: _ReplayStatus | None = None
         self._on_pause: Callable[[bool], None] | None = None
         from bench.plant.params import load_plant, parse_overrides
@@ -343,11 +346,35 @@ class Run:
         """Run everything; returns the exit code (0 ok, 1 a node failed or frames were lost)."""
         self.run_offline()
         cfg = self.cfg
-        if cfg.bus is None or cfg.listen_only:
-            rc = self._run_in_process()
-        else:
-            rc = self._run_processes()
+        with self._stop_on_signals():
+            if cfg.bus is None or cfg.listen_only:
+                rc = self._run_in_process()
+            else:
+                rc = self._run_processes()
         return rc
+
+    @contextlib.contextmanager
+    def _stop_on_signals(self):
+        """SIGINT and SIGTERM stop every node cleanly (the recording is closed, the figures so
+        far reported) instead of killing the process; explicit handlers, so this holds also
+        where the run was started with SIGINT ignored (a background job of a script)."""
+        old = {}
+
+        def on_signal(signum, frame):
+            self.signalled = signum
+            self.events.append(f"{signal.Signals(signum).name}: stopping all nodes")
+            self.stop.set()
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old[s] = signal.signal(s, on_signal)
+            except ValueError:  # not the main thread (tests calling main): the caller stops us
+                pass
+        try:
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
 
     def _feed(self, frames) -> None:
         for m in frames:
@@ -588,17 +615,6 @@ class Run:
 
         scale = ["--time-scale", repr(cfg.speed)]
         rc = 0
-        old_handlers = {}
-
-        def on_signal(signum, frame):
-            self.events.append(f"{signal.Signals(signum).name}: stopping all nodes")
-            self.stop.set()
-
-        for s in (signal.SIGINT, signal.SIGTERM):
-            try:
-                old_handlers[s] = signal.signal(s, on_signal)
-            except ValueError:  # not the main thread
-                pass
         try:
             if cfg.record:
                 start("record", self._bench_cmd("record", *self._bus_args(), cfg.record))
@@ -637,8 +653,6 @@ class Run:
             notifier.stop()
             self._feed(col_q.drain())
             col_bus.shutdown()
-            for s, h in old_handlers.items():
-                signal.signal(s, h)
             for name in procs:
                 f = tmp / f"{name}.json"
                 if f.exists():

@@ -210,23 +210,36 @@ def test_dashboard_beside_supervisor_ends_with_the_run(monkeypatch, root, vchann
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_every_node_and_leaves_the_recording_readable(short_drives, root, tmp_path):
+@pytest.mark.parametrize("sig, inherited_ignore", [("SIGINT", False), ("SIGTERM", False), ("SIGINT", True)],
+                         ids=["ctrl-c", "sigterm", "ctrl-c-started-with-sigint-ignored"])
+def test_ctrl_c_stops_every_node_and_leaves_the_recording_readable(short_drives, root, tmp_path, sig, inherited_ignore):
     import signal
     import subprocess
     import sys
     import time as _time
 
+    signum = getattr(signal, sig)
+
+    def child_setup():
+        # a background job of a script starts with SIGINT ignored; bench run must still stop on it
+        signal.signal(signal.SIGINT, signal.SIG_IGN if inherited_ignore else signal.SIG_DFL)
+
     out = tmp_path / "cut.blf"
     p = subprocess.Popen([sys.executable, "-m", "bench", "run", str(short_drives["electric"]), "--vehicle",
                           str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric", "--no-offline",
-                          "--record", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          "--record", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=child_setup)
     deadline = _time.monotonic() + 60
     while _time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 50_000):
         _time.sleep(0.2)  # BLF blocks are flushed as they fill: the run is under way
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=60)
-    assert p.returncode == 130, stderr
-    assert "interrupted: all nodes stopped" in stderr
+    p.send_signal(signum)
+    try:
+        stdout, stderr = p.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        raise
+    assert p.returncode == 128 + signum, stderr
+    assert "interrupted: all nodes stopped" in stderr and f"{sig}: stopping all nodes" in stdout + stderr
     assert "bench run: real-time results" in stdout  # the figures so far are still printed
     with can.BLFReader(str(out)) as rd:
         n = sum(1 for _ in rd)

@@ -99,6 +99,9 @@ def run(args) -> int:
             raise
         print(f"error: {exc}", file=sys.stderr)
         rc = 1
+    if r.signalled is not None:
+        interrupted = True
+        rc = 128 + int(r.signalled)  # 130 after Ctrl-C, 143 after SIGTERM, as the shell reports a kill
     rep = r.report()
     print_report(rep, console)
     if args.json_path:
