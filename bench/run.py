@@ -206,7 +206,7 @@ class RunConfig:
     dashboard: bool = False
     listen_only: bool = False
     allow_tx: bool = False
-    listen_before_tx_s: float = 1.0
+    listen_before_tx_s: float | None = None  # None: the nodes' default (a --session's value, else 1 s)
     bitrate: int | None = None
     fd: bool = False
     data_bitrate: int | None = None
@@ -593,7 +593,7 @@ class Run:
         return a
 
     def _tx_args(self) -> list[str]:
-        a = ["--listen-before-tx", str(self.cfg.listen_before_tx_s)]
+        a = [] if self.cfg.listen_before_tx_s is None else ["--listen-before-tx", str(self.cfg.listen_before_tx_s)]
         if self.cfg.allow_tx:
             a.append("--allow-tx")
         return a

@@ -244,3 +244,12 @@ def test_ctrl_c_stops_every_node_and_leaves_the_recording_readable(short_drives,
     with can.BLFReader(str(out)) as rd:
         n = sum(1 for _ in rd)
     assert n > 1000
+
+
+def test_node_processes_get_listen_before_tx_only_when_given(root):
+    from bench.run import Run, RunConfig
+
+    base = dict(recordings=[], vehicle_path=str(root / "dbc/c30_electric.yaml"), plant="c30_electric", bus="vcan0")
+    # not given: each node's own default applies (a --session's listen_before_tx_s, else 1 s)
+    assert "--listen-before-tx" not in Run(RunConfig(**base))._tx_args()
+    assert Run(RunConfig(**base, listen_before_tx_s=0.2))._tx_args() == ["--listen-before-tx", "0.2"]

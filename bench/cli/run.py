@@ -43,8 +43,9 @@ def add_subparser(sub) -> None:
     p.add_argument("--dashboard", action="store_true", help="show the live dashboard in this terminal")
     p.add_argument("--listen-only", action="store_true", help="never send on --bus (a live car): nodes run on a private bus")
     p.add_argument("--allow-tx", action="store_true", help="allow the nodes to transmit on a real interface (not vcan/virtual)")
-    p.add_argument("--listen-before-tx", type=float, default=1.0, metavar="S",
-                   help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are taken (default 1)")
+    p.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
+                   help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are taken "
+                        "(default: the session's listen_before_tx_s with --session, else 1)")
     p.add_argument("--session", metavar="FILE",
                    help="with --bus: the plant runs this session's plant node (external BMS/inverter ECUs, its allow-list)")
     p.add_argument("--node", metavar="NAME", help="with --session: which plant node (default: the only one)")
