@@ -30,7 +30,9 @@ import time
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-T0_UNIX = 1_700_000_000.0
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from replay_timing import write_blf_containers  # noqa: E402 -- the BLF container writer, shared
+
 RATE_FPS = 10_000.0
 
 # one CAN_FD_MESSAGE object: base header, v1 header, the FD message with 64 data bytes
@@ -54,31 +56,18 @@ def write_fd_blf(path: pathlib.Path, size_bytes: float, seed: int = 3) -> int:
     base["flags"] = blf.TIME_ONE_NANS
     base["chan"], base["dlc"], base["fdflags"], base["valid"] = 1, 15, 1, 64  # DLC 15 = 64 bytes, EDL
     base["data"][:, 8:] = rng.integers(0, 256, (per, 56), dtype="u1")
-    written = 0
-    uncompressed = blf.FILE_HEADER_SIZE
-    with open(path, "wb") as f:
-        f.write(b"\0" * blf.FILE_HEADER_SIZE)
-        while written < n:
+
+    def chunks():
+        for written in range(0, n, per):
             k = min(per, n - written)
             a = base[:k].copy()
             seq = np.arange(written, written + k, dtype="<u8")
             a["ts"] = (seq * (1e9 / RATE_FPS)).astype("<u8")
             a["id"] = ids[seq % len(ids)]
             a["data"][:, :8] = seq.view("u1").reshape(-1, 8)
-            raw = a.tobytes()
-            osize = blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(raw)
-            f.write(blf.OBJ_HEADER_BASE_STRUCT.pack(b"LOBJ", blf.OBJ_HEADER_BASE_STRUCT.size, 1, osize, blf.LOG_CONTAINER))
-            f.write(blf.LOG_CONTAINER_STRUCT.pack(blf.NO_COMPRESSION, len(raw)))
-            f.write(raw)
-            f.write(b"\0" * (osize % 4))
-            uncompressed += osize
-            written += k
-        size = f.tell()
-        f.seek(0)
-        start = blf.timestamp_to_systemtime(T0_UNIX)
-        stop = blf.timestamp_to_systemtime(T0_UNIX + n / RATE_FPS)
-        f.write(blf.FILE_HEADER_STRUCT.pack(b"LOGG", blf.FILE_HEADER_SIZE, 5, 0, 0, 0, 2, 6, 8, 1, size, uncompressed,
-                                            n, 0, *start, *stop))
+            yield a.tobytes()
+
+    write_blf_containers(path, chunks(), n, n / RATE_FPS, compress=False)
     return n
 
 

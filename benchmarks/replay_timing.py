@@ -104,6 +104,30 @@ def write_traffic_blf(path: pathlib.Path, seconds: float, seed: int = 1) -> int:
     return len(events)
 
 
+def write_blf_containers(path: pathlib.Path, chunks, n: int, span_s: float, *, compress: bool = True) -> None:
+    """Write a BLF from ``chunks`` (bytes of whole objects, ≤ 128 KiB each), one LOG_CONTAINER
+    per chunk (zlib level 1, or uncompressed), and the file header for ``n`` objects over ``span_s``."""
+    from can.io import blf
+
+    uncompressed = blf.FILE_HEADER_SIZE
+    with open(path, "wb") as f:
+        f.write(b"\0" * blf.FILE_HEADER_SIZE)
+        for raw in chunks:
+            body = zlib.compress(raw, 1) if compress else raw
+            osize = blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(body)
+            f.write(blf.OBJ_HEADER_BASE_STRUCT.pack(b"LOBJ", blf.OBJ_HEADER_BASE_STRUCT.size, 1, osize, blf.LOG_CONTAINER))
+            f.write(blf.LOG_CONTAINER_STRUCT.pack(blf.ZLIB_DEFLATE if compress else blf.NO_COMPRESSION, len(raw)))
+            f.write(body)
+            f.write(b"\0" * (osize % 4))
+            uncompressed += blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(raw)
+        size = f.tell()
+        f.seek(0)
+        st = blf.timestamp_to_systemtime(T0_UNIX)
+        sp = blf.timestamp_to_systemtime(T0_UNIX + span_s)
+        f.write(blf.FILE_HEADER_STRUCT.pack(b"LOGG", blf.FILE_HEADER_SIZE, 5, 0, 0, 0, 2, 6, 8, 1, size, uncompressed,
+                                            n, 0, *st, *sp))
+
+
 def write_dense_blf(path: pathlib.Path, n: int, rate_fps: float = 10_000.0, seed: int = 2) -> int:
     """``n`` frames at ``rate_fps``, packed straight into BLF containers with numpy (fast).
 
@@ -119,11 +143,9 @@ def write_dense_blf(path: pathlib.Path, n: int, rate_fps: float = 10_000.0, seed
     assert dt.itemsize == 48
     rng = np.random.default_rng(seed)
     ids = rng.choice(np.arange(0x080, 0x7F0), 200, replace=False).astype("<u4")
-    written = 0
-    uncompressed = blf.FILE_HEADER_SIZE
-    with open(path, "wb") as f:
-        f.write(b"\0" * blf.FILE_HEADER_SIZE)
-        while written < n:
+
+    def chunks():
+        for written in range(0, n, per):
             k = min(per, n - written)
             a = np.zeros(k, dtype=dt)
             seq = np.arange(written, written + k, dtype="<u8")
@@ -134,21 +156,9 @@ def write_dense_blf(path: pathlib.Path, n: int, rate_fps: float = 10_000.0, seed
             a["id"] = ids[seq % len(ids)]
             a["data"][:, :4] = seq.astype("<u4").view("u1").reshape(-1, 4)
             a["data"][:, 4:] = rng.integers(0, 256, (k, 4), dtype="u1")
-            raw = a.tobytes()
-            comp = zlib.compress(raw, 1)
-            osize = blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(comp)
-            f.write(blf.OBJ_HEADER_BASE_STRUCT.pack(b"LOBJ", blf.OBJ_HEADER_BASE_STRUCT.size, 1, osize, blf.LOG_CONTAINER))
-            f.write(blf.LOG_CONTAINER_STRUCT.pack(blf.ZLIB_DEFLATE, len(raw)))
-            f.write(comp)
-            f.write(b"\0" * (osize % 4))
-            uncompressed += blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(raw)
-            written += k
-        size = f.tell()
-        f.seek(0)
-        st = blf.timestamp_to_systemtime(T0_UNIX)
-        sp = blf.timestamp_to_systemtime(T0_UNIX + n / rate_fps)
-        header = [b"LOGG", blf.FILE_HEADER_SIZE, 5, 0, 0, 0, 2, 6, 8, 1, size, uncompressed, n, 0, *st, *sp]
-        f.write(blf.FILE_HEADER_STRUCT.pack(*header))
+            yield a.tobytes()
+
+    write_blf_containers(path, chunks(), n, n / rate_fps)
     return n
 
 

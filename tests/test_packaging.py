@@ -26,8 +26,6 @@ def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(ROOT)],
                        capture_output=True, text=True, timeout=300)
-    if r.returncode != 0 and "No module named pip" in r.stderr:
-        pytest.skip("pip is not available in this interpreter")
     assert r.returncode == 0, r.stderr
     (whl,) = out.glob("xev_bench-*.whl")
     return whl

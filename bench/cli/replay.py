@@ -283,7 +283,9 @@ class _BusCommands:
             try:
                 bus.set_filters([{"can_id": cmd_id, "can_mask": 0x7FF, "extended": False}])
             except (can.CanError, NotImplementedError, OSError):
-                pass  # unfiltered: obey_command still ignores every other frame
+                # an interface without filters: every frame reaches _loop, obey_command drops the rest
+                print(f"note: {getattr(bus, 'channel_info', bus)}: no id filter; BENCH_CMD is picked out of "
+                      "every received frame", file=sys.stderr)
             t = threading.Thread(target=self._loop, args=(bus,), name="replay-commands", daemon=True)
             t.start()
             self._threads.append(t)
