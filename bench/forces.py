@@ -560,6 +560,7 @@ class ForceTrace:
     valid: np.ndarray  #: bool, every needed signal fresh (no gap over stale_factor cycles)
     i_aux_a: np.ndarray | None = None
     soc_logged: np.ndarray | None = None  #: 0..1
+    batt_temp_logged_c: np.ndarray | None = None  #: the BMS's (maximum) cell temperature [°C], held
     batt_v_logged: np.ndarray | None = None
     batt_i_logged: np.ndarray | None = None  #: [A], + discharge
     fuel_ul: np.ndarray | None = None  #: cumulative since the start, counter resets handled [µl]
@@ -880,6 +881,7 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
         if soc is None and "dod" in series:
             soc = 100.0 - _hold(series["dod"], t_abs)
         trace.soc_logged = None if soc is None else soc / 100.0
+        trace.batt_temp_logged_c = _hold(series.get("batt_temp"), t_abs)
     if "fuel" in series:
         cum, resets = cumulative_fuel(series["fuel"].values)
         trace.fuel_ul = np.interp(t_abs, series["fuel"].t_s, cum)

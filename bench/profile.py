@@ -68,6 +68,7 @@ ROLE_UNITS: dict[str, tuple[str, ...]] = {
     "dcdc_lv_voltage": ("V",),
     "soc": ("%",),
     "dod": ("%",),
+    "batt_temp": ("degC", "°C", "C", "deg C"),
     "clutch": (),
     "engine_speed": ("rpm", "1/min", "U/min"),
     "engine_torque": ("Nm", "N.m", "N·m"),

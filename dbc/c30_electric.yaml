@@ -48,6 +48,7 @@ signals:
   inv_current: MCU_DcBus.InvDcCurr
   batt_voltage: BMS_Pack.BattVolt
   batt_current: BMS_Pack.BattCurr
+  batt_temp: BMS_Pack.BattTempMax
   dcdc_voltage: DCDC_Status.DcdcHvVolt
   dcdc_current: DCDC_Status.DcdcHvCurr
   dcdc_lv_voltage: DCDC_Status.DcdcLvVolt

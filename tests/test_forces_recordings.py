@@ -70,3 +70,17 @@ def test_realtime_matches_offline_on_a_real_drive():
     f_off = np.interp(t - est.delay_s - off.t0_log_s, off.t_s, off.f_ext_n)
     assert f[sel].mean() == pytest.approx(f_off[sel].mean(), rel=0.01)
     assert est.counts.stale_events == {r: 0 for r in est.needed}
+
+
+def test_electric_trace_carries_the_logged_cell_temperature(root):
+    """The C30 Electric profile's batt_temp role (BMS_Pack.BattTempMax) reaches the trace, held per sample."""
+    from bench.forces import forces_from_log
+    from bench.profile import load_profile
+
+    tr = forces_from_log([root / "recordings" / "N.blf"], load_profile(root / "dbc" / "c30_electric.yaml"))
+    temp = tr.batt_temp_logged_c
+    assert temp is not None and temp.shape == tr.t_s.shape
+    assert np.all(np.isfinite(temp))
+    # the synthetic N drive's pack sits ~8 K above a mild morning; BattTempMax has 1 degC steps
+    assert 5.0 < float(temp.mean()) < 35.0
+    assert np.allclose(temp, np.round(temp))
