@@ -15,7 +15,11 @@ Models:
   400 Nm·e^1.5, slip/lock state machine (lock when the slip speed changes sign and the
   locked torque fits the capacity), the "rough" pedal switch at 20 % travel;
 - gearbox: ratios and final drive of Table 4.1, 2.5 % torque loss plus spin loss,
-  input-shaft inertia 0.015 kg·m², synchroniser losses on gear selection;
+  input-shaft inertia 0.015 kg·m²; out of gear the input shaft (with the clutch disc)
+  spins on and runs down on its own spin loss, and the synchroniser of the next gear
+  brings it to that gear's speed from where it is: angular momentum kept (the car is
+  pulled back on a downshift, pushed a little on an upshift), the energy difference
+  lost in the synchroniser cones;
 - the driver's shifts (up at 1900-2500 rpm when accelerating, cruise in the highest gear
   above 1250 rpm, down under 1050-1250 rpm, clutch in 0.15-0.3 s, lever 0.25-0.5 s, clutch out
   0.3-0.6 s, throttle lifted while shifting; clutch in and neutral when stopping);
@@ -274,6 +278,7 @@ class DieselTruth:
         ac_w = 2500.0 if w.temp_c > 18.0 else 0.0
         # drawn after the accessory load, so the draws before it are those of the earlier model
         launch = ClutchLaunch(LaunchStyle.draw(rng), rng, b.mass_kg, r, self.j_e, self.cap_max)
+        w_free = 0.0          # input-shaft speed while no gear is in [rad/s]
         h0 = route.elevation_at(0.0)
         out = None
         n_max = int(t_max_s / dt)
@@ -302,6 +307,9 @@ class DieselTruth:
                 gear = 0
                 if thr_cmd > 0.0 and not out.holding:
                     gear, mode, mode_t = 1, "launch", 0.0
+                    # first gear at rest: the synchroniser stops what is left of the shaft's spin
+                    books.add("synchro", 0.5 * self.j_in * w_free * w_free / dt, dt)
+                    w_free = 0.0
                     launch.start(x_clutch)
             elif mode == "launch":
                 t_fr = t_friction_nm(w_e)
@@ -336,7 +344,7 @@ class DieselTruth:
                 if x_clutch >= 1.0:
                     mode, mode_t = "neutral", 0.0
                     # the input shaft leaves the driveline spinning and runs down on its own drag
-                    books.add("synchro", 0.5 * self.j_in * w_in * w_in / dt, dt)
+                    w_free = w_in
                     gear = 0
             elif mode == "neutral":
                 x_clutch = 1.0
@@ -344,12 +352,14 @@ class DieselTruth:
                 if mode_t >= tr.shift_s:
                     gear = target_gear if v > 1.0 else 1
                     g_new = GEARS[gear - 1] * FINAL_DRIVE
-                    # the synchroniser spins the input shaft up from the car: momentum kept, energy lost
+                    # the synchroniser brings the free input shaft to the new gear's speed against
+                    # the car: angular momentum kept (reflected through g_new), energy lost
                     m_old = b.mass_kg + b.j_wheels_kgm2 / r ** 2
                     m_new = m_old + self.j_in * g_new ** 2 / r ** 2
-                    v_syn = v * m_old / m_new
-                    books.add("synchro", 0.5 * (m_old * v * v - m_new * v_syn * v_syn) / dt, dt)
+                    v_syn = (m_old * v + self.j_in * g_new * w_free / r) / m_new
+                    books.add("synchro", 0.5 * (m_old * v * v + self.j_in * w_free * w_free - m_new * v_syn * v_syn) / dt, dt)
                     v = v_syn
+                    w_free = 0.0
                     mode, mode_t = "release", 0.0
                     if gear == 1 and v < self.V_LAUNCH:  # nearly stopped: the engine would stall, slip it
                         mode = "launch"
@@ -363,7 +373,7 @@ class DieselTruth:
             elif mode == "coast_in":
                 x_clutch = 1.0
                 if gear:
-                    books.add("synchro", 0.5 * self.j_in * w_in * w_in / dt, dt)
+                    w_free = w_in  # declutched into neutral: the input shaft spins on
                 gear = 0
                 if v < 0.05:
                     mode = "stopped"
@@ -376,6 +386,11 @@ class DieselTruth:
                 thr = thr_cmd
             if gear == 0:
                 locked = False
+                if w_free > 0.0:
+                    # the free input shaft runs down on the gearbox's spin loss (booked there)
+                    w_run = max(0.0, w_free - (0.5 + 0.002 * w_free) / self.j_in * dt)
+                    books.add("gearbox", 0.5 * self.j_in * (w_free * w_free - w_run * w_run) / dt, dt)
+                    w_free = w_run
             g_tot = GEARS[gear - 1] * FINAL_DRIVE if gear else 0.0
             w_in = v / r * g_tot
             e_cl = clutch_engagement(x_clutch) if gear else 0.0
@@ -471,7 +486,8 @@ class DieselTruth:
                         fuel_ul=float(fuel_ul_counter), thr=thr, brk=brk, pedal_pct=thr * 100.0,
                         a_des=out.a_des_mps2)
         m_v = b.mass_kg + b.j_wheels_kgm2 / r ** 2 + (self.j_in * (GEARS[gear - 1] * FINAL_DRIVE) ** 2 / r ** 2 if gear else 0.0)
-        books.e["kinetic"] = 0.5 * m_v * v * v + 0.5 * self.j_e * (w_e ** 2 - self.W_IDLE ** 2)
+        books.e["kinetic"] = 0.5 * m_v * v * v + 0.5 * self.j_e * (w_e ** 2 - self.W_IDLE ** 2) \
+            + (0.5 * self.j_in * w_free * w_free if not gear else 0.0)
         books.e["potential_route"] = b.mass_kg * G * (route.elevation_at(s) - h0)
         books.e["engine_thermal"] = books.e["fuel_chemical"] - books.e["indicated"]
         self.fuel_g = fuel_g
