@@ -191,6 +191,7 @@ class RealtimeEstimator:
         self._zero_n = 0
         self.torque_offset_nm = 0.0
         self._eng = (None, 0.0, 0.0)  # (rx time, rad/s, rad/s²) of the last engine-speed sample
+        self._spd = (None, 0.0, 0.0)  # (rx time, wheel rad/s, rad/s²) of the last speed sample
         self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
         self.stale_factor = stale_factor
         self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
@@ -320,7 +321,8 @@ class RealtimeEstimator:
                 self.corrector.crank_offset_nm = self.torque_offset_nm / k
                 t_eng = self.value.get("engine_torque") if self.balance else None
                 t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
-                                                       None if t_eng is None else t_eng / (self.torque_gain * k))
+                                                       None if t_eng is None else t_eng / (self.torque_gain * k),
+                                                       self._wheel_accel() if t_eng is not None else None)
             eff = self.trans_eff_diesel
             if eff:
                 t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff
@@ -409,6 +411,19 @@ class RealtimeEstimator:
                     med = (k + 0.5) * self._zero_bin - 2.0 * self._zero_limit
                     self.torque_offset_nm = med if abs(med) <= self._zero_limit else 0.0
                     break
+
+    def _wheel_accel(self) -> float:
+        """dω_wheel/dt from the last two speed frames, by their receive times [rad/s²]."""
+        t = self.rx_s.get("speed")
+        if t is None:
+            return 0.0
+        t_prev, w_prev, alpha = self._spd
+        if t != t_prev:
+            w = self.value["speed"] / 3.6 / self.r
+            if t_prev is not None and t - t_prev > 1e-4:
+                alpha = (w - w_prev) / (t - t_prev)
+            self._spd = (t, w, alpha)
+        return self._spd[2]
 
     def _engine_accel(self) -> float:
         """dω_e/dt from the last two engine-speed frames, by their receive times [rad/s²]."""

@@ -403,7 +403,8 @@ class DieselTorqueCorrector:
 
     def __init__(self, gear_ratios: Sequence[float], final_drive: float, wheel_radius_m: float, *,
                  tol: float = 0.05, slip_hold_s: float = 1.5, launch_kmh: float = 12.0,
-                 standstill_kmh: float = 1.0, engine_inertia_kgm2: float = 0.0) -> None:
+                 standstill_kmh: float = 1.0, engine_inertia_kgm2: float = 0.0,
+                 lock_accel_tol_radps2: float = 100.0) -> None:
         if not gear_ratios or final_drive is None or not final_drive > 0:
             raise ParameterError("diesel torque correction needs gear_ratios and a positive final_drive")
         self.total = sorted((float(g) * float(final_drive) for g in gear_ratios), reverse=True)
@@ -417,6 +418,9 @@ class DieselTorqueCorrector:
         self.shifted = False  # the clutch was pressed since the last locked sample
         self.j_engine = float(engine_inertia_kgm2)
         self.lock_tol = 0.01  # ratio match that overrides a pressed clutch switch
+        #: a locked engine turns with the wheels: |dω_e/dt − G·dω_wheel/dt| within this [rad/s²],
+        #: or the ratio match is an engine sweeping through G_k while the clutch slips
+        self.lock_accel_tol = float(lock_accel_tol_radps2)
         self.crank_offset_nm = 0.0  #: zero offset of the ECU's crank torque (auto-zero at idle)
         self.ratio_used = 0.0  #: total ratio the last sample's torque was carried through (0: none)
         self.counts = {name: 0 for name in STATE_NAMES.values()}
@@ -428,7 +432,8 @@ class DieselTorqueCorrector:
 
     def correct(self, t_s: float, signal_nm: float, speed_mps: float, clutch_pressed: bool,
                 engine_rpm: float | None, engine_accel_radps2: float = 0.0,
-                engine_torque_nm: float | None = None) -> tuple[float, int]:
+                engine_torque_nm: float | None = None,
+                wheel_accel_radps2: float | None = None) -> tuple[float, int]:
         """Corrected wheel-axle torque [Nm] and the state code for one sample at ``t_s`` [s].
 
         ``engine_accel_radps2`` (dω_e/dt) removes the torque that accelerates the engine's own
@@ -441,10 +446,17 @@ class DieselTorqueCorrector:
         one, first gear when starting off, the held or next gear through a shift (rules as
         above), none in neutral. This also covers the bite point the "rough" switch still
         reports as pressed, and starting off, where the speed ratio is meaningless.
+
+        With ``wheel_accel_radps2`` (dω_wheel/dt) a ratio match only counts as locked while the
+        engine also accelerates with the wheels through that ratio (within
+        ``lock_accel_tol_radps2``): when the clutch closes after a shift, the engine's speed
+        sweeps through the ratios of the gears between (a 2→1 downshift passes 2nd's) for a few
+        samples, and such a match is no lock.
         """
         self.ratio_used = 0.0
         if engine_torque_nm is not None and engine_rpm is not None and engine_rpm == engine_rpm:
-            state, ratio = self._balance_ratio(t_s, speed_mps, clutch_pressed, engine_rpm, engine_accel_radps2)
+            state, ratio = self._balance_ratio(t_s, speed_mps, clutch_pressed, engine_rpm, engine_accel_radps2,
+                                               wheel_accel_radps2)
             self.counts[STATE_NAMES[state]] += 1
             self.ratio_used = ratio
             t_clutch = engine_torque_nm - self.crank_offset_nm - self.j_engine * engine_accel_radps2
@@ -456,13 +468,16 @@ class DieselTorqueCorrector:
             out -= (self.crank_offset_nm + self.j_engine * engine_accel_radps2) * self.ratio_used
         return out, state
 
-    def _balance_ratio(self, t_s, speed_mps, clutch_pressed, engine_rpm, alpha_e) -> tuple[int, float]:
+    def _turns_with(self, gk: float, alpha_e: float, alpha_w: float | None) -> bool:
+        return alpha_w is None or abs(alpha_e - gk * alpha_w) <= self.lock_accel_tol
+
+    def _balance_ratio(self, t_s, speed_mps, clutch_pressed, engine_rpm, alpha_e, alpha_w=None) -> tuple[int, float]:
         """State and the total ratio the clutch torque reaches the wheels through (engine balance)."""
         total = self.total
         w_e = engine_rpm * (math.pi / 30.0)
         if speed_mps < self.launch_mps:
             g_act = w_e * self.r / speed_mps if speed_mps > 0.05 else math.inf
-            if abs(g_act - total[0]) <= self.tol * total[0]:
+            if abs(g_act - total[0]) <= self.tol * total[0] and self._turns_with(total[0], alpha_e, alpha_w):
                 self._lock(t_s, 0)
                 return LOCKED, g_act
             # starting off (or creeping) in first; an open clutch passes ~0 by the balance itself
@@ -470,7 +485,7 @@ class DieselTorqueCorrector:
             return (STANDSTILL if speed_mps < self.standstill_mps else SLIP), total[0]
         g_act = w_e * self.r / speed_mps
         for k, gk in enumerate(total):
-            if abs(g_act - gk) <= self.tol * gk:
+            if abs(g_act - gk) <= self.tol * gk and self._turns_with(gk, alpha_e, alpha_w):
                 self._lock(t_s, k)
                 return LOCKED, g_act
         if clutch_pressed:
@@ -677,7 +692,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
                     order: int = 2, lenient: bool = False, mass_compensate_kg: float | None = None,
                     stale_factor: float = 10.0, correct_diesel: bool = True,
                     inertia: "DriveInertia | None" = None, auto_zero: bool = True,
-                    engine_balance: bool = True, self_calibrate: bool = True) -> ForceTrace:
+                    engine_balance: bool = True, self_calibrate: bool = True,
+                    lookahead_shifts: bool = True) -> ForceTrace:
     """F_ext of one drive (one recording, or the consecutive files of one drive) [N].
 
     :param paths: a recording path or a list of them (read through :func:`bench.logio.read_log`).
@@ -701,6 +717,9 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
         signal's gain from the inverter's DC power (:class:`MotorGainCalibrator`) and divide it out;
         diesel with an engine inertia (``inertia.drive_kgm2``) and engine torque, speed and clutch
         signals: fit the ECM torque's gain from the declutched engine (:class:`EngineGainCalibrator`).
+    :param lookahead_shifts: diesel with the engine balance: regear every shift from the gear
+        locked after it and add the synchroniser's impulse (:func:`shift_lookahead`; offline only,
+        the real-time estimator cannot see the next lock).
 
     The profile's optional corrections (see :mod:`bench.profile`): ``torque_gain`` divides the
     torque signals; ``brake_pushout_bar`` (brake torque ``c·max(0, p − p_0)``); the reduction's
@@ -753,6 +772,7 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
                    "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats}}
     diesel_state = None
     t_prop_signal = None
+    sync_nm = None
     inertia = inertia or DriveInertia()
     m_eff = m + inertia.wheels_kgm2 / r ** 2
     stopped = speed_mps_raw * 3.6 <= STOPPED_KMH
@@ -809,9 +829,19 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
                 t_eng = t_eng / (gain * k_cal)
             notes["diesel_method"] = "engine balance (EngTrq − J_e·dω/dt) × gear" if t_eng is not None and eng is not None \
                 else "propulsion-torque signal, clutch/slip/neutral rules"
+            balance = t_eng is not None and eng is not None
+            alpha_w = _smooth(np.gradient(speed_mps_raw, dt_s) / r, 5) if balance else None
             t_prop_raw, diesel_state, counts, ratio = _correct_diesel(profile, t_abs, t_prop_signal, speed_mps_raw, clutch,
-                                                                      eng, alpha_e, inertia.drive_kgm2, offset, t_eng)
+                                                                      eng, alpha_e, inertia.drive_kgm2, offset, t_eng,
+                                                                      alpha_w)
             notes["diesel_states_s"] = {k: round(v * dt_s, 2) for k, v in counts.items()}
+            if balance and lookahead_shifts:
+                la = shift_lookahead(diesel_state, ratio, t_eng - offset - inertia.drive_kgm2 * alpha_e, w_wheel, dt_s,
+                                     [g * profile.final_drive for g in profile.gear_ratios],
+                                     j_input_kgm2=inertia.gearbox_input_kgm2, input_drag=getattr(profile, "gearbox_drag", None))
+                t_prop_raw, ratio, sync_nm = la["t_prop_nm"], la["gear_ratio"], la["sync_nm"]
+                notes["shift_lookahead"] = {"runs": la["runs"], "samples_regeared": la["changed_samples"],
+                                            "synchro_impulse_ns": round(float(np.sum(sync_nm)) * dt_s / r, 1)}
         else:
             t_prop_raw = t_prop_signal.copy()
             notes["diesel_states_s"] = "correction off"
@@ -830,10 +860,13 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
             # the torque that spins the input shaft up with the car never reaches the road: taken off
             # T_prop before the filter (ratio steps at shifts, so not as a constant mass)
             dw_dt = np.gradient(speed_mps_raw, dt_s) / r
-            # only where the gear is known (locked): a guessed ratio through a shift, squared, adds more
-            # error than the term removes
-            g_in = np.where(diesel_state == LOCKED, ratio, 0.0)
+            # causal rules: only where the gear is known (locked), since a guessed ratio through a
+            # shift, squared, adds more error than the term removes; with the look-ahead, the gear in
+            # (none while the shaft is free) and the synchroniser's impulse at the new gear
+            g_in = np.where(diesel_state == LOCKED, ratio, 0.0) if sync_nm is None else ratio
             t_prop_raw = t_prop_raw - inertia.gearbox_input_kgm2 * g_in * g_in * dw_dt
+            if sync_nm is not None:
+                t_prop_raw = t_prop_raw - sync_nm
     drag = getattr(profile, "driveline_drag", None)
     if drag is not None:
         # drag downstream of the torque signal (axle, reduction spin losses): the logged car's,
@@ -889,7 +922,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     return trace
 
 
-def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm, alpha_e, j_engine, offset_nm, t_eng=None):
+def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm, alpha_e, j_engine, offset_nm, t_eng=None,
+                    alpha_w=None):
     corr = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, profile.wheel_radius_m,
                                  engine_inertia_kgm2=j_engine)
     corr.crank_offset_nm = offset_nm
@@ -901,11 +935,98 @@ def _correct_diesel(profile, t_abs, t_sig, speed_mps, clutch, eng_rpm, alpha_e, 
     er = eng_rpm.tolist() if eng_rpm is not None else [None] * n
     al = alpha_e.tolist() if alpha_e is not None else [0.0] * n
     te = t_eng.tolist() if t_eng is not None else [None] * n
+    aw = alpha_w.tolist() if alpha_w is not None else [None] * n
     correct = corr.correct
-    for i, (t, x, v, c, e, a, q) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(), er, al, te)):
-        out[i], states[i] = correct(t, x, v, c >= 0.5, e, a, q)
+    for i, (t, x, v, c, e, a, q, w) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(),
+                                                     er, al, te, aw)):
+        out[i], states[i] = correct(t, x, v, c >= 0.5, e, a, q, w)
         ratio[i] = corr.ratio_used
     return out, states, corr.counts, ratio
+
+
+def _smooth(x: np.ndarray, k: int) -> np.ndarray:
+    """Centred moving average over ``k`` samples (zero-phase, offline only)."""
+    return np.convolve(x, np.ones(k) / k, mode="same") if len(x) >= k else x.copy()
+
+
+def shift_lookahead(states: np.ndarray, ratio: np.ndarray, t_clutch_nm: np.ndarray, w_wheel_radps: np.ndarray,
+                    dt_s: float, total_ratios, *, j_input_kgm2: float = 0.0, input_drag=None,
+                    open_nm: float = 10.0, smooth_n: int = 5) -> dict:
+    """Offline, the gears of every shift from both ends of it (the log's future is known).
+
+    A *shift run* is a stretch of clutch-pressed / slip / neutral samples between two locked
+    ones (slip alone between two locks in the same gear is no shift: that gear throughout). The causal corrector must guess the gear the clutch torque passes through while the
+    clutch closes (the engine sweeps through the ratios between, and a skipped or a 2→1
+    downshift engages a gear the rules cannot tell); offline the next lock names it. Within a
+    run the *open stretch* is the longest one where the engine balance ``T_clutch`` (smoothed
+    over ``smooth_n`` samples) stays within ``open_nm`` of zero (none: the sample closest to
+    zero): before it the old gear is in, after it the new one, in it none. The gearbox input
+    shaft (``j_input_kgm2``) is free in the open stretch, running down on ``input_drag``
+    (the profile's ``gearbox_drag``, torque vs input speed), and the new gear's synchroniser
+    brings it to ``G_new·ω_wheel`` at the stretch's end: the torque that takes at the wheels,
+    ``J·G_new·(G_new·ω_wheel − ω_free)/dt`` in that one sample, is returned as
+    ``sync_nm`` (to be taken off T_prop; momentum is what matters, so one sample is enough
+    before the filter).
+
+    :param ratio: total ratio per sample as the corrector used it (``ratio[k]`` at a lock is
+        the measured engine/wheel ratio).
+    :returns: ``{"gear_ratio": per-sample total ratio in (0 = none), "t_prop_nm": T_clutch × it,
+        "sync_nm": …, "runs": shift runs regeared, "changed_samples": …}``.
+    """
+    n = len(states)
+    tot = np.asarray(sorted(total_ratios, reverse=True), dtype=float)
+    g = np.where(states == LOCKED, ratio, 0.0).astype(float)
+    keep = (states != CLUTCH) & (states != SLIP) & (states != NEUTRAL)
+    g = np.where(keep, ratio, g)
+    sync = np.zeros(n)
+    sm = np.abs(_smooth(t_clutch_nm, smooth_n))
+    busy = ~keep
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], busy.astype(np.int8), [0]])))
+    runs = 0
+    changed = 0
+    for a, b in zip(edges[0::2], edges[1::2]):
+        old = tot[np.argmin(np.abs(tot - ratio[a - 1]))] if a > 0 and states[a - 1] == LOCKED else None
+        new = tot[np.argmin(np.abs(tot - ratio[b]))] if b < n and states[b] == LOCKED else None
+        if old is None and new is None:
+            continue
+        if old is None:
+            # from rest (a launch): first gear, or whatever locks at the end, all the way
+            seg = np.full(b - a, new)
+            changed += int(np.count_nonzero(seg != ratio[a:b]))
+            g[a:b] = seg
+            runs += 1
+            continue
+        st_run = states[a:b]
+        if new is not None and new == old and not np.any((st_run == CLUTCH) | (st_run == NEUTRAL)):
+            # slip between two locks in the same gear with the pedal never pressed (the clutch
+            # slipping under a load step, or a lock sample failing the acceleration test): no shift
+            changed += int(np.count_nonzero(ratio[a:b] != old))
+            g[a:b] = old
+            runs += 1
+            continue
+        quiet = sm[a:b] < open_nm
+        o1 = o2 = None
+        if quiet.any():
+            d = np.flatnonzero(np.diff(np.concatenate([[0], quiet.astype(np.int8), [0]])))
+            lens = d[1::2] - d[0::2]
+            j = int(np.argmax(lens))
+            o1, o2 = a + int(d[2 * j]), a + int(d[2 * j + 1]) - 1
+        else:
+            o1 = o2 = a + int(np.argmin(sm[a:b]))
+        seg = np.zeros(b - a)
+        seg[: o1 - a] = old
+        if new is not None:
+            seg[o2 - a + 1:] = new
+        changed += int(np.count_nonzero(seg != ratio[a:b]))
+        g[a:b] = seg
+        runs += 1
+        if new is not None and j_input_kgm2 > 0.0:
+            w_free = old * w_wheel_radps[o1]
+            if input_drag is not None:
+                for _ in range(o2 - o1):
+                    w_free = max(0.0, w_free - input_drag.at(w_free) / j_input_kgm2 * dt_s)
+            sync[o2] = j_input_kgm2 * new * (new * w_wheel_radps[o2] - w_free) / dt_s
+    return {"gear_ratio": g, "t_prop_nm": t_clutch_nm * g, "sync_nm": sync, "runs": runs, "changed_samples": changed}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -20,6 +20,7 @@ from bench.forces import (
     forces_from_log,
     prop_torque_electric,
     series_1s,
+    shift_lookahead,
     write_csv,
 )
 
@@ -131,6 +132,78 @@ def test_engine_balance():
     # the offset learnt at idle comes off the crank torque
     c.crank_offset_nm = 2.0
     assert c.correct(1.3, 0.0, v, False, rpm3, 0.0, 82.0)[0] == pytest.approx(80.0 * g3, rel=0.002)
+
+
+def test_lock_needs_the_engine_to_turn_with_the_wheels():
+    """A 2->1 downshift: the closing clutch drags the engine up through 2nd's ratio; no lock there."""
+    r, j = 0.3, 0.2
+    g1, g2 = (g * DIESEL_FINAL for g in DIESEL_GEARS[:2])
+    v = 4.5
+    rpm2 = v / r * g2 * 30 / math.pi
+    c = DieselTorqueCorrector(DIESEL_GEARS, DIESEL_FINAL, r, engine_inertia_kgm2=j)
+    # engine at 2nd's speed but accelerating at 700 rad/s² while the car decelerates: a sweep
+    t, st = c.correct(0.0, 0.0, v, True, rpm2, 700.0, -60.0, -10.0)
+    assert st == CLUTCH
+    t, st = c.correct(0.01, 0.0, v, False, rpm2, 700.0, -60.0, -10.0)
+    assert st == SLIP
+    # the same sample without the wheel acceleration: the ratio test alone calls it locked
+    c2 = DieselTorqueCorrector(DIESEL_GEARS, DIESEL_FINAL, r, engine_inertia_kgm2=j)
+    assert c2.correct(0.0, 0.0, v, False, rpm2, 700.0, -60.0)[1] == LOCKED
+    # a real lock: the engine decelerates with the car through the ratio
+    t, st = c.correct(0.02, 0.0, v, False, v / r * g1 * 30 / math.pi, g1 * -1.0, 40.0, -1.0)
+    assert st == LOCKED and t == pytest.approx((40.0 + j * g1) * g1, rel=0.01)
+
+
+def _shift_case():
+    """States of a 2->1 downshift at 4.5 m/s: locked 2nd, pressed (torque, open, torque), locked 1st."""
+    g = sorted((x * DIESEL_FINAL for x in DIESEL_GEARS), reverse=True)
+    st = np.array([LOCKED] * 5 + [CLUTCH] * 30 + [SLIP] * 5 + [LOCKED] * 5, dtype=np.int8)
+    ratio = np.r_[np.full(5, g[1]), np.full(35, g[1]), np.full(5, g[0])]
+    tcl = np.r_[np.full(5, 30.0), np.full(5, 20.0), np.zeros(20), np.full(10, -80.0), np.full(5, 10.0)]
+    w = np.full(len(st), 4.5 / 0.3)
+    return g, st, ratio, tcl, w
+
+
+def test_shift_lookahead_regears_from_both_ends():
+    from bench.profile import Curve
+
+    g, st, ratio, tcl, w = _shift_case()
+    drag = Curve((0.0, 600.0), (0.5, 1.7))
+    j, dt = 0.015, 0.01
+    la = shift_lookahead(st, ratio, tcl, w, dt, g, j_input_kgm2=j, input_drag=drag, smooth_n=1)
+    gr = la["gear_ratio"]
+    assert np.all(gr[:10] == g[1])            # locked, then the clutch opening in 2nd
+    assert np.all(gr[10:30] == 0.0)           # open: no gear, the input shaft is free
+    assert np.all(gr[30:40] == g[0])          # the clutch closing in 1st, which locks next
+    assert np.allclose(la["t_prop_nm"], tcl * gr)
+    # the synchroniser brings the freed shaft (from 2nd's speed, run down on its drag over the
+    # open stretch) to 1st's speed at the end of the open stretch: one sample, J*G*(G*w - w_free)/dt
+    w_free = g[1] * w[10]
+    for _ in range(19):
+        w_free -= drag.at(w_free) / j * dt
+    sync = la["sync_nm"]
+    assert np.count_nonzero(sync) == 1 and sync[29] == pytest.approx(j * g[0] * (g[0] * w[29] - w_free) / dt)
+    assert la["runs"] == 1
+
+
+def test_shift_lookahead_leaves_slip_in_one_gear_and_launches():
+    g, st, ratio, tcl, w = _shift_case()
+    # slip between two locks in the same gear, the pedal never pressed: no shift, no synchroniser
+    st2 = np.array([LOCKED] * 5 + [SLIP] * 10 + [LOCKED] * 5, dtype=np.int8)
+    la = shift_lookahead(st2, np.full(20, g[2]), np.zeros(20), np.full(20, 50.0), 0.01, g, j_input_kgm2=0.015)
+    assert np.all(la["gear_ratio"] == g[2]) and not la["sync_nm"].any()
+    # from rest: the gear that locks at the end, all the way, no synchroniser
+    from bench.forces import STANDSTILL
+
+    st3 = np.array([STANDSTILL] * 5 + [SLIP] * 10 + [LOCKED] * 5, dtype=np.int8)
+    la = shift_lookahead(st3, np.r_[np.full(15, g[0]), np.full(5, g[0] * 1.01)], np.full(20, 40.0), np.full(20, 2.0), 0.01, g,
+                         j_input_kgm2=0.015)
+    assert np.all(la["gear_ratio"][5:15] == g[0]) and not la["sync_nm"].any()
+    # a press that ends at a standstill: the old gear until the clutch opens, then none
+    st4 = np.array([LOCKED] * 5 + [CLUTCH] * 10 + [STANDSTILL] * 5, dtype=np.int8)
+    tcl4 = np.r_[np.full(5, 30.0), np.full(3, 25.0), np.zeros(12)]
+    la = shift_lookahead(st4, np.full(20, g[1]), tcl4, np.full(20, 10.0), 0.01, g, j_input_kgm2=0.015, smooth_n=1)
+    assert np.all(la["gear_ratio"][5:8] == g[1]) and np.all(la["gear_ratio"][8:15] == 0.0) and not la["sync_nm"].any()
 
 
 def test_auto_zero_offset():

@@ -52,9 +52,12 @@ def test_diesel_drive_against_truth():
     tj, npz, prof = _load("S2")
     mean_err, rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"]), tj, npz)
     raw_err, raw_rms = _errors(forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False), tj, npz)
-    # measured 2026-12-15 (regenerated S2): +1.4 % / 8.5 % (drag, push-out, ECM gain fitted from the
-    # declutched engine); 2026-12-14: +7.6 % / 13 %; raw signal +24 % / 69 %
-    assert abs(mean_err) < 3.0 and rms < 12.0
+    causal_err, causal_rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"],
+                                                     lookahead_shifts=False), tj, npz)
+    # measured 2026-12-15 (S2 with the free-running input shaft): −1.0 % / 2.8 % with the shift
+    # look-ahead, −0.6 % / 6.4 % with the causal rules alone; raw signal over +20 % / 60 %
+    assert abs(mean_err) < 2.0 and rms < 4.0
+    assert causal_rms > 1.5 * rms
     assert raw_rms > 2 * rms and abs(raw_err) > 2 * abs(mean_err)
 
 
