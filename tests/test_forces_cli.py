@@ -114,3 +114,19 @@ def test_estimate_node_publishes_valid_fext(drives, vchannel, tmp_path):
     s = json.loads(stats.read_text())
     assert s["estimator"]["stale_events"]["speed"] >= 1
     assert s["latency_us_count"] > 0
+
+
+def test_forces_gearbox_inertia_and_shift_lookahead_flags(drives, tmp_path, capsys):
+    _, dz = drives
+    common = ["forces", str(dz), "--vehicle", D_PROFILE, "--drive-inertia", "0.2", "--gearbox-inertia", "0.015"]
+    assert main(common + ["--json", str(tmp_path / "a.json")]) == 0
+    assert main(common + ["--no-shift-lookahead", "--json", str(tmp_path / "b.json")]) == 0
+    a = json.loads((tmp_path / "a.json").read_text())["D.blf"]
+    b = json.loads((tmp_path / "b.json").read_text())["D.blf"]
+    # the same drive, the same distance; the shifts' torques differ
+    assert a["distance_m"] == pytest.approx(b["distance_m"])
+    assert a["f_ext_mean_n"] != pytest.approx(b["f_ext_mean_n"], rel=1e-6)
+    capsys.readouterr()
+    assert main(["forces", str(dz), "--vehicle", D_PROFILE, "--gearbox-inertia", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--gearbox-inertia" in err[0]

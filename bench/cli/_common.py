@@ -67,6 +67,9 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
                    help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
                         "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
+    p.add_argument("--gearbox-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "
+                        "engaged gear (default 0: thesis)")
     p.add_argument("--no-auto-zero", action="store_true",
                    help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
     p.add_argument("--no-engine-balance", action="store_true",

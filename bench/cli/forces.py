@@ -39,6 +39,9 @@ def add_subparser(sub) -> None:
     p.add_argument("--plot", default=None, metavar="PNG", help="plot F_ext and speed over distance (needs the 'plot' extra)")
     p.add_argument("--json", dest="json_out", default=None, metavar="PATH", help="write the table as JSON ('-' for stdout)")
     p.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
+    p.add_argument("--no-shift-lookahead", action="store_true",
+                   help="diesel: keep the causal shift rules of the real-time estimator (default: regear each shift "
+                        "from the lock after it and add the synchroniser's impulse)")
     p.set_defaults(func=run)
 
 
@@ -65,7 +68,8 @@ def run(args) -> int:
         tr = forces_from_log(rec, prof, dt_s=args.dt, cutoff_hz=args.cutoff, lenient=args.lenient,
                              mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction,
                              inertia=_inertia(args), auto_zero=not args.no_auto_zero,
-                             engine_balance=not args.no_engine_balance)
+                             engine_balance=not args.no_engine_balance,
+                             lookahead_shifts=not args.no_shift_lookahead)
         rls = run_on_trace(tr)
         a, b, c = road_load_batch(tr.speed_mps[tr.moving & tr.valid], tr.f_ext_n[tr.moving & tr.valid])
         extra = rls.as_dict()
@@ -103,10 +107,11 @@ def _inertia(args):
     from bench.errors import ParameterError
     from bench.forces import DriveInertia
 
-    for flag, v in (("--wheel-inertia", args.wheel_inertia), ("--drive-inertia", args.drive_inertia)):
+    for flag, v in (("--wheel-inertia", args.wheel_inertia), ("--drive-inertia", args.drive_inertia),
+                    ("--gearbox-inertia", args.gearbox_inertia)):
         if not v >= 0:
             raise ParameterError(f"{flag} must be >= 0 kg m^2 (got {v})")
-    return DriveInertia(args.wheel_inertia, args.drive_inertia)
+    return DriveInertia(args.wheel_inertia, args.drive_inertia, args.gearbox_inertia)
 
 
 def _unique_names(recs: list[pathlib.Path]) -> list[str]:
