@@ -6,6 +6,16 @@ driver's reference, the auxiliary current I_AC,12V = I_batt − I_inv (thesis 4.
 electric log (or a given mean for diesel logs, as the thesis did), then
 :func:`bench.plant.offline.simulate_arrays`. :meth:`SimResult.summary` gives the figures of the
 thesis's Tables 5.5–5.8 and Figs. 5.16–5.18 as one flat dict.
+
+Cell temperature: the thesis fixed it at 25 °C (A.2). When the log carries the BMS's cell
+temperature (profile role ``batt_temp``) and neither the caller nor an override sets
+``battery.cell_temp_c``, the plant runs at the drive's mean logged temperature (R(T) and the
+power-limit tables). One constant, not a per-sample input: a pack's lumped heat capacity is
+hundreds of kJ/K against a few hundred watts of i²R heat, so it moves a couple of kelvin in a
+half-hour drive (N: 19 → 21 °C, S: 16 → 18 °C logged, 1 °C steps), about ±2 % of R around the
+mean, and the ohmic loss over the drive is set by the mean. A logged BMS temperature is often the
+hottest cell's (C30: ``BattTempMax``); a pack identified from a log (:mod:`bench.plant.battery_fit`,
+``battery.r0_scale``) absorbs that offset at the same signal.
 """
 
 from __future__ import annotations
@@ -39,6 +49,8 @@ class SimResult:
     aux_source: str
     aux_mean_a: float
     overrides: dict = field(default_factory=dict)
+    cell_temp_c: float = math.nan
+    cell_temp_source: str = ""
     fuel_density_g_per_l: float = 745.0
 
     # ---- logged reference figures --------------------------------------------------------
@@ -97,7 +109,7 @@ class SimResult:
         out["wh_per_km"] = e["batt_terminal_j"] / 3600.0 / km if km > 0 else math.nan
         out["ext_work_kwh"] = e["ext_work_j"] / J_PER_KWH
         out["kinetic_change_kwh"] = e["kinetic_change_j"] / J_PER_KWH
-        for k in ("motor", "inverter", "transmission", "battery", "brake", "drag"):
+        for k in ("motor", "inverter", "transmission", "battery", "battery_rc", "brake", "drag"):
             out[f"loss_{k}_kwh"] = e[f"{k}_loss_j"] / J_PER_KWH
         out["loss_aux_kwh"] = e["aux_j"] / J_PER_KWH
         out["loss_engine_kwh"] = e["engine_loss_j"] / J_PER_KWH
@@ -110,6 +122,8 @@ class SimResult:
         out["balance_err_pct"] = r.balance_error_pct
         out["aux_current_mean_a"] = self.aux_mean_a
         out["aux_source"] = self.aux_source
+        out["cell_temp_c"] = self.cell_temp_c
+        out["cell_temp_source"] = self.cell_temp_source
         fl = self._diesel_fuel_l()
         out["diesel_fuel_l"] = fl if fl is not None else math.nan
         out["diesel_fuel_energy_kwh"] = fl * DIESEL_KWH_PER_L if fl is not None else math.nan
@@ -141,7 +155,8 @@ class SimResult:
 
 def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None, *, mass_compensate_kg: float = 0.0,
                        dt_s: float = 0.01, aux_current_a: float | None = None, aux_mode: str = "trace",
-                       soc_initial: float | None = None, trace=None, record_dt_s: float = 0.1) -> SimResult:
+                       soc_initial: float | None = None, trace=None, record_dt_s: float = 0.1,
+                       cell_temp: str | float = "auto") -> SimResult:
     """Estimate F_ext from ``paths`` (logged as ``profile``) and simulate ``plant_params`` on it.
 
     :param overrides: dotted plant overrides (``{"motor.torque_scale": 0.8}``), validated.
@@ -151,16 +166,25 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
     :param aux_mode: ``"trace"`` (the log's I_batt − I_inv sample by sample) or ``"mean"`` (its mean).
     :param soc_initial: start SOC (default: the log's first SOC, else the plant's).
     :param trace: a precomputed :class:`bench.forces.ForceTrace` (skips estimation).
+    :param cell_temp: the plant's cell temperature: ``"auto"`` (the log's mean battery temperature
+        if it has one and ``overrides`` do not set ``battery.cell_temp_c``, else the plant's),
+        ``"log"`` (the log's; an error if it has none), ``"plant"`` (the plant file's), or a
+        number [°C]. :attr:`SimResult.cell_temp_source` says which.
     :raises RecordingError, ProfileError, ParameterError: from loading, estimating or validating.
     """
     if aux_mode not in ("trace", "mean"):
         raise ParameterError(f"aux_mode must be 'trace' or 'mean' (got {aux_mode!r})")
     ov = dict(overrides or {})
-    params = plant_params.with_overrides(ov) if ov else plant_params
     if trace is None:
         from bench.forces import forces_from_log
 
         trace = forces_from_log(paths, profile, dt_s=dt_s, mass_compensate_kg=mass_compensate_kg or None)
+    temp_c, temp_src = _cell_temperature(cell_temp, trace, ov)
+    if temp_c is not None:
+        ov_run = {**ov, "battery.cell_temp_c": temp_c}
+    else:
+        ov_run = ov
+    params = plant_params.with_overrides(ov_run) if ov_run else plant_params
     n = len(trace.t_s)
     if aux_current_a is not None:
         i_aux = np.full(n, float(aux_current_a))
@@ -185,7 +209,41 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
         rec = paths if isinstance(paths, (str, Path)) else ",".join(str(p) for p in paths)
     return SimResult(recording=str(rec), plant=params.name, kind=str(getattr(trace, "kind", "")), trace=trace, result=res,
                      aux_source=aux_source, aux_mean_a=float(np.mean(i_aux)), overrides=ov,
+                     cell_temp_c=params.battery.cell_temp_c, cell_temp_source=temp_src,
                      fuel_density_g_per_l=params.genset.fuel_density_g_per_l if params.genset else 745.0)
+
+
+def logged_cell_temp_c(trace) -> float | None:
+    """The drive's mean logged battery (cell) temperature [°C], or None if the log has none."""
+    t = getattr(trace, "batt_temp_logged_c", None)
+    if t is None:
+        return None
+    t = np.asarray(t, dtype=float)
+    t = t[np.isfinite(t)]
+    return float(t.mean()) if t.size else None
+
+
+def _cell_temperature(mode, trace, overrides: dict) -> tuple[float | None, str]:
+    """(temperature to set or None to keep the plant's, where it came from); see :func:`simulate_recording`.
+
+    :raises ParameterError: an unknown mode, ``"log"`` on a log without battery temperature.
+    """
+    if isinstance(mode, (int, float)) and not isinstance(mode, bool):
+        if not (-40.0 <= float(mode) <= 80.0):
+            raise ParameterError(f"cell temperature {mode:g} °C outside [-40, 80]")
+        return float(mode), "given"
+    if mode not in ("auto", "log", "plant"):
+        raise ParameterError(f"cell_temp must be 'auto', 'log', 'plant' or a number in °C (got {mode!r})")
+    if mode == "plant" or (mode == "auto" and "battery.cell_temp_c" in overrides):
+        return None, "plant override" if "battery.cell_temp_c" in overrides else "plant"
+    t = logged_cell_temp_c(trace)
+    if t is None:
+        if mode == "log":
+            src = ",".join(getattr(trace, "source", []) or ["the log"])
+            raise ParameterError(f"{src}: --cell-temp log, but the log has no battery temperature "
+                                 "(profile role 'batt_temp'); use 'plant' or a number")
+        return None, "plant (log has no battery temperature)"
+    return round(t, 3), "log mean (batt_temp)"
 
 
 def write_json(sr: SimResult, path: str | Path | None) -> str:

@@ -1,7 +1,8 @@
 """The numpy batch engine against the scalar kernel on the paths the quick match test does not reach.
 
 Power limits that bind (traction and regeneration), the range extender's genset, tables that
-do not share a grid (each looked up on its own), a pack without resistance, mixed plants.
+do not share a grid (each looked up on its own), a pack without resistance, mixed plants, the
+optional RC branch (alone and mixed with R-only variants).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from bench.plant.params import PLANTS_DIR, load_plant
 
 KEYS = ("batt_chem_j", "batt_terminal_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
         "brake_loss_j", "drag_loss_j", "aux_j", "ext_work_j", "regen_dc_j", "motor_dc_j", "fuel_g", "fuel_j",
-        "engine_loss_j", "generator_loss_j")
+        "engine_loss_j", "generator_loss_j", "battery_rc_loss_j")
 
 
 def hard_drive(duration_s=80.0, dt=0.1):
@@ -138,3 +139,28 @@ def test_pack_without_resistance_same_as_scalar(tmp_path):
     b = simulate_batch(variants, t, v, fe, 4.0, soc_initial=0.6, dt_s=0.05)
     assert np.all(np.isfinite(b.soc_final))
     assert_same(b, variants, t, v, fe, 4.0, 0.6, 0.05)
+
+
+RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 30.0}
+
+
+@pytest.mark.parametrize("soc0", [0.12, 0.6, 0.89])
+def test_rc_branch_same_as_scalar(soc0):
+    # RC variants beside R-only ones (which skip nothing: they run the RC arithmetic with R1 = 0),
+    # a cold pack whose limits bind, and a scaled R0
+    c30 = load_plant("c30_electric")
+    variants = [c30.with_overrides(RC), c30,
+                c30.with_overrides({**RC, "battery.cell_temp_c": -20.0, "motor.torque_scale": 2.0}),
+                c30.with_overrides({"battery.r0_scale": 1.3, "battery.rc_r1_ratio": 1.2, "battery.rc_tau_s": 5.0})]
+    t, v, f = hard_drive()
+    b = simulate_batch(variants, t, v, f, 6.0, soc_initial=soc0, dt_s=0.02)
+    assert np.all(b.energies_j["battery_rc_loss_j"][[0, 2, 3]] > 0) and b.energies_j["battery_rc_loss_j"][1] == 0.0
+    assert_same(b, variants, t, v, f, 6.0, soc0, 0.02)
+
+
+def test_rc_only_batch_same_as_scalar():
+    c30 = load_plant("c30_electric")
+    variants = [c30.with_overrides(RC), c30.with_overrides({**RC, "battery.rc_tau_s": 90.0})]
+    t, v, f = hard_drive(60.0)
+    b = simulate_batch(variants, t, v, f, 3.0, soc_initial=0.7, dt_s=0.01)
+    assert_same(b, variants, t, v, f, 3.0, 0.7, 0.01)

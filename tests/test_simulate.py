@@ -32,8 +32,10 @@ def diesel_drive(tmp_path_factory):
 
 def test_electric_summary(electric_drive):
     path, prof = electric_drive
-    sr = simulate_recording([path], prof, load_plant("c30_electric"))
+    # the synthetic BMS_Pack frames carry BattTempMax = 0 (every unset signal is 0): at the plant's 25 degC
+    sr = simulate_recording([path], prof, load_plant("c30_electric"), cell_temp=25.0)
     s = sr.summary()
+    assert s["cell_temp_c"] == 25.0 and s["cell_temp_source"] == "given"
     assert s["kind"] == "electric"
     assert s["speed_rms_kmh"] < 0.5
     assert s["balance_err_pct"] < 0.1
@@ -100,3 +102,53 @@ def test_accuracy_benchmark_names_missing_drives(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert r.stderr.startswith("error:") and "N.blf" in r.stderr and "bench synth --thesis" in r.stderr
+
+
+def test_cell_temperature_from_the_log(electric_drive, diesel_drive):
+    from bench.errors import ParameterError
+    from bench.forces import forces_from_log
+
+    path, prof = electric_drive
+    plant = load_plant("c30_electric")
+    tr = forces_from_log([path], prof)
+    assert tr.batt_temp_logged_c is not None
+    tr.batt_temp_logged_c = np.where(np.arange(tr.t_s.size) < tr.t_s.size // 2, 14.0, 16.0)
+    s = simulate_recording(None, prof, plant, trace=tr).summary()
+    assert s["cell_temp_c"] == pytest.approx(15.0, abs=0.01) and s["cell_temp_source"] == "log mean (batt_temp)"
+    thesis = simulate_recording(None, prof, plant, trace=tr, cell_temp="plant").summary()
+    assert thesis["cell_temp_c"] == 25.0 and thesis["cell_temp_source"] == "plant"
+    # a colder pack: higher R, more battery loss for the same drive
+    assert s["loss_battery_kwh"] > 1.2 * thesis["loss_battery_kwh"]
+    # an explicit override of the plant's temperature wins over the log
+    o = simulate_recording(None, prof, plant, {"battery.cell_temp_c": 30.0}, trace=tr).summary()
+    assert o["cell_temp_c"] == 30.0 and o["cell_temp_source"] == "plant override"
+    # a diesel log has no battery temperature: the plant's, or an error if the log's is demanded
+    dpath, dprof = diesel_drive
+    d = simulate_recording([dpath], dprof, plant, aux_current_a=9.0).summary()
+    assert d["cell_temp_c"] == 25.0 and d["cell_temp_source"].startswith("plant (log has no battery temperature")
+    with pytest.raises(ParameterError, match="no battery temperature"):
+        simulate_recording([dpath], dprof, plant, aux_current_a=9.0, cell_temp="log")
+    with pytest.raises(ParameterError, match="cell_temp must be"):
+        simulate_recording(None, prof, plant, trace=tr, cell_temp="warm")
+
+
+def test_cli_fit_battery_and_apply(electric_drive, tmp_path, capsys):
+    path, _ = electric_drive
+    veh = str(ROOT / "dbc" / "c30_electric.yaml")
+    fit = tmp_path / "pack.yaml"
+    rc = main(["fit-battery", str(path), "--vehicle", veh, "--plant", "c30_electric", "--out", str(fit)])
+    assert rc == 0
+    assert "R0 =" in capsys.readouterr().out
+    doc = __import__("yaml").safe_load(fit.read_text())
+    assert set(doc["battery"]) == {"r0_scale", "rc_r1_ratio", "rc_tau_s"}
+    j = tmp_path / "s.json"
+    rc = main(["simulate", str(path), "--vehicle", veh, "--plant", "c30_electric", "--battery-fit", str(fit),
+               "--set", "battery.rc_tau_s=12", "--cell-temp", "20", "--json", str(j)])
+    assert rc == 0
+    d = json.loads(j.read_text())
+    assert d["set:battery.r0_scale"] == pytest.approx(doc["battery"]["r0_scale"]) and d["set:battery.rc_tau_s"] == 12.0
+    assert d["cell_temp_c"] == 20.0 and d["balance_err_pct"] < 1e-6
+    capsys.readouterr()
+    rc = main(["simulate", str(path), "--vehicle", veh, "--plant", "c30_electric", "--cell-temp", "hot"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--cell-temp" in err[0]

@@ -23,6 +23,9 @@ def add_subparser(sub) -> None:
         examples="""
             bench simulate recordings/N.blf --vehicle dbc/c30_electric.yaml --plant c30_electric
             bench simulate recordings/S2.blf --vehicle dbc/c30_diesel.yaml --plant c30_electric --aux-current 9.5 --mass-compensate 462
+            bench fit-battery recordings/N.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --out pack_N.yaml
+            bench simulate recordings/S.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --battery-fit pack_N.yaml
+            bench simulate recordings/N.blf --vehicle dbc/c30_electric.yaml --plant c30_electric --cell-temp plant
             bench simulate recordings/N.blf --vehicle dbc/c30_electric.yaml --plant v60_ev --set motor.torque_scale=0.8 --json out.json --csv out.csv --plot soc.png
         """,
     )
@@ -37,11 +40,32 @@ def add_subparser(sub) -> None:
                    help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
     p.add_argument("--aux-mean", action="store_true", help="use the mean of the log's I_batt - I_inv instead of its samples")
     p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
+    p.add_argument("--cell-temp", default="auto", metavar="log|plant|C",
+                   help="the plant's cell temperature: 'log' (the drive's mean logged battery temperature), 'plant' "
+                        "(the plant file's, 25 degC: the thesis), or a number in degC; default: the log's when it has "
+                        "one and no --set battery.cell_temp_c, else the plant's")
+    p.add_argument("--battery-fit", default=None, metavar="FILE",
+                   help="apply a pack identified from a log by 'bench fit-battery' (R0 scale, RC branch); --set wins")
     p.add_argument("--dt", type=float, default=0.01, metavar="S", help="simulation step [s] (default 0.01)")
     p.add_argument("--json", dest="json_out", default=None, metavar="FILE", help="write the summary as JSON ('-' for stdout)")
     p.add_argument("--csv", dest="csv_out", default=None, metavar="FILE", help="write the time series (10 Hz) as CSV")
     p.add_argument("--plot", default=None, metavar="PNG", help="plot SOC and energy over distance (needs the 'plot' extra)")
     p.set_defaults(func=run)
+
+
+def _cell_temp_arg(text: str):
+    """``--cell-temp``: auto | log | plant | a number [°C].
+
+    :raises ParameterError: anything else.
+    """
+    from bench.errors import ParameterError
+
+    if text in ("auto", "log", "plant"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"--cell-temp {text!r}: expected log, plant or a temperature in degC") from None
 
 
 def run(args) -> int:
@@ -55,10 +79,14 @@ def run(args) -> int:
 
     profile = load_profile(args.vehicle)
     overrides = parse_overrides(args.sets)
+    if args.battery_fit:
+        from bench.plant.battery_fit import load_fit
+
+        overrides = {**load_fit(args.battery_fit), **overrides}
     params = load_plant(args.plant)
     sr = simulate_recording([Path(r) for r in args.recordings], profile, params, overrides, mass_compensate_kg=args.mass_compensate,
                             dt_s=args.dt, aux_current_a=args.aux_current, aux_mode="mean" if args.aux_mean else "trace",
-                            soc_initial=args.soc_initial)
+                            soc_initial=args.soc_initial, cell_temp=_cell_temp_arg(args.cell_temp))
     if args.json_out == "-":
         print(write_json(sr, None))
     else:
@@ -90,12 +118,14 @@ def run(args) -> int:
         row("energy per km [Wh/km]", "wh_per_km", "{:.1f}")
         row("work against F_ext [kWh]", "ext_work_kwh")
         row("kinetic energy change [kWh]", "kinetic_change_kwh")
-        for k in ("motor", "inverter", "transmission", "battery", "brake", "drag", "aux", "engine", "generator"):
+        for k in ("motor", "inverter", "transmission", "battery", "battery_rc", "brake", "drag", "aux", "engine", "generator"):
             if s.get(f"loss_{k}_kwh"):
-                row(f"loss {k} [kWh]", f"loss_{k}_kwh")
+                row(f"loss {k.replace('_', ' ')} [kWh]", f"loss_{k}_kwh")
         row("energy balance error [%]", "balance_err_pct", "{:.2e}")
         row("aux current mean [A]", "aux_current_mean_a", "{:.2f}")
         row("aux current source", "aux_source", "{}")
+        row("cell temperature [°C]", "cell_temp_c", "{:.2f}")
+        row("cell temperature from", "cell_temp_source", "{}")
         Console(file=sys.stdout).print(t)
     if args.csv_out:
         write_csv(sr, args.csv_out)

@@ -11,6 +11,7 @@ parameter and in table values.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from bench.plant.params import PlantParams
 
 _SCALARS = ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut", "vmax", "dod", "r_pack", "q_as",
             "soc_min", "soc_max", "i_dis_max", "i_chg_max", "regen_full", "regen_none", "gen_present", "gen_soc_on",
-            "gen_soc_off", "gen_pe", "gen_pm", "gen_fuel_gps", "gen_lhv")
+            "gen_soc_off", "gen_pe", "gen_pm", "gen_fuel_gps", "gen_lhv", "r1", "tau_rc")
 
 
 @dataclass
@@ -248,6 +249,12 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     gen_present = P["gen_present"] > 0
     any_gen = bool(gen_present.any())
     gen_soc_on, gen_soc_off, gen_pe = P["gen_soc_on"], P["gen_soc_off"], P["gen_pe"]
+    # RC polarisation branch (only computed when a variant has one: the R-only model stays as it was)
+    any_rc = bool((P["r1"] > 0.0).any())
+    tau_rc = P["tau_rc"]
+    rc_e = np.array([math.exp(-dt_s / x) if x > 0.0 else 0.0 for x in tau_rc])  # math.exp as the scalar kernel
+    rc_b = P["r1"] * (1.0 - rc_e)
+    v_rc = np.zeros(N)
     zero_r = r_pack <= 0.0
     any_zero_r = bool(zero_r.any())
     inv_r = 1.0 / r
@@ -281,9 +288,9 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     p_gen = 0.0
     on_steps = np.zeros(N)
     # powers summed every step (× dt each, as the scalar kernel): rows of one array, one add per step
-    W = np.zeros((13, N))
-    A = np.zeros((13, N))
-    (w_chem, w_term, w_bat, w_aux, w_mot, w_inv, w_regen, w_mdc, w_tr, w_ext, w_brk, w_drg, w_dist) = W
+    W = np.zeros((14, N))
+    A = np.zeros((14, N))
+    (w_chem, w_term, w_bat, w_aux, w_mot, w_inv, w_regen, w_mdc, w_tr, w_ext, w_brk, w_drg, w_dist, w_rc) = W
     sq_err = np.zeros(N)
     n = int(round((vr_in.size - 1) * dt_in / dt))
     last = vr_in.size - 1
@@ -396,7 +403,8 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         p_dc += lm
         p_dc += li
         p_bus = p_dc - p_gen if any_gen else p_dc
-        c = ocv - r_pack * ia
+        ocv_e = ocv - v_rc if any_rc else ocv
+        c = ocv_e - r_pack * ia
         disc = c * c
         disc -= four_r * p_bus
         np.maximum(disc, 0.0, out=disc)
@@ -408,7 +416,7 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         ib = i_inv
         ib += ia
         vb = r_pack * ib
-        np.subtract(ocv, vb, out=vb)
+        np.subtract(ocv_e, vb, out=vb)
         np.multiply(ocv, ib, out=w_chem)
         np.multiply(vb, ib, out=w_term)
         np.multiply(r_pack, ib, out=w_bat)
@@ -421,6 +429,10 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         np.multiply(fe, vm, out=w_ext)
         np.multiply(fb, vm, out=w_brk)
         np.multiply(f_drag, vm, out=w_drg)
+        if any_rc:
+            np.multiply(v_rc, ib, out=w_rc)
+            v_rc *= rc_e
+            v_rc += rc_b * ib
         W *= dt
         A += W
         x = ib * inv_q
@@ -431,9 +443,11 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
         sq_err += x
     names = ("batt_chem_j", "batt_terminal_j", "battery_loss_j", "aux_j", "motor_loss_j", "inverter_loss_j", "regen_dc_j",
              "motor_dc_j", "transmission_loss_j", "ext_work_j", "brake_loss_j", "drag_loss_j")
+    # (row 12 is the distance, row 13 the RC branch)
     acc = {k: A[q].copy() for q, k in enumerate(names)}
     acc["regen_dc_j"] = -acc["regen_dc_j"]
     dist = A[12].copy()
+    acc["battery_rc_loss_j"] = A[13].copy()
     fg = P["gen_fuel_gps"] * dt
     acc["fuel_g"] = on_steps * fg
     acc["fuel_j"] = on_steps * (fg * P["gen_lhv"])

@@ -3,6 +3,12 @@
 OCV = V_max − DOD_fact·(1 − SOC) (2.15); terminal V = OCV − R·i (2.16 with i + discharging);
 R = R_cell(T)·cells_series/cells_parallel; SOC by coulomb counting from the capacity (2.13);
 loss i²R (2.14); maximum charge and discharge power = min(table(SOC, T), V × current limit).
+
+Optional beyond the thesis (absent: its R-only model, bit for bit): a first-order RC
+polarisation branch (Thevenin model), terminal V = OCV − R0·i − v_rc with
+dv_rc/dt = (R1·i − v_rc)/τ, R1 = ``rc_r1_ratio``·R0 at the cell temperature; ``r0_scale`` on
+the R(T) table (a pack identified from a log, :mod:`bench.plant.battery_fit`); ``ocv_offset_v``
+added to (2.15). Each is a component-file scalar, overridden by the plant file's ``battery:`` key.
 The model's SOC window is 10–90 % (thesis A.2): below ``soc_min`` no discharge power, above
 ``soc_max`` no charge power. SOC itself is not clamped (auxiliaries keep drawing), so the
 energy books stay closed.
@@ -12,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from bench.errors import ParameterError
 from bench.plant.component_file import ComponentFile
 from bench.plant.tables import Table1D, Table2D
 
@@ -34,11 +41,30 @@ class Battery:
     pwr_charge_max: Table2D
     cell_temp_c: float
     soc_initial: float
+    r0_scale: float = 1.0
+    rc_r1_ratio: float = 0.0
+    rc_tau_s: float = 0.0
+    ocv_offset_v: float = 0.0
 
     @classmethod
-    def load(cls, path, *, cell_temp_c: float | None, soc_initial: float, capacity_scale: float = 1.0) -> "Battery":
+    def load(cls, path, *, cell_temp_c: float | None, soc_initial: float, capacity_scale: float = 1.0,
+             r0_scale: float | None = None, rc_r1_ratio: float | None = None, rc_tau_s: float | None = None,
+             ocv_offset_v: float | None = None, where: str | None = None) -> "Battery":
+        """Load a battery component file; the keyword values (not None) override its scalars.
+
+        :param where: the file that set the overrides (the plant file), named in errors.
+        :raises ParameterError: a bad scalar or table (naming the file and key), or an RC
+            branch (``rc_r1_ratio`` > 0) without a time constant.
+        """
         f = ComponentFile(path, "battery")
         temp = f.scalar("cell_temp_default_c", default=25.0) if cell_temp_c is None else float(cell_temp_c)
+        r0s = f.scalar("r0_scale", lo=0.01, hi=100.0, default=1.0) if r0_scale is None else float(r0_scale)
+        r1r = f.scalar("rc_r1_ratio", lo=0.0, hi=10.0, default=0.0) if rc_r1_ratio is None else float(rc_r1_ratio)
+        tau = f.scalar("rc_tau_s", lo=0.01, hi=1e5, default=0.0) if rc_tau_s is None else float(rc_tau_s)
+        off = f.scalar("ocv_offset_v", lo=-1e3, hi=1e3, default=0.0) if ocv_offset_v is None else float(ocv_offset_v)
+        if r1r > 0.0 and tau <= 0.0:
+            src = where if rc_r1_ratio is not None and where else f.path
+            raise ParameterError(f"{src}: battery rc_r1_ratio = {r1r:g} needs rc_tau_s (the RC branch's time constant [s])")
         return cls(
             name=f.name, path=f.path,
             cells_series=int(f.scalar("cells_series", lo=1)), cells_parallel=int(f.scalar("cells_parallel", lo=1, default=1)),
@@ -49,16 +75,28 @@ class Battery:
             current_charge_max_a=f.scalar("current_charge_max_a", lo=0.0),
             r_cell=f.table("r_cell_ohm", 1), pwr_discharge_max=f.table("pwr_discharge_max_w", 2),
             pwr_charge_max=f.table("pwr_charge_max_w", 2), cell_temp_c=temp, soc_initial=soc_initial,
+            r0_scale=r0s, rc_r1_ratio=r1r, rc_tau_s=tau, ocv_offset_v=off,
         )
 
     @property
     def r_pack_ohm(self) -> float:
-        """Pack resistance at the cell temperature [Ω]."""
-        return float(self.r_cell(self.cell_temp_c)) * self.cells_series / self.cells_parallel
+        """Pack (ohmic, R0) resistance at the cell temperature [Ω]: R_cell(T)·n_s/n_p·``r0_scale``."""
+        r = float(self.r_cell(self.cell_temp_c)) * self.cells_series / self.cells_parallel
+        return r * self.r0_scale if self.r0_scale != 1.0 else r
+
+    @property
+    def r1_pack_ohm(self) -> float:
+        """The RC branch's resistance R1 at the cell temperature [Ω] (0: no RC branch)."""
+        return self.rc_r1_ratio * self.r_pack_ohm
+
+    @property
+    def v_ocv_max_v(self) -> float:
+        """OCV at SOC 1 [V]: ``v_max_v`` + ``ocv_offset_v``."""
+        return self.v_max_v + self.ocv_offset_v if self.ocv_offset_v else self.v_max_v
 
     def ocv_v(self, soc):
-        """Open-circuit voltage (2.15) [V]."""
-        return self.v_max_v - self.dod_fact_v * (1.0 - soc)
+        """Open-circuit voltage (2.15) [V], with ``ocv_offset_v``."""
+        return self.v_ocv_max_v - self.dod_fact_v * (1.0 - soc)
 
     def power_limits_w(self, soc: float, v_batt: float) -> tuple[float, float]:
         """(max discharge, max charge) power at the terminals [W], both >= 0."""

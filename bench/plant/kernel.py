@@ -14,10 +14,18 @@ inverter's DC power is ``T_m·ω_m(vm) + losses``; the battery current solves
 step's voltage), so ``OCV·i = P_dc + V·i_aux + R·i²`` holds per step. The chemical energy out is
 ``OCV(SOC at step start)·i·dt``.
 
+Optional RC polarisation branch (Thevenin model, :mod:`bench.plant.battery`): terminal
+``V = OCV − v_rc − R0·i`` with ``v_rc`` held over the step at its start value, so the quadratic is
+the same with ``OCV − v_rc`` in place of OCV and ``OCV·i = P_dc + V·i_aux + R0·i² + v_rc·i``
+still holds per step; ``v_rc·i·dt`` is booked as ``battery_rc_loss_j`` (the R1 loss plus the
+change of the branch capacitor's energy ½·C·v_rc², which is zero at a start from rest). After
+the step ``v_rc ← v_rc·e + R1·i·(1 − e)``, ``e = exp(−dt/τ)`` (exact for the step's constant
+current). ``r1 = 0`` keeps ``v_rc = 0``: the thesis's R-only model, bit for bit.
+
 :func:`step_ext` is one step of the same equations with an external BMS's limits and/or an
 external inverter's torque and DC current (hardware in the loop; pure Python only).
 
-State list ``st``: [v_mps, soc, integ, v_batt_v, gen_on, dist_m, i_batt_a, t_motor_nm, u, f_brake_n, fault].
+State list ``st``: [v_mps, soc, integ, v_batt_v, gen_on, dist_m, i_batt_a, t_motor_nm, u, f_brake_n, fault, v_rc_v].
 Energy list ``acc`` [J]: see :data:`ACC_NAMES`.
 """
 
@@ -29,9 +37,10 @@ from typing import NamedTuple
 ACC_NAMES = (
     "batt_chem_j", "ext_work_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
     "brake_loss_j", "drag_loss_j", "aux_j", "batt_terminal_j", "fuel_j", "engine_loss_j", "generator_loss_j",
-    "fuel_g", "regen_dc_j", "motor_dc_j",
+    "fuel_g", "regen_dc_j", "motor_dc_j", "battery_rc_loss_j",
 )
-ST_NAMES = ("v_mps", "soc", "integ", "v_batt_v", "gen_on", "dist_m", "i_batt_a", "t_motor_nm", "u", "f_brake_n", "fault")
+ST_NAMES = ("v_mps", "soc", "integ", "v_batt_v", "gen_on", "dist_m", "i_batt_a", "t_motor_nm", "u", "f_brake_n", "fault",
+            "v_rc_v")
 REC_NAMES = ("t_s", "v_mps", "v_ref_mps", "soc", "v_batt_v", "i_batt_a", "t_motor_nm", "u", "dist_m", "e_batt_j", "e_term_j", "gen_on")
 
 
@@ -70,6 +79,8 @@ class Packed(NamedTuple):
     pchg: tuple
     eta: tuple     # vs wheel speed
     drag: tuple    # vs wheel speed
+    r1: float = 0.0      # RC branch resistance [Ω] (0: none)
+    tau_rc: float = 0.0  # RC branch time constant [s]
 
 
 def _u1(t):
@@ -94,7 +105,7 @@ def pack(p) -> Packed:
     return Packed(
         kp=p.driver.kp_per_radps, ki=p.driver.ki_per_rad, r_wheel=p.chassis.wheel_radius_m, m_eq=p.equivalent_mass_kg,
         f_brake_max=p.chassis.brake_force_max_n, ratio=p.transmission.ratio, w_cut=mo.loss_cutoff_speed_radps,
-        vmax=b.v_max_v, dod=b.dod_fact_v, r_pack=b.r_pack_ohm, q_as=b.capacity_ah * 3600.0,
+        vmax=b.v_ocv_max_v, dod=b.dod_fact_v, r_pack=b.r_pack_ohm, q_as=b.capacity_ah * 3600.0,
         soc_min=b.soc_min, soc_max=b.soc_max, i_dis_max=b.current_discharge_max_a, i_chg_max=b.current_charge_max_a,
         regen_full=float(mo.regen_soc_factor.x[0]), regen_none=float(mo.regen_soc_factor.x[-1]),
         gen_present=1.0 if g else 0.0, gen_soc_on=g.soc_on if g else 0.0, gen_soc_off=g.soc_off if g else 0.0,
@@ -103,14 +114,15 @@ def pack(p) -> Packed:
         ttrac=_u2(mo.torque_tractive_max.uniform()), treg=_u2(mo.torque_regen_max.uniform()),
         lmot=_u2(mo.loss.uniform()), linv=_u2(p.inverter.loss.uniform()),
         pdis=_u1(pd), pchg=_u1(pc), eta=_u1(p.transmission.efficiency.uniform()), drag=_u1(p.chassis.drag.torque.uniform()),
+        r1=b.r1_pack_ohm, tau_rc=b.rc_tau_s if b.rc_r1_ratio > 0.0 else 0.0,
     )
 
 
 def initial_state(p) -> list:
     """State list at rest with the plant's initial SOC."""
     b = p.battery
-    ocv = b.v_max_v - b.dod_fact_v * (1.0 - b.soc_initial)
-    return [0.0, b.soc_initial, 0.0, ocv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    ocv = b.ocv_v(b.soc_initial)
+    return [0.0, b.soc_initial, 0.0, ocv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
 
 def _l1(t, x):
@@ -163,7 +175,7 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     """
     (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
      regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
-     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t) = pk
+     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t, r1, tau_rc) = pk
     v = st[0]
     soc = st[1]
     integ = st[2]
@@ -175,6 +187,7 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     us = st[8]
     fb_act = st[9]
     fault = st[10]
+    v_rc = st[11]
     e_chem = acc[0]
     e_ext = acc[1]
     e_mot = acc[2]
@@ -191,6 +204,7 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     fuel_g = acc[13]
     e_regen = acc[14]
     e_mdc = acc[15]
+    e_rc = acc[16]
     n_in = len(vref)
     last = n_in - 1
     inv_dt_in = 1.0 / dt_in
@@ -200,6 +214,8 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     two_r = 2.0 * r_pack
     regen_span = 1.0 / (regen_none - regen_full)
     inv_q = dt / q_as
+    rc_e = math.exp(-dt / tau_rc) if tau_rc > 0.0 else 0.0
+    rc_b = r1 * (1.0 - rc_e)
     l1 = _l1
     l2 = _l2
     rows = 0
@@ -328,17 +344,20 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
             li = 0.0
         p_dc = tm * wmm + lm + li
         p_bus = p_dc - p_gen
-        c = ocv - r_pack * ia
+        ocv_e = ocv - v_rc
+        c = ocv_e - r_pack * ia
         disc = c * c - 2.0 * two_r * p_bus
         if disc < 0.0:
             disc = 0.0  # more power than the pack can pass: clamp at its maximum (never reached within limits)
             p_bus = c * c / (2.0 * two_r)
         i_inv = (c - math.sqrt(disc)) / two_r if r_pack > 0.0 else p_bus / c
         ib = i_inv + ia
-        vb = ocv - r_pack * ib
+        vb = ocv_e - r_pack * ib
         e_chem += ocv * ib * dt
         e_term += vb * ib * dt
         e_bat += r_pack * ib * ib * dt
+        e_rc += v_rc * ib * dt
+        v_rc = v_rc * rc_e + rc_b * ib
         e_aux += vb * ia * dt
         e_mot += lm * dt
         e_inv += li * dt
@@ -390,6 +409,7 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     st[8] = us
     st[9] = fb_act
     st[10] = fault
+    st[11] = v_rc
     acc[0] = e_chem
     acc[1] = e_ext
     acc[2] = e_mot
@@ -406,6 +426,7 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     acc[13] = fuel_g
     acc[14] = e_regen
     acc[15] = e_mdc
+    acc[16] = e_rc
     return rows
 
 
@@ -432,8 +453,8 @@ def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
     """
     (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
      regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
-     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t) = pk
-    v, soc, integ, vb, gen_on = st[0], st[1], st[2], st[3], st[4]
+     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t, r1, tau_rc) = pk
+    v, soc, integ, vb, gen_on, v_rc = st[0], st[1], st[2], st[3], st[4], st[11]
     inv_r = 1.0 / r
     if has_limits:
         soc_lo, soc_hi = -1.0, 2.0
@@ -544,7 +565,8 @@ def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
         vm = 0.5 * (v + v1)
         wwm = vm * inv_r
         wmm = wwm * ratio
-        c = ocv - r_pack * ia
+        ocv_e = ocv - v_rc
+        c = ocv_e - r_pack * ia
         two_r = 2.0 * r_pack
         if has_motor:
             # the inverter draws ext_dc_a at the DC bus (= pack terminal) voltage vb1 = c − R·x, the
@@ -561,7 +583,7 @@ def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
             lm = p_dc - tm * wmm
             li = 0.0
             ib = i_inv + ia
-            vb = ocv - r_pack * ib
+            vb = ocv_e - r_pack * ib
         else:
             if wmm >= w_cut:
                 lm = _l2(lmot, tm, wmm)
@@ -576,7 +598,7 @@ def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
                 disc = 0.0
             i_inv = (c - math.sqrt(disc)) / two_r if r_pack > 0.0 else p_bus / c
             ib = i_inv + ia
-            vb = ocv - r_pack * ib
+            vb = ocv_e - r_pack * ib
         if not has_limits or has_motor or wmm < 1e-6 or _it == 3:
             break
         p_term = vb * ib
@@ -601,6 +623,7 @@ def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
     acc[0] += ocv * ib * dt
     acc[9] += vb * ib * dt
     acc[5] += r_pack * ib * ib * dt
+    acc[16] += v_rc * ib * dt
     acc[8] += vb * ia * dt
     acc[2] += lm * dt
     acc[3] += li * dt
@@ -630,4 +653,7 @@ def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
     st[8] = us
     st[9] = fb
     st[10] = 1.0 if soc <= soc_min else 0.0
+    if tau_rc > 0.0:
+        e = math.exp(-dt / tau_rc)
+        st[11] = v_rc * e + r1 * (1.0 - e) * ib
     return t_req

@@ -102,7 +102,7 @@ class Plant:
 
     @property
     def state(self) -> PlantState:
-        v, soc, _integ, vb, gen_on, dist, ib, tm, u, fb, fault = self._st
+        v, soc, _integ, vb, gen_on, dist, ib, tm, u, fb, fault = self._st[:11]
         return PlantState(t_s=self._t, v_mps=v, soc=soc, v_batt_v=vb, i_batt_a=ib, t_motor_nm=tm,
                           motor_speed_radps=v / self._pk.r_wheel * self._pk.ratio, pedal=u, f_brake_n=fb,
                           dist_m=dist, genset_on=gen_on > 0.0, soc_low_fault=fault > 0.0)

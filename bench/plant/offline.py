@@ -18,7 +18,7 @@ from bench.plant.params import PlantParams
 
 #: loss categories reported (the energy balance sums exactly these)
 LOSS_KEYS = ("motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j", "brake_loss_j",
-             "drag_loss_j", "aux_j", "engine_loss_j", "generator_loss_j")
+             "drag_loss_j", "aux_j", "engine_loss_j", "generator_loss_j", "battery_rc_loss_j")
 
 
 @dataclass

@@ -13,6 +13,7 @@ or any component (``components.battery=other.yaml``).
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +32,8 @@ from bench.resources import data_dir
 FORMAT = "xev-bench-plant/1"
 PLANTS_DIR = data_dir("plants")
 
+#: battery keys that default to the component file's value (NaN in SCHEMA: not given)
+BATTERY_OPTIONAL = ("r0_scale", "rc_r1_ratio", "rc_tau_s", "ocv_offset_v")
 REQUIRED_COMPONENTS = ("motor", "inverter", "battery", "transmission", "drag")
 #: section -> key -> (lower bound, upper bound, default or None if required)
 SCHEMA: dict[str, dict[str, tuple]] = {
@@ -55,6 +58,11 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "soc_initial": (0.0, 1.0, 0.9),
         "cell_temp_c": (-40.0, 80.0, 25.0),
         "capacity_scale": (0.01, 100.0, 1.0),
+        # absent (NaN): the battery component file's scalar, else the thesis's R-only model
+        "r0_scale": (0.01, 100.0, math.nan),
+        "rc_r1_ratio": (0.0, 10.0, math.nan),
+        "rc_tau_s": (0.01, 1e5, math.nan),
+        "ocv_offset_v": (-1e3, 1e3, math.nan),
     },
     "genset": {
         "soc_on": (0.0, 1.0, 0.30),
@@ -253,7 +261,8 @@ def build_plant(doc: dict, path: str) -> PlantParams:
     return PlantParams(
         path=path, name=str(doc.get("name", Path(path).stem)), motor=motor, inverter=Inverter.load(files["inverter"]),
         battery=Battery.load(files["battery"], cell_temp_c=ba["cell_temp_c"], soc_initial=ba["soc_initial"],
-                             capacity_scale=ba["capacity_scale"]),
+                             capacity_scale=ba["capacity_scale"], where=path,
+                             **{k: (None if math.isnan(ba[k]) else ba[k]) for k in BATTERY_OPTIONAL}),
         transmission=Transmission.load(files["transmission"]), chassis=chassis,
         driver=Driver(dr["kp_per_radps"], dr["ki_per_rad"]), genset=genset, raw=doc,
     )

@@ -1,0 +1,209 @@
+"""Identify the plant's battery (R0 and an RC branch) from an electric log's BMS signals.
+
+A powertrain engineer's usual step before predicting with a pack model: fit its resistances to
+a logged drive of the car, then use them on other drives (or on diesel logs of the same route).
+What is fitted, all from LOGGED signals only (BattVolt, BattCurr, the BMS cell temperature and
+its first SOC), with the plant's own linear OCV (thesis 2.15) and capacity:
+
+    V(t) = OCV_lin(SOC_cc(t)) + b + k·(SOC_cc(t) − mean) − R0·i(t) − R1·i_τ(t)
+
+* ``SOC_cc``: the log's first BMS SOC minus the coulomb count ∫i dt / capacity (2.13);
+* ``i_τ``: the current through a first-order lag of time constant τ (so ``R1·i_τ`` is the RC
+  branch's voltage, discretised as the plant does: the voltage at a step's start);
+* ``b`` (OCV offset) and ``k`` (local OCV slope error) are nuisance terms: a real cell's OCV is
+  not linear, so over one drive's SOC range it sits off (2.15) by an offset (which also takes the
+  BMS's initial-SOC error) and a slope; without them that slow drift leaks into R1 and τ.
+  Neither is written to the plant (they belong to that drive's SOC range and initial SOC error);
+  they are reported.
+
+For each τ on a logarithmic grid (then refined by a bounded scalar search on log τ) the other
+four are linear least squares; the τ with the smallest RMS voltage residual wins. The result
+is written as plant overrides: ``battery.r0_scale`` = R0 / (R_cell(T_log)·n_s/n_p) with T_log the
+drive's mean logged cell temperature (so the scale carries over to a drive at another
+temperature through the R(T) table, and takes up a BMS temperature that is the hottest cell's),
+``battery.rc_r1_ratio`` = R1/R0 and ``battery.rc_tau_s`` = τ.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from bench.errors import ParameterError
+
+FORMAT = "xev-bench-battery-fit/1"
+#: the plant overrides a fit file sets
+FIT_KEYS = ("r0_scale", "rc_r1_ratio", "rc_tau_s")
+TAU_MIN_S = 1.0
+TAU_MAX_S = 600.0
+
+
+@dataclass
+class BatteryFit:
+    """A pack identified from one log (pack values in Ω, V; temperatures in °C)."""
+
+    source: str
+    plant: str
+    temp_c: float
+    r0_scale: float
+    rc_r1_ratio: float
+    rc_tau_s: float
+    r0_pack_ohm: float
+    r1_pack_ohm: float
+    r_table_pack_ohm: float
+    ocv_offset_v: float
+    ocv_slope_err_v: float
+    rms_v: float
+    rms_r_only_v: float
+    n_samples: int
+
+    def overrides(self) -> dict[str, float]:
+        """Plant overrides (``battery.r0_scale`` ...) for :func:`bench.simulate.simulate_recording`."""
+        return {f"battery.{k}": float(getattr(self, k)) for k in FIT_KEYS}
+
+    def write(self, path: str | Path) -> None:
+        """Write the fit as YAML (``battery:`` the overrides, ``fit:`` how it was obtained).
+
+        :raises ParameterError: the file cannot be written.
+        """
+        d = asdict(self)
+        doc = {
+            "format": FORMAT,
+            "battery": {k: round(float(d[k]), 6) for k in FIT_KEYS},
+            "fit": {k: (round(v, 6) if isinstance(v, float) else v) for k, v in d.items() if k not in FIT_KEYS},
+        }
+        text = ("# Battery identified from a logged drive by `bench fit-battery` (bench/plant/battery_fit.py).\n"
+                "# Use with: bench simulate REC --plant PLANT --battery-fit THIS_FILE (or --set battery.KEY=VALUE).\n"
+                + yaml.safe_dump(doc, sort_keys=False))
+        try:
+            Path(path).write_text(text)
+        except OSError as e:
+            raise ParameterError(f"{path}: cannot write battery fit ({e.strerror})") from None
+
+
+def _lag(i_a: np.ndarray, tau_s: float, dt_s: float) -> np.ndarray:
+    """``x[k] = e·x[k−1] + (1 − e)·i[k−1]``, ``e = exp(−dt/τ)``, x[0] = 0 (the plant's v_rc/R1)."""
+    from scipy.signal import lfilter
+
+    e = math.exp(-dt_s / tau_s)
+    return lfilter([0.0, 1.0 - e], [1.0, -e], i_a)
+
+
+def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -> BatteryFit:
+    """Fit R0, R1, τ (and the nuisance OCV offset and slope) to logged terminal voltage and current.
+
+    :param t_s: uniform time grid [s]; ``v_v`` terminal voltage [V]; ``i_a`` current [A, + discharge];
+        ``temp_c`` logged cell temperature [°C] (array or number); ``soc0`` the log's first SOC (0..1).
+    :param plant: :class:`bench.plant.params.PlantParams` (its OCV (2.15), capacity and R(T)).
+    :raises ParameterError: too short a log, NaN-only signals, or too little current to identify R.
+    """
+    t = np.asarray(t_s, dtype=float)
+    v = np.asarray(v_v, dtype=float)
+    i = np.asarray(i_a, dtype=float)
+    where = source or "battery fit"
+    if t.ndim != 1 or t.size < 100 or v.shape != t.shape or i.shape != t.shape:
+        raise ParameterError(f"{where}: need at least 100 samples of battery voltage and current on one time grid")
+    dt = float(t[1] - t[0])
+    if dt <= 0 or not np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-9):
+        raise ParameterError(f"{where}: the time grid must be uniform and increasing")
+    ok = np.isfinite(v) & np.isfinite(i)
+    if ok.sum() < 100:
+        raise ParameterError(f"{where}: battery voltage or current is NaN almost everywhere")
+    i_cc = np.where(np.isfinite(i), i, 0.0)
+    temp = np.asarray(temp_c, dtype=float)
+    temp = temp[np.isfinite(temp)] if temp.ndim else np.array([float(temp)])
+    if temp.size == 0:
+        raise ParameterError(f"{where}: no battery temperature")
+    t_mean = float(temp.mean())
+    if not math.isfinite(soc0):
+        raise ParameterError(f"{where}: no initial SOC")
+    if np.std(i[ok]) < 5.0:
+        raise ParameterError(f"{where}: the current varies too little (std {np.std(i[ok]):.2f} A < 5 A) to identify the pack")
+    b = plant.battery
+    q_as = b.capacity_ah * 3600.0
+    charge = np.concatenate([[0.0], np.cumsum(0.5 * (i_cc[1:] + i_cc[:-1]) * dt)])
+    soc = soc0 - charge / q_as
+    y = (v - b.ocv_v(soc))[ok]
+    ones = np.ones(y.size)
+    ds = (soc - soc.mean())[ok]
+    mi = -i[ok]
+
+    def solve(tau: float):
+        cols = [ones, ds, mi, -_lag(i_cc, tau, dt)[ok]]
+        a = np.column_stack(cols)
+        x, *_ = np.linalg.lstsq(a, y, rcond=None)
+        return float(np.sqrt(np.mean((a @ x - y) ** 2))), x
+
+    grid = np.geomspace(TAU_MIN_S, TAU_MAX_S, 25)
+    rms = [solve(tau)[0] for tau in grid]
+    k = int(np.argmin(rms))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    from scipy.optimize import minimize_scalar
+
+    r = minimize_scalar(lambda lt: solve(math.exp(lt))[0], bounds=(math.log(lo), math.log(hi)), method="bounded",
+                        options={"xatol": 1e-3})
+    tau = float(math.exp(r.x)) if r.fun <= rms[k] else float(grid[k])
+    res, x = solve(tau)
+    off, slope, r0, r1 = (float(z) for z in x)
+    if r0 <= 0.0 or r1 < 0.0:
+        raise ParameterError(f"{where}: the fit gave a non-physical pack (R0 = {r0:.4g} Ω, R1 = {r1:.4g} Ω); "
+                             "is the current's sign + for discharge?")
+    a0 = np.column_stack([ones, ds, mi])
+    x0, *_ = np.linalg.lstsq(a0, y, rcond=None)
+    res0 = float(np.sqrt(np.mean((a0 @ x0 - y) ** 2)))
+    r_tab = float(b.r_cell(t_mean)) * b.cells_series / b.cells_parallel
+    return BatteryFit(source=source, plant=plant.name, temp_c=round(t_mean, 3), r0_scale=r0 / r_tab, rc_r1_ratio=r1 / r0,
+                      rc_tau_s=tau, r0_pack_ohm=r0, r1_pack_ohm=r1, r_table_pack_ohm=r_tab, ocv_offset_v=off,
+                      ocv_slope_err_v=slope, rms_v=res, rms_r_only_v=res0, n_samples=int(ok.sum()))
+
+
+def fit_trace(trace, plant, *, source: str | None = None) -> BatteryFit:
+    """:func:`fit_arrays` on a :class:`bench.forces.ForceTrace` of an electric log.
+
+    :raises ParameterError: the log lacks battery voltage, current, temperature or SOC.
+    """
+    src = source or ",".join(getattr(trace, "source", []) or ["(trace)"])
+    missing = [n for n, a in (("battery voltage", "batt_v_logged"), ("battery current", "batt_i_logged"),
+                              ("battery temperature (role batt_temp)", "batt_temp_logged_c"), ("SOC", "soc_logged"))
+               if getattr(trace, a, None) is None]
+    if missing:
+        raise ParameterError(f"{src}: cannot fit the battery: the log has no {', '.join(missing)}")
+    s = np.asarray(trace.soc_logged, dtype=float)
+    s = s[np.isfinite(s)]
+    if s.size == 0:
+        raise ParameterError(f"{src}: cannot fit the battery: SOC is NaN throughout")
+    return fit_arrays(trace.t_s, trace.batt_v_logged, trace.batt_i_logged, trace.batt_temp_logged_c, float(s[0]), plant,
+                      source=src)
+
+
+def load_fit(path: str | Path) -> dict[str, float]:
+    """A fit file's plant overrides (``{"battery.r0_scale": ..., ...}``), validated.
+
+    :raises ParameterError: unreadable file, wrong format, unknown or non-numeric key.
+    """
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise ParameterError(f"{path}: cannot read battery fit ({e.strerror})") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f":{mark.line + 1}" if mark is not None else ""
+        raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else None
+        raise ParameterError(f"{path}: key 'format' must be '{FORMAT}' (got {got!r}); make one with bench fit-battery")
+    bat = doc.get("battery")
+    if not isinstance(bat, dict) or not bat:
+        raise ParameterError(f"{path}: missing section 'battery' (keys {', '.join(FIT_KEYS)})")
+    out = {}
+    for k, v in bat.items():
+        if k not in FIT_KEYS:
+            raise ParameterError(f"{path}: battery.{k}: unknown key (known: {', '.join(FIT_KEYS)})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f"{path}: battery.{k}: must be a finite number (got {v!r})")
+        out[f"battery.{k}"] = float(v)
+    return out
