@@ -17,7 +17,16 @@ and compared with
 
 ``--json``: one object with a key per drive holding ``energy_err_pct`` (sim − reference)/reference,
 ``dsoc_err_pct`` (sim − reference)/reference, ``speed_rms_kmh`` and ``balance_err_pct``, plus the
-figures behind them. Targets for N and S: energy within 2 %, ΔSOC within 3 %.
+figures behind them. Targets for N and S: energy within 2 %, ΔSOC within 3 %. These keys are the
+bench's default configuration (``bench simulate`` without options: on an electric log, the plant
+at the drive's mean logged cell temperature). ``variants`` per electric drive holds the same
+figures for
+
+* ``thesis_25c_r_only``: the thesis's battery (25 °C, R only), ``--cell-temp plant``;
+* ``log_temp``: the default (logged cell temperature, R only);
+* ``log_temp_rc_fit_cross``: logged temperature and the pack (R0 scale, RC branch) identified by
+  :mod:`bench.plant.battery_fit` on the OTHER electric drive (fitted on N, scored on S and vice
+  versa), never on the drive it is scored on; ``fit_cross`` holds that fit.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.forces import forces_from_log  # noqa: E402
+from bench.plant.battery_fit import fit_trace  # noqa: E402
 from bench.plant.params import load_plant  # noqa: E402
 from bench.profile import load_profile  # noqa: E402
 from bench.simulate import simulate_recording  # noqa: E402
@@ -62,13 +72,33 @@ def main() -> int:
     plant = load_plant(a.plant)
     out: dict = {}
     ref: dict = {}
+    traces, fits, fit_cpu = {}, {}, {}
+    for name in ELECTRIC:
+        traces[name] = forces_from_log([d / f"{name}.blf"], prof_e)
+        c0 = time.process_time()
+        fits[name] = fit_trace(traces[name], plant)  # logged BattVolt, BattCurr, BattTempMax, first SOC only
+        fit_cpu[name] = time.process_time() - c0
     for name in ELECTRIC:
         truth = json.loads((d / f"{name}.truth.json").read_text())
+        other = ELECTRIC[1 - ELECTRIC.index(name)]
         c0 = time.process_time()
-        sr = simulate_recording([d / f"{name}.blf"], prof_e, plant)
+        sr = simulate_recording(None, prof_e, plant, trace=traces[name])
         s = sr.summary()
         e_true = truth["electric"]["batt_energy_kwh"]
         dsoc_true = truth["electric"]["delta_soc_pct"]
+        variants = {}
+        for vname, kw in (("thesis_25c_r_only", {"cell_temp": "plant"}), ("log_temp", None),
+                          ("log_temp_rc_fit_cross", {"overrides": fits[other].overrides()})):
+            sv = s if kw is None else simulate_recording(None, prof_e, plant, trace=traces[name], **kw).summary()
+            variants[vname] = {
+                "energy_err_pct": pct(sv["e_batt_sim_kwh"], e_true), "dsoc_err_pct": pct(sv["dsoc_sim_pct"], dsoc_true),
+                "speed_rms_kmh": sv["speed_rms_kmh"], "balance_err_pct": sv["balance_err_pct"],
+                "e_batt_sim_kwh": sv["e_batt_sim_kwh"], "e_batt_chem_sim_kwh": sv["e_batt_chem_sim_kwh"],
+                "dsoc_sim_pct": sv["dsoc_sim_pct"], "cell_temp_c": sv["cell_temp_c"], "cell_temp_source": sv["cell_temp_source"],
+                "loss_battery_kwh": sv["loss_battery_kwh"], "loss_battery_rc_kwh": sv["loss_battery_rc_kwh"],
+                "loss_aux_kwh": sv["loss_aux_kwh"],
+            }
+        fo = fits[other]
         out[name] = {
             "energy_err_pct": pct(s["e_batt_sim_kwh"], e_true),
             "dsoc_err_pct": pct(s["dsoc_sim_pct"], dsoc_true),
@@ -80,6 +110,12 @@ def main() -> int:
             "dsoc_sim_pct": s["dsoc_sim_pct"], "dsoc_true_pct": dsoc_true, "dsoc_log_pct": s["dsoc_log_pct"],
             "dsoc_thesis_rel_err_pct": s["dsoc_rel_err_pct"],
             "dist_km": s["dist_km"], "wh_per_km": s["wh_per_km"], "aux_current_mean_a": s["aux_current_mean_a"],
+            "cell_temp_c": s["cell_temp_c"], "cell_temp_source": s["cell_temp_source"],
+            "variants": variants,
+            "fit_cross": {"fitted_on": other, "r0_scale": fo.r0_scale, "rc_r1_ratio": fo.rc_r1_ratio, "rc_tau_s": fo.rc_tau_s,
+                          "temp_c": fo.temp_c, "r0_pack_ohm": fo.r0_pack_ohm, "r1_pack_ohm": fo.r1_pack_ohm,
+                          "ocv_offset_v": fo.ocv_offset_v, "rms_v": fo.rms_v, "rms_r_only_v": fo.rms_r_only_v,
+                          "cpu_s": fit_cpu[other]},
             "cpu_s": time.process_time() - c0,
         }
         ref[name[0]] = {"e": e_true, "dsoc": dsoc_true, "dsoc_log": s["dsoc_log_pct"], "aux_a": s["aux_current_mean_a"],
@@ -121,6 +157,18 @@ def main() -> int:
         print(f"  {n:5} {o['e_batt_sim_kwh']:7.3f} {o['e_batt_true_kwh']:7.3f} {o['energy_err_pct']:6.2f} {o['dsoc_sim_pct']:8.2f} "
               f"{o['dsoc_true_pct']:6.2f} {o['dsoc_err_pct']:6.2f} {o['dsoc_log_pct']:7.2f} {o['dsoc_thesis_rel_err_pct']:13.2f} "
               f"{o['speed_rms_kmh']:6.3f} {o['balance_err_pct']:9.1e}")
+    print("electric drives, battery model variants (the pack fit is cross-validated: fitted on the other drive)")
+    print(f"  {'drive':5} {'variant':22} {'T cell':>6} {'E err %':>7} {'dSOC err %':>10} {'R0 loss':>7} {'RC loss':>7} "
+          f"{'v RMS':>6} {'balance %':>9}")
+    for n in ELECTRIC:
+        for vn, o in out[n]["variants"].items():
+            print(f"  {n:5} {vn:22} {o['cell_temp_c']:6.2f} {o['energy_err_pct']:7.2f} {o['dsoc_err_pct']:10.2f} "
+                  f"{o['loss_battery_kwh']:7.3f} {o['loss_battery_rc_kwh']:7.3f} {o['speed_rms_kmh']:6.3f} {o['balance_err_pct']:9.1e}")
+    for n in ELECTRIC:
+        f = out[n]["fit_cross"]
+        print(f"  pack fitted on {f['fitted_on']} (used for {n}): R0 x{f['r0_scale']:.3f} of R(T) at {f['temp_c']:.2f} degC "
+              f"({1000 * f['r0_pack_ohm']:.1f} mOhm), R1/R0 {f['rc_r1_ratio']:.3f}, tau {f['rc_tau_s']:.1f} s, "
+              f"RMS {f['rms_v']:.3f} V (R only {f['rms_r_only_v']:.3f} V)")
     print("diesel drives: electric prediction vs the electric drive of the same direction (Tables 5.5-5.8)")
     print(f"  {'drive':5} {'dSOC sim':>8} {'(log-sim)/log':>13} {'+mass comp':>10} {'(log-sim)/log':>13} {'E sim':>7} "
           f"{'err %':>6} {'diesel fuel':>11} {'v RMS':>6}")
