@@ -38,6 +38,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -99,6 +101,12 @@ def main() -> int:
                 "loss_aux_kwh": sv["loss_aux_kwh"],
             }
         fo = fits[other]
+        # the floor for any battery-voltage model: the LOGGED current's coulomb count over the plant's capacity
+        tr = traces[name]
+        ah_log = float(np.sum(0.5 * (tr.batt_i_logged[1:] + tr.batt_i_logged[:-1])) * tr.dt_s) / 3600.0
+        q_ah = plant.battery.capacity_ah
+        for vv in variants.values():
+            vv["charge_sim_vs_log_pct"] = pct(vv["dsoc_sim_pct"] / 100.0 * q_ah, ah_log)
         out[name] = {
             "energy_err_pct": pct(s["e_batt_sim_kwh"], e_true),
             "dsoc_err_pct": pct(s["dsoc_sim_pct"], dsoc_true),
@@ -111,6 +119,8 @@ def main() -> int:
             "dsoc_thesis_rel_err_pct": s["dsoc_rel_err_pct"],
             "dist_km": s["dist_km"], "wh_per_km": s["wh_per_km"], "aux_current_mean_a": s["aux_current_mean_a"],
             "cell_temp_c": s["cell_temp_c"], "cell_temp_source": s["cell_temp_source"],
+            "charge_log_ah": ah_log, "dsoc_coulomb_log_pct": 100.0 * ah_log / q_ah,
+            "dsoc_coulomb_log_err_pct": pct(100.0 * ah_log / q_ah, dsoc_true),
             "variants": variants,
             "fit_cross": {"fitted_on": other, "r0_scale": fo.r0_scale, "rc_r1_ratio": fo.rc_r1_ratio, "rc_tau_s": fo.rc_tau_s,
                           "temp_c": fo.temp_c, "r0_pack_ohm": fo.r0_pack_ohm, "r1_pack_ohm": fo.r1_pack_ohm,
@@ -158,12 +168,15 @@ def main() -> int:
               f"{o['dsoc_true_pct']:6.2f} {o['dsoc_err_pct']:6.2f} {o['dsoc_log_pct']:7.2f} {o['dsoc_thesis_rel_err_pct']:13.2f} "
               f"{o['speed_rms_kmh']:6.3f} {o['balance_err_pct']:9.1e}")
     print("electric drives, battery model variants (the pack fit is cross-validated: fitted on the other drive)")
-    print(f"  {'drive':5} {'variant':22} {'T cell':>6} {'E err %':>7} {'dSOC err %':>10} {'R0 loss':>7} {'RC loss':>7} "
-          f"{'v RMS':>6} {'balance %':>9}")
+    print(f"  {'drive':5} {'variant':22} {'T cell':>6} {'E err %':>7} {'dSOC err %':>10} {'Ah vs log %':>11} {'R0 loss':>7} "
+          f"{'RC loss':>7} {'v RMS':>6} {'balance %':>9}")
     for n in ELECTRIC:
         for vn, o in out[n]["variants"].items():
             print(f"  {n:5} {vn:22} {o['cell_temp_c']:6.2f} {o['energy_err_pct']:7.2f} {o['dsoc_err_pct']:10.2f} "
-                  f"{o['loss_battery_kwh']:7.3f} {o['loss_battery_rc_kwh']:7.3f} {o['speed_rms_kmh']:6.3f} {o['balance_err_pct']:9.1e}")
+                  f"{o['charge_sim_vs_log_pct']:11.2f} {o['loss_battery_kwh']:7.3f} {o['loss_battery_rc_kwh']:7.3f} "
+                  f"{o['speed_rms_kmh']:6.3f} {o['balance_err_pct']:9.1e}")
+        print(f"  {n:5} {'logged current':22} {'':6} {'':7} {out[n]['dsoc_coulomb_log_err_pct']:10.2f} "
+              "(the logged current itself over the plant's capacity)")
     for n in ELECTRIC:
         f = out[n]["fit_cross"]
         print(f"  pack fitted on {f['fitted_on']} (used for {n}): R0 x{f['r0_scale']:.3f} of R(T) at {f['temp_c']:.2f} degC "
