@@ -14,7 +14,7 @@ N, S electric; N1, N2, S1, S2 diesel):
   from the declutched engine) with their split-sample figures, and with ``--ablation`` the
   offline figures with each of the 2026-12-15 corrections switched off in turn (driveline and
   gearbox drag, brake push-out, gain self-calibration, the reduction's efficiency curve, the
-  gearbox input inertia) and all of them off (``before``);
+  gearbox input inertia, the diesel shift look-ahead) and all of them off (``before``);
 * ``realtime_vs_offline_pct``: :class:`RealtimeEstimator` run through the log in log time
   (frames at their timestamps, a step every 10 ms), mean of its valid moving outputs vs the
   offline trace at the same instants (shifted by the real-time filter delay);
@@ -92,8 +92,9 @@ ABLATIONS = {
     "no_gain_calibration": ({}, {"self_calibrate": False}, None),
     "no_eff_curve": ({"trans_eff_curve": None}, {}, None),
     "no_gearbox_inertia": ({}, {}, "no_gearbox_inertia"),
+    "no_shift_lookahead": ({}, {"lookahead_shifts": False}, None),
     "before": ({"driveline_drag": None, "gearbox_drag": None, "brake_pushout_bar": 0.0, "trans_eff_curve": None},
-               {"self_calibrate": False}, "no_gearbox_inertia"),
+               {"self_calibrate": False, "lookahead_shifts": False}, "no_gearbox_inertia"),
 }
 
 
@@ -119,7 +120,7 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False) -> dict:
     if ablation:
         out["ablation"] = {}
         for label, (fields, kw, inert) in ABLATIONS.items():
-            if kind == "electric" and label == "no_gearbox_inertia":
+            if kind == "electric" and label in ("no_gearbox_inertia", "no_shift_lookahead"):
                 continue
             if kind == "diesel" and label == "no_eff_curve":
                 continue
