@@ -43,8 +43,8 @@ import math
 import time
 
 import can
-from scipy import signal as sps
 
+from bench.butter import butter_lowpass_sos, sos_group_delay_samples
 from bench.decode import FrameDecoder
 from bench.errors import ParameterError
 from bench.forces import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, EngineGainCalibrator,
@@ -200,10 +200,9 @@ class RealtimeEstimator:
         self.trigger_ids = frozenset(profile.signals[r].frame_id for r in self.needed if profile.signals[r].cycle_s == fastest)
         self.value: dict[str, float] = {}
         self.rx_s: dict[str, float] = {}
-        sos = sps.butter(order, cutoff_hz, fs=self.rate_hz, output="sos")
+        sos = butter_lowpass_sos(order, cutoff_hz, self.rate_hz)
         self._lp = {k: SosFilter(sos) for k in ("v", "tp", "tb")}
-        w, gd = sps.group_delay(sps.sos2tf(sos), w=[0.05], fs=self.rate_hz)
-        self.filter_delay_s = float(gd[0]) / self.rate_hz
+        self.filter_delay_s = sos_group_delay_samples(sos, 0.05, self.rate_hz) / self.rate_hz
         #: total delay of every output behind its inputs at low frequency [s]
         self.delay_s = self.filter_delay_s + 0.5 * self.dt_s
         self.warmup_steps = int(math.ceil(3 * self.delay_s * self.rate_hz))

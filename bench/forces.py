@@ -47,7 +47,6 @@ import pathlib
 from typing import Iterable, Sequence
 
 import numpy as np
-from scipy import signal as sps
 
 from bench.decode import DecodeStats, FrameDecoder, SignalSeries, decode_log
 from bench.errors import ParameterError, RecordingError
@@ -874,6 +873,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
         t_drag = np.where(turning, drag.over(w_wheel), 0.0)
         t_prop_raw = t_prop_raw - t_drag
         notes["driveline_drag_mean_nm"] = round(float(np.mean(t_drag[turning])), 3) if np.any(turning) else 0.0
+
+    from scipy import signal as sps  # offline only: the real-time path must not pay its import
 
     sos = sps.butter(order, cutoff_hz, fs=1.0 / dt_s, output="sos")
     # odd-extension padding over two cutoff periods: scipy's default (a few samples) leaves a
