@@ -152,3 +152,16 @@ def test_cli_fit_battery_and_apply(electric_drive, tmp_path, capsys):
     rc = main(["simulate", str(path), "--vehicle", veh, "--plant", "c30_electric", "--cell-temp", "hot"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--cell-temp" in err[0]
+
+
+def test_cli_fit_battery_on_a_diesel_log_is_one_line(diesel_drive, tmp_path, capsys):
+    path, _ = diesel_drive
+    rc = main(["fit-battery", str(path), "--vehicle", str(ROOT / "dbc" / "c30_diesel.yaml"), "--plant", "c30_electric"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "cannot fit the battery" in err[0] and "battery voltage" in err[0]
+    bad = tmp_path / "pack.yaml"
+    bad.write_text("format: xev-bench-battery-fit/1\nbattery: {r0_scale: -1}\n")
+    rc = main(["simulate", str(path), "--vehicle", str(ROOT / "dbc" / "c30_diesel.yaml"), "--plant", "c30_electric",
+               "--battery-fit", str(bad)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "pack.yaml: battery.r0_scale = -1 outside" in err[0]

@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from bench.errors import ParameterError
+from bench.plant.params import SCHEMA
 
 FORMAT = "xev-bench-battery-fit/1"
 #: the plant overrides a fit file sets
@@ -205,5 +206,8 @@ def load_fit(path: str | Path) -> dict[str, float]:
             raise ParameterError(f"{path}: battery.{k}: unknown key (known: {', '.join(FIT_KEYS)})")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ParameterError(f"{path}: battery.{k}: must be a finite number (got {v!r})")
+        lo, hi, _ = SCHEMA["battery"][k]
+        if not (lo <= v <= hi):
+            raise ParameterError(f"{path}: battery.{k} = {v:g} outside [{lo:g}, {hi:g}]")
         out[f"battery.{k}"] = float(v)
     return out
