@@ -9,13 +9,13 @@ thesis's Tables 5.5–5.8 and Figs. 5.16–5.18 as one flat dict.
 
 Cell temperature: the thesis fixed it at 25 °C (A.2). When the log carries the BMS's cell
 temperature (profile role ``batt_temp``) and neither the caller nor an override sets
-``battery.cell_temp_c``, the plant runs at the drive's mean logged temperature (R(T) and the
-power-limit tables). One constant, not a per-sample input: a pack's lumped heat capacity is
-hundreds of kJ/K against a few hundred watts of i²R heat, so it moves a couple of kelvin in a
-half-hour drive (N: 19 → 21 °C, S: 16 → 18 °C logged, 1 °C steps), about ±2 % of R around the
-mean, and the ohmic loss over the drive is set by the mean. A logged BMS temperature is often the
-hottest cell's (C30: ``BattTempMax``); a pack identified from a log (:mod:`bench.plant.battery_fit`,
-``battery.r0_scale``) absorbs that offset at the same signal.
+``battery.cell_temp_c``, the plant runs at the logged temperature sample by sample (held; R(T)
+and the power-limit tables switch where it changes, :func:`bench.plant.offline.temperature_segments`),
+or at the drive's mean with ``cell_temp="log-mean"``. The two differ little: a pack's heat
+capacity (hundreds of kJ/K) against a few hundred watts of i²R keeps it within a couple of
+kelvin over a drive (N: 19 → 21 °C, S: 16 → 18 °C logged, 1 °C steps). A logged BMS temperature
+is often the hottest cell's (C30: ``BattTempMax``); a pack identified from a log
+(:mod:`bench.plant.battery_fit`, ``battery.r0_scale``) absorbs that offset at the same signal.
 """
 
 from __future__ import annotations
@@ -166,10 +166,12 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
     :param aux_mode: ``"trace"`` (the log's I_batt − I_inv sample by sample) or ``"mean"`` (its mean).
     :param soc_initial: start SOC (default: the log's first SOC, else the plant's).
     :param trace: a precomputed :class:`bench.forces.ForceTrace` (skips estimation).
-    :param cell_temp: the plant's cell temperature: ``"auto"`` (the log's mean battery temperature
-        if it has one and ``overrides`` do not set ``battery.cell_temp_c``, else the plant's),
-        ``"log"`` (the log's; an error if it has none), ``"plant"`` (the plant file's), or a
-        number [°C]. :attr:`SimResult.cell_temp_source` says which.
+    :param cell_temp: the plant's cell temperature: ``"auto"`` (the log's battery temperature per
+        sample if it has one and ``overrides`` do not set ``battery.cell_temp_c``, else the
+        plant's), ``"log"`` (the log's per sample; an error if it has none), ``"log-mean"`` (its
+        mean over the drive), ``"plant"`` (the plant file's), or a number [°C].
+        :attr:`SimResult.cell_temp_source` says which; :attr:`SimResult.cell_temp_c` is the
+        temperature, or the mean of the logged one.
     :raises RecordingError, ProfileError, ParameterError: from loading, estimating or validating.
     """
     if aux_mode not in ("trace", "mean"):
@@ -180,10 +182,10 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
 
         trace = forces_from_log(paths, profile, dt_s=dt_s, mass_compensate_kg=mass_compensate_kg or None)
     temp_c, temp_src = _cell_temperature(cell_temp, trace, ov)
-    if temp_c is not None:
-        ov_run = {**ov, "battery.cell_temp_c": temp_c}
-    else:
-        ov_run = ov
+    temp_series = None
+    if isinstance(temp_c, np.ndarray):
+        temp_series, temp_c = temp_c, None
+    ov_run = {**ov, "battery.cell_temp_c": temp_c} if temp_c is not None else ov
     params = plant_params.with_overrides(ov_run) if ov_run else plant_params
     n = len(trace.t_s)
     if aux_current_a is not None:
@@ -202,14 +204,15 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
             soc_initial = float(s[0])
     f_ext = np.where(trace.moving, trace.f_ext_n, 0.0)
     res = simulate_arrays(params, trace.t_s, trace.speed_mps, f_ext, i_aux, dt_s=dt_s, record_dt_s=record_dt_s,
-                          soc_initial=soc_initial)
+                          soc_initial=soc_initial, cell_temp_c=temp_series)
     if paths is None:
         rec = ",".join(getattr(trace, "source", []) or ["(trace)"])
     else:
         rec = paths if isinstance(paths, (str, Path)) else ",".join(str(p) for p in paths)
     return SimResult(recording=str(rec), plant=params.name, kind=str(getattr(trace, "kind", "")), trace=trace, result=res,
                      aux_source=aux_source, aux_mean_a=float(np.mean(i_aux)), overrides=ov,
-                     cell_temp_c=params.battery.cell_temp_c, cell_temp_source=temp_src,
+                     cell_temp_c=(round(float(np.mean(temp_series)), 3) if temp_series is not None
+                                  else params.battery.cell_temp_c), cell_temp_source=temp_src,
                      fuel_density_g_per_l=params.genset.fuel_density_g_per_l if params.genset else 745.0)
 
 
@@ -223,8 +226,10 @@ def logged_cell_temp_c(trace) -> float | None:
     return float(t.mean()) if t.size else None
 
 
-def _cell_temperature(mode, trace, overrides: dict) -> tuple[float | None, str]:
-    """(temperature to set or None to keep the plant's, where it came from); see :func:`simulate_recording`.
+def _cell_temperature(mode, trace, overrides: dict) -> tuple:
+    """(temperature to set [°C], a per-sample array, or None to keep the plant's; where it came from).
+
+    See :func:`simulate_recording`.
 
     :raises ParameterError: an unknown mode, ``"log"`` on a log without battery temperature.
     """
@@ -232,18 +237,21 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple[float | None, str]:
         if not (-40.0 <= float(mode) <= 80.0):
             raise ParameterError(f"cell temperature {mode:g} °C outside [-40, 80]")
         return float(mode), "given"
-    if mode not in ("auto", "log", "plant"):
-        raise ParameterError(f"cell_temp must be 'auto', 'log', 'plant' or a number in °C (got {mode!r})")
+    if mode not in ("auto", "log", "log-mean", "plant"):
+        raise ParameterError(f"cell_temp must be 'auto', 'log', 'log-mean', 'plant' or a number in °C (got {mode!r})")
     if mode == "plant" or (mode == "auto" and "battery.cell_temp_c" in overrides):
         return None, "plant override" if "battery.cell_temp_c" in overrides else "plant"
     t = logged_cell_temp_c(trace)
     if t is None:
-        if mode == "log":
+        if mode in ("log", "log-mean"):
             src = ",".join(getattr(trace, "source", []) or ["the log"])
             raise ParameterError(f"{src}: --cell-temp log, but the log has no battery temperature "
                                  "(profile role 'batt_temp'); use 'plant' or a number")
         return None, "plant (log has no battery temperature)"
-    return round(t, 3), "log mean (batt_temp)"
+    if mode == "log-mean":
+        return round(t, 3), "log mean (batt_temp)"
+    series = np.asarray(trace.batt_temp_logged_c, dtype=float)
+    return np.where(np.isfinite(series), series, t), "log per sample (batt_temp)"
 
 
 def write_json(sr: SimResult, path: str | Path | None) -> str:

@@ -114,7 +114,15 @@ def test_cell_temperature_from_the_log(electric_drive, diesel_drive):
     assert tr.batt_temp_logged_c is not None
     tr.batt_temp_logged_c = np.where(np.arange(tr.t_s.size) < tr.t_s.size // 2, 14.0, 16.0)
     s = simulate_recording(None, prof, plant, trace=tr).summary()
-    assert s["cell_temp_c"] == pytest.approx(15.0, abs=0.01) and s["cell_temp_source"] == "log mean (batt_temp)"
+    assert s["cell_temp_c"] == pytest.approx(15.0, abs=0.01) and s["cell_temp_source"] == "log per sample (batt_temp)"
+    m = simulate_recording(None, prof, plant, trace=tr, cell_temp="log-mean").summary()
+    assert m["cell_temp_c"] == pytest.approx(15.0, abs=0.01) and m["cell_temp_source"] == "log mean (batt_temp)"
+    # the first half colder, the second warmer: close to the mean's result, not the same
+    assert s["loss_battery_kwh"] != m["loss_battery_kwh"]
+    assert s["loss_battery_kwh"] == pytest.approx(m["loss_battery_kwh"], rel=0.05)
+    r14 = simulate_recording(None, prof, plant, trace=tr, cell_temp=14.0).summary()
+    r16 = simulate_recording(None, prof, plant, trace=tr, cell_temp=16.0).summary()
+    assert r16["loss_battery_kwh"] < s["loss_battery_kwh"] < r14["loss_battery_kwh"]
     thesis = simulate_recording(None, prof, plant, trace=tr, cell_temp="plant").summary()
     assert thesis["cell_temp_c"] == 25.0 and thesis["cell_temp_source"] == "plant"
     # a colder pack: higher R, more battery loss for the same drive

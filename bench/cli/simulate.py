@@ -40,10 +40,10 @@ def add_subparser(sub) -> None:
                    help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
     p.add_argument("--aux-mean", action="store_true", help="use the mean of the log's I_batt - I_inv instead of its samples")
     p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
-    p.add_argument("--cell-temp", default="auto", metavar="log|plant|C",
-                   help="the plant's cell temperature: 'log' (the drive's mean logged battery temperature), 'plant' "
-                        "(the plant file's, 25 degC: the thesis), or a number in degC; default: the log's when it has "
-                        "one and no --set battery.cell_temp_c, else the plant's")
+    p.add_argument("--cell-temp", default="auto", metavar="log|log-mean|plant|C",
+                   help="the plant's cell temperature: 'log' (the logged battery temperature, sample by sample), "
+                        "'log-mean' (its mean over the drive), 'plant' (the plant file's, 25 degC: the thesis), or a "
+                        "number in degC; default: the log's when it has one and no --set battery.cell_temp_c, else the plant's")
     p.add_argument("--battery-fit", default=None, metavar="FILE",
                    help="apply a pack identified from a log by 'bench fit-battery' (R0 scale, RC branch); --set wins")
     p.add_argument("--dt", type=float, default=0.01, metavar="S", help="simulation step [s] (default 0.01)")
@@ -60,12 +60,12 @@ def _cell_temp_arg(text: str):
     """
     from bench.errors import ParameterError
 
-    if text in ("auto", "log", "plant"):
+    if text in ("auto", "log", "log-mean", "plant"):
         return text
     try:
         return float(text)
     except ValueError:
-        raise ParameterError(f"--cell-temp {text!r}: expected log, plant or a temperature in degC") from None
+        raise ParameterError(f"--cell-temp {text!r}: expected log, log-mean, plant or a temperature in degC") from None
 
 
 def run(args) -> int:
@@ -124,7 +124,7 @@ def run(args) -> int:
         row("energy balance error [%]", "balance_err_pct", "{:.2e}")
         row("aux current mean [A]", "aux_current_mean_a", "{:.2f}")
         row("aux current source", "aux_source", "{}")
-        row("cell temperature [°C]", "cell_temp_c", "{:.2f}")
+        row("cell temperature (mean) [°C]", "cell_temp_c", "{:.2f}")
         row("cell temperature from", "cell_temp_source", "{}")
         Console(file=sys.stdout).print(t)
     if args.csv_out:

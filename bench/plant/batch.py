@@ -18,7 +18,7 @@ import numpy as np
 
 from bench.errors import ParameterError
 from bench.plant import kernel
-from bench.plant.offline import _check_inputs
+from bench.plant.offline import _check_inputs, at_cell_temp, temperature_segments
 from bench.plant.params import PlantParams
 
 _SCALARS = ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut", "vmax", "dod", "r_pack", "q_as",
@@ -206,10 +206,12 @@ def _both(luts: tuple, x, y=None, outs=(None, None), sel=None) -> list:
 
 
 def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
-                   soc_initial=None, engine: str = "numpy") -> BatchResult:
+                   soc_initial=None, engine: str = "numpy", cell_temp_c=None) -> BatchResult:
     """Simulate every plant in ``variants`` along the same drive; figures per variant.
 
     :param soc_initial: start SOC, one number or one per variant (default: each plant's).
+    :param cell_temp_c: the cell temperature [°C] per input sample for every variant (a held
+        logged value), or None (each plant's); as :func:`bench.plant.offline.simulate_arrays`.
     :param engine: ``"numpy"`` (vectorised over variants, the default) or ``"numba"`` (each
         variant through the compiled step function, the optional ``fast`` extra).
     :raises ParameterError: as :func:`bench.plant.offline.simulate_arrays`, or mismatched table grids.
@@ -217,20 +219,36 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
     if not variants:
         raise ParameterError("batch: no variants")
     vr_in, fe_in, ia_in, dt_in = _check_inputs(t_s, v_ref_mps, f_ext_n, i_aux_a)
-    if engine == "numba":
-        return _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial)
-    if engine != "numpy":
+    if engine not in ("numpy", "numba"):
         raise ParameterError(f"batch: engine must be 'numpy' or 'numba' (got {engine!r})")
-    packed: dict[int, kernel.Packed] = {}  # a variant listed several times is packed once
-    pks = [packed[id(p)] if id(p) in packed else packed.setdefault(id(p), kernel.pack(p)) for p in variants]
+    n = int(round((vr_in.size - 1) * dt_in / dt_s))
+    packed: dict[tuple, kernel.Packed] = {}  # a variant listed several times is packed once
+
+    def packs(temp):
+        out = []
+        for p in variants:
+            key = (id(p), temp)
+            if key not in packed:
+                packed[key] = kernel.pack(p if temp is None else at_cell_temp(p, temp))
+            out.append(packed[key])
+        return out
+
+    if cell_temp_c is None:
+        segs = [(0, packs(None))]
+    else:
+        tc = np.broadcast_to(np.asarray(cell_temp_c, dtype=float), vr_in.shape)
+        segs = [(k0, packs(temp)) for k0, temp in temperature_segments(tc, dt_in, dt_s, n, 0)]
+    if engine == "numba":
+        return _batch_numba(variants, segs, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial)
+    pks = segs[0][1]
     soc = np.array([p.battery.soc_initial for p in variants], dtype=float)
     if soc_initial is not None:
         soc = np.broadcast_to(np.asarray(soc_initial, dtype=float), (len(pks),)).copy()
     with np.errstate(divide="ignore", invalid="ignore"):
-        return _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in, dt_s)
+        return _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in, dt_s, segs[1:])
 
 
-def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> BatchResult:
+def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float, segments=()) -> BatchResult:
     """The numpy engine: :func:`bench.plant.kernel.run`'s step for all variants, ~190 array operations a step.
 
     Traction and regeneration are one path with a sign ``s`` (+1 traction, −1 regeneration):
@@ -238,7 +256,8 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     each, not two), and the loss maps at the start of the step are only looked up for the
     variants whose torque could exceed the battery's power limit given the maps' largest loss
     (a bound, so the result is the scalar kernel's). Energies are summed as powers × dt in one
-    stacked array, one in-place add per step.
+    stacked array, one in-place add per step. ``segments``: ``[(first step, packs), ...]`` where the
+    cell temperature changes; the battery's resistances and power-limit tables switch there.
     """
     N = len(pks)
     P = {k: np.array([getattr(pk, k) for pk in pks], dtype=float) for k in _SCALARS}
@@ -250,26 +269,31 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     any_gen = bool(gen_present.any())
     gen_soc_on, gen_soc_off, gen_pe = P["gen_soc_on"], P["gen_soc_off"], P["gen_pe"]
     # RC polarisation branch (only computed when a variant has one: the R-only model stays as it was)
-    any_rc = bool((P["r1"] > 0.0).any())
+    any_rc = any(pk.r1 > 0.0 for pks_t in [pks] + [sg[1] for sg in segments] for pk in pks_t)
     tau_rc = P["tau_rc"]
     rc_e = np.array([math.exp(-dt_s / x) if x > 0.0 else 0.0 for x in tau_rc])  # math.exp as the scalar kernel
-    rc_b = P["r1"] * (1.0 - rc_e)
     v_rc = np.zeros(N)
-    zero_r = r_pack <= 0.0
-    any_zero_r = bool(zero_r.any())
+
+    def battery_at(pks_t):
+        """What the cell temperature sets: R0, R1 (as rc_b) and the power-limit lookups."""
+        r0 = np.array([pk.r_pack for pk in pks_t], dtype=float)
+        z = r0 <= 0.0
+        return (r0, 2.0 * r0, 2.0 * (2.0 * r0), z, bool(z.any()),
+                np.array([pk.r1 for pk in pks_t], dtype=float) * (1.0 - rc_e), _luts(pks_t, "pdis", "pchg", 1, False))
+
+    r_pack, two_r, four_r, zero_r, any_zero_r, rc_b, lp = battery_at(pks)
+    seg_at = [sg[0] for sg in segments] + [-1]
+    seg_q = 0
     inv_r = 1.0 / r
     dt = dt_s
     dt_over_m = dt / m_eq
     m_over_dt = m_eq / dt
-    two_r = 2.0 * r_pack
-    four_r = 2.0 * two_r
     regen_span = 1.0 / (P["regen_none"] - P["regen_full"])
     inv_q = dt / q_as
     # lookups: maximum torque (traction | regeneration) on (motor speed, battery voltage),
     # power limit (discharge | charge) on SOC, losses (motor, inverter) on (torque, speed),
     # transmission efficiency and drag torque on wheel speed
     lt = _luts(pks, "ttrac", "treg", 2, False)
-    lp = _luts(pks, "pdis", "pchg", 1, False)
     ll = _luts(pks, "lmot", "linv", 2, True)
     lw = _luts(pks, "eta", "drag", 1, True)
     # the loss at the step start matters only where the torque might exceed the power limit: a bound
@@ -296,6 +320,9 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float) -> Batc
     last = vr_in.size - 1
     inv_dt_in = 1.0 / dt_in
     for k in range(n):
+        if k == seg_at[seg_q]:
+            r_pack, two_r, four_r, zero_r, any_zero_r, rc_b, lp = battery_at(segments[seg_q][1])
+            seg_q += 1
         f = (k * dt) * inv_dt_in  # as the scalar kernel, to the bit
         i = int(f)
         if i >= last:
@@ -485,7 +512,7 @@ def _limit(idx, tm, wm, s, p_av, w_cut, ll) -> None:
     tm[idx] = np.where(over, x, t)
 
 
-def _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> BatchResult:
+def _batch_numba(variants, segs, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> BatchResult:
     from bench.plant import accel
 
     N = len(variants)
@@ -497,8 +524,7 @@ def _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> Bat
     soc0, soc1, dist, rms = (np.zeros(N) for _ in range(4))
     rec = np.zeros((n + 1, len(kernel.REC_NAMES)))
     for j, p in enumerate(variants):
-        pk = kernel.pack(p)
-        pka = accel.pack_arrays(pk)
+        pk = segs[0][1][j]
         st = np.array(kernel.initial_state(p), dtype=float)
         if np.isfinite(socs[j]):
             st[1] = socs[j]
@@ -506,7 +532,11 @@ def _batch_numba(variants, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> Bat
         st[0] = vr_in[0]
         soc0[j] = st[1]
         acc = np.zeros(len(names))
-        rows = accel.run(pka, st, acc, vr_in, fe_in, ia_in, dt_in, 0.0, dt_s, n, 1, rec)
+        rows = 0
+        for q, (k0, pks_t) in enumerate(segs):
+            k1 = segs[q + 1][0] if q + 1 < len(segs) else n
+            rows += accel.run(accel.pack_arrays(pks_t[j]), st, acc, vr_in, fe_in, ia_in, dt_in, k0 * dt_s, dt_s, k1 - k0, 1,
+                              rec[rows:])
         for i, k in enumerate(names):
             acc_all[k][j] = acc[i]
         acc_all["kinetic_change_j"][j] = 0.5 * pk.m_eq * (st[0] ** 2 - vr_in[0] ** 2)

@@ -8,6 +8,7 @@ they balance.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,8 +75,46 @@ def _check_inputs(t_s, v_ref, f_ext, i_aux) -> tuple[np.ndarray, np.ndarray, np.
     return cols[0], cols[1], cols[2], dt_in
 
 
+def at_cell_temp(params: PlantParams, temp_c: float) -> PlantParams:
+    """``params`` with the battery at ``temp_c`` [°C] (R(T) and the power-limit tables follow)."""
+    return dataclasses.replace(params, battery=dataclasses.replace(params.battery, cell_temp_c=float(temp_c)))
+
+
+def temperature_segments(cell_temp_c, dt_in: float, dt_s: float, n: int, every: int) -> list[tuple[int, float]]:
+    """Where a held cell temperature changes, as ``[(first step, °C), ...]`` (the first at step 0).
+
+    Step k runs at the temperature of input sample ``floor(k·dt_s/dt_in)``; a change takes effect at
+    the first step at or after it, moved back to a multiple of ``every`` (the history's decimation)
+    so the recorded rows fall where one call would put them.
+
+    :raises ParameterError: a NaN or infinite temperature (names the sample).
+    """
+    tc = np.asarray(cell_temp_c, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(tc))
+    if bad.size:
+        raise ParameterError(f"simulate: cell_temp_c is NaN or infinite at sample {int(bad[0])}")
+    segs = [(0, float(tc[0]))]
+    for j in np.flatnonzero(np.diff(tc) != 0.0) + 1:
+        k = int(np.ceil(j * dt_in / dt_s - 1e-9))
+        if every > 0:
+            k -= k % every
+        if k >= n:
+            break
+        temp = float(tc[j])
+        if k == segs[-1][0]:
+            segs[-1] = (k, temp)
+        else:
+            segs.append((k, temp))
+    out = [segs[0]]
+    for k, temp in segs[1:]:
+        if temp != out[-1][1]:
+            out.append((k, temp))
+    return out
+
+
 def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
-                    record_dt_s: float = 0.1, soc_initial: float | None = None, engine: str = "python") -> OfflineResult:
+                    record_dt_s: float = 0.1, soc_initial: float | None = None, engine: str = "python",
+                    cell_temp_c=None) -> OfflineResult:
     """Drive ``params`` along ``v_ref_mps`` against ``f_ext_n`` (+ ``i_aux_a`` from the pack).
 
     :param t_s: uniform time grid of the inputs [s] (any start; only its spacing is used).
@@ -83,6 +122,10 @@ def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, 
     :param record_dt_s: history decimation [s] (0: record nothing).
     :param engine: ``"python"`` (default, no extra dependency) or ``"numba"`` (the same step
         function compiled by numba, the optional ``fast`` extra; see :mod:`bench.plant.accel`).
+    :param cell_temp_c: the cell temperature [°C] per input sample (a held logged value), or None
+        (the plant's). The drive runs in segments of constant temperature, the step function
+        unchanged, the plant repacked at each (:func:`temperature_segments`); one segment is the
+        same run as the plant at that temperature, to the bit.
     :raises ParameterError: non-uniform grid, NaN in an input, bad step.
     """
     if not (0 < dt_s <= 1.0):
@@ -100,18 +143,35 @@ def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, 
     acc = [0.0] * len(kernel.ACC_NAMES)
     every = max(1, int(round(record_dt_s / dt_s))) if record_dt_s else 0
     n_rows = n // every + 1 if every else 0
+    if cell_temp_c is None:
+        segs = [(0, pk)]
+    else:
+        tc = np.broadcast_to(np.asarray(cell_temp_c, dtype=float), v.shape)
+        packs: dict[float, kernel.Packed] = {}  # a quantised temperature comes back: pack it once
+        segs = []
+        for k0, temp in temperature_segments(tc, dt_in, dt_s, n, every):
+            if temp not in packs:
+                packs[temp] = kernel.pack(at_cell_temp(params, temp))
+            segs.append((k0, packs[temp]))
+    bounds = [(k0, (segs[q + 1][0] if q + 1 < len(segs) else n), p) for q, (k0, p) in enumerate(segs)]
     if engine == "numba":
         from bench.plant import accel
 
         st_a, acc_a = np.array(st, dtype=float), np.zeros(len(kernel.ACC_NAMES))
         rec = np.zeros((max(n_rows, 1), len(kernel.REC_NAMES)))
-        rows = accel.run(accel.pack_arrays(pk), st_a, acc_a, v, fe, ia, dt_in, 0.0, dt_s, n, every, rec)
+        rows = 0
+        for k0, k1, p in bounds:
+            rows += accel.run(accel.pack_arrays(p), st_a, acc_a, v, fe, ia, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec[rows:])
         st, acc = st_a.tolist(), acc_a.tolist()
         cols = rec[:rows].T
     elif engine == "python":
         rec_l = [[0.0] * len(kernel.REC_NAMES) for _ in range(n_rows)]
         # plain lists index fastest from Python
-        rows = kernel.run(pk, st, acc, v.tolist(), fe.tolist(), ia.tolist(), dt_in, 0.0, dt_s, n, every, rec_l)
+        vl, fl, il = v.tolist(), fe.tolist(), ia.tolist()
+        rows = 0
+        for k0, k1, p in bounds:
+            # a slice of the row list holds the same row objects: the kernel fills them in place
+            rows += kernel.run(p, st, acc, vl, fl, il, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec_l[rows:] if rows else rec_l)
         cols = np.asarray(rec_l[:rows], dtype=float).reshape(rows, len(kernel.REC_NAMES)).T
     else:
         raise ParameterError(f"simulate: engine must be 'python' or 'numba' (got {engine!r})")
