@@ -23,8 +23,9 @@ at the drive's mean logged cell temperature). ``variants`` per electric drive ho
 figures for
 
 * ``thesis_25c_r_only``: the thesis's battery (25 °C, R only), ``--cell-temp plant``;
-* ``log_temp``: the default (logged cell temperature, R only);
-* ``log_temp_rc_fit_cross``: logged temperature and the pack (R0 scale, RC branch) identified by
+* ``log_temp_mean``: the drive's mean logged cell temperature, R only (``--cell-temp log-mean``);
+* ``log_temp``: the default (the logged cell temperature sample by sample, R only);
+* ``log_temp_rc_fit_cross``: logged temperature (per sample) and the pack (R0 scale, RC branch) identified by
   :mod:`bench.plant.battery_fit` on the OTHER electric drive (fitted on N, scored on S and vice
   versa), never on the drive it is scored on; ``fit_cross`` holds that fit.
 """
@@ -89,8 +90,8 @@ def main() -> int:
         e_true = truth["electric"]["batt_energy_kwh"]
         dsoc_true = truth["electric"]["delta_soc_pct"]
         variants = {}
-        for vname, kw in (("thesis_25c_r_only", {"cell_temp": "plant"}), ("log_temp", None),
-                          ("log_temp_rc_fit_cross", {"overrides": fits[other].overrides()})):
+        for vname, kw in (("thesis_25c_r_only", {"cell_temp": "plant"}), ("log_temp_mean", {"cell_temp": "log-mean"}),
+                          ("log_temp", None), ("log_temp_rc_fit_cross", {"overrides": fits[other].overrides()})):
             sv = s if kw is None else simulate_recording(None, prof_e, plant, trace=traces[name], **kw).summary()
             variants[vname] = {
                 "energy_err_pct": pct(sv["e_batt_sim_kwh"], e_true), "dsoc_err_pct": pct(sv["dsoc_sim_pct"], dsoc_true),

@@ -10,6 +10,8 @@ its first SOC), with the plant's own linear OCV (thesis 2.15) and capacity:
 * ``SOC_cc``: the log's first BMS SOC minus the coulomb count ∫i dt / capacity (2.13);
 * ``i_τ``: the current through a first-order lag of time constant τ (so ``R1·i_τ`` is the RC
   branch's voltage, discretised as the plant does: the voltage at a step's start);
+* with a logged temperature per sample, R0 and R1 follow the R(T) table along it (``R0(t) =
+  R0·R(T(t))/R(T_mean)``, as the plant runs), so the two are the values at the mean temperature;
 * ``b`` (OCV offset) and ``k`` (local OCV slope error) are nuisance terms: a real cell's OCV is
   not linear, so over one drive's SOC range it sits off (2.15) by an offset (which also takes the
   BMS's initial-SOC error) and a slope; without them that slow drift leaks into R1 and τ.
@@ -115,10 +117,10 @@ def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -
     if ok.sum() < 100:
         raise ParameterError(f"{where}: battery voltage or current is NaN almost everywhere")
     i_cc = np.where(np.isfinite(i), i, 0.0)
-    temp = np.asarray(temp_c, dtype=float)
-    temp = temp[np.isfinite(temp)] if temp.ndim else np.array([float(temp)])
-    if temp.size == 0:
-        raise ParameterError(f"{where}: no battery temperature")
+    temp_all = np.asarray(temp_c, dtype=float)
+    temp = temp_all[np.isfinite(temp_all)] if temp_all.ndim else np.array([float(temp_all)])
+    if temp.size == 0 or (temp_all.ndim and temp_all.shape != t.shape):
+        raise ParameterError(f"{where}: no battery temperature (a number, or one per sample)")
     t_mean = float(temp.mean())
     if not math.isfinite(soc0):
         raise ParameterError(f"{where}: no initial SOC")
@@ -131,10 +133,17 @@ def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -
     y = (v - b.ocv_v(soc))[ok]
     ones = np.ones(y.size)
     ds = (soc - soc.mean())[ok]
-    mi = -i[ok]
+    r_tab = float(b.r_cell(t_mean)) * b.cells_series / b.cells_parallel
+    # R0 and R1 follow R(T) sample by sample (as the plant runs at a logged temperature): fitted at the mean
+    if temp_all.ndim:
+        rel = b.r_cell(np.where(np.isfinite(temp_all), temp_all, t_mean)) * b.cells_series / b.cells_parallel / r_tab
+        rel = np.asarray(rel, dtype=float)[ok]
+    else:
+        rel = 1.0
+    mi = -i[ok] * rel
 
     def solve(tau: float):
-        cols = [ones, ds, mi, -_lag(i_cc, tau, dt)[ok]]
+        cols = [ones, ds, mi, -_lag(i_cc, tau, dt)[ok] * rel]
         a = np.column_stack(cols)
         x, *_ = np.linalg.lstsq(a, y, rcond=None)
         return float(np.sqrt(np.mean((a @ x - y) ** 2))), x
@@ -156,7 +165,6 @@ def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -
     a0 = np.column_stack([ones, ds, mi])
     x0, *_ = np.linalg.lstsq(a0, y, rcond=None)
     res0 = float(np.sqrt(np.mean((a0 @ x0 - y) ** 2)))
-    r_tab = float(b.r_cell(t_mean)) * b.cells_series / b.cells_parallel
     return BatteryFit(source=source, plant=plant.name, temp_c=round(t_mean, 3), r0_scale=r0 / r_tab, rc_r1_ratio=r1 / r0,
                       rc_tau_s=tau, r0_pack_ohm=r0, r1_pack_ohm=r1, r_table_pack_ohm=r_tab, ocv_offset_v=off,
                       ocv_slope_err_v=slope, rms_v=res, rms_r_only_v=res0, n_samples=int(ok.sum()))
