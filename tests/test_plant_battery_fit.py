@@ -98,3 +98,23 @@ def test_unidentifiable_logs_refused(c30):
     with pytest.raises(ParameterError, match="non-physical"):
         tt, v, i = pack_log(c30, r0_scale=1.0, r1_ratio=0.5, tau_s=30.0, temp_c=20.0, duration_s=600.0)
         fit_arrays(tt, v, -i, 20.0, 0.8, c30)  # current sign reversed
+
+
+def test_a_temperature_per_sample_is_followed_through_r_of_t(c30):
+    # the pack warms 10 -> 20 degC over the log: R0(t), R1(t) follow the table; the fit gives the mean's
+    b = c30.battery
+    t, _, i = pack_log(c30, r0_scale=1.0, r1_ratio=0.5, tau_s=30.0, temp_c=15.0)
+    temp = 10.0 + 10.0 * t / t[-1]
+    r0 = 1.1 * np.asarray(b.r_cell(temp)) * b.cells_series / b.cells_parallel
+    e = math.exp(-0.1 / 30.0)
+    v_rc = np.zeros(t.size)
+    for k in range(1, t.size):
+        v_rc[k] = v_rc[k - 1] * e + 0.5 * r0[k - 1] * (1 - e) * i[k - 1]
+    charge = np.concatenate([[0.0], np.cumsum(0.5 * (i[1:] + i[:-1]) * 0.1)])
+    v = b.ocv_v(0.8 - charge / (b.capacity_ah * 3600.0)) - r0 * i - v_rc
+    f = fit_arrays(t, v, i, temp, 0.8, c30)
+    assert f.temp_c == pytest.approx(15.0, abs=0.01)
+    assert f.r0_scale == pytest.approx(1.1, rel=2e-3)
+    assert f.rc_r1_ratio == pytest.approx(0.5, rel=0.02)
+    const = fit_arrays(t, v, i, float(np.mean(temp)), 0.8, c30)  # one temperature for the log fits worse
+    assert f.rms_v < 0.5 * const.rms_v
