@@ -329,8 +329,11 @@ class Run:
             return None
         from bench.simulate import simulate_recording
 
+        # the real-time plant node takes no temperature from the bus: it runs at the plant's cell
+        # temperature, so the offline reference does too (like with like)
         sr = simulate_recording(self.cfg.recordings, self.profile, self.plant_params,
-                                aux_current_a=self.cfg.aux_current_a, soc_initial=self.cfg.soc_initial)
+                                aux_current_a=self.cfg.aux_current_a, soc_initial=self.cfg.soc_initial,
+                                cell_temp="plant")
         self.offline_summary = sr.summary()
         return self.offline_summary
 

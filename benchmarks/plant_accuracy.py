@@ -17,14 +17,16 @@ and compared with
 
 ``--json``: one object with a key per drive holding ``energy_err_pct`` (sim − reference)/reference,
 ``dsoc_err_pct`` (sim − reference)/reference, ``speed_rms_kmh`` and ``balance_err_pct``, plus the
-figures behind them. Targets for N and S: energy within 2 %, ΔSOC within 3 %. These keys are the
-bench's default configuration (``bench simulate`` without options: on an electric log, the plant
-at the drive's mean logged cell temperature). ``variants`` per electric drive holds the same
-figures for
+figures behind them. Targets for N and S: energy within 2 %, ΔSOC within 3 %. For the electric
+drives these keys are the validated configuration, ``configuration`` names it: the plant at the
+logged cell temperature with the pack identified by ``bench fit-battery`` on the OTHER electric
+drive (``bench simulate --battery-fit``), so no drive is scored with anything fitted on itself
+and nothing is fitted to a truth file. ``variants`` per electric drive holds the same figures for
 
 * ``thesis_25c_r_only``: the thesis's battery (25 °C, R only), ``--cell-temp plant``;
 * ``log_temp_mean``: the drive's mean logged cell temperature, R only (``--cell-temp log-mean``);
-* ``log_temp``: the default (the logged cell temperature sample by sample, R only);
+* ``log_temp``: ``bench simulate`` without options (the logged cell temperature sample by sample,
+  R only; the plant file ships no RC branch);
 * ``log_temp_rc_fit_cross``: logged temperature (per sample) and the pack (R0 scale, RC branch) identified by
   :mod:`bench.plant.battery_fit` on the OTHER electric drive (fitted on N, scored on S and vice
   versa), never on the drive it is scored on; ``fit_cross`` holds that fit.
@@ -85,14 +87,19 @@ def main() -> int:
         truth = json.loads((d / f"{name}.truth.json").read_text())
         other = ELECTRIC[1 - ELECTRIC.index(name)]
         c0 = time.process_time()
-        sr = simulate_recording(None, prof_e, plant, trace=traces[name])
-        s = sr.summary()
+        s_default = simulate_recording(None, prof_e, plant, trace=traces[name]).summary()
+        s = simulate_recording(None, prof_e, plant, trace=traces[name], overrides=fits[other].overrides()).summary()
         e_true = truth["electric"]["batt_energy_kwh"]
         dsoc_true = truth["electric"]["delta_soc_pct"]
         variants = {}
         for vname, kw in (("thesis_25c_r_only", {"cell_temp": "plant"}), ("log_temp_mean", {"cell_temp": "log-mean"}),
-                          ("log_temp", None), ("log_temp_rc_fit_cross", {"overrides": fits[other].overrides()})):
-            sv = s if kw is None else simulate_recording(None, prof_e, plant, trace=traces[name], **kw).summary()
+                          ("log_temp", "default"), ("log_temp_rc_fit_cross", "main")):
+            if kw == "default":
+                sv = s_default
+            elif kw == "main":
+                sv = s
+            else:
+                sv = simulate_recording(None, prof_e, plant, trace=traces[name], **kw).summary()
             variants[vname] = {
                 "energy_err_pct": pct(sv["e_batt_sim_kwh"], e_true), "dsoc_err_pct": pct(sv["dsoc_sim_pct"], dsoc_true),
                 "speed_rms_kmh": sv["speed_rms_kmh"], "balance_err_pct": sv["balance_err_pct"],
@@ -114,6 +121,7 @@ def main() -> int:
             "speed_rms_kmh": s["speed_rms_kmh"],
             "balance_err_pct": s["balance_err_pct"],
             "reference": "own truth",
+            "configuration": f"logged cell temperature + pack fitted on {other} (bench fit-battery; --battery-fit)",
             "e_batt_sim_kwh": s["e_batt_sim_kwh"], "e_batt_true_kwh": e_true, "e_batt_log_kwh": s["e_batt_log_kwh"],
             "energy_err_vs_log_pct": s["e_batt_rel_err_pct"],
             "dsoc_sim_pct": s["dsoc_sim_pct"], "dsoc_true_pct": dsoc_true, "dsoc_log_pct": s["dsoc_log_pct"],
@@ -160,7 +168,8 @@ def main() -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"plant accuracy: {plant.name} on {d} (shared 2-core x86_64 VM)")
-    print("electric drives vs their truth (targets: energy within 2 %, dSOC within 3 %)")
+    print("electric drives vs their truth (targets: energy within 2 %, dSOC within 3 %); "
+          "logged cell temperature + pack fitted on the other drive")
     print(f"  {'drive':5} {'E sim':>7} {'E true':>7} {'err %':>6} {'dSOC sim':>8} {'true':>6} {'err %':>6} {'BMS log':>7} "
           f"{'(log-sim)/log':>13} {'v RMS':>6} {'balance %':>9}")
     for n in ELECTRIC:

@@ -110,6 +110,8 @@ def test_in_process_run_matches_offline_and_records(short_drives, root, tmp_path
     assert rt["soc_initial"] == pytest.approx(off["soc_initial"], abs=0.002)
     assert rt["e_batt_log_kwh"] == pytest.approx(off["e_batt_log_kwh"], rel=0.05)
     assert rep["nodes"]["replay"]["frames_failed"] == 0
+    # the real-time plant has no temperature input: the offline reference runs at the plant's too
+    assert off["cell_temp_source"] == "plant" and off["cell_temp_c"] == pytest.approx(r.plant_params.battery.cell_temp_c)
     # the recording holds the replayed vehicle frames and the bench's own frames, readable
     ids = set()
     n = 0
