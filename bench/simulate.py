@@ -167,8 +167,8 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
     :param soc_initial: start SOC (default: the log's first SOC, else the plant's).
     :param trace: a precomputed :class:`bench.forces.ForceTrace` (skips estimation).
     :param cell_temp: the plant's cell temperature: ``"auto"`` (the log's battery temperature per
-        sample if it has one and ``overrides`` do not set ``battery.cell_temp_c``, else the
-        plant's), ``"log"`` (the log's per sample; an error if it has none), ``"log-mean"`` (its
+        sample if it has one and no override, here or already applied to ``plant_params``, sets
+        ``battery.cell_temp_c``; else the plant's), ``"log"`` (the log's per sample; an error if it has none), ``"log-mean"`` (its
         mean over the drive), ``"plant"`` (the plant file's), or a number [°C].
         :attr:`SimResult.cell_temp_source` says which; :attr:`SimResult.cell_temp_c` is the
         temperature, or the mean of the logged one.
@@ -181,7 +181,7 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
         from bench.forces import forces_from_log
 
         trace = forces_from_log(paths, profile, dt_s=dt_s, mass_compensate_kg=mass_compensate_kg or None)
-    temp_c, temp_src = _cell_temperature(cell_temp, trace, ov)
+    temp_c, temp_src = _cell_temperature(cell_temp, trace, {**dict.fromkeys(plant_params.overridden), **ov})
     temp_series = None
     if isinstance(temp_c, np.ndarray):
         temp_series, temp_c = temp_c, None
@@ -216,13 +216,42 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
                      fuel_density_g_per_l=params.genset.fuel_density_g_per_l if params.genset else 745.0)
 
 
+#: a logged cell temperature outside this open range [°C] is no reading: a BMS sends its raw 0
+#: (−40 °C in the C30's DBC) or its maximum before it has measured, and NaN when a frame was bad
+CELL_TEMP_VALID_C = (-40.0, 80.0)
+
+
+def _valid_cell_temp(t) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    lo, hi = CELL_TEMP_VALID_C
+    return np.isfinite(t) & (t > lo) & (t < hi)
+
+
+def held_cell_temp_c(series) -> tuple[np.ndarray | None, int]:
+    """A logged cell-temperature series [°C] with its invalid readings (:data:`CELL_TEMP_VALID_C`)
+    replaced by the last valid one (the first valid one before any); None if none is valid.
+    Also returns how many were invalid."""
+    series = np.asarray(series, dtype=float)
+    ok = _valid_cell_temp(series)
+    bad = int(np.count_nonzero(~ok))
+    if not ok.any():
+        return None, bad
+    if not bad:
+        return series, 0
+    idx = np.where(ok, np.arange(series.size), 0)
+    np.maximum.accumulate(idx, out=idx)
+    first = int(np.argmax(ok))
+    return np.where(np.arange(series.size) < first, series[first], series[idx]), bad
+
+
 def logged_cell_temp_c(trace) -> float | None:
-    """The drive's mean logged battery (cell) temperature [°C], or None if the log has none."""
+    """The drive's mean logged battery (cell) temperature [°C] over its valid readings (see
+    :data:`CELL_TEMP_VALID_C`), or None if the log has none."""
     t = getattr(trace, "batt_temp_logged_c", None)
     if t is None:
         return None
     t = np.asarray(t, dtype=float)
-    t = t[np.isfinite(t)]
+    t = t[_valid_cell_temp(t)]
     return float(t.mean()) if t.size else None
 
 
@@ -245,13 +274,15 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple:
     if t is None:
         if mode in ("log", "log-mean"):
             src = ",".join(getattr(trace, "source", []) or ["the log"])
-            raise ParameterError(f"{src}: --cell-temp log, but the log has no battery temperature "
-                                 "(profile role 'batt_temp'); use 'plant' or a number")
-        return None, "plant (log has no battery temperature)"
+            raise ParameterError(f"{src}: --cell-temp {mode}, but the log has no valid battery temperature "
+                                 f"(profile role 'batt_temp', readings within {CELL_TEMP_VALID_C}); use 'plant' or a number")
+        return None, "plant (log has no valid battery temperature)"
     if mode == "log-mean":
         return round(t, 3), "log mean (batt_temp)"
-    series = np.asarray(trace.batt_temp_logged_c, dtype=float)
-    return np.where(np.isfinite(series), series, t), "log per sample (batt_temp)"
+    series, bad = held_cell_temp_c(trace.batt_temp_logged_c)
+    if bad:
+        return series, f"log per sample (batt_temp; {bad} invalid samples held)"
+    return series, "log per sample (batt_temp)"
 
 
 def write_json(sr: SimResult, path: str | Path | None) -> str:

@@ -130,14 +130,44 @@ def test_cell_temperature_from_the_log(electric_drive, diesel_drive):
     # an explicit override of the plant's temperature wins over the log
     o = simulate_recording(None, prof, plant, {"battery.cell_temp_c": 30.0}, trace=tr).summary()
     assert o["cell_temp_c"] == 30.0 and o["cell_temp_source"] == "plant override"
+    # ... also when it was applied to the plant beforehand (bench sweep's grid, load_plant(..., overrides))
+    for pre in (load_plant("c30_electric", {"battery.cell_temp_c": 30.0}), plant.with_overrides({"battery.cell_temp_c": 30.0})):
+        po = simulate_recording(None, prof, pre, trace=tr).summary()
+        assert po["cell_temp_c"] == 30.0 and po["cell_temp_source"] == "plant override"
+        assert po["loss_battery_kwh"] == pytest.approx(o["loss_battery_kwh"], rel=1e-12)
     # a diesel log has no battery temperature: the plant's, or an error if the log's is demanded
     dpath, dprof = diesel_drive
     d = simulate_recording([dpath], dprof, plant, aux_current_a=9.0).summary()
-    assert d["cell_temp_c"] == 25.0 and d["cell_temp_source"].startswith("plant (log has no battery temperature")
-    with pytest.raises(ParameterError, match="no battery temperature"):
+    assert d["cell_temp_c"] == 25.0 and d["cell_temp_source"].startswith("plant (log has no valid battery temperature")
+    with pytest.raises(ParameterError, match="no valid battery temperature"):
         simulate_recording([dpath], dprof, plant, aux_current_a=9.0, cell_temp="log")
     with pytest.raises(ParameterError, match="cell_temp must be"):
         simulate_recording(None, prof, plant, trace=tr, cell_temp="warm")
+
+
+def test_invalid_logged_temperatures_are_held_over(electric_drive):
+    """A BMS's raw 0 (−40 °C in the C30 DBC) or NaN is no reading: the last valid one holds."""
+    from bench.forces import forces_from_log
+
+    path, prof = electric_drive
+    plant = load_plant("c30_electric")
+    tr = forces_from_log([path], prof)
+    n = tr.t_s.size
+    clean = np.full(n, 15.0)
+    tr.batt_temp_logged_c = clean.copy()
+    ref = simulate_recording(None, prof, plant, trace=tr).summary()
+    bad = clean.copy()
+    bad[: n // 10] = -40.0          # before the first reading: the first valid one
+    bad[n // 2: n // 2 + 50] = np.nan
+    bad[n // 3: n // 3 + 50] = 200.0
+    tr.batt_temp_logged_c = bad
+    s = simulate_recording(None, prof, plant, trace=tr).summary()
+    assert s["cell_temp_c"] == pytest.approx(15.0) and "invalid samples held" in s["cell_temp_source"]
+    assert s["loss_battery_kwh"] == pytest.approx(ref["loss_battery_kwh"], rel=1e-12)
+    # nothing valid at all: the plant's
+    tr.batt_temp_logged_c = np.full(n, -40.0)
+    z = simulate_recording(None, prof, plant, trace=tr).summary()
+    assert z["cell_temp_c"] == 25.0 and z["cell_temp_source"].startswith("plant (log has no valid")
 
 
 def test_cli_fit_battery_and_apply(electric_drive, tmp_path, capsys):

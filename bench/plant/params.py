@@ -85,6 +85,8 @@ class PlantParams:
     driver: Driver
     genset: Genset | None
     raw: dict
+    #: dotted keys set by overrides (``--set``, a sweep's grid) rather than by the plant file
+    overridden: frozenset = frozenset()
 
     @property
     def equivalent_mass_kg(self) -> float:
@@ -93,7 +95,9 @@ class PlantParams:
 
     def with_overrides(self, overrides) -> "PlantParams":
         """A new plant with ``overrides`` applied (see :func:`parse_overrides`)."""
-        return build_plant(apply_overrides(self.raw, overrides, self.path), self.path)
+        p = build_plant(apply_overrides(self.raw, overrides, self.path), self.path)
+        p.overridden = self.overridden | frozenset(parse_overrides(overrides))
+        return p
 
 
 def resolve_plant_path(name_or_path: str | Path) -> Path:
@@ -131,7 +135,9 @@ def load_plant(name_or_path: str | Path, overrides=None) -> PlantParams:
         raise ParameterError(f"{path}: a plant file is a mapping (format, name, components, chassis, driver, ...)")
     if overrides:
         doc = apply_overrides(doc, overrides, str(path))
-    return build_plant(doc, str(path))
+    p = build_plant(doc, str(path))
+    p.overridden = frozenset(parse_overrides(overrides))
+    return p
 
 
 def parse_overrides(items) -> dict[str, object]:
