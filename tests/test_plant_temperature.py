@@ -29,12 +29,29 @@ def drive(duration_s=90.0, dt=0.1):
 
 def test_segments_where_the_held_temperature_changes():
     tc = np.array([19.0] * 10 + [20.0] * 3 + [19.0] * 2 + [21.0] * 5)  # inputs every 0.1 s
-    assert temperature_segments(tc, 0.1, 0.01, 200, 0) == [(0, 19.0), (100, 20.0), (130, 19.0), (150, 21.0)]
-    # moved back to the history's decimation (every 40 steps): 130 -> 120 and 150 -> 120, the later wins
-    assert temperature_segments(tc, 0.1, 0.01, 200, 40) == [(0, 19.0), (80, 20.0), (120, 21.0)]
-    assert temperature_segments(np.full(5, 25.0), 0.1, 0.01, 40, 10) == [(0, 25.0)]
+    assert temperature_segments(tc, 0.1, 0.01, 200) == [(0, 19.0), (100, 20.0), (130, 19.0), (150, 21.0)]
+    assert temperature_segments(np.full(5, 25.0), 0.1, 0.01, 40) == [(0, 25.0)]
     with pytest.raises(ParameterError, match="cell_temp_c is NaN or infinite at sample 3"):
-        temperature_segments(np.array([20.0, 20.0, 20.0, np.nan]), 0.1, 0.01, 30, 0)
+        temperature_segments(np.array([20.0, 20.0, 20.0, np.nan]), 0.1, 0.01, 30)
+
+
+def test_history_decimation_does_not_move_a_temperature_change(c30):
+    """A change off the history's grid takes effect at its own step whatever record_dt_s is."""
+    p = c30.with_overrides(RC)
+    t = np.arange(0.0, 40.0, 0.001)  # inputs every 1 ms: the change at 20.033 s falls between rows
+    ph = t % 30.0
+    v = np.where(ph < 15.0, np.minimum(ph * 2.5, 30.0), np.maximum(30.0 - (ph - 15.0) * 4.0, 0.0))
+    f = np.where(v > 0.05, 850.0 + 0.4 * v * v, 0.0)
+    tc = np.where(t < 20.033, 0.0, 40.0)
+    runs = [simulate_arrays(p, t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, record_dt_s=rd, cell_temp_c=tc)
+            for rd in (0.1, 0.01, 0.0)]
+    b = simulate_batch([p], t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, cell_temp_c=tc)
+    for r in runs[1:]:
+        assert r.soc_final == runs[0].soc_final and r.energies_j == runs[0].energies_j
+    assert b.soc_final[0] == pytest.approx(runs[0].soc_final, abs=1e-12)
+    assert b.energies_j["battery_loss_j"][0] == pytest.approx(runs[0].energies_j["battery_loss_j"], rel=1e-9)
+    # the rows stay on the global grid of record_dt_s
+    assert np.allclose(np.diff(runs[0].history["t_s"]), 0.1) and np.allclose(runs[0].history["t_s"][0], 0.001)
 
 
 def test_a_constant_series_is_the_plant_at_that_temperature(c30):

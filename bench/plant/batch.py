@@ -237,7 +237,7 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
         segs = [(0, packs(None))]
     else:
         tc = np.broadcast_to(np.asarray(cell_temp_c, dtype=float), vr_in.shape)
-        segs = [(k0, packs(temp)) for k0, temp in temperature_segments(tc, dt_in, dt_s, n, 0)]
+        segs = [(k0, packs(temp)) for k0, temp in temperature_segments(tc, dt_in, dt_s, n)]
     if engine == "numba":
         return _batch_numba(variants, segs, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial)
     pks = segs[0][1]

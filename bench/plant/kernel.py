@@ -18,7 +18,8 @@ Optional RC polarisation branch (Thevenin model, :mod:`bench.plant.battery`): te
 ``V = OCV − v_rc − R0·i`` with ``v_rc`` held over the step at its start value, so the quadratic is
 the same with ``OCV − v_rc`` in place of OCV and ``OCV·i = P_dc + V·i_aux + R0·i² + v_rc·i``
 still holds per step; ``v_rc·i·dt`` is booked as ``battery_rc_loss_j`` (the R1 loss plus the
-change of the branch capacitor's energy ½·C·v_rc², which is zero at a start from rest). After
+change of the branch capacitor's energy ½·C·v_rc²: nothing is stored at a start from rest, and
+what is stored at the end is booked with the loss). After
 the step ``v_rc ← v_rc·e + R1·i·(1 − e)``, ``e = exp(−dt/τ)`` (exact for the step's constant
 current). ``r1 = 0`` keeps ``v_rc = 0``: the thesis's R-only model, bit for bit.
 
@@ -169,7 +170,8 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     Inputs ``vref`` [m/s], ``fext`` [N], ``iaux`` [A] are sequences sampled every ``dt_in`` [s]
     from time 0; step k uses them linearly interpolated at ``t0_s + k·dt``, held after the end.
     Every ``rec_every`` steps (0: never) a row of :data:`REC_NAMES` values is written to the
-    2-D array ``rec`` (rows ≥ n // rec_every + 1). Returns the number of rows written.
+    2-D array ``rec`` (rows ≥ n // rec_every + 1), after the global steps ``t0_s/dt + k`` that are
+    multiples of ``rec_every``. Returns the number of rows written.
     Written so that numba can compile it unchanged (:mod:`bench.plant.accel`): plain indexing,
     no allocation, helpers resolved as module globals.
     """
@@ -219,7 +221,9 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     l1 = _l1
     l2 = _l2
     rows = 0
-    next_rec = 0 if rec_every > 0 else -1
+    # rows on the global step grid (step t0_s/dt + k), so a run split into segments records the
+    # same rows as one call
+    next_rec = (-int(math.floor(t0_s / dt + 0.5))) % rec_every if rec_every > 0 else -1
     for k in range(n):
         # inputs, linearly interpolated at this step's time
         f = (t0_s + k * dt) * inv_dt_in

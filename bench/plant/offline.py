@@ -80,12 +80,12 @@ def at_cell_temp(params: PlantParams, temp_c: float) -> PlantParams:
     return dataclasses.replace(params, battery=dataclasses.replace(params.battery, cell_temp_c=float(temp_c)))
 
 
-def temperature_segments(cell_temp_c, dt_in: float, dt_s: float, n: int, every: int) -> list[tuple[int, float]]:
+def temperature_segments(cell_temp_c, dt_in: float, dt_s: float, n: int) -> list[tuple[int, float]]:
     """Where a held cell temperature changes, as ``[(first step, °C), ...]`` (the first at step 0).
 
     Step k runs at the temperature of input sample ``floor(k·dt_s/dt_in)``; a change takes effect at
-    the first step at or after it, moved back to a multiple of ``every`` (the history's decimation)
-    so the recorded rows fall where one call would put them.
+    the first step at or after it (the kernel keeps its history rows on the global step grid, so a
+    segment may start anywhere).
 
     :raises ParameterError: a NaN or infinite temperature (names the sample).
     """
@@ -96,8 +96,6 @@ def temperature_segments(cell_temp_c, dt_in: float, dt_s: float, n: int, every: 
     segs = [(0, float(tc[0]))]
     for j in np.flatnonzero(np.diff(tc) != 0.0) + 1:
         k = int(np.ceil(j * dt_in / dt_s - 1e-9))
-        if every > 0:
-            k -= k % every
         if k >= n:
             break
         temp = float(tc[j])
@@ -149,7 +147,7 @@ def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, 
         tc = np.broadcast_to(np.asarray(cell_temp_c, dtype=float), v.shape)
         packs: dict[float, kernel.Packed] = {}  # a quantised temperature comes back: pack it once
         segs = []
-        for k0, temp in temperature_segments(tc, dt_in, dt_s, n, every):
+        for k0, temp in temperature_segments(tc, dt_in, dt_s, n):
             if temp not in packs:
                 packs[temp] = kernel.pack(at_cell_temp(params, temp))
             segs.append((k0, packs[temp]))
