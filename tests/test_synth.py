@@ -207,3 +207,24 @@ def test_diesel_truth_is_deterministic():
     assert h1.keys() == h2.keys()
     for k in h1:
         np.testing.assert_array_equal(h1[k], h2[k])
+
+
+def test_synchroniser_keeps_momentum():
+    """The truth's synchroniser: the free input shaft pulled to the new gear against the car."""
+    from bench.synth.diesel import FINAL_DRIVE, GEARS, synchronise
+
+    m, r, j = 1490.0 + 3.0 / 0.2701 ** 2, 0.2701, 0.015
+    v = 10.0
+    for g_old, g_new in ((GEARS[1], GEARS[2]), (GEARS[2], GEARS[1]), (GEARS[1], GEARS[0])):
+        G_old, G_new = g_old * FINAL_DRIVE, g_new * FINAL_DRIVE
+        w_free = G_old * v / r * 0.95  # run down a little while out of gear
+        v1, loss = synchronise(m, v, j, G_new, w_free, r)
+        m_new = m + j * G_new ** 2 / r ** 2
+        assert m * v + j * G_new * w_free / r == pytest.approx(m_new * v1, rel=1e-12)
+        assert loss > 0.0
+        # an upshift's shaft turns too fast for the new gear and pushes the car; a downshift pulls it back
+        assert (v1 > v) == (w_free > G_new * v / r)
+    # already turning at the new gear's speed: nothing exchanged, nothing lost
+    G = GEARS[3] * FINAL_DRIVE
+    v1, loss = synchronise(m, v, j, G, G * v / r, r)
+    assert v1 == pytest.approx(v, rel=1e-12) and loss == pytest.approx(0.0, abs=1e-9)

@@ -129,6 +129,20 @@ class LaunchStyle:
                    tremor=float(rng.uniform(0.002, 0.006)))
 
 
+def synchronise(m_car_kg: float, v_mps: float, j_in_kgm2: float, g_new: float, w_free_radps: float,
+                r_m: float) -> tuple[float, float]:
+    """A synchroniser bringing the free input shaft (at ``w_free_radps``) to the new gear.
+
+    Angular momentum is kept, reflected to the wheels through the total ratio ``g_new``:
+    ``m·v + J·g·ω_free/r = (m + J·g²/r²)·v'``. Returns the car's speed after it [m/s] and the
+    energy the cones turn into heat [J] (≥ 0; 0 when the shaft already turned at ``g·v/r``).
+    """
+    m_new = m_car_kg + j_in_kgm2 * g_new ** 2 / r_m ** 2
+    v_syn = (m_car_kg * v_mps + j_in_kgm2 * g_new * w_free_radps / r_m) / m_new
+    loss = 0.5 * (m_car_kg * v_mps * v_mps + j_in_kgm2 * w_free_radps * w_free_radps - m_new * v_syn * v_syn)
+    return v_syn, loss
+
+
 class ClutchLaunch:
     """The driver's feet on clutch and throttle while launching in first gear.
 
@@ -354,11 +368,8 @@ class DieselTruth:
                     g_new = GEARS[gear - 1] * FINAL_DRIVE
                     # the synchroniser brings the free input shaft to the new gear's speed against
                     # the car: angular momentum kept (reflected through g_new), energy lost
-                    m_old = b.mass_kg + b.j_wheels_kgm2 / r ** 2
-                    m_new = m_old + self.j_in * g_new ** 2 / r ** 2
-                    v_syn = (m_old * v + self.j_in * g_new * w_free / r) / m_new
-                    books.add("synchro", 0.5 * (m_old * v * v + self.j_in * w_free * w_free - m_new * v_syn * v_syn) / dt, dt)
-                    v = v_syn
+                    v, e_syn = synchronise(b.mass_kg + b.j_wheels_kgm2 / r ** 2, v, self.j_in, g_new, w_free, r)
+                    books.add("synchro", e_syn / dt, dt)
                     w_free = 0.0
                     mode, mode_t = "release", 0.0
                     if gear == 1 and v < self.V_LAUNCH:  # nearly stopped: the engine would stall, slip it
