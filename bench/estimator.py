@@ -190,8 +190,7 @@ class RealtimeEstimator:
         self._zero_hist = [0] * max(1, int(4.0 * self._zero_limit / self._zero_bin) + 1)
         self._zero_n = 0
         self.torque_offset_nm = 0.0
-        self._eng = (None, 0.0, 0.0)  # (rx time, rad/s, rad/s²) of the last engine-speed sample
-        self._spd = (None, 0.0, 0.0)  # (rx time, wheel rad/s, rad/s²) of the last speed sample
+        self._rates: dict[str, tuple] = {}  # role -> (rx time, rad/s, rad/s²) of its last frame
         self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
         self.stale_factor = stale_factor
         self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
@@ -411,31 +410,27 @@ class RealtimeEstimator:
                     self.torque_offset_nm = med if abs(med) <= self._zero_limit else 0.0
                     break
 
-    def _wheel_accel(self) -> float:
-        """dω_wheel/dt from the last two speed frames, by their receive times [rad/s²]."""
-        t = self.rx_s.get("speed")
+    def _rate(self, role: str, to_radps: float) -> float:
+        """d/dt of ``role``'s value × ``to_radps`` from its last two frames, by their receive times
+        [rad/s²]; 0 before two frames."""
+        t = self.rx_s.get(role)
         if t is None:
             return 0.0
-        t_prev, w_prev, alpha = self._spd
+        t_prev, w_prev, alpha = self._rates.get(role, (None, 0.0, 0.0))
         if t != t_prev:
-            w = self.value["speed"] / 3.6 / self.r
+            w = self.value[role] * to_radps
             if t_prev is not None and t - t_prev > 1e-4:
                 alpha = (w - w_prev) / (t - t_prev)
-            self._spd = (t, w, alpha)
-        return self._spd[2]
+            self._rates[role] = (t, w, alpha)
+        return self._rates[role][2]
+
+    def _wheel_accel(self) -> float:
+        """dω_wheel/dt [rad/s²] from the speed frames."""
+        return self._rate("speed", 1.0 / (3.6 * self.r))
 
     def _engine_accel(self) -> float:
-        """dω_e/dt from the last two engine-speed frames, by their receive times [rad/s²]."""
-        t = self.rx_s.get("engine_speed")
-        if t is None:
-            return 0.0
-        t_prev, w_prev, alpha = self._eng
-        if t != t_prev:
-            w = self.value["engine_speed"] * (math.pi / 30.0)
-            if t_prev is not None and t - t_prev > 1e-4:
-                alpha = (w - w_prev) / (t - t_prev)
-            self._eng = (t, w, alpha)
-        return self._eng[2]
+        """dω_e/dt [rad/s²] from the engine-speed frames."""
+        return self._rate("engine_speed", math.pi / 30.0)
 
     def _emit_invalid(self, now_s: float, mask: int, last_in: float) -> FextSample:
         self.counts.invalid_steps += 1

@@ -876,7 +876,9 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
 
     from scipy import signal as sps  # offline only: the real-time path must not pay its import
 
-    sos = sps.butter(order, cutoff_hz, fs=1.0 / dt_s, output="sos")
+    from bench.butter import butter_lowpass_sos
+
+    sos = np.asarray(butter_lowpass_sos(order, cutoff_hz, 1.0 / dt_s))  # the real-time estimator's design
     # odd-extension padding over two cutoff periods: scipy's default (a few samples) leaves a
     # transient of about one period at each end of the drive
     padlen = min(int(round(2.0 / (cutoff_hz * dt_s))), n - 1)
@@ -976,9 +978,8 @@ def shift_lookahead(states: np.ndarray, ratio: np.ndarray, t_clutch_nm: np.ndarr
     """
     n = len(states)
     tot = np.asarray(sorted(total_ratios, reverse=True), dtype=float)
-    g = np.where(states == LOCKED, ratio, 0.0).astype(float)
+    g = np.asarray(ratio, dtype=float).copy()  # the causal rules' ratio wherever no run is regeared
     keep = (states != CLUTCH) & (states != SLIP) & (states != NEUTRAL)
-    g = np.where(keep, ratio, g)
     sync = np.zeros(n)
     sm = np.abs(_smooth(t_clutch_nm, smooth_n))
     busy = ~keep
@@ -988,7 +989,8 @@ def shift_lookahead(states: np.ndarray, ratio: np.ndarray, t_clutch_nm: np.ndarr
     for a, b in zip(edges[0::2], edges[1::2]):
         old = tot[np.argmin(np.abs(tot - ratio[a - 1]))] if a > 0 and states[a - 1] == LOCKED else None
         new = tot[np.argmin(np.abs(tot - ratio[b]))] if b < n and states[b] == LOCKED else None
-        if old is None and new is None:
+        if (old is None and new is None) or (old is None and a == 0):
+            # nothing known before the log's first sample: the causal rules' gear stays
             continue
         if old is None:
             # from rest (a launch): first gear, or whatever locks at the end, all the way

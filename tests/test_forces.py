@@ -199,6 +199,11 @@ def test_shift_lookahead_leaves_slip_in_one_gear_and_launches():
     la = shift_lookahead(st3, np.r_[np.full(15, g[0]), np.full(5, g[0] * 1.01)], np.full(20, 40.0), np.full(20, 2.0), 0.01, g,
                          j_input_kgm2=0.015)
     assert np.all(la["gear_ratio"][5:15] == g[0]) and not la["sync_nm"].any()
+    # a log that starts inside a shift: nothing known before it, the causal gear stays
+    st5 = np.array([CLUTCH] * 10 + [LOCKED] * 5, dtype=np.int8)
+    r5 = np.r_[np.full(10, g[3]), np.full(5, g[2])]
+    la = shift_lookahead(st5, r5, np.full(15, 20.0), np.full(15, 30.0), 0.01, g, j_input_kgm2=0.015)
+    assert np.array_equal(la["gear_ratio"], r5) and la["runs"] == 0
     # a press that ends at a standstill: the old gear until the clutch opens, then none
     st4 = np.array([LOCKED] * 5 + [CLUTCH] * 10 + [STANDSTILL] * 5, dtype=np.int8)
     tcl4 = np.r_[np.full(5, 30.0), np.full(3, 25.0), np.zeros(12)]
