@@ -40,7 +40,7 @@ def add_subparser(sub) -> None:
                    help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
     p.add_argument("--aux-mean", action="store_true", help="use the mean of the log's I_batt - I_inv instead of its samples")
     p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
-    p.add_argument("--cell-temp", default="auto", metavar="log|log-mean|plant|C",
+    p.add_argument("--cell-temp", default="auto", metavar="auto|log|log-mean|plant|C",
                    help="the plant's cell temperature: 'log' (the logged battery temperature, sample by sample), "
                         "'log-mean' (its mean over the drive), 'plant' (the plant file's, 25 degC: the thesis), or a "
                         "number in degC; default: the log's when it has one and no --set battery.cell_temp_c, else the plant's")
@@ -54,7 +54,7 @@ def add_subparser(sub) -> None:
 
 
 def _cell_temp_arg(text: str):
-    """``--cell-temp``: auto | log | plant | a number [°C].
+    """``--cell-temp``: auto | log | log-mean | plant | a number [°C].
 
     :raises ParameterError: anything else.
     """

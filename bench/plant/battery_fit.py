@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bench.errors import ParameterError
+from bench.errors import ParameterError, RecordingError
 from bench.plant.params import SCHEMA
 
 FORMAT = "xev-bench-battery-fit/1"
@@ -71,7 +71,7 @@ class BatteryFit:
     def write(self, path: str | Path) -> None:
         """Write the fit as YAML (``battery:`` the overrides, ``fit:`` how it was obtained).
 
-        :raises ParameterError: the file cannot be written.
+        :raises RecordingError: the file cannot be written (as for every output file).
         """
         d = asdict(self)
         doc = {
@@ -85,7 +85,7 @@ class BatteryFit:
         try:
             Path(path).write_text(text)
         except OSError as e:
-            raise ParameterError(f"{path}: cannot write battery fit ({e.strerror})") from None
+            raise RecordingError(f"{path}: cannot write battery fit ({e.strerror})") from None
 
 
 def _lag(i_a: np.ndarray, tau_s: float, dt_s: float) -> np.ndarray:
@@ -185,8 +185,13 @@ def fit_trace(trace, plant, *, source: str | None = None) -> BatteryFit:
     s = s[np.isfinite(s)]
     if s.size == 0:
         raise ParameterError(f"{src}: cannot fit the battery: SOC is NaN throughout")
-    return fit_arrays(trace.t_s, trace.batt_v_logged, trace.batt_i_logged, trace.batt_temp_logged_c, float(s[0]), plant,
-                      source=src)
+    from bench.simulate import CELL_TEMP_VALID_C, held_cell_temp_c
+
+    temp, _bad = held_cell_temp_c(trace.batt_temp_logged_c)
+    if temp is None:
+        raise ParameterError(f"{src}: cannot fit the battery: no valid battery temperature "
+                             f"(readings within {CELL_TEMP_VALID_C} °C)")
+    return fit_arrays(trace.t_s, trace.batt_v_logged, trace.batt_i_logged, temp, float(s[0]), plant, source=src)
 
 
 def load_fit(path: str | Path) -> dict[str, float]:
