@@ -125,6 +125,8 @@ class RealtimeEstimator:
     :param stale_factor: a role older than this many of its cycle times is stale.
     :param correct_diesel: apply :class:`~bench.forces.DieselTorqueCorrector`.
     :param rls_every: update the road-load RLS every this many steps (0 = off).
+    :param inertia: rotating inertias of the logged car; None takes the profile's
+        ``inertia_kgm2`` (:meth:`bench.forces.DriveInertia.of`).
     :raises ParameterError: bad rate/cutoff/stale factor.
     """
 
@@ -177,7 +179,7 @@ class RealtimeEstimator:
             self._cal_age = {r: stale_factor * profile.signals[r].cycle_s for r in self._cal_roles}
         extra = [r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed]
         self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + extra)
-        inertia = inertia or DriveInertia()
+        inertia = inertia if inertia is not None else DriveInertia.of(profile)
         self.m_eff = self.m + inertia.wheels_kgm2 / self.r ** 2
         if self.kind == "electric":
             self.m_eff += inertia.drive_kgm2 * (float(profile.gear_ratio) / self.r) ** 2

@@ -705,8 +705,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     :param stale_factor: a needed signal older than this many cycle times marks samples invalid.
     :param correct_diesel: apply :class:`DieselTorqueCorrector` (False passes the raw signal on,
         for comparison).
-    :param inertia: rotating inertias of the logged car (:class:`DriveInertia`); None is the
-        thesis's method (body mass only).
+    :param inertia: rotating inertias of the logged car (:class:`DriveInertia`); None takes the
+        profile's ``inertia_kgm2`` (none there: the thesis's body mass only).
     :param auto_zero: remove the torque signal's zero offset, read while standing still
         (see :func:`standstill_offset`).
     :param engine_balance: diesel with an engine-torque signal: rebuild the wheel torque from
@@ -772,7 +772,7 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     diesel_state = None
     t_prop_signal = None
     sync_nm = None
-    inertia = inertia or DriveInertia()
+    inertia = inertia if inertia is not None else DriveInertia.of(profile)
     m_eff = m + inertia.wheels_kgm2 / r ** 2
     stopped = speed_mps_raw * 3.6 <= STOPPED_KMH
     if profile.kind == "electric":
@@ -1046,6 +1046,12 @@ class DriveInertia:
     #: diesel: gearbox input shaft with the clutch disc, spun with the wheels through the engaged
     #: gear whatever the clutch does: adds ``J·(G/r)²`` to the mass while gear ``G`` is in
     gearbox_input_kgm2: float = 0.0
+
+    @classmethod
+    def of(cls, profile) -> "DriveInertia":
+        """The profile's ``inertia_kgm2`` (the logged car's), or none (the thesis's body mass only)."""
+        ine = getattr(profile, "inertia_kgm2", None)
+        return cls(*ine) if ine else cls()
 
 
 def _range_nm(profile, role: str) -> float:

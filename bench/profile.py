@@ -29,6 +29,10 @@ their own car writes one profile and one DBC and nothing else. Schema
       wheel_speed_radps: [0, 10, ...]
       efficiency: [0.912, 0.954, ...]
     torque_gain: 1.0               # calibration of the torque signal(s): signal = gain × true (a dyno)
+    inertia_kgm2:                  # rotating inertias of the logged car [kg·m²] (default: none, the thesis)
+      wheels: 3.6                  # all wheels with tyres: + J/r² on the mass
+      drive: 0.041                 # electric: rotor + reduction input; diesel: crank + flywheel
+      gearbox_input: 0.015         # diesel: input shaft with the clutch disc
     loss_maps:                     # electric: motor and inverter loss maps (component files, relative
       motor: ../plants/components/brusa_hsm1_motor.yaml   # to this file): self-calibrate the motor
       inverter: ../plants/components/brusa_inverter.yaml  # torque's gain from the DC power V·I
@@ -79,7 +83,7 @@ REQUIRED_ROLES = {
     "diesel": ("speed", "brake_pressure", "prop_torque"),
 }
 _KEYS_COMMON = {"format", "name", "kind", "dbc", "mass_kg", "wheel_radius_m", "brake_c_nm_per_bar", "signals",
-                "brake_pushout_bar", "driveline_drag", "torque_gain"}
+                "brake_pushout_bar", "driveline_drag", "torque_gain", "inertia_kgm2"}
 _KEYS_KIND = {
     "electric": {"gear_ratio": True, "trans_eff": True, "trans_eff_curve": False, "loss_maps": False},
     "diesel": {"gear_ratios": False, "final_drive": False, "trans_eff": False, "gearbox_drag": False},
@@ -150,6 +154,9 @@ class VehicleProfile:
     trans_eff_curve: Curve | None = None  #: electric: wheel speed [rad/s] -> reduction efficiency
     torque_gain: float = 1.0  #: torque signal = gain × true torque (calibration, e.g. from a dyno)
     loss_maps: dict | None = None  #: electric: {'motor': Path, 'inverter': Path} component files
+    #: (wheels, drive, gearbox input) [kg·m²] of the logged car: the estimator's default
+    #: :class:`bench.forces.DriveInertia`; None is the thesis's body mass only
+    inertia_kgm2: tuple[float, float, float] | None = None
 
     def ref(self, role: str) -> SignalRef:
         """The signal bound to ``role``; raises ProfileError naming the file and the roles it has."""
@@ -270,6 +277,20 @@ def load_profile(path: str | Path) -> VehicleProfile:
 
     pushout = number("brake_pushout_bar", 0.0, 5.0, False) or 0.0
     torque_gain = number("torque_gain", 0.8, 1.2, False) or 1.0
+    inertia = None
+    if data.get("inertia_kgm2") is not None:
+        ine = data["inertia_kgm2"]
+        parts = ("wheels", "drive") + (("gearbox_input",) if kind == "diesel" else ())
+        where = f"{at('inertia_kgm2')}: key 'inertia_kgm2'"
+        if not isinstance(ine, dict) or not ine or any(k not in parts for k in ine):
+            raise ProfileError(f"{where}: a mapping of {', '.join(parts)} [kg m^2]")
+        vals = []
+        for k in ("wheels", "drive", "gearbox_input"):
+            x = ine.get(k, 0.0)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not 0.0 <= x <= 100.0:
+                raise ProfileError(f"{where}.{k}: {x!r} is not a number in [0, 100] kg m^2")
+            vals.append(float(x))
+        inertia = tuple(vals)
     curves = {}
     for key, (xname, yname, (lo, hi)) in _CURVES.items():
         if key not in allowed or data.get(key) is None:
@@ -357,4 +378,4 @@ def load_profile(path: str | Path) -> VehicleProfile:
                           gear_ratio=gear_ratio, trans_eff=trans_eff, gear_ratios=gear_ratios,
                           final_drive=final_drive, brake_pushout_bar=pushout, torque_gain=torque_gain,
                           driveline_drag=curves.get("driveline_drag"), gearbox_drag=curves.get("gearbox_drag"),
-                          trans_eff_curve=curves.get("trans_eff_curve"), loss_maps=loss_maps)
+                          trans_eff_curve=curves.get("trans_eff_curve"), loss_maps=loss_maps, inertia_kgm2=inertia)

@@ -56,14 +56,12 @@ from bench.logio import read_log  # noqa: E402
 from bench.profile import load_profile  # noqa: E402
 from bench.rls import run_on_trace  # noqa: E402
 
-#: Rotating inertias of the logged cars [kg m^2]. Electric: Brusa HSM1 rotor 0.035 + reduction
-#: input 0.006 (plants/components/brusa_hsm1_motor.yaml, c30e_reduction.yaml); wheels: four
-#: 205/55R16 wheels with tyres, 0.9 each. Diesel: crankshaft + dual-mass flywheel of a 1.6 l
-#: diesel, 0.20 (typical value); four 195/45R15 wheels with tyres, 0.75 each; gearbox input
-#: shaft with the clutch disc 0.015 (typical value). These are also the truth model's values, so
-#: the figures show the method's error given the right vehicle data, like the profile's mass.
-#: (Until 2026-12-15 the diesel's wheels were given as 3.6, the EV's figure; the truth's are 3.0.)
-INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.0, 0.20, 0.015)}
+#: Rotating inertias of the logged cars [kg m^2]: the profiles' ``inertia_kgm2`` (dbc/c30_*.yaml, with
+#: their sources), which ``forces_from_log`` and ``RealtimeEstimator`` take by default. They are also
+#: the truth model's values, so the figures show the method's error given the right vehicle data,
+#: like the profile's mass. (Until 2026-12-15 they were this script's constants, given to the
+#: estimator explicitly; the commands used none unless given as flags.)
+INERTIA = {k: DriveInertia.of(load_profile(ROOT / "dbc" / f"c30_{k}.yaml")) for k in ("electric", "diesel")}
 DRIVES = ("S", "S1", "S2", "N", "N1", "N2")
 
 
@@ -133,7 +131,7 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False) -> dict:
         out["diesel_states_s"] = tr.notes["diesel_states_s"]
     # the thesis's method, and (diesel) the signal rules alone
     bare = dataclasses.replace(prof, **ABLATIONS["before"][0])
-    variants = {"thesis": (bare, dict(auto_zero=False, correct_diesel=False, self_calibrate=False))}
+    variants = {"thesis": (bare, dict(auto_zero=False, correct_diesel=False, self_calibrate=False, inertia=DriveInertia()))}
     if kind == "diesel":
         variants["signal_rules"] = (prof, dict(inertia=inertia, engine_balance=False))
     for label, (pr, kw) in variants.items():

@@ -16,6 +16,9 @@
 #   trans_eff (above) stays the load-dependent part (thesis Table 5.4).
 # brake_pushout_bar: 0.3 bar, the push-out pressure of the same C1-platform brakes (see c30_electric.yaml).
 # No torque_gain: the ECM's crank-torque calibration is not known from any data this profile may use.
+# inertia_kgm2: the rotating parts the body mass leaves out (typical values for the parts; ASSUMED): drive: crankshaft
+#   + dual-mass flywheel of a 1.6 l diesel, 0.20; wheels: four 195/45R15 wheels with tyres, 0.75 each; gearbox_input:
+#   the B6 gearbox's input shaft with the clutch disc, 0.015.
 format: xev-bench-profile/1
 name: Volvo C30 D2 DRIVe (1.6 diesel, 6-speed manual), thesis logs N1 N2 S1 S2
 kind: diesel
@@ -23,6 +26,10 @@ dbc: c30_diesel.dbc
 mass_kg: 1490
 wheel_radius_m: 0.2701
 brake_c_nm_per_bar: 64.9
+inertia_kgm2:
+  wheels: 3.0
+  drive: 0.20
+  gearbox_input: 0.015
 gear_ratios: [3.727, 2.048, 1.258, 0.919, 0.738, 0.622]
 final_drive: 3.611
 trans_eff: 0.97

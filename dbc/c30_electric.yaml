@@ -20,6 +20,9 @@
 # loss_maps: the Brusa machine's and inverter's loss maps (plants/components), for the self-calibration of the
 #   motor-torque signal's gain from the inverter's DC power V*I (bench.forces.MotorGainCalibrator).
 #   No torque_gain here: the gain is fitted from each log, not taken from anywhere else.
+# inertia_kgm2: the rotating parts the body mass leaves out. drive: Brusa HSM1 rotor 0.035 + reduction input 0.006
+#   (plants/components/brusa_hsm1_motor.yaml, c30e_reduction.yaml); wheels: four 205/55R16 steel wheels with tyres,
+#   0.9 each (typical for the size; ASSUMED).
 format: xev-bench-profile/1
 name: Volvo C30 Electric (Brusa drive), thesis logs N and S
 kind: electric
@@ -27,6 +30,9 @@ dbc: c30_electric.dbc
 mass_kg: 1890
 wheel_radius_m: 0.3067
 brake_c_nm_per_bar: 64.9
+inertia_kgm2:
+  wheels: 3.6
+  drive: 0.041
 gear_ratio: 9.3
 trans_eff: 0.965
 trans_eff_curve:

@@ -87,7 +87,9 @@ def load_profile(kind: str):
 
         p = ROOT / "dbc" / f"c30_{kind}.yaml"
         if p.exists():
-            return real(p)
+            # these small cars have no rotating parts beyond the body mass (the generator
+            # integrates m·a only), so the profile's inertias are not theirs
+            return dataclasses.replace(real(p), inertia_kgm2=None)
     except ImportError:
         pass
     dbc = ROOT / "dbc" / f"c30_{kind}.dbc"

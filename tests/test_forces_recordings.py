@@ -17,7 +17,7 @@ from bench.profile import load_profile
 from _fext_synth import ROOT
 
 REC = ROOT / "recordings"
-INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.0, 0.20, 0.015)}  # as benchmarks/forces_accuracy.py
+INERTIA = {"electric": DriveInertia(3.6, 0.041), "diesel": DriveInertia(3.0, 0.20, 0.015)}  # the profiles' inertia_kgm2
 
 
 def _load(name):
@@ -51,7 +51,8 @@ def test_electric_drive_against_truth():
 def test_diesel_drive_against_truth():
     tj, npz, prof = _load("S2")
     mean_err, rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"]), tj, npz)
-    raw_err, raw_rms = _errors(forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False), tj, npz)
+    raw_err, raw_rms = _errors(forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False,
+                                               inertia=DriveInertia()), tj, npz)
     causal_err, causal_rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"],
                                                      lookahead_shifts=False), tj, npz)
     # measured 2026-12-15 (S2 with the free-running input shaft): −1.0 % / 2.8 % with the shift
@@ -87,3 +88,18 @@ def test_electric_trace_carries_the_logged_cell_temperature(root):
     # the synthetic N drive's pack sits ~8 K above a mild morning; BattTempMax has 1 degC steps
     assert 5.0 < float(temp.mean()) < 35.0
     assert np.allclose(temp, np.round(temp))
+
+
+def test_the_profiles_inertias_are_the_default(root):
+    """With no inertia given, forces_from_log and the real-time estimator take the profile's."""
+    for kind in ("electric", "diesel"):
+        prof = load_profile(root / "dbc" / f"c30_{kind}.yaml")
+        assert DriveInertia.of(prof) == INERTIA[kind]
+    prof = load_profile(root / "dbc" / "c30_electric.yaml")
+    a = forces_from_log(REC / "N.blf", prof)
+    b = forces_from_log(REC / "N.blf", prof, inertia=INERTIA["electric"])
+    c = forces_from_log(REC / "N.blf", prof, inertia=DriveInertia())
+    assert np.array_equal(a.f_ext_n, b.f_ext_n) and not np.array_equal(a.f_ext_n, c.f_ext_n)
+    assert a.notes["effective_mass_kg"] == b.notes["effective_mass_kg"] > c.notes["effective_mass_kg"]
+    assert RealtimeEstimator(prof).m_eff == RealtimeEstimator(prof, inertia=INERTIA["electric"]).m_eff
+

@@ -82,6 +82,8 @@ def test_missing_message_lists_the_dbc_messages(edit):
     ("dbc: c30_electric.dbc", "dbc: nope.dbc", r"key 'dbc': .*nope.dbc does not exist"),
     ("mass_kg: 1890", "mass_kg: 1890\nmass_kg: 1900", r"key 'mass_kg' given twice"),
     ("signals:", "signals: [\n", r"invalid YAML"),
+    ("  wheels: 3.6\n", "  wheels: -1\n", r"key 'inertia_kgm2'.wheels: -1 is not a number in \[0, 100\]"),
+    ("  wheels: 3.6\n", "  gearbox_input: 0.01\n", r"key 'inertia_kgm2': a mapping of wheels, drive \[kg m\^2\]"),
 ])
 def test_bad_values_are_named(edit, old, new, msg):
     p = edit(old, new)

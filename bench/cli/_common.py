@@ -62,14 +62,15 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     """The F_ext corrections shared by ``bench estimate`` (real time) and ``bench forces`` (offline)."""
     p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
                    help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
-    p.add_argument("--wheel-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass (default 0: thesis)")
+    p.add_argument("--wheel-inertia", type=float, default=None, metavar="KGM2",
+                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass "
+                        "(default: the profile's inertia_kgm2.wheels, else 0 as the thesis)")
     p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
                    help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
-                        "flywheel, whose J*dw/dt never reaches the wheels (default 0: thesis)")
+                        "flywheel, whose J*dw/dt never reaches the wheels (default: the profile's, else 0)")
     p.add_argument("--gearbox-inertia", type=float, default=0.0, metavar="KGM2",
                    help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "
-                        "engaged gear (default 0: thesis)")
+                        "engaged gear (default: the profile's, else 0)")
     p.add_argument("--no-auto-zero", action="store_true",
                    help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
     p.add_argument("--no-engine-balance", action="store_true",

@@ -62,7 +62,7 @@ def run(args) -> int:
     profile = load_profile(args.vehicle)
     est = RealtimeEstimator(profile, rate_hz=args.rate, cutoff_hz=args.cutoff, order=args.order,
                             stale_factor=args.stale_factor, correct_diesel=not args.no_diesel_correction,
-                            mass_compensate_kg=args.mass_compensate, inertia=_inertia(args),
+                            mass_compensate_kg=args.mass_compensate, inertia=_inertia(args, profile),
                             auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance)
     clock = node_clock(args)
     spec = parse_bus_spec(args.bus)
@@ -83,10 +83,10 @@ def run(args) -> int:
     return 0
 
 
-def _inertia(args):
+def _inertia(args, profile):
     from bench.cli.forces import _inertia as parse
 
-    return parse(args)
+    return parse(args, profile)
 
 
 def _print_summary(s: dict) -> None:

@@ -67,7 +67,7 @@ def run(args) -> int:
         prof = profiles[veh]
         tr = forces_from_log(rec, prof, dt_s=args.dt, cutoff_hz=args.cutoff, lenient=args.lenient,
                              mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction,
-                             inertia=_inertia(args), auto_zero=not args.no_auto_zero,
+                             inertia=_inertia(args, prof), auto_zero=not args.no_auto_zero,
                              engine_balance=not args.no_engine_balance,
                              lookahead_shifts=not args.no_shift_lookahead)
         rls = run_on_trace(tr)
@@ -103,15 +103,23 @@ def run(args) -> int:
     return 0
 
 
-def _inertia(args):
+def _inertia(args, profile):
+    """The profile's inertias with the ones given on the command line in their place."""
+    import dataclasses
+
     from bench.errors import ParameterError
     from bench.forces import DriveInertia
 
-    for flag, v in (("--wheel-inertia", args.wheel_inertia), ("--drive-inertia", args.drive_inertia),
-                    ("--gearbox-inertia", args.gearbox_inertia)):
+    given = {}
+    for flag, field, v in (("--wheel-inertia", "wheels_kgm2", args.wheel_inertia),
+                           ("--drive-inertia", "drive_kgm2", args.drive_inertia),
+                           ("--gearbox-inertia", "gearbox_input_kgm2", args.gearbox_inertia)):
+        if v is None:
+            continue
         if not v >= 0:
             raise ParameterError(f"{flag} must be >= 0 kg m^2 (got {v})")
-    return DriveInertia(args.wheel_inertia, args.drive_inertia, args.gearbox_inertia)
+        given[field] = float(v)
+    return dataclasses.replace(DriveInertia.of(profile), **given)
 
 
 def _unique_names(recs: list[pathlib.Path]) -> list[str]:
