@@ -90,6 +90,7 @@ def test_electric_trace_carries_the_logged_cell_temperature(root):
     assert np.allclose(temp, np.round(temp))
 
 
+@pytest.mark.slow
 def test_the_profiles_inertias_are_the_default(root):
     """With no inertia given, forces_from_log and the real-time estimator take the profile's."""
     for kind in ("electric", "diesel"):

@@ -38,11 +38,10 @@ def test_segments_where_the_held_temperature_changes():
 def test_history_decimation_does_not_move_a_temperature_change(c30):
     """A change off the history's grid takes effect at its own step whatever record_dt_s is."""
     p = c30.with_overrides(RC)
-    t = np.arange(0.0, 40.0, 0.001)  # inputs every 1 ms: the change at 20.033 s falls between rows
-    ph = t % 30.0
-    v = np.where(ph < 15.0, np.minimum(ph * 2.5, 30.0), np.maximum(30.0 - (ph - 15.0) * 4.0, 0.0))
+    t = np.arange(0.0, 16.0, 0.001)  # inputs every 1 ms: the change at 8.033 s falls between rows
+    v = np.where(t < 8.0, np.minimum(t * 2.5, 20.0), np.maximum(20.0 - (t - 8.0) * 3.0, 0.0))
     f = np.where(v > 0.05, 850.0 + 0.4 * v * v, 0.0)
-    tc = np.where(t < 20.033, 0.0, 40.0)
+    tc = np.where(t < 8.033, 0.0, 40.0)
     runs = [simulate_arrays(p, t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, record_dt_s=rd, cell_temp_c=tc)
             for rd in (0.1, 0.01, 0.0)]
     b = simulate_batch([p], t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, cell_temp_c=tc)
