@@ -152,6 +152,8 @@ class RealtimeEstimator:
         # the profile's optional corrections (bench.profile; the same as bench.forces applies offline)
         self.pushout_bar = float(getattr(profile, "brake_pushout_bar", 0.0) or 0.0)
         self.torque_gain = float(getattr(profile, "torque_gain", 1.0) or 1.0)
+        if getattr(profile, "torque_gain_given", False):
+            self_calibrate = False  # the profile's calibration (a dyno, bench fit-gain) is the one
         self.drag = getattr(profile, "driveline_drag", None)
         self.gearbox_drag = getattr(profile, "gearbox_drag", None)
         self.eff_curve = getattr(profile, "trans_eff_curve", None)

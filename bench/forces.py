@@ -310,11 +310,12 @@ class EngineGainCalibrator:
             self._next -= drop
             self._trimmed = True
 
-    def fit(self, t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh=None) -> dict:
-        """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures.
+    def samples(self, t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh=None) -> tuple[np.ndarray, np.ndarray]:
+        """The (ECM torque, J_e·α) pairs of a drive's ECM frames that :meth:`fit` regresses [Nm]."""
+        x_all, y_all, sel, _ = self._select(t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh)
+        return x_all[sel], y_all[sel]
 
-        ``speed_kmh``: the vehicle speed at the same instants (None: never standing).
-        """
+    def _select(self, t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh):
         t = np.asarray(t_s, dtype=np.float64)
         cs = np.asarray(clutch_pressed, dtype=bool)
         tq = np.asarray(torque_nm, dtype=np.float64)
@@ -340,17 +341,21 @@ class EngineGainCalibrator:
             ii = np.arange(a, last + 1)
             ok = (t[ii] - t[a] >= self.pre_s) & (t[last] - t[ii] >= self.post_s) & (ii - h - 1 >= a) & (ii + h + 1 <= last)
             sel[ii[ok]] = True
+        return x_all, y_all, sel, t
+
+    def fit(self, t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh=None) -> dict:
+        """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures.
+
+        ``speed_kmh``: the vehicle speed at the same instants (None: never standing).
+        """
+        x_all, y_all, sel, t = self._select(t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh)
+        n = len(t)
         out = {"samples": int(np.count_nonzero(sel)), "clutch_open_s": round(float(np.count_nonzero(sel)) * (
             float(np.median(np.diff(t))) if n > 1 else 0.0), 1), "j_engine_kgm2": self.j}
         half = np.flatnonzero(sel)
         parts = {"all": half, "first_half": half[:len(half) // 2], "second_half": half[len(half) // 2:]}
         for name, ii in parts.items():
-            k = None
-            if len(ii) >= self.min_samples:
-                xc = x_all[ii] - x_all[ii].mean()
-                cov = float(np.dot(xc, y_all[ii] - y_all[ii].mean()))
-                if cov > 0:
-                    k = float(np.dot(xc, xc)) / cov
+            k = _slope_gain(x_all[ii], y_all[ii]) if len(ii) >= self.min_samples else None
             out["fitted" if name == "all" else name] = None if k is None else round(k, 5)
         k = out["fitted"]
         lo, hi = self.gain_range
@@ -358,6 +363,52 @@ class EngineGainCalibrator:
         if k is not None and out["gain"] is None:
             out["rejected"] = f"fitted gain {k:.4f} outside [{lo}, {hi}]"
         return out
+
+
+def _slope_gain(x: np.ndarray, y: np.ndarray) -> float | None:
+    """``k`` from ``y ≈ x/k + b`` by least squares (None if x and y do not rise together)."""
+    xc = x - x.mean()
+    cov = float(np.dot(xc, y - y.mean()))
+    return float(np.dot(xc, xc)) / cov if cov > 0 else None
+
+
+def engine_gain_from_logs(paths_per_drive, profile, inertia: "DriveInertia | None" = None, *,
+                          lenient: bool = False) -> dict:
+    """The diesel ECM's crank-torque gain from the declutched engine over several drives of one car.
+
+    Every drive's clutch-open samples (:class:`EngineGainCalibrator`) go into one regression: the
+    gain is the car's ECM's, and one drive has only 7–23 s of such samples. Write the result into
+    the profile as ``torque_gain`` (then ``self_calibrate`` has nothing left to fit). Each drive's
+    own fit is returned beside it.
+
+    :param paths_per_drive: one entry per drive: a recording path or a list of its files.
+    :raises RecordingError: unreadable files, or a drive without the engine signals.
+    :raises ParameterError: no engine inertia (profile ``inertia_kgm2.drive`` or ``inertia``).
+    """
+    inertia = inertia if inertia is not None else DriveInertia.of(profile)
+    cal = EngineGainCalibrator(inertia.drive_kgm2)
+    gain0 = float(getattr(profile, "torque_gain", 1.0) or 1.0)
+    xs, ys, per = [], [], {}
+    for entry in paths_per_drive:
+        plist = _as_paths(entry)
+        name = ",".join(p.name for p in plist)
+        series, _, _ = _decode_files(plist, profile, lenient)
+        missing = [r for r in ("engine_torque", "engine_speed", "clutch", "speed") if r not in series]
+        if missing:
+            raise RecordingError(f"{name}: cannot fit the ECM gain: no {', '.join(missing)} signal")
+        te = series["engine_torque"]
+        args = (te.t_s, _hold(series["clutch"], te.t_s) >= 0.5, te.values / gain0, _interp(series["engine_speed"], te.t_s),
+                _interp(series["speed"], te.t_s))
+        x, y = cal.samples(*args)
+        xs.append(x)
+        ys.append(y)
+        per[name] = cal.fit(*args)
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    k = _slope_gain(x, y) if len(x) >= cal.min_samples else None
+    lo, hi = cal.gain_range
+    gain = None if k is None or not lo <= k <= hi else k * gain0
+    return {"torque_gain": None if gain is None else round(gain, 5), "samples": int(len(x)), "drives": per,
+            "j_engine_kgm2": cal.j}
 
 
 # --------------------------------------------------------------------------------------
@@ -757,6 +808,8 @@ def forces_from_log(paths, profile, *, dt_s: float = 0.01, cutoff_hz: float = DE
     t_brake_raw = np.where(speed_mps_raw * 3.6 > STOPPED_KMH,
                            brake_torque_nm(p_brake, float(profile.brake_c_nm_per_bar), pushout), 0.0)
     gain = float(getattr(profile, "torque_gain", 1.0) or 1.0)
+    if getattr(profile, "torque_gain_given", False):
+        self_calibrate = False  # the profile's calibration (a dyno, bench fit-gain) is the one
     w_wheel = speed_mps_raw / r
     turning = speed_mps_raw * 3.6 > STOPPED_KMH
 

@@ -28,7 +28,8 @@ their own car writes one profile and one DBC and nothing else. Schema
     trans_eff_curve:               # electric: reduction efficiency vs wheel speed (overrides trans_eff)
       wheel_speed_radps: [0, 10, ...]
       efficiency: [0.912, 0.954, ...]
-    torque_gain: 1.0               # calibration of the torque signal(s): signal = gain × true (a dyno)
+    torque_gain: 1.0               # calibration of the torque signal(s): signal = gain × true (a dyno,
+                                   # or `bench fit-gain` over the car's logs); given, no self-calibration
     inertia_kgm2:                  # rotating inertias of the logged car [kg·m²] (default: none, the thesis)
       wheels: 3.6                  # all wheels with tyres: + J/r² on the mass
       drive: 0.041                 # electric: rotor + reduction input; diesel: crank + flywheel
@@ -153,6 +154,8 @@ class VehicleProfile:
     gearbox_drag: Curve | None = None  #: diesel: input-shaft speed [rad/s] -> spin loss at the input [Nm]
     trans_eff_curve: Curve | None = None  #: electric: wheel speed [rad/s] -> reduction efficiency
     torque_gain: float = 1.0  #: torque signal = gain × true torque (calibration, e.g. from a dyno)
+    #: the profile gives ``torque_gain``: the calibration is known, no self-calibration from the log
+    torque_gain_given: bool = False
     loss_maps: dict | None = None  #: electric: {'motor': Path, 'inverter': Path} component files
     #: (wheels, drive, gearbox input) [kg·m²] of the logged car: the estimator's default
     #: :class:`bench.forces.DriveInertia`; None is the thesis's body mass only
@@ -276,6 +279,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
         gear_ratios = tuple(float(x) for x in g)
 
     pushout = number("brake_pushout_bar", 0.0, 5.0, False) or 0.0
+    torque_gain_given = data.get("torque_gain") is not None
     torque_gain = number("torque_gain", 0.8, 1.2, False) or 1.0
     inertia = None
     if data.get("inertia_kgm2") is not None:
@@ -377,5 +381,6 @@ def load_profile(path: str | Path) -> VehicleProfile:
                           mass_kg=mass_kg, wheel_radius_m=wheel_radius_m, brake_c_nm_per_bar=brake_c,
                           gear_ratio=gear_ratio, trans_eff=trans_eff, gear_ratios=gear_ratios,
                           final_drive=final_drive, brake_pushout_bar=pushout, torque_gain=torque_gain,
+                          torque_gain_given=torque_gain_given,
                           driveline_drag=curves.get("driveline_drag"), gearbox_drag=curves.get("gearbox_drag"),
                           trans_eff_curve=curves.get("trans_eff_curve"), loss_maps=loss_maps, inertia_kgm2=inertia)

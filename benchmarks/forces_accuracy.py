@@ -51,7 +51,7 @@ sys.path.insert(0, str(ROOT))
 from bench.estimator import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
 import dataclasses  # noqa: E402
 
-from bench.forces import DriveInertia, drive_stats, forces_from_log, series_1s  # noqa: E402
+from bench.forces import DriveInertia, drive_stats, engine_gain_from_logs, forces_from_log, series_1s  # noqa: E402
 from bench.logio import read_log  # noqa: E402
 from bench.profile import load_profile  # noqa: E402
 from bench.rls import run_on_trace  # noqa: E402
@@ -63,6 +63,7 @@ from bench.rls import run_on_trace  # noqa: E402
 #: estimator explicitly; the commands used none unless given as flags.)
 INERTIA = {k: DriveInertia.of(load_profile(ROOT / "dbc" / f"c30_{k}.yaml")) for k in ("electric", "diesel")}
 DRIVES = ("S", "S1", "S2", "N", "N1", "N2")
+DIESEL_DRIVES = ("S1", "S2", "N1", "N2")  # one car (the C30 D2): one ECM
 
 
 def truth_on(trace, truth_json, npz):
@@ -96,19 +97,33 @@ ABLATIONS = {
 }
 
 
-def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False) -> dict:
+def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False, same_car: list | None = None) -> dict:
+    """``same_car``: the other diesel drives of the same car (their ECM gain is the main diesel figure)."""
     tj = json.loads((path.parent / f"{path.stem}.truth.json").read_text())
     npz = np.load(path.parent / f"{path.stem}.truth.npz")
     kind = tj["vehicle"]
-    prof = load_profile(ROOT / "dbc" / f"c30_{kind}.yaml")
+    prof_own = load_profile(ROOT / "dbc" / f"c30_{kind}.yaml")
     inertia = INERTIA[kind]
     out: dict = {"vehicle": kind}
+    prof = prof_own
+    if kind == "diesel" and same_car:
+        # the car's ECM gain from its OTHER drives (bench fit-gain), written as the profile's torque_gain
+        g = engine_gain_from_logs(same_car, prof_own, inertia)
+        if g["torque_gain"] is not None:
+            prof = dataclasses.replace(prof_own, torque_gain=g["torque_gain"], torque_gain_given=True)
+            out["configuration"] = "ECM gain fitted on the car's other drives: " + ", ".join(p.name for p in same_car)
+            out["torque_gain_other_drives"] = g["torque_gain"]
     t = time.perf_counter()
     tr = forces_from_log(path, prof, inertia=inertia)
     out["offline_s"] = round(time.perf_counter() - t, 2)
     f_true = truth_on(tr, tj, npz)
     m, r, est, tru = errors(tr, f_true)
     out.update(mean_err_pct=round(m, 2), rms_1s_err_pct=round(r, 2), f_ext_mean_n=round(est, 1), truth_f_ext_mean_n=round(tru, 1))
+    if prof is not prof_own:
+        own = forces_from_log(path, prof_own, inertia=inertia)
+        om, orr, _, _ = errors(own, f_true)
+        out["own_drive_gain"] = {"mean_err_pct": round(om, 2), "rms_1s_err_pct": round(orr, 2),
+                                 "gain": own.notes.get("engine_gain_self_calibration", {}).get("gain")}
     out["torque_zero_offset_nm"] = tr.notes.get("torque_zero_offset_nm")
     cal = tr.notes.get("motor_gain_self_calibration") or tr.notes.get("engine_gain_self_calibration")
     if cal is not None:
@@ -123,6 +138,8 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False) -> dict:
             if kind == "diesel" and label == "no_eff_curve":
                 continue
             pr = dataclasses.replace(prof, **fields)
+            if label in ("no_gain_calibration", "before"):
+                pr = dataclasses.replace(pr, torque_gain=1.0, torque_gain_given=False)
             ine = dataclasses.replace(inertia, gearbox_input_kgm2=0.0) if inert else inertia
             v = forces_from_log(path, pr, inertia=ine, **kw)
             vm, vr, _, _ = errors(v, f_true)
@@ -130,7 +147,7 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False) -> dict:
     if kind == "diesel":
         out["diesel_states_s"] = tr.notes["diesel_states_s"]
     # the thesis's method, and (diesel) the signal rules alone
-    bare = dataclasses.replace(prof, **ABLATIONS["before"][0])
+    bare = dataclasses.replace(prof_own, **ABLATIONS["before"][0])
     variants = {"thesis": (bare, dict(auto_zero=False, correct_diesel=False, self_calibrate=False, inertia=DriveInertia()))}
     if kind == "diesel":
         variants["signal_rules"] = (prof, dict(inertia=inertia, engine_balance=False))
@@ -304,7 +321,8 @@ def main() -> int:
         if not p.exists() or not (d / f"{name}.truth.json").exists():
             print(f"skipping {name}: {p} or its truth is missing", file=sys.stderr)
             continue
-        results[name] = evaluate(p, args.quick, args.ablation)
+        same_car = [d / f"{o}.blf" for o in DIESEL_DRIVES if o != name and (d / f"{o}.blf").exists()]
+        results[name] = evaluate(p, args.quick, args.ablation, same_car if name in DIESEL_DRIVES else None)
     lat = {}
     if args.latency_s > 0 and (d / "S.blf").exists():
         lat = {sync: latency(d / "S.blf", args.latency_s, sync) for sync in ("frame", "clock")}

@@ -104,3 +104,31 @@ def test_the_profiles_inertias_are_the_default(root):
     assert a.notes["effective_mass_kg"] == b.notes["effective_mass_kg"] > c.notes["effective_mass_kg"]
     assert RealtimeEstimator(prof).m_eff == RealtimeEstimator(prof, inertia=INERTIA["electric"]).m_eff
 
+
+
+@pytest.mark.slow
+def test_engine_gain_over_the_cars_drives_and_as_the_profiles_torque_gain(root, capsys):
+    """bench fit-gain: every drive's clutch-open samples in one regression; a given torque_gain is used as is."""
+    import dataclasses
+
+    from bench.cli import main
+    from bench.forces import engine_gain_from_logs
+
+    prof = load_profile(root / "dbc" / "c30_diesel.yaml")
+    recs = [REC / "N1.blf", REC / "S2.blf"]
+    fit = engine_gain_from_logs(recs, prof)
+    per = fit["drives"]
+    assert fit["samples"] == sum(d["samples"] for d in per.values())
+    w = sum(d["gain"] * d["samples"] for d in per.values()) / fit["samples"]
+    assert fit["torque_gain"] == pytest.approx(w, rel=0.005)
+    assert main(["fit-gain", *map(str, recs), "--vehicle", str(root / "dbc" / "c30_diesel.yaml")]) == 0
+    assert f"torque_gain: {fit['torque_gain']}" in capsys.readouterr().out
+    # the profile's torque_gain is the calibration: no per-drive fit, the signal divided by it
+    given = dataclasses.replace(prof, torque_gain=fit["torque_gain"], torque_gain_given=True)
+    tr = forces_from_log(REC / "S2.blf", given)
+    assert "engine_gain_self_calibration" not in tr.notes
+    assert RealtimeEstimator(given).engine_calibrator is None
+    # an electric profile is refused in one line
+    assert main(["fit-gain", str(REC / "N.blf"), "--vehicle", str(root / "dbc" / "c30_electric.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs a diesel profile" in err[0]

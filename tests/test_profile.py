@@ -122,6 +122,7 @@ def test_shipped_profiles_carry_the_cars_corrections_but_no_gain(root):
     assert set(el.loss_maps) == {"motor", "inverter"} and all(p.is_file() for p in el.loss_maps.values())
     # a gain must come from the log (self-calibration) or a dyno, never be committed from elsewhere
     assert el.torque_gain == 1.0 and di.torque_gain == 1.0
+    assert not el.torque_gain_given and not di.torque_gain_given
     assert "torque_gain" not in (root / "dbc" / "c30_electric.yaml").read_text().split("\nsignals:")[0].replace(
         "# ", "#").split("#")[0]
 
@@ -191,3 +192,10 @@ def test_a_shipped_profile_loads_by_name_and_an_unknown_name_lists_them():
         load_profile("c40")
     with pytest.raises(ProfileError, match="no such profile"):
         load_profile("missing.yaml")
+
+
+def test_a_given_torque_gain_is_marked(edit):
+    p = edit("\nbrake_pushout_bar: 0.3", "\nbrake_pushout_bar: 0.3\ntorque_gain: 1.03")
+    prof = load_profile(p)
+    assert prof.torque_gain == 1.03 and prof.torque_gain_given
+
