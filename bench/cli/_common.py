@@ -58,6 +58,18 @@ def write_stats_json(path: str, summary: dict) -> None:
         raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
 
 
+def write_json_out(path: str, doc: dict) -> bool:
+    """``--json PATH``: ``doc`` to stdout for ``-`` (returns True: print nothing else), else to the file.
+
+    :raises BenchError: the file cannot be written (one line naming it).
+    """
+    if path == "-":
+        print(json.dumps(doc, indent=2))
+        return True
+    write_stats_json(path, doc)
+    return False
+
+
 def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     """The F_ext corrections shared by ``bench estimate`` (real time) and ``bench forces`` (offline)."""
     p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, write_json_out
 
 
 def add_subparser(sub) -> None:
@@ -38,7 +37,6 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.errors import RecordingError
     from bench.forces import forces_from_log
     from bench.plant.battery_fit import fit_trace
     from bench.plant.params import load_plant
@@ -50,15 +48,8 @@ def run(args) -> int:
     fit = fit_trace(trace, plant)
     if args.out:
         fit.write(args.out)
-    if args.json_out:
-        text = json.dumps(asdict(fit), indent=2)
-        if args.json_out == "-":
-            print(text)
-            return 0
-        try:
-            Path(args.json_out).write_text(text + "\n")
-        except OSError as e:
-            raise RecordingError(f"{args.json_out}: cannot write JSON ({e.strerror})") from None
+    if args.json_out and write_json_out(args.json_out, asdict(fit)):
+        return 0
     print(f"{fit.source}: pack at {fit.temp_c:.2f} degC (mean logged): R0 = {fit.r0_pack_ohm * 1000:.1f} mOhm "
           f"(x{fit.r0_scale:.3f} the table's {fit.r_table_pack_ohm * 1000:.1f}), R1 = {fit.r1_pack_ohm * 1000:.1f} mOhm "
           f"(R1/R0 {fit.rc_r1_ratio:.3f}), tau = {fit.rc_tau_s:.1f} s; OCV offset {fit.ocv_offset_v:+.2f} V; "

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, write_json_out
 
 
 def add_subparser(sub) -> None:
@@ -39,7 +38,7 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     import dataclasses
 
-    from bench.errors import ParameterError, RecordingError
+    from bench.errors import ParameterError
     from bench.forces import DriveInertia, engine_gain_from_logs
     from bench.profile import load_profile
 
@@ -54,15 +53,8 @@ def run(args) -> int:
     if not inertia.drive_kgm2 > 0:
         raise ParameterError(f"{profile.path}: no engine inertia (inertia_kgm2.drive); give --drive-inertia")
     fit = engine_gain_from_logs([Path(r) for r in args.recordings], profile, inertia, lenient=args.lenient)
-    if args.json_out:
-        text = json.dumps(fit, indent=2)
-        if args.json_out == "-":
-            print(text)
-            return 0
-        try:
-            Path(args.json_out).write_text(text + "\n")
-        except OSError as e:
-            raise RecordingError(f"{args.json_out}: cannot write JSON ({e.strerror})") from None
+    if args.json_out and write_json_out(args.json_out, fit):
+        return 0
     for name, d in fit["drives"].items():
         print(f"  {name}: {d['gain']} from {d['samples']} samples ({d['clutch_open_s']} s clutch open)")
     if fit["torque_gain"] is None:
