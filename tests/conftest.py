@@ -63,3 +63,12 @@ def short_drives(tmp_path_factory):
         write_drive(drive, path)
         out[kind] = path
     return out
+
+
+@pytest.fixture(scope="module")
+def c30():
+    """The shipped C30 Electric plant (plants/c30_electric.yaml), loaded once per module."""
+    from bench.plant.params import load_plant
+
+    return load_plant("c30_electric")
+

@@ -18,6 +18,8 @@ from bench.plant.offline import LOSS_KEYS, simulate_arrays
 from bench.plant.params import PLANTS_DIR, load_plant
 from bench.plant.tables import Table1D, Table2D
 
+from _plant_files import copy_plant
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -39,11 +41,6 @@ def drive(duration_s=600.0, dt=0.1, seed=3, mass=1890.0):
     return t, v, f
 
 
-@pytest.fixture(scope="module")
-def c30():
-    return load_plant("c30_electric")
-
-
 def test_all_plants_load():
     for name in ("c30_electric", "v60_ev", "c30_range_extender"):
         p = load_plant(name)
@@ -58,16 +55,8 @@ def test_unknown_plant_lists_known():
         load_plant("no_such_plant")
 
 
-def _copy_plant(tmp_path: Path) -> Path:
-    comp = tmp_path / "components"
-    shutil.copytree(PLANTS_DIR / "components", comp)
-    dst = tmp_path / "p.yaml"
-    shutil.copy(PLANTS_DIR / "c30_electric.yaml", dst)
-    return dst
-
-
 def test_non_monotonic_axis_names_file_and_key(tmp_path):
-    plant = _copy_plant(tmp_path)
+    plant = copy_plant(tmp_path)
     f = tmp_path / "components" / "brusa_hsm1_motor.yaml"
     doc = yaml.safe_load(f.read_text())
     doc["axes"]["battery_v"][3] = doc["axes"]["battery_v"][2]
@@ -77,7 +66,7 @@ def test_non_monotonic_axis_names_file_and_key(tmp_path):
 
 
 def test_wrong_shape_and_missing_scalar(tmp_path):
-    plant = _copy_plant(tmp_path)
+    plant = copy_plant(tmp_path)
     f = tmp_path / "components" / "brusa_inverter.yaml"
     doc = yaml.safe_load(f.read_text())
     doc["tables"]["loss_w"]["values"].pop()
@@ -94,7 +83,7 @@ def test_wrong_shape_and_missing_scalar(tmp_path):
 
 
 def test_plant_file_key_errors(tmp_path):
-    plant = _copy_plant(tmp_path)
+    plant = copy_plant(tmp_path)
     doc = yaml.safe_load(plant.read_text())
     doc["chassis"]["mass_kg"] = 1800
     plant.write_text(yaml.safe_dump(doc))
@@ -268,7 +257,7 @@ def test_batch_matches_scalar(c30):
 def test_batch_refuses_mixed_grids(tmp_path, c30):
     from bench.plant.batch import simulate_batch
 
-    plant = _copy_plant(tmp_path)
+    plant = copy_plant(tmp_path)
     f = tmp_path / "components" / "c30e_axle_drag_100c.yaml"
     doc = yaml.safe_load(f.read_text())
     doc["axes"]["wheel_speed_radps"] = [x * 2 for x in doc["axes"]["wheel_speed_radps"]]

@@ -7,7 +7,6 @@ optional RC branch (alone and mixed with R-only variants).
 
 from __future__ import annotations
 
-import shutil
 
 import numpy as np
 import pytest
@@ -16,7 +15,9 @@ import yaml
 from bench.plant import batch
 from bench.plant.batch import simulate_batch
 from bench.plant.offline import simulate_arrays
-from bench.plant.params import PLANTS_DIR, load_plant
+from bench.plant.params import load_plant
+
+from _plant_files import copy_plant, cycle
 
 KEYS = ("batt_chem_j", "batt_terminal_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
         "brake_loss_j", "drag_loss_j", "aux_j", "ext_work_j", "regen_dc_j", "motor_dc_j", "fuel_g", "fuel_j",
@@ -25,11 +26,7 @@ KEYS = ("batt_chem_j", "batt_terminal_j", "motor_loss_j", "inverter_loss_j", "tr
 
 def hard_drive(duration_s=80.0, dt=0.1):
     """Full-throttle launches to 120 km/h and hard stops, uphill: the battery's limits bind."""
-    t = np.arange(0.0, duration_s + dt / 2, dt)
-    ph = t % 40.0
-    v = np.where(ph < 20.0, np.minimum(ph * 3.0, 33.0), np.maximum(33.0 - (ph - 20.0) * 5.0, 0.0))
-    f = np.where(v > 0.05, 250.0 + 0.4 * v * v + 1500.0, 0.0)
-    return t, v, f
+    return cycle(duration_s, 40.0, 20.0, 3.0, 33.0, 5.0, f_extra_n=1500.0, dt=dt)
 
 
 def assert_same(b, variants, t, v, f, i_aux, soc0, dt_s):
@@ -80,16 +77,6 @@ def test_mixed_plants_same_as_scalar():
 
 
 def _edited_plant(tmp_path):
-    comp = tmp_path / "components"
-    shutil.copytree(PLANTS_DIR / "components", comp)
-    dst = tmp_path / "p.yaml"
-    shutil.copy(PLANTS_DIR / "c30_electric.yaml", dst)
-
-    def edit(name, fn):
-        f = comp / name
-        doc = yaml.safe_load(f.read_text())
-        fn(doc)
-        f.write_text(yaml.safe_dump(doc))
 
     def motor(doc):  # the regenerative torque on its own speed grid
         doc["axes"]["motor_speed_regen_radps"] = [x * 1.25 for x in doc["axes"]["motor_speed_radps"]]
@@ -105,11 +92,8 @@ def _edited_plant(tmp_path):
     def drag(doc):  # drag on other wheel speeds than the transmission efficiency
         doc["axes"]["wheel_speed_radps"] = [x * 2 for x in doc["axes"]["wheel_speed_radps"]]
 
-    edit("brusa_hsm1_motor.yaml", motor)
-    edit("brusa_inverter.yaml", inverter)
-    edit("enerdel_24kwh_battery.yaml", battery)
-    edit("c30e_axle_drag_100c.yaml", drag)
-    return dst
+    return copy_plant(tmp_path, {"brusa_hsm1_motor.yaml": motor, "brusa_inverter.yaml": inverter,
+                                 "enerdel_24kwh_battery.yaml": battery, "c30e_axle_drag_100c.yaml": drag})
 
 
 def test_tables_on_their_own_grids_same_as_scalar(tmp_path):
@@ -125,14 +109,10 @@ def test_tables_on_their_own_grids_same_as_scalar(tmp_path):
 
 
 def test_pack_without_resistance_same_as_scalar(tmp_path):
-    comp = tmp_path / "components"
-    shutil.copytree(PLANTS_DIR / "components", comp)
-    dst = tmp_path / "p.yaml"
-    shutil.copy(PLANTS_DIR / "c30_electric.yaml", dst)
-    f = comp / "enerdel_24kwh_battery.yaml"
-    doc = yaml.safe_load(f.read_text())
-    doc["tables"]["r_cell_ohm"]["values"] = [0.0 for _ in doc["tables"]["r_cell_ohm"]["values"]]
-    f.write_text(yaml.safe_dump(doc))
+    def no_r(doc):
+        doc["tables"]["r_cell_ohm"]["values"] = [0.0 for _ in doc["tables"]["r_cell_ohm"]["values"]]
+
+    dst = copy_plant(tmp_path, {"enerdel_24kwh_battery.yaml": no_r})
     variants = [load_plant(dst), load_plant("c30_electric")]
     assert variants[0].battery.r_pack_ohm == 0.0
     t, v, fe = hard_drive(40.0)

@@ -9,12 +9,6 @@ import pytest
 
 from bench.errors import ParameterError
 from bench.plant.battery_fit import FIT_KEYS, fit_arrays, load_fit
-from bench.plant.params import load_plant
-
-
-@pytest.fixture(scope="module")
-def c30():
-    return load_plant("c30_electric")
 
 
 def pack_log(plant, *, r0_scale, r1_ratio, tau_s, temp_c, ocv_err=lambda soc: 0.0 * soc, soc0=0.8, seed=2, dt=0.1,

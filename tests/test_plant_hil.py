@@ -26,11 +26,6 @@ from bench.session import load_session
 from bench.supervise import EventLog
 
 
-@pytest.fixture(scope="module")
-def c30():
-    return load_plant("c30_electric")
-
-
 def balance_pct(plant: Plant) -> float:
     e = plant.energies_j
     out = e["ext_work_j"] + e["kinetic_change_j"] + sum(e[k] for k in LOSS_KEYS)

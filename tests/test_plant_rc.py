@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -13,22 +12,15 @@ from bench.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.model import Plant
 from bench.plant.offline import LOSS_KEYS, simulate_arrays
-from bench.plant.params import PLANTS_DIR, load_plant
+from bench.plant.params import load_plant
+
+from _plant_files import copy_plant, cycle
 
 RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 20.0}
 
 
-@pytest.fixture(scope="module")
-def c30():
-    return load_plant("c30_electric")
-
-
 def stop_and_go(duration_s=240.0, dt=0.1):
-    t = np.arange(0.0, duration_s + dt / 2, dt)
-    ph = t % 60.0
-    v = np.where(ph < 25.0, np.minimum(ph * 1.5, 20.0), np.maximum(20.0 - (ph - 25.0) * 2.0, 0.0))
-    f = np.where(v > 0.05, 250.0 + 0.4 * v * v, 0.0)
-    return t, v, f
+    return cycle(duration_s, 60.0, 25.0, 1.5, 20.0, 2.0, dt=dt)
 
 
 def test_without_rc_keys_the_r_only_model_exactly(c30):
@@ -98,11 +90,8 @@ def test_external_step_matches_the_kernel_with_rc(c30):
 
 
 def test_component_file_keys_and_plant_file_precedence(tmp_path):
-    comp = tmp_path / "components"
-    shutil.copytree(PLANTS_DIR / "components", comp)
-    dst = tmp_path / "p.yaml"
-    shutil.copy(PLANTS_DIR / "c30_electric.yaml", dst)
-    f = comp / "enerdel_24kwh_battery.yaml"
+    dst = copy_plant(tmp_path)
+    f = tmp_path / "components" / "enerdel_24kwh_battery.yaml"
     doc = yaml.safe_load(f.read_text())
     doc["scalars"].update(rc_r1_ratio=0.4, rc_tau_s=30.0, r0_scale=1.1)
     f.write_text(yaml.safe_dump(doc))

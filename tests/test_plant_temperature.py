@@ -9,22 +9,14 @@ from bench.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.batch import simulate_batch
 from bench.plant.offline import at_cell_temp, simulate_arrays, temperature_segments
-from bench.plant.params import load_plant
+
+from _plant_files import cycle
 
 RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 30.0}
 
 
-@pytest.fixture(scope="module")
-def c30():
-    return load_plant("c30_electric")
-
-
 def drive(duration_s=90.0, dt=0.1):
-    t = np.arange(0.0, duration_s + dt / 2, dt)
-    ph = t % 30.0
-    v = np.where(ph < 15.0, np.minimum(ph * 2.5, 30.0), np.maximum(30.0 - (ph - 15.0) * 4.0, 0.0))
-    f = np.where(v > 0.05, 250.0 + 0.4 * v * v + 600.0, 0.0)
-    return t, v, f
+    return cycle(duration_s, 30.0, 15.0, 2.5, 30.0, 4.0, f_extra_n=600.0, dt=dt)
 
 
 def test_segments_where_the_held_temperature_changes():
