@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 
 from bench.errors import ParameterError, RecordingError
-from bench.plant.params import SCHEMA
+from bench.plant.params import SCHEMA, read_yaml
 
 FORMAT = "xev-bench-battery-fit/1"
 #: the plant overrides a fit file sets
@@ -199,14 +199,7 @@ def load_fit(path: str | Path) -> dict[str, float]:
 
     :raises ParameterError: unreadable file, wrong format, unknown or non-numeric key.
     """
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except OSError as e:
-        raise ParameterError(f"{path}: cannot read battery fit ({e.strerror})") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        at = f":{mark.line + 1}" if mark is not None else ""
-        raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+    doc = read_yaml(path, "battery fit")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else None
         raise ParameterError(f"{path}: key 'format' must be '{FORMAT}' (got {got!r}); make one with bench fit-battery")

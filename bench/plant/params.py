@@ -100,6 +100,21 @@ class PlantParams:
         return p
 
 
+def read_yaml(path: str | Path, what: str):
+    """The parsed YAML of ``path``.
+
+    :raises ParameterError: ``path: cannot read <what> (...)``, or ``path:LINE: invalid YAML (...)``.
+    """
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise ParameterError(f"{path}: cannot read {what} ({e.strerror})") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f":{mark.line + 1}" if mark is not None else ""
+        raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+
+
 def resolve_plant_path(name_or_path: str | Path) -> Path:
     """``c30_electric`` → plants/c30_electric.yaml; a path is taken as it is.
 
@@ -123,14 +138,7 @@ def load_plant(name_or_path: str | Path, overrides=None) -> PlantParams:
     :raises ParameterError: naming the file and the key.
     """
     path = resolve_plant_path(name_or_path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise ParameterError(f"{path}: cannot read plant file ({e.strerror})") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        at = f":{mark.line + 1}" if mark is not None else ""
-        raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+    doc = read_yaml(path, "plant file")
     if not isinstance(doc, dict):
         raise ParameterError(f"{path}: a plant file is a mapping (format, name, components, chassis, driver, ...)")
     if overrides:
