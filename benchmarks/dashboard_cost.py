@@ -30,7 +30,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 from bench.dashboard import DashboardModel, render  # noqa: E402
-from bench.profile import load_profile  # noqa: E402
+from bench.codec.profile import load_profile  # noqa: E402
 from test_dash import synthetic_drive  # noqa: E402  (the tests' synthetic session)
 
 
@@ -53,7 +53,7 @@ def _draw_ms(model: DashboardModel, width: int, height: int, n: int = 30) -> flo
 
 
 def _bits_us(frames, stuffing: str) -> float:
-    from bench.busload import message_bits
+    from bench.bus.load import message_bits
 
     t = time.process_time()
     for f in frames:

@@ -48,13 +48,13 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.estimator import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
+from bench.estimator.realtime import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
 import dataclasses  # noqa: E402
 
-from bench.forces import DriveInertia, drive_stats, engine_gain_from_logs, forces_from_log, series_1s  # noqa: E402
-from bench.logio import read_log  # noqa: E402
-from bench.profile import load_profile  # noqa: E402
-from bench.rls import run_on_trace  # noqa: E402
+from bench.estimator.offline import DriveInertia, drive_stats, engine_gain_from_logs, forces_from_log, series_1s  # noqa: E402
+from bench.recording.reader import read_log  # noqa: E402
+from bench.codec.profile import load_profile  # noqa: E402
+from bench.estimator.rls import run_on_trace  # noqa: E402
 
 #: Rotating inertias of the logged cars [kg m^2]: the profiles' ``inertia_kgm2`` (dbc/c30_*.yaml, with
 #: their sources), which ``forces_from_log`` and ``RealtimeEstimator`` take by default. They are also
@@ -192,9 +192,9 @@ def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
     """p50/p99/max latency [µs] from the newest needed input frame to the BENCH_FEXT frame."""
     import can
 
-    from bench.clock import MonotonicClock
-    from bench.frames import BenchCodec
-    from bench.node import TxGuard
+    from bench.core.clock import MonotonicClock
+    from bench.codec.frames import BenchCodec
+    from bench.bus.node import TxGuard
 
     prof = load_profile(ROOT / "dbc" / "c30_electric.yaml")
     est = RealtimeEstimator(prof, inertia=INERTIA["electric"])
@@ -257,7 +257,7 @@ def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
 
 def decode_speed(rec: pathlib.Path, n: int = 60000) -> dict:
     """CPU cost per frame [µs]: FrameDecoder.decode vs cantools decode_message, and decode_log bulk."""
-    from bench.decode import FrameDecoder, decode_log
+    from bench.codec.decode import FrameDecoder, decode_log
 
     prof = load_profile(ROOT / "dbc" / "c30_electric.yaml")
     frames = []

@@ -1,4 +1,4 @@
-"""Per-frame cost of the bench's own frame codec (``bench.frames.BenchCodec``).
+"""Per-frame cost of the bench's own frame codec (``bench.codec.frames.BenchCodec``).
 
 Encodes and decodes every message of ``dbc/bench.dbc`` round-robin (values mid-range, a few
 saturating) with the precompiled integer path and, for comparison, with the same codec forced
@@ -24,7 +24,7 @@ import time
 
 import can
 
-from bench.frames import BenchCodec
+from bench.codec.frames import BenchCodec
 
 
 def _inputs(codec: BenchCodec) -> list[tuple[str, dict]]:

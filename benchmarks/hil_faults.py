@@ -1,11 +1,11 @@
 """ECU faults in real time: time to detection and to the safe state, transmit discipline, recovery.
 
 For every fault kind (:data:`bench.ecu.faults.KINDS`) and each emulated ECU (BMS, inverter)
-one trial runs, in real time (:class:`bench.clock.MonotonicClock`) on python-can virtual buses:
+one trial runs, in real time (:class:`bench.core.clock.MonotonicClock`) on python-can virtual buses:
 
-* the bench node (its own thread, 10 ms :class:`~bench.node.PeriodicRunner`): the C30 Electric
-  plant (:class:`bench.plant_hil.HilPlant`: the BMS's limits replace the plant's tables, and
-  the inverter's actual torque and DC current replace its motor and inverter model) with :class:`bench.hil.HilNode` supervising both ECUs and sending ``BMS_PackMeas``,
+* the bench node (its own thread, 10 ms :class:`~bench.bus.node.PeriodicRunner`): the C30 Electric
+  plant (:class:`bench.hil.hil_plant.HilPlant`: the BMS's limits replace the plant's tables, and
+  the inverter's actual torque and DC current replace its motor and inverter model) with :class:`bench.hil.adapters.HilNode` supervising both ECUs and sending ``BMS_PackMeas``,
   ``INV_TrqReq``, ``INV_RigState`` and ``BENCH_STATUS_SESSION`` through its allow-list guard;
 * a BMS and an inverter emulator (:mod:`bench.ecu`, a thread each, 10 ms steps); one of them
   gets the fault ``--fault-at`` s after its start for ``--fault-for`` s;
@@ -46,20 +46,20 @@ import can
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.bus import open_bus  # noqa: E402
-from bench.clock import MonotonicClock  # noqa: E402
+from bench.bus.spec import open_bus  # noqa: E402
+from bench.core.clock import MonotonicClock  # noqa: E402
 from bench.ecu.bms import BmsEmulator  # noqa: E402
-from bench.ecu.codec import ProtectedDatabase  # noqa: E402
+from bench.codec.protected import ProtectedDatabase  # noqa: E402
 from bench.ecu.faults import KINDS, FaultSpec  # noqa: E402
 from bench.ecu.inverter import InverterEmulator  # noqa: E402
-from bench.hil import ExternalBms, ExternalInverter, HilNode  # noqa: E402
-from bench.node import PeriodicRunner, RxQueue, TxGuard, TxRefused  # noqa: E402
+from bench.hil.adapters import ExternalBms, ExternalInverter, HilNode  # noqa: E402
+from bench.bus.node import PeriodicRunner, RxQueue, TxGuard, TxRefused  # noqa: E402
 from bench.plant.model import Plant  # noqa: E402
 from bench.plant.params import load_plant  # noqa: E402
-from bench.plant_hil import HilPlant  # noqa: E402
-from bench.session import DEFAULT_DBC  # noqa: E402
-from bench.supervise import RUN, SAFE, EventLog  # noqa: E402
-from bench.txsafety import make_tx_guard  # noqa: E402
+from bench.hil.hil_plant import HilPlant  # noqa: E402
+from bench.hil.session import DEFAULT_DBC  # noqa: E402
+from bench.hil.supervise import RUN, SAFE, EventLog  # noqa: E402
+from bench.bus.txsafety import make_tx_guard  # noqa: E402
 
 STEP_S = 0.01
 V_REF_MPS, F_EXT_N = 15.0, 300.0  # a steady 54 km/h cruise against 300 N

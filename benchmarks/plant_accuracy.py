@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/plant_accuracy.py [--dir recordings] [--json]
 
 The recordings are the thesis's six drives made by ``bench synth --thesis DIR`` (electric N, S;
 diesel N1, N2, S1, S2), each with ``NAME.truth.json``. For each drive: F_ext estimated from the
-BLF (``bench.forces``), the plant ``plants/c30_electric.yaml`` driven along the logged speed,
+BLF (``bench.estimator.offline``), the plant ``plants/c30_electric.yaml`` driven along the logged speed,
 and compared with
 
 * electric drives: their own truth (``electric.batt_energy_kwh`` = ∫V·I at the pack terminals,
@@ -46,11 +46,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.forces import forces_from_log  # noqa: E402
+from bench.estimator.offline import forces_from_log  # noqa: E402
 from bench.plant.battery_fit import fit_trace  # noqa: E402
 from bench.plant.params import load_plant  # noqa: E402
-from bench.profile import load_profile  # noqa: E402
-from bench.simulate import simulate_recording  # noqa: E402
+from bench.codec.profile import load_profile  # noqa: E402
+from bench.orchestrate.simulate import simulate_recording  # noqa: E402
 
 ELECTRIC = ("N", "S")
 DIESEL = ("N1", "N2", "S1", "S2")

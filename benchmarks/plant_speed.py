@@ -166,11 +166,11 @@ def bench_fastsim(repeats: int) -> dict:
 def bench_rt(seconds: float) -> dict:
     import can
 
-    from bench.clock import MonotonicClock
-    from bench.frames import BenchCodec
-    from bench.node import TxGuard
-    from bench.plant.rtnode import PlantNode
-    from bench.stats import Histogram
+    from bench.core.clock import MonotonicClock
+    from bench.codec.frames import BenchCodec
+    from bench.bus.node import TxGuard
+    from bench.hil.plant_node import PlantNode
+    from bench.core.stats import Histogram
 
     ch = f"plant_speed_{time.monotonic_ns()}"
     bus = can.Bus(interface="virtual", channel=ch)

@@ -6,8 +6,8 @@ every 100 ms, every frame spaced at least its wire time on a 1 Mbit/s bus from t
 before (as a logger on a real bus records them), about 5,000 frames/s or 65 % bus load —
 and replays it on one bus, receiving on a second bus object:
 
-* ``bench``  — :class:`bench.replay.Replayer` reading through :func:`bench.logio.read_log`
-  on :class:`bench.clock.MonotonicClock`, exactly what ``bench replay REC --bus SPEC`` runs;
+* ``bench``  — :class:`bench.replay.scheduler.Replayer` reading through :func:`bench.recording.reader.read_log`
+  on :class:`bench.core.clock.MonotonicClock`, exactly what ``bench replay REC --bus SPEC`` runs;
 * ``player`` — python-can's ``can.player`` loop (``MessageSync`` over ``can.LogReader``
   with the player's defaults, ``gap`` 0.1 ms and ``skip`` 24 h, error frames not sent).
 
@@ -178,7 +178,7 @@ def _peak_rss_mb() -> float:
 
 
 def _open(spec: str, **kw):
-    from bench.bus import open_bus
+    from bench.bus.spec import open_bus
 
     return open_bus(spec, **kw)
 
@@ -187,8 +187,8 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
     """Replay ``path`` with ``tool`` and measure at a receiver on the same bus."""
     import can
 
-    from bench.logio import read_log
-    from bench.replay import Replayer, ReplayOptions
+    from bench.recording.reader import read_log
+    from bench.replay.scheduler import Replayer, ReplayOptions
 
     asap = math.isinf(speed)
     ts = None
@@ -203,7 +203,7 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
 
     def receiver():
         if realtime and rx_realtime:
-            from bench.replay import set_realtime
+            from bench.replay.scheduler import set_realtime
 
             set_realtime(max(1, realtime - 1))  # below the sender, above every ordinary process
         recv = rx.recv
@@ -228,7 +228,7 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
         # exactly what bench replay does: this (sending) thread only; the receiver keeps its own
         prepare_sender_thread(realtime or None)
     elif realtime:
-        from bench.replay import set_realtime
+        from bench.replay.scheduler import set_realtime
 
         set_realtime(realtime)  # this (sending) thread only; the receiver thread keeps its priority
     rss_samples: list[tuple[int, float]] = []

@@ -1,6 +1,6 @@
 """Sweep throughput: drive-hours simulated per wall minute with 1 and 2 local workers (and Dask).
 
-Runs ``bench sweep``'s engine (:func:`bench.sweep.run_sweep`, the real offline simulation)
+Runs ``bench sweep``'s engine (:func:`bench.orchestrate.sweep.run_sweep`, the real offline simulation)
 over a grid of the committed recordings × plants × ``--set`` values, from an empty table,
 once per worker count, and reports drive-hours per wall minute. The wall time includes
 everything a user waits for: starting the worker processes, loading profiles and plants in
@@ -31,7 +31,7 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench import sweep  # noqa: E402
+from bench.orchestrate import sweep  # noqa: E402
 
 MACHINE = "shared 2-core x86_64 VM (CPU contended by other work), Python " + platform.python_version()
 
@@ -54,7 +54,7 @@ _DUR: dict[str, float] = {}
 
 def _log_duration_s(path: str) -> float:
     if path not in _DUR:
-        from bench.logio import read_log
+        from bench.recording.reader import read_log
 
         first = last = None
         for m in read_log(path):

@@ -18,7 +18,7 @@
 # brake_pushout_bar: 0.3 bar, the push-out (cut-in) pressure of the C1-platform hydraulic brakes: below it the
 #   pistons only take up the pad clearance (0.2-0.5 bar is usual for sliding-caliper disc brakes).
 # loss_maps: the Brusa machine's and inverter's loss maps (plants/components), for the self-calibration of the
-#   motor-torque signal's gain from the inverter's DC power V*I (bench.forces.MotorGainCalibrator).
+#   motor-torque signal's gain from the inverter's DC power V*I (bench.estimator.offline.MotorGainCalibrator).
 #   No torque_gain here: the gain is fitted from each log, not taken from anywhere else.
 # inertia_kgm2: the rotating parts the body mass leaves out. drive: Brusa HSM1 rotor 0.035 + reduction input 0.006
 #   (plants/components/brusa_hsm1_motor.yaml, c30e_reduction.yaml); wheels: four 205/55R16 steel wheels with tyres,

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import pathlib
+import sys
 import uuid
 
 import can
 import pytest
 
-pytest_plugins = ["vcan_support"]  # -m vcan tests anywhere in tests/ run natively or in the QEMU guest
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent / "support"))  # tests/support: shared helpers
+
+# vcan_support: -m vcan tests anywhere in tests/ run natively or in the QEMU guest; sweep_inputs: sweep fixtures
+pytest_plugins = ["vcan_support", "sweep_inputs"]
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"

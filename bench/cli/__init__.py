@@ -2,7 +2,7 @@
 
 Each ``bench/cli/<name>.py`` defines ``add_subparser(subparsers)`` which adds
 its parser and sets ``func(args) -> int``. Errors derived from
-:class:`~bench.errors.BenchError` print one line ``error: ...`` and exit with
+:class:`~bench.core.errors.BenchError` print one line ``error: ...`` and exit with
 the error's code (2 for bad input); ``--debug`` shows the traceback instead.
 """
 
@@ -14,7 +14,7 @@ import pkgutil
 import sys
 
 from bench import __version__
-from bench.errors import BenchError
+from bench.core.errors import BenchError
 
 #: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
 ORDER = ["replay", "record", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]

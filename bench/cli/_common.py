@@ -49,7 +49,7 @@ def write_stats_json(path: str, summary: dict) -> None:
 
     :raises BenchError: the file cannot be written (one line naming it).
     """
-    from bench.errors import BenchError
+    from bench.core.errors import BenchError
 
     try:
         with open(path, "w") as f:
@@ -108,8 +108,8 @@ def node_clock(args: argparse.Namespace):
     """
     import math
 
-    from bench.clock import MonotonicClock, ScaledClock
-    from bench.errors import ParameterError
+    from bench.core.clock import MonotonicClock, ScaledClock
+    from bench.core.errors import ParameterError
 
     f = args.time_scale
     if not (f > 0 and math.isfinite(f)):

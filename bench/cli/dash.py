@@ -10,11 +10,11 @@ import uuid
 
 import can
 
-from bench.bus import BusSpec, add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.busload import Stuffing
+from bench.bus.spec import BusSpec, add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.bus.load import Stuffing
 from bench.cli._common import command_parser
-from bench.errors import DatabaseError, ParameterError
-from bench.txsafety import add_tx_safety_arguments, make_tx_guard
+from bench.core.errors import DatabaseError, ParameterError
+from bench.bus.txsafety import add_tx_safety_arguments, make_tx_guard
 
 DEFAULT_BITRATE = 500_000
 
@@ -37,7 +37,7 @@ def add_subparser(sub) -> None:
         """,
     )
     add_bus_arguments(p)
-    add_tx_safety_arguments(p)  # --listen-only, --allow-tx, --listen-before-tx (bench.txsafety)
+    add_tx_safety_arguments(p)  # --listen-only, --allow-tx, --listen-before-tx (bench.bus.txsafety)
     p.add_argument("--vehicle", metavar="PROFILE", help="logged-vehicle profile (YAML) whose signals are shown as 'logged'")
     p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="extra DBC to decode with (repeatable)")
     p.add_argument("--bms-soc", metavar="MSG.SIGNAL", help="an external BMS's SOC [%%] in one of the --dbc files "
@@ -85,11 +85,11 @@ class LogFeeder:
     """
 
     def __init__(self, path: str, *, speed: float, loop: int) -> None:
-        from bench.clock import MonotonicClock
-        from bench.frames import BenchCodec
-        from bench.logio import check_log_path, read_log
-        from bench.node import RxQueue
-        from bench.replay import Replayer, ReplayOptions
+        from bench.core.clock import MonotonicClock
+        from bench.codec.frames import BenchCodec
+        from bench.recording.reader import check_log_path, read_log
+        from bench.bus.node import RxQueue
+        from bench.replay.scheduler import Replayer, ReplayOptions
 
         check_log_path(path)
         try:
@@ -123,7 +123,7 @@ class LogFeeder:
             self.done.set()
 
     def _commands(self) -> None:
-        from bench.replay import obey_command
+        from bench.replay.scheduler import obey_command
 
         while not self.stop.wait(0.02):
             for msg in self._rx.drain():
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
 
     profile = None
     if args.vehicle:
-        from bench.profile import load_profile
+        from bench.codec.profile import load_profile
 
         profile = load_profile(args.vehicle)
     dbcs = load_dbcs(args.dbc)
@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:  # not the main thread (tests)
         pass
     try:
-        from bench.frames import BenchCodec
+        from bench.codec.frames import BenchCodec
 
         guard = make_tx_guard(bus, spec, [BenchCodec().frame_id("BENCH_CMD")], args, name="dashboard")
         if feeder is not None:

@@ -8,14 +8,14 @@ import signal
 import sys
 import threading
 
-from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.bus.spec import add_bus_arguments, bus_from_args, parse_bus_spec
 from bench.cli._common import command_parser
-from bench.clock import MonotonicClock
-from bench.ecu.codec import ProtectedDatabase
+from bench.core.clock import MonotonicClock
+from bench.codec.protected import ProtectedDatabase
 from bench.ecu.faults import KINDS, FaultSpec
-from bench.errors import SessionError
-from bench.session import DEFAULT_DBC, ECU_NODE, emulator_class
-from bench.txsafety import add_tx_safety_arguments, make_tx_guard
+from bench.core.errors import SessionError
+from bench.hil.session import DEFAULT_DBC, ECU_NODE, emulator_class
+from bench.bus.txsafety import add_tx_safety_arguments, make_tx_guard
 
 
 def _seconds(text: str) -> float:
@@ -68,7 +68,7 @@ def add_subparser(sub) -> None:
 
 def _from_session(args: argparse.Namespace) -> tuple[ProtectedDatabase, list[FaultSpec]]:
     """Kind, bus and faults of an emulator node of ``--session`` (sets them on ``args``)."""
-    from bench.session import load_session
+    from bench.hil.session import load_session
 
     s = load_session(args.session)
     emus = [n for n in s.nodes.values() if n.kind == "ecu"]

@@ -5,12 +5,12 @@ from __future__ import annotations
 import sys
 import threading
 
-from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.bus.spec import add_bus_arguments, bus_from_args, parse_bus_spec
 from bench.cli._common import add_estimator_arguments, add_node_run_arguments, command_parser, node_clock, stop_on_signals, write_stats_json
 
 
 def add_subparser(sub) -> None:
-    from bench.txsafety import add_tx_safety_arguments
+    from bench.bus.txsafety import add_tx_safety_arguments
 
     p = command_parser(
         sub,
@@ -50,10 +50,10 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.errors import ParameterError
-    from bench.estimator import EstimatorNode, RealtimeEstimator
-    from bench.profile import load_profile
-    from bench.txsafety import make_tx_guard
+    from bench.core.errors import ParameterError
+    from bench.estimator.realtime import EstimatorNode, RealtimeEstimator
+    from bench.codec.profile import load_profile
+    from bench.bus.txsafety import make_tx_guard
 
     if args.order < 1 or args.order > 8:
         raise ParameterError(f"--order must be 1..8 (got {args.order})")

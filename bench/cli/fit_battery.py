@@ -37,10 +37,10 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.forces import forces_from_log
+    from bench.estimator.offline import forces_from_log
     from bench.plant.battery_fit import fit_trace
     from bench.plant.params import load_plant
-    from bench.profile import load_profile
+    from bench.codec.profile import load_profile
 
     profile = load_profile(args.vehicle)
     plant = load_plant(args.plant)

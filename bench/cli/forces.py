@@ -46,10 +46,10 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.errors import ParameterError
-    from bench.forces import drive_stats, forces_from_log, write_csv
-    from bench.profile import load_profile
-    from bench.rls import road_load_batch, run_on_trace
+    from bench.core.errors import ParameterError
+    from bench.estimator.offline import drive_stats, forces_from_log, write_csv
+    from bench.codec.profile import load_profile
+    from bench.estimator.rls import road_load_batch, run_on_trace
 
     recs = [pathlib.Path(r) for r in args.recordings]
     if len(args.vehicle) not in (1, len(recs)):
@@ -107,8 +107,8 @@ def _inertia(args, profile):
     """The profile's inertias with the ones given on the command line in their place."""
     import dataclasses
 
-    from bench.errors import ParameterError
-    from bench.forces import DriveInertia
+    from bench.core.errors import ParameterError
+    from bench.estimator.offline import DriveInertia
 
     given = {}
     for flag, field, v in (("--wheel-inertia", "wheels_kgm2", args.wheel_inertia),
@@ -130,7 +130,7 @@ def _unique_names(recs: list[pathlib.Path]) -> list[str]:
 
 
 def _write(path: str, text: str) -> None:
-    from bench.errors import BenchError
+    from bench.core.errors import BenchError
 
     try:
         pathlib.Path(path).write_text(text + "\n")
@@ -181,8 +181,8 @@ def _print_table(stats, traces) -> None:
 
 def plot(traces, names, path: str) -> None:
     """F_ext (1 s means) and speed over distance for every drive (thesis Fig. 5.1/5.2)."""
-    from bench.errors import BenchError
-    from bench.forces import series_1s
+    from bench.core.errors import BenchError
+    from bench.estimator.offline import series_1s
 
     try:
         import matplotlib

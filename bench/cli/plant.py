@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import threading
 
-from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.bus.spec import add_bus_arguments, bus_from_args, parse_bus_spec
 from bench.cli._common import add_node_run_arguments, command_parser, node_clock, stop_on_signals, write_stats_json
 
 
@@ -36,7 +36,7 @@ def add_subparser(sub) -> None:
                         "external ECUs in the loop (BMS limits / inverter torque; their faults → torque 0)")
     p.add_argument("--node", metavar="NAME", help="with --session: which plant node (default: the only one)")
     add_bus_arguments(p)
-    from bench.txsafety import add_tx_safety_arguments
+    from bench.bus.txsafety import add_tx_safety_arguments
 
     add_tx_safety_arguments(p)
     p.add_argument("--dt", type=float, default=None, metavar="S", help="fixed step [s] (default: the session's step_ms, else 0.01)")
@@ -49,10 +49,10 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.errors import BenchError, ParameterError
+    from bench.core.errors import BenchError, ParameterError
     from bench.plant.params import load_plant, parse_overrides
-    from bench.plant.rtnode import PlantNode
-    from bench.txsafety import make_tx_guard
+    from bench.hil.plant_node import PlantNode
+    from bench.bus.txsafety import make_tx_guard
 
     session = node_cfg = None
     if args.session:
@@ -127,8 +127,8 @@ def _session_node(args):
 
     :raises SessionError: no plant node, several without --node, an unknown or non-plant node.
     """
-    from bench.errors import SessionError
-    from bench.session import load_session
+    from bench.core.errors import SessionError
+    from bench.hil.session import load_session
 
     s = load_session(args.session)
     plants = [n for n in s.nodes.values() if n.kind == "plant"]

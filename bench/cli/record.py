@@ -8,12 +8,12 @@ import pathlib
 import sys
 import threading
 
-from bench.bus import add_bus_arguments, bus_from_args
+from bench.bus.spec import add_bus_arguments, bus_from_args
 from bench.cli._common import command_parser, stop_on_signals
-from bench.errors import ParameterError
-from bench.idfilter import selector_from_args
-from bench.logio import READ_SUFFIXES
-from bench.recorder import record
+from bench.core.errors import ParameterError
+from bench.recording.idfilter import selector_from_args
+from bench.recording.reader import READ_SUFFIXES
+from bench.recording.recorder import record
 
 
 def _size(text: str) -> int:

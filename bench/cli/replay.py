@@ -17,13 +17,13 @@ from typing import Any
 
 import can
 
-from bench.bus import add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.clock import MonotonicClock
+from bench.bus.spec import add_bus_arguments, bus_from_args, parse_bus_spec
+from bench.core.clock import MonotonicClock
 from bench.cli._common import command_parser
-from bench.errors import BenchError, ParameterError, RecordingError
-from bench.idfilter import selector_from_args
-from bench.logio import ReadStats, check_log_path, read_log
-from bench.replay import Replayer, ReplayOptions, ReplayStats, set_realtime, set_timer_slack
+from bench.core.errors import BenchError, ParameterError, RecordingError
+from bench.recording.idfilter import selector_from_args
+from bench.recording.reader import ReadStats, check_log_path, read_log
+from bench.replay.scheduler import Replayer, ReplayOptions, ReplayStats, set_realtime, set_timer_slack
 
 
 #: Recordings up to this size [bytes] are read through once before replay starts, so a bad
@@ -32,7 +32,7 @@ PRECHECK_MAX_BYTES = 32 << 20
 
 
 #: How the sender waits before each deadline, as (spin, fine, hold) windows [µs] (see
-#: bench.clock.MonotonicClock): stop sleeping ``spin`` before the deadline, nap with
+#: bench.core.clock.MonotonicClock): stop sleeping ``spin`` before the deadline, nap with
 #: sleep(0) until ``fine`` before it, spin with sched_yield until ``hold`` before it, and keep
 #: the GIL for the last ``hold``. Chosen per priority from benchmarks/replay_timing.py runs on
 #: the shared 2-core VM (2026-12-15, load 5-8):
@@ -270,7 +270,7 @@ class _BusCommands:
     """
 
     def __init__(self, buses: list[can.BusABC], pause: threading.Event, stop: threading.Event) -> None:
-        from bench.frames import BenchCodec
+        from bench.codec.frames import BenchCodec
 
         self.codec, self.pause, self.stop = BenchCodec(), pause, stop
         self.buses = buses
@@ -292,7 +292,7 @@ class _BusCommands:
         return self
 
     def _loop(self, bus: can.BusABC) -> None:
-        from bench.replay import obey_command
+        from bench.replay.scheduler import obey_command
 
         while not self.stop.is_set():
             try:

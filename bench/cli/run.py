@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from bench.bus import add_bus_arguments
+from bench.bus.spec import add_bus_arguments
 from bench.cli._common import command_parser
 
 
@@ -75,8 +75,8 @@ def _clean(obj):
 def run(args) -> int:
     from rich.console import Console
 
-    from bench.errors import BenchError
-    from bench.run import Run, RunConfig, print_report
+    from bench.core.errors import BenchError
+    from bench.orchestrate.run import Run, RunConfig, print_report
 
     cfg = RunConfig(
         recordings=list(args.recordings), vehicle_path=args.vehicle, plant=args.plant, bus=args.bus, speed=args.speed,

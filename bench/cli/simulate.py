@@ -58,7 +58,7 @@ def _cell_temp_arg(text: str):
 
     :raises ParameterError: anything else.
     """
-    from bench.errors import ParameterError
+    from bench.core.errors import ParameterError
 
     if text in ("auto", "log", "log-mean", "plant"):
         return text
@@ -74,8 +74,8 @@ def run(args) -> int:
     from rich.table import Table
 
     from bench.plant.params import load_plant, parse_overrides
-    from bench.profile import load_profile
-    from bench.simulate import plot, simulate_recording, write_csv, write_json
+    from bench.codec.profile import load_profile
+    from bench.orchestrate.simulate import plot, simulate_recording, write_csv, write_json
 
     profile = load_profile(args.vehicle)
     overrides = parse_overrides(args.sets)

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from bench.cli._common import command_parser
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 
 def add_subparser(sub) -> None:
@@ -75,7 +75,7 @@ def add_subparser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import sweep
+    from bench.orchestrate import sweep
 
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be at least 1")

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from bench.cli._common import command_parser
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 
 def _pos_int(text: str) -> int:

@@ -6,8 +6,8 @@ API for commands that run nodes (``bench run --dashboard``)::
     rc = run_dashboard(
         source,                    # a can.BusABC to listen on (the dashboard adds its own
                                    #   Notifier), or an object with .drain() -> list[can.Message]
-                                   #   (bench.node.RxQueue) that the caller's Notifier feeds
-        profile=profile,           # bench.profile.VehicleProfile or None
+                                   #   (bench.bus.node.RxQueue) that the caller's Notifier feeds
+        profile=profile,           # bench.codec.profile.VehicleProfile or None
         dbcs=[db, ...],            # extra cantools databases
         bitrate=500_000,           # for bus load [bit/s]; data_bitrate= for CAN FD
         listen_only=False,         # True: no key transmits; the keys are shown disabled
@@ -51,7 +51,7 @@ import can
 from rich.console import Console
 from rich.live import Live
 
-from bench.busload import Stuffing
+from bench.bus.load import Stuffing
 from bench.dashboard.model import DashboardModel
 from bench.dashboard.render import render
 
@@ -212,7 +212,7 @@ def run_dashboard(
     """
     if not 1.0 <= refresh_hz <= 60.0:
         raise ValueError(f"refresh rate must be 1–60 Hz, not {refresh_hz}")
-    from bench.node import RxQueue, TxGuard
+    from bench.bus.node import RxQueue, TxGuard
 
     stop = stop_event if stop_event is not None else threading.Event()
     model = DashboardModel(profile=profile, dbs=dbcs, bitrate=bitrate, data_bitrate=data_bitrate, stuffing=stuffing, title=title, bms_soc=bms_soc)

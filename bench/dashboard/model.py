@@ -8,7 +8,7 @@ gives the same snapshot.
 
 What ``feed`` does per frame is small (the bus may carry thousands of frames a second):
 bus-load and rate accounting, keeping the newest frame of each id, and for bench frames
-(``dbc/bench.dbc``) the checksum and alive-counter check of :mod:`bench.frames`. A bench
+(``dbc/bench.dbc``) the checksum and alive-counter check of :mod:`bench.codec.frames`. A bench
 frame with a bad checksum or length is counted and its content discarded. Signals of the
 vehicle's and any extra DBC are decoded lazily: only the newest frame of an id, only when a
 snapshot or a history sample needs it. The logged battery energy (∫ V·I dt) is the one
@@ -24,8 +24,8 @@ from typing import Any, Iterable, Mapping
 
 import can
 
-from bench.busload import BusLoadMeter, Stuffing
-from bench.errors import DatabaseError, DecodeError
+from bench.bus.load import BusLoadMeter, Stuffing
+from bench.core.errors import DatabaseError, DecodeError
 
 #: What FaultFlags bits mean in every BENCH_STATUS_* frame (dbc/bench.dbc).
 FAULT_BITS = {0: "input timeout", 1: "counter", 2: "checksum", 3: "range", 4: "ECU watchdog", 5: "overrun"}
@@ -220,7 +220,7 @@ class DashboardModel:
     :param dbs: cantools databases to decode with (an extra ``--dbc``, an ECU's DBC).
     :param profile: a logged-vehicle profile (``.db``, ``.signals[role]`` with ``.message``,
         ``.signal``) whose roles (speed, soc, batt_current …) feed the "logged" readings.
-    :param bench_codec: :class:`bench.frames.BenchCodec` for the bench's own frames
+    :param bench_codec: :class:`bench.codec.frames.BenchCodec` for the bench's own frames
         (default: one on ``dbc/bench.dbc``); ``False`` to treat the bus as foreign only.
     :param bitrate: nominal bitrate for bus load [bit/s]; ``data_bitrate`` for CAN FD BRS.
     :param stuffing: stuff-bit rule for bus load (default worst case).
@@ -248,7 +248,7 @@ class DashboardModel:
         title: str = "xev-bench",
         bms_soc: str | None = None,
     ) -> None:
-        from bench.frames import BenchCodec, CounterChecker
+        from bench.codec.frames import BenchCodec, CounterChecker
 
         if bench_codec is None:
             bench_codec = BenchCodec()

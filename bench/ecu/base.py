@@ -10,11 +10,11 @@ from typing import Iterable
 
 import can
 
-from bench.clock import Clock
-from bench.ecu.codec import ProtectedDatabase, ProtectedMessage
+from bench.core.clock import Clock
+from bench.codec.protected import ProtectedDatabase, ProtectedMessage
 from bench.ecu.faults import FaultInjector, FaultSpec
-from bench.errors import ParameterError
-from bench.node import PeriodicRunner, RunnerStats, RxQueue, TxGuard
+from bench.core.errors import ParameterError
+from bench.bus.node import PeriodicRunner, RunnerStats, RxQueue, TxGuard
 
 #: DBC node name of the bench side in the ECU databases.
 BENCH_NODE = "BENCH_SESSION"

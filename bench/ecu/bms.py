@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 
 from bench.ecu.base import EcuEmulator
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 INIT, STANDBY, RUN, DERATE, FAULT = range(5)
 

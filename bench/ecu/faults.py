@@ -23,8 +23,8 @@ import dataclasses
 
 import can
 
-from bench.ecu.codec import ProtectedMessage
-from bench.errors import ParameterError
+from bench.codec.protected import ProtectedMessage
+from bench.core.errors import ParameterError
 
 KINDS = ("silence", "stuck_counter", "skip_counter", "bad_checksum", "out_of_range", "delay", "babble")
 

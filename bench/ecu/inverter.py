@@ -15,7 +15,7 @@ import dataclasses
 import math
 
 from bench.ecu.base import EcuEmulator
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 INIT, READY, RUN, DERATE, FAULT = range(5)
 

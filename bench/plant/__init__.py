@@ -8,5 +8,5 @@ component files (:mod:`~bench.plant.tables` for the lookups). Their equations ar
 per step by one function, :func:`bench.plant.kernel.run`, which the stepper
 (:mod:`~bench.plant.model`), the offline simulator (:mod:`~bench.plant.offline`), the batch
 simulator (:mod:`~bench.plant.batch`, numpy), the optional compiled engine
-(:mod:`~bench.plant.accel`, numba) and the real-time node (:mod:`~bench.plant.rtnode`) share.
+(:mod:`~bench.plant.accel`, numba) and the real-time node (:mod:`~bench.hil.plant_node`) share.
 """

@@ -13,7 +13,7 @@ import types
 
 import numpy as np
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant import kernel
 
 _compiled = None

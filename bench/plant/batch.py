@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.offline import _check_inputs, at_cell_temp, temperature_segments
 from bench.plant.params import PlantParams

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
 from bench.plant.tables import Table1D, Table2D
 

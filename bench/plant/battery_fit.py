@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bench.errors import ParameterError, RecordingError
+from bench.core.errors import ParameterError, RecordingError
 from bench.plant.params import SCHEMA, read_yaml
 
 FORMAT = "xev-bench-battery-fit/1"
@@ -65,7 +65,7 @@ class BatteryFit:
     n_samples: int
 
     def overrides(self) -> dict[str, float]:
-        """Plant overrides (``battery.r0_scale`` ...) for :func:`bench.simulate.simulate_recording`."""
+        """Plant overrides (``battery.r0_scale`` ...) for :func:`bench.orchestrate.simulate.simulate_recording`."""
         return {f"battery.{k}": float(getattr(self, k)) for k in FIT_KEYS}
 
     def write(self, path: str | Path) -> None:
@@ -171,7 +171,7 @@ def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -
 
 
 def fit_trace(trace, plant, *, source: str | None = None) -> BatteryFit:
-    """:func:`fit_arrays` on a :class:`bench.forces.ForceTrace` of an electric log.
+    """:func:`fit_arrays` on a :class:`bench.estimator.offline.ForceTrace` of an electric log.
 
     :raises ParameterError: the log lacks battery voltage, current, temperature or SOC.
     """
@@ -185,7 +185,7 @@ def fit_trace(trace, plant, *, source: str | None = None) -> BatteryFit:
     s = s[np.isfinite(s)]
     if s.size == 0:
         raise ParameterError(f"{src}: cannot fit the battery: SOC is NaN throughout")
-    from bench.simulate import CELL_TEMP_VALID_C, held_cell_temp_c
+    from bench.plant.temperature import CELL_TEMP_VALID_C, held_cell_temp_c
 
     temp, _bad = held_cell_temp_c(trace.batt_temp_logged_c)
     if temp is None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
 from bench.plant.tables import Table1D
 

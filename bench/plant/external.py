@@ -1,7 +1,7 @@
 """What external ECUs give the plant for one step (:meth:`bench.plant.model.Plant.step`).
 
 :class:`BatteryLimits` comes from an external BMS, :class:`MotorActuals` from an external
-inverter controller (read off the bus by :mod:`bench.hil`).
+inverter controller (read off the bus by :mod:`bench.hil.adapters`).
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ class Inverter:
 
 
 def _nonneg(t: Table2D, path: str) -> Table2D:
-    from bench.errors import ParameterError
+    from bench.core.errors import ParameterError
 
     if np.any(t.z < 0):
         i, j = (int(k) for k in np.argwhere(t.z < 0)[0])

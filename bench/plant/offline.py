@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.params import PlantParams
 

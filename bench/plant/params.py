@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
 from bench.plant.driver import Driver
@@ -27,7 +27,7 @@ from bench.plant.motor import Inverter, Motor
 from bench.plant.rex import Genset
 from bench.plant.tables import Table1D
 from bench.plant.transmission import Transmission
-from bench.resources import data_dir
+from bench.core.resources import data_dir
 
 FORMAT = "xev-bench-plant/1"
 PLANTS_DIR = data_dir("plants")

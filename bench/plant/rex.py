@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 #: unit suffixes a key may end with (a name without one must be in DIMENSIONLESS)
 UNIT_SUFFIXES = (

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import yaml
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 COMPONENTS_DIR = Path(__file__).resolve().parent.parent.parent / "plants" / "components"
 

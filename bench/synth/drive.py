@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.errors import ParameterError
-from bench.frames import BENCH_DBC_PATH
+from bench.core.errors import ParameterError
+from bench.codec.frames import BENCH_DBC_PATH
 from bench.synth.canwriter import build_frames, filler_frames, write_blf
 from bench.synth.driver import HumanDriver
 from bench.synth.route import get_route

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from bench.errors import ParameterError
+from bench.core.errors import ParameterError
 
 
 @dataclass(frozen=True)

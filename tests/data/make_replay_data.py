@@ -103,7 +103,7 @@ def main() -> None:
     (HERE / "bad_candump.log").write_text("\n".join(log) + "\n")
 
     # written by our recorder from a virtual bus
-    from bench.recorder import Recorder
+    from bench.recording.recorder import Recorder
 
     rec = Recorder(HERE / "recorded_by_bench.blf")
     chan = f"mkdata-{time.time_ns()}"

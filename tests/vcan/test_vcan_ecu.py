@@ -11,14 +11,14 @@ import threading
 import can
 import pytest
 
-from bench.bus import open_bus
-from bench.clock import MonotonicClock
+from bench.bus.spec import open_bus
+from bench.core.clock import MonotonicClock
 from bench.ecu.bms import BmsEmulator
-from bench.ecu.codec import ProtectedDatabase
-from bench.errors import SessionError
-from bench.node import TxRefused
-from bench.session import DEFAULT_DBC
-from bench.txsafety import make_tx_guard
+from bench.codec.protected import ProtectedDatabase
+from bench.core.errors import SessionError
+from bench.bus.node import TxRefused
+from bench.hil.session import DEFAULT_DBC
+from bench.bus.txsafety import make_tx_guard
 
 pytestmark = pytest.mark.vcan
 

@@ -23,7 +23,7 @@ pytestmark = [pytest.mark.vcan, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 
 def test_bench_run_as_processes_on_vcan0_and_a_killed_node(vcan0, root, tmp_path):
-    from bench.frames import BenchCodec
+    from bench.codec.frames import BenchCodec
 
     codec = BenchCodec()
     rec = tmp_path / "run.blf"

@@ -1,0 +1,201 @@
+"""What every real-time node shares: receive queue, guarded transmit, fixed-rate loop.
+
+* :class:`RxQueue` is a ``can.Listener`` that only enqueues (python-can's Notifier
+  thread calls it); the node's step drains it at its own rate.
+* :class:`TxGuard` is the only way a node transmits: it refuses, in code, any frame
+  whose id is not in the node's allow-list, and everything when listen-only.
+* :class:`PeriodicRunner` calls ``step(t)`` at ``t0 + k·period`` on an injected
+  :class:`~bench.core.clock.Clock` (absolute deadlines, so no drift) and measures lateness
+  and compute time in constant memory. After a short stall (GC, the GIL, the OS) it
+  catches up, running the overdue ticks back to back, so a plant's simulated time
+  stays equal to the clock's; after a stall longer than ``max_catch_up_s`` it skips
+  the overdue ticks instead (counted as deadline misses).
+* :func:`check_ids_free` listens before a node first transmits on a bus that is
+  not virtual, and refuses to start if another node already sends an id we own.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import threading
+from typing import Callable, Iterable
+
+import can
+
+from bench.core.clock import Clock
+from bench.core.errors import SessionError
+from bench.core.stats import Histogram
+
+
+class RxQueue(can.Listener):
+    """A listener that only enqueues frames (bounded; overflow is counted, oldest dropped).
+
+    :param maxlen: frames kept before the oldest is dropped (and counted in :attr:`overflows`).
+    """
+
+    def __init__(self, maxlen: int = 100_000) -> None:
+        self._q: collections.deque[can.Message] = collections.deque(maxlen=maxlen)
+        self._maxlen = maxlen
+        self.received = 0
+        self.overflows = 0
+        self.errors: list[Exception] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if len(self._q) == self._maxlen:
+            self.overflows += 1
+        self._q.append(msg)
+        self.received += 1
+
+    def on_error(self, exc: Exception) -> None:
+        # the Notifier's thread hit a bus error (e.g. the bus went away); the node reports it
+        self.errors.append(exc)
+
+    def drain(self) -> list[can.Message]:
+        """All frames received since the last drain, oldest first."""
+        out = []
+        q = self._q
+        while q:
+            out.append(q.popleft())
+        return out
+
+    def __len__(self) -> int:
+        return len(self._q)
+
+
+class TxRefused(SessionError):
+    """A node tried to send a frame its session does not assign to it."""
+
+
+class TxGuard:
+    """Transmit through the allow-list only.
+
+    :param bus: the bus to send on.
+    :param allowed_ids: arbitration ids this node may send.
+    :param listen_only: refuse every frame (a live car: nothing is ever sent).
+    :param name: node name used in messages.
+    """
+
+    def __init__(self, bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool = False, name: str = "node") -> None:
+        self.bus = bus
+        self.allowed = frozenset(int(i) for i in allowed_ids)
+        self.listen_only = listen_only
+        self.name = name
+        self.sent = 0
+        self.refused = 0
+        self.failed = 0
+
+    def send(self, msg: can.Message, timeout: float | None = 0.01) -> bool:
+        """Send ``msg``; returns False when the bus could not take it (counted in :attr:`failed`).
+
+        :raises TxRefused: the id is not in the allow-list, or the guard is listen-only.
+        """
+        if self.listen_only:
+            self.refused += 1
+            raise TxRefused(f"{self.name}: listen-only, refusing to send 0x{msg.arbitration_id:X}")
+        if msg.arbitration_id not in self.allowed:
+            self.refused += 1
+            raise TxRefused(f"{self.name}: id 0x{msg.arbitration_id:X} is not in this node's transmit allow-list")
+        try:
+            self.bus.send(msg, timeout=timeout)
+        except can.CanOperationError:
+            self.failed += 1
+            return False
+        self.sent += 1
+        return True
+
+
+def check_ids_free(bus: can.BusABC, ids: Iterable[int], listen_s: float, *, name: str = "node") -> None:
+    """Listen for ``listen_s`` seconds and raise if any of ``ids`` is already on the bus.
+
+    :raises SessionError: another node owns one of the ids (the message lists them in hex).
+    """
+    wanted = frozenset(ids)
+    seen: set[int] = set()
+    import time
+
+    end = time.monotonic() + listen_s
+    while True:
+        left = end - time.monotonic()
+        if left <= 0:
+            break
+        msg = bus.recv(timeout=left)
+        if msg is not None and not msg.is_error_frame and msg.arbitration_id in wanted:
+            seen.add(msg.arbitration_id)
+    if seen:
+        ids_hex = ", ".join(f"0x{i:X}" for i in sorted(seen))
+        raise SessionError(f"{name}: refusing to transmit: id(s) {ids_hex} already on the bus (another node owns them)")
+
+
+@dataclasses.dataclass
+class RunnerStats:
+    """What a :class:`PeriodicRunner` measured: lateness and compute time [µs], misses."""
+
+    period_s: float
+    steps: int = 0
+    late_steps: int = 0
+    missed_deadlines: int = 0
+    lateness: Histogram = dataclasses.field(default_factory=Histogram)
+    compute: Histogram = dataclasses.field(default_factory=Histogram)
+
+    def summary(self) -> dict[str, float]:
+        out: dict[str, float] = {"steps": self.steps, "late_steps": self.late_steps, "missed_deadlines": self.missed_deadlines}
+        out.update(self.lateness.summary("lateness_us_"))
+        out.update(self.compute.summary("compute_us_"))
+        out.pop("lateness_us_count")
+        out.pop("compute_us_count")
+        return out
+
+
+class PeriodicRunner:
+    """Call ``step(t)`` every ``period_s`` against absolute deadlines on ``clock``.
+
+    A step that starts more than ``late_s`` after its deadline counts as late (default:
+    a tenth of the period). Ticks that are overdue after a step are run back to back
+    (each late) while the backlog is at most ``max_catch_up_s``; a larger backlog is
+    skipped and counted in ``missed_deadlines`` (``max_catch_up_s=0``: always skip).
+    ``step`` receives the deadline it serves, so simulated time stays on the grid.
+    """
+
+    def __init__(self, period_s: float, clock: Clock, *, late_s: float | None = None,
+                 max_catch_up_s: float = 0.5) -> None:
+        if not period_s > 0:
+            raise ValueError("period_s must be > 0")
+        if max_catch_up_s < 0:
+            raise ValueError("max_catch_up_s must be >= 0")
+        self.period_s = float(period_s)
+        self.clock = clock
+        self.late_s = self.period_s / 10 if late_s is None else late_s
+        self.max_catch_up_s = float(max_catch_up_s)
+        self.stats = RunnerStats(self.period_s)
+
+    def run(
+        self,
+        step: Callable[[float], object],
+        stop: threading.Event | None = None,
+        *,
+        max_steps: int | None = None,
+        t0: float | None = None,
+    ) -> RunnerStats:
+        """Run until ``stop`` is set or ``max_steps`` steps were made; returns the stats."""
+        clock, period, st = self.clock, self.period_s, self.stats
+        start = clock.now() if t0 is None else t0
+        k = 0
+        while (stop is None or not stop.is_set()) and (max_steps is None or st.steps < max_steps):
+            deadline = start + k * period
+            clock.sleep_until(deadline)
+            began = clock.now()
+            lateness = began - deadline
+            st.lateness.add_s(lateness)
+            if lateness > self.late_s:
+                st.late_steps += 1
+            step(deadline)
+            ended = clock.now()
+            st.compute.add_s(ended - began)
+            st.steps += 1
+            k += 1
+            behind = int((ended - start) / period) - k  # ticks whose deadline is a period past
+            if behind >= 1 and behind * period > self.max_catch_up_s:
+                st.missed_deadlines += behind
+                k += behind
+        return st

@@ -1,0 +1,157 @@
+"""Opening buses from one spec, the same for every command.
+
+A bus spec is one of:
+
+* ``vcan0``, ``can0``, ``slcan0`` … — a SocketCAN network interface (no colon);
+* ``virtual:NAME`` — python-can's in-process virtual bus ``NAME``;
+* ``INTERFACE:CHANNEL`` — any python-can interface (``pcan:PCAN_USBBUS1``,
+  ``kvaser:0``, ``vector:0``, ``slcan:/dev/ttyACM0``, ``gs_usb:0``,
+  ``socketcand:127.0.0.1:29536`` …); the channel is everything after the first colon.
+
+With no spec at all, python-can's own configuration decides (the ``can.rc`` dict,
+``~/.canrc``, ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_BITRATE``), so users keep
+the set-up they already have. An unknown interface or a device that cannot be
+opened raises :class:`~bench.core.errors.BusError` (one line, exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any
+
+import can
+
+from bench.core.errors import BusError
+
+#: Interfaces that never reach a wire: safe to transmit on without --allow-tx.
+SIMULATED_INTERFACES = frozenset({"virtual"})
+
+
+@dataclasses.dataclass(frozen=True)
+class BusSpec:
+    """A parsed bus spec: python-can interface name, channel and extra kwargs."""
+
+    interface: str
+    channel: str
+    kwargs: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def is_virtual(self) -> bool:
+        """True for python-can's in-process virtual bus."""
+        return self.interface in SIMULATED_INTERFACES
+
+    @property
+    def is_vcan(self) -> bool:
+        """True for a SocketCAN virtual device (``vcan*``): a kernel bus with no wire."""
+        return self.interface == "socketcan" and self.channel.startswith("vcan")
+
+    @property
+    def is_real(self) -> bool:
+        """True when frames sent here may reach physical ECUs."""
+        return not (self.is_virtual or self.is_vcan)
+
+    def __str__(self) -> str:
+        if self.interface == "socketcan":
+            return self.channel
+        return f"{self.interface}:{self.channel}"
+
+
+def parse_bus_spec(spec: str | None) -> BusSpec:
+    """Parse ``spec`` into a :class:`BusSpec`; ``None`` reads python-can's configuration.
+
+    :raises BusError: the interface is unknown or no bus is configured.
+    """
+    if spec is None or spec == "":
+        try:
+            cfg = dict(can.util.load_config())
+        except (can.CanInterfaceNotImplementedError, ValueError) as exc:
+            raise BusError(f"no usable bus in python-can's configuration (can.rc, CAN_INTERFACE, ~/.canrc): {exc}") from None
+        interface = cfg.pop("interface", None)
+        channel = cfg.pop("channel", None)
+        if not interface or channel is None:
+            raise BusError(
+                "no bus given: pass --bus SPEC (e.g. vcan0, virtual:demo, pcan:PCAN_USBBUS1) "
+                "or configure python-can (can.rc, CAN_INTERFACE and CAN_CHANNEL, ~/.canrc)"
+            )
+        extra = tuple(sorted((k, v) for k, v in cfg.items() if k in ("bitrate", "fd", "data_bitrate")))
+        return _checked(BusSpec(str(interface), str(channel), extra))
+    spec = spec.strip()
+    if ":" not in spec:
+        return BusSpec("socketcan", spec)
+    interface, channel = spec.split(":", 1)
+    interface = interface.strip().lower()
+    if not channel:
+        raise BusError(f"bus spec {spec!r}: no channel after '{interface}:'")
+    return _checked(BusSpec(interface, channel))
+
+
+def _checked(bs: BusSpec) -> BusSpec:
+    if bs.interface not in can.interfaces.VALID_INTERFACES:
+        known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
+        raise BusError(f"unknown CAN interface {bs.interface!r} (python-can knows: {known})")
+    return bs
+
+
+def open_bus(
+    spec: str | BusSpec | None,
+    *,
+    bitrate: int | None = None,
+    fd: bool = False,
+    data_bitrate: int | None = None,
+    receive_own_messages: bool = False,
+    **kwargs: Any,
+) -> can.BusABC:
+    """Open the bus named by ``spec`` (see module docstring).
+
+    :param bitrate: nominal bitrate [bit/s]; ignored by virtual and SocketCAN buses
+        (a SocketCAN device's bitrate is set with ``ip link``).
+    :param fd: open for CAN FD.
+    :param data_bitrate: CAN FD data-phase bitrate [bit/s].
+    :raises BusError: unknown interface, missing device, driver not installed.
+    """
+    bs = spec if isinstance(spec, BusSpec) else parse_bus_spec(spec)
+    config: dict[str, Any] = dict(bs.kwargs)
+    config.update(kwargs)
+    if bitrate is not None and bs.interface not in ("virtual", "socketcan"):
+        config["bitrate"] = bitrate
+    if fd:
+        config["fd"] = True
+        if data_bitrate is not None and bs.interface not in ("virtual", "socketcan"):
+            config["data_bitrate"] = data_bitrate
+    if receive_own_messages:
+        config["receive_own_messages"] = True
+    try:
+        return can.Bus(interface=bs.interface, channel=bs.channel, **config)
+    except (can.CanError, OSError, ImportError, ValueError, TypeError) as exc:
+        reason = str(exc).strip() or type(exc).__name__
+        hint = ""
+        if bs.interface == "socketcan":
+            hint = f" (is the device up? e.g. 'sudo modprobe vcan && sudo ip link add {bs.channel} type vcan && sudo ip link set {bs.channel} up')"
+        raise BusError(f"cannot open bus {bs}: {reason}{hint}") from None
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help_suffix: str = "") -> None:
+    """Add ``--bus``, ``--bitrate``, ``--fd`` and ``--data-bitrate`` to ``parser``."""
+    g = parser.add_argument_group("bus")
+    g.add_argument(
+        "--bus",
+        metavar="SPEC",
+        required=required,
+        help="vcan0/can0 (SocketCAN), virtual:NAME, or INTERFACE:CHANNEL (pcan:PCAN_USBBUS1, kvaser:0, "
+        "slcan:/dev/ttyACM0 ...); default: python-can's can.rc / CAN_INTERFACE + CAN_CHANNEL" + help_suffix,
+    )
+    g.add_argument("--bitrate", type=int, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
+    g.add_argument("--fd", action="store_true", help="open the bus for CAN FD")
+    g.add_argument("--data-bitrate", type=int, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
+
+
+def bus_from_args(args: argparse.Namespace, spec: str | None = None, **kwargs: Any) -> can.BusABC:
+    """Open the bus the parsed ``--bus``/``--bitrate``/``--fd`` flags name (or ``spec``)."""
+    return open_bus(
+        spec if spec is not None else args.bus,
+        bitrate=args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        **kwargs,
+    )

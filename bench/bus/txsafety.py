@@ -1,0 +1,111 @@
+"""Transmit safety for every node command: ``--allow-tx``, ``--listen-only``, ``--listen-before-tx``.
+
+:func:`add_tx_safety_arguments` adds the flags; :func:`make_tx_guard` turns them into the
+node's :class:`~bench.bus.node.TxGuard`:
+
+* ``--listen-only``: nothing is ever sent. The guard refuses every frame, and the bus
+  object itself is sealed (its ``send`` and ``send_periodic`` raise), so not even code that
+  bypasses the guard can transmit.
+* otherwise the bus is sealed to the allow-list: any id not assigned to the node is
+  refused in code, whether sent through the guard or not.
+* a real interface (not ``vcan*``, not ``virtual``) needs ``--allow-tx`` to transmit at all.
+* on any bus that is not virtual, before the first frame the node listens for
+  ``--listen-before-tx`` seconds (default 1) and refuses to start if an id it would send is
+  already on the bus (another node owns it). Call this before starting a ``can.Notifier``
+  on the bus (the check reads the bus itself).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Iterable
+
+import can
+
+from bench.bus.spec import BusSpec, parse_bus_spec
+from bench.core.errors import SessionError
+from bench.bus.node import TxGuard, TxRefused, check_ids_free
+
+DEFAULT_LISTEN_S = 1.0
+
+
+def add_tx_safety_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--allow-tx``, ``--listen-only`` and ``--listen-before-tx S`` to ``parser``."""
+    g = parser.add_argument_group("transmit safety")
+    m = g.add_mutually_exclusive_group()
+    m.add_argument("--allow-tx", action="store_true",
+                   help="allow transmitting on a real interface (anything but vcan* and virtual:)")
+    m.add_argument("--listen-only", action="store_true",
+                   help="never transmit anything (e.g. dashboard or estimator on a live car)")
+    # default None: a session file's listen_before_tx_s applies unless the flag is given
+    g.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
+                   help="on a bus that is not virtual, listen this long before transmitting and refuse "
+                        "to start if an id this node sends is already there (default: the session's "
+                        f"listen_before_tx_s, else {DEFAULT_LISTEN_S:g} s; 0 = off)")
+
+
+def seal_bus(bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool, name: str = "node") -> None:
+    """Make ``bus.send`` refuse every id outside ``allowed_ids`` (every id when ``listen_only``).
+
+    The check sits on the bus object, so it holds for any caller. Refusals raise
+    :class:`~bench.bus.node.TxRefused`; ``send_periodic`` is refused outright (kernel-side
+    periodic tasks, e.g. SocketCAN BCM, would bypass ``send``).
+    """
+    allowed = frozenset(int(i) for i in allowed_ids)
+    inner = bus.send
+
+    def send(msg: can.Message, timeout: float | None = None) -> None:
+        if listen_only:
+            raise TxRefused(f"{name}: listen-only, refusing to send 0x{msg.arbitration_id:X}")
+        if msg.arbitration_id not in allowed:
+            raise TxRefused(f"{name}: id 0x{msg.arbitration_id:X} is not in this node's transmit allow-list")
+        inner(msg, timeout)
+
+    def send_periodic(*_a, **_k):
+        raise TxRefused(f"{name}: periodic send tasks are not allowed (they bypass the transmit allow-list)")
+
+    bus.send = send  # type: ignore[method-assign]
+    bus.send_periodic = send_periodic  # type: ignore[method-assign]
+
+
+def make_tx_guard(
+    bus: can.BusABC,
+    spec: BusSpec | str | None,
+    allowed_ids: Iterable[int],
+    args: argparse.Namespace,
+    *,
+    name: str = "node",
+) -> TxGuard:
+    """The node's transmit guard as the safety flags in ``args`` say (see module docstring).
+
+    :param spec: the bus's spec (decides virtual / vcan / real).
+    :param allowed_ids: ids the node's session assigns to it.
+    :raises SessionError: a real interface without ``--allow-tx``, a negative listen time,
+        or another node already sends one of ``allowed_ids``.
+    """
+    bs = spec if isinstance(spec, BusSpec) else parse_bus_spec(spec)
+    ids = frozenset(int(i) for i in allowed_ids)
+    listen_only = bool(getattr(args, "listen_only", False))
+    allow_tx = bool(getattr(args, "allow_tx", False))
+    listen_s = getattr(args, "listen_before_tx", DEFAULT_LISTEN_S)
+    listen_s = DEFAULT_LISTEN_S if listen_s is None else float(listen_s)
+    if not listen_s >= 0:
+        raise SessionError(f"{name}: --listen-before-tx must be >= 0 s, got {listen_s}")
+    if listen_only:
+        seal_bus(bus, (), listen_only=True, name=name)
+        return TxGuard(bus, (), listen_only=True, name=name)
+    if bs.is_real and ids and not allow_tx:
+        raise SessionError(
+            f"{name}: refusing to transmit on real interface {bs} without --allow-tx "
+            f"(it would send {len(ids)} id(s): {_hex(ids)}); use --listen-only to only listen"
+        )
+    if not bs.is_virtual and ids and listen_s > 0:
+        check_ids_free(bus, ids, listen_s, name=name)
+    seal_bus(bus, ids, listen_only=False, name=name)
+    return TxGuard(bus, ids, name=name)
+
+
+def _hex(ids: Iterable[int], limit: int = 8) -> str:
+    s = sorted(ids)
+    text = ", ".join(f"0x{i:X}" for i in s[:limit])
+    return text + (f" … (+{len(s) - limit})" if len(s) > limit else "")

@@ -1,0 +1,316 @@
+"""Decoding a vehicle profile's signals from CAN frames, per frame and in bulk.
+
+cantools decodes a whole message in ≈ 30 µs; the estimator needs three or four
+signals out of each frame, thousands of times a second. So a :class:`FrameDecoder`
+compiles, once at load, a shift/mask/scale/offset record for every signal a
+profile names (Intel and Motorola byte order, signed and unsigned), grouped by
+frame id: decoding a frame is one ``int.from_bytes`` and a few integer operations
+(≈ 2 µs). Messages cantools must handle itself (multiplexed, float signals,
+payloads over 8 bytes) fall back to ``Message.decode``; the results are the same
+(tests compare both on random payloads).
+
+:func:`decode_log` is the offline path: it stores each wanted frame's payload once
+and decodes every signal of a frame id with vectorised numpy over all its frames,
+returning a :class:`SignalSeries` (timestamps [s], values in the DBC's units) per role.
+
+Bad frames are never fatal at run time and never pass a value on (opendbc's
+policy): a payload whose length differs from the DBC's is counted in
+``wrong_length`` and dropped; a value that is NaN, or outside the DBC's
+[minimum, maximum] (OEM DBCs mark "not available" with all-ones raw values), is
+counted in ``bad_value`` and dropped for that signal only; frames of ids the
+profile does not use are counted in ``ignored``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, Iterable, Mapping
+
+import can
+import numpy as np
+
+from bench.core.errors import ProfileError
+
+__all__ = ["FieldSpec", "FrameDecoder", "DecodeStats", "SignalSeries", "decode_log"]
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """One signal compiled for fast extraction from a frame of ``length_bytes`` bytes.
+
+    ``shift`` is the position of the signal's least significant bit in the payload read
+    as one integer (little-endian integer for Intel signals, big-endian for Motorola).
+    """
+
+    role: str
+    frame_id: int
+    message: str
+    signal: str
+    length_bytes: int
+    big_endian: bool
+    shift: int
+    bits: int
+    signed: bool
+    scale: float
+    offset: float
+    minimum: float
+    maximum: float
+
+
+def _compile_signal(role: str, frame_id: int, message, sig) -> FieldSpec:
+    length_bytes = int(message.length)
+    if sig.byte_order == "little_endian":
+        big, shift = False, int(sig.start)
+    else:
+        # DBC Motorola start bit is the MSB in "sawtooth" numbering; convert to the bit
+        # position counted from the MSB of the payload read as a big-endian integer.
+        msb_be = 8 * (sig.start // 8) + (7 - sig.start % 8)
+        lsb_be = msb_be + sig.length - 1
+        big, shift = True, 8 * length_bytes - 1 - lsb_be
+    if shift < 0 or shift + sig.length > 8 * length_bytes:
+        raise ProfileError(f"signal {message.name}.{sig.name} does not fit in its {length_bytes}-byte message")
+    lo = -math.inf if sig.minimum is None else float(sig.minimum)
+    hi = math.inf if sig.maximum is None else float(sig.maximum)
+    return FieldSpec(role, frame_id, message.name, sig.name, length_bytes, big, shift, int(sig.length),
+                     bool(sig.is_signed), float(sig.scale), float(sig.offset), lo, hi)
+
+
+@dataclasses.dataclass
+class DecodeStats:
+    """Counts of what the decoder saw (all per frame, except ``bad_value`` per signal)."""
+
+    decoded: int = 0
+    ignored: int = 0
+    wrong_length: int = 0
+    bad_value: int = 0
+    wrong_length_by_id: dict[int, int] = dataclasses.field(default_factory=dict)
+    bad_value_by_role: dict[str, int] = dataclasses.field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "decoded": self.decoded,
+            "ignored": self.ignored,
+            "wrong_length": self.wrong_length,
+            "bad_value": self.bad_value,
+            "wrong_length_by_id": {f"0x{k:X}": v for k, v in sorted(self.wrong_length_by_id.items())},
+            "bad_value_by_role": dict(sorted(self.bad_value_by_role.items())),
+        }
+
+
+def _refs_of(profile_or_refs) -> tuple[object, Mapping[str, object]]:
+    if hasattr(profile_or_refs, "signals") and hasattr(profile_or_refs, "db"):
+        return profile_or_refs.db, profile_or_refs.signals
+    raise TypeError("FrameDecoder needs a VehicleProfile (with .db and .signals)")
+
+
+class FrameDecoder:
+    """Decode the profile's signals (by role) from frames; compiled once at construction.
+
+    :param profile: a :class:`bench.codec.profile.VehicleProfile` (``.db`` cantools database,
+        ``.signals`` role → SignalRef with ``message``, ``signal``, ``frame_id``).
+    :param roles: decode only these roles (default: all the profile names).
+    :raises ProfileError: a role's message or signal is not in the database.
+    """
+
+    def __init__(self, profile, roles: Iterable[str] | None = None) -> None:
+        db, refs = _refs_of(profile)
+        wanted = list(refs) if roles is None else [r for r in roles if r in refs]
+        self.stats = DecodeStats()
+        self.fields: dict[int, list[FieldSpec]] = {}
+        self.fallback: dict[int, list[tuple[str, str, float, float]]] = {}
+        self._messages: dict[int, object] = {}
+        self._fast: dict[int, Callable[[bytes], list[tuple[str, float]]]] = {}
+        for role in wanted:
+            ref = refs[role]
+            try:
+                message = db.get_message_by_name(ref.message)
+                sig = message.get_signal_by_name(ref.signal)
+            except KeyError:
+                raise ProfileError(f"role {role!r}: {ref.message}.{ref.signal} is not in the database") from None
+            fid = int(message.frame_id)
+            self._messages[fid] = message
+            if message.is_multiplexed() or sig.is_float or message.length > 8 or sig.conversion.is_float:
+                lo = -math.inf if sig.minimum is None else float(sig.minimum)
+                hi = math.inf if sig.maximum is None else float(sig.maximum)
+                self.fallback.setdefault(fid, []).append((role, sig.name, lo, hi))
+            else:
+                self.fields.setdefault(fid, []).append(_compile_signal(role, fid, message, sig))
+        for fid, specs in self.fields.items():
+            self._fast[fid] = _make_fast(specs)
+        self.frame_ids = frozenset(self._messages)
+        self.length_by_id = {fid: int(m.length) for fid, m in self._messages.items()}
+
+    def decode(self, msg: can.Message) -> list[tuple[str, float]]:
+        """The (role, value) pairs in ``msg`` (DBC units); [] for unused ids or bad frames."""
+        fid = msg.arbitration_id
+        want_len = self.length_by_id.get(fid)
+        if want_len is None or msg.is_error_frame or msg.is_remote_frame:
+            self.stats.ignored += 1
+            return []
+        data = msg.data
+        if len(data) != want_len:
+            st = self.stats
+            st.wrong_length += 1
+            st.wrong_length_by_id[fid] = st.wrong_length_by_id.get(fid, 0) + 1
+            return []
+        out: list[tuple[str, float]] = []
+        fast = self._fast.get(fid)
+        if fast is not None:
+            out = fast(bytes(data))
+        if fid in self.fallback:
+            out = out + self._decode_fallback(fid, bytes(data))
+        self.stats.decoded += 1
+        n_bad = self._bad_count(fid) - len(out)
+        if n_bad:
+            self._count_bad(fid, out)
+        return out
+
+    def _bad_count(self, fid: int) -> int:
+        return len(self.fields.get(fid, ())) + len(self.fallback.get(fid, ()))
+
+    def _count_bad(self, fid: int, out: list[tuple[str, float]]) -> None:
+        got = {r for r, _ in out}
+        st = self.stats
+        for role in [f.role for f in self.fields.get(fid, ())] + [r for r, *_ in self.fallback.get(fid, ())]:
+            if role not in got:
+                st.bad_value += 1
+                st.bad_value_by_role[role] = st.bad_value_by_role.get(role, 0) + 1
+
+    def _decode_fallback(self, fid: int, data: bytes) -> list[tuple[str, float]]:
+        try:
+            values = self._messages[fid].decode(data, decode_choices=False, scaling=True, allow_truncated=True)
+        except Exception:  # cantools raises several types for garbage; the frame is just bad
+            return []
+        out = []
+        for role, name, lo, hi in self.fallback[fid]:
+            v = values.get(name)
+            if v is None:
+                continue
+            v = float(v)
+            if v == v and lo <= v <= hi:
+                out.append((role, v))
+        return out
+
+
+def _make_fast(specs: list[FieldSpec]) -> Callable[[bytes], list[tuple[str, float]]]:
+    """A closure decoding all ``specs`` (same frame id) from a payload of the right length."""
+    items = []
+    for s in specs:
+        mask = (1 << s.bits) - 1
+        sign_bit = 1 << (s.bits - 1) if s.signed else 0
+        full = 1 << s.bits
+        items.append((s.role, s.big_endian, s.shift, mask, sign_bit, full, s.scale, s.offset, s.minimum, s.maximum))
+    need_little = any(not it[1] for it in items)
+    need_big = any(it[1] for it in items)
+    from_bytes = int.from_bytes
+
+    def fast(data: bytes) -> list[tuple[str, float]]:
+        little = from_bytes(data, "little") if need_little else 0
+        big = from_bytes(data, "big") if need_big else 0
+        out = []
+        for role, is_big, shift, mask, sign_bit, full, scale, offset, lo, hi in items:
+            raw = ((big if is_big else little) >> shift) & mask
+            if sign_bit and raw & sign_bit:
+                raw -= full
+            v = raw * scale + offset
+            if lo <= v <= hi:
+                out.append((role, v))
+        return out
+
+    return fast
+
+
+@dataclasses.dataclass
+class SignalSeries:
+    """One role's decoded samples: receive timestamps [s] and values [DBC unit]."""
+
+    role: str
+    t_s: np.ndarray
+    values: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+def decode_log(frames: Iterable[can.Message], decoder: FrameDecoder) -> dict[str, SignalSeries]:
+    """Decode every frame of a log into a :class:`SignalSeries` per role (vectorised).
+
+    Frames are grouped by id as they stream past (payload bytes kept, nothing decoded
+    per frame); each id's signals are then extracted with numpy. Counts go to
+    ``decoder.stats``. Samples come out sorted by time.
+    """
+    st = decoder.stats
+    lengths = decoder.length_by_id
+    t_by_id: dict[int, list[float]] = {fid: [] for fid in lengths}
+    d_by_id: dict[int, list[bytes]] = {fid: [] for fid in lengths}
+    for msg in frames:
+        fid = msg.arbitration_id
+        want = lengths.get(fid)
+        if want is None or msg.is_error_frame or msg.is_remote_frame:
+            st.ignored += 1
+            continue
+        data = msg.data
+        if len(data) != want:
+            st.wrong_length += 1
+            st.wrong_length_by_id[fid] = st.wrong_length_by_id.get(fid, 0) + 1
+            continue
+        t_by_id[fid].append(msg.timestamp)
+        d_by_id[fid].append(bytes(data))
+    st.decoded += sum(len(v) for v in t_by_id.values())
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for fid, ts in t_by_id.items():
+        if not ts:
+            continue
+        t = np.asarray(ts, dtype=np.float64)
+        L = lengths[fid]
+        for spec in decoder.fields.get(fid, ()):
+            v = _vector_extract(d_by_id[fid], L, spec)
+            ok = (v >= spec.minimum) & (v <= spec.maximum)
+            _count_bad_vec(st, spec.role, ok)
+            parts.setdefault(spec.role, []).append((t[ok], v[ok]))
+        for role, name, lo, hi in decoder.fallback.get(fid, ()):
+            vals = np.full(len(ts), np.nan)
+            message = decoder._messages[fid]
+            for i, data in enumerate(d_by_id[fid]):
+                try:
+                    x = message.decode(data, decode_choices=False, scaling=True, allow_truncated=True).get(name)
+                except Exception:
+                    x = None
+                if x is not None:
+                    vals[i] = float(x)
+            ok = np.isfinite(vals) & (vals >= lo) & (vals <= hi)
+            _count_bad_vec(st, role, ok)
+            parts.setdefault(role, []).append((t[ok], vals[ok]))
+    out: dict[str, SignalSeries] = {}
+    for role, chunks in parts.items():
+        t = np.concatenate([c[0] for c in chunks])
+        v = np.concatenate([c[1] for c in chunks])
+        order = np.argsort(t, kind="stable")
+        out[role] = SignalSeries(role, t[order], v[order])
+    return out
+
+
+def _count_bad_vec(st: DecodeStats, role: str, ok: np.ndarray) -> None:
+    n_bad = int(ok.size - np.count_nonzero(ok))
+    if n_bad:
+        st.bad_value += n_bad
+        st.bad_value_by_role[role] = st.bad_value_by_role.get(role, 0) + n_bad
+
+
+def _vector_extract(payloads: list[bytes], length: int, spec: FieldSpec) -> np.ndarray:
+    """Physical values of ``spec`` from equal-length payloads (≤ 8 bytes) [DBC unit]."""
+    buf = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, length)
+    padded = np.zeros((buf.shape[0], 8), dtype=np.uint8)
+    if spec.big_endian:
+        padded[:, 8 - length:] = buf  # right-aligned: the payload is the low bytes of a big-endian u64
+        word = padded.view(">u8").reshape(-1).astype(np.uint64)
+    else:
+        padded[:, :length] = buf
+        word = padded.view("<u8").reshape(-1).astype(np.uint64)
+    raw = (word >> np.uint64(spec.shift)) & np.uint64((1 << spec.bits) - 1)
+    if spec.signed:
+        raw_i = raw.astype(np.int64)
+        raw_i = np.where(raw_i >= (1 << (spec.bits - 1)), raw_i - (1 << spec.bits), raw_i)
+        return raw_i.astype(np.float64) * spec.scale + spec.offset
+    return raw.astype(np.float64) * spec.scale + spec.offset

@@ -1,0 +1,386 @@
+"""Logged-vehicle profiles: which DBC signal is which, and the constants the estimator needs.
+
+A profile is a YAML file next to its DBC (``dbc/c30_electric.yaml``); a user with
+their own car writes one profile and one DBC and nothing else. Schema
+(``format: xev-bench-profile/1``; every key checked once, unknown keys rejected)::
+
+    format: xev-bench-profile/1
+    name: Volvo C30 Electric (thesis logs N, S)
+    kind: electric                 # electric | diesel
+    dbc: c30_electric.dbc          # relative to this file
+    mass_kg: 1890                  # as logged: car + driver + logger
+    wheel_radius_m: 0.3067
+    brake_c_nm_per_bar: 65.0       # total brake torque per bar of master-cylinder pressure (4.6)
+    gear_ratio: 9.3                # electric: fixed reduction (4.9), required
+    trans_eff: 0.965               # electric: required; diesel: optional
+    gear_ratios: [3.727, ...]      # diesel: optional (no gear signal; used to estimate the gear)
+    final_drive: 3.611             # diesel: optional
+    signals:                       # role: MESSAGE.SIGNAL, or {message:, signal:, cycle_ms:}
+      speed: ABS_VehSpd.VehSpd
+    # optional properties of the logged car the torque signals do not contain:
+    brake_pushout_bar: 0.3         # master-cylinder pressure below which the brakes give no torque
+    driveline_drag:                # drag torque at the wheels downstream of the torque signal [Nm]
+      wheel_speed_radps: [0, 10, ...]   # vs wheel speed (from a spin-down test / the manufacturer)
+      torque_nm: [0.0, 1.01, ...]
+    gearbox_drag:                  # diesel: gearbox spin loss at its input shaft [Nm], while a gear is in
+      input_speed_radps: [0, 500]
+      torque_nm: [0.5, 1.5]
+    trans_eff_curve:               # electric: reduction efficiency vs wheel speed (overrides trans_eff)
+      wheel_speed_radps: [0, 10, ...]
+      efficiency: [0.912, 0.954, ...]
+    torque_gain: 1.0               # calibration of the torque signal(s): signal = gain × true (a dyno,
+                                   # or `bench fit-gain` over the car's logs); given, no self-calibration
+    inertia_kgm2:                  # rotating inertias of the logged car [kg·m²] (default: none, the thesis)
+      wheels: 3.6                  # all wheels with tyres: + J/r² on the mass
+      drive: 0.041                 # electric: rotor + reduction input; diesel: crank + flywheel
+      gearbox_input: 0.015         # diesel: input shaft with the clutch disc
+    loss_maps:                     # electric: motor and inverter loss maps (component files, relative
+      motor: ../plants/components/brusa_hsm1_motor.yaml   # to this file): self-calibrate the motor
+      inverter: ../plants/components/brusa_inverter.yaml  # torque's gain from the DC power V·I
+
+Units are the DBC's and are checked where the DBC gives one: speed km/h, pressure
+bar, torques Nm, speeds rpm, currents A (+ discharge), voltages V, SOC/DOD %, fuel µl.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cantools
+import yaml
+
+from bench.core.errors import ProfileError
+from bench.core.resources import data_dir
+
+FORMAT = "xev-bench-profile/1"
+
+#: role -> accepted DBC unit spellings ('' in a DBC is accepted for every role)
+ROLE_UNITS: dict[str, tuple[str, ...]] = {
+    "speed": ("km/h", "kph", "kmh", "km/hr"),
+    "brake_pressure": ("bar",),
+    "prop_torque": ("Nm", "N.m", "N·m", "Nm "),
+    "motor_torque": ("Nm", "N.m", "N·m"),
+    "motor_speed": ("rpm", "1/min", "U/min"),
+    "batt_current": ("A",),
+    "batt_voltage": ("V",),
+    "inv_current": ("A",),
+    "inv_voltage": ("V",),
+    "dcdc_current": ("A",),
+    "dcdc_voltage": ("V",),
+    "dcdc_lv_voltage": ("V",),
+    "soc": ("%",),
+    "dod": ("%",),
+    "batt_temp": ("degC", "°C", "C", "deg C"),
+    "clutch": (),
+    "engine_speed": ("rpm", "1/min", "U/min"),
+    "engine_torque": ("Nm", "N.m", "N·m"),
+    "fuel": ("ul", "µl", "uL", "µL", "microlitre"),
+}
+REQUIRED_ROLES = {
+    "electric": ("speed", "brake_pressure", "motor_torque"),
+    "diesel": ("speed", "brake_pressure", "prop_torque"),
+}
+_KEYS_COMMON = {"format", "name", "kind", "dbc", "mass_kg", "wheel_radius_m", "brake_c_nm_per_bar", "signals",
+                "brake_pushout_bar", "driveline_drag", "torque_gain", "inertia_kgm2"}
+_KEYS_KIND = {
+    "electric": {"gear_ratio": True, "trans_eff": True, "trans_eff_curve": False, "loss_maps": False},
+    "diesel": {"gear_ratios": False, "final_drive": False, "trans_eff": False, "gearbox_drag": False},
+}
+#: curve keys -> (axis name, value name, value range)
+_CURVES = {
+    "driveline_drag": ("wheel_speed_radps", "torque_nm", (0.0, 500.0)),
+    "gearbox_drag": ("input_speed_radps", "torque_nm", (0.0, 200.0)),
+    "trans_eff_curve": ("wheel_speed_radps", "efficiency", (0.5, 1.0)),
+}
+
+
+@dataclass(frozen=True)
+class Curve:
+    """A piecewise-linear ``y(x)`` from a profile, clamped outside its axis."""
+
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+
+    def at(self, x: float) -> float:
+        """``y`` at one ``x`` (scalar, for the real-time path)."""
+        xs = self.x
+        if x <= xs[0]:
+            return self.y[0]
+        if x >= xs[-1]:
+            return self.y[-1]
+        i = bisect.bisect_right(xs, x) - 1
+        return self.y[i] + (x - xs[i]) * (self.y[i + 1] - self.y[i]) / (xs[i + 1] - xs[i])
+
+    def over(self, x):
+        """``y`` at an array of ``x`` (numpy)."""
+        import numpy as np
+
+        return np.interp(x, self.x, self.y)
+
+
+@dataclass(frozen=True)
+class SignalRef:
+    """One profile role bound to a DBC signal; ``cycle_s`` from GenMsgCycleTime [s]."""
+
+    role: str
+    message: str
+    signal: str
+    frame_id: int
+    cycle_s: float
+
+
+@dataclass(frozen=True)
+class VehicleProfile:
+    """A validated logged-vehicle profile (see module docstring for the file schema)."""
+
+    path: Path
+    name: str
+    kind: str  # 'electric' | 'diesel'
+    dbc_path: Path
+    db: cantools.database.Database
+    signals: dict[str, SignalRef]
+    mass_kg: float
+    wheel_radius_m: float
+    brake_c_nm_per_bar: float
+    gear_ratio: float | None = None
+    trans_eff: float | None = None
+    gear_ratios: tuple[float, ...] | None = None
+    final_drive: float | None = None
+    brake_pushout_bar: float = 0.0
+    driveline_drag: Curve | None = None  #: wheel speed [rad/s] -> drag torque at the wheels [Nm]
+    gearbox_drag: Curve | None = None  #: diesel: input-shaft speed [rad/s] -> spin loss at the input [Nm]
+    trans_eff_curve: Curve | None = None  #: electric: wheel speed [rad/s] -> reduction efficiency
+    torque_gain: float = 1.0  #: torque signal = gain × true torque (calibration, e.g. from a dyno)
+    #: the profile gives ``torque_gain``: the calibration is known, no self-calibration from the log
+    torque_gain_given: bool = False
+    loss_maps: dict | None = None  #: electric: {'motor': Path, 'inverter': Path} component files
+    #: (wheels, drive, gearbox input) [kg·m²] of the logged car: the estimator's default
+    #: :class:`bench.estimator.offline.DriveInertia`; None is the thesis's body mass only
+    inertia_kgm2: tuple[float, float, float] | None = None
+
+    def ref(self, role: str) -> SignalRef:
+        """The signal bound to ``role``; raises ProfileError naming the file and the roles it has."""
+        try:
+            return self.signals[role]
+        except KeyError:
+            raise ProfileError(f"{self.path}: no signal for role {role!r}; profile has: "
+                               f"{', '.join(sorted(self.signals))}") from None
+
+
+def _lines(node) -> dict:
+    """Map of key -> (line, value node) of a YAML mapping node; duplicate keys are errors."""
+    out = {}
+    for k, v in node.value:
+        out.setdefault(k.value, []).append((k.start_mark.line + 1, v))
+    return out
+
+
+def resolve_profile(name_or_path: str | Path) -> Path:
+    """The profile file for a path, or for a bare name of a shipped profile.
+
+    :raises ProfileError: a bare name that is no shipped profile (the known names listed).
+    """
+    p = Path(name_or_path)
+    if p.suffix or p.exists() or len(p.parts) > 1:
+        return p
+    shipped = data_dir("dbc")
+    cand = shipped / f"{p.name}.yaml"
+    if cand.is_file():
+        return cand
+    known = sorted(q.stem for q in shipped.glob("*.yaml"))
+    raise ProfileError(f"unknown profile '{name_or_path}' (shipped: {', '.join(known)}; or give a path to a .yaml)")
+
+
+def load_profile(path: str | Path) -> VehicleProfile:
+    """Load and validate a profile and its DBC.
+
+    ``path`` is a YAML file, or the name of a shipped profile (``c30_diesel`` for
+    ``dbc/c30_diesel.yaml``, see :func:`bench.core.resources.data_dir`).
+
+    Raises ProfileError naming the file, the key (and its line) and, for a signal
+    the DBC lacks, the messages or signals the DBC does have.
+    """
+    path = resolve_profile(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProfileError(f"{path}: no such profile") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProfileError(f"{path}: cannot read: {exc}") from None
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        raise ProfileError(f"{path}{where}: invalid YAML: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict) or not isinstance(root, yaml.MappingNode):
+        raise ProfileError(f"{path}: a profile is a YAML mapping of keys (see README, section data)")
+
+    keys = _lines(root)
+
+    def at(key: str) -> str:
+        return f"{path}:{keys[key][0][0]}" if key in keys else str(path)
+
+    for k, occ in keys.items():
+        if len(occ) > 1:
+            raise ProfileError(f"{path}:{occ[1][0]}: key {k!r} given twice (first at line {occ[0][0]})")
+
+    def need(key: str):
+        if key not in data or data[key] is None:
+            raise ProfileError(f"{path}: missing key {key!r}")
+        return data[key]
+
+    fmt = need("format")
+    if fmt != FORMAT:
+        raise ProfileError(f"{at('format')}: key 'format': {fmt!r}, expected {FORMAT!r}")
+    kind = need("kind")
+    if kind not in _KEYS_KIND:
+        raise ProfileError(f"{at('kind')}: key 'kind': {kind!r}, expected one of {', '.join(_KEYS_KIND)}")
+    allowed = _KEYS_COMMON | set(_KEYS_KIND[kind])
+    for k in data:
+        if k not in allowed:
+            raise ProfileError(f"{at(str(k))}: unknown key {k!r} for a {kind} profile; "
+                               f"allowed: {', '.join(sorted(allowed))}")
+    name = need("name")
+    if not isinstance(name, str) or not name.strip():
+        raise ProfileError(f"{at('name')}: key 'name': must be a non-empty string")
+
+    def number(key: str, lo: float, hi: float, required: bool = True) -> float | None:
+        if key not in data or data[key] is None:
+            if required:
+                raise ProfileError(f"{path}: missing key {key!r}")
+            return None
+        v = data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ProfileError(f"{at(key)}: key {key!r}: {v!r} is not a finite number")
+        if not lo <= v <= hi:
+            raise ProfileError(f"{at(key)}: key {key!r}: {v} outside [{lo}, {hi}]")
+        return float(v)
+
+    mass_kg = number("mass_kg", 100.0, 60000.0)
+    wheel_radius_m = number("wheel_radius_m", 0.1, 1.5)
+    brake_c = number("brake_c_nm_per_bar", 1.0, 2000.0)
+    req = _KEYS_KIND[kind]
+    gear_ratio = number("gear_ratio", 0.5, 30.0, req.get("gear_ratio", False)) if "gear_ratio" in req else None
+    trans_eff = number("trans_eff", 0.5, 1.0, req["trans_eff"])
+    final_drive = number("final_drive", 0.5, 10.0, False) if "final_drive" in req else None
+    gear_ratios = None
+    if kind == "diesel" and data.get("gear_ratios") is not None:
+        g = data["gear_ratios"]
+        if (not isinstance(g, list) or not g
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (0.2 < x < 10) for x in g)):
+            raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': a list of ratios in (0.2, 10), 1st gear first")
+        if any(b >= a for a, b in zip(g, g[1:])):
+            raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': must decrease from 1st gear to top gear")
+        gear_ratios = tuple(float(x) for x in g)
+
+    pushout = number("brake_pushout_bar", 0.0, 5.0, False) or 0.0
+    torque_gain_given = data.get("torque_gain") is not None
+    torque_gain = number("torque_gain", 0.8, 1.2, False) or 1.0
+    inertia = None
+    if data.get("inertia_kgm2") is not None:
+        ine = data["inertia_kgm2"]
+        parts = ("wheels", "drive") + (("gearbox_input",) if kind == "diesel" else ())
+        where = f"{at('inertia_kgm2')}: key 'inertia_kgm2'"
+        if not isinstance(ine, dict) or not ine or any(k not in parts for k in ine):
+            raise ProfileError(f"{where}: a mapping of {', '.join(parts)} [kg m^2]")
+        vals = []
+        for k in ("wheels", "drive", "gearbox_input"):
+            x = ine.get(k, 0.0)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not 0.0 <= x <= 100.0:
+                raise ProfileError(f"{where}.{k}: {x!r} is not a number in [0, 100] kg m^2")
+            vals.append(float(x))
+        inertia = tuple(vals)
+    curves = {}
+    for key, (xname, yname, (lo, hi)) in _CURVES.items():
+        if key not in allowed or data.get(key) is None:
+            continue
+        c = data[key]
+        where = f"{at(key)}: key {key!r}"
+        if not isinstance(c, dict) or set(c) != {xname, yname}:
+            raise ProfileError(f"{where}: a mapping with exactly {xname!r} and {yname!r} (lists)")
+        xs, ys = c[xname], c[yname]
+        for nm, arr in ((xname, xs), (yname, ys)):
+            if (not isinstance(arr, list) or len(arr) < 2
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in arr)):
+                raise ProfileError(f"{where}.{nm}: a list of at least 2 finite numbers")
+        if len(xs) != len(ys):
+            raise ProfileError(f"{where}: {xname} has {len(xs)} points, {yname} {len(ys)}")
+        if xs[0] < 0 or any(b <= a for a, b in zip(xs, xs[1:])):
+            raise ProfileError(f"{where}.{xname}: must start at >= 0 and increase strictly")
+        bad = next((y for y in ys if not lo <= y <= hi), None)
+        if bad is not None:
+            raise ProfileError(f"{where}.{yname}: {bad} outside [{lo}, {hi}]")
+        curves[key] = Curve(tuple(float(x) for x in xs), tuple(float(y) for y in ys))
+    loss_maps = None
+    if kind == "electric" and data.get("loss_maps") is not None:
+        lm = data["loss_maps"]
+        if not isinstance(lm, dict) or set(lm) != {"motor", "inverter"} or not all(isinstance(v, str) for v in lm.values()):
+            raise ProfileError(f"{at('loss_maps')}: key 'loss_maps': a mapping with 'motor' and 'inverter' component files")
+        loss_maps = {}
+        for k, rel in lm.items():
+            fp = (path.parent / rel).resolve()
+            if not fp.is_file():
+                raise ProfileError(f"{at('loss_maps')}: key 'loss_maps.{k}': {fp} does not exist")
+            loss_maps[k] = fp
+
+    dbc_rel = need("dbc")
+    if not isinstance(dbc_rel, str):
+        raise ProfileError(f"{at('dbc')}: key 'dbc': must be a file name")
+    dbc_path = (path.parent / dbc_rel).resolve()
+    try:
+        db = cantools.database.load_file(str(dbc_path), database_format="dbc", strict=True)
+    except FileNotFoundError:
+        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not exist") from None
+    except Exception as exc:
+        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not load: {exc}") from None
+
+    sig_data = need("signals")
+    sig_node = keys["signals"][0][1]
+    if not isinstance(sig_data, dict) or not isinstance(sig_node, yaml.MappingNode):
+        raise ProfileError(f"{at('signals')}: key 'signals': a mapping of role: MESSAGE.SIGNAL")
+    sig_lines = {k: occ[0][0] for k, occ in _lines(sig_node).items()}
+    messages = {m.name: m for m in db.messages}
+    signals: dict[str, SignalRef] = {}
+    for role, spec in sig_data.items():
+        where = f"{path}:{sig_lines.get(role, '?')}: key 'signals.{role}'"
+        if role not in ROLE_UNITS:
+            raise ProfileError(f"{where}: unknown role; roles: {', '.join(ROLE_UNITS)}")
+        cycle_ms = None
+        if isinstance(spec, str) and spec.count(".") == 1:
+            msg_name, sig_name = spec.split(".")
+        elif isinstance(spec, dict) and set(spec) <= {"message", "signal", "cycle_ms"} and {"message", "signal"} <= set(spec):
+            msg_name, sig_name, cycle_ms = str(spec["message"]), str(spec["signal"]), spec.get("cycle_ms")
+        else:
+            raise ProfileError(f"{where}: expected MESSAGE.SIGNAL or {{message:, signal:, cycle_ms:}}, got {spec!r}")
+        m = messages.get(msg_name)
+        if m is None:
+            raise ProfileError(f"{where}: message {msg_name!r} not in {dbc_path.name}; messages: "
+                               f"{', '.join(sorted(messages))}")
+        sig = next((s for s in m.signals if s.name == sig_name), None)
+        if sig is None:
+            raise ProfileError(f"{where}: signal {sig_name!r} not in {msg_name} of {dbc_path.name}; signals: "
+                               f"{', '.join(s.name for s in m.signals)}")
+        units = ROLE_UNITS[role]
+        if units and sig.unit and sig.unit not in units:
+            raise ProfileError(f"{where}: {msg_name}.{sig_name} is in {sig.unit!r}, role {role} needs {units[0]!r}")
+        if cycle_ms is None:
+            cycle_ms = m.cycle_time
+        if isinstance(cycle_ms, bool) or not isinstance(cycle_ms, (int, float)) or not 0 < cycle_ms <= 60000:
+            raise ProfileError(f"{where}: {msg_name} has no GenMsgCycleTime in {dbc_path.name}; give cycle_ms")
+        signals[role] = SignalRef(role, msg_name, sig_name, m.frame_id, float(cycle_ms) / 1000.0)
+    missing = [r for r in REQUIRED_ROLES[kind] if r not in signals]
+    if missing:
+        raise ProfileError(f"{at('signals')}: key 'signals': a {kind} profile needs roles {', '.join(missing)}")
+
+    return VehicleProfile(path=path, name=name.strip(), kind=kind, dbc_path=dbc_path, db=db, signals=signals,
+                          mass_kg=mass_kg, wheel_radius_m=wheel_radius_m, brake_c_nm_per_bar=brake_c,
+                          gear_ratio=gear_ratio, trans_eff=trans_eff, gear_ratios=gear_ratios,
+                          final_drive=final_drive, brake_pushout_bar=pushout, torque_gain=torque_gain,
+                          torque_gain_given=torque_gain_given,
+                          driveline_drag=curves.get("driveline_drag"), gearbox_drag=curves.get("gearbox_drag"),
+                          trans_eff_curve=curves.get("trans_eff_curve"), loss_maps=loss_maps, inertia_kgm2=inertia)

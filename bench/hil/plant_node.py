@@ -1,0 +1,261 @@
+"""The plant as a real-time bus node (``bench plant``).
+
+Every ``dt_s`` on an absolute-deadline clock (:class:`bench.bus.node.PeriodicRunner`) the node
+drains its receive queue (a :class:`bench.bus.node.RxQueue`: the listener only enqueues), takes
+the newest F_ext and reference speed (BENCH_FEXT) and auxiliary current (BENCH_AUX), steps
+the plant once, and sends BENCH_DRIVER, BENCH_MOTOR, BENCH_BATT, BENCH_SOC, BENCH_STATUS_PLANT
+and BENCH_HEALTH_PLANT at their GenMsgCycleTime. Frames are decoded with
+:class:`bench.codec.frames.BenchCodec` (length and CRC checked) and alive counters followed.
+
+Missing input: the last BENCH_FEXT values are held for ``hold_s``; after that the plant goes
+to its safe state (zero motor torque, no load, NodeState SAFE, FaultFlags bit 0) and recovers
+on the next valid frame. BENCH_AUX is optional (a diesel drive has none): without it, or
+``hold_s`` after the last one, the aux current falls back to ``aux_default_a``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import can
+
+from bench.core.errors import DecodeError
+from bench.plant.model import Plant
+from bench.plant.params import PlantParams
+from bench.core.stats import Histogram
+
+#: bench.dbc messages this node sends
+NODE_MESSAGES = ("BENCH_DRIVER", "BENCH_MOTOR", "BENCH_BATT", "BENCH_SOC", "BENCH_STATUS_PLANT", "BENCH_HEALTH_PLANT")
+STATE_INIT, STATE_RUN, STATE_SAFE, STATE_FAULT, STATE_STOPPED = range(5)
+FAULT_INPUT_TIMEOUT, FAULT_COUNTER, FAULT_CHECKSUM, FAULT_RANGE, FAULT_WATCHDOG, FAULT_OVERRUN = (1 << i for i in range(6))
+
+
+class PlantNode:
+    """One plant on a bus.
+
+    :param params: the plant.
+    :param tx: a :class:`bench.bus.node.TxGuard` whose allow-list holds :meth:`ids`.
+    :param clock: the node's clock (lateness and compute time are measured on it).
+    :param dt_s: the fixed step [s].
+    :param hold_s: how long a missing input is held before the safe state [s].
+    :param aux_default_a: auxiliary current without BENCH_AUX [A].
+    :param hil: a :class:`bench.hil.adapters.HilNode` (external BMS/inverter, e.g. from
+        :meth:`bench.hil.session.Session.make_hil_node`), stepped every tick with the frames
+        received; the plant then obeys the BMS's limits / uses the inverter's torque and DC
+        current (:class:`bench.hil.hil_plant.HilPlant`), and holds zero torque while it is safe.
+        ``tx``'s allow-list must then also hold ``hil.tx_ids``.
+    :param external_motor: the session's motor is the external inverter of ``hil``.
+    """
+
+    def __init__(self, params: PlantParams, tx, clock, *, codec=None, dt_s: float = 0.01, hold_s: float = 0.5,
+                 aux_default_a: float = 0.0, hil=None, external_motor: bool = False) -> None:
+        from bench.codec.frames import BenchCodec, CounterChecker
+        from bench.bus.node import RxQueue
+
+        self.params = params
+        self.plant = Plant(params)
+        self.tx = tx
+        self.clock = clock
+        self.codec = codec or BenchCodec()
+        self.counters = CounterChecker()
+        self.rx = RxQueue()
+        self.dt_s = float(dt_s)
+        self.hold_s = float(hold_s)
+        self.aux_default_a = float(aux_default_a)
+        self.id_fext = self.codec.frame_id("BENCH_FEXT")
+        self.id_aux = self.codec.frame_id("BENCH_AUX")
+        self.id_cmd = self.codec.frame_id("BENCH_CMD")
+        db = self.codec.db
+        self._every = {}
+        for name in NODE_MESSAGES:
+            cyc = (db.get_message_by_name(name).cycle_time or 100) / 1000.0
+            self._every[name] = max(1, int(round(cyc / self.dt_s)))
+        self.f_ext_n = 0.0
+        self.v_ref_mps = 0.0
+        self.i_aux_a = self.aux_default_a
+        self._t_fext = -math.inf
+        self._t_aux = -math.inf
+        self.state = STATE_INIT
+        self._faults_latched = 0
+        self.steps = 0
+        self.safe_steps = 0
+        self.late_steps = 0
+        self._late_1s = 0
+        self.deadline_misses = 0
+        self.send_failures = 0
+        self.bad_frames = 0
+        self.counter_errors = 0
+        self.compute = Histogram()
+        self.lateness = Histogram()
+        self._compute_1s = Histogram()
+        self._last_lateness_us = 0.0
+        self._e0_j = 0.0
+        self.hil = hil
+        self.hil_plant = None
+        self.hil_in = None
+        self.hil_safe_steps = 0
+        if hil is not None:
+            from bench.hil.hil_plant import HilPlant
+
+            self.hil_plant = HilPlant(self.plant, external_motor=external_motor)
+
+    def ids(self) -> list[int]:
+        """Arbitration ids this node sends (its transmit allow-list, with the HIL node's)."""
+        ids = [self.codec.frame_id(n) for n in NODE_MESSAGES]
+        if self.hil is not None:
+            ids += sorted(set(self.hil.tx_ids) - set(ids))
+        return ids
+
+    # ---- input --------------------------------------------------------------------------
+    def _take(self, msg: can.Message, now: float) -> None:
+        aid = msg.arbitration_id
+        if aid not in (self.id_fext, self.id_aux, self.id_cmd) or msg.is_extended_id or msg.is_error_frame:
+            return
+        try:
+            name, sig = self.codec.decode(msg)
+        except DecodeError:
+            self.bad_frames += 1
+            self._faults_latched |= FAULT_CHECKSUM
+            return
+        st = self.counters.check(name, int(sig.get("AliveCounter", 0)))
+        if st.value in ("stuck", "skipped"):
+            self.counter_errors += 1
+            self._faults_latched |= FAULT_COUNTER
+        if aid == self.id_fext:
+            if sig["FExtValid"] >= 0.5:
+                self.f_ext_n = float(sig["FExt"])
+                self.v_ref_mps = float(sig["VehSpdRef"]) / 3.6
+                self._t_fext = now
+        elif aid == self.id_aux:
+            if sig["AuxValid"] >= 0.5:
+                self.i_aux_a = float(sig["IAux"])
+                self._t_aux = now
+        else:
+            if int(sig["CmdTarget"]) in (0, 2):  # 0 = all, 2 = plant
+                if sig.get("ResetEnergy", 0) >= 0.5:
+                    self._e0_j = self.plant.energies_j["batt_terminal_j"]
+                if sig.get("ClearFault", 0) >= 0.5:
+                    self._faults_latched = 0
+
+    # ---- one tick -------------------------------------------------------------------------
+    def step(self, now: float, deadline: float | None = None) -> None:
+        """Drain the queue, step the plant (or hold it safe), send what is due."""
+        clock = self.clock
+        began = clock.now()
+        frames = self.rx.drain()
+        for msg in frames:
+            self._take(msg, now)
+        if now - self._t_aux > self.hold_s:
+            self.i_aux_a = self.aux_default_a
+        fresh = now - self._t_fext <= self.hold_s
+        hin = None
+        if self.hil is not None:
+            late = 0.0 if deadline is None else max(0.0, began - deadline)
+            hin = self.hil_in = self.hil.step(now, frames, self.hil_plant.signals(), late_s=late)
+        if fresh and hin is not None:
+            # external ECUs: the session's safe state (fault flags in BENCH_STATUS_SESSION) → torque 0
+            self.state = STATE_SAFE if hin.safe else STATE_RUN
+            if hin.safe:
+                self.hil_safe_steps += 1
+                self.safe_steps += 1
+            s = self.hil_plant.step(self.dt_s, self.v_ref_mps, self.f_ext_n, self.i_aux_a, hin)
+        elif fresh:
+            self.state = STATE_RUN
+            s = self.plant.step(self.dt_s, self.v_ref_mps, self.f_ext_n, self.i_aux_a)
+        elif self.state == STATE_INIT:
+            s = self.plant.state
+        else:
+            self.state = STATE_SAFE
+            self.safe_steps += 1
+            s = self.plant.safe_step(self.dt_s)
+        k = self.steps
+        self.steps += 1
+        ev = self._every
+        u = s.pedal
+        if k % ev["BENCH_DRIVER"] == 0:
+            self._send("BENCH_DRIVER", {"ThrottlePos": max(u, 0.0), "BrakePos": min(u, 0.0),
+                                        "VehSpdSim": s.v_mps * 3.6, "VehSpdRef": self.v_ref_mps * 3.6})
+        if k % ev["BENCH_MOTOR"] == 0:
+            self._send("BENCH_MOTOR", {"MotorTrq": s.t_motor_nm, "MotorSpd": s.motor_speed_radps * 30.0 / math.pi,
+                                       "MotorTrqReq": self._torque_request(u, s)})
+        if k % ev["BENCH_BATT"] == 0:
+            self._send("BENCH_BATT", {"BattCurrent": s.i_batt_a, "BattVoltage": s.v_batt_v,
+                                      "BattPower": s.v_batt_v * s.i_batt_a / 1000.0})
+        if k % ev["BENCH_SOC"] == 0:
+            e = (self.plant.energies_j["batt_terminal_j"] - self._e0_j) / 3.6e6
+            self._send("BENCH_SOC", {"SocSim": 100.0 * s.soc, "EnergyUsed": e, "Distance": s.dist_m / 1000.0})
+        if k % ev["BENCH_STATUS_PLANT"] == 0:
+            timed_out = self.state == STATE_SAFE and not fresh
+            faults = self._faults_latched | (FAULT_INPUT_TIMEOUT if timed_out else 0)
+            faults |= FAULT_OVERRUN if self._late_1s else 0
+            faults |= FAULT_RANGE if s.soc_low_fault else 0
+            self._send("BENCH_STATUS_PLANT", {"NodeState": self.state, "FaultFlags": faults,
+                                              "StepLateness": min(65535.0, self._last_lateness_us),
+                                              "DeadlineMisses": min(65535, self.late_steps), "WatchdogState": 3})
+        if k % ev["BENCH_HEALTH_PLANT"] == 0 and k > 0:
+            h = self._compute_1s
+            self._send("BENCH_HEALTH_PLANT", {"StepTimeP50": h.percentile_us(50), "StepTimeP99": h.percentile_us(99),
+                                              "StepTimeMax": h.max_us, "LateSteps": self._late_1s})
+            self._compute_1s = Histogram()
+            self._late_1s = 0
+        ended = clock.now()
+        self.compute.add_s(ended - began)
+        self._compute_1s.add_s(ended - began)
+        if deadline is not None:
+            late = began - deadline
+            self.lateness.add_s(max(0.0, late))
+            self._last_lateness_us = max(0.0, late * 1e6)
+            if late > self.dt_s / 10:
+                self.late_steps += 1
+                self._late_1s += 1
+
+    def _torque_request(self, u: float, s) -> float:
+        """Torque the pedal asks for before the battery limits [Nm] (uniform tables, no numpy per tick)."""
+        from bench.plant.kernel import _l2
+
+        pk = self.plant._pk
+        w, vb = s.motor_speed_radps, s.v_batt_v
+        if u > 0:
+            return u * _l2(pk.ttrac, w, vb)
+        if u < 0:
+            return -min(-2.0 * u, 1.0) * _l2(pk.treg, w, vb)
+        return 0.0
+
+    def _send(self, name: str, values: dict) -> None:
+        if not self.tx.send(self.codec.encode(name, values)):
+            self.send_failures += 1
+
+    # ---- the loop -------------------------------------------------------------------------
+    def run(self, bus: can.BusABC, stop=None, *, max_steps: int | None = None) -> dict:
+        """Run on ``bus`` until ``stop`` is set or ``max_steps`` ticks; returns :meth:`summary`."""
+        from bench.bus.node import PeriodicRunner
+
+        notifier = can.Notifier(bus, [self.rx], timeout=0.05)
+        try:
+            runner = PeriodicRunner(self.dt_s, self.clock)
+            st = runner.run(lambda t: self.step(t, t), stop, max_steps=max_steps)
+            self.deadline_misses = st.missed_deadlines
+        finally:
+            notifier.stop()
+        return self.summary()
+
+    def summary(self) -> dict:
+        s = self.plant.state
+        out = {"steps": self.steps, "safe_steps": self.safe_steps, "late_steps": self.late_steps,
+               "deadline_misses": self.deadline_misses, "send_failures": self.send_failures,
+               "bad_frames": self.bad_frames, "counter_errors": self.counter_errors,
+               "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows,
+               "soc": s.soc, "dist_km": s.dist_m / 1000.0,
+               "energy_kwh": self.plant.energies_j["batt_terminal_j"] / 3.6e6}
+        if self.hil is not None:
+            hin = self.hil_in
+            out.update({"hil_safe_steps": self.hil_safe_steps, "hil_frames_sent": self.hil.sent,
+                        "hil_state": self.hil.supervisor.state, "hil_fault_flags": self.hil.supervisor.fault_flags,
+                        "tx_refused": getattr(self.tx, "refused", 0)})
+            if any(a.component == "battery" for a in self.hil.adapters):
+                # the BMS's own SOC beside the simulated one (None: never received)
+                bms = None if hin is None or hin.bms_soc_pct is None else hin.bms_soc_pct / 100.0
+                out["soc_bms"] = bms
+        out.update(self.compute.summary("compute_us_"))
+        out.update(self.lateness.summary("lateness_us_"))
+        return out

@@ -1,0 +1,1 @@
+"""Whole jobs made of stages: bench run, bench simulate, bench sweep."""

@@ -1,0 +1,810 @@
+"""``bench run``: replay, estimator and plant (and recorder and dashboard) together.
+
+Three ways to wire the nodes, chosen from the flags:
+
+* **in-process** (no ``--bus``): every node is a thread of this process on one
+  :class:`~bench.bus.hub.LocalBus`, an in-process virtual bus that hands each frame straight
+  to the subscribed listeners (python-can's ``virtual`` interface costs a Notifier thread
+  and a queue per reader; with five readers at --speed 10 the GIL hand-overs starved the
+  plant). This is the embedded default: no hardware, no vcan.
+* **separate processes** (``--bus vcan0`` or any other bus): replay, estimator, plant and
+  recorder are each ``bench <node>`` in a process of its own, so the GIL never couples the
+  replay's timing to the plant's step. This process supervises them: a node that dies is
+  reported with its last error line and the run stops with a non-zero exit.
+* **listen-only** (``--listen-only``, a live car): nothing may be sent on the car's bus, so
+  the estimator and plant talk on the in-process bus, and a bridge copies every frame the
+  car's bus carries onto it. The car's bus is only ever read.
+
+At ``--speed F`` the estimator and plant follow the replay in recording time
+(:class:`~bench.core.clock.ScaledClock`): a 10 ms plant step takes 10/F ms of wall time.
+
+The real-time figures come from the bench's own frames (BENCH_DRIVER, BENCH_BATT,
+BENCH_SOC, BENCH_AUX), read by :class:`RealtimeResults`, whatever the wiring; at the end
+they are printed beside the offline ``bench simulate`` figures of the same recording, with
+their differences.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import can
+
+from bench.bus.spec import open_bus, parse_bus_spec
+from bench.core.clock import MonotonicClock, ScaledClock
+from bench.core.errors import BenchError, BusError, ParameterError
+from bench.bus.node import RxQueue, TxGuard
+
+#: Figures compared between the real-time run and the offline simulation, with units.
+COMPARED = (
+    ("dist_km", "km"),
+    ("soc_initial", ""),
+    ("soc_final_sim", ""),
+    ("dsoc_sim_pct", "%"),
+    ("dsoc_log_pct", "%"),
+    ("dsoc_rel_err_pct", "%"),
+    ("e_batt_sim_kwh", "kWh"),
+    ("e_batt_log_kwh", "kWh"),
+    ("e_batt_rel_err_pct", "%"),
+    ("wh_per_km", "Wh/km"),
+    ("speed_rms_kmh", "km/h"),
+)
+
+
+class NodeDied(BenchError):
+    """A node of the run ended unexpectedly; the run stops with exit code 1."""
+
+    exit_code = 1
+
+
+class RealtimeResults:
+    """The run's figures, accumulated from the bench's own frames.
+
+    Feed it every frame on the bus (:meth:`feed`); frames of other ids are ignored, bench
+    frames with a bad length or checksum are counted and ignored. Times are recording time:
+    frame timestamps are scaled by ``speed`` (the replay's time factor).
+
+    :param speed: the replay's speed factor (recording seconds per wall second).
+    """
+
+    #: longest gap integrated as one interval [s of recording time]; longer gaps (a pause,
+    #: a stopped node) are not integrated across
+    MAX_GAP_S = 1.0
+
+    def __init__(self, speed: float = 1.0, codec=None) -> None:
+        from bench.codec.frames import BenchCodec
+
+        self.codec = codec or BenchCodec()
+        self.speed = float(speed)
+        self._ids = {self.codec.frame_id(n): n for n in ("BENCH_DRIVER", "BENCH_BATT", "BENCH_SOC", "BENCH_AUX", "BENCH_CMD")}
+        self.bad_frames = 0
+        self.n_driver = 0
+        self._sq_err = 0.0
+        self.soc_first: float | None = None
+        self.soc_last: float | None = None
+        self.dist_km = 0.0
+        self.energy_used_kwh = 0.0
+        self._e_sim_j = 0.0
+        self._t_batt: float | None = None
+        self._p_batt_w = 0.0
+        self.soc_log_first: float | None = None
+        self.soc_log_last: float | None = None
+        self._e_log_j = 0.0
+        self._t_aux: float | None = None
+        self._p_log_w = 0.0
+        self.commands: list[str] = []
+        self.first_other_s: float | None = None  #: monotonic time the first non-bench frame was fed
+
+    def feed(self, msg: can.Message) -> None:
+        """Take one frame (any id)."""
+        name = self._ids.get(msg.arbitration_id)
+        if name is None or msg.is_error_frame:
+            if self.first_other_s is None and not self.codec.knows(msg.arbitration_id):
+                self.first_other_s = time.monotonic()  # the replay (or the live car) has begun
+            return
+        try:
+            _, v = self.codec.decode(msg)
+        except BenchError:
+            self.bad_frames += 1
+            return
+        t = msg.timestamp * self.speed
+        if name == "BENCH_DRIVER":
+            err = v["VehSpdSim"] - v["VehSpdRef"]
+            self._sq_err += err * err
+            self.n_driver += 1
+        elif name == "BENCH_BATT":
+            p = v["BattVoltage"] * v["BattCurrent"]
+            if self._t_batt is not None and 0.0 < t - self._t_batt <= self.MAX_GAP_S:
+                self._e_sim_j += 0.5 * (p + self._p_batt_w) * (t - self._t_batt)
+            self._t_batt, self._p_batt_w = t, p
+        elif name == "BENCH_SOC":
+            soc = v["SocSim"] / 100.0
+            if self.soc_first is None:
+                self.soc_first = soc
+            self.soc_last = soc
+            self.dist_km = v["Distance"]
+            self.energy_used_kwh = v["EnergyUsed"]
+        elif name == "BENCH_AUX":
+            if v.get("AuxValid", 1) < 0.5:
+                return
+            soc = v["SocLogged"] / 100.0
+            if soc > 0.0:  # 0 = no SOC/DOD frame seen yet
+                if self.soc_log_first is None:
+                    self.soc_log_first = soc
+                self.soc_log_last = soc
+            p = v["BattVoltLogged"] * v["BattCurrLogged"]
+            if self._t_aux is not None and 0.0 < t - self._t_aux <= self.MAX_GAP_S:
+                self._e_log_j += 0.5 * (p + self._p_log_w) * (t - self._t_aux)
+            self._t_aux, self._p_log_w = t, p
+        elif name == "BENCH_CMD":
+            for key in ("Pause", "Resume", "ResetEnergy", "ClearFault"):
+                if v.get(key, 0) >= 0.5:
+                    self.commands.append(key)
+
+    def summary(self) -> dict[str, float]:
+        """The figures under the same keys as ``bench simulate``'s summary (NaN where unknown)."""
+        nan = math.nan
+        out: dict[str, float] = {"dist_km": self.dist_km}
+        out["soc_initial"] = self.soc_first if self.soc_first is not None else nan
+        out["soc_final_sim"] = self.soc_last if self.soc_last is not None else nan
+        out["dsoc_sim_pct"] = 100.0 * (out["soc_initial"] - out["soc_final_sim"])
+        if self.soc_log_first is not None:
+            d_log = 100.0 * (self.soc_log_first - self.soc_log_last)
+            out["dsoc_log_pct"] = d_log
+            out["dsoc_rel_err_pct"] = 100.0 * (d_log - out["dsoc_sim_pct"]) / d_log if d_log else nan
+        else:
+            out["dsoc_log_pct"] = out["dsoc_rel_err_pct"] = nan
+        e_sim = self._e_sim_j / 3.6e6
+        out["e_batt_sim_kwh"] = e_sim
+        if self._t_aux is not None:
+            e_log = self._e_log_j / 3.6e6
+            out["e_batt_log_kwh"] = e_log
+            out["e_batt_rel_err_pct"] = 100.0 * (e_sim - e_log) / e_log if e_log else nan
+        else:
+            out["e_batt_log_kwh"] = out["e_batt_rel_err_pct"] = nan
+        out["wh_per_km"] = self._e_sim_j / 3600.0 / self.dist_km if self.dist_km > 0 else nan
+        out["speed_rms_kmh"] = math.sqrt(self._sq_err / self.n_driver) if self.n_driver else nan
+        out["bench_frames_bad"] = self.bad_frames
+        return out
+
+
+def compare(realtime: dict, offline: dict) -> list[dict[str, Any]]:
+    """Rows ``{figure, unit, realtime, offline, diff, diff_pct}`` for :data:`COMPARED`."""
+    rows = []
+    for key, unit in COMPARED:
+        rt, off = realtime.get(key, math.nan), offline.get(key, math.nan)
+        rt = math.nan if rt is None else float(rt)
+        off = math.nan if off is None else float(off)
+        diff = rt - off
+        pct = 100.0 * diff / abs(off) if off and math.isfinite(off) and not key.endswith("_pct") else math.nan
+        rows.append({"figure": key, "unit": unit, "realtime": rt, "offline": off, "diff": diff, "diff_pct": pct})
+    return rows
+
+
+@dataclasses.dataclass
+class RunConfig:
+    """Everything ``bench run`` needs; validated by :meth:`check`."""
+
+    recordings: list[str]
+    vehicle_path: str
+    plant: str
+    bus: str | None = None
+    speed: float = 1.0
+    record: str | None = None
+    dashboard: bool = False
+    listen_only: bool = False
+    allow_tx: bool = False
+    listen_before_tx_s: float | None = None  # None: the nodes' default (a --session's value, else 1 s)
+    bitrate: int | None = None
+    fd: bool = False
+    data_bitrate: int | None = None
+    aux_current_a: float | None = None
+    soc_initial: float | None = None
+    sets: list[str] = dataclasses.field(default_factory=list)
+    session: str | None = None
+    node: str | None = None
+    offline: bool = True
+    duration_s: float | None = None
+    quiet: bool = False
+    startup_timeout_s: float = 60.0
+
+    def check(self) -> None:
+        if not (self.speed > 0 and math.isfinite(self.speed)):
+            raise ParameterError(f"--speed must be a finite number > 0 for a real-time run (got {self.speed}); "
+                                 "use 'bench simulate' for as fast as possible")
+        if self.listen_only and self.bus is None:
+            raise ParameterError("--listen-only needs --bus (the live bus to listen to)")
+        if not self.recordings and self.bus is None:
+            raise ParameterError("nothing to run: give a recording, or --bus for live traffic")
+        if self.listen_only and self.recordings:
+            raise ParameterError("--listen-only replays nothing: drop the recording(s) or --listen-only")
+        if self.session is not None and (self.bus is None or self.listen_only):
+            raise ParameterError("--session needs --bus (the bus the session's ECUs are on) and no --listen-only: "
+                                 "its plant node talks to real or emulated ECUs there")
+        if self.session is not None and not Path(self.session).is_file():
+            raise ParameterError(f"{self.session}: no such session file")
+        if self.duration_s is not None and not self.duration_s > 0:
+            raise ParameterError(f"--duration must be > 0 s (got {self.duration_s})")
+        for rec in self.recordings:
+            p = Path(rec)
+            if not p.exists():
+                raise ParameterError(f"{rec}: no such file")
+            if p.is_dir():
+                raise ParameterError(f"{rec}: is a directory, not a recording")
+
+
+class _ReplayStatus:
+    """BENCH_STATUS_REPLAY every 100 ms for an in-process replay (the dashboard's health panel)."""
+
+    PERIOD_S = 0.1
+
+    def __init__(self, replayer, bus) -> None:
+        from bench.codec.frames import BenchCodec
+
+        self.replayer = replayer
+        self.codec = BenchCodec()
+        self.tx = TxGuard(bus, [self.codec.frame_id("BENCH_STATUS_REPLAY")], name="replay")
+        self._next = -math.inf
+
+    def tick(self, now: float) -> None:
+        if now < self._next:
+            return
+        self._next = now + self.PERIOD_S
+        st = self.replayer.stats
+        state = 4 if st.stopped else 1  # STOPPED / RUN (bench.dbc has no paused state; BENCH_CMD tells the dashboard)
+        self.tx.send(self.codec.encode("BENCH_STATUS_REPLAY", {
+            "NodeState": state, "FaultFlags": 1 if st.frames_failed else 0,
+            "StepLateness": min(65535.0, st.lateness.percentile_us(99)),
+            "DeadlineMisses": min(65535, st.frames_failed), "WatchdogState": 3}))
+
+
+class _Thread(threading.Thread):
+    """A node thread that keeps the exception that ended it."""
+
+    def __init__(self, name: str, target: Callable[[], Any]) -> None:
+        super().__init__(name=name, daemon=True)
+        self._target_fn = target
+        self.error: BaseException | None = None
+        self.where = ""
+        self.result: Any = None
+
+    def run(self) -> None:
+        try:
+            self.result = self._target_fn()
+        except BaseException as exc:  # reported by the supervisor
+            import traceback
+
+            tb = traceback.extract_tb(exc.__traceback__)
+            self.where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+            self.error = exc
+
+
+class Run:
+    """One ``bench run``: prepare, start the nodes, supervise, report.
+
+    :param cfg: the run's configuration.
+    :param out: where progress and results are printed (a rich Console).
+    """
+
+    def __init__(self, cfg: RunConfig, out=None) -> None:
+        from rich.console import Console
+
+        cfg.check()
+        self.cfg = cfg
+        self.console = out or Console(stderr=False)
+        self.stop = threading.Event()
+        self.pause = threading.Event()
+        self.results = RealtimeResults(cfg.speed)
+        self.offline_summary: dict | None = None
+        self.node_summaries: dict[str, Any] = {}
+        self.events: list[str] = []
+        #: the signal (SIGINT/SIGTERM) that stopped the run, if one did
+        self.signalled: int | None = None
+        self._replay_status: _ReplayStatus | None = None
+        self._on_pause: Callable[[bool], None] | None = None
+        from bench.plant.params import load_plant, parse_overrides
+
+        self.overrides = parse_overrides(cfg.sets)
+        from bench.codec.profile import load_profile
+
+        self.profile = load_profile(cfg.vehicle_path)
+        self.plant_params = load_plant(cfg.plant, self.overrides or None)
+
+    # ---- offline reference ----------------------------------------------------------------
+    def run_offline(self) -> dict | None:
+        """``bench simulate`` on the same recording(s); also fixes the start SOC for the plant."""
+        if not self.cfg.recordings or not self.cfg.offline:
+            return None
+        from bench.orchestrate.simulate import simulate_recording
+
+        # the real-time plant node takes no temperature from the bus: it runs at the plant's cell
+        # temperature, so the offline reference does too (like with like)
+        sr = simulate_recording(self.cfg.recordings, self.profile, self.plant_params,
+                                aux_current_a=self.cfg.aux_current_a, soc_initial=self.cfg.soc_initial,
+                                cell_temp="plant")
+        self.offline_summary = sr.summary()
+        return self.offline_summary
+
+    def _soc_initial(self) -> float | None:
+        if self.cfg.soc_initial is not None:
+            return self.cfg.soc_initial
+        if self.offline_summary is not None:
+            return float(self.offline_summary["soc_initial"])
+        return None
+
+    # ---- the real-time part -----------------------------------------------------------------
+    def execute(self) -> int:
+        """Run everything; returns the exit code (0 ok, 1 a node failed or frames were lost)."""
+        self.run_offline()
+        cfg = self.cfg
+        with self._stop_on_signals():
+            if cfg.bus is None or cfg.listen_only:
+                rc = self._run_in_process()
+            else:
+                rc = self._run_processes()
+        return rc
+
+    @contextlib.contextmanager
+    def _stop_on_signals(self):
+        """SIGINT and SIGTERM stop every node cleanly (the recording is closed, the figures so
+        far reported) instead of killing the process; explicit handlers, so this holds also
+        where the run was started with SIGINT ignored (a background job of a script)."""
+        old = {}
+
+        def on_signal(signum, frame):
+            self.signalled = signum
+            self.events.append(f"{signal.Signals(signum).name}: stopping all nodes")
+            self.stop.set()
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old[s] = signal.signal(s, on_signal)
+            except ValueError:  # not the main thread (tests calling main): the caller stops us
+                pass
+        try:
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    def _feed(self, frames) -> None:
+        for m in frames:
+            self.results.feed(m)
+        cmds = self.results.commands
+        while cmds:
+            c = cmds.pop(0)
+            if c in ("Pause", "Resume"):
+                want = c == "Pause"
+                if want != self.pause.is_set():
+                    (self.pause.set if want else self.pause.clear)()
+                    self.events.append(f"operator: {c.lower()}")
+                    if self._on_pause is not None:
+                        self._on_pause(want)
+
+    def _make_nodes(self, clock, bus):
+        from bench.estimator.realtime import EstimatorNode, RealtimeEstimator
+        from bench.hil.plant_node import PlantNode
+
+        est = RealtimeEstimator(self.profile)
+        # on the clock's grid (catching up after stalls), not frame-synchronous: the filter
+        # and the derivative assume the nominal step, and at --speed F in one process
+        # input frames arrive in bursts
+        est_node = EstimatorNode(est, None, clock, sync="clock")
+        est_node.tx = TxGuard(bus, est_node.ids(), name="estimate")
+        aux = self.cfg.aux_current_a if self.cfg.aux_current_a is not None else 0.0
+        params = self.plant_params
+        soc0 = self._soc_initial()
+        if soc0 is not None:
+            params = params.with_overrides({"battery.soc_initial": soc0})
+        plant_node = PlantNode(params, None, clock, aux_default_a=aux)
+        plant_node.tx = TxGuard(bus, plant_node.ids(), name="plant")
+        return est_node, plant_node
+
+    def _run_in_process(self) -> int:
+        """Every node a thread of this process on one :class:`~bench.bus.hub.LocalBus`."""
+        from bench.bus.hub import LocalBus
+        from bench.bus.node import PeriodicRunner
+
+        cfg = self.cfg
+        base = MonotonicClock()
+        clock = ScaledClock(base, cfg.speed)
+        hub = LocalBus(f"bench-run-{os.getpid()}")
+        threads: list[_Thread] = []
+        recorder = None
+        ext_bus = None
+        est_node, plant_node = self._make_nodes(clock, hub)
+        col_q = RxQueue()
+        for listener in (est_node.rx, plant_node.rx, col_q):
+            hub.subscribe(listener)
+        try:
+            if cfg.record:
+                from bench.recording.recorder import Recorder
+
+                recorder = Recorder(cfg.record)
+                hub.subscribe(recorder)
+
+            def node_loop(node, period_s):
+                # a follower of the replay: catch up after stalls of up to 2 s of recording time,
+                # so simulated time stays with the log rather than skipping
+                runner = PeriodicRunner(period_s, clock, max_catch_up_s=2.0)
+                st = runner.run(lambda t: node.step(t, t), self.stop)
+                node.deadline_misses = st.missed_deadlines
+                return node.summary()
+
+            threads.append(_Thread("estimate", lambda: node_loop(est_node, est_node.period_s)))
+            threads.append(_Thread("plant", lambda: node_loop(plant_node, plant_node.dt_s)))
+            replayer = None
+            if cfg.recordings:
+                from bench.recording.reader import read_log
+                from bench.replay.scheduler import ReplayOptions, Replayer
+
+                sources = [(lambda p=p: read_log(p)) for p in cfg.recordings]
+                replayer = Replayer(sources, hub, base, ReplayOptions(speed=cfg.speed))
+                threads.append(_Thread("replay", lambda: replayer.run(self.stop, self.pause)))
+                self._replay_status = _ReplayStatus(replayer, hub)
+            if cfg.listen_only:
+                ext_bus = open_bus(parse_bus_spec(cfg.bus), bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+                threads.append(_Thread("bridge", lambda: self._bridge(ext_bus, hub)))
+            for t in threads:
+                t.start()
+            if cfg.dashboard:
+                dash_q = RxQueue()
+                hub.subscribe(dash_q)
+                sup = _Thread("supervise", lambda: self._supervise_threads(threads, col_q, replayer))
+                sup.start()
+                self._dashboard(dash_q, hub, listen_only=cfg.listen_only)
+                self.stop.set()
+                sup.join()
+                if sup.error:
+                    raise sup.error
+                rc = sup.result or 0
+            else:
+                rc = self._supervise_threads(threads, col_q, replayer)
+        finally:
+            self.stop.set()
+            for t in threads:
+                t.join(timeout=5.0)
+            hub.shutdown()
+            if recorder is not None:
+                recorder.stop()
+            if ext_bus is not None:
+                ext_bus.shutdown()
+        self._feed(col_q.drain())
+        for t in threads:
+            if t.result is not None:
+                r = t.result
+                self.node_summaries[t.name] = r.as_dict() if hasattr(r, "as_dict") else r
+        return rc
+
+    def _bridge(self, src: can.BusABC, dst) -> int:
+        """Copy every frame from the live (read-only) bus onto the in-process bus."""
+        n = 0
+        while not self.stop.is_set():
+            try:
+                msg = src.recv(timeout=0.05)
+            except can.CanError as exc:
+                raise BusError(f"{self.cfg.bus}: bus went away: {exc}") from None
+            if msg is None:
+                continue
+            dst.send(msg)
+            n += 1
+        return n
+
+    def _duration_over(self) -> bool:
+        """--duration counts recording time from the first replayed (or live) frame seen."""
+        t0 = self.results.first_other_s
+        return self.cfg.duration_s is not None and t0 is not None and \
+            (time.monotonic() - t0) * self.cfg.speed >= self.cfg.duration_s
+
+    def _supervise_threads(self, threads: list[_Thread], col_q: RxQueue, replayer) -> int:
+        """Watch node threads; end when the replay ends (plus settling) or on stop."""
+        settle_wall_s = max(0.3, 1.0 / self.cfg.speed)
+        replay_done_at = None
+        progress = self._progress_display()
+        try:
+            while not self.stop.is_set():
+                time.sleep(0.05)
+                self._feed(col_q.drain())
+                for t in threads:
+                    if not t.is_alive() and t.name != "replay":
+                        if t.error is not None:
+                            raise NodeDied(f"node {t.name} died: {t.error}{t.where}") from t.error
+                        if not self.stop.is_set():
+                            raise NodeDied(f"node {t.name} stopped unexpectedly")
+                    if t.name == "replay" and not t.is_alive():
+                        if t.error is not None:
+                            raise NodeDied(f"node replay died: {t.error}{t.where}") from t.error
+                        if replay_done_at is None:
+                            replay_done_at = time.monotonic()
+                if replay_done_at is not None and time.monotonic() - replay_done_at > settle_wall_s:
+                    break
+                if self._duration_over():
+                    break
+                if progress is not None:
+                    progress(replayer)
+                if self._replay_status is not None:
+                    self._replay_status.tick(time.monotonic())
+        finally:
+            if progress is not None:
+                progress(None)
+            self.stop.set()
+        rs = replayer.stats if replayer is not None else None
+        if rs is not None and rs.frames_failed:
+            self.events.append(f"replay: {rs.frames_failed} frame(s) could not be sent")
+            return 1
+        return 0
+
+    def _progress_display(self):
+        """A one-line live status on a terminal (None when quiet or not a terminal)."""
+        if self.cfg.quiet or not self.console.is_terminal or self.cfg.dashboard:
+            return None
+        from rich.live import Live
+        from rich.text import Text
+
+        live = Live(Text(""), console=self.console, refresh_per_second=4, transient=True)
+        live.start()
+
+        def update(replayer) -> None:
+            if replayer is None and live.is_started:
+                live.stop()
+                return
+            r = self.results
+            log_t = replayer.stats.log_time_s if replayer is not None else 0.0
+            soc = f"{100 * r.soc_last:.2f} %" if r.soc_last is not None else "-"
+            live.update(Text(f"log {log_t:8.1f} s   distance {r.dist_km:6.2f} km   SOC sim {soc}   "
+                             f"battery {r._e_sim_j / 3.6e6:6.3f} kWh" + ("   PAUSED" if self.pause.is_set() else "")))
+
+        return update
+
+    def _dashboard(self, queue: RxQueue, hub, *, listen_only: bool) -> None:
+        """The dashboard in this thread (it owns the terminal); its keys become BENCH_CMD frames."""
+        from bench.dashboard import run_dashboard
+        from bench.codec.frames import BenchCodec
+
+        send = None
+        if not listen_only:
+            send = TxGuard(hub, [BenchCodec().frame_id("BENCH_CMD")], name="dashboard").send
+        run_dashboard(queue, profile=self.profile, dbcs=[], bitrate=self.cfg.bitrate or 500_000,
+                      listen_only=listen_only, send=send, stop_event=self.stop,
+                      bus_name=f"{self.cfg.bus} (listen-only)" if listen_only else "in-process")
+
+    # ---- separate processes ----------------------------------------------------------------
+    def _bench_cmd(self, *args: str) -> list[str]:
+        return [sys.executable, "-m", "bench", *args]
+
+    def _bus_args(self) -> list[str]:
+        cfg = self.cfg
+        a = ["--bus", cfg.bus]
+        if cfg.bitrate:
+            a += ["--bitrate", str(cfg.bitrate)]
+        if cfg.fd:
+            a += ["--fd"]
+        if cfg.data_bitrate:
+            a += ["--data-bitrate", str(cfg.data_bitrate)]
+        return a
+
+    def _tx_args(self) -> list[str]:
+        a = [] if self.cfg.listen_before_tx_s is None else ["--listen-before-tx", str(self.cfg.listen_before_tx_s)]
+        if self.cfg.allow_tx:
+            a.append("--allow-tx")
+        return a
+
+    def _run_processes(self) -> int:
+        cfg = self.cfg
+        spec = parse_bus_spec(cfg.bus)
+        tmp = Path(tempfile.mkdtemp(prefix="bench-run-"))
+        procs: dict[str, subprocess.Popen] = {}
+        logs: dict[str, Any] = {}
+        col_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+        col_q = RxQueue()
+        notifier = can.Notifier(col_bus, [col_q], timeout=0.05)
+
+        def start(name: str, argv: list[str]) -> None:
+            logs[name] = open(tmp / f"{name}.err", "w+")
+            procs[name] = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=logs[name], stdin=subprocess.DEVNULL,
+                                           start_new_session=True)
+
+        scale = ["--time-scale", repr(cfg.speed)]
+        rc = 0
+        try:
+            if cfg.record:
+                start("record", self._bench_cmd("record", *self._bus_args(), cfg.record))
+            plant_argv = self._bench_cmd("plant", *self._bus_args(), *self._tx_args(), "--plant", cfg.plant, *scale,
+                                         "--quiet", "--stats-json", str(tmp / "plant.json"))
+            soc0 = self._soc_initial()
+            if soc0 is not None:
+                plant_argv += ["--soc-initial", repr(soc0)]
+            if cfg.aux_current_a is not None:
+                plant_argv += ["--aux-current", repr(cfg.aux_current_a)]
+            for item in cfg.sets:
+                plant_argv += ["--set", item]
+            if cfg.session:  # the plant runs the session's plant node: external BMS/inverter, allow-list
+                plant_argv += ["--session", cfg.session] + (["--node", cfg.node] if cfg.node else [])
+            start("plant", plant_argv)
+            start("estimate", self._bench_cmd("estimate", *self._bus_args(), *self._tx_args(), "--vehicle", cfg.vehicle_path,
+                                              *scale, "--quiet", "--stats-json", str(tmp / "estimate.json")))
+            self._wait_ready(procs, logs, col_q)
+            if cfg.recordings:
+                # --no-commands: the dashboard's BENCH_CMD reaches the replay as SIGUSR1 below, once
+                start("replay", self._bench_cmd("replay", *cfg.recordings, *self._bus_args(), "--speed", repr(cfg.speed),
+                                                "--quiet", "--no-commands", "--stats-json", str(tmp / "replay.json")))
+
+                def pause_replay(_paused: bool) -> None:  # bench replay toggles its pause on SIGUSR1
+                    if procs["replay"].poll() is None:
+                        procs["replay"].send_signal(signal.SIGUSR1)
+
+                self._on_pause = pause_replay
+            if cfg.dashboard:
+                rc = self._dashboard_beside(lambda: self._supervise_processes(procs, logs, col_q), spec)
+            else:
+                rc = self._supervise_processes(procs, logs, col_q)
+        finally:
+            self.stop.set()
+            self._terminate(procs)
+            notifier.stop()
+            self._feed(col_q.drain())
+            col_bus.shutdown()
+            for name in procs:
+                f = tmp / f"{name}.json"
+                if f.exists():
+                    try:
+                        self.node_summaries[name] = json.loads(f.read_text())
+                    except ValueError:
+                        pass
+            for f in logs.values():
+                f.close()
+        return rc
+
+    def _dashboard_beside(self, supervise: Callable[[], int], spec) -> int:
+        """Separate processes with ``--dashboard``: the dashboard owns this thread and the
+        terminal, the supervisor runs in a thread; the dashboard listens on a bus of its own and
+        sends its keys as BENCH_CMD frames (through its own transmit guard)."""
+        from bench.dashboard import run_dashboard
+
+        cfg = self.cfg
+        sup = _Thread("supervise", supervise)
+        sup.start()
+        dash_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+        try:
+            watcher = threading.Thread(target=lambda: (sup.join(), self.stop.set()), daemon=True)
+            watcher.start()  # the run ending (replay done, a node died) closes the dashboard too
+            # operator keys transmit BENCH_CMD: on a real interface only with --allow-tx
+            run_dashboard(dash_bus, profile=self.profile, bitrate=cfg.bitrate or 500_000, stop_event=self.stop,
+                          listen_only=spec.is_real and not cfg.allow_tx, bus_name=str(spec))
+        finally:
+            self.stop.set()
+            sup.join()
+            dash_bus.shutdown()
+        if sup.error is not None:
+            raise sup.error
+        return sup.result or 0
+
+    @staticmethod
+    def _last_error(log) -> str:
+        log.flush()
+        log.seek(0)
+        lines = [ln.strip() for ln in log.read().splitlines() if ln.strip()]
+        return lines[-1] if lines else "(no output)"
+
+    def _wait_ready(self, procs, logs, col_q: RxQueue) -> None:
+        """Wait until estimator and plant publish their status frames (they import slowly)."""
+        from bench.codec.frames import BenchCodec
+
+        codec = BenchCodec()
+        want = {codec.frame_id("BENCH_STATUS_EST"): "estimate", codec.frame_id("BENCH_STATUS_PLANT"): "plant"}
+        seen: set[str] = set()
+        t_end = time.monotonic() + self.cfg.startup_timeout_s
+        while len(seen) < len(want):
+            for m in col_q.drain():
+                if m.arbitration_id in want:
+                    seen.add(want[m.arbitration_id])
+                self.results.feed(m)
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise NodeDied(f"node {name} died at start (exit {p.returncode}): {self._last_error(logs[name])}")
+            if self.stop.is_set():
+                raise NodeDied("stopped before the nodes were ready")
+            if time.monotonic() > t_end:
+                missing = ", ".join(sorted(set(want.values()) - seen))
+                raise NodeDied(f"node(s) {missing} not publishing after {self.cfg.startup_timeout_s:g} s")
+            time.sleep(0.05)
+
+    def _supervise_processes(self, procs, logs, col_q: RxQueue) -> int:
+        settle_wall_s = max(0.5, 1.0 / self.cfg.speed)
+        done_at = None
+        while not self.stop.is_set():
+            time.sleep(0.05)
+            self._feed(col_q.drain())
+            for name, p in procs.items():
+                code = p.poll()
+                if code is None:
+                    continue
+                if name == "replay":
+                    if code not in (0,):
+                        if code == 1:
+                            self.events.append("replay: some frames could not be sent")
+                            done_at = done_at or time.monotonic()
+                            continue
+                        raise NodeDied(f"node replay failed (exit {code}): {self._last_error(logs[name])}")
+                    done_at = done_at or time.monotonic()
+                else:
+                    raise NodeDied(f"node {name} died (exit {code}): {self._last_error(logs[name])}")
+            if done_at is not None and time.monotonic() - done_at > settle_wall_s:
+                break
+            if self._duration_over():
+                break
+        rp = procs.get("replay")
+        return 1 if rp is not None and rp.poll() == 1 else 0
+
+    def _terminate(self, procs: dict[str, subprocess.Popen]) -> None:
+        """SIGTERM every node still running (recorder last), then SIGKILL after 10 s."""
+        order = [n for n in ("replay", "estimate", "plant", "record") if n in procs]
+        for name in order:
+            p = procs[name]
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+                try:
+                    p.wait(timeout=10.0)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+                    self.events.append(f"{name}: did not stop on SIGTERM, killed")
+
+    # ---- report --------------------------------------------------------------------------------
+    def report(self) -> dict:
+        """Real-time figures, offline figures and their comparison, as one dict."""
+        rt = self.results.summary()
+        out: dict[str, Any] = {"realtime": rt, "nodes": self.node_summaries, "events": self.events}
+        if self.offline_summary is not None:
+            out["offline"] = self.offline_summary
+            out["comparison"] = compare(rt, self.offline_summary)
+        return out
+
+
+def _fmt(v: float, unit: str) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    if unit == "":
+        return f"{v:.4f}"
+    return f"{v:.3f}" if abs(v) < 100 else f"{v:.1f}"
+
+
+def print_report(rep: dict, console) -> None:
+    """The end-of-run table: real time beside offline, with the differences."""
+    from rich.table import Table
+
+    if "comparison" in rep:
+        t = Table(title="bench run: real time vs offline (bench simulate)")
+        for col in ("figure", "unit", "real time", "offline", "difference", "diff %"):
+            t.add_column(col, justify="left" if col in ("figure", "unit") else "right")
+        for r in rep["comparison"]:
+            t.add_row(r["figure"], r["unit"], _fmt(r["realtime"], r["unit"]), _fmt(r["offline"], r["unit"]),
+                      _fmt(r["diff"], r["unit"]), _fmt(r["diff_pct"], "%"))
+        console.print(t)
+    else:
+        t = Table(title="bench run: real-time results")
+        t.add_column("figure")
+        t.add_column("value", justify="right")
+        for k, unit in COMPARED:
+            t.add_row(f"{k} [{unit}]" if unit else k, _fmt(rep["realtime"].get(k, math.nan), unit))
+        console.print(t)
+    off = rep.get("offline") or {}
+    fuel_l = off.get("diesel_fuel_l")
+    if fuel_l is not None and math.isfinite(fuel_l):
+        console.print(f"logged diesel: {fuel_l:.3f} l = {off['diesel_fuel_energy_kwh']:.2f} kWh of fuel (9.8 kWh/l); "
+                      f"the simulated electric powertrain: {rep['realtime']['e_batt_sim_kwh']:.2f} kWh at the battery "
+                      "(thesis Fig. 5.18)")
+    for e in rep.get("events", []):
+        console.print(f"event: {e}")

@@ -1,0 +1,1 @@
+"""Recordings: log readers (one error policy for every format), writers, the recorder, id filters."""

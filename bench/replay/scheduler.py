@@ -1,0 +1,482 @@
+"""The replay scheduler: put recorded frames back on one or more buses with the log's timing.
+
+:class:`Replayer` streams frames from a source (e.g. :func:`bench.recording.reader.read_log`),
+and sends frame *i* at the absolute deadline ``t0 + log_t_i / speed`` on an
+injected :class:`~bench.core.clock.Clock`, where ``log_t_i`` is the frame's position on
+the replay timeline (its log time relative to the first frame, continued across
+files and loops, minus any gaps cut by ``skip_gaps_s``). Because every deadline is
+computed from ``t0`` and never from the previous send, error never accumulates: a
+late frame makes the next ones due at once (frames due together go out
+back-to-back, no sleep between them), and the schedule catches up.
+
+Memory is constant: the source is streamed, and lateness goes into a fixed-size
+log-bucketed :class:`~bench.core.stats.Histogram`.
+
+A full transmit queue (``can.CanOperationError``, ``ENOBUFS``) never drops a frame
+silently: the send is retried with exponential back-off (100 µs doubling to 20 ms,
+at most ``retry_budget_s`` per frame), retries are counted, and a frame that still
+cannot be sent is counted in :attr:`ReplayStats.frames_failed` with the first errors
+kept in :attr:`ReplayStats.errors`.
+
+Threads: ``run`` is meant for its own thread next to other nodes of the same process
+(python-can's virtual bus is in-process). Waiting is done by the clock:
+:class:`~bench.core.clock.MonotonicClock` sleeps with ``time.sleep`` (GIL released) and
+spins only the last ``spin_s`` before a deadline, releasing the GIL on every spin
+iteration (``time.sleep(0)`` naps, then ``sched_yield``) except for the last ``hold_s``
+(``bench replay``: 20–30 µs), so other threads keep running and wait at most that
+long for the GIL. Long waits are cut into slices of at most :data:`WAIT_SLICE_S` so
+that stop and pause are seen promptly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import itertools
+import math
+import os
+import sys
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from typing import Any
+
+import can
+
+from bench.core.clock import Clock
+from bench.recording.idfilter import IdSelector
+from bench.core.stats import Histogram
+
+#: Longest single sleep [s]: stop and pause requests are noticed within this time.
+WAIT_SLICE_S = 0.05
+#: How many send errors :attr:`ReplayStats.errors` keeps (counts are exact).
+MAX_ERRORS_KEPT = 10
+
+Source = Callable[[], Iterable[can.Message]]
+
+
+@dataclasses.dataclass
+class ReplayOptions:
+    """How to replay.
+
+    :param speed: time scale (2.0 = twice as fast); ``math.inf`` = as fast as the bus accepts.
+    :param loop: passes over the recording; 0 = forever. Timestamps continue across
+        loops: the next pass starts one mean frame interval after the previous pass's last frame.
+    :param start_s: skip frames earlier than this offset into the recording [s].
+    :param end_s: stop each pass at this offset into the recording [s].
+    :param skip_gaps_s: cap every silent gap to this length [s]; None = keep gaps.
+    :param selector: id include/exclude predicate; None = all ids.
+    :param tx_only: replay only frames the log marks as transmitted (``is_rx`` False).
+    :param retry_budget_s: longest time spent retrying one frame [s] before it counts as failed.
+    :param progress_interval_s: how often ``on_progress`` is called [s, clock time].
+    """
+
+    speed: float = 1.0
+    loop: int = 1
+    start_s: float = 0.0
+    end_s: float | None = None
+    skip_gaps_s: float | None = None
+    selector: IdSelector | None = None
+    tx_only: bool = False
+    retry_budget_s: float = 0.5
+    progress_interval_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not (self.speed > 0):
+            raise ValueError("speed must be > 0")
+        if self.loop < 0:
+            raise ValueError("loop must be >= 0 (0 = forever)")
+        if self.start_s < 0:
+            raise ValueError("start must be >= 0")
+        if self.end_s is not None and self.end_s <= self.start_s:
+            raise ValueError("end must be after start")
+        if self.skip_gaps_s is not None and self.skip_gaps_s < 0:
+            raise ValueError("skip-gaps must be >= 0")
+
+    @property
+    def as_fast_as_possible(self) -> bool:
+        return math.isinf(self.speed)
+
+
+@dataclasses.dataclass
+class ReplayStats:
+    """What a replay did; ``lateness`` holds send-time lateness against the deadline [µs]."""
+
+    frames_read: int = 0  #: frames taken from the source (all passes)
+    frames_sent: int = 0
+    frames_skipped: int = 0  #: read but not due to be sent: filters, start/end, tx-only, unmapped channel, error frames
+    frames_failed: int = 0  #: due to be sent but the bus refused them after retries
+    error_frames: int = 0  #: error frames in the log (counted in frames_skipped; never sent)
+    unmapped: int = 0  #: frames on a recording channel with no bus (counted in frames_skipped)
+    tx_retries: int = 0
+    loops_done: int = 0
+    duration_s: float = 0.0  #: replay time, pauses excluded [s, clock time]
+    paused_s: float = 0.0
+    log_time_s: float = 0.0  #: replay-timeline position of the last frame handled [s]
+    stopped: bool = False  #: ended by a stop request before the recording ended
+    lateness: Histogram = dataclasses.field(default_factory=Histogram)
+    errors: list[str] = dataclasses.field(default_factory=list)
+    sent_by_bus: dict[str, int] = dataclasses.field(default_factory=dict)
+
+    @property
+    def fps(self) -> float:
+        """Achieved frames per second (clock time)."""
+        return self.frames_sent / self.duration_s if self.duration_s > 0 else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The figures as plain JSON-able values (the ``--stats-json`` keys)."""
+        return {
+            "frames_sent": self.frames_sent,
+            "frames_skipped": self.frames_skipped,
+            "frames_failed": self.frames_failed,
+            "duration_s": round(self.duration_s, 6),
+            "lateness_us_p50": round(self.lateness.percentile_us(50), 1),
+            "lateness_us_p99": round(self.lateness.percentile_us(99), 1),
+            "lateness_us_max": round(self.lateness.max_us, 1),
+            "tx_retries": self.tx_retries,
+            "frames_read": self.frames_read,
+            "error_frames": self.error_frames,
+            "unmapped": self.unmapped,
+            "loops_done": self.loops_done,
+            "fps": round(self.fps, 1),
+            "paused_s": round(self.paused_s, 6),
+            "log_time_s": round(self.log_time_s, 6),
+            "stopped": self.stopped,
+            "sent_by_bus": dict(self.sent_by_bus),
+            "errors": list(self.errors),
+        }
+
+
+def set_realtime(priority: int = 50) -> None:
+    """Run the calling thread under ``SCHED_FIFO`` at ``priority`` (1-99), Linux only.
+
+    A real-time thread is woken as soon as its timer fires (the kernel applies no timer
+    slack to it) and is not preempted by ordinary processes, which is what keeps replay
+    lateness low on a busy machine. The kernel's RT throttling (by default 95 % of each
+    second) still leaves time to the rest of the system.
+
+    :raises ParameterError: not permitted (needs root or CAP_SYS_NICE) or not supported.
+    """
+    from bench.core.errors import ParameterError
+
+    if not 1 <= priority <= 99:
+        raise ParameterError(f"--realtime {priority}: priority must be within 1..99")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ParameterError(f"--realtime: cannot switch to SCHED_FIFO priority {priority}: {reason} (needs root or CAP_SYS_NICE)") from None
+
+
+#: ``prctl`` option that sets the calling thread's timer slack (linux/prctl.h).
+_PR_SET_TIMERSLACK = 29
+
+
+def set_timer_slack(slack_ns: int = 1) -> bool:
+    """Set the calling thread's timer slack [ns] (Linux; default 50,000 ns); False where unsupported.
+
+    The kernel may fire an ordinary (``SCHED_OTHER``) thread's timers up to its slack late,
+    so every ``time.sleep`` overshoots by about that much (measured p50 72 µs for a 100 µs
+    sleep on the shared 2-core VM, 21 µs with 1 ns). ``SCHED_FIFO`` threads get no slack.
+    """
+    if not sys.platform.startswith("linux") or slack_ns < 1:
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+#: ``BENCH_CMD.CmdTarget`` values a replay obeys (dbc/bench.dbc: 0 ALL, 3 REPLAY)
+CMD_TARGETS = (0, 3)
+
+
+def obey_command(codec, msg: can.Message, pause: threading.Event) -> str | None:
+    """Apply a ``BENCH_CMD`` frame's Pause/Resume to ``pause``; what was done, or None.
+
+    Frames of other ids, for another target, or failing the bench frame checks (length,
+    CRC-8) are ignored, as a node ignores them.
+    :param codec: a :class:`bench.codec.frames.BenchCodec`.
+    """
+    from bench.core.errors import DecodeError
+
+    if msg.is_extended_id or msg.arbitration_id != codec.frame_id("BENCH_CMD"):
+        return None
+    try:
+        _, v = codec.decode(msg)
+    except DecodeError:
+        return None
+    if v.get("CmdTarget") not in CMD_TARGETS:
+        return None
+    if v.get("Pause"):
+        pause.set()
+        return "pause"
+    if v.get("Resume"):
+        pause.clear()
+        return "resume"
+    return None
+
+
+def _retryable(exc: BaseException) -> bool:
+    return isinstance(exc, (can.CanError, OSError)) or getattr(exc, "errno", None) == errno.ENOBUFS
+
+
+class Replayer:
+    """Replays ``sources`` (one after the other, each a zero-argument callable returning
+    an iterable of :class:`can.Message`, called again for every loop) onto ``buses``.
+
+    :param buses: one bus for every frame, or a mapping from the frame's ``channel`` as
+        the source reports it (python-can: 0-based ints for BLF/ASC, names such as
+        ``"can0"`` for candump logs) to a bus; frames on unmapped channels are skipped.
+    :param clock: deadlines and lateness are taken on it (:class:`~bench.core.clock.FakeClock` in tests).
+    :param on_progress: called with the live :class:`ReplayStats` every
+        ``options.progress_interval_s`` and once at the end.
+    """
+
+    def __init__(
+        self,
+        sources: Source | Iterable[Source],
+        buses: can.BusABC | Mapping[Any, can.BusABC],
+        clock: Clock,
+        options: ReplayOptions | None = None,
+        *,
+        on_progress: Callable[[ReplayStats], None] | None = None,
+    ) -> None:
+        self.sources: list[Source] = [sources] if callable(sources) else list(sources)
+        if not self.sources:
+            raise ValueError("nothing to replay: no sources")
+        self.buses = buses
+        self._single = hasattr(buses, "send")  # one bus (or a bus-like wrapper) for every frame
+        self.clock = clock
+        self.options = options or ReplayOptions()
+        self.on_progress = on_progress
+        self.stats = ReplayStats()
+        self._consecutive_failures = 0
+        self._next_progress = -math.inf
+        self._t0: float | None = None
+
+    def _progress(self, t0: float | None) -> None:
+        now = self.clock.now()
+        if t0 is not None and now >= self._next_progress:
+            self.stats.duration_s = now - t0 - self.stats.paused_s
+            self.on_progress(self.stats)
+            self._next_progress = now + self.options.progress_interval_s
+
+    # -- sending -------------------------------------------------------------------
+
+    def _bus_for(self, msg: can.Message) -> can.BusABC | None:
+        buses = self.buses
+        if self._single:
+            return buses
+        return buses.get(msg.channel)
+
+    def _send(self, bus: can.BusABC, msg: can.Message, stop: threading.Event) -> bool:
+        try:
+            bus.send(msg)
+            self._consecutive_failures = 0
+            return True
+        except Exception as exc:  # noqa: BLE001 -- every interface raises its own type
+            return self._retry(bus, msg, stop, exc)
+
+    def _retry(self, bus: can.BusABC, msg: can.Message, stop: threading.Event, first: BaseException) -> bool:
+        """The bus refused ``msg`` with ``first``: retry with back-off; False if it never went out."""
+        if not _retryable(first):
+            raise first
+        st = self.stats
+        clock = self.clock
+        # after several frames in a row failed for good, give each new frame one retry only,
+        # so a dead bus does not stall the run for retry_budget_s per frame
+        budget = self.options.retry_budget_s if self._consecutive_failures < 3 else 0.0
+        give_up = clock.now() + budget
+        backoff = 0.0001
+        last: BaseException = first
+        while not stop.is_set():
+            st.tx_retries += 1
+            clock.sleep_until(clock.now() + backoff)
+            try:
+                bus.send(msg)
+                self._consecutive_failures = 0
+                return True
+            except Exception as exc:  # noqa: BLE001
+                if not _retryable(exc):
+                    raise
+                last = exc
+            if clock.now() >= give_up:
+                break
+            backoff = min(backoff * 2, 0.02)
+        st.frames_failed += 1
+        self._consecutive_failures += 1
+        if len(st.errors) < MAX_ERRORS_KEPT:
+            st.errors.append(
+                f"log time {st.log_time_s:.6f} s, id 0x{msg.arbitration_id:X}: {str(last).strip() or type(last).__name__}"
+            )
+        return False
+
+    # -- waiting -------------------------------------------------------------------
+
+    def _wait(self, deadline: float, stop: threading.Event, pause: threading.Event | None) -> float:
+        """Sleep until ``deadline`` (sliced, honouring stop and pause); return the pause time added [s]."""
+        clock = self.clock
+        shift = 0.0
+        while True:
+            if pause is not None and pause.is_set():
+                shift += self._paused(stop, pause)
+            if stop.is_set():
+                return shift
+            now = clock.now()
+            target = deadline + shift
+            if target - now <= WAIT_SLICE_S:
+                clock.sleep_until(target)
+                return shift
+            clock.sleep_until(now + WAIT_SLICE_S)
+            if self.on_progress is not None:
+                self._progress(self._t0)
+
+    def _paused(self, stop: threading.Event, pause: threading.Event) -> float:
+        began = self.clock.now()
+        while pause.is_set() and not stop.is_set():
+            stop.wait(0.02)
+        dt = self.clock.now() - began
+        self.stats.paused_s += dt
+        return dt
+
+    # -- the loop ------------------------------------------------------------------
+
+    def frames(self) -> Iterator[tuple[float, can.Message]]:
+        """Yield ``(log_t, msg)`` for every frame on the replay timeline [s], filters not applied
+        except start/end/gaps; frames outside start/end are counted as skipped."""
+        o = self.options
+        st = self.stats
+        start, end, cap = o.start_s, o.end_s, o.skip_gaps_s
+        loop_base = 0.0  # replay-timeline position where this pass starts
+        passes = 0
+        while o.loop == 0 or passes < o.loop:
+            file_base = 0.0  # recording-timeline offset of the current file (files play back to back)
+            prev_rec: float | None = None  # recording-timeline position of the previous frame
+            prev_t: float | None = None
+            cut = 0.0  # gap time removed so far in this pass
+            first_t: float | None = None
+            n_pass = 0
+            ended = False
+            for source in self.sources:
+                ts0: float | None = None
+                last_rec = file_base
+                for msg in source():
+                    st.frames_read += 1
+                    if ts0 is None:
+                        ts0 = msg.timestamp
+                    rec = file_base + (msg.timestamp - ts0)
+                    last_rec = rec
+                    if rec < start:
+                        st.frames_skipped += 1
+                        continue
+                    if end is not None and rec > end:
+                        st.frames_skipped += 1
+                        ended = True
+                        break
+                    if cap is not None and prev_rec is not None and rec - prev_rec > cap:
+                        cut += rec - prev_rec - cap
+                    prev_rec = rec
+                    t = loop_base + (rec - start) - cut
+                    if first_t is None:
+                        first_t = t
+                    prev_t = t
+                    n_pass += 1
+                    yield t, msg
+                if ended:
+                    break
+                file_base = last_rec
+            passes += 1
+            st.loops_done = passes
+            if n_pass == 0:
+                return  # nothing in the window: looping again would spin forever
+            span = prev_t - first_t
+            mean_gap = span / (n_pass - 1) if n_pass > 1 else 0.0
+            loop_base = prev_t + mean_gap
+
+    def run(self, stop: threading.Event | None = None, pause: threading.Event | None = None) -> ReplayStats:
+        """Replay until the recording (all loops) ends or ``stop`` is set; return the stats.
+
+        :param stop: set it (from any thread or a signal handler) to stop cleanly.
+        :param pause: while it is set, nothing is sent; the schedule resumes where it
+            paused (the pause time is added to every later deadline).
+        """
+        stop = stop or threading.Event()
+        o = self.options
+        st = self.stats
+        clock = self.clock
+        selector = o.selector if o.selector is not None and not o.selector.passes_all else None
+        tx_only = o.tx_only
+        asap = o.as_fast_as_possible
+        inv_speed = 0.0 if asap else 1.0 / o.speed
+        lateness_add = st.lateness.add_us
+        sent_by_bus = st.sent_by_bus
+        bus_names: dict[int, str] = {}
+        single = self.buses if self._single else None
+        frames = self.frames()
+        # Open the file and decode the first container before the clock starts, so the
+        # first frames are not late by the time it takes to start reading.
+        first = next(frames, None)
+        t0 = self._t0 = clock.now()
+        shift = 0.0  # pause time added to the schedule [s]
+        for log_t, msg in itertools.chain(() if first is None else (first,), frames):
+            if stop.is_set():
+                st.stopped = True
+                break
+            st.log_time_s = log_t
+            if msg.is_error_frame:
+                st.error_frames += 1
+                st.frames_skipped += 1
+                continue
+            if (tx_only and msg.is_rx) or (selector is not None and not selector(msg.arbitration_id)):
+                st.frames_skipped += 1
+                continue
+            bus = single if single is not None else self._bus_for(msg)
+            if bus is None:
+                st.unmapped += 1
+                st.frames_skipped += 1
+                continue
+            if asap:
+                if pause is not None and pause.is_set():
+                    shift += self._paused(stop, pause)
+                    if stop.is_set():
+                        st.stopped = True
+                        break
+            else:
+                deadline = t0 + shift + log_t * inv_speed
+                now = clock.now()
+                if deadline > now:
+                    shift += self._wait(deadline, stop, pause)
+                    if stop.is_set():
+                        st.stopped = True
+                        break
+                    now = clock.now()
+                elif pause is not None and pause.is_set():
+                    shift += self._paused(stop, pause)
+                    now = clock.now()
+                lateness_add((now - (t0 + shift + log_t * inv_speed)) * 1e6)
+            try:  # the common case inline; _retry handles a refusing bus
+                bus.send(msg)
+                sent = True
+                if self._consecutive_failures:
+                    self._consecutive_failures = 0
+            except Exception as exc:  # noqa: BLE001 -- every interface raises its own type
+                sent = self._retry(bus, msg, stop, exc)
+            if sent:
+                st.frames_sent += 1
+                if single is None:
+                    key = id(bus)
+                    name = bus_names.get(key)
+                    if name is None:
+                        name = bus_names[key] = str(getattr(bus, "channel_info", "") or key)
+                    sent_by_bus[name] = sent_by_bus.get(name, 0) + 1
+            if self.on_progress is not None and (not asap or (st.frames_sent & 0xFF) == 0):
+                self._progress(t0)
+        st.duration_s = clock.now() - t0 - st.paused_s
+        if single is not None and st.frames_sent:
+            sent_by_bus[str(getattr(single, "channel_info", "") or "bus")] = st.frames_sent
+        if self.on_progress is not None:
+            self.on_progress(st)
+        return st
