@@ -1,0 +1,56 @@
+site_name: xev-bench
+site_description: Real-time CAN replay and hardware-in-the-loop bench for virtual prototyping of electrified vehicles
+docs_dir: docs
+# Built pages go outside the repository by default (mkdocs build -d DIR to choose another);
+# site/ is also in .gitignore in case someone builds into the checkout.
+site_dir: /tmp/xev-bench-site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+markdown_extensions:
+  - admonition
+  - tables
+  - attr_list
+  - def_list
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      check_paths: true
+
+nav:
+  - Home: index.md
+  - Commands:
+      - Overview: commands/index.md
+      - bench replay: commands/replay.md
+      - bench record: commands/record.md
+      - bench synth: commands/synth.md
+      - bench estimate: commands/estimate.md
+      - bench forces: commands/forces.md
+      - bench fit-gain: commands/fit-gain.md
+      - bench plant: commands/plant.md
+      - bench simulate: commands/simulate.md
+      - bench fit-battery: commands/fit-battery.md
+      - bench run: commands/run.md
+      - bench ecu: commands/ecu.md
+      - bench dash: commands/dash.md
+      - bench sweep: commands/sweep.md
+  - File formats:
+      - Recordings and logs: formats/recordings.md
+      - CAN databases (DBC): formats/dbc.md
+      - Vehicle profile: formats/profile.md
+      - Plant file: formats/plant.md
+      - Component file: formats/component.md
+      - Session file: formats/session.md
+  - HIL safety: hil-safety.md
+  - Architecture: architecture.md
+  - Development: development.md
+  - Performance: performance.md
