@@ -54,3 +54,10 @@ nav:
   - Architecture: architecture.md
   - Development: development.md
   - Performance: performance.md
+
+# fail the strict build on a link to a missing page *or* a missing heading anchor
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
