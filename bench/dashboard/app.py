@@ -93,7 +93,7 @@ class KeyReader:
                 fd = -1
         self.fd = fd
         self.active = fd >= 0 and os.isatty(fd)
-        self._saved = None
+        self._saved: list[Any] | None = None
 
     def __enter__(self) -> "KeyReader":
         if self.active:
@@ -147,6 +147,7 @@ class Dashboard:
             self.model.set_operator(note=f"listen-only: {name.replace('_', ' ')} not sent")
             return False
         frame = command_frame(self.model.codec, name)
+        assert self.send is not None  # listen_only is set when there is no send
         try:
             ok = self.send(frame)
         except Exception as exc:  # noqa: BLE001 -- a refused or failed send is shown, not fatal

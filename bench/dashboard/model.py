@@ -392,6 +392,7 @@ class DashboardModel:
 
     def _feed_bench(self, st: _IdState, msg: can.Message, ts: float) -> None:
         self.bench_frames += 1
+        assert self.codec is not None  # feed() sends only the codec's own ids here
         try:
             name, values = self.codec.decode(msg)
         except DecodeError as exc:
@@ -449,8 +450,8 @@ class DashboardModel:
                 return None
             return float(v) * factor + offset, float(st.last.timestamp), f"role:{src[1]} {st.name}.{sig}"
         if src[0] == "dbc":
-            key = self._by_name.get(src[1])
-            st = self._ids.get(key) if key is not None else None
+            dbc_key = self._by_name.get(src[1])
+            st = self._ids.get(dbc_key) if dbc_key is not None else None
             if st is None or st.last is None:
                 return None
             v = self._decoded(st).get(src[2])

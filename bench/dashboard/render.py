@@ -302,7 +302,8 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
     if len(id_rows) > rows:
         rows = max(0, rows - 1)  # room for the "… more" line
     shown = id_rows[:rows]
-    cells, styles = [], []
+    cells: list[list[Text | str]] = []
+    styles: list[str] = []
     for r in shown:
         styles.append(BAD if r.bad else ("dim" if r.fps == 0 else ""))
         cells.append([r.id_text, Text(r.name or "unknown", style=WARN if r.name is None else ""), f"{r.fps:.0f}", str(r.dlc),

@@ -90,11 +90,12 @@ def pack(message, values: dict[str, np.ndarray]) -> np.ndarray:
     return data[:, : message.length]
 
 
-def build_frames(db, rng, t_end_s: float, sample, skip=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def build_frames(db, rng, t_end_s: float, sample, skip=()) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All frames of ``db`` for a drive of ``t_end_s``.
 
     ``sample(message_name, t_sample) -> {signal: array}`` gives the values an ECU would
-    send. Returns (timestamps [s, end of frame], frame ids, payloads (n, 8) uint8) in bus order.
+    send. Returns (timestamps [s, end of frame], frame ids, payloads (n, 8) uint8, payload lengths [bytes])
+    in bus order.
     """
     sched = frame_schedule(db, rng, t_end_s, skip)
     queued, payloads = [], []

@@ -86,7 +86,7 @@ class Component:
             raise ParameterError(f"{path}: key 'format': expected xev-bench-component/1")
         self.scalars = {k: float(v) for k, v in (doc.get("scalars") or {}).items()}
         axes = doc.get("axes") or {}
-        self.tables = {}
+        self.tables: dict[str, Lookup1D | Lookup2D] = {}
         for name, t in (doc.get("tables") or {}).items():
             where = f"{path}: table {name!r}"
             names = t.get("axes") or []

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.synth.driver import HumanDriver
+from bench.synth.driver import DriverOutput, HumanDriver
 from bench.synth.route import Route
 from bench.synth.vehicle import G, Body, BrakeDiscs, Books, History, advance_body, road_loads
 from bench.synth.weather import Weather
@@ -294,7 +294,7 @@ class DieselTruth:
         launch = ClutchLaunch(LaunchStyle.draw(rng), rng, b.mass_kg, r, self.j_e, self.cap_max)
         w_free = 0.0          # input-shaft speed while no gear is in [rad/s]
         h0 = route.elevation_at(0.0)
-        out = None
+        out: DriverOutput | None = None
         n_max = int(t_max_s / dt)
         k = 0
         while k < n_max:
@@ -306,6 +306,7 @@ class DieselTruth:
                 out = driver.step(v, a, s)
                 if out.done:
                     break
+            assert out is not None  # the driver steps at k = 0
             thr_cmd, brk = out.throttle, out.brake
             grade = route.grade_at(s)
             i = route.at(s)

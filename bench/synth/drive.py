@@ -176,6 +176,7 @@ def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | Non
         route = route.truncated(max_distance_m)
     weather = draw_weather(np.random.default_rng([spec.seed, 1]))
     r_drv = np.random.default_rng([spec.seed, 2])
+    car: ElectricTruth | DieselTruth
     if spec.vehicle == "electric":
         car = ElectricTruth(route, weather, np.random.default_rng([spec.seed, 3]), soc0=spec.soc0)
         dbc = DBC_DIR / "c30_electric.dbc"
@@ -234,7 +235,7 @@ def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | Non
         "energy_kwh": books_kwh,
         "energy_balance": bal,
     }
-    if spec.vehicle == "electric":
+    if isinstance(car, ElectricTruth):
         i_aux = h["i_batt"] - h["i_inv"]
         truth["electric"] = {
             "batt_energy_kwh": books_kwh["batt_terminal"], "batt_chemical_kwh": books_kwh["batt_chemical"],
@@ -244,6 +245,7 @@ def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | Non
             "aux_current_mean_a": float(i_aux.mean()), "aux_energy_kwh": books_kwh["aux_dcdc"] + books_kwh["aux_heater"] + books_kwh["aux_ac"],
             "gear_ratio": car.ratio}
     else:
+        assert isinstance(car, DieselTruth)
         truth["diesel"] = {"fuel_l": car.fuel_g / 828.0, "fuel_energy_kwh": car.fuel_g / 828.0 * 9.8,
                            "fuel_counter_end_ul": float(h["fuel_ul"][-1]),
                            "fuel_l_per_100km": car.fuel_g / 828.0 / (h["s"][-1] / 1e5),

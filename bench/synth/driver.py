@@ -164,9 +164,9 @@ class HumanDriver:
             if must:
                 dist = s_stop - s - 1.5
                 if dist < 250:
-                    b_req = v * v / (2.0 * max(dist, 0.3))
-                    if b_req > 0.15 or dist < 3:
-                        a_stop = -b * (b_req / b) ** 1.6 if b_req < b else -b_req
+                    b_stop = v * v / (2.0 * max(dist, 0.3))
+                    if b_stop > 0.15 or dist < 3:
+                        a_stop = -b * (b_stop / b) ** 1.6 if b_stop < b else -b_stop
                         if dist < 1.0:
                             a_stop = min(a_stop, -1.5)
                         a_con = min(a_con, a_stop)

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from bench.synth.components import load_component
-from bench.synth.driver import HumanDriver
+from bench.synth.driver import DriverOutput, HumanDriver
 from bench.synth.route import Route
 from bench.synth.vehicle import G, Body, BrakeDiscs, Books, History, advance_body, road_loads
 from bench.synth.weather import Weather
@@ -127,7 +127,7 @@ class ElectricTruth:
         heater_w_target = min(3000.0, max(0.0, (16.0 - w.temp_c) * 180.0)) if heater_on else 0.0
         heater_w = 0.0
         ac_w = 700.0 if w.temp_c > 18.0 else 0.0
-        out = None
+        out: DriverOutput | None = None
         h0 = route.elevation_at(0.0)
         k = 0
         n_max = int(t_max_s / dt)
@@ -136,6 +136,7 @@ class ElectricTruth:
                 out = driver.step(v, a, s)
                 if out.done:
                     break
+            assert out is not None  # the driver steps at k = 0
             thr, brk = out.throttle, out.brake
             grade = route.grade_at(s)
             i = route.at(s)

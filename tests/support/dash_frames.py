@@ -35,14 +35,14 @@ def synthetic_drive(duration_s: float = 10.0, *, codec: BenchCodec | None = None
         if profile is not None:
             db = profile.db
             if k % 2 == 0:
-                out.append(_vehicle(db, "ABS_VehSpd", {"VehSpd": speed_kmh + 0.1, "VehSpdQF": 0, "LongAccel": 0.0}, ts))
+                out.append(vehicle_frame(db, "ABS_VehSpd", {"VehSpd": speed_kmh + 0.1, "VehSpdQF": 0, "LongAccel": 0.0}, ts))
             if k % 10 == 0:
-                out.append(_vehicle(db, "BMS_Pack", {"BattVolt": 371.0, "BattCurr": 50.0, "BattTempMax": 25, "BmsState": 1}, ts))
+                out.append(vehicle_frame(db, "BMS_Pack", {"BattVolt": 371.0, "BattCurr": 50.0, "BattTempMax": 25, "BmsState": 1}, ts))
             if k % 100 == 0:
-                out.append(_vehicle(db, "BMS_Soc", {"BattDOD": 15.2, "BattSOC": 84.8, "BattEnergyAvail": 19.0}, ts))
+                out.append(vehicle_frame(db, "BMS_Soc", {"BattDOD": 15.2, "BattSOC": 84.8, "BattEnergyAvail": 19.0}, ts))
     return out
 
 
-def _vehicle(db, name, values, ts):
+def vehicle_frame(db, name, values, ts):
     m = db.get_message_by_name(name)
     return can.Message(timestamp=ts, arbitration_id=m.frame_id, is_extended_id=m.is_extended_frame, data=m.encode(values))

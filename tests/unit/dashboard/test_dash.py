@@ -14,7 +14,7 @@ from bench.dashboard import Dashboard, DashboardModel, render, sparkline
 from bench.dashboard.render import health_panel, layout_kind
 from bench.codec.frames import BenchCodec
 from bench.codec.profile import load_profile
-from dash_frames import T0, synthetic_drive
+from dash_frames import T0, synthetic_drive, vehicle_frame
 
 def screen(snap, width, height, **kw) -> str:
     console = Console(record=True, width=width, height=height, file=io.StringIO(), color_system=None)
@@ -216,7 +216,7 @@ def test_dod_role_converts_to_soc():
         signals = {"dod": Ref("BMS_Soc", "BattDOD")}
 
     m = DashboardModel(profile=P(), bench_codec=False)
-    m.feed(_vehicle(P.db, "BMS_Soc", {"BattDOD": 16.0, "BattSOC": 0, "BattEnergyAvail": 0}, T0))  # 0.32 % steps
+    m.feed(vehicle_frame(P.db, "BMS_Soc", {"BattDOD": 16.0, "BattSOC": 0, "BattEnergyAvail": 0}, T0))  # 0.32 % steps
     assert m.snapshot().get("soc_logged_pct").value == pytest.approx(84.0)
 
 
@@ -272,9 +272,9 @@ def test_external_bms_soc_and_limits_shown():
     bms_db = cantools.database.load_file("dbc/ecu_bms.dbc")
     m = DashboardModel(dbs=[bms_db])
     m.feed_all(synthetic_drive(1.0))
-    m.feed(_vehicle(bms_db, "BMS_Status", {"Checksum": 0, "AliveCounter": 0, "BmsState": 1, "SOC": 83.4,
+    m.feed(vehicle_frame(bms_db, "BMS_Status", {"Checksum": 0, "AliveCounter": 0, "BmsState": 1, "SOC": 83.4,
                                            "PackVoltage": 370.0, "PackCurrent": 52.0, "CellTempMax": 25}, T0 + 0.99))
-    m.feed(_vehicle(bms_db, "BMS_Limits", {"Checksum": 0, "AliveCounter": 0, "MaxDischargePower": 80.0, "MaxChargePower": 30.0,
+    m.feed(vehicle_frame(bms_db, "BMS_Limits", {"Checksum": 0, "AliveCounter": 0, "MaxDischargePower": 80.0, "MaxChargePower": 30.0,
                                            "MaxDischargeCurrent": 200, "MaxChargeCurrent": 80}, T0 + 0.99))
     s = m.snapshot()
     assert s.get("soc_bms_pct").value == pytest.approx(83.4)
