@@ -64,6 +64,8 @@ def _bits_us(frames, stuffing: str) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/dashboard_cost.json
+    result_file = Results("dashboard_cost", ap)
     args = ap.parse_args()
     profile = load_profile(ROOT / "dbc" / "c30_electric.yaml")
     frames = synthetic_drive(30.0, profile=profile)
@@ -88,6 +90,7 @@ def main() -> int:
         "frame_bits_us_worst": round(bits_worst, 1),
         "frame_bits_us_exact": round(bits_exact, 1),
     }
+    result_file.save(out, args)
     if args.json:
         print(json.dumps(out))
         return 0

@@ -313,6 +313,8 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="skip the thesis-method comparison runs")
     ap.add_argument("--ablation", action="store_true", help="also run each 2026-12-15 correction switched off")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/forces_accuracy.json
+    result_file = Results("forces_accuracy", ap)
     args = ap.parse_args()
     d = pathlib.Path(args.dir)
     results = {}
@@ -334,6 +336,7 @@ def main() -> int:
         doc["latency_us_p99"] = lat["frame"]["p99"]
         doc["latency"] = lat
     doc["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
+    result_file.save(doc, args)
     if args.json:
         print(json.dumps(doc, indent=1))
         return 0

@@ -84,8 +84,11 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=20000, help="frames per timed run (default 20000)")
     ap.add_argument("--repeat", type=int, default=5, help="timed runs; the best is reported (default 5)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/frame_codec.json
+    result_file = Results("frame_codec", ap)
     a = ap.parse_args()
     r = measure(a.frames, a.repeat)
+    result_file.save(r, a)
     if a.json:
         print(json.dumps(r))
         return 0

@@ -242,6 +242,8 @@ def main() -> int:
     ap.add_argument("--recover", type=float, default=0.5, metavar="S", help="healthy time to leave SAFE (default 0.5)")
     ap.add_argument("--attempts", type=int, default=3, metavar="N",
                     help="repeat a trial that had a false alarm before the onset, up to N times (default 3)")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/hil_faults.json
+    result_file = Results("hil_faults", ap)
     args = ap.parse_args()
     kinds = [k for k in args.kinds.split(",") if k]
     ecus = [e for e in args.ecus.split(",") if e]
@@ -277,6 +279,7 @@ def main() -> int:
     out["false_alarms"] = sum(r["spurious_faults"] for _k, _e, r in rows)
     out["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
     out["settings"] = {"step_ms": STEP_S * 1e3, "fault_at_s": args.fault_at, "fault_for_s": args.fault_for, "recover_s": args.recover}
+    result_file.save(out, args)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0

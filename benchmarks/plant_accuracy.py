@@ -65,6 +65,8 @@ def main() -> int:
     ap.add_argument("--dir", default=str(ROOT / "recordings"), help="folder with the six drives (default recordings/)")
     ap.add_argument("--plant", default="c30_electric", help="plant (default c30_electric)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/plant_accuracy.json
+    result_file = Results("plant_accuracy", ap)
     a = ap.parse_args()
     d = Path(a.dir)
     missing = [n for n in ELECTRIC + DIESEL if not (d / f"{n}.blf").exists() or not (d / f"{n}.truth.json").exists()]
@@ -164,6 +166,7 @@ def main() -> int:
             "dist_km": s["dist_km"], "wh_per_km": s["wh_per_km"], "aux_current_mean_a": s["aux_current_mean_a"],
             "cpu_s": time.process_time() - c0,
         }
+    result_file.save(out, a)
     if a.json:
         print(json.dumps(out, indent=2))
         return 0

@@ -232,6 +232,8 @@ def main() -> int:
     ap.add_argument("--batch-sizes", default="1000,5000,10000",
                     help="comma-separated batch sizes for the numpy scaling table ('' to skip; default 1000,5000,10000)")
     ap.add_argument("--rt-seconds", type=float, default=20.0, help="real-time node run [s] (default 20)")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/plant_speed.json
+    result_file = Results("plant_speed", ap)
     a = ap.parse_args()
     if a.quick:
         a.batch_n, a.batch_seconds, a.rt_seconds, a.batch_repeats, a.batch_sizes = 50, 20.0, 2.0, 1, "50,100"
@@ -266,6 +268,7 @@ def main() -> int:
     if out.get("fastsim_vehicle_s_per_cpu_s"):
         out["batch_numpy_over_fastsim"] = out["batch_numpy_vehicle_s_per_cpu_s"] / out["fastsim_vehicle_s_per_cpu_s"]
     out["load_average"] = list(os.getloadavg())
+    result_file.save(out, a)
     if a.json:
         print(json.dumps(out, indent=2))
         return 0

@@ -110,6 +110,8 @@ def main() -> int:
                     help="write the BLF here and keep it (reused if it exists) instead of a temporary folder")
     ap.add_argument("--interval", type=float, default=10.0, help="RSS sampling interval [s] (default 10)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/replay_memory.json
+    result_file = Results("replay_memory", ap)
     args = ap.parse_args()
     tmp = None
     if args.keep is not None:
@@ -154,6 +156,7 @@ def main() -> int:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+    result_file.save(out, args)
     if args.json:
         print(json.dumps(out))
     else:

@@ -386,6 +386,8 @@ def main() -> int:
     ap.add_argument("--no-receive", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--realtime", type=int, default=None, nargs="?", const=50, metavar="PRIO",
                     help="also run both tools' sending threads under SCHED_FIFO PRIO (default 50; needs root)")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/replay_timing.json
+    result_file = Results("replay_timing", ap)
     args = ap.parse_args()
     if args.worker:
         speed = math.inf if args.speed == "max" else float(args.speed)
@@ -454,6 +456,7 @@ def main() -> int:
         f.unlink()
     tmp.rmdir()
 
+    result_file.save({**result, "meta": meta}, args)
     if args.json:
         print(json.dumps({**result, "meta": meta}))
         return 0

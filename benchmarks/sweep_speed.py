@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="as bench sweep --set (default: motor.torque_scale=0.9,1.0)")
     ap.add_argument("--dask", action="store_true", help="also run on a 2-worker Dask LocalCluster (127.0.0.1)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/sweep_speed.json
+    result_file = Results("sweep_speed", ap, argv)
     args = ap.parse_args(argv)
 
     recs = args.recordings or sorted(str(p) for p in (ROOT / "recordings").glob("*.blf"))
@@ -136,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         "load_avg": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "machine": MACHINE,
     }
+    result_file.save(out, args)
     if args.json:
         print(json.dumps(out))
         return 0

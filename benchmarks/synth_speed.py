@@ -65,11 +65,14 @@ def main() -> None:
     ap.add_argument("--km", type=float, default=5.0)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--json", action="store_true")
+    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/synth_speed.json
+    result_file = Results("synth_speed", ap)
     a = ap.parse_args()
     res = {}
     for v in ("electric", "diesel"):
         runs = [one(v, a.km) for _ in range(max(1, a.repeat))]
         res[v] = min(runs, key=lambda r: r["model_cpu_s"] + r["frames_cpu_s"] + r["blf_cpu_s"])
+    result_file.save(res, a)
     if a.json:
         print(json.dumps(res))
         return
