@@ -523,9 +523,9 @@ emulators run in their own threads, and one of them gets the fault for a while; 
 listener stamps every frame the bench sends. "Detect" is when the supervisor entered the safe state,
 "safe" when the listener has seen both a zero, disabled torque request and a status frame saying
 SAFE, "recovered" when it saw the bench running again with torque enabled after the fault ended.
-Each trial also tries to send a foreign id through the guard; none may reach the bus. A fault the
-supervisor reports before the onset (a starved emulator thread really is silent on the bus) is a
-false alarm: that trial is repeated. The figures depend on the machine's scheduling: read them as
+Each trial also tries to send a foreign id, through the guard and straight on the bus; none may
+reach the listener. A fault the supervisor reports before the onset (a starved emulator thread
+really is silent on the bus) is a false alarm: that trial is repeated. The figures depend on the machine's scheduling: read them as
 soft real time.""", _hil_faults),
     Bench("sweep_speed", "Sweep throughput", """\
 How many drive-hours `bench sweep` simulates per wall minute: its engine (`bench.sweep.run_sweep`,
