@@ -53,7 +53,7 @@ class Histogram:
         """Record one value given in seconds."""
         self.add_us(value_s * 1e6)
 
-    def merge(self, other: "Histogram") -> None:
+    def merge(self, other: Histogram) -> None:
         """Add another histogram's samples to this one."""
         for i, c in enumerate(other._counts):
             if c:

@@ -45,7 +45,8 @@ import select
 import sys
 import threading
 import time
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 import can
 from rich.console import Console
@@ -95,7 +96,7 @@ class KeyReader:
         self.active = fd >= 0 and os.isatty(fd)
         self._saved: list[Any] | None = None
 
-    def __enter__(self) -> "KeyReader":
+    def __enter__(self) -> KeyReader:
         if self.active:
             import termios
             import tty

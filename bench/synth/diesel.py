@@ -47,7 +47,7 @@ import numpy as np
 
 from bench.synth.driver import DriverOutput, HumanDriver
 from bench.synth.route import Route
-from bench.synth.vehicle import G, Body, BrakeDiscs, Books, History, advance_body, road_loads
+from bench.synth.vehicle import Body, Books, BrakeDiscs, G, History, advance_body, road_loads
 from bench.synth.weather import Weather
 
 DT_S = 0.005
@@ -122,7 +122,7 @@ class LaunchStyle:
     tremor: float           # pedal tremor σ [travel]
 
     @classmethod
-    def draw(cls, rng: np.random.Generator) -> "LaunchStyle":
+    def draw(cls, rng: np.random.Generator) -> LaunchStyle:
         return cls(rpm_launch=float(rng.uniform(1050, 1450)), bite_err=float(rng.uniform(-0.02, 0.02)),
                    k_torque=float(rng.uniform(0.85, 1.15)), tau_foot_s=float(rng.uniform(0.12, 0.22)),
                    slip_done_radps=float(rng.uniform(3.0, 8.0)), t_out_s=float(rng.uniform(0.3, 0.6)),

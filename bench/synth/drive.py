@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.core.errors import ParameterError
 from bench.codec.frames import BENCH_DBC_PATH
+from bench.core.errors import ParameterError
 from bench.synth.canwriter import build_frames, filler_frames, write_blf
 from bench.synth.driver import HumanDriver
 from bench.synth.route import get_route
@@ -77,8 +77,11 @@ def _quantise_hysteresis(x: np.ndarray, step: float) -> np.ndarray:
 
 def _electric_sampler(h, rng, r_nom):
     t = h["t"]
-    ip = lambda col: _interp(t, h[col])
-    n = lambda k, sd: rng.normal(0.0, sd, k)
+    def ip(col):
+        return _interp(t, h[col])
+
+    def n(k, sd):
+        return rng.normal(0.0, sd, k)
 
     def sample(name, ts):
         k = len(ts)
@@ -114,8 +117,11 @@ def _electric_sampler(h, rng, r_nom):
 
 def _diesel_sampler(h, rng, r_nom, amb_c):
     t = h["t"]
-    ip = lambda col: _interp(t, h[col])
-    n = lambda k, sd: rng.normal(0.0, sd, k)
+    def ip(col):
+        return _interp(t, h[col])
+
+    def n(k, sd):
+        return rng.normal(0.0, sd, k)
 
     def sample(name, ts):
         k = len(ts)
@@ -170,7 +176,6 @@ def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | Non
         raise ParameterError(f"start time {spec.start_utc!r} is not ISO 8601 (e.g. 2013-04-09T08:12:00Z)") from None
     if t0.tzinfo is None:
         t0 = t0.replace(tzinfo=_dt.timezone.utc)
-    rng = np.random.default_rng(spec.seed)
     route = get_route(spec.route, spec.direction)
     if max_distance_m:
         route = route.truncated(max_distance_m)

@@ -47,7 +47,7 @@ class DriverTraits:
     clutch_out_s: float     # diesel: clutch release time at a shift
 
     @classmethod
-    def draw(cls, rng: np.random.Generator) -> "DriverTraits":
+    def draw(cls, rng: np.random.Generator) -> DriverTraits:
         return cls(k_cruise=float(rng.uniform(1.0, 1.09)), a_max_mps2=float(rng.uniform(1.0, 2.0)),
                    b_comf_mps2=float(rng.uniform(1.1, 2.0)), reaction_s=float(rng.uniform(0.3, 0.7)),
                    pedal_lag_s=float(rng.uniform(0.15, 0.25)), mass_guess_factor=float(rng.uniform(0.9, 1.1)),

@@ -34,7 +34,7 @@ import numpy as np
 from bench.synth.components import load_component
 from bench.synth.driver import DriverOutput, HumanDriver
 from bench.synth.route import Route
-from bench.synth.vehicle import G, Body, BrakeDiscs, Books, History, advance_body, road_loads
+from bench.synth.vehicle import Body, Books, BrakeDiscs, G, History, advance_body, road_loads
 from bench.synth.weather import Weather
 
 DT_S = 0.005
@@ -121,7 +121,6 @@ class ElectricTruth:
         tau_rc = 35.0
         soc_err = 0.0
         f_drive = 0.0
-        p_brake = 0.0
         aux_12v_w = float(rng.uniform(280, 450))
         heater_on = w.temp_c < 12.0
         heater_w_target = min(3000.0, max(0.0, (16.0 - w.temp_c) * 180.0)) if heater_on else 0.0

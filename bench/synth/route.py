@@ -80,14 +80,14 @@ class Route:
         g0, g1 = self.grade[i], self.grade[i + 1]
         return float(self.elevation_m[i] + g0 * f + 0.5 * (g1 - g0) * f * f)
 
-    def truncated(self, length_m: float) -> "Route":
+    def truncated(self, length_m: float) -> Route:
         """The first ``length_m`` of the route, ending with a stop (for short test drives)."""
         n = int(min(max(length_m, 100.0), self.length_m)) + 1
         stops = [st for st in self.stops if st.s_m < n - 30 and st.kind != "end"] + [Stop(float(n - 1), "end", 1.0, 0.0)]
         return Route(self.name, self.direction, self.s_m[:n].copy(), self.elevation_m[:n].copy(), self.grade[:n].copy(),
                      self.heading_deg[:n].copy(), self.limit_kmh[:n].copy(), self.exposure[:n].copy(), stops)
 
-    def reversed(self) -> "Route":
+    def reversed(self) -> Route:
         """The same road driven the other way."""
         L = self.length_m
         stops = [Stop(L - st.s_m, st.kind, st.p_stop, st.v_pass_kmh, st.dwell_s) for st in self.stops if st.kind != "end"]
