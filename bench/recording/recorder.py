@@ -2,7 +2,7 @@
 
 :class:`Recorder` is a :class:`can.Listener` that only enqueues (python-can's
 Notifier thread calls it); its own writer thread drains the queue into a
-python-can writer chosen by the file's suffix (:func:`bench.recording.reader.open_writer`),
+python-can writer chosen by the file's suffix (:func:`bench.recording.writer.open_writer`),
 applying the id filter there. :meth:`Recorder.stop` drains what is queued and
 closes the writer, so a recording ended by Ctrl-C or SIGTERM is complete and
 readable (a BLF gets its final container and header).
@@ -21,7 +21,7 @@ import can
 
 from bench.core.errors import RecordingError
 from bench.recording.idfilter import IdSelector
-from bench.recording.reader import open_writer
+from bench.recording.writer import open_writer
 
 
 class Recorder(can.Listener):

@@ -19,7 +19,7 @@ from rich.console import Console
 from bench.cli import main
 from bench.dashboard import run_dashboard
 from bench.codec.frames import BenchCodec
-from bench.recording.reader import open_writer
+from bench.recording.writer import open_writer
 from bench.codec.profile import load_profile
 
 from dash_frames import synthetic_drive

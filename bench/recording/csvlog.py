@@ -1,0 +1,41 @@
+"""python-can's CSV log (``timestamp,arbitration_id,extended,remote,error,dlc,data``, data in base64)."""
+
+from __future__ import annotations
+
+import pathlib
+from base64 import b64decode
+from collections.abc import Iterator
+
+import can
+
+from bench.recording.reader import ReadStats, _Bad, _check_frame, _emit_bad, _open
+
+
+def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
+    """Frames of a python-can CSV log, each with its line number."""
+    f = _open(p, gz, binary=False)
+    try:
+        header = f.readline()
+        if not header.strip().lower().startswith("timestamp"):
+            raise _Bad(":1", "not a python-can CSV log (first line is not the 'timestamp,arbitration_id,...' header)", fatal=True)
+        for lineno, raw in enumerate(f, 2):
+            line = raw.strip()
+            if not line:
+                continue
+            where = f":{lineno}"
+            try:
+                ts, arb, ext, rtr, err, dlc, data = line.split(",")
+                msg = can.Message(timestamp=float(ts), arbitration_id=int(arb, 16), is_extended_id=ext == "1",
+                                  is_remote_frame=rtr == "1", is_error_frame=err == "1", dlc=int(dlc),
+                                  data=b64decode(data, validate=True))
+            except (ValueError, TypeError) as exc:
+                _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}")
+                continue
+            problem = _check_frame(msg)
+            if problem:
+                _emit_bad(st, lenient, p, where, problem)
+                continue
+            yield msg, lineno
+    finally:
+        f.close()
+

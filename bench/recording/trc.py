@@ -1,0 +1,77 @@
+"""PEAK TRC logs: python-can's TRCReader's header and column parsers, each record checked."""
+
+from __future__ import annotations
+
+import pathlib
+from collections.abc import Iterator
+
+import can
+from can.io.trc import TRCReader
+
+from bench.recording.reader import ReadStats, _Bad, _check_frame, _emit_bad, _open
+
+
+class _LineCounter:
+    """Iterates a text file counting lines, for readers that take a file object."""
+
+    def __init__(self, f) -> None:
+        self.f = f
+        self.lineno = 0
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> str:
+        line = next(self.f)
+        self.lineno += 1
+        return line
+
+    def readline(self) -> str:
+        line = self.f.readline()
+        if line:
+            self.lineno += 1
+        return line
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
+    """Frames of a TRC file, each with its line number (channels renumbered from 0)."""
+    f = _LineCounter(_open(p, gz, binary=False))
+    try:
+        r = TRCReader(f)  # type: ignore[arg-type]  # a text file that counts its lines
+        try:
+            first = r._extract_header()
+        except (ValueError, NotImplementedError) as exc:
+            raise _Bad(f":{f.lineno}", f"bad TRC header: {exc}", fatal=True) from None
+
+        def lines():
+            if first is not None:
+                yield f.lineno, first
+            for raw in f:
+                yield f.lineno, raw
+
+        for lineno, raw in lines():
+            temp = raw.strip()
+            if not temp or temp.startswith(";"):
+                continue
+            where = f":{lineno}"
+            try:
+                msg = r._parse_cols(tuple(temp.split(maxsplit=r._num_columns)))
+            except (ValueError, IndexError, KeyError) as exc:
+                _emit_bad(st, lenient, p, where, f"bad TRC record ({str(exc) or type(exc).__name__}): {temp[:60]!r}")
+                continue
+            if msg is None:
+                st.ignored += 1
+                continue
+            if isinstance(msg.channel, int):
+                msg.channel -= 1  # TRC numbers buses from 1; python-can's BLF/ASC readers from 0
+            problem = _check_frame(msg)
+            if problem:
+                _emit_bad(st, lenient, p, where, problem)
+                continue
+            yield msg, lineno
+    finally:
+        f.close()
+
