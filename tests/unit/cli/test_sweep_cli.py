@@ -8,6 +8,7 @@ import pytest
 from rich.console import Console
 
 from bench.orchestrate import sweep
+from bench.orchestrate.sweep import simulation
 from bench.cli import main
 
 import sweep_sim
@@ -133,7 +134,7 @@ def test_worker_estimates_each_drive_once_for_all_powertrains(root, drives, monk
         return real(*a, **k)
 
     monkeypatch.setattr(bench.estimator.offline, "forces_from_log", counting)
-    monkeypatch.setattr(sweep, "_TRACE_CACHE", {})
+    monkeypatch.setattr(simulation, "_TRACE_CACHE", {})
     combos = sweep.build_grid([drives / "e2.blf"], str(root / "dbc/c30_electric.yaml"), ["c30_electric", "v60_ev"],
                               sweep.parse_sets(["motor.torque_scale=0.8,1.0"]))
     prep = sweep.prepare_inputs(combos)

@@ -10,6 +10,7 @@ import can
 import pytest
 
 from bench.orchestrate import sweep
+from bench.orchestrate.sweep import runner
 from bench.core.errors import BenchError, ParameterError, ProfileError, RecordingError
 
 import sweep_sim
@@ -176,13 +177,13 @@ def test_interrupt_leaves_a_readable_table_with_every_finished_result(inputs, tm
         finally:
             gen.close()
 
-    monkeypatch.setattr(sweep, "execute_local", interrupted)
+    monkeypatch.setattr(runner, "execute_local", interrupted)  # where run_sweep looks it up
     out = tmp_path / "r.parquet"
     report = sweep.run_sweep(combos, out, workers=2, simulate=sweep_sim.simulate, flush_every=100, progress=False)
     assert report.interrupted and report.ok == 3
     rows = read_rows(out)
     assert len(rows) == 3 and all(r["status"] == "ok" for r in rows)
-    monkeypatch.setattr(sweep, "execute_local", real)
+    monkeypatch.setattr(runner, "execute_local", real)
     rest = sweep.run_sweep(combos, out, workers=2, simulate=sweep_sim.simulate, progress=False)
     assert (rest.skipped, rest.ok) == (3, 9)
 
