@@ -1,4 +1,4 @@
-"""Regenerate the replay/logio test files in this folder (deterministic; run from anywhere).
+"""Regenerate the replay/recording-reader test files in this folder (deterministic; run from anywhere).
 
 Good files are written by python-can's own writers (BLFWriter, ASCWriter,
 CanutilsLogWriter) and by our Recorder; bad ones are derived from them by cutting
