@@ -59,10 +59,10 @@ import yaml
 
 from bench.bus.spec import BusSpec, parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
-from bench.ecu.faults import KINDS as FAULT_KINDS
-from bench.ecu.faults import FaultSpec
 from bench.core.errors import BenchError, SessionError
 from bench.core.resources import data_dir
+from bench.ecu.faults import KINDS as FAULT_KINDS
+from bench.ecu.faults import FaultSpec
 from bench.hil.supervise import MonitorConfig
 
 FORMAT = "xev-bench-session/1"
@@ -535,7 +535,7 @@ def load_session(path: str | pathlib.Path) -> Session:
     # adapters validate the signal maps (roles, units) of the external ECUs
     from bench.hil.adapters import SignalMapError
 
-    for comp, en in plant_sources.items():
+    for en in plant_sources.values():
         if en is None:
             continue
         e = ecus[en]

@@ -12,14 +12,25 @@ parameter and in table values.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from bench.core.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.offline import _check_inputs, at_cell_temp, temperature_segments
 from bench.plant.params import PlantParams
+from bench.plant.tables import FloatArray
+
+IntArray: TypeAlias = NDArray[np.intp]
+#: one variant's table as :class:`bench.plant.kernel.Packed` holds it (grid numbers, then the values)
+_Tab: TypeAlias = "kernel.Lut1 | kernel.Lut2"
+#: the tables of a kind (traction and regeneration torque, ...) share a grid: one :class:`_Lut` or two
+_Luts: TypeAlias = "tuple[_Lut] | tuple[_Lut, _Lut]"
+_Outs: TypeAlias = "tuple[FloatArray | None, ...]"
 
 _SCALARS = ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut", "vmax", "dod", "r_pack", "q_as",
             "soc_min", "soc_max", "i_dis_max", "i_chg_max", "regen_full", "regen_none", "gen_present", "gen_soc_on",
@@ -30,27 +41,31 @@ _SCALARS = ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut", "vma
 class BatchResult:
     """Per-variant final figures (arrays of length N)."""
 
-    energies_j: dict[str, np.ndarray]
-    soc_initial: np.ndarray
-    soc_final: np.ndarray
-    dist_m: np.ndarray
-    speed_rms_kmh: np.ndarray
+    energies_j: dict[str, FloatArray]
+    soc_initial: FloatArray
+    soc_final: FloatArray
+    dist_m: FloatArray
+    speed_rms_kmh: FloatArray
     n_steps: int
     dt_s: float
 
     @property
-    def balance_error_pct(self) -> np.ndarray:
+    def balance_error_pct(self) -> FloatArray:
         from bench.plant.offline import LOSS_KEYS
 
         e = self.energies_j
         out = e["ext_work_j"] + e["kinetic_change_j"] + sum(e[k] for k in LOSS_KEYS)
         gross = np.abs(e["batt_chem_j"]) + e["fuel_j"] + e["regen_dc_j"] + e["motor_dc_j"]
-        return 100.0 * np.abs(e["batt_chem_j"] + e["fuel_j"] - out) / np.where(gross > 0, gross, 1.0)
+        pct: FloatArray = 100.0 * np.abs(e["batt_chem_j"] + e["fuel_j"] - out) / np.where(gross > 0, gross, 1.0)
+        return pct
 
 
+_clip: Callable[..., Any]
 try:  # the clip ufunc itself: np.clip's Python wrapper costs more than the clipping on 1,000 numbers
-    from numpy._core.umath import clip as _clip
-except ImportError:  # pragma: no cover - other numpy layouts
+    from numpy._core import umath
+
+    _clip = umath.clip  # type: ignore[attr-defined]  # a ufunc numpy's stubs do not list
+except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
     _clip = np.clip
 
 
@@ -67,28 +82,30 @@ class _Lut:
     torque, picked per variant) each kind has its rows and ``off[q]``. Equal tables share rows.
     """
 
-    def __init__(self, kinds: list[list[tuple]], dim: int, paired: bool = False) -> None:
+    def __init__(self, kinds: Sequence[Sequence[_Tab]], dim: int, paired: bool = False) -> None:
         self.dim = dim
         self.w = 2 * dim  # coefficients per cell and table
+        t0: Any = kinds[0][0]
         if dim == 1:
-            self.x0, self.ix, self.nx = kinds[0][0][:3]
+            self.x0, self.ix, self.nx = t0[:3]
             self.hi_x = float(self.nx - 1)
             cells = self.nx
         else:
-            self.x0, self.ix, self.nx, self.y0, self.iy, self.ny = kinds[0][0][:6]
+            self.x0, self.ix, self.nx, self.y0, self.iy, self.ny = t0[:6]
             self.hi_x = self.nx - 1.000000001  # the scalar kernel's clamp
             self.hi_y = self.ny - 1.000000001
             cells = self.nx * self.ny
         # per kind: smallest and largest value over the variants' tables
-        ext = {id(t[-1]): t[-1] for kind in kinds for t in kind}
-        ext = {k: (min(v), max(v)) for k, v in ext.items()}
+        vals_by_id = {id(t[-1]): t[-1] for kind in kinds for t in kind}
+        ext = {k: (float(min(v)), float(max(v))) for k, v in vals_by_id.items()}
         self.lo = [min(ext[id(t[-1])][0] for t in kind) for kind in kinds]
         self.hi = [max(ext[id(t[-1])][1] for t in kind) for kind in kinds]
-        groups = [list(zip(*kinds))] if paired else [[(t,) for t in kind] for kind in kinds]
-        by_id: dict[tuple, int] = {}  # equal tables are usually one object (the uniform-grid cache)
-        ids: dict[tuple, int] = {}
-        rows = []
-        self.off = []
+        groups: list[list[tuple[_Tab, ...]]] = (
+            [list(zip(*kinds, strict=True))] if paired else [[(t,) for t in kind] for kind in kinds])
+        by_id: dict[tuple[int, ...], int] = {}  # equal tables are usually one object (the uniform-grid cache)
+        ids: dict[tuple[Any, ...], int] = {}
+        rows: list[FloatArray] = []
+        self.off: list[IntArray] = []
         for group in groups:
             off = np.empty(len(group), dtype=np.intp)
             for n, tabs in enumerate(group):
@@ -105,7 +122,7 @@ class _Lut:
             self.off.append(off)
         self.c = np.concatenate(rows)
 
-    def _cells(self, v: np.ndarray) -> np.ndarray:
+    def _cells(self, v: FloatArray) -> FloatArray:
         if self.dim == 1:
             c = np.zeros((self.nx, 2))
             c[:, 0] = v
@@ -119,7 +136,7 @@ class _Lut:
         c[:-1, :-1, 3] = z[1:, 1:] - z[1:, :-1]
         return c.reshape(-1, 4)
 
-    def index(self, x, y=None) -> tuple:
+    def index(self, x: FloatArray, y: FloatArray | None = None) -> tuple[IntArray, FloatArray, FloatArray | None]:
         """Cell row (without the table offset) and fractions: ``(k, fx)`` in 1-D, ``(k, fx, fy)`` in 2-D."""
         if self.x0 != 0.0:
             fx = x - self.x0
@@ -131,7 +148,8 @@ class _Lut:
         fx -= i
         i = i.astype(np.intp)
         if self.dim == 1:
-            return i, fx
+            return i, fx, None
+        assert y is not None
         if self.y0 != 0.0:
             fy = y - self.y0
             fy *= self.iy
@@ -144,15 +162,17 @@ class _Lut:
         i += j.astype(np.intp)
         return i, fx, fy
 
-    def values(self, k, fx, fy=None, outs=(None, None)) -> list:
+    def values(self, k: IntArray, fx: FloatArray, fy: FloatArray | None = None,
+               outs: _Outs = (None, None)) -> list[FloatArray]:
         """Interpolated values of every table in a row (one per kind if paired) at rows ``k``."""
         z = self.c.take(k, axis=0)
-        res = []
+        res: list[FloatArray] = []
         for q in range(z.shape[1] // self.w):
             c = q * self.w
             if self.dim == 1:
                 res.append(np.add(z[:, c], np.multiply(fx, z[:, c + 1]), out=outs[q]))
                 continue
+            assert fy is not None
             lo = z[:, c + 1] * fy
             lo += z[:, c]
             hi = z[:, c + 3] * fy
@@ -162,21 +182,21 @@ class _Lut:
             res.append(np.add(lo, hi, out=outs[q]))
         return res
 
-    def at(self, off, x, y=None, outs=(None, None)) -> list:
+    def at(self, off: IntArray, x: FloatArray, y: FloatArray | None = None, outs: _Outs = (None, None)) -> list[FloatArray]:
         """:meth:`values` at ``x`` (, ``y``) for table rows ``off`` (one entry per variant)."""
         idx = self.index(x, y)
-        k = idx[0]
+        k, fx, fy = idx
         k += off
-        return self.values(*idx, outs=outs)
+        return self.values(k, fx, fy, outs=outs)
 
 
-def _luts(pks, a: str, b: str, dim: int, paired: bool) -> tuple:
+def _luts(pks: Sequence[kernel.Packed], a: str, b: str, dim: int, paired: bool) -> _Luts:
     """Tables ``a`` and ``b`` of every variant: one :class:`_Lut` if they share a grid, else one each.
 
     :raises ParameterError: the variants' ``a`` (or ``b``) tables have different grids.
     """
-    ta = [getattr(pk, a) for pk in pks]
-    tb = [getattr(pk, b) for pk in pks]
+    ta: list[_Tab] = [getattr(pk, a) for pk in pks]
+    tb: list[_Tab] = [getattr(pk, b) for pk in pks]
     for name, tabs in ((a, ta), (b, tb)):
         if len({t[:-1] for t in tabs}) != 1:
             raise ParameterError(f"batch: variants use different '{name}' table grids; simulate them in separate batches")
@@ -185,28 +205,31 @@ def _luts(pks, a: str, b: str, dim: int, paired: bool) -> tuple:
     return _Lut([ta], dim), _Lut([tb], dim)
 
 
-def _pick(luts: tuple, pos, x, y=None):
+def _pick(luts: _Luts, pos: NDArray[np.bool_], x: FloatArray, y: FloatArray | None = None) -> FloatArray:
     """Table ``a`` where ``pos``, else ``b`` (see :func:`_luts`), at ``x`` (, ``y``)."""
     if len(luts) == 1:
         lut = luts[0]
         return lut.at(np.where(pos, lut.off[0], lut.off[1]), x, y)[0]
-    return np.where(pos, luts[0].at(luts[0].off[0], x, y)[0], luts[1].at(luts[1].off[0], x, y)[0])
+    both: FloatArray = np.where(pos, luts[0].at(luts[0].off[0], x, y)[0], luts[1].at(luts[1].off[0], x, y)[0])
+    return both
 
 
-def _both(luts: tuple, x, y=None, outs=(None, None), sel=None) -> list:
+def _both(luts: _Luts, x: FloatArray, y: FloatArray | None = None, outs: _Outs = (None, None),
+          sel: IntArray | None = None) -> list[FloatArray]:
     """Tables ``a`` and ``b`` (see :func:`_luts`) at ``x`` (, ``y``), of variants ``sel`` (default all)."""
     if len(luts) == 1:
         off = luts[0].off[0]
         return luts[0].at(off if sel is None else off[sel], x, y, outs)
-    res = []
-    for lut, out in zip(luts, outs):
+    res: list[FloatArray] = []
+    for lut, out in zip(luts, outs, strict=False):
         off = lut.off[0]
         res += lut.at(off if sel is None else off[sel], x, y, (out,))
     return res
 
 
-def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
-                   soc_initial=None, engine: str = "numpy", cell_temp_c=None) -> BatchResult:
+def simulate_batch(variants: list[PlantParams], t_s: ArrayLike, v_ref_mps: ArrayLike, f_ext_n: ArrayLike,
+                   i_aux_a: ArrayLike | None = None, *, dt_s: float = 0.01, soc_initial: ArrayLike | None = None,
+                   engine: str = "numpy", cell_temp_c: ArrayLike | None = None) -> BatchResult:
     """Simulate every plant in ``variants`` along the same drive; figures per variant.
 
     :param soc_initial: start SOC, one number or one per variant (default: each plant's).
@@ -222,9 +245,9 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
     if engine not in ("numpy", "numba"):
         raise ParameterError(f"batch: engine must be 'numpy' or 'numba' (got {engine!r})")
     n = int(round((vr_in.size - 1) * dt_in / dt_s))
-    packed: dict[tuple, kernel.Packed] = {}  # a variant listed several times is packed once
+    packed: dict[tuple[int, float | None], kernel.Packed] = {}  # a variant listed several times is packed once
 
-    def packs(temp):
+    def packs(temp: float | None) -> list[kernel.Packed]:
         out = []
         for p in variants:
             key = (id(p), temp)
@@ -248,7 +271,8 @@ def simulate_batch(variants: list[PlantParams], t_s, v_ref_mps, f_ext_n, i_aux_a
         return _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in, dt_s, segs[1:])
 
 
-def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float, segments=()) -> BatchResult:
+def _run_numpy(pks: list[kernel.Packed], soc: FloatArray, vr_in: FloatArray, fe_in: FloatArray, ia_in: FloatArray,
+               dt_in: float, dt_s: float, segments: Sequence[tuple[int, list[kernel.Packed]]] = ()) -> BatchResult:
     """The numpy engine: :func:`bench.plant.kernel.run`'s step for all variants, ~190 array operations a step.
 
     Traction and regeneration are one path with a sign ``s`` (+1 traction, −1 regeneration):
@@ -274,7 +298,8 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float, segment
     rc_e = np.array([math.exp(-dt_s / x) if x > 0.0 else 0.0 for x in tau_rc])  # math.exp as the scalar kernel
     v_rc = np.zeros(N)
 
-    def battery_at(pks_t):
+    def battery_at(pks_t: list[kernel.Packed]) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], bool,
+                                                         FloatArray, _Luts]:
         """What the cell temperature sets: R0, R1 (as rc_b) and the power-limit lookups."""
         r0 = np.array([pk.r_pack for pk in pks_t], dtype=float)
         z = r0 <= 0.0
@@ -309,7 +334,7 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float, segment
     integ = np.zeros(N)
     vb = vmax - dod * (1.0 - soc)
     gen_on = np.zeros(N, dtype=bool)
-    p_gen = 0.0
+    p_gen: float | FloatArray = 0.0
     on_steps = np.zeros(N)
     # powers summed every step (× dt each, as the scalar kernel): rows of one array, one add per step
     W = np.zeros((14, N))
@@ -486,7 +511,8 @@ def _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in: float, dt_s: float, segment
                        speed_rms_kmh=np.sqrt(sq_err / max(n, 1)) * 3.6, n_steps=n, dt_s=dt_s)
 
 
-def _limit(idx, tm, wm, s, p_av, w_cut, ll) -> None:
+def _limit(idx: IntArray, tm: FloatArray, wm: FloatArray, s: FloatArray, p_av: FloatArray, w_cut: FloatArray,
+           ll: _Luts) -> None:
     """Cap the torque ``tm`` (in place, variants ``idx``) so the DC power with losses stays within ``p_av``.
 
     Traction: ``tm·wm + loss > p_av`` → ``max((p_av − loss)/wm, 0)``; regeneration (s = −1):
@@ -512,7 +538,9 @@ def _limit(idx, tm, wm, s, p_av, w_cut, ll) -> None:
     tm[idx] = np.where(over, x, t)
 
 
-def _batch_numba(variants, segs, vr_in, fe_in, ia_in, dt_in, dt_s, soc_initial) -> BatchResult:
+def _batch_numba(variants: list[PlantParams], segs: list[tuple[int, list[kernel.Packed]]], vr_in: FloatArray,
+                 fe_in: FloatArray, ia_in: FloatArray, dt_in: float, dt_s: float,
+                 soc_initial: ArrayLike | None) -> BatchResult:
     from bench.plant import accel
 
     N = len(variants)

@@ -17,10 +17,15 @@ energy books stay closed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
 
 from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
-from bench.plant.tables import Table1D, Table2D
+from bench.plant.tables import FloatArray, Table1D, Table2D
+
+#: a SOC, or an array of them
+_Soc = TypeVar("_Soc", float, FloatArray)
 
 
 @dataclass
@@ -36,9 +41,9 @@ class Battery:
     soc_max: float
     current_discharge_max_a: float
     current_charge_max_a: float
-    r_cell: Table1D
-    pwr_discharge_max: Table2D
-    pwr_charge_max: Table2D
+    r_cell_ohm: Table1D  #: cell resistance vs cell temperature [Ω]
+    pwr_discharge_max_w: Table2D  #: pack discharge power limit (SOC × cell temperature) [W]
+    pwr_charge_max_w: Table2D  #: pack charge power limit (SOC × cell temperature) [W]
     cell_temp_c: float
     soc_initial: float
     r0_scale: float = 1.0
@@ -47,9 +52,9 @@ class Battery:
     ocv_offset_v: float = 0.0
 
     @classmethod
-    def load(cls, path, *, cell_temp_c: float | None, soc_initial: float, capacity_scale: float = 1.0,
+    def load(cls, path: str | Path, *, cell_temp_c: float | None, soc_initial: float, capacity_scale: float = 1.0,
              r0_scale: float | None = None, rc_r1_ratio: float | None = None, rc_tau_s: float | None = None,
-             ocv_offset_v: float | None = None, where: str | None = None) -> "Battery":
+             ocv_offset_v: float | None = None, where: str | None = None) -> Battery:
         """Load a battery component file; the keyword values (not None) override its scalars.
 
         :param where: the file that set the overrides (the plant file), named in errors.
@@ -73,15 +78,15 @@ class Battery:
             soc_min=f.scalar("soc_min", lo=0.0, hi=1.0, default=0.10), soc_max=f.scalar("soc_max", lo=0.0, hi=1.0, default=0.90),
             current_discharge_max_a=f.scalar("current_discharge_max_a", lo=0.0),
             current_charge_max_a=f.scalar("current_charge_max_a", lo=0.0),
-            r_cell=f.table("r_cell_ohm", 1), pwr_discharge_max=f.table("pwr_discharge_max_w", 2),
-            pwr_charge_max=f.table("pwr_charge_max_w", 2), cell_temp_c=temp, soc_initial=soc_initial,
+            r_cell_ohm=f.table("r_cell_ohm", 1), pwr_discharge_max_w=f.table("pwr_discharge_max_w", 2),
+            pwr_charge_max_w=f.table("pwr_charge_max_w", 2), cell_temp_c=temp, soc_initial=soc_initial,
             r0_scale=r0s, rc_r1_ratio=r1r, rc_tau_s=tau, ocv_offset_v=off,
         )
 
     @property
     def r_pack_ohm(self) -> float:
         """Pack (ohmic, R0) resistance at the cell temperature [Ω]: R_cell(T)·n_s/n_p·``r0_scale``."""
-        r = float(self.r_cell(self.cell_temp_c)) * self.cells_series / self.cells_parallel
+        r = float(self.r_cell_ohm(self.cell_temp_c)) * self.cells_series / self.cells_parallel
         return r * self.r0_scale if self.r0_scale != 1.0 else r
 
     @property
@@ -94,12 +99,12 @@ class Battery:
         """OCV at SOC 1 [V]: ``v_max_v`` + ``ocv_offset_v``."""
         return self.v_max_v + self.ocv_offset_v if self.ocv_offset_v else self.v_max_v
 
-    def ocv_v(self, soc):
+    def ocv_v(self, soc: _Soc) -> _Soc:
         """Open-circuit voltage (2.15) [V], with ``ocv_offset_v``."""
         return self.v_ocv_max_v - self.dod_fact_v * (1.0 - soc)
 
     def power_limits_w(self, soc: float, v_batt: float) -> tuple[float, float]:
         """(max discharge, max charge) power at the terminals [W], both >= 0."""
-        pd = min(float(self.pwr_discharge_max(soc, self.cell_temp_c)), v_batt * self.current_discharge_max_a)
-        pc = min(float(self.pwr_charge_max(soc, self.cell_temp_c)), v_batt * self.current_charge_max_a)
+        pd = min(float(self.pwr_discharge_max_w(soc, self.cell_temp_c)), v_batt * self.current_discharge_max_a)
+        pc = min(float(self.pwr_charge_max_w(soc, self.cell_temp_c)), v_batt * self.current_charge_max_a)
         return (pd if soc > self.soc_min else 0.0, pc if soc < self.soc_max else 0.0)

@@ -31,12 +31,18 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike
 
 from bench.core.errors import ParameterError, RecordingError
-from bench.plant.params import SCHEMA, read_yaml
+from bench.plant.params import SCHEMA, PlantParams, read_yaml
+from bench.plant.tables import FloatArray
+
+if TYPE_CHECKING:
+    from bench.estimator.offline import ForceTrace
 
 FORMAT = "xev-bench-battery-fit/1"
 #: the plant overrides a fit file sets
@@ -88,15 +94,17 @@ class BatteryFit:
             raise RecordingError(f"{path}: cannot write battery fit ({e.strerror})") from None
 
 
-def _lag(i_a: np.ndarray, tau_s: float, dt_s: float) -> np.ndarray:
+def _lag(i_a: FloatArray, tau_s: float, dt_s: float) -> FloatArray:
     """``x[k] = e·x[k−1] + (1 − e)·i[k−1]``, ``e = exp(−dt/τ)``, x[0] = 0 (the plant's v_rc/R1)."""
     from scipy.signal import lfilter
 
     e = math.exp(-dt_s / tau_s)
-    return lfilter([0.0, 1.0 - e], [1.0, -e], i_a)
+    lagged: FloatArray = lfilter([0.0, 1.0 - e], [1.0, -e], i_a)
+    return lagged
 
 
-def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -> BatteryFit:
+def fit_arrays(t_s: ArrayLike, v_v: ArrayLike, i_a: ArrayLike, temp_c: ArrayLike, soc0: float, plant: PlantParams, *,
+               source: str = "") -> BatteryFit:
     """Fit R0, R1, τ (and the nuisance OCV offset and slope) to logged terminal voltage and current.
 
     :param t_s: uniform time grid [s]; ``v_v`` terminal voltage [V]; ``i_a`` current [A, + discharge];
@@ -133,16 +141,17 @@ def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -
     y = (v - b.ocv_v(soc))[ok]
     ones = np.ones(y.size)
     ds = (soc - soc.mean())[ok]
-    r_tab = float(b.r_cell(t_mean)) * b.cells_series / b.cells_parallel
+    r_tab = float(b.r_cell_ohm(t_mean)) * b.cells_series / b.cells_parallel
     # R0 and R1 follow R(T) sample by sample (as the plant runs at a logged temperature): fitted at the mean
+    rel: float | FloatArray
     if temp_all.ndim:
-        rel = b.r_cell(np.where(np.isfinite(temp_all), temp_all, t_mean)) * b.cells_series / b.cells_parallel / r_tab
+        rel = b.r_cell_ohm(np.where(np.isfinite(temp_all), temp_all, t_mean)) * b.cells_series / b.cells_parallel / r_tab
         rel = np.asarray(rel, dtype=float)[ok]
     else:
         rel = 1.0
     mi = -i[ok] * rel
 
-    def solve(tau: float):
+    def solve(tau: float) -> tuple[float, FloatArray]:
         cols = [ones, ds, mi, -_lag(i_cc, tau, dt)[ok] * rel]
         a = np.column_stack(cols)
         x, *_ = np.linalg.lstsq(a, y, rcond=None)
@@ -170,28 +179,28 @@ def fit_arrays(t_s, v_v, i_a, temp_c, soc0: float, plant, *, source: str = "") -
                       ocv_slope_err_v=slope, rms_v=res, rms_r_only_v=res0, n_samples=int(ok.sum()))
 
 
-def fit_trace(trace, plant, *, source: str | None = None) -> BatteryFit:
+def fit_trace(trace: ForceTrace, plant: PlantParams, *, source: str | None = None) -> BatteryFit:
     """:func:`fit_arrays` on a :class:`bench.estimator.offline.ForceTrace` of an electric log.
 
     :raises ParameterError: the log lacks battery voltage, current, temperature or SOC.
     """
-    src = source or ",".join(getattr(trace, "source", []) or ["(trace)"])
-    missing = [n for n, a in (("battery voltage", "batt_v_logged"), ("battery current", "batt_i_logged"),
-                              ("battery temperature (role batt_temp)", "batt_temp_logged_c"), ("SOC", "soc_logged"))
-               if getattr(trace, a, None) is None]
-    if missing:
+    src = source or ",".join(trace.source or ["(trace)"])
+    v, i, temp_log, soc_log = trace.batt_v_logged, trace.batt_i_logged, trace.batt_temp_logged_c, trace.soc_logged
+    if v is None or i is None or temp_log is None or soc_log is None:
+        missing = [n for n, a in (("battery voltage", v), ("battery current", i),
+                                  ("battery temperature (role batt_temp)", temp_log), ("SOC", soc_log)) if a is None]
         raise ParameterError(f"{src}: cannot fit the battery: the log has no {', '.join(missing)}")
-    s = np.asarray(trace.soc_logged, dtype=float)
+    s = np.asarray(soc_log, dtype=float)
     s = s[np.isfinite(s)]
     if s.size == 0:
         raise ParameterError(f"{src}: cannot fit the battery: SOC is NaN throughout")
     from bench.plant.temperature import CELL_TEMP_VALID_C, held_cell_temp_c
 
-    temp, _bad = held_cell_temp_c(trace.batt_temp_logged_c)
+    temp, _bad = held_cell_temp_c(temp_log)
     if temp is None:
         raise ParameterError(f"{src}: cannot fit the battery: no valid battery temperature "
                              f"(readings within {CELL_TEMP_VALID_C} °C)")
-    return fit_arrays(trace.t_s, trace.batt_v_logged, trace.batt_i_logged, temp, float(s[0]), plant, source=src)
+    return fit_arrays(trace.t_s, v, i, temp, float(s[0]), plant, source=src)
 
 
 def load_fit(path: str | Path) -> dict[str, float]:

@@ -9,6 +9,7 @@ torque table of wheel speed (at 100 °C). Mass and inertias are the simulated ve
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -21,15 +22,15 @@ from bench.plant.tables import Table1D
 class Drag:
     name: str
     path: str
-    torque: Table1D
+    torque_nm: Table1D  #: wheel-axle drag torque vs wheel speed [Nm]
 
     @classmethod
-    def load(cls, path) -> "Drag":
+    def load(cls, path: str | Path) -> Drag:
         f = ComponentFile(path, "drag")
         t = f.table("torque_nm", 1)
         if np.any(t.y < 0):
             raise ParameterError(f"{f.path}: tables.torque_nm must be >= 0 (drag opposes rotation)")
-        return cls(name=f.name, path=f.path, torque=t)
+        return cls(name=f.name, path=f.path, torque_nm=t)
 
 
 @dataclass

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, Literal, overload
 
 import numpy as np
 import yaml
@@ -41,7 +42,7 @@ class ComponentFile:
             raise ParameterError(f"{path}: key 'format' must be '{FORMAT}' (got {doc.get('format')!r})")
         if doc.get("component") != kind:
             raise ParameterError(f"{path}: key 'component' is {doc.get('component')!r}, this slot needs '{kind}'")
-        self.doc = doc
+        self.doc: dict[str, Any] = doc
         self.kind = kind
         self.name = str(doc.get("name", Path(path).stem))
         axes = doc.get("axes", {}) or {}
@@ -68,7 +69,12 @@ class ComponentFile:
             raise ParameterError(f"{self.path}: scalars.{name} = {v:g} outside [{lo}, {hi}]")
         return v
 
+    @overload
+    def table(self, name: str, ndim: Literal[1]) -> Table1D: ...
+    @overload
+    def table(self, name: str, ndim: Literal[2]) -> Table2D: ...
     def table(self, name: str, ndim: int) -> Table1D | Table2D:
+        """Table ``tables.<name>`` with ``ndim`` axes. :raises ParameterError: missing, bad, or other axes."""
         t = table_from_doc(self.doc, name, self.path, self.axes)
         if (ndim == 1) != isinstance(t, Table1D):
             raise ParameterError(f"{self.path}: tables.{name} must have {ndim} axis/axes")

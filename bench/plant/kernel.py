@@ -33,7 +33,28 @@ Energy list ``acc`` [J]: see :data:`ACC_NAMES`.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple, TypeAlias
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from bench.plant.params import PlantParams
+    from bench.plant.tables import Uniform1D, Uniform2D
+
+#: a table's values: a tuple (pure Python, :mod:`bench.plant.tables`) or a float64 array (numba, :mod:`bench.plant.accel`)
+Values: TypeAlias = "tuple[float, ...] | NDArray[np.float64]"
+#: a 1-D uniform table as the kernel reads it: (x0, 1/dx, n, values)
+Lut1: TypeAlias = "tuple[float, float, int, Values]"
+#: a 2-D uniform table: (x0, 1/dx, nx, y0, 1/dy, ny, values row-major)
+Lut2: TypeAlias = "tuple[float, float, int, float, float, int, Values]"
+#: the state and energy lists (a list in pure Python, a float64 array for numba)
+Vec: TypeAlias = "list[float] | NDArray[np.float64]"
+#: input series sampled every ``dt_in``
+Series: TypeAlias = "Sequence[float] | NDArray[np.float64]"
+#: the history rows ``run`` fills (a list of row lists, or a 2-D float64 array)
+Rows: TypeAlias = "list[list[float]] | NDArray[np.float64]"
 
 ACC_NAMES = (
     "batt_chem_j", "ext_work_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
@@ -72,35 +93,35 @@ class Packed(NamedTuple):
     gen_pm: float
     gen_fuel_gps: float
     gen_lhv: float
-    ttrac: tuple   # (x0, ix, nx, y0, iy, ny, values) motor speed × battery voltage
-    treg: tuple
-    lmot: tuple    # torque × speed
-    linv: tuple
-    pdis: tuple    # (x0, ix, n, values) vs SOC at the cell temperature
-    pchg: tuple
-    eta: tuple     # vs wheel speed
-    drag: tuple    # vs wheel speed
+    ttrac: Lut2   # (x0, ix, nx, y0, iy, ny, values) motor speed × battery voltage
+    treg: Lut2
+    lmot: Lut2    # torque × speed
+    linv: Lut2
+    pdis: Lut1    # (x0, ix, n, values) vs SOC at the cell temperature
+    pchg: Lut1
+    eta: Lut1     # vs wheel speed
+    drag: Lut1    # vs wheel speed
     r1: float = 0.0      # RC branch resistance [Ω] (0: none)
     tau_rc: float = 0.0  # RC branch time constant [s]
 
 
-def _u1(t):
+def _u1(t: Uniform1D) -> Lut1:
     return (t.x0, t.inv_dx, len(t.values), t.values)
 
 
-def _u2(t):
+def _u2(t: Uniform2D) -> Lut2:
     return (t.x0, t.inv_dx, t.nx, t.y0, t.inv_dy, t.ny, t.values)
 
 
-def pack(p) -> Packed:
+def pack(p: PlantParams) -> Packed:
     """Flatten a :class:`bench.plant.params.PlantParams` for :func:`run`."""
     from bench.plant.tables import Table1D
 
     b = p.battery
-    soc_ax = b.pwr_discharge_max.x
-    pd = Table1D(soc_ax, b.pwr_discharge_max(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
-    soc_ax = b.pwr_charge_max.x
-    pc = Table1D(soc_ax, b.pwr_charge_max(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
+    soc_ax = b.pwr_discharge_max_w.x
+    pd = Table1D(soc_ax, b.pwr_discharge_max_w(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
+    soc_ax = b.pwr_charge_max_w.x
+    pc = Table1D(soc_ax, b.pwr_charge_max_w(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
     g = p.genset
     mo = p.motor
     return Packed(
@@ -112,21 +133,21 @@ def pack(p) -> Packed:
         gen_present=1.0 if g else 0.0, gen_soc_on=g.soc_on if g else 0.0, gen_soc_off=g.soc_off if g else 0.0,
         gen_pe=g.elec_power_w if g else 0.0, gen_pm=g.mech_power_w if g else 0.0,
         gen_fuel_gps=g.fuel_rate_gps if g else 0.0, gen_lhv=g.fuel_lhv_j_per_g if g else 0.0,
-        ttrac=_u2(mo.torque_tractive_max.uniform()), treg=_u2(mo.torque_regen_max.uniform()),
-        lmot=_u2(mo.loss.uniform()), linv=_u2(p.inverter.loss.uniform()),
-        pdis=_u1(pd), pchg=_u1(pc), eta=_u1(p.transmission.efficiency.uniform()), drag=_u1(p.chassis.drag.torque.uniform()),
+        ttrac=_u2(mo.torque_tractive_max_nm.uniform()), treg=_u2(mo.torque_regen_max_nm.uniform()),
+        lmot=_u2(mo.loss_w.uniform()), linv=_u2(p.inverter.loss_w.uniform()),
+        pdis=_u1(pd), pchg=_u1(pc), eta=_u1(p.transmission.efficiency.uniform()), drag=_u1(p.chassis.drag.torque_nm.uniform()),
         r1=b.r1_pack_ohm, tau_rc=b.rc_tau_s if b.rc_r1_ratio > 0.0 else 0.0,
     )
 
 
-def initial_state(p) -> list:
+def initial_state(p: PlantParams) -> list[float]:
     """State list at rest with the plant's initial SOC."""
     b = p.battery
     ocv = b.ocv_v(b.soc_initial)
     return [0.0, b.soc_initial, 0.0, ocv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
 
-def _l1(t, x):
+def _l1(t: Lut1, x: float) -> float:
     x0, ix, n, v = t
     f = (x - x0) * ix
     if f <= 0.0:
@@ -138,7 +159,7 @@ def _l1(t, x):
     return a + (f - i) * (v[i + 1] - a)
 
 
-def _l2(t, x, y):
+def _l2(t: Lut2, x: float, y: float) -> float:
     x0, ix, nx, y0, iy, ny, v = t
     fx = (x - x0) * ix
     if fx <= 0.0:
@@ -163,8 +184,8 @@ def _l2(t, x, y):
     return lo + ax * (z10 + ay * (z11 - z10) - lo)
 
 
-def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: float, n: int,
-        rec_every: int, rec) -> int:
+def run(pk: Packed, st: Vec, acc: Vec, vref: Series, fext: Series, iaux: Series, dt_in: float, t0_s: float,
+        dt: float, n: int, rec_every: int, rec: Rows) -> int:
     """Advance the plant ``n`` steps of ``dt`` [s], updating ``st`` and ``acc`` in place.
 
     Inputs ``vref`` [m/s], ``fext`` [N], ``iaux`` [A] are sequences sampled every ``dt_in`` [s]
@@ -434,7 +455,7 @@ def run(pk: Packed, st, acc, vref, fext, iaux, dt_in: float, t0_s: float, dt: fl
     return rows
 
 
-def step_ext(pk: Packed, st, acc, vr: float, fe: float, ia: float, dt: float,
+def step_ext(pk: Packed, st: list[float], acc: list[float], vr: float, fe: float, ia: float, dt: float,
              lim_dis_w: float, lim_chg_w: float, lim_dis_a: float, lim_chg_a: float, has_limits: bool,
              ext_torque_nm: float, ext_dc_a: float, has_motor: bool) -> float:
     """One step of ``dt`` [s] with external ECUs in the loop; returns the driver's torque request [Nm].

@@ -6,7 +6,7 @@ Used by the real-time node (one step per tick); the offline simulator runs the s
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from bench.plant import kernel
 from bench.plant.external import BatteryLimits, MotorActuals
@@ -33,11 +33,10 @@ class PlantState:
 
 @dataclass
 class Plant:
-    """One simulated vehicle stepping in time; ``history`` keeps a row per ``record_every`` steps."""
+    """One simulated vehicle stepping in time; :meth:`recorded` has a row per ``record_every`` steps (0: none)."""
 
     params: PlantParams
     record_every: int = 0
-    history: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._pk = kernel.pack(self.params)
@@ -45,8 +44,9 @@ class Plant:
         self._acc = [0.0] * len(kernel.ACC_NAMES)
         self._t = 0.0
         self._v0 = 0.0
-        self._rec = tuple([] for _ in kernel.REC_NAMES) if self.record_every else None
-        self._no_rec: list = []
+        self._rec: tuple[list[float], ...] | None = (
+            tuple([] for _ in kernel.REC_NAMES) if self.record_every else None)
+        self._no_rec: list[list[float]] = []
         self._k = 0
         self._vr = [0.0, 0.0]
         self._fe = [0.0, 0.0]
@@ -83,7 +83,7 @@ class Plant:
         if self._rec is not None and self._k % self.record_every == 0:
             st = self._st
             for col, x in zip(self._rec, (self._t, st[0], v_ref_mps, st[1], st[3], st[6], st[7], st[8], st[5],
-                                          self._acc[0], self._acc[9], st[4])):
+                                          self._acc[0], self._acc[9], st[4]), strict=True):
                 col.append(x)
         return self.state
 
@@ -110,10 +110,10 @@ class Plant:
     @property
     def energies_j(self) -> dict[str, float]:
         """Cumulative energies by name (:data:`bench.plant.kernel.ACC_NAMES`) plus kinetic change [J]."""
-        d = dict(zip(kernel.ACC_NAMES, self._acc))
+        d = dict(zip(kernel.ACC_NAMES, self._acc, strict=True))
         d["kinetic_change_j"] = 0.5 * self._pk.m_eq * (self._st[0] ** 2 - self._v0 ** 2)
         return d
 
-    def recorded(self) -> dict[str, list]:
+    def recorded(self) -> dict[str, list[float]]:
         """History columns (:data:`bench.plant.kernel.REC_NAMES`), one row per ``record_every`` steps."""
-        return dict(zip(kernel.REC_NAMES, self._rec)) if self._rec is not None else {}
+        return dict(zip(kernel.REC_NAMES, self._rec, strict=True)) if self._rec is not None else {}

@@ -9,6 +9,7 @@ and regenerative torque fades linearly to zero there (see :class:`Motor`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -29,9 +30,9 @@ class Motor:
 
     name: str
     path: str
-    torque_tractive_max: Table2D
-    torque_regen_max: Table2D
-    loss: Table2D
+    torque_tractive_max_nm: Table2D  #: maximum tractive torque (motor speed × battery voltage) [Nm]
+    torque_regen_max_nm: Table2D  #: maximum regenerative torque magnitude (motor speed × battery voltage) [Nm]
+    loss_w: Table2D  #: machine loss (torque × speed) [W]
     speed_max_radps: float
     rotor_inertia_kgm2: float
     loss_cutoff_speed_radps: float
@@ -39,13 +40,13 @@ class Motor:
     regen_soc_factor: Table1D
 
     @classmethod
-    def load(cls, path, *, torque_scale: float, regen_soc_factor: Table1D) -> "Motor":
+    def load(cls, path: str | Path, *, torque_scale: float, regen_soc_factor: Table1D) -> Motor:
         f = ComponentFile(path, "motor")
         return cls(
             name=f.name, path=f.path,
-            torque_tractive_max=f.table("torque_tractive_max_nm", 2).scaled(torque_scale),
-            torque_regen_max=f.table("torque_regen_max_nm", 2).scaled(torque_scale),
-            loss=_nonneg(f.table("loss_w", 2), f.path),
+            torque_tractive_max_nm=f.table("torque_tractive_max_nm", 2).scaled(torque_scale),
+            torque_regen_max_nm=f.table("torque_regen_max_nm", 2).scaled(torque_scale),
+            loss_w=_nonneg(f.table("loss_w", 2), f.path),
             speed_max_radps=f.scalar("speed_max_radps", lo=1.0),
             rotor_inertia_kgm2=f.scalar("rotor_inertia_kgm2", lo=0.0),
             loss_cutoff_speed_radps=f.scalar("loss_cutoff_speed_radps", lo=0.0, default=500 * np.pi / 30),
@@ -59,12 +60,12 @@ class Inverter:
 
     name: str
     path: str
-    loss: Table2D
+    loss_w: Table2D
 
     @classmethod
-    def load(cls, path) -> "Inverter":
+    def load(cls, path: str | Path) -> Inverter:
         f = ComponentFile(path, "inverter")
-        return cls(name=f.name, path=f.path, loss=_nonneg(f.table("loss_w", 2), f.path))
+        return cls(name=f.name, path=f.path, loss_w=_nonneg(f.table("loss_w", 2), f.path))
 
 
 def _nonneg(t: Table2D, path: str) -> Table2D:

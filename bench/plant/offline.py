@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bench.core.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.params import PlantParams
+from bench.plant.tables import FloatArray
 
 #: loss categories reported (the energy balance sums exactly these)
 LOSS_KEYS = ("motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j", "brake_loss_j",
@@ -27,14 +30,14 @@ class OfflineResult:
     """Result of one offline run: energies [J], final state, decimated history (numpy columns)."""
 
     energies_j: dict[str, float]
-    history: dict[str, np.ndarray]
+    history: dict[str, FloatArray]
     soc_initial: float
     soc_final: float
     duration_s: float
     dist_m: float
     n_steps: int
     dt_s: float
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def balance_error_j(self) -> float:
@@ -58,7 +61,8 @@ class OfflineResult:
         return float(np.sqrt(np.mean((h["v_mps"] - h["v_ref_mps"]) ** 2)) * 3.6)
 
 
-def _check_inputs(t_s, v_ref, f_ext, i_aux) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def _check_inputs(t_s: ArrayLike, v_ref: ArrayLike, f_ext: ArrayLike,
+                  i_aux: ArrayLike | None) -> tuple[FloatArray, FloatArray, FloatArray, float]:
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1 or t.size < 2:
         raise ParameterError("simulate: t_s must be a 1-D array of at least 2 samples")
@@ -80,7 +84,7 @@ def at_cell_temp(params: PlantParams, temp_c: float) -> PlantParams:
     return dataclasses.replace(params, battery=dataclasses.replace(params.battery, cell_temp_c=float(temp_c)))
 
 
-def temperature_segments(cell_temp_c, dt_in: float, dt_s: float, n: int) -> list[tuple[int, float]]:
+def temperature_segments(cell_temp_c: ArrayLike, dt_in: float, dt_s: float, n: int) -> list[tuple[int, float]]:
     """Where a held cell temperature changes, as ``[(first step, °C), ...]`` (the first at step 0).
 
     Step k runs at the temperature of input sample ``floor(k·dt_s/dt_in)``; a change takes effect at
@@ -110,9 +114,10 @@ def temperature_segments(cell_temp_c, dt_in: float, dt_s: float, n: int) -> list
     return out
 
 
-def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, *, dt_s: float = 0.01,
-                    record_dt_s: float = 0.1, soc_initial: float | None = None, engine: str = "python",
-                    cell_temp_c=None) -> OfflineResult:
+def simulate_arrays(params: PlantParams, t_s: ArrayLike, v_ref_mps: ArrayLike, f_ext_n: ArrayLike,
+                    i_aux_a: ArrayLike | None = None, *, dt_s: float = 0.01, record_dt_s: float = 0.1,
+                    soc_initial: float | None = None, engine: str = "python",
+                    cell_temp_c: ArrayLike | None = None) -> OfflineResult:
     """Drive ``params`` along ``v_ref_mps`` against ``f_ext_n`` (+ ``i_aux_a`` from the pack).
 
     :param t_s: uniform time grid of the inputs [s] (any start; only its spacing is used).
@@ -173,8 +178,8 @@ def simulate_arrays(params: PlantParams, t_s, v_ref_mps, f_ext_n, i_aux_a=None, 
         cols = np.asarray(rec_l[:rows], dtype=float).reshape(rows, len(kernel.REC_NAMES)).T
     else:
         raise ParameterError(f"simulate: engine must be 'python' or 'numba' (got {engine!r})")
-    energies = dict(zip(kernel.ACC_NAMES, acc))
+    energies = dict(zip(kernel.ACC_NAMES, acc, strict=True))
     energies["kinetic_change_j"] = 0.5 * pk.m_eq * (st[0] ** 2 - v0 * v0)
-    hist = {k: np.ascontiguousarray(c) for k, c in zip(kernel.REC_NAMES, cols)}
+    hist = {k: np.ascontiguousarray(c) for k, c in zip(kernel.REC_NAMES, cols, strict=True)}
     return OfflineResult(energies_j=energies, history=hist, soc_initial=soc0, soc_final=st[1], duration_s=n * dt_s,
                          dist_m=st[5], n_steps=n, dt_s=dt_s)

@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import yaml
 
 from bench.core.errors import ParameterError
+from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
 from bench.plant.driver import Driver
@@ -27,7 +30,9 @@ from bench.plant.motor import Inverter, Motor
 from bench.plant.rex import Genset
 from bench.plant.tables import Table1D
 from bench.plant.transmission import Transmission
-from bench.core.resources import data_dir
+
+#: overrides as ``{"motor.torque_scale": 0.8}`` or ``["motor.torque_scale=0.8", ...]`` (see :func:`parse_overrides`)
+Overrides: TypeAlias = "Mapping[str, object] | Iterable[str] | None"
 
 FORMAT = "xev-bench-plant/1"
 PLANTS_DIR = data_dir("plants")
@@ -36,7 +41,7 @@ PLANTS_DIR = data_dir("plants")
 BATTERY_OPTIONAL = ("r0_scale", "rc_r1_ratio", "rc_tau_s", "ocv_offset_v")
 REQUIRED_COMPONENTS = ("motor", "inverter", "battery", "transmission", "drag")
 #: section -> key -> (lower bound, upper bound, default or None if required)
-SCHEMA: dict[str, dict[str, tuple]] = {
+SCHEMA: dict[str, dict[str, tuple[float, float, float | None]]] = {
     "chassis": {
         "mass_curb_kg": (100.0, 10000.0, None),
         "mass_driver_kg": (0.0, 2000.0, 75.0),
@@ -84,23 +89,24 @@ class PlantParams:
     chassis: Chassis
     driver: Driver
     genset: Genset | None
-    raw: dict
+    #: the plant document as validated (overrides applied), rebuilt by :meth:`with_overrides`
+    raw: dict[str, Any]
     #: dotted keys set by overrides (``--set``, a sweep's grid) rather than by the plant file
-    overridden: frozenset = frozenset()
+    overridden: frozenset[str] = frozenset()
 
     @property
     def equivalent_mass_kg(self) -> float:
         j_motor_side = self.motor.rotor_inertia_kgm2 + self.transmission.inertia_motor_side_kgm2
         return self.chassis.equivalent_mass_kg(j_motor_side, self.transmission.ratio)
 
-    def with_overrides(self, overrides) -> "PlantParams":
+    def with_overrides(self, overrides: Overrides) -> PlantParams:
         """A new plant with ``overrides`` applied (see :func:`parse_overrides`)."""
         p = build_plant(apply_overrides(self.raw, overrides, self.path), self.path)
         p.overridden = self.overridden | frozenset(parse_overrides(overrides))
         return p
 
 
-def read_yaml(path: str | Path, what: str):
+def read_yaml(path: str | Path, what: str) -> Any:
     """The parsed YAML of ``path``.
 
     :raises ParameterError: ``path: cannot read <what> (...)``, or ``path:LINE: invalid YAML (...)``.
@@ -132,7 +138,7 @@ def resolve_plant_path(name_or_path: str | Path) -> Path:
     raise ParameterError(f"unknown plant '{name_or_path}' (known: {', '.join(known)}; or give a path to a .yaml)")
 
 
-def load_plant(name_or_path: str | Path, overrides=None) -> PlantParams:
+def load_plant(name_or_path: str | Path, overrides: Overrides = None) -> PlantParams:
     """Load and validate a plant file and its component files.
 
     :raises ParameterError: naming the file and the key.
@@ -148,14 +154,14 @@ def load_plant(name_or_path: str | Path, overrides=None) -> PlantParams:
     return p
 
 
-def parse_overrides(items) -> dict[str, object]:
+def parse_overrides(items: Overrides) -> dict[str, object]:
     """``["motor.torque_scale=0.8", ...]`` or a dict → ``{"motor.torque_scale": 0.8}``.
 
     :raises ParameterError: an item without ``=`` or a non-numeric value for a numeric key.
     """
     if items is None:
         return {}
-    if isinstance(items, dict):
+    if isinstance(items, Mapping):
         return dict(items)
     out: dict[str, object] = {}
     for it in items:
@@ -170,7 +176,7 @@ def parse_overrides(items) -> dict[str, object]:
     return out
 
 
-def apply_overrides(doc: dict, overrides, path: str) -> dict:
+def apply_overrides(doc: dict[str, Any], overrides: Overrides, path: str) -> dict[str, Any]:
     """Copy of ``doc`` with dotted ``overrides`` set; unknown keys are refused.
 
     :raises ParameterError: ``path: override 'x.y': unknown key (known: ...)``.
@@ -195,7 +201,7 @@ def apply_overrides(doc: dict, overrides, path: str) -> dict:
     return doc
 
 
-def _section(doc: dict, sec: str, path: str, required: bool = True) -> dict[str, float]:
+def _section(doc: dict[str, Any], sec: str, path: str, required: bool = True) -> dict[str, float]:
     raw = doc.get(sec)
     if raw is None:
         if required and any(v[2] is None for v in SCHEMA[sec].values()):
@@ -223,7 +229,7 @@ def _section(doc: dict, sec: str, path: str, required: bool = True) -> dict[str,
     return out
 
 
-def build_plant(doc: dict, path: str) -> PlantParams:
+def build_plant(doc: dict[str, Any], path: str) -> PlantParams:
     """Validate a plant document (already parsed) and load its component files.
 
     :raises ParameterError: naming ``path`` and the key.

@@ -8,6 +8,7 @@ DC bus. Fuel rate from the engine's fuel map, electrical power from the generato
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
@@ -26,7 +27,7 @@ class Genset:
     fuel_density_g_per_l: float
 
     @classmethod
-    def load(cls, path, *, soc_on: float, soc_off: float, where: str) -> "Genset":
+    def load(cls, path: str | Path, *, soc_on: float, soc_off: float, where: str) -> Genset:
         f = ComponentFile(path, "genset")
         if not soc_on < soc_off:
             raise ParameterError(f"{where}: genset.soc_on ({soc_on}) must be below genset.soc_off ({soc_off})")

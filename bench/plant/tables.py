@@ -11,10 +11,14 @@ find a cell by one multiplication instead of a search.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, TypeAlias, TypeVar, overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from bench.core.errors import ParameterError
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 #: unit suffixes a key may end with (a name without one must be in DIMENSIONLESS)
 UNIT_SUFFIXES = (
@@ -29,7 +33,7 @@ def has_unit(name: str) -> bool:
     return name.endswith(UNIT_SUFFIXES) or any(name == d or name.endswith("_" + d) or name.startswith(d) for d in DIMENSIONLESS)
 
 
-def _axis(values, where: str) -> np.ndarray:
+def _axis(values: ArrayLike, where: str) -> FloatArray:
     try:
         a = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
@@ -44,7 +48,7 @@ def _axis(values, where: str) -> np.ndarray:
     return a
 
 
-def _values(values, shape: tuple[int, ...], where: str) -> np.ndarray:
+def _values(values: ArrayLike, shape: tuple[int, ...], where: str) -> FloatArray:
     try:
         v = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
@@ -57,12 +61,13 @@ def _values(values, shape: tuple[int, ...], where: str) -> np.ndarray:
     return v
 
 
-def _uniform_axis(a: np.ndarray, max_points: int) -> np.ndarray:
+def _uniform_axis(a: FloatArray, max_points: int) -> FloatArray:
     d = np.diff(a)
     if np.allclose(d, d[0], rtol=1e-9, atol=1e-12):
-        return a.copy()
+        return np.copy(a)
     n = int(min(max_points, max(a.size, np.ceil((a[-1] - a[0]) / d.min()) + 1)))
-    return np.linspace(a[0], a[-1], n)
+    grid: FloatArray = np.linspace(a[0], a[-1], n)
+    return grid
 
 
 @dataclass(frozen=True)
@@ -87,11 +92,13 @@ class Uniform2D:
     values: tuple[float, ...]
 
 
+_U = TypeVar("_U", "Uniform1D", "Uniform2D")
+
 #: uniform copies by table content (a sweep rebuilds equal tables for every override set)
-_UNIFORM_CACHE: dict = {}
+_UNIFORM_CACHE: dict[tuple[int | bytes, ...], Uniform1D | Uniform2D] = {}
 
 
-def _remember(key, value):
+def _remember(key: tuple[int | bytes, ...], value: _U) -> _U:
     if len(_UNIFORM_CACHE) > 256:
         _UNIFORM_CACHE.clear()
     _UNIFORM_CACHE[key] = value
@@ -104,21 +111,25 @@ class Table1D:
     :raises ParameterError: axis not strictly increasing, wrong length, NaN (message names ``where``).
     """
 
-    def __init__(self, x, y, *, x_name: str = "x", y_name: str = "y", where: str = "table") -> None:
+    def __init__(self, x: ArrayLike, y: ArrayLike, *, x_name: str = "x", y_name: str = "y", where: str = "table") -> None:
         self.x = _axis(x, f"{where}: axis {x_name}")
         self.y = _values(y, (self.x.size,), f"{where}")
         self.x_name, self.y_name, self.where = x_name, y_name, where
 
-    def __call__(self, x):
+    @overload
+    def __call__(self, x: float) -> float: ...
+    @overload
+    def __call__(self, x: FloatArray) -> FloatArray: ...
+    def __call__(self, x: float | FloatArray) -> float | FloatArray:
         return np.interp(x, self.x, self.y)
 
-    def scaled(self, k: float) -> "Table1D":
+    def scaled(self, k: float) -> Table1D:
         return Table1D(self.x, self.y * k, x_name=self.x_name, y_name=self.y_name, where=self.where)
 
     def uniform(self, max_points: int = 2001) -> Uniform1D:
         key = (1, self.x.tobytes(), self.y.tobytes(), max_points)
         u = _UNIFORM_CACHE.get(key)
-        if u is None:
+        if not isinstance(u, Uniform1D):
             xu = _uniform_axis(self.x, max_points)
             yu = np.interp(xu, self.x, self.y)
             u = _remember(key, Uniform1D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), tuple(float(v) for v in yu)))
@@ -131,13 +142,19 @@ class Table2D:
     :raises ParameterError: as :class:`Table1D`, or a shape that does not match the axes.
     """
 
-    def __init__(self, x, y, z, *, x_name: str = "x", y_name: str = "y", z_name: str = "z", where: str = "table") -> None:
+    def __init__(self, x: ArrayLike, y: ArrayLike, z: ArrayLike, *, x_name: str = "x", y_name: str = "y", z_name: str = "z", where: str = "table") -> None:
         self.x = _axis(x, f"{where}: axis {x_name}")
         self.y = _axis(y, f"{where}: axis {y_name}")
         self.z = _values(z, (self.x.size, self.y.size), where)
         self.x_name, self.y_name, self.z_name, self.where = x_name, y_name, z_name, where
 
-    def __call__(self, x, y):
+    @overload
+    def __call__(self, x: float, y: float) -> float: ...
+    @overload
+    def __call__(self, x: FloatArray, y: FloatArray | float) -> FloatArray: ...
+    @overload
+    def __call__(self, x: float, y: FloatArray) -> FloatArray: ...
+    def __call__(self, x: FloatArray | float, y: FloatArray | float) -> FloatArray | float:
         x = np.clip(np.asarray(x, dtype=float), self.x[0], self.x[-1])
         y = np.clip(np.asarray(y, dtype=float), self.y[0], self.y[-1])
         i = np.clip(np.searchsorted(self.x, x, side="right") - 1, 0, self.x.size - 2)
@@ -148,13 +165,13 @@ class Table2D:
         return (z[i, j] * (1 - fx) * (1 - fy) + z[i + 1, j] * fx * (1 - fy)
                 + z[i, j + 1] * (1 - fx) * fy + z[i + 1, j + 1] * fx * fy)
 
-    def scaled(self, k: float) -> "Table2D":
+    def scaled(self, k: float) -> Table2D:
         return Table2D(self.x, self.y, self.z * k, x_name=self.x_name, y_name=self.y_name, z_name=self.z_name, where=self.where)
 
     def uniform(self, max_points: int = 401) -> Uniform2D:
         key = (2, self.x.tobytes(), self.y.tobytes(), self.z.tobytes(), max_points)
         u = _UNIFORM_CACHE.get(key)
-        if u is None:
+        if not isinstance(u, Uniform2D):
             xu = _uniform_axis(self.x, max_points)
             yu = _uniform_axis(self.y, max_points)
             zu = self(xu[:, None], yu[None, :])
@@ -164,7 +181,7 @@ class Table2D:
         return u
 
 
-def table_from_doc(doc: dict, name: str, path: str, axes: dict) -> Table1D | Table2D:
+def table_from_doc(doc: dict[str, Any], name: str, path: str, axes: dict[str, Any]) -> Table1D | Table2D:
     """Build table ``name`` of a component file (``tables.<name>``) against its ``axes``.
 
     :raises ParameterError: naming ``path`` and ``tables.<name>`` for a missing or bad table.

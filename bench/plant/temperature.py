@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from bench.plant.tables import FloatArray
+
+if TYPE_CHECKING:
+    from bench.estimator.offline import ForceTrace
 
 
 #: a logged cell temperature outside this open range [°C] is no reading: a BMS sends its raw 0
@@ -10,35 +18,36 @@ import numpy as np
 CELL_TEMP_VALID_C = (-40.0, 80.0)
 
 
-def _valid_cell_temp(t) -> np.ndarray:
-    t = np.asarray(t, dtype=float)
+def _valid_cell_temp(t: ArrayLike) -> NDArray[np.bool_]:
+    a = np.asarray(t, dtype=float)
     lo, hi = CELL_TEMP_VALID_C
-    return np.isfinite(t) & (t > lo) & (t < hi)
+    ok: NDArray[np.bool_] = np.isfinite(a) & (a > lo) & (a < hi)
+    return ok
 
 
-def held_cell_temp_c(series) -> tuple[np.ndarray | None, int]:
+def held_cell_temp_c(series: ArrayLike) -> tuple[FloatArray | None, int]:
     """A logged cell-temperature series [°C] with its invalid readings (:data:`CELL_TEMP_VALID_C`)
     replaced by the last valid one (the first valid one before any); None if none is valid.
     Also returns how many were invalid."""
-    series = np.asarray(series, dtype=float)
-    ok = _valid_cell_temp(series)
+    s = np.asarray(series, dtype=float)
+    ok = _valid_cell_temp(s)
     bad = int(np.count_nonzero(~ok))
     if not ok.any():
         return None, bad
     if not bad:
-        return series, 0
-    idx = np.where(ok, np.arange(series.size), 0)
+        return s, 0
+    idx = np.where(ok, np.arange(s.size), 0)
     np.maximum.accumulate(idx, out=idx)
     first = int(np.argmax(ok))
-    return np.where(np.arange(series.size) < first, series[first], series[idx]), bad
+    held: FloatArray = np.where(np.arange(s.size) < first, s[first], s[idx])
+    return held, bad
 
 
-def logged_cell_temp_c(trace) -> float | None:
+def logged_cell_temp_c(trace: ForceTrace) -> float | None:
     """The drive's mean logged battery (cell) temperature [°C] over its valid readings (see
     :data:`CELL_TEMP_VALID_C`), or None if the log has none."""
-    t = getattr(trace, "batt_temp_logged_c", None)
-    if t is None:
+    if trace.batt_temp_logged_c is None:
         return None
-    t = np.asarray(t, dtype=float)
+    t = np.asarray(trace.batt_temp_logged_c, dtype=float)
     t = t[_valid_cell_temp(t)]
     return float(t.mean()) if t.size else None

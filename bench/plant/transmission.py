@@ -8,6 +8,7 @@ thesis had one constant (its 5.1.6 notes the efficiency should change with speed
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -25,7 +26,7 @@ class Transmission:
     inertia_motor_side_kgm2: float
 
     @classmethod
-    def load(cls, path) -> "Transmission":
+    def load(cls, path: str | Path) -> Transmission:
         f = ComponentFile(path, "transmission")
         eta = f.table("efficiency", 1)
         if np.any(eta.y <= 0) or np.any(eta.y > 1):

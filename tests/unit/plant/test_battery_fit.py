@@ -23,7 +23,7 @@ def pack_log(plant, *, r0_scale, r1_ratio, tau_s, temp_c, ocv_err=lambda soc: 0.
         i[k:k + n] = rng.choice([-60.0, -20.0, 0.0, 10.0, 30.0, 80.0, 140.0])
         k += n
     b = plant.battery
-    r0 = float(b.r_cell(temp_c)) * b.cells_series / b.cells_parallel * r0_scale
+    r0 = float(b.r_cell_ohm(temp_c)) * b.cells_series / b.cells_parallel * r0_scale
     e = math.exp(-dt / tau_s)
     v_rc = np.zeros(t.size)
     for k in range(1, t.size):
@@ -99,7 +99,7 @@ def test_a_temperature_per_sample_is_followed_through_r_of_t(c30):
     b = c30.battery
     t, _, i = pack_log(c30, r0_scale=1.0, r1_ratio=0.5, tau_s=30.0, temp_c=15.0)
     temp = 10.0 + 10.0 * t / t[-1]
-    r0 = 1.1 * np.asarray(b.r_cell(temp)) * b.cells_series / b.cells_parallel
+    r0 = 1.1 * np.asarray(b.r_cell_ohm(temp)) * b.cells_series / b.cells_parallel
     e = math.exp(-0.1 / 30.0)
     v_rc = np.zeros(t.size)
     for k in range(1, t.size):

@@ -103,7 +103,7 @@ def test_plant_file_key_errors(tmp_path):
 def test_overrides_validated_and_applied(c30):
     p = c30.with_overrides({"motor.torque_scale": 0.8, "chassis.mass_curb_kg": 1800})
     assert p.motor.torque_scale == 0.8
-    assert p.motor.torque_tractive_max(100.0, 360.0) == pytest.approx(0.8 * c30.motor.torque_tractive_max(100.0, 360.0))
+    assert p.motor.torque_tractive_max_nm(100.0, 360.0) == pytest.approx(0.8 * c30.motor.torque_tractive_max_nm(100.0, 360.0))
     assert p.chassis.mass_kg == pytest.approx(c30.chassis.mass_kg + 65)
     with pytest.raises(ParameterError, match="override 'motor.torq': unknown key"):
         c30.with_overrides({"motor.torq": 1})
