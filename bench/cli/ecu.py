@@ -68,7 +68,7 @@ def add_subparser(sub) -> None:
 
 def _from_session(args: argparse.Namespace) -> tuple[ProtectedDatabase, list[FaultSpec]]:
     """Kind, bus and faults of an emulator node of ``--session`` (sets them on ``args``)."""
-    from bench.hil.session import load_session
+    from bench.hil.session_file import load_session
 
     s = load_session(args.session)
     emus = [n for n in s.nodes.values() if n.kind == "ecu"]
@@ -82,7 +82,7 @@ def _from_session(args: argparse.Namespace) -> tuple[ProtectedDatabase, list[Fau
         if node is None or node.kind != "ecu":
             names = ", ".join(n.name for n in emus) or "none"
             raise SessionError(f"{args.session}: no emulator node {args.node!r} (emulator nodes: {names})")
-    kind = node.options["emulate"]
+    kind = node.emulate
     if args.kind is not None and args.kind != kind:
         raise SessionError(f"{args.session}: node {node.name} emulates kind {kind}, not {args.kind}")
     args.kind = kind
@@ -92,9 +92,9 @@ def _from_session(args: argparse.Namespace) -> tuple[ProtectedDatabase, list[Fau
         args.bitrate = args.bitrate or bus.bitrate
     args.listen_only = args.listen_only or bus.listen_only
     args.allow_tx = args.allow_tx or bus.allow_tx
-    e = s.ecus.get(node.options.get("ecu", ""))
-    db = e.db if e is not None else node.options["_db"]
-    return db, s.emulator_faults(node.name)
+    if node.db is None:  # the loader gives every emulator node its DBC
+        raise SessionError(f"{args.session}: node {node.name}: no DBC")
+    return node.db, s.emulator_faults(node.name)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -128,7 +128,7 @@ def _session_node(args):
     :raises SessionError: no plant node, several without --node, an unknown or non-plant node.
     """
     from bench.core.errors import SessionError
-    from bench.hil.session import load_session
+    from bench.hil.session_file import load_session
 
     s = load_session(args.session)
     plants = [n for n in s.nodes.values() if n.kind == "plant"]
@@ -142,8 +142,8 @@ def _session_node(args):
         if node is None or node.kind != "plant":
             names = ", ".join(n.name for n in plants) or "none"
             raise SessionError(f"{args.session}: no plant node {args.node!r} (plant nodes: {names})")
-    if args.plant is None:
-        args.plant = str(node.options["plant"])
+    if args.plant is None and node.plant_path is not None:
+        args.plant = str(node.plant_path)
     bus = s.buses[node.bus]
     if args.bus is None:
         args.bus = str(bus.spec)

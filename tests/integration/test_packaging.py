@@ -48,7 +48,7 @@ def test_installed_wheel_finds_its_data_without_the_checkout(wheel, tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     probe = (
-        "import bench, bench.codec.frames, bench.plant.params as pp, bench.hil.session as ss\n"
+        "import bench, bench.codec.frames, bench.plant.params as pp, bench.hil.session_file as ss\n"
         "from bench.core.resources import data_dir\n"
         "assert pathlib.Path(bench.__file__).is_relative_to(site), bench.__file__\n"
         "assert data_dir('dbc') == site / 'bench' / 'dbc'\n"

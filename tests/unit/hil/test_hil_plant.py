@@ -22,7 +22,7 @@ from bench.plant.params import load_plant
 from bench.hil.plant_node import STATE_RUN, STATE_SAFE, PlantNode
 from bench.hil.hil_plant import HilPlant
 from bench.core.resources import data_dir
-from bench.hil.session import load_session
+from bench.hil.session_file import load_session
 from bench.hil.supervise import EventLog
 
 
@@ -130,7 +130,7 @@ def _session_node(vchannel, session_file, clock):
     s = load_session(data_dir("sessions") / session_file)
     bus = can.Bus(interface="virtual", channel=vchannel)
     hil = s.make_hil_node(None, log=EventLog())
-    node = PlantNode(load_plant(s.nodes["plant"].options["plant"]), None, clock, dt_s=s.step_s, hil=hil,
+    node = PlantNode(load_plant(s.nodes["plant"].plant_path), None, clock, dt_s=s.step_s, hil=hil,
                      external_motor=s.plant_sources["motor"] is not None)
     assert set(node.ids()) == set(s.allow_list("plant"))
     node.tx = hil.tx = TxGuard(bus, s.allow_list("plant"), name="plant")

@@ -8,7 +8,7 @@ import textwrap
 import pytest
 
 from bench.core.errors import SessionError
-from bench.hil.session import load_session
+from bench.hil.session_file import load_session
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 SESSIONS = ROOT / "sessions"
@@ -139,6 +139,9 @@ def test_replay_drops_what_others_own(tmp_path):
          "key nodes.emu.faults", "BMS does not send 'INV_Status'"),
         ("  b: virtual:x", "  b: {spec: virtual:x, listen_only: true}", "key ecus.bms.bus", "listen_only, but the bench must send"),
         ("  replay: {bus: b}", "  replay: {bus: b}\n  replay: {bus: b}", "s.yaml:7", "given twice (first at line 6)"),
+        ("replay: {bus: b}", "replay: {bus: b, speed: 0}", "s.yaml:6: key nodes.replay.speed", "positive number or 'max'"),
+        ("replay: {bus: b}", "replay: {bus: b, loop: true}", "s.yaml:6: key nodes.replay.loop", "passes >= 0"),
+        ("  replay: {bus: b}", "  rec: {kind: recorder, bus: b, output: 3}", "s.yaml:6: key nodes.rec.output", "expected a path"),
     ],
 )
 def test_errors_name_file_line_and_key(tmp_path, old, new, where, text):
@@ -182,3 +185,16 @@ def test_a_message_without_cycle_time_needs_a_timeout(tmp_path):
 
 def test_make_hil_node_only_with_external_ecus():
     assert load_session(SESSIONS / "virtual_all_simulated.yaml").make_hil_node(None) is None
+
+
+def test_node_options_are_typed(tmp_path):
+    text = BASE.replace("  replay: {bus: b}", "  replay: {bus: b, speed: max, loop: 0}\n"
+                        "  rec: {kind: recorder, bus: b, output: out/x.blf}\n"
+                        "  emu: {kind: ecu, emulate: inverter, bus: b, faults: [{kind: silence, at_s: 1}]}")
+    s = load_session(_write(tmp_path, text))
+    rep, rec, emu = s.nodes["replay"], s.nodes["rec"], s.nodes["emu"]
+    assert rep.speed == float("inf") and rep.loop == 0 and rep.recording_path is None
+    assert rec.output_path == tmp_path / "out" / "x.blf"  # relative to the session file, need not exist
+    assert emu.emulate == "inverter" and emu.ecu is None and emu.db is not None
+    assert [f.kind for f in s.emulator_faults("emu")] == ["silence"]
+    assert s.nodes["plant"].plant_path is None and not s.nodes["plant"].commands

@@ -1,0 +1,407 @@
+"""Reading a session file (``format: xev-bench-session/1``) into a :class:`bench.hil.session.Session`.
+
+The format is described in :mod:`bench.hil.session` and docs/formats/session.md. Everything is
+checked here, once; every error names the file, the line and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from typing import Any
+
+import yaml
+
+from bench.bus.spec import parse_bus_spec
+from bench.codec.protected import ProtectedDatabase
+from bench.core.errors import BenchError, SessionError
+from bench.ecu.faults import KINDS as FAULT_KINDS
+from bench.ecu.faults import FaultSpec
+from bench.hil.session import (
+    COMPONENTS,
+    DEFAULT_DBC,
+    ECU_KINDS,
+    FORMAT,
+    NODE_KINDS,
+    BusConfig,
+    EcuConfig,
+    NodeConfig,
+    Session,
+    emulator_class,
+)
+from bench.hil.supervise import MonitorConfig
+
+#: a key path in the document: mapping keys and list indices
+Key = tuple[Any, ...]
+
+_NODE_KEYS = {
+    "replay": {"recording", "speed", "loop"},
+    "estimator": {"profile"},
+    "plant": {"plant"},
+    "recorder": {"output"},
+    "dashboard": {"commands"},
+    "ecu": {"ecu", "emulate", "faults", "dbc"},
+}
+
+
+class _Doc:
+    """A YAML document with the line of every key path, for error messages."""
+
+    def __init__(self, path: pathlib.Path) -> None:
+        self.path = path
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise SessionError(f"{path}: session file not found") from None
+        except OSError as e:
+            raise SessionError(f"{path}: cannot read session file ({e.strerror})") from None
+        try:
+            node = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            at = f":{mark.line + 1}" if mark is not None else ""
+            raise SessionError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+        self.lines: dict[Key, int] = {}
+        if node is None:
+            raise SessionError(f"{path}: empty session file")
+        self._walk(node, ())
+        self.data = yaml.safe_load(text)
+
+    def _walk(self, node: yaml.Node, key: Key) -> None:
+        self.lines.setdefault(key, node.start_mark.line + 1)
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int] = {}
+            for k, v in node.value:
+                kv = k.value
+                if kv in seen:
+                    raise SessionError(f"{self.path}:{k.start_mark.line + 1}: key {_dotted(key + (kv,))!r} given twice (first at line {seen[kv]})")
+                seen[kv] = k.start_mark.line + 1
+                self.lines[key + (kv,)] = k.start_mark.line + 1
+                self._walk(v, key + (kv,))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                self._walk(v, key + (i,))
+
+    def where(self, key: Key) -> str:
+        k = key
+        while k and k not in self.lines:
+            k = k[:-1]
+        line = self.lines.get(k)
+        at = f":{line}" if line else ""
+        return f"{self.path}{at}: key {_dotted(key)}" if key else f"{self.path}{at}"
+
+    def error(self, key: Key, text: str) -> SessionError:
+        return SessionError(f"{self.where(key)}: {text}")
+
+
+def _dotted(key: Key) -> str:
+    out = ""
+    for k in key:
+        out += f"[{k}]" if isinstance(k, int) else (("." if out else "") + str(k))
+    return out
+
+
+def _expect(doc: _Doc, key: Key, value: Any, types: type | tuple[type, ...], what: str) -> Any:
+    if not isinstance(value, types):
+        raise doc.error(key, f"expected {what}, got {value!r}")
+    return value
+
+
+def _keys(doc: _Doc, key: Key, d: dict[str, Any], allowed: set[str], required: frozenset[str] | set[str] = frozenset()) -> None:
+    for k in d:
+        if k not in allowed:
+            raise doc.error(key + (k,), f"unknown key (allowed here: {', '.join(sorted(allowed))})")
+    for k in sorted(required):
+        if k not in d:
+            raise doc.error(key, f"missing key {k!r}")
+
+
+def _number(doc: _Doc, key: Key, v: Any, lo: float, hi: float) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
+        raise doc.error(key, f"expected a number, got {v!r}")
+    if not lo <= v <= hi:
+        raise doc.error(key, f"{v} is outside {lo}..{hi}")
+    return float(v)
+
+
+def _flag(doc: _Doc, key: Key, v: Any) -> bool:
+    return bool(_expect(doc, key, v, bool, "true or false"))
+
+
+def _path(doc: _Doc, key: Key, v: Any) -> pathlib.Path:
+    """``v`` as a path relative to the session file (it need not exist: an output)."""
+    _expect(doc, key, v, str, "a path")
+    p = pathlib.Path(v)
+    return p if p.is_absolute() else doc.path.parent / p
+
+
+def _file(doc: _Doc, key: Key, v: Any) -> pathlib.Path:
+    p = _path(doc, key, v)
+    if not p.exists():
+        raise doc.error(key, f"file {v!r} not found (paths are relative to the session file)")
+    return p
+
+
+def _db(doc: _Doc, key: Key, path: pathlib.Path) -> ProtectedDatabase:
+    try:
+        return ProtectedDatabase(path)
+    except BenchError as e:
+        raise doc.error(key, str(e)) from None
+
+
+def load_session(path: str | pathlib.Path) -> Session:
+    """Load and validate a session file.
+
+    :raises SessionError: naming the file, line and key of the first problem.
+    """
+    doc = _Doc(pathlib.Path(path))
+    d = doc.data
+    if not isinstance(d, dict):
+        raise doc.error((), "a session file is a mapping (format, buses, nodes, plant, ecus)")
+    _keys(doc, (), d, {"format", "name", "step_ms", "event_log", "bench_dbc", "buses", "nodes", "plant", "ecus"}, {"format", "buses"})
+    if d["format"] != FORMAT:
+        raise doc.error(("format",), f"expected {FORMAT!r}, got {d['format']!r}")
+    name = str(d.get("name", doc.path.stem))
+    step_s = _number(doc, ("step_ms",), d.get("step_ms", 10), 0.1, 1000) / 1000.0
+    event_log = _path(doc, ("event_log",), d["event_log"]) if d.get("event_log") is not None else None
+    bench_db = _db(doc, ("bench_dbc",), _file(doc, ("bench_dbc",), d["bench_dbc"]) if "bench_dbc" in d else DEFAULT_DBC["bench"])
+    for need in ("BENCH_STATUS_SESSION", "BENCH_CMD"):
+        if need not in bench_db.by_name:
+            raise doc.error(("bench_dbc",), f"{bench_db.path} has no message {need}")
+    buses = _buses(doc, d["buses"])
+    ecus = _ecus(doc, d.get("ecus") or {}, buses)
+    plant_sources = _plant_sources(doc, d.get("plant") or {}, ecus)
+    nodes = _nodes(doc, d.get("nodes") or {}, buses, ecus)
+
+    s = Session(doc.path, name, step_s, event_log, buses, nodes, ecus, plant_sources, bench_db)
+    # adapters validate the signal maps (roles, units) of the external ECUs
+    from bench.hil.adapters import SignalMapError
+
+    for en in plant_sources.values():
+        if en is None:
+            continue
+        e = ecus[en]
+        try:
+            s.make_adapters()
+        except SignalMapError as exc:
+            raise doc.error(("ecus", en, "signals", exc.role), str(exc)) from None
+        except ValueError as exc:  # a supervised message without cycle time or timeout
+            raise doc.error(("ecus", en, "supervision", "messages"), str(exc)) from None
+        if buses[e.bus].listen_only:
+            raise doc.error(("ecus", en, "bus"), f"bus {e.bus} is listen_only, but the bench must send to {en}")
+        plant_nodes = [x for x in nodes.values() if x.kind == "plant"]
+        if plant_nodes and all(x.bus != e.bus for x in plant_nodes):
+            raise doc.error(("ecus", en, "bus"), f"ECU {en} is on bus {e.bus} but no plant node is")
+    for n in nodes.values():
+        if n.kind == "ecu" and buses[n.bus].listen_only:
+            raise doc.error(("nodes", n.name, "bus"), f"an ECU emulator must transmit, but bus {n.bus} is listen_only")
+    conflict = s.first_conflict()
+    if conflict is not None:
+        node, i, owner = conflict
+        raise doc.error(("nodes", node), f"would send 0x{i:X}, which {owner} already sends")
+    return s
+
+
+def _buses(doc: _Doc, raw: Any) -> dict[str, BusConfig]:
+    raw_buses = _expect(doc, ("buses",), raw, dict, "a mapping of bus names")
+    if not raw_buses:
+        raise doc.error(("buses",), "at least one bus is needed")
+    buses: dict[str, BusConfig] = {}
+    for bn, b in raw_buses.items():
+        k = ("buses", bn)
+        if isinstance(b, str):
+            b = {"spec": b}
+        _expect(doc, k, b, dict, "a mapping with spec (or a spec string)")
+        _keys(doc, k, b, {"spec", "bitrate", "listen_only", "allow_tx", "listen_before_tx_s"}, {"spec"})
+        try:
+            spec = parse_bus_spec(str(b["spec"]))
+        except BenchError as e:
+            raise doc.error(k + ("spec",), str(e)) from None
+        listen_only = _flag(doc, k + ("listen_only",), b["listen_only"]) if "listen_only" in b else False
+        allow_tx = _flag(doc, k + ("allow_tx",), b["allow_tx"]) if "allow_tx" in b else False
+        if listen_only and allow_tx:
+            raise doc.error(k, "listen_only and allow_tx exclude each other")
+        buses[str(bn)] = BusConfig(
+            str(bn), spec,
+            bitrate=int(_number(doc, k + ("bitrate",), b["bitrate"], 1000, 16_000_000)) if "bitrate" in b else None,
+            listen_only=listen_only, allow_tx=allow_tx,
+            listen_before_tx_s=_number(doc, k + ("listen_before_tx_s",), b.get("listen_before_tx_s", 1.0), 0, 60),
+        )
+    return buses
+
+
+def _bus_of(doc: _Doc, key: Key, v: Any, buses: dict[str, BusConfig]) -> str:
+    if v not in buses:
+        raise doc.error(key, f"unknown bus {v!r} (buses: {', '.join(buses)})")
+    return str(v)
+
+
+def _ecus(doc: _Doc, raw: Any, buses: dict[str, BusConfig]) -> dict[str, EcuConfig]:
+    ecus: dict[str, EcuConfig] = {}
+    for en, e in (_expect(doc, ("ecus",), raw, dict, "a mapping of ECU names")).items():
+        k = ("ecus", en)
+        _expect(doc, k, e, dict, "a mapping (kind, dbc, bus, ...)")
+        _keys(doc, k, e, {"kind", "dbc", "bus", "signals", "receive", "supervision"}, {"kind", "bus"})
+        if e["kind"] not in ECU_KINDS:
+            raise doc.error(k + ("kind",), f"unknown ECU kind {e['kind']!r} (known: {', '.join(ECU_KINDS)})")
+        dbc_path = _file(doc, k + ("dbc",), e["dbc"]) if "dbc" in e else DEFAULT_DBC[e["kind"]]
+        db = _db(doc, k + ("dbc",), dbc_path)
+        signals = _expect(doc, k + ("signals",), e.get("signals") or {}, dict, "a mapping role: Message.Signal")
+        receive = _expect(doc, k + ("receive",), e.get("receive") or [], list, "a list of message names")
+        for i, m in enumerate(receive):
+            if m not in db.by_name:
+                raise doc.error(k + ("receive", i), f"{dbc_path} has no message {m!r} (known: {', '.join(sorted(db.by_name))})")
+        sup = _expect(doc, k + ("supervision",), e.get("supervision") or {}, dict, "a mapping")
+        _keys(doc, k + ("supervision",), sup, {"recover_s", "messages"})
+        recover_s = _number(doc, k + ("supervision", "recover_s"), sup.get("recover_s", 1.0), 0, 3600)
+        monitors: dict[str, MonitorConfig] = {}
+        for mn, mc in (_expect(doc, k + ("supervision", "messages"), sup.get("messages") or {}, dict, "a mapping")).items():
+            mk = k + ("supervision", "messages", mn)
+            if mn not in db.by_name:
+                raise doc.error(mk, f"{dbc_path} has no message {mn!r} (known: {', '.join(sorted(db.by_name))})")
+            _expect(doc, mk, mc, dict, "a mapping")
+            _keys(doc, mk, mc, {"timeout_ms", "alive_counter", "checksum", "range", "babble_factor"})
+            flags = {f: _flag(doc, mk + (f,), mc[f]) if f in mc else True for f in ("alive_counter", "checksum", "range")}
+            monitors[mn] = MonitorConfig(
+                timeout_s=_number(doc, mk + ("timeout_ms",), mc["timeout_ms"], 1, 600_000) / 1000.0 if "timeout_ms" in mc else None,
+                check_counter=flags["alive_counter"], check_checksum=flags["checksum"], check_range=flags["range"],
+                babble_factor=_number(doc, mk + ("babble_factor",), mc.get("babble_factor", 2.0), 1.1, 1000),
+            )
+        ecus[str(en)] = EcuConfig(str(en), e["kind"], dbc_path, db, _bus_of(doc, k + ("bus",), e["bus"], buses),
+                                  dict(signals), list(receive), recover_s, monitors)
+    return ecus
+
+
+def _plant_sources(doc: _Doc, raw: Any, ecus: dict[str, EcuConfig]) -> dict[str, str | None]:
+    plant_sources: dict[str, str | None] = dict.fromkeys(COMPONENTS)
+    raw_plant = _expect(doc, ("plant",), raw, dict, "a mapping component: simulated | {source: external, ecu: NAME}")
+    for comp, v in raw_plant.items():
+        k = ("plant", comp)
+        if comp not in COMPONENTS:
+            raise doc.error(k, f"unknown plant component (those an ECU can replace: {', '.join(COMPONENTS)})")
+        if v == "simulated" or (isinstance(v, dict) and v.get("source") == "simulated" and len(v) == 1):
+            continue
+        _expect(doc, k, v, dict, "'simulated' or {source: external, ecu: NAME}")
+        _keys(doc, k, v, {"source", "ecu"}, {"source"})
+        if v["source"] != "external":
+            raise doc.error(k + ("source",), f"expected simulated or external, got {v['source']!r}")
+        if "ecu" not in v:
+            raise doc.error(k, "an external component names its ECU (ecu: NAME)")
+        en = v["ecu"]
+        if en not in ecus:
+            raise doc.error(k + ("ecu",), f"unknown ECU {en!r} (ecus: {', '.join(ecus) or 'none'})")
+        if ecus[en].kind != COMPONENTS[comp]:
+            raise doc.error(k + ("ecu",), f"ECU {en} is of kind {ecus[en].kind}; the {comp} needs an ECU of kind {COMPONENTS[comp]}")
+        plant_sources[comp] = en
+    return plant_sources
+
+
+def _nodes(doc: _Doc, raw: Any, buses: dict[str, BusConfig], ecus: dict[str, EcuConfig]) -> dict[str, NodeConfig]:
+    raw_nodes = _expect(doc, ("nodes",), raw, dict, "a mapping of node names")
+    nodes: dict[str, NodeConfig] = {}
+    for nn, n in raw_nodes.items():
+        k = ("nodes", nn)
+        n = {} if n is None else n
+        _expect(doc, k, n, dict, "a mapping (kind, bus, ...)")
+        kind = n.get("kind", nn)
+        if kind not in NODE_KINDS:
+            raise doc.error(k + ("kind",) if "kind" in n else k, f"unknown node kind {kind!r} (known: {', '.join(NODE_KINDS)})")
+        _keys(doc, k, n, {"kind", "bus"} | _NODE_KEYS[kind], {"bus"})
+
+        bus = _bus_of(doc, k + ("bus",), n["bus"], buses)
+
+        def file(key: str, n: dict[str, Any] = n, k: Key = k) -> pathlib.Path | None:
+            return _file(doc, k + (key,), n[key]) if key in n else None
+
+        name = str(nn)
+        if kind == "replay":
+            node = NodeConfig(name, kind, bus, recording_path=file("recording"),
+                              speed=_speed(doc, k + ("speed",), n["speed"]) if "speed" in n else 1.0,
+                              loop=_passes(doc, k + ("loop",), n["loop"]) if "loop" in n else 1)
+        elif kind == "estimator":
+            node = NodeConfig(name, kind, bus, profile_path=file("profile"))
+        elif kind == "plant":
+            plant_path = file("plant")
+            if plant_path is not None:
+                from bench.plant.params import load_plant
+
+                try:
+                    load_plant(plant_path)
+                except BenchError as e:
+                    raise doc.error(k + ("plant",), str(e)) from None
+            node = NodeConfig(name, kind, bus, plant_path=plant_path)
+        elif kind == "recorder":
+            node = NodeConfig(name, kind, bus, output_path=_path(doc, k + ("output",), n["output"]) if "output" in n else None)
+        elif kind == "dashboard":
+            node = NodeConfig(name, kind, bus, commands=_flag(doc, k + ("commands",), n["commands"]) if "commands" in n else False)
+        else:
+            node = _ecu_node(doc, k, n, ecus, name, bus)
+        nodes[name] = node
+        if node.ecu is not None:
+            entry = ecus[node.ecu]
+            if entry.bus != bus:
+                raise doc.error(k + ("bus",), f"ECU {entry.name} is on bus {entry.bus}, its emulator on {bus}")
+            if entry.emulated_by is not None:
+                raise doc.error(k + ("ecu",), f"ECU {entry.name} is already emulated by node {entry.emulated_by}")
+            entry.emulated_by = name
+    return nodes
+
+
+def _speed(doc: _Doc, key: Key, v: Any) -> float:
+    """A replay's time scale: a positive number, or ``max`` (as fast as the bus accepts), as ``bench replay --speed``."""
+    if isinstance(v, str) and v.lower() in ("max", "inf"):
+        return math.inf
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0 and math.isfinite(v)):
+        raise doc.error(key, f"expected a positive number or 'max', got {v!r}")
+    return float(v)
+
+
+def _passes(doc: _Doc, key: Key, v: Any) -> int:
+    """A replay's passes over its recording: an integer >= 0 (0 = forever), as ``bench replay --loop``."""
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise doc.error(key, f"expected a whole number of passes >= 0 (0 = forever), got {v!r}")
+    return v
+
+
+def _ecu_node(doc: _Doc, k: Key, n: dict[str, Any], ecus: dict[str, EcuConfig], name: str, bus: str) -> NodeConfig:
+    """An emulator node (``kind: ecu``): which ECU, its DBC, its faults."""
+    if "ecu" in n:
+        if n["ecu"] not in ecus:
+            raise doc.error(k + ("ecu",), f"unknown ECU {n['ecu']!r} (ecus: {', '.join(ecus) or 'none'})")
+        ecu: str | None = str(n["ecu"])
+        kind = ecus[n["ecu"]].kind
+        if "emulate" in n and n["emulate"] != kind:
+            raise doc.error(k + ("emulate",), f"ECU {n['ecu']} is a {kind}, not a {n['emulate']}")
+        if "dbc" in n:
+            raise doc.error(k + ("dbc",), "the DBC comes from the ECU entry (ecus.NAME.dbc)")
+        db = ecus[n["ecu"]].db
+    else:
+        ecu = None
+        if n.get("emulate") not in ECU_KINDS:
+            raise doc.error(k + ("emulate",) if "emulate" in n else k, f"an emulator needs ecu: NAME or emulate: {' | '.join(ECU_KINDS)}")
+        kind = str(n["emulate"])
+        dbc_path = _file(doc, k + ("dbc",), n["dbc"]) if "dbc" in n else DEFAULT_DBC[kind]
+        db = _db(doc, k + ("dbc",), dbc_path)
+    faults = []
+    for i, f in enumerate(_expect(doc, k + ("faults",), n.get("faults") or [], list, "a list of faults")):
+        fk = k + ("faults", i)
+        _expect(doc, fk, f, dict, "a mapping (kind, at_s, for_s, message, signal, delay_s, babble_hz)")
+        _keys(doc, fk, f, {"kind", "at_s", "for_s", "message", "signal", "delay_s", "babble_hz"}, {"kind"})
+        if f["kind"] not in FAULT_KINDS:
+            raise doc.error(fk + ("kind",), f"unknown fault {f['kind']!r} (known: {', '.join(FAULT_KINDS)})")
+        try:
+            faults.append(FaultSpec(
+                f["kind"],
+                at_s=_number(doc, fk + ("at_s",), f.get("at_s", 0.0), 0, 1e7),
+                for_s=_number(doc, fk + ("for_s",), f["for_s"], 1e-6, 1e7) if f.get("for_s") is not None else None,
+                message=f.get("message"), signal=f.get("signal"),
+                delay_s=_number(doc, fk + ("delay_s",), f["delay_s"], 0, 1e4) if "delay_s" in f else None,
+                babble_hz=_number(doc, fk + ("babble_hz",), f.get("babble_hz", 2000.0), 1e-3, 1e6),
+            ))
+        except BenchError as e:
+            raise doc.error(fk, str(e)) from None
+    try:
+        emulator_class(kind)(db, None, faults=faults)  # checks the faults' messages and signals
+    except BenchError as e:
+        raise doc.error(k + ("faults",), str(e)) from None
+    return NodeConfig(name, "ecu", bus, ecu=ecu, emulate=kind, db=db, faults=tuple(faults))
