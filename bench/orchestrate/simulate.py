@@ -25,6 +25,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from bench.core.errors import ParameterError, RecordingError
 from bench.plant.offline import OfflineResult, simulate_arrays
 from bench.plant.params import PlantParams
 from bench.plant.temperature import CELL_TEMP_VALID_C, held_cell_temp_c, logged_cell_temp_c
+
+if TYPE_CHECKING:
+    from bench.estimator.offline import ForceTrace
 
 #: Diesel energy density used for the fuel-energy comparison (thesis 5.2.4, ref. [23]) [kWh/l]
 DIESEL_KWH_PER_L = 9.8
@@ -45,7 +49,7 @@ class SimResult:
     recording: str
     plant: str
     kind: str
-    trace: object
+    trace: ForceTrace
     result: OfflineResult
     aux_source: str
     aux_mean_a: float
@@ -56,7 +60,7 @@ class SimResult:
 
     # ---- logged reference figures --------------------------------------------------------
     def _logged_soc(self) -> tuple[float, float] | None:
-        s = getattr(self.trace, "soc_logged", None)
+        s = self.trace.soc_logged
         if s is None:
             return None
         ok = np.flatnonzero(np.isfinite(s))
@@ -65,8 +69,7 @@ class SimResult:
         return float(s[ok[0]]), float(s[ok[-1]])
 
     def _logged_energy_j(self) -> np.ndarray | None:
-        v = getattr(self.trace, "batt_v_logged", None)
-        i = getattr(self.trace, "batt_i_logged", None)
+        v, i = self.trace.batt_v_logged, self.trace.batt_i_logged
         if v is None or i is None:
             return None
         p = np.nan_to_num(v * i)
@@ -74,7 +77,7 @@ class SimResult:
         return np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * dt)])
 
     def _diesel_fuel_l(self) -> float | None:
-        f = getattr(self.trace, "fuel_ul", None)
+        f = self.trace.fuel_ul
         if f is None or self.kind == "electric":
             return None
         return float(f[-1] - f[0]) * 1e-6
@@ -128,7 +131,7 @@ class SimResult:
         fl = self._diesel_fuel_l()
         out["diesel_fuel_l"] = fl if fl is not None else math.nan
         out["diesel_fuel_energy_kwh"] = fl * DIESEL_KWH_PER_L if fl is not None else math.nan
-        out["mass_compensation_n"] = float(getattr(self.trace, "mass_compensation_n", 0.0))
+        out["mass_compensation_n"] = float(self.trace.mass_compensation_n)
         for k, v in self.overrides.items():
             out[f"set:{k}"] = v
         return out
@@ -144,13 +147,14 @@ class SimResult:
             "soc_sim": h["soc"], "v_batt_sim_v": h["v_batt_v"], "i_batt_sim_a": h["i_batt_a"],
             "t_motor_sim_nm": h["t_motor_nm"], "e_batt_sim_kwh": h["e_term_j"] / J_PER_KWH,
         }
-        if getattr(tr, "soc_logged", None) is not None:
+        if tr.soc_logged is not None:
             cols["soc_log"] = np.interp(t, tr.t_s, tr.soc_logged)
         el = self._logged_energy_j()
         if el is not None:
             cols["e_batt_log_kwh"] = np.interp(t, tr.t_s, el) / J_PER_KWH
-        if self._diesel_fuel_l() is not None:
-            cols["diesel_energy_kwh"] = np.interp(t, tr.t_s, tr.fuel_ul - tr.fuel_ul[0]) * 1e-6 * DIESEL_KWH_PER_L
+        fuel = tr.fuel_ul
+        if fuel is not None and self._diesel_fuel_l() is not None:
+            cols["diesel_energy_kwh"] = np.interp(t, tr.t_s, fuel - fuel[0]) * 1e-6 * DIESEL_KWH_PER_L
         return cols
 
 
@@ -192,25 +196,26 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
     if aux_current_a is not None:
         i_aux = np.full(n, float(aux_current_a))
         aux_source = "given"
-    elif getattr(trace, "i_aux_a", None) is not None:
+    elif trace.i_aux_a is not None:
         ia = np.nan_to_num(np.asarray(trace.i_aux_a, dtype=float))
         i_aux = np.full(n, float(ia.mean())) if aux_mode == "mean" else ia
         aux_source = "log mean" if aux_mode == "mean" else "log (I_batt - I_inv)"
     else:
         i_aux = np.zeros(n)
         aux_source = "none (log has no battery/inverter current; give aux_current_a)"
-    if soc_initial is None and getattr(trace, "soc_logged", None) is not None:
+    if soc_initial is None and trace.soc_logged is not None:
         s = trace.soc_logged[np.isfinite(trace.soc_logged)]
         if s.size:
             soc_initial = float(s[0])
     f_ext = np.where(trace.moving, trace.f_ext_n, 0.0)
     res = simulate_arrays(params, trace.t_s, trace.speed_mps, f_ext, i_aux, dt_s=dt_s, record_dt_s=record_dt_s,
                           soc_initial=soc_initial, cell_temp_c=temp_series)
+    rec: str | Path
     if paths is None:
-        rec = ",".join(getattr(trace, "source", []) or ["(trace)"])
+        rec = ",".join(trace.source or ["(trace)"])
     else:
         rec = paths if isinstance(paths, (str, Path)) else ",".join(str(p) for p in paths)
-    return SimResult(recording=str(rec), plant=params.name, kind=str(getattr(trace, "kind", "")), trace=trace, result=res,
+    return SimResult(recording=str(rec), plant=params.name, kind=str(trace.kind), trace=trace, result=res,
                      aux_source=aux_source, aux_mean_a=float(np.mean(i_aux)), overrides=ov,
                      cell_temp_c=(round(float(np.mean(temp_series)), 3) if temp_series is not None
                                   else params.battery.cell_temp_c), cell_temp_source=temp_src,
@@ -235,7 +240,7 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple:
     t = logged_cell_temp_c(trace)
     if t is None:
         if mode in ("log", "log-mean"):
-            src = ",".join(getattr(trace, "source", []) or ["the log"])
+            src = ",".join(trace.source or ["the log"])
             raise ParameterError(f"{src}: --cell-temp {mode}, but the log has no valid battery temperature "
                                  f"(profile role 'batt_temp', readings within {CELL_TEMP_VALID_C}); use 'plant' or a number")
         return None, "plant (log has no valid battery temperature)"
