@@ -1,4 +1,5 @@
-"""Per-frame cost of the bench's own frame codec (``bench.codec.frames.BenchCodec``).
+"""Per-frame cost of the bench's own frame codec (``bench.codec.frames.BenchCodec`` on
+``bench.codec.protected.ProtectedMessage``).
 
 Encodes and decodes every message of ``dbc/bench.dbc`` round-robin (values mid-range, a few
 saturating) with the precompiled integer path and, for comparison, with the same codec forced
@@ -55,8 +56,8 @@ def _time_per_item(fn, items: list, n: int, repeat: int) -> float:
 def measure(frames: int, repeat: int) -> dict:
     fast = BenchCodec()
     slow = BenchCodec(fast.db)
-    for lay in slow._by_name.values():  # force cantools' codec: the pre-2026-12-14 code path
-        lay.plan = lay.decode_plan = None
+    for pm in slow.by_name.values():  # force cantools' codec: the pre-2026-12-14 code path
+        pm._pack = pm._unpack = None
     inputs = _inputs(fast)
     msgs = [fast.encode(name, vals) for name, vals in inputs]
     for m in msgs:  # both paths agree on this workload before timing it

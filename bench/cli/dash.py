@@ -13,7 +13,7 @@ import can
 from bench.bus.spec import BusSpec, add_bus_arguments, bus_from_args, parse_bus_spec
 from bench.bus.load import Stuffing
 from bench.cli._common import command_parser
-from bench.core.errors import DatabaseError, ParameterError
+from bench.core.errors import ParameterError
 from bench.bus.txsafety import add_tx_safety_arguments, make_tx_guard
 
 DEFAULT_BITRATE = 500_000
@@ -55,25 +55,6 @@ def add_subparser(sub) -> None:
     g.add_argument("--speed", type=float, default=1.0, help="with --from-log: time scale (default 1)")
     g.add_argument("--loop", type=int, default=1, metavar="N", help="with --from-log: passes, 0 = forever (default 1)")
     p.set_defaults(func=run)
-
-
-def load_dbcs(paths: list[str]) -> list:
-    """Load each DBC (any format cantools reads).
-
-    :raises DatabaseError: naming the file and cantools' reason.
-    """
-    import cantools
-
-    out = []
-    for path in paths:
-        p = pathlib.Path(path)
-        if not p.is_file():
-            raise DatabaseError(f"{p}: no such file")
-        try:
-            out.append(cantools.database.load_file(str(p)))
-        except Exception as exc:  # noqa: BLE001 -- cantools raises several parse error types
-            raise DatabaseError(f"{p}: {str(exc).strip() or type(exc).__name__}") from None
-    return out
 
 
 class LogFeeder:
@@ -139,6 +120,7 @@ class LogFeeder:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.codec.protected import load_dbc
     from bench.dashboard import run_dashboard
 
     profile = None
@@ -146,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         from bench.codec.profile import load_profile
 
         profile = load_profile(args.vehicle)
-    dbcs = load_dbcs(args.dbc)
+    dbcs = [load_dbc(p) for p in args.dbc]
     if args.from_log and args.bus:
         raise ParameterError("--from-log plays into its own in-process bus: give either --bus or --from-log")
     if args.refresh is not None and not 1.0 <= args.refresh <= 60.0:

@@ -45,6 +45,7 @@ bar, torques Nm, speeds rpm, currents A (+ discharge), voltages V, SOC/DOD %, fu
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -274,7 +275,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
         if (not isinstance(g, list) or not g
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (0.2 < x < 10) for x in g)):
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': a list of ratios in (0.2, 10), 1st gear first")
-        if any(b >= a for a, b in zip(g, g[1:])):
+        if any(b >= a for a, b in itertools.pairwise(g)):
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': must decrease from 1st gear to top gear")
         gear_ratios = tuple(float(x) for x in g)
 
@@ -310,7 +311,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
                 raise ProfileError(f"{where}.{nm}: a list of at least 2 finite numbers")
         if len(xs) != len(ys):
             raise ProfileError(f"{where}: {xname} has {len(xs)} points, {yname} {len(ys)}")
-        if xs[0] < 0 or any(b <= a for a, b in zip(xs, xs[1:])):
+        if xs[0] < 0 or any(b <= a for a, b in itertools.pairwise(xs)):
             raise ProfileError(f"{where}.{xname}: must start at >= 0 and increase strictly")
         bad = next((y for y in ys if not lo <= y <= hi), None)
         if bad is not None:

@@ -8,7 +8,7 @@ gives the same snapshot.
 
 What ``feed`` does per frame is small (the bus may carry thousands of frames a second):
 bus-load and rate accounting, keeping the newest frame of each id, and for bench frames
-(``dbc/bench.dbc``) the checksum and alive-counter check of :mod:`bench.codec.frames`. A bench
+(``dbc/bench.dbc``) the checksum and alive-counter check of :mod:`bench.codec.protected`. A bench
 frame with a bad checksum or length is counted and its content discarded. Signals of the
 vehicle's and any extra DBC are decoded lazily: only the newest frame of an id, only when a
 snapshot or a history sample needs it. The logged battery energy (∫ V·I dt) is the one
@@ -248,7 +248,8 @@ class DashboardModel:
         title: str = "xev-bench",
         bms_soc: str | None = None,
     ) -> None:
-        from bench.codec.frames import BenchCodec, CounterChecker
+        from bench.codec.frames import BenchCodec
+        from bench.codec.protected import CounterChecker
 
         if bench_codec is None:
             bench_codec = BenchCodec()

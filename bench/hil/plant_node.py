@@ -49,8 +49,9 @@ class PlantNode:
 
     def __init__(self, params: PlantParams, tx, clock, *, codec=None, dt_s: float = 0.01, hold_s: float = 0.5,
                  aux_default_a: float = 0.0, hil=None, external_motor: bool = False) -> None:
-        from bench.codec.frames import BenchCodec, CounterChecker
         from bench.bus.node import RxQueue
+        from bench.codec.frames import BenchCodec
+        from bench.codec.protected import CounterChecker
 
         self.params = params
         self.plant = Plant(params)

@@ -26,11 +26,12 @@ from __future__ import annotations
 import collections
 import dataclasses
 import sys
-from typing import IO, Iterable
+from collections.abc import Iterable
+from typing import IO
 
 import can
 
-from bench.codec.protected import CHECKSUM, LENGTH, RANGE, ProtectedMessage
+from bench.codec.protected import CHECKSUM, LENGTH, RANGE, CounterChecker, CounterStatus, ProtectedMessage
 
 FAULT_TIMEOUT = 0x01
 FAULT_COUNTER = 0x02
@@ -100,7 +101,8 @@ class MessageMonitor:
         self.values: dict[str, float] | None = None
         self.last_rx_t: float | None = None
         self.last_good_t: float | None = None
-        self.last_counter: int | None = None
+        # the alive counter (+1 mod 2^n per frame), reset to resynchronise
+        self.counters = CounterChecker(pm.counter_modulo) if pm.counter_signal else None
         self.last_frame_bad = False
         self.frames = 0
         self.bad_frames = 0
@@ -143,14 +145,15 @@ class MessageMonitor:
         if RANGE in d.problems and self.cfg.check_range:
             bits |= FAULT_RANGE
             why.append(self._range_reason(msg.data))
-        if CHECKSUM in d.problems or LENGTH in d.problems:
-            self.last_counter = None  # the counter of a corrupt frame means nothing: resync on the next
-        elif self.pm.counter_signal and self.cfg.check_counter and d.counter is not None:
-            exp = None if self.last_counter is None else (self.last_counter + 1) % self.pm.counter_modulo
-            if exp is not None and d.counter != exp:
+        cc = self.counters
+        if cc is not None and (CHECKSUM in d.problems or LENGTH in d.problems):
+            cc.reset()  # the counter of a corrupt frame means nothing: resync on the next
+        elif cc is not None and self.cfg.check_counter and d.counter is not None:
+            exp = cc.expected(self.name)
+            st = cc.check(self.name, d.counter)
+            if st in (CounterStatus.STUCK, CounterStatus.SKIPPED):
                 bits |= FAULT_COUNTER
-                why.append(("stuck" if d.counter == self.last_counter else "skipped") + f" (got {d.counter}, expected {exp})")
-            self.last_counter = d.counter
+                why.append(f"{st.value} (got {d.counter}, expected {exp})")
         ok = bits == 0
         if d.values is not None and not (bits & (FAULT_CHECKSUM | FAULT_RANGE)):
             if ok:
@@ -177,7 +180,8 @@ class MessageMonitor:
         if ref is None:
             self._start_t = ref = t
         if t - ref > self.timeout_s + 1e-9:
-            self.last_counter = None  # resync after silence
+            if self.counters is not None:
+                self.counters.reset()  # resync after silence
             return True
         return False
 

@@ -9,7 +9,8 @@ import pytest
 
 from bench.codec.crc import crc8_sae_j1850
 from bench.core.errors import DecodeError
-from bench.codec.frames import BenchCodec, CounterChecker, CounterStatus
+from bench.codec.frames import BenchCodec
+from bench.codec.protected import CounterChecker, CounterStatus
 
 
 @pytest.mark.parametrize("data,crc", [

@@ -1,4 +1,5 @@
-"""BenchCodec's integer fast path against cantools itself, byte for byte and value for value.
+"""The protected-frame codec's integer fast path (through BenchCodec) against cantools itself,
+byte for byte and value for value.
 
 The reference is written here from cantools' public API only: saturate to the DBC range, fill
 AliveCounter and a zero Checksum, ``db.encode_message(..., strict=False)``, then the CRC-8 into
@@ -17,7 +18,8 @@ import pytest
 
 from bench.codec.crc import crc8_sae_j1850
 from bench.core.errors import DecodeError
-from bench.codec.frames import BenchCodec, load_bench_db
+from bench.codec.frames import BENCH_DBC_PATH, BenchCodec
+from bench.codec.protected import load_dbc
 
 N_RANDOM = 300  # value sets per message (each one encode + decode); the whole file runs in ~1 s
 
@@ -60,7 +62,7 @@ COUNTERS = ("AliveCounter", "Checksum")
 
 @pytest.fixture(scope="module")
 def bench_db():
-    return load_bench_db()
+    return load_dbc(BENCH_DBC_PATH)
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +120,7 @@ def random_values(rng: random.Random, m) -> dict:
 
 def fast_messages(db):
     codec = BenchCodec(db)
-    return codec, [m for m in db.messages if codec._by_name[m.name].plan is not None]
+    return codec, [m for m in db.messages if codec.by_name[m.name].plan is not None]
 
 
 def test_every_bench_message_takes_the_fast_path(bench_db):
@@ -210,7 +212,7 @@ def test_errors_are_unchanged_on_fast_path(bench_db):
 
 def test_messages_outside_the_fast_path_still_go_through_cantools(extra_db):
     codec = BenchCodec(extra_db)
-    plans = {name: lay.plan is not None for name, lay in codec._by_name.items()}
+    plans = {name: pm.plan is not None for name, pm in codec.by_name.items()}
     assert plans == {"OFFS": True, "MOTO": False, "FLOATY": False, "WIDE": True}
     # float signal: cantools codes it; value and CRC round-trip
     msg = codec.encode("FLOATY", {"Real": -12.375}, counter=4)

@@ -14,7 +14,7 @@ from bench.dashboard import Dashboard, DashboardModel, render, sparkline
 from bench.dashboard.render import health_panel, layout_kind
 from bench.codec.frames import BenchCodec
 from bench.codec.profile import load_profile
-from dash_frames import T0, synthetic_drive
+from dash_frames import T0, _vehicle, synthetic_drive
 
 def screen(snap, width, height, **kw) -> str:
     console = Console(record=True, width=width, height=height, file=io.StringIO(), color_system=None)

@@ -68,7 +68,7 @@ def test_bad_protection_in_a_dbc_names_file_and_message(tmp_path):
     p.write_text(src)
     with pytest.raises(DatabaseError, match="BMS_Status: AUTOSAR_E2E_P2 needs E2EDataIDList with 16"):
         ProtectedDatabase(p)
-    with pytest.raises(DatabaseError, match="not found"):
+    with pytest.raises(DatabaseError, match=r"none\.dbc: no such file$"):
         ProtectedDatabase(tmp_path / "none.dbc")
 
 
