@@ -2,7 +2,8 @@
 
 Every external message gets a :class:`MessageMonitor`: a timeout (default 3× its DBC cycle
 time, counted from the last frame, or from the start until the first), an alive-counter
-check (+1 mod 2^n per frame: a repeat is *stuck*, a jump is *skipped*), a checksum check
+check (+1 mod 2^n per frame: a repeat is *stuck*, a jump is *skipped*; the
+:class:`~bench.codec.protected.CounterChecker` the bench frames use too), a checksum check
 and a range check where its DBC defines them (:mod:`bench.codec.protected`), and a babbling
 check (more than ``babble_factor`` × the expected frames within ``babble_window_cycles``
 cycle times, plus 2). A bad frame's values are discarded; the last good values are kept.
