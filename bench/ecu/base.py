@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import abc
-
 import math
 import threading
-from typing import Iterable
+from collections.abc import Iterable
 
 import can
 
-from bench.core.clock import Clock
-from bench.codec.protected import ProtectedDatabase, ProtectedMessage
-from bench.ecu.faults import FaultInjector, FaultSpec
-from bench.core.errors import ParameterError
 from bench.bus.node import PeriodicRunner, RunnerStats, RxQueue, TxGuard
+from bench.codec.protected import ProtectedDatabase, ProtectedMessage
+from bench.core.clock import Clock
+from bench.core.errors import ParameterError
+from bench.ecu.faults import FaultInjector, FaultSpec
 
 #: DBC node name of the bench side in the ECU databases.
 BENCH_NODE = "BENCH_SESSION"
@@ -72,7 +71,7 @@ class EcuEmulator(abc.ABC):
     def values(self, name: str, t: float) -> dict[str, float]:
         """Subclass hook."""
 
-    def update(self, t: float) -> None:
+    def update(self, t: float) -> None:  # noqa: B027 -- an optional hook: most emulators have no model to advance
         """Advance the ECU's own model to ``t`` (called once per step before sending)."""
 
     # -- runtime ----------------------------------------------------------------------------
@@ -109,6 +108,7 @@ class EcuEmulator(abc.ABC):
                 continue
             # absolute schedule; skip whole missed cycles rather than bunching them
             cyc = pm.cycle_s
+            assert cyc is not None  # outputs without a cycle time are refused at start
             k = math.floor((t - self._due[pm.name]) / cyc + eps) + 1
             self._due[pm.name] += k * cyc
             ctr = self._counter[pm.name]

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from bench.ecu.base import EcuEmulator
 from bench.core.errors import ParameterError
+from bench.ecu.base import EcuEmulator
 
 INIT, STANDBY, RUN, DERATE, FAULT = range(5)
 

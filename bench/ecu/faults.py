@@ -114,7 +114,7 @@ class FaultInjector:
     def tick(self, rel_s: float, step_s: float, last: dict[str, can.Message]) -> list[can.Message]:
         """Frames due this step regardless of the schedule: delayed ones, and babble
         (repeats of ``last``, the last frame sent per message name)."""
-        out = []
+        out: list[can.Message] = []
         if self._delayed:
             eps = 1e-9
             out.extend(m for due, m in self._delayed if due <= rel_s + eps)

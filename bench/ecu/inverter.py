@@ -14,8 +14,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from bench.ecu.base import EcuEmulator
 from bench.core.errors import ParameterError
+from bench.ecu.base import EcuEmulator
 
 INIT, READY, RUN, DERATE, FAULT = range(5)
 

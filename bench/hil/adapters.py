@@ -27,17 +27,17 @@ out at once (besides its 100 ms cycle), so the dashboard shows it.
 from __future__ import annotations
 
 import abc
-
 import dataclasses
 import math
-from typing import Iterable
+from collections.abc import Iterable
+from typing import overload
 
 import can
 
-from bench.codec.protected import ProtectedDatabase, ProtectedMessage
 from bench.bus.node import TxGuard
-from bench.plant.external import ZERO_LIMITS, BatteryLimits, MotorActuals  # noqa: F401 - re-exported
+from bench.codec.protected import ProtectedDatabase, ProtectedMessage
 from bench.hil.supervise import EventLog, MessageMonitor, MonitorConfig, Supervisor
+from bench.plant.external import ZERO_LIMITS, BatteryLimits, MotorActuals  # noqa: F401 - re-exported
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,9 +66,10 @@ class Cyclic:
 
     def __init__(self, pm: ProtectedMessage, cycle_s: float | None = None) -> None:
         self.pm = pm
-        self.cycle_s = cycle_s or pm.cycle_s
-        if not self.cycle_s:
+        cyc = cycle_s or pm.cycle_s
+        if not cyc:
             raise ValueError(f"message {pm.name} has no cycle time")
+        self.cycle_s: float = cyc
         self.next_t: float | None = None
         self.counter = 0
 
@@ -188,6 +189,10 @@ class ExternalEcu(abc.ABC):
         self.cyclic = [Cyclic(db[n]) for n in out_msgs]
         self.tx_messages = [c.pm for c in self.cyclic]
 
+    @overload
+    def read(self, role: str) -> float | None: ...
+    @overload
+    def read(self, role: str, default: float) -> float: ...
     def read(self, role: str, default: float | None = None) -> float | None:
         """Last good value of ``role`` in the role's unit (``default`` when unmapped or unseen)."""
         ref = self.map.get(role)

@@ -16,13 +16,14 @@ on the next valid frame. BENCH_AUX is optional (a diesel drive has none): withou
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import can
 
 from bench.core.errors import DecodeError
+from bench.core.stats import Histogram
 from bench.plant.model import Plant
 from bench.plant.params import PlantParams
-from bench.core.stats import Histogram
 
 #: bench.dbc messages this node sends
 NODE_MESSAGES = ("BENCH_DRIVER", "BENCH_MOTOR", "BENCH_BATT", "BENCH_SOC", "BENCH_STATUS_PLANT", "BENCH_HEALTH_PLANT")
@@ -151,6 +152,7 @@ class PlantNode:
         fresh = now - self._t_fext <= self.hold_s
         hin = None
         if self.hil is not None:
+            assert self.hil_plant is not None  # made with self.hil
             late = 0.0 if deadline is None else max(0.0, began - deadline)
             hin = self.hil_in = self.hil.step(now, frames, self.hil_plant.signals(), late_s=late)
         if fresh and hin is not None:
@@ -159,6 +161,7 @@ class PlantNode:
             if hin.safe:
                 self.hil_safe_steps += 1
                 self.safe_steps += 1
+            assert self.hil_plant is not None  # hin comes from self.hil, made with it
             s = self.hil_plant.step(self.dt_s, self.v_ref_mps, self.f_ext_n, self.i_aux_a, hin)
         elif fresh:
             self.state = STATE_RUN
@@ -242,7 +245,7 @@ class PlantNode:
 
     def summary(self) -> dict:
         s = self.plant.state
-        out = {"steps": self.steps, "safe_steps": self.safe_steps, "late_steps": self.late_steps,
+        out: dict[str, Any] = {"steps": self.steps, "safe_steps": self.safe_steps, "late_steps": self.late_steps,
                "deadline_misses": self.deadline_misses, "send_failures": self.send_failures,
                "bad_frames": self.bad_frames, "counter_errors": self.counter_errors,
                "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows,
@@ -255,8 +258,8 @@ class PlantNode:
                         "tx_refused": getattr(self.tx, "refused", 0)})
             if any(a.component == "battery" for a in self.hil.adapters):
                 # the BMS's own SOC beside the simulated one (None: never received)
-                bms = None if hin is None or hin.bms_soc_pct is None else hin.bms_soc_pct / 100.0
-                out["soc_bms"] = bms
+                bms_soc = None if hin is None or hin.bms_soc_pct is None else hin.bms_soc_pct / 100.0
+                out["soc_bms"] = bms_soc
         out.update(self.compute.summary("compute_us_"))
         out.update(self.lateness.summary("lateness_us_"))
         return out

@@ -27,8 +27,8 @@ from __future__ import annotations
 import collections
 import dataclasses
 import sys
-from collections.abc import Iterable
-from typing import IO
+from collections.abc import Iterable, Mapping
+from typing import IO, cast
 
 import can
 
@@ -165,9 +165,10 @@ class MessageMonitor:
         self.last_frame_bad = not ok
         return bits, "; ".join(why)
 
-    def _range_reason(self, data: bytes) -> str:
+    def _range_reason(self, data: bytes | bytearray) -> str:
         try:
-            vals = self.pm.msg.decode(bytes(data), decode_choices=False)
+            # decode_choices=False: numbers only
+            vals = cast(Mapping[str, float], self.pm.msg.decode(bytes(data), decode_choices=False))
         except Exception:
             return "undecodable"
         for name, lo, hi in self.pm.ranges:
@@ -284,6 +285,7 @@ class Supervisor:
         for m in self.monitors:
             if m.poll(t):
                 ref = m.last_rx_t if m.last_rx_t is not None else m._start_t
+                assert ref is not None  # started above
                 self._fault(t, m, FAULT_TIMEOUT, f"no frame for {(t - ref) * 1e3:.0f} ms (timeout {m.timeout_s * 1e3:.0f} ms)")
         all_seen = all(m.values is not None for m in self.monitors)
         if self.state == INIT and all_seen and not self.active:
