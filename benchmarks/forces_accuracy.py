@@ -51,7 +51,10 @@ sys.path.insert(0, str(ROOT))
 from bench.estimator.realtime import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
 import dataclasses  # noqa: E402
 
-from bench.estimator.offline import DriveInertia, drive_stats, engine_gain_from_logs, forces_from_log, series_1s  # noqa: E402
+from bench.estimator.calibration import engine_gain_from_logs  # noqa: E402
+from bench.estimator.drivestats import drive_stats, series_1s  # noqa: E402
+from bench.estimator.fext import DriveInertia  # noqa: E402
+from bench.estimator.offline import forces_from_log  # noqa: E402
 from bench.recording.reader import read_log  # noqa: E402
 from bench.codec.profile import load_profile  # noqa: E402
 from bench.estimator.rls import run_on_trace  # noqa: E402

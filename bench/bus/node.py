@@ -1,7 +1,8 @@
 """What every real-time node shares: receive queue, guarded transmit, fixed-rate loop.
 
 * :class:`RxQueue` is a ``can.Listener`` that only enqueues (python-can's Notifier
-  thread calls it); the node's step drains it at its own rate.
+  thread calls it), optionally with each frame's receive time on the node's clock; the
+  node's step drains it at its own rate.
 * :class:`TxGuard` is the only way a node transmits: it refuses, in code, any frame
   whose id is not in the node's allow-list, and everything when listen-only.
 * :class:`PeriodicRunner` calls ``step(t)`` at ``t0 + k·period`` on an injected
@@ -19,7 +20,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import threading
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import can
 
@@ -32,20 +33,36 @@ class RxQueue(can.Listener):
     """A listener that only enqueues frames (bounded; overflow is counted, oldest dropped).
 
     :param maxlen: frames kept before the oldest is dropped (and counted in :attr:`overflows`).
+    :param clock: stamp each frame with its receive time on this clock (:meth:`drain_stamped`);
+        None keeps the frames alone (their receive time is then their ``timestamp``).
+    :param wake_ids: set :attr:`wake` when a frame with one of these ids arrives, so a node in
+        frame-synchronous mode steps right after its inputs instead of up to a period later.
     """
 
-    def __init__(self, maxlen: int = 100_000) -> None:
+    def __init__(self, maxlen: int = 100_000, *, clock: Clock | None = None, wake_ids: Iterable[int] = ()) -> None:
         self._q: collections.deque[can.Message] = collections.deque(maxlen=maxlen)
+        self._stamped: collections.deque[tuple[can.Message, float]] = collections.deque(maxlen=maxlen)
         self._maxlen = maxlen
+        self._now = clock.now if clock is not None else None
+        self.wake = threading.Event()
+        self.wake_ids = frozenset(wake_ids)
         self.received = 0
         self.overflows = 0
         self.errors: list[Exception] = []
 
     def on_message_received(self, msg: can.Message) -> None:
-        if len(self._q) == self._maxlen:
-            self.overflows += 1
-        self._q.append(msg)
+        now = self._now
+        if now is None:
+            if len(self._q) == self._maxlen:
+                self.overflows += 1
+            self._q.append(msg)
+        else:
+            if len(self._stamped) == self._maxlen:
+                self.overflows += 1
+            self._stamped.append((msg, now()))
         self.received += 1
+        if self.wake_ids and msg.arbitration_id in self.wake_ids:
+            self.wake.set()
 
     def on_error(self, exc: Exception) -> None:
         # the Notifier's thread hit a bus error (e.g. the bus went away); the node reports it
@@ -53,14 +70,29 @@ class RxQueue(can.Listener):
 
     def drain(self) -> list[can.Message]:
         """All frames received since the last drain, oldest first."""
+        if self._now is not None:
+            return [m for m, _ in self.drain_stamped()]
         out = []
         q = self._q
         while q:
             out.append(q.popleft())
         return out
 
+    def drain_stamped(self) -> list[tuple[can.Message, float]]:
+        """All ``(frame, receive time)`` pairs since the last drain, oldest first.
+
+        The receive time is on the queue's ``clock``; without one it is the frame's ``timestamp``.
+        """
+        if self._now is None:
+            return [(m, m.timestamp) for m in self.drain()]
+        out = []
+        q = self._stamped
+        while q:
+            out.append(q.popleft())
+        return out
+
     def __len__(self) -> int:
-        return len(self._q)
+        return len(self._q) + len(self._stamped)
 
 
 class TxRefused(SessionError):

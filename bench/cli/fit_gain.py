@@ -14,7 +14,7 @@ def add_subparser(sub) -> None:
         help="fit the ECM torque signal's gain over several drives of one diesel car (for the profile's torque_gain)",
         description=(
             "With the clutch open the engine's torque only accelerates its own crank and flywheel, so the "
-            "slope of J_e*dw/dt against the ECM's crank torque is 1/gain (bench.estimator.offline.EngineGainCalibrator). "
+            "slope of J_e*dw/dt against the ECM's crank torque is 1/gain (bench.estimator.calibration.EngineGainCalibrator). "
             "One drive has only 7-23 s of such samples, so its own fit is good to about 1 %; this command "
             "puts every drive's samples into one regression. The gain is the car's ECM's: write it into the "
             "profile as 'torque_gain', and the estimator stops fitting it per drive. Needs the engine's "
@@ -39,7 +39,8 @@ def run(args) -> int:
     import dataclasses
 
     from bench.core.errors import ParameterError
-    from bench.estimator.offline import DriveInertia, engine_gain_from_logs
+    from bench.estimator.calibration import engine_gain_from_logs
+    from bench.estimator.fext import DriveInertia
     from bench.codec.profile import load_profile
 
     profile = load_profile(args.vehicle)

@@ -47,7 +47,8 @@ def add_subparser(sub) -> None:
 
 def run(args) -> int:
     from bench.core.errors import ParameterError
-    from bench.estimator.offline import drive_stats, forces_from_log, write_csv
+    from bench.estimator.drivestats import drive_stats
+    from bench.estimator.offline import forces_from_log, write_csv
     from bench.codec.profile import load_profile
     from bench.estimator.rls import road_load_batch, run_on_trace
 
@@ -108,7 +109,7 @@ def _inertia(args, profile):
     import dataclasses
 
     from bench.core.errors import ParameterError
-    from bench.estimator.offline import DriveInertia
+    from bench.estimator.fext import DriveInertia
 
     given = {}
     for flag, field, v in (("--wheel-inertia", "wheels_kgm2", args.wheel_inertia),
@@ -182,7 +183,7 @@ def _print_table(stats, traces) -> None:
 def plot(traces, names, path: str) -> None:
     """F_ext (1 s means) and speed over distance for every drive (thesis Fig. 5.1/5.2)."""
     from bench.core.errors import BenchError
-    from bench.estimator.offline import series_1s
+    from bench.estimator.drivestats import series_1s
 
     try:
         import matplotlib

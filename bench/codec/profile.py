@@ -48,12 +48,17 @@ import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cantools
 import yaml
 
 from bench.core.errors import ProfileError
 from bench.core.resources import data_dir
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
 
 FORMAT = "xev-bench-profile/1"
 
@@ -114,11 +119,12 @@ class Curve:
         i = bisect.bisect_right(xs, x) - 1
         return self.y[i] + (x - xs[i]) * (self.y[i + 1] - self.y[i]) / (xs[i + 1] - xs[i])
 
-    def over(self, x):
+    def over(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """``y`` at an array of ``x`` (numpy)."""
-        import numpy as np
+        import numpy as np  # the profile loads without numpy: only the offline path needs it
 
-        return np.interp(x, self.x, self.y)
+        out: npt.NDArray[np.float64] = np.interp(x, self.x, self.y)
+        return out
 
 
 @dataclass(frozen=True)
@@ -156,9 +162,9 @@ class VehicleProfile:
     torque_gain: float = 1.0  #: torque signal = gain × true torque (calibration, e.g. from a dyno)
     #: the profile gives ``torque_gain``: the calibration is known, no self-calibration from the log
     torque_gain_given: bool = False
-    loss_maps: dict | None = None  #: electric: {'motor': Path, 'inverter': Path} component files
+    loss_maps: dict[str, Path] | None = None  #: electric: {'motor': Path, 'inverter': Path} component files
     #: (wheels, drive, gearbox input) [kg·m²] of the logged car: the estimator's default
-    #: :class:`bench.estimator.offline.DriveInertia`; None is the thesis's body mass only
+    #: :class:`bench.estimator.fext.DriveInertia`; None is the thesis's body mass only
     inertia_kgm2: tuple[float, float, float] | None = None
 
     def ref(self, role: str) -> SignalRef:
@@ -170,9 +176,9 @@ class VehicleProfile:
                                f"{', '.join(sorted(self.signals))}") from None
 
 
-def _lines(node) -> dict:
+def _lines(node: yaml.MappingNode) -> dict[str, list[tuple[int, yaml.Node]]]:
     """Map of key -> (line, value node) of a YAML mapping node; duplicate keys are errors."""
-    out = {}
+    out: dict[str, list[tuple[int, yaml.Node]]] = {}
     for k, v in node.value:
         out.setdefault(k.value, []).append((k.start_mark.line + 1, v))
     return out
@@ -249,10 +255,9 @@ def load_profile(path: str | Path) -> VehicleProfile:
     if not isinstance(name, str) or not name.strip():
         raise ProfileError(f"{at('name')}: key 'name': must be a non-empty string")
 
-    def number(key: str, lo: float, hi: float, required: bool = True) -> float | None:
+    def number(key: str, lo: float, hi: float) -> float | None:
+        """The key's number, checked to lie within [lo, hi]; None when the key is absent."""
         if key not in data or data[key] is None:
-            if required:
-                raise ProfileError(f"{path}: missing key {key!r}")
             return None
         v = data[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -261,27 +266,33 @@ def load_profile(path: str | Path) -> VehicleProfile:
             raise ProfileError(f"{at(key)}: key {key!r}: {v} outside [{lo}, {hi}]")
         return float(v)
 
-    mass_kg = number("mass_kg", 100.0, 60000.0)
-    wheel_radius_m = number("wheel_radius_m", 0.1, 1.5)
-    brake_c = number("brake_c_nm_per_bar", 1.0, 2000.0)
+    def need_number(key: str, lo: float, hi: float) -> float:
+        v = number(key, lo, hi)
+        if v is None:
+            raise ProfileError(f"{path}: missing key {key!r}")
+        return v
+
+    mass_kg = need_number("mass_kg", 100.0, 60000.0)
+    wheel_radius_m = need_number("wheel_radius_m", 0.1, 1.5)
+    brake_c = need_number("brake_c_nm_per_bar", 1.0, 2000.0)
     req = _KEYS_KIND[kind]
-    gear_ratio = number("gear_ratio", 0.5, 30.0, req.get("gear_ratio", False)) if "gear_ratio" in req else None
-    trans_eff = number("trans_eff", 0.5, 1.0, req["trans_eff"])
-    final_drive = number("final_drive", 0.5, 10.0, False) if "final_drive" in req else None
+    gear_ratio = (need_number if req["gear_ratio"] else number)("gear_ratio", 0.5, 30.0) if "gear_ratio" in req else None
+    trans_eff = (need_number if req["trans_eff"] else number)("trans_eff", 0.5, 1.0)
+    final_drive = number("final_drive", 0.5, 10.0) if "final_drive" in req else None
     gear_ratios = None
     if kind == "diesel" and data.get("gear_ratios") is not None:
         g = data["gear_ratios"]
         if (not isinstance(g, list) or not g
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (0.2 < x < 10) for x in g)):
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': a list of ratios in (0.2, 10), 1st gear first")
-        if any(b >= a for a, b in zip(g, g[1:])):
+        if any(b >= a for a, b in zip(g, g[1:], strict=False)):
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': must decrease from 1st gear to top gear")
         gear_ratios = tuple(float(x) for x in g)
 
-    pushout = number("brake_pushout_bar", 0.0, 5.0, False) or 0.0
+    pushout = number("brake_pushout_bar", 0.0, 5.0) or 0.0
     torque_gain_given = data.get("torque_gain") is not None
-    torque_gain = number("torque_gain", 0.8, 1.2, False) or 1.0
-    inertia = None
+    torque_gain = number("torque_gain", 0.8, 1.2) or 1.0
+    inertia: tuple[float, float, float] | None = None
     if data.get("inertia_kgm2") is not None:
         ine = data["inertia_kgm2"]
         parts = ("wheels", "drive") + (("gearbox_input",) if kind == "diesel" else ())
@@ -294,7 +305,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not 0.0 <= x <= 100.0:
                 raise ProfileError(f"{where}.{k}: {x!r} is not a number in [0, 100] kg m^2")
             vals.append(float(x))
-        inertia = tuple(vals)
+        inertia = (vals[0], vals[1], vals[2])
     curves = {}
     for key, (xname, yname, (lo, hi)) in _CURVES.items():
         if key not in allowed or data.get(key) is None:
@@ -310,7 +321,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
                 raise ProfileError(f"{where}.{nm}: a list of at least 2 finite numbers")
         if len(xs) != len(ys):
             raise ProfileError(f"{where}: {xname} has {len(xs)} points, {yname} {len(ys)}")
-        if xs[0] < 0 or any(b <= a for a, b in zip(xs, xs[1:])):
+        if xs[0] < 0 or any(b <= a for a, b in zip(xs, xs[1:], strict=False)):
             raise ProfileError(f"{where}.{xname}: must start at >= 0 and increase strictly")
         bad = next((y for y in ys if not lo <= y <= hi), None)
         if bad is not None:
@@ -338,6 +349,8 @@ def load_profile(path: str | Path) -> VehicleProfile:
         raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not exist") from None
     except Exception as exc:
         raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not load: {exc}") from None
+    if not isinstance(db, cantools.database.can.Database):
+        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} is not a CAN database")
 
     sig_data = need("signals")
     sig_node = keys["signals"][0][1]

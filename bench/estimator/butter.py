@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from collections.abc import Sequence
 
 from bench.core.errors import ParameterError
 
@@ -39,8 +40,8 @@ def butter_lowpass_sos(order: int, cutoff_hz: float, fs_hz: float) -> list[list[
     pairs = sorted((p for p in poles if p.imag > 1e-12), key=lambda p: abs(p))
     real = [p.real for p in poles if abs(p.imag) <= 1e-12]
     sections: list[list[float]] = []
-    for p in real:
-        sections.append([1.0, 1.0, 0.0, 1.0, -p, 0.0])
+    for pr in real:
+        sections.append([1.0, 1.0, 0.0, 1.0, -pr, 0.0])
     for p in pairs:
         sections.append([1.0, 2.0, 1.0, 1.0, -2.0 * p.real, abs(p) ** 2])
     # unit gain at DC: H(1) = prod (b0+b1+b2)/(1+a1+a2)
@@ -52,7 +53,7 @@ def butter_lowpass_sos(order: int, cutoff_hz: float, fs_hz: float) -> list[list[
     return sections
 
 
-def sos_response(sos, f_hz: float, fs_hz: float) -> complex:
+def sos_response(sos: Sequence[Sequence[float]], f_hz: float, fs_hz: float) -> complex:
     """Frequency response H(e^{jω}) of the cascade at ``f_hz`` [Hz]."""
     z1 = cmath.exp(-2j * math.pi * f_hz / fs_hz)
     h = 1.0 + 0j
@@ -61,7 +62,7 @@ def sos_response(sos, f_hz: float, fs_hz: float) -> complex:
     return h
 
 
-def sos_group_delay_samples(sos, f_hz: float, fs_hz: float) -> float:
+def sos_group_delay_samples(sos: Sequence[Sequence[float]], f_hz: float, fs_hz: float) -> float:
     """Group delay of the cascade at ``f_hz`` [samples]: Σ over sections of τ(B) − τ(A)."""
     z1 = cmath.exp(-2j * math.pi * f_hz / fs_hz)
 

@@ -23,8 +23,8 @@ so a plant reading F_ext and VehSpdRef from the same frame gets a consistent pai
 
 Corrections. The profile's brake push-out pressure, driveline and gearbox drag, reduction
 efficiency curve and torque gain are applied exactly as :func:`bench.estimator.offline.forces_from_log`
-applies them; the torque-gain self-calibrations (:class:`~bench.estimator.offline.MotorGainCalibrator`,
-:class:`~bench.estimator.offline.EngineGainCalibrator`) run causally on the samples seen so far and take
+applies them; the torque-gain self-calibrations (:class:`~bench.estimator.calibration.MotorGainCalibrator`,
+:class:`~bench.estimator.calibration.EngineGainCalibrator`) run causally on the samples seen so far and take
 effect once they have ``cal_min_samples``, so the first minutes of a drive carry the signal's
 own gain.
 
@@ -40,16 +40,40 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import can
+import numpy as np
+import numpy.typing as npt
 
-from bench.estimator.butter import butter_lowpass_sos, sos_group_delay_samples
+from bench.bus.node import RxQueue
 from bench.codec.decode import FrameDecoder
 from bench.core.errors import ParameterError
-from bench.estimator.offline import (LOCKED, MOVING_KMH, STOPPED_KMH, DieselTorqueCorrector, DriveInertia, EngineGainCalibrator,
-                          MotorGainCalibrator, _range_nm, brake_torque_nm)
+from bench.estimator.butter import butter_lowpass_sos, sos_group_delay_samples
+from bench.estimator.calibration import EngineGainCalibrator, MotorGainCalibrator, signal_range_nm
+from bench.estimator.diesel import LOCKED, DieselTorqueCorrector
+from bench.estimator.fext import (
+    MOVING_KMH,
+    STOPPED_KMH,
+    DriveInertia,
+    brake_torque_nm,
+    drivetrain_torque_nm,
+    electric_reduction,
+    f_ext_n,
+    mass_compensation_n,
+    prop_torque_electric,
+    t_ext_nm,
+)
 from bench.estimator.rls import RoadLoadRLS
+
+if TYPE_CHECKING:
+    from bench.bus.node import TxGuard
+    from bench.codec.frames import BenchCodec
+    from bench.codec.profile import VehicleProfile
+    from bench.core.clock import Clock
 
 __all__ = ["FextSample", "RealtimeEstimator", "SosFilter", "STALE_BITS"]
 
@@ -64,21 +88,21 @@ class SosFilter:
 
     __slots__ = ("_sections", "_z", "_dc")
 
-    def __init__(self, sos) -> None:
+    def __init__(self, sos: Sequence[Sequence[float]]) -> None:
         self._sections = [tuple(float(x) for x in row) for row in sos]
         self._z = [[0.0, 0.0] for _ in self._sections]
 
     def reset(self, x0: float) -> None:
         """Set the state to the steady state of a constant input ``x0``."""
         x = x0
-        for (b0, b1, b2, _a0, a1, a2), z in zip(self._sections, self._z):
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self._sections, self._z, strict=False):
             y = x * (b0 + b1 + b2) / (1.0 + a1 + a2)
             z[1] = b2 * x - a2 * y
             z[0] = b1 * x - a1 * y + z[1]
             x = y
 
     def __call__(self, x: float) -> float:
-        for (b0, b1, b2, _a0, a1, a2), z in zip(self._sections, self._z):
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self._sections, self._z, strict=False):
             y = b0 * x + z[0]
             z[0] = b1 * x - a1 * y + z[1]
             z[1] = b2 * x - a2 * y
@@ -112,8 +136,8 @@ class EstimatorCounts:
     valid_steps: int = 0
     invalid_steps: int = 0
     frames: int = 0
-    stale_events: dict = dataclasses.field(default_factory=dict)  #: role → transitions to stale
-    stale_steps: dict = dataclasses.field(default_factory=dict)  #: role → steps spent stale
+    stale_events: dict[str, int] = dataclasses.field(default_factory=dict)  #: role → transitions to stale
+    stale_steps: dict[str, int] = dataclasses.field(default_factory=dict)  #: role → steps spent stale
 
 
 class RealtimeEstimator:
@@ -123,14 +147,14 @@ class RealtimeEstimator:
     :param rate_hz: output rate; the filters are designed for it [Hz].
     :param cutoff_hz: Butterworth cutoff [Hz]; ``order`` its order.
     :param stale_factor: a role older than this many of its cycle times is stale.
-    :param correct_diesel: apply :class:`~bench.estimator.offline.DieselTorqueCorrector`.
+    :param correct_diesel: apply :class:`~bench.estimator.diesel.DieselTorqueCorrector`.
     :param rls_every: update the road-load RLS every this many steps (0 = off).
     :param inertia: rotating inertias of the logged car; None takes the profile's
-        ``inertia_kgm2`` (:meth:`bench.estimator.offline.DriveInertia.of`).
+        ``inertia_kgm2`` (:meth:`bench.estimator.fext.DriveInertia.of`).
     :raises ParameterError: bad rate/cutoff/stale factor.
     """
 
-    def __init__(self, profile, *, rate_hz: float = 100.0, cutoff_hz: float = 2.0, order: int = 2,
+    def __init__(self, profile: VehicleProfile, *, rate_hz: float = 100.0, cutoff_hz: float = 2.0, order: int = 2,
                  stale_factor: float = 10.0, correct_diesel: bool = True, rls_every: int = 10,
                  mass_compensate_kg: float | None = None, inertia: DriveInertia | None = None,
                  auto_zero: bool = True, engine_balance: bool = True, self_calibrate: bool = True,
@@ -150,13 +174,13 @@ class RealtimeEstimator:
         self.m = float(profile.mass_kg)
         self.c_brake = float(profile.brake_c_nm_per_bar)
         # the profile's optional corrections (bench.codec.profile; the same as bench.estimator.offline applies offline)
-        self.pushout_bar = float(getattr(profile, "brake_pushout_bar", 0.0) or 0.0)
-        self.torque_gain = float(getattr(profile, "torque_gain", 1.0) or 1.0)
-        if getattr(profile, "torque_gain_given", False):
+        self.pushout_bar = float(profile.brake_pushout_bar)
+        self.torque_gain = float(profile.torque_gain)
+        if profile.torque_gain_given:
             self_calibrate = False  # the profile's calibration (a dyno, bench fit-gain) is the one
-        self.drag = getattr(profile, "driveline_drag", None)
-        self.gearbox_drag = getattr(profile, "gearbox_drag", None)
-        self.eff_curve = getattr(profile, "trans_eff_curve", None)
+        self.drag = profile.driveline_drag
+        self.gearbox_drag = profile.gearbox_drag
+        self.eff_curve = profile.trans_eff_curve
         if self.kind == "electric":
             self.torque_role = "motor_torque"
             self.needed = ["speed", "brake_pressure", "motor_torque"]
@@ -167,34 +191,34 @@ class RealtimeEstimator:
                 self.needed.append("engine_torque")
         else:
             raise ParameterError(f"{profile.path}: unknown vehicle kind {profile.kind!r}")
+        #: electric: the reduction's ratio and efficiency (4.9); unused for a diesel
+        self.gear_ratio, self.trans_eff = electric_reduction(profile) if self.kind == "electric" else (0.0, 1.0)
         missing = [r for r in self.needed if r not in profile.signals]
         if missing:
             raise ParameterError(f"{profile.path}: the estimator needs signal(s) for {', '.join(missing)}")
-        self.aux_roles = [r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals]
-        #: electric: online self-calibration of the motor-torque gain from V·I (bench.estimator.offline.MotorGainCalibrator)
+        self.aux_roles: list[str] = [r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals]
+        #: electric: online self-calibration of the motor-torque gain from V·I (bench.estimator.calibration.MotorGainCalibrator)
         self.calibrator = None
         self._cal_roles = ("motor_speed", "inv_voltage", "inv_current")
-        if (self.kind == "electric" and self_calibrate and getattr(profile, "loss_maps", None)
+        if (self.kind == "electric" and self_calibrate and profile.loss_maps
                 and all(r in profile.signals for r in self._cal_roles)):
             self.calibrator = MotorGainCalibrator(profile.loss_maps, min_samples=cal_min_samples)
             self.aux_roles += [r for r in ("inv_voltage",) if r not in self.aux_roles]
             self._cal_age = {r: stale_factor * profile.signals[r].cycle_s for r in self._cal_roles}
-        extra = [r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed]
+        extra: list[str] = [r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed]
         self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + extra)
         inertia = inertia if inertia is not None else DriveInertia.of(profile)
-        self.m_eff = self.m + inertia.wheels_kgm2 / self.r ** 2
-        if self.kind == "electric":
-            self.m_eff += inertia.drive_kgm2 * (float(profile.gear_ratio) / self.r) ** 2
+        self.m_eff = inertia.effective_mass_kg(profile)
         self.balance = "engine_torque" in self.needed
-        # auto-zero of the torque signal at rest (see bench.estimator.offline.standstill_offset): running mean
+        # auto-zero of the torque signal at rest (see bench.estimator.calibration.standstill_offset): running mean
         self.auto_zero = auto_zero
         self._zero_role = "motor_torque" if self.kind == "electric" else ("engine_torque" if "engine_torque" in profile.signals else None)
-        self._zero_limit = 0.01 * _range_nm(profile, self._zero_role) if self._zero_role else 0.0
+        self._zero_limit = 0.01 * signal_range_nm(profile, self._zero_role) if self._zero_role else 0.0
         self._zero_bin = 0.01
         self._zero_hist = [0] * max(1, int(4.0 * self._zero_limit / self._zero_bin) + 1)
         self._zero_n = 0
         self.torque_offset_nm = 0.0
-        self._rates: dict[str, tuple] = {}  # role -> (rx time, rad/s, rad/s²) of its last frame
+        self._rates: dict[str, tuple[float | None, float, float]] = {}  # role -> (rx time, rad/s, rad/s²) of its last frame
         self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
         self.stale_factor = stale_factor
         self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
@@ -212,17 +236,17 @@ class RealtimeEstimator:
         self._warm = self.warmup_steps
         self._primed = False
         self._prev = (0.0, 0.0, 0.0)
-        self.mass_comp_n = 0.013 * 9.81 * float(mass_compensate_kg) if mass_compensate_kg else 0.0
+        self.mass_comp_n = mass_compensation_n(mass_compensate_kg)
         self.corrector = None
         if self.kind == "diesel" and correct_diesel:
             self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r,
                                                    engine_inertia_kgm2=inertia.drive_kgm2)
-        self.trans_eff_diesel = getattr(profile, "trans_eff", None) if self.kind == "diesel" else None
+        self.trans_eff_diesel = profile.trans_eff if self.kind == "diesel" else None
         self.j_gearbox_in = inertia.gearbox_input_kgm2 if self.kind == "diesel" else 0.0
         self._w_wheel_prev = 0.0
         #: diesel: online self-calibration of the ECM torque's gain from the declutched engine
         self.engine_calibrator = None
-        self._eng_cal_rx = None
+        self._eng_cal_rx: float | None = None
         if (self.corrector is not None and self_calibrate and inertia.drive_kgm2 > 0
                 and all(r in profile.signals for r in ("engine_torque", "engine_speed", "clutch"))):
             self.engine_calibrator = EngineGainCalibrator(inertia.drive_kgm2, min_samples=cal_min_samples)
@@ -264,16 +288,17 @@ class RealtimeEstimator:
         last_in = -math.inf
         for role in self.needed:
             t = self.rx_s.get(role)
-            stale = t is None or now_s - t > self.max_age_s[role]
-            if stale:
+            if t is None or now_s - t > self.max_age_s[role]:
                 mask |= 1 << STALE_BITS[role]
                 stale_any = True
                 c.stale_steps[role] += 1
                 if not self._was_stale[role]:
                     c.stale_events[role] += 1
-            elif t > last_in:
-                last_in = t
-            self._was_stale[role] = stale
+                self._was_stale[role] = True
+            else:
+                if t > last_in:
+                    last_in = t
+                self._was_stale[role] = False
         if mask & 1 or self.torque_role not in self.value:
             # no speed: nothing to filter or differentiate; hold the last output, invalid,
             # and restart the filters from the values that come back
@@ -287,8 +312,9 @@ class RealtimeEstimator:
         t_brake = brake_torque_nm(p, self.c_brake, self.pushout_bar) if turning else 0.0  # see bench.estimator.offline
         sig = self.value[self.torque_role] / self.torque_gain
         state = None
-        if self.auto_zero and self._zero_role is not None:
-            self._learn_zero(v_raw)
+        zero_role = self._zero_role
+        if self.auto_zero and zero_role is not None:
+            self._learn_zero(v_raw, zero_role)
         w_wheel = v_raw / self.r
         if self.kind == "electric":
             t_m = sig - self.torque_offset_nm
@@ -301,9 +327,8 @@ class RealtimeEstimator:
                         cal.add(t_m, val["motor_speed"] * (math.pi / 30.0), val["inv_voltage"], val["inv_current"])
                 if cal.gain is not None:
                     t_m = t_m / cal.gain
-            eff = self.eff_curve.at(w_wheel) if self.eff_curve is not None else self.profile.trans_eff
-            g = self.profile.gear_ratio
-            t_prop = t_m * g * eff if t_m >= 0.0 else t_m * g / eff
+            eff = self.eff_curve.at(w_wheel) if self.eff_curve is not None else self.trans_eff
+            t_prop = prop_torque_electric(t_m, self.gear_ratio, eff)
         else:
             t_prop = sig
             if self.corrector is not None:
@@ -325,9 +350,9 @@ class RealtimeEstimator:
                 t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
                                                        None if t_eng is None else t_eng / (self.torque_gain * k),
                                                        self._wheel_accel() if t_eng is not None else None)
-            eff = self.trans_eff_diesel
-            if eff:
-                t_prop = t_prop * eff if t_prop >= 0 else t_prop / eff
+            eff_diesel = self.trans_eff_diesel
+            if eff_diesel:
+                t_prop = drivetrain_torque_nm(t_prop, eff_diesel)
             if self.corrector is not None:
                 ratio = self.corrector.ratio_used
                 if self.gearbox_drag is not None and turning and ratio > 0.0:
@@ -357,8 +382,8 @@ class RealtimeEstimator:
         tb_mid = 0.5 * (tb_f + ptb)
         moving = v_mid * 3.6 > MOVING_KMH
         if moving:
-            t_ext = tp_mid - tb_mid - self.m_eff * self.r * accel
-            f_ext = t_ext / self.r + self.mass_comp_n
+            t_ext = t_ext_nm(tp_mid, tb_mid, accel, self.m_eff, self.r)
+            f_ext = f_ext_n(t_ext, self.r, self.mass_comp_n)
             t_ext = f_ext * self.r
         else:
             t_ext = f_ext = 0.0
@@ -382,11 +407,11 @@ class RealtimeEstimator:
         self.last = out
         return out
 
-    def _learn_zero(self, v_raw: float) -> None:
-        """Median of the torque signal over samples at rest; adopted after 1 s if it is small."""
+    def _learn_zero(self, v_raw: float, role: str) -> None:
+        """Median of ``role``'s torque over samples at rest; adopted after 1 s if it is small."""
         if v_raw * 3.6 > STOPPED_KMH:
             return
-        x = self.value.get(self._zero_role)
+        x = self.value.get(role)
         if x is None:
             return
         x /= self.torque_gain
@@ -447,7 +472,7 @@ class RealtimeEstimator:
         return out
 
     # ----------------------------------------------------------------------------------
-    def aux(self, now_s: float) -> dict | None:
+    def aux(self, now_s: float) -> dict[str, float] | None:
         """BENCH_AUX values from an electric log (I_aux = I_batt − I_inv, thesis 4.10), or None."""
         if self.kind != "electric":
             return None
@@ -469,7 +494,7 @@ class RealtimeEstimator:
             "AuxValid": int(ok),
         }
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """Counts for the exit report and --stats-json."""
         c = self.counts
         return {
@@ -481,17 +506,20 @@ class RealtimeEstimator:
         }
 
 
-def run_on_frames(frames, estimator: RealtimeEstimator, *, t0_s: float | None = None):
+def run_on_frames(frames: Iterable[can.Message], estimator: RealtimeEstimator, *, t0_s: float | None = None,
+                  ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64],
+                             npt.NDArray[np.bool_]]:
     """Drive ``estimator`` through a log in log time: frames by timestamp, a step every ``dt``.
 
     The deterministic twin of ``bench estimate``: each frame is taken at its timestamp and a
     step is made at ``t0 + k·dt`` once every frame up to that time is in. Returns numpy
     arrays ``t_s, f_ext_n, speed_kmh, valid`` (one element per step).
     """
-    import numpy as np
-
     dt = estimator.dt_s
-    ts, fs, vs, ok = [], [], [], []
+    ts: list[float] = []
+    fs: list[float] = []
+    vs: list[float] = []
+    ok: list[bool] = []
     k = 0
     t_next = None
     for msg in frames:
@@ -514,45 +542,6 @@ def run_on_frames(frames, estimator: RealtimeEstimator, *, t0_s: float | None = 
 # The node: RealtimeEstimator on a bus
 
 
-class StampedQueue(can.Listener):
-    """A listener that only enqueues ``(frame, receive time on the node's clock)``.
-
-    It also sets :attr:`wake` when a frame with a needed input id arrives, so a node in
-    frame-synchronous mode steps right after its inputs instead of up to a period later.
-    """
-
-    def __init__(self, clock, wake_ids=frozenset(), maxlen: int = 100_000) -> None:
-        import collections
-        import threading
-
-        self._q = collections.deque(maxlen=maxlen)
-        self._maxlen = maxlen
-        self._now = clock.now
-        self.wake = threading.Event()
-        self.wake_ids = frozenset(wake_ids)
-        self.received = 0
-        self.overflows = 0
-        self.errors: list[Exception] = []
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if len(self._q) == self._maxlen:
-            self.overflows += 1
-        self._q.append((msg, self._now()))
-        self.received += 1
-        if msg.arbitration_id in self.wake_ids:
-            self.wake.set()
-
-    def on_error(self, exc: Exception) -> None:
-        self.errors.append(exc)
-
-    def drain(self) -> list:
-        q = self._q
-        out = []
-        while q:
-            out.append(q.popleft())
-        return out
-
-
 #: bench.dbc messages the estimator node sends.
 NODE_MESSAGES = ("BENCH_FEXT", "BENCH_AUX", "BENCH_ROADLOAD", "BENCH_ROADLOAD_MG", "BENCH_STATUS_EST", "BENCH_HEALTH_EST")
 
@@ -572,7 +561,8 @@ class EstimatorNode:
     :param tx: the node's :class:`~bench.bus.node.TxGuard` (allow-list of :data:`NODE_MESSAGES`).
     """
 
-    def __init__(self, estimator: RealtimeEstimator, tx, clock, *, codec=None, sync: str = "frame") -> None:
+    def __init__(self, estimator: RealtimeEstimator, tx: TxGuard, clock: Clock, *, codec: BenchCodec | None = None,
+                 sync: str = "frame") -> None:
         from bench.codec.frames import BenchCodec
         from bench.core.stats import Histogram
 
@@ -585,7 +575,7 @@ class EstimatorNode:
         self.sync = sync
         self.period_s = estimator.dt_s
         self.spin_s = min(0.002, 0.25 * estimator.dt_s)  #: frame sync: poll this long before a trigger is due
-        self.rx = StampedQueue(clock, estimator.trigger_ids)
+        self.rx = RxQueue(clock=clock, wake_ids=estimator.trigger_ids)
         self.latency = Histogram()  #: newest needed input received → F_ext frame sent [µs]
         self.compute = Histogram()
         self._compute_1s = Histogram()
@@ -595,14 +585,14 @@ class EstimatorNode:
         self.send_failures = 0
         self.steps = 0
         self._last_lateness_us = 0.0
-        self._next_slow = {}
+        self._next_slow: dict[str, float] = {}
         self._fault_out_of_range = False
 
     def ids(self) -> list[int]:
         """Arbitration ids this node sends (its transmit allow-list)."""
         return [self.codec.frame_id(n) for n in NODE_MESSAGES]
 
-    def _send(self, name: str, values: dict) -> None:
+    def _send(self, name: str, values: dict[str, float]) -> None:
         msg = self.codec.encode(name, values)
         if not self.tx.send(msg):
             self.send_failures += 1
@@ -622,7 +612,7 @@ class EstimatorNode:
         began = clock.now()
         est = self.est
         fresh_input = False
-        for msg, t_rx in self.rx.drain():
+        for msg, t_rx in self.rx.drain_stamped():
             if est.on_frame(msg, t_rx):
                 fresh_input = True
         s = est.step(now)
@@ -666,7 +656,7 @@ class EstimatorNode:
                 self._late_1s += 1
         return s
 
-    def run(self, bus: can.BusABC, stop, *, duration_s: float | None = None) -> dict:
+    def run(self, bus: can.BusABC, stop: threading.Event, *, duration_s: float | None = None) -> dict[str, Any]:
         """Run until ``stop`` (a threading.Event) is set or ``duration_s`` passed; returns the summary."""
         notifier = can.Notifier(bus, [self.rx], timeout=0.05)
         try:
@@ -683,7 +673,7 @@ class EstimatorNode:
             notifier.stop()
         return self.summary()
 
-    def _run_frame_sync(self, stop, duration_s) -> None:
+    def _run_frame_sync(self, stop: threading.Event, duration_s: float | None) -> None:
         clock, period = self.clock, self.period_s
         wake = self.rx.wake
         t_start = clock.now()
@@ -722,8 +712,8 @@ class EstimatorNode:
             last = now
             deadline = now + 1.5 * period
 
-    def summary(self) -> dict:
-        out = {"sync": self.sync, "steps": self.steps, "send_failures": self.send_failures,
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"sync": self.sync, "steps": self.steps, "send_failures": self.send_failures,
                "late_steps": self.late_steps, "deadline_misses": self.deadline_misses,
                "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows}
         out.update(self.latency.summary("latency_us_"))

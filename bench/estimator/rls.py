@@ -19,10 +19,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
-G_MPS2 = 9.81
+from bench.estimator.fext import G_MPS2, ROLLING_COEFF
+
+if TYPE_CHECKING:
+    from bench.estimator.offline import ForceTrace
 
 
 class RLS:
@@ -32,7 +38,7 @@ class RLS:
     :param p0: initial covariance (diagonal): large = no confidence in ``theta0``.
     """
 
-    def __init__(self, n: int, *, lam: float = 1.0, p0: float = 1e6, theta0=None) -> None:
+    def __init__(self, n: int, *, lam: float = 1.0, p0: float = 1e6, theta0: Sequence[float] | None = None) -> None:
         if not 0 < lam <= 1:
             raise ValueError("forgetting factor must be within (0, 1]")
         self.lam = lam
@@ -40,7 +46,7 @@ class RLS:
         self.P = np.eye(n) * p0
         self.updates = 0
 
-    def update(self, phi, y: float) -> float:
+    def update(self, phi: Sequence[float] | npt.NDArray[np.float64], y: float) -> float:
         """One measurement; returns the a-priori prediction error."""
         phi = np.asarray(phi, dtype=np.float64)
         P = self.P
@@ -95,7 +101,7 @@ class RoadLoadRLS:
 
     def __init__(self, mass0_kg: float, *, lam: float = 0.9998, lam_mass: float = 0.9995, lam_grade: float = 0.95,
                  min_speed_mps: float = 3.0, min_accel_mps2: float = 0.3, min_updates: int = 600) -> None:
-        self.road = RLS(3, lam=lam, p0=1e4, theta0=[0.013 * mass0_kg * G_MPS2, 0.0, 0.35])
+        self.road = RLS(3, lam=lam, p0=1e4, theta0=[ROLLING_COEFF * mass0_kg * G_MPS2, 0.0, 0.35])
         # scale the regressors so the covariance is well conditioned: v/10, (v/10)²
         self.mg = MultiForgettingRLS(lam1=lam_mass, lam2=lam_grade, theta1=mass0_kg, theta2=0.0, p1=1e2, p2=1e5)
         self.mass0_kg = mass0_kg
@@ -148,13 +154,13 @@ class RoadLoadRLS:
     def grade_valid(self) -> bool:
         return self.road_valid and self.mass_valid
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, float | bool | int]:
         a, b, c = self.coefficients
         return {"rls_a_n": a, "rls_b_n_per_mps": b, "rls_c_n_per_mps2": c, "rls_valid": self.road_valid,
                 "rls_mass_kg": self.mass_kg, "rls_mass_valid": self.mass_valid, "rls_updates": self.road.updates}
 
 
-def road_load_batch(speed_mps: np.ndarray, f_ext_n: np.ndarray, *, min_speed_mps: float = 3.0) -> tuple[float, float, float]:
+def road_load_batch(speed_mps: npt.NDArray[np.float64], f_ext_n: npt.NDArray[np.float64], *, min_speed_mps: float = 3.0) -> tuple[float, float, float]:
     """Ordinary least-squares A, B, C over a whole drive (what RLS with λ = 1 converges to)."""
     keep = speed_mps >= min_speed_mps
     v = speed_mps[keep]
@@ -163,7 +169,7 @@ def road_load_batch(speed_mps: np.ndarray, f_ext_n: np.ndarray, *, min_speed_mps
     return float(coef[0]), float(coef[1]), float(coef[2])
 
 
-def run_on_trace(trace, *, update_dt_s: float = 0.1, **kw) -> RoadLoadRLS:
+def run_on_trace(trace: ForceTrace, *, update_dt_s: float = 0.1, **kw: Any) -> RoadLoadRLS:
     """Run :class:`RoadLoadRLS` over an offline :class:`~bench.estimator.offline.ForceTrace` at ``update_dt_s``."""
     est = RoadLoadRLS(trace.mass_kg, **kw)
     k = max(1, int(round(update_dt_s / trace.dt_s)))
@@ -171,7 +177,7 @@ def run_on_trace(trace, *, update_dt_s: float = 0.1, **kw) -> RoadLoadRLS:
     tp = trace.t_prop_nm[::k]
     tb = trace.t_brake_nm[::k]
     for v, f, a, p, b, ok in zip(trace.speed_mps[::k].tolist(), trace.f_ext_n[::k].tolist(), trace.accel_mps2[::k].tolist(),
-                                 tp.tolist(), tb.tolist(), (trace.valid[::k] & trace.moving[::k]).tolist()):
+                                 tp.tolist(), tb.tolist(), (trace.valid[::k] & trace.moving[::k]).tolist(), strict=False):
         if ok:
             est.update(v, f, (p - b) / r, a, braking=b > 1.0)
     return est

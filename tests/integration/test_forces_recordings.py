@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from bench.estimator.realtime import RealtimeEstimator, run_on_frames
-from bench.estimator.offline import DriveInertia, forces_from_log, series_1s
+from bench.estimator.drivestats import series_1s
+from bench.estimator.fext import DriveInertia
+from bench.estimator.offline import forces_from_log
 from bench.recording.reader import read_log
 from bench.codec.profile import load_profile
 
@@ -112,7 +114,7 @@ def test_engine_gain_over_the_cars_drives_and_as_the_profiles_torque_gain(root, 
     import dataclasses
 
     from bench.cli import main
-    from bench.estimator.offline import engine_gain_from_logs
+    from bench.estimator.calibration import engine_gain_from_logs
 
     prof = load_profile(root / "dbc" / "c30_diesel.yaml")
     recs = [REC / "N1.blf", REC / "S2.blf"]

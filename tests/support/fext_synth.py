@@ -15,95 +15,26 @@ import math
 import pathlib
 
 import can
-import cantools
 import numpy as np
+
+from bench.codec.profile import VehicleProfile
+from bench.codec.profile import load_profile as real_load_profile
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 G = 9.81
 
 
-@dataclasses.dataclass(frozen=True)
-class Ref:
-    role: str
-    message: str
-    signal: str
-    frame_id: int
-    cycle_s: float
-
-
-@dataclasses.dataclass(frozen=True)
-class Profile:
-    """Duck-typed stand-in for bench.codec.profile.VehicleProfile (same attribute names)."""
-
-    path: str
-    name: str
-    kind: str
-    dbc_path: str
-    db: object
-    signals: dict
-    mass_kg: float
-    wheel_radius_m: float
-    brake_c_nm_per_bar: float
-    gear_ratio: float | None = None
-    trans_eff: float | None = None
-    gear_ratios: tuple | None = None
-    final_drive: float | None = None
-    brake_pushout_bar: float = 0.0
-    driveline_drag: object = None
-    gearbox_drag: object = None
-    trans_eff_curve: object = None
-    torque_gain: float = 1.0
-    loss_maps: dict | None = None
-
-
-ELECTRIC_ROLES = {
-    "speed": ("ABS_VehSpd", "VehSpd"),
-    "brake_pressure": ("ABS_Brake", "BrkPress"),
-    "motor_torque": ("MCU_Torque", "EmTrq"),
-    "motor_speed": ("MCU_Torque", "EmSpd"),
-    "batt_current": ("BMS_Pack", "BattCurr"),
-    "batt_voltage": ("BMS_Pack", "BattVolt"),
-    "inv_current": ("MCU_DcBus", "InvDcCurr"),
-    "inv_voltage": ("MCU_DcBus", "InvDcVolt"),
-    "soc": ("BMS_Soc", "BattSOC"),
-}
-DIESEL_ROLES = {
-    "speed": ("ABS_VehSpd", "VehSpd"),
-    "brake_pressure": ("ABS_Brake", "BrkPress"),
-    "prop_torque": ("ECM_PropTrq", "PropTrq"),
-    "engine_speed": ("ECM_Engine", "EngSpd"),
-    "engine_torque": ("ECM_Engine", "EngTrq"),
-    "clutch": ("ECM_Status", "ClutchPedalSw"),
-    "fuel": ("ECM_Fuel", "FuelCons"),
-}
 DIESEL_GEARS = (3.727, 2.048, 1.258, 0.919, 0.738, 0.622)
 DIESEL_FINAL = 3.611
 
 
-def load_profile(kind: str):
-    """The repository's profile when bench.codec.profile exists, else a stand-in on the same DBC."""
-    try:
-        from bench.codec.profile import load_profile as real
+def load_profile(kind: str) -> VehicleProfile:
+    """The repository's profile of the ``kind`` C30 (electric or diesel), without rotating inertias.
 
-        p = ROOT / "dbc" / f"c30_{kind}.yaml"
-        if p.exists():
-            # these small cars have no rotating parts beyond the body mass (the generator
-            # integrates m·a only), so the profile's inertias are not theirs
-            return dataclasses.replace(real(p), inertia_kgm2=None)
-    except ImportError:
-        pass
-    dbc = ROOT / "dbc" / f"c30_{kind}.dbc"
-    db = cantools.database.load_file(str(dbc), strict=True)
-    roles = ELECTRIC_ROLES if kind == "electric" else DIESEL_ROLES
-    sigs = {}
-    for role, (mname, sname) in roles.items():
-        m = db.get_message_by_name(mname)
-        sigs[role] = Ref(role, mname, sname, m.frame_id, (m.cycle_time or 100) / 1000.0)
-    if kind == "electric":
-        return Profile(str(dbc), "c30_electric", "electric", str(dbc), db, sigs, 1890.0, 0.3067, 300.0,
-                       gear_ratio=8.0, trans_eff=0.95)
-    return Profile(str(dbc), "c30_diesel", "diesel", str(dbc), db, sigs, 1490.0, 0.2955, 300.0,
-                   gear_ratios=DIESEL_GEARS, final_drive=DIESEL_FINAL)
+    These small cars have no rotating parts beyond the body mass (the generator integrates m·a
+    only), so the profile's inertias are not theirs.
+    """
+    return dataclasses.replace(real_load_profile(ROOT / "dbc" / f"c30_{kind}.yaml"), inertia_kgm2=None)
 
 
 @dataclasses.dataclass
@@ -203,7 +134,7 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
     f_ext = np.where(v > 0.05, A + C * v * v, 0.0) + m_true * G * np.sin(np.arctan(grade)) * (v > 0.05)
     r = prof.wheel_radius_m
     t_wheel = (f_ext + m_true * a) * r
-    drag = getattr(prof, "driveline_drag", None)
+    drag = prof.driveline_drag
     if drag is not None:  # the car's own drag: the torque at the wheels must cover it too
         t_wheel = t_wheel + np.where(v > 0.05, drag.over(v / r), 0.0)
     rng = np.random.default_rng(seed + 100)
@@ -211,7 +142,7 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
     stand = v < 0.05
     if kind == "electric":
         g, eta = prof.gear_ratio, prof.trans_eff
-        if getattr(prof, "trans_eff_curve", None) is not None:
+        if prof.trans_eff_curve is not None:
             eta = prof.trans_eff_curve.over(v / r)
         regen_wheel_max = 600.0
         t_regen = np.maximum(t_wheel, -regen_wheel_max)
@@ -222,8 +153,8 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         signals_t["motor_torque"] = t_motor * motor_gain
         signals_t["motor_speed"] = v / r * g * 30 / math.pi
         p_inv = t_motor * (v / r * g)
-        if getattr(prof, "loss_maps", None):
-            from bench.estimator.offline import MotorGainCalibrator
+        if prof.loss_maps:
+            from bench.estimator.calibration import MotorGainCalibrator
 
             cal = MotorGainCalibrator(prof.loss_maps)
             p_inv = p_inv + cal._losses(t_motor, v / r * g)
@@ -253,7 +184,7 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         eng_rad = np.where(clutch, np.maximum(eng_rad * 0.8, 80.0), eng_rad)
         eff = prof.trans_eff or 1.0  # the gearbox loses (1 - eff) between crankshaft and wheels
         t_prop_gb = t_prop
-        if getattr(prof, "gearbox_drag", None) is not None:  # spin loss at the gearbox input, in gear
+        if prof.gearbox_drag is not None:  # spin loss at the gearbox input, in gear
             t_prop_gb = t_prop + prof.gearbox_drag.over(wheel * gears[gi]) * gears[gi] * (v > 0.05)
         t_crank = np.where(clutch, -15.0, np.where(t_prop_gb >= 0, t_prop_gb / eff, t_prop_gb * eff) / gears[gi])
         sig = t_crank * eng_rad / np.maximum(wheel, 0.5)
@@ -263,7 +194,7 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
         signals_t["clutch"] = clutch.astype(float)
         signals_t["fuel"] = np.cumsum(np.maximum(t_crank, 0) * eng_rad * dt / 0.4 / 36e6 * 1e6 / 0.84 * 1.19) % 16777215
     signals_t["speed"] = v * 3.6
-    p0 = getattr(prof, "brake_pushout_bar", 0.0) or 0.0
+    p0 = prof.brake_pushout_bar
     signals_t["brake_pressure"] = np.where(t_brake > 0, t_brake / prof.brake_c_nm_per_bar + p0, 0.0)
     by_msg: dict[str, dict[str, str]] = {}
     for role, ref in prof.signals.items():
