@@ -83,6 +83,25 @@ def test_rxqueue_only_enqueues_and_counts_overflow():
     assert q.overflows == 2 and [m.arbitration_id for m in q.drain()] == [2, 3, 4] and len(q) == 0
 
 
+def test_rxqueue_stamps_receive_times_and_wakes_on_its_ids():
+    from bench.core.clock import FakeClock
+
+    clock = FakeClock(10.0)
+    q = RxQueue(maxlen=3, clock=clock, wake_ids=[0x7])
+    for i in range(5):
+        clock.advance(0.01)
+        q.on_message_received(can.Message(arbitration_id=i, timestamp=99.0))
+    assert not q.wake.is_set() and q.overflows == 2 and len(q) == 3
+    got = q.drain_stamped()
+    assert [m.arbitration_id for m, _ in got] == [2, 3, 4]
+    assert [t for _, t in got] == pytest.approx([10.03, 10.04, 10.05])  # the clock's, not the frame's
+    q.on_message_received(can.Message(arbitration_id=0x7))
+    assert q.wake.is_set() and [m.arbitration_id for m in q.drain()] == [0x7] and len(q) == 0
+    plain = RxQueue()
+    plain.on_message_received(can.Message(arbitration_id=1, timestamp=5.0))
+    assert [(m.arbitration_id, t) for m, t in plain.drain_stamped()] == [(1, 5.0)]
+
+
 def test_check_ids_free_detects_owner(vchannel):
     with open_bus(f"virtual:{vchannel}") as a, open_bus(f"virtual:{vchannel}") as b:
         a.send(can.Message(arbitration_id=0x6A1, data=b""))
