@@ -317,51 +317,9 @@ class RealtimeEstimator:
             self._learn_zero(v_raw, zero_role)
         w_wheel = v_raw / self.r
         if self.kind == "electric":
-            t_m = sig - self.torque_offset_nm
-            cal = self.calibrator
-            if cal is not None:
-                if c.steps % 10 == 0 and turning:
-                    ages = self.rx_s
-                    if all(r in ages and now_s - ages[r] <= self._cal_age[r] for r in self._cal_roles):
-                        val = self.value
-                        cal.add(t_m, val["motor_speed"] * (math.pi / 30.0), val["inv_voltage"], val["inv_current"])
-                if cal.gain is not None:
-                    t_m = t_m / cal.gain
-            eff = self.eff_curve.at(w_wheel) if self.eff_curve is not None else self.trans_eff
-            t_prop = prop_torque_electric(t_m, self.gear_ratio, eff)
+            t_prop = self._electric_torque(now_s, sig, turning, w_wheel)
         else:
-            t_prop = sig
-            if self.corrector is not None:
-                clutch = self.value.get("clutch", 0.0) >= 0.5
-                rpm = self.value.get("engine_speed")
-                alpha = self._engine_accel()
-                k = 1.0
-                ecal = self.engine_calibrator
-                if ecal is not None:
-                    t_rx = self.rx_s.get("engine_torque")
-                    if t_rx is not None and t_rx != self._eng_cal_rx and rpm is not None:
-                        self._eng_cal_rx = t_rx
-                        ecal.add(t_rx, clutch, self.value["engine_torque"] / self.torque_gain, rpm, v_raw * 3.6)
-                    if ecal.gain is not None:
-                        k = ecal.gain
-                        sig = sig / k
-                self.corrector.crank_offset_nm = self.torque_offset_nm / k
-                t_eng = self.value.get("engine_torque") if self.balance else None
-                t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
-                                                       None if t_eng is None else t_eng / (self.torque_gain * k),
-                                                       self._wheel_accel() if t_eng is not None else None)
-            eff_diesel = self.trans_eff_diesel
-            if eff_diesel:
-                t_prop = drivetrain_torque_nm(t_prop, eff_diesel)
-            if self.corrector is not None:
-                ratio = self.corrector.ratio_used
-                if self.gearbox_drag is not None and turning and ratio > 0.0:
-                    t_prop -= self.gearbox_drag.at(w_wheel * ratio) * ratio
-                if self.j_gearbox_in and state == LOCKED:
-                    # see bench.estimator.offline: the input shaft's share of the car's acceleration, before the filter
-                    if self._primed:
-                        t_prop -= self.j_gearbox_in * ratio * ratio * (w_wheel - self._w_wheel_prev) * self.rate_hz
-            self._w_wheel_prev = w_wheel
+            t_prop, state = self._diesel_torque(now_s, sig, v_raw, turning, w_wheel)
         if self.drag is not None and turning:
             t_prop -= self.drag.at(w_wheel)  # the logged car's own driveline drag is no road load
 
@@ -406,6 +364,59 @@ class RealtimeEstimator:
                          state, last_in)
         self.last = out
         return out
+
+    def _electric_torque(self, now_s: float, sig: float, turning: bool, w_wheel: float) -> float:
+        """Wheel-axle torque from the motor-torque signal (offset off, calibrated, eq. 4.9) [Nm]."""
+        t_m = sig - self.torque_offset_nm
+        cal = self.calibrator
+        if cal is not None:
+            if self.counts.steps % 10 == 0 and turning:
+                ages = self.rx_s
+                if all(r in ages and now_s - ages[r] <= self._cal_age[r] for r in self._cal_roles):
+                    val = self.value
+                    cal.add(t_m, val["motor_speed"] * (math.pi / 30.0), val["inv_voltage"], val["inv_current"])
+            if cal.gain is not None:
+                t_m = t_m / cal.gain
+        eff = self.eff_curve.at(w_wheel) if self.eff_curve is not None else self.trans_eff
+        return prop_torque_electric(t_m, self.gear_ratio, eff)
+
+    def _diesel_torque(self, now_s: float, sig: float, v_raw: float, turning: bool,
+                       w_wheel: float) -> tuple[float, int | None]:
+        """Wheel-axle torque from the ECU signal, corrected, less the gearbox's losses [Nm]; the state."""
+        state = None
+        t_prop = sig
+        if self.corrector is not None:
+            clutch = self.value.get("clutch", 0.0) >= 0.5
+            rpm = self.value.get("engine_speed")
+            alpha = self._engine_accel()
+            k = 1.0
+            ecal = self.engine_calibrator
+            if ecal is not None:
+                t_rx = self.rx_s.get("engine_torque")
+                if t_rx is not None and t_rx != self._eng_cal_rx and rpm is not None:
+                    self._eng_cal_rx = t_rx
+                    ecal.add(t_rx, clutch, self.value["engine_torque"] / self.torque_gain, rpm, v_raw * 3.6)
+                if ecal.gain is not None:
+                    k = ecal.gain
+                    sig = sig / k
+            self.corrector.crank_offset_nm = self.torque_offset_nm / k
+            t_eng = self.value.get("engine_torque") if self.balance else None
+            t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
+                                                   None if t_eng is None else t_eng / (self.torque_gain * k),
+                                                   self._wheel_accel() if t_eng is not None else None)
+        eff_diesel = self.trans_eff_diesel
+        if eff_diesel:
+            t_prop = drivetrain_torque_nm(t_prop, eff_diesel)
+        if self.corrector is not None:
+            ratio = self.corrector.ratio_used
+            if self.gearbox_drag is not None and turning and ratio > 0.0:
+                t_prop -= self.gearbox_drag.at(w_wheel * ratio) * ratio
+            if self.j_gearbox_in and state == LOCKED:
+                # see bench.estimator.offline: the input shaft's share of the car's acceleration, before the filter
+                if self._primed:
+                    t_prop -= self.j_gearbox_in * ratio * ratio * (w_wheel - self._w_wheel_prev) * self.rate_hz
+        self._w_wheel_prev = w_wheel
+        return t_prop, state
 
     def _learn_zero(self, v_raw: float, role: str) -> None:
         """Median of ``role``'s torque over samples at rest; adopted after 1 s if it is small."""
