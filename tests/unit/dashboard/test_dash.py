@@ -14,7 +14,7 @@ from bench.dashboard import Dashboard, DashboardModel, render, sparkline
 from bench.dashboard.render import health_panel, layout_kind
 from bench.codec.frames import BenchCodec
 from bench.codec.profile import load_profile
-from dash_frames import T0, synthetic_drive
+from dash_frames import T0, _vehicle, synthetic_drive
 
 def screen(snap, width, height, **kw) -> str:
     console = Console(record=True, width=width, height=height, file=io.StringIO(), color_system=None)
@@ -207,16 +207,16 @@ def test_dbc_only_is_a_monitor(profile):
 
 
 def test_dod_role_converts_to_soc():
-    class Ref:
-        def __init__(self, message, signal):
-            self.message, self.signal = message, signal
+    import dataclasses
 
-    class P:
-        db = load_profile("dbc/c30_electric.yaml").db
-        signals = {"dod": Ref("BMS_Soc", "BattDOD")}
+    from bench.codec.profile import SignalRef
 
-    m = DashboardModel(profile=P(), bench_codec=False)
-    m.feed(_vehicle(P.db, "BMS_Soc", {"BattDOD": 16.0, "BattSOC": 0, "BattEnergyAvail": 0}, T0))  # 0.32 % steps
+    real = load_profile("dbc/c30_electric.yaml")
+    soc_msg = real.db.get_message_by_name("BMS_Soc")
+    # a profile whose only SOC role is the depth of discharge
+    prof = dataclasses.replace(real, signals={"dod": SignalRef("dod", "BMS_Soc", "BattDOD", soc_msg.frame_id, 1.0)})
+    m = DashboardModel(profile=prof, bench_codec=False)
+    m.feed(_vehicle(prof.db, "BMS_Soc", {"BattDOD": 16.0, "BattSOC": 0, "BattEnergyAvail": 0}, T0))  # 0.32 % steps
     assert m.snapshot().get("soc_logged_pct").value == pytest.approx(84.0)
 
 
