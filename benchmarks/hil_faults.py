@@ -59,7 +59,7 @@ from bench.plant.params import load_plant  # noqa: E402
 from bench.hil.hil_plant import HilPlant  # noqa: E402
 from bench.hil.session import DEFAULT_DBC  # noqa: E402
 from bench.hil.supervise import RUN, SAFE, EventLog  # noqa: E402
-from bench.bus.txsafety import make_tx_guard  # noqa: E402
+from bench.bus.txsafety import TxSafety, make_tx_guard  # noqa: E402
 
 STEP_S = 0.01
 V_REF_MPS, F_EXT_N = 15.0, 300.0  # a steady 54 km/h cruise against 300 N
@@ -94,7 +94,7 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
         node = HilNode([ExternalBms(dbs["bms"]), ExternalInverter(dbs["inverter"])], dbs["bench"], None,
                        recover_s=recover_s, log=log)
         guard = make_tx_guard(bench_tx, f"virtual:{a}", node.tx_ids,
-                              argparse.Namespace(listen_only=False, allow_tx=False, listen_before_tx=1.0), name="bench")
+                              TxSafety(listen_before_tx_s=1.0), name="bench")
         node.tx = guard
         stamper = Stamper()
         notifiers.append(can.Notifier(listen, [stamper], timeout=0.05))

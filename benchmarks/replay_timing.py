@@ -203,7 +203,7 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
 
     def receiver():
         if realtime and rx_realtime:
-            from bench.replay.scheduler import set_realtime
+            from bench.replay.realtime import set_realtime
 
             set_realtime(max(1, realtime - 1))  # below the sender, above every ordinary process
         recv = rx.recv
@@ -223,12 +223,12 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
         th = threading.Thread(target=receiver, name="rx", daemon=True)
         th.start()
     if tool == "bench":
-        from bench.cli.replay import prepare_sender_thread
+        from bench.replay.realtime import prepare_sender_thread
 
         # exactly what bench replay does: this (sending) thread only; the receiver keeps its own
         prepare_sender_thread(realtime or None)
     elif realtime:
-        from bench.replay.scheduler import set_realtime
+        from bench.replay.realtime import set_realtime
 
         set_realtime(realtime)  # this (sending) thread only; the receiver thread keeps its priority
     rss_samples: list[tuple[int, float]] = []
@@ -242,7 +242,7 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
                     rss_samples.append((st.frames_sent, round(_rss_mb(), 1)))
 
             opts = ReplayOptions(speed=speed, progress_interval_s=1.0)
-            from bench.cli.replay import replay_clock
+            from bench.replay.realtime import replay_clock
 
             def env_us(name):
                 v = os.environ.get(name)
@@ -252,7 +252,7 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
                                  env_us("REPLAY_TIMING_HOLD_US"))
             if os.environ.get("REPLAY_TIMING_SWITCH_US"):
                 sys.setswitchinterval(float(os.environ["REPLAY_TIMING_SWITCH_US"]) * 1e-6)
-            from bench.cli.replay import frozen_heap
+            from bench.replay.realtime import frozen_heap
 
             with frozen_heap():  # as bench replay does
                 st = Replayer(lambda: read_log(path), tx, clock, opts, on_progress=None if receive else progress).run()

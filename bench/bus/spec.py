@@ -16,7 +16,6 @@ opened raises :class:`~bench.core.errors.BusError` (one line, exit 2).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from typing import Any
 
@@ -131,27 +130,21 @@ def open_bus(
         raise BusError(f"cannot open bus {bs}: {reason}{hint}") from None
 
 
-def add_bus_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help_suffix: str = "") -> None:
-    """Add ``--bus``, ``--bitrate``, ``--fd`` and ``--data-bitrate`` to ``parser``."""
-    g = parser.add_argument_group("bus")
-    g.add_argument(
-        "--bus",
-        metavar="SPEC",
-        required=required,
-        help="vcan0/can0 (SocketCAN), virtual:NAME, or INTERFACE:CHANNEL (pcan:PCAN_USBBUS1, kvaser:0, "
-        "slcan:/dev/ttyACM0 ...); default: python-can's can.rc / CAN_INTERFACE + CAN_CHANNEL" + help_suffix,
-    )
-    g.add_argument("--bitrate", type=int, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
-    g.add_argument("--fd", action="store_true", help="open the bus for CAN FD")
-    g.add_argument("--data-bitrate", type=int, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
+@dataclasses.dataclass(frozen=True)
+class BusSettings:
+    """A bus to open: its spec (None: python-can's configuration) and bitrates [bit/s]."""
 
+    spec: str | None = None
+    bitrate: int | None = None
+    fd: bool = False
+    data_bitrate: int | None = None
 
-def bus_from_args(args: argparse.Namespace, spec: str | None = None, **kwargs: Any) -> can.BusABC:
-    """Open the bus the parsed ``--bus``/``--bitrate``/``--fd`` flags name (or ``spec``)."""
-    return open_bus(
-        spec if spec is not None else args.bus,
-        bitrate=args.bitrate,
-        fd=args.fd,
-        data_bitrate=args.data_bitrate,
-        **kwargs,
-    )
+    def open(self, spec: str | None = None, **kwargs: Any) -> can.BusABC:
+        """Open this bus, or bus ``spec`` with these bitrates (see :func:`open_bus`)."""
+        return open_bus(
+            spec if spec is not None else self.spec,
+            bitrate=self.bitrate,
+            fd=self.fd,
+            data_bitrate=self.data_bitrate,
+            **kwargs,
+        )

@@ -1,7 +1,7 @@
-"""Transmit safety for every node command: ``--allow-tx``, ``--listen-only``, ``--listen-before-tx``.
+"""Transmit safety for every node: ``--allow-tx``, ``--listen-only``, ``--listen-before-tx``.
 
-:func:`add_tx_safety_arguments` adds the flags; :func:`make_tx_guard` turns them into the
-node's :class:`~bench.bus.node.TxGuard`:
+:class:`TxSafety` holds the settings (``bench.cli.options`` adds the flags);
+:func:`make_tx_guard` turns them into the node's :class:`~bench.bus.node.TxGuard`:
 
 * ``--listen-only``: nothing is ever sent. The guard refuses every frame, and the bus
   object itself is sealed (its ``send`` and ``send_periodic`` raise), so not even code that
@@ -17,7 +17,7 @@ node's :class:`~bench.bus.node.TxGuard`:
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 from typing import Iterable
 
 import can
@@ -29,19 +29,16 @@ from bench.bus.node import TxGuard, TxRefused, check_ids_free
 DEFAULT_LISTEN_S = 1.0
 
 
-def add_tx_safety_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--allow-tx``, ``--listen-only`` and ``--listen-before-tx S`` to ``parser``."""
-    g = parser.add_argument_group("transmit safety")
-    m = g.add_mutually_exclusive_group()
-    m.add_argument("--allow-tx", action="store_true",
-                   help="allow transmitting on a real interface (anything but vcan* and virtual:)")
-    m.add_argument("--listen-only", action="store_true",
-                   help="never transmit anything (e.g. dashboard or estimator on a live car)")
-    # default None: a session file's listen_before_tx_s applies unless the flag is given
-    g.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
-                   help="on a bus that is not virtual, listen this long before transmitting and refuse "
-                        "to start if an id this node sends is already there (default: the session's "
-                        f"listen_before_tx_s, else {DEFAULT_LISTEN_S:g} s; 0 = off)")
+@dataclasses.dataclass(frozen=True)
+class TxSafety:
+    """A node's transmit-safety settings (``--allow-tx``, ``--listen-only``, ``--listen-before-tx``).
+
+    :param listen_before_tx_s: None = :data:`DEFAULT_LISTEN_S` (a session's value applies first).
+    """
+
+    listen_only: bool = False
+    allow_tx: bool = False
+    listen_before_tx_s: float | None = None
 
 
 def seal_bus(bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool, name: str = "node") -> None:
@@ -72,11 +69,11 @@ def make_tx_guard(
     bus: can.BusABC,
     spec: BusSpec | str | None,
     allowed_ids: Iterable[int],
-    args: argparse.Namespace,
+    safety: TxSafety,
     *,
     name: str = "node",
 ) -> TxGuard:
-    """The node's transmit guard as the safety flags in ``args`` say (see module docstring).
+    """The node's transmit guard as ``safety`` says (see module docstring).
 
     :param spec: the bus's spec (decides virtual / vcan / real).
     :param allowed_ids: ids the node's session assigns to it.
@@ -85,10 +82,9 @@ def make_tx_guard(
     """
     bs = spec if isinstance(spec, BusSpec) else parse_bus_spec(spec)
     ids = frozenset(int(i) for i in allowed_ids)
-    listen_only = bool(getattr(args, "listen_only", False))
-    allow_tx = bool(getattr(args, "allow_tx", False))
-    listen_s = getattr(args, "listen_before_tx", DEFAULT_LISTEN_S)
-    listen_s = DEFAULT_LISTEN_S if listen_s is None else float(listen_s)
+    listen_only = safety.listen_only
+    allow_tx = safety.allow_tx
+    listen_s = DEFAULT_LISTEN_S if safety.listen_before_tx_s is None else float(safety.listen_before_tx_s)
     if not listen_s >= 0:
         raise SessionError(f"{name}: --listen-before-tx must be >= 0 s, got {listen_s}")
     if listen_only:

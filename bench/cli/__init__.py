@@ -1,7 +1,9 @@
 """The ``bench`` console script: one module per subcommand in this package.
 
 Each ``bench/cli/<name>.py`` defines ``add_subparser(subparsers)`` which adds
-its parser and sets ``func(args) -> int``. Errors derived from
+its parser and sets ``func(args) -> int``; ``func`` turns the flags into the stage's typed
+settings, calls the stage and prints. Flags that several commands share are defined once in
+:mod:`bench.cli.options`. Errors derived from
 :class:`~bench.core.errors.BenchError` print one line ``error: ...`` and exit with
 the error's code (2 for bad input); ``--debug`` shows the traceback instead.
 """
@@ -18,12 +20,14 @@ from bench.core.errors import BenchError
 
 #: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
 ORDER = ["replay", "record", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]
+#: Modules of this package that are not commands (besides the ``_``-prefixed ones).
+HELPERS = {"options"}
 
 
 def _command_modules() -> list[str]:
     import bench.cli as pkg
 
-    names = [m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_")]
+    names = [m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_") and m.name not in HELPERS]
     return sorted(names, key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
 
 

@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import sys
-import threading
 
-from bench.bus.spec import add_bus_arguments, bus_from_args, parse_bus_spec
-from bench.cli._common import add_estimator_arguments, add_node_run_arguments, command_parser, node_clock, stop_on_signals, write_stats_json
+from bench.cli._common import command_parser, write_stats_json
+from bench.cli.options import (
+    add_bus_arguments,
+    add_cutoff_argument,
+    add_estimator_arguments,
+    add_node_run_arguments,
+    add_tx_safety_arguments,
+    add_vehicle_argument,
+    bus_settings,
+    tx_safety,
+)
 
 
 def add_subparser(sub) -> None:
-    from bench.bus.txsafety import add_tx_safety_arguments
-
     p = command_parser(
         sub,
         "estimate",
@@ -33,11 +39,12 @@ def add_subparser(sub) -> None:
             bench estimate --bus vcan0 --vehicle dbc/c30_electric.yaml --sync clock --rate 50 --duration 60
         """,
     )
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
+    add_vehicle_argument(p, help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
     p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="output rate and filter design rate (default 100)")
-    p.add_argument("--cutoff", type=float, default=2.0, metavar="HZ", help="Butterworth cutoff for speed and torques (default 2)")
+    add_cutoff_argument(p, default=2.0, help="causal Butterworth cutoff [Hz] for speed and torques (default 2; "
+                        "bench forces filters zero-phase, default 1)")
     p.add_argument("--order", type=int, default=2, metavar="N", help="Butterworth order (default 2)")
     p.add_argument("--stale-factor", type=float, default=10.0, metavar="N",
                    help="a signal older than N cycle times (GenMsgCycleTime) is stale (default 10)")
@@ -50,43 +57,21 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.core.errors import ParameterError
-    from bench.estimator.realtime import EstimatorNode, RealtimeEstimator
-    from bench.codec.profile import load_profile
-    from bench.bus.txsafety import make_tx_guard
+    from bench.estimator.runner import EstimateJob, run_estimator_node
 
-    if args.order < 1 or args.order > 8:
-        raise ParameterError(f"--order must be 1..8 (got {args.order})")
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0 s (got {args.duration})")
-    profile = load_profile(args.vehicle)
-    est = RealtimeEstimator(profile, rate_hz=args.rate, cutoff_hz=args.cutoff, order=args.order,
-                            stale_factor=args.stale_factor, correct_diesel=not args.no_diesel_correction,
-                            mass_compensate_kg=args.mass_compensate, inertia=_inertia(args, profile),
-                            auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance)
-    clock = node_clock(args)
-    spec = parse_bus_spec(args.bus)
-    stop = threading.Event()
-    with bus_from_args(args) as bus:
-        node = EstimatorNode(est, None, clock, sync=args.sync)
-        node.tx = make_tx_guard(bus, spec, node.ids(), args, name="estimate")
-        if not args.quiet:
-            print(f"estimate: {profile.name} on {spec}, {args.rate:g} Hz, cutoff {args.cutoff:g} Hz, "
-                  f"output delay {est.delay_s * 1e3:.0f} ms, stale after {args.stale_factor:g} cycles, sync {args.sync}",
-                  file=sys.stderr)
-        with stop_on_signals(stop):
-            summary = node.run(bus, stop, duration_s=args.duration)
+    job = EstimateJob(vehicle=args.vehicle, bus=bus_settings(args), tx=tx_safety(args), rate_hz=args.rate,
+                      cutoff_hz=args.cutoff, order=args.order, stale_factor=args.stale_factor, sync=args.sync,
+                      mass_compensate_kg=args.mass_compensate, wheels_kgm2=args.wheel_inertia,
+                      drive_kgm2=args.drive_inertia, gearbox_input_kgm2=args.gearbox_inertia,
+                      auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance,
+                      correct_diesel=not args.no_diesel_correction, time_scale=args.time_scale,
+                      duration_s=args.duration)
+    summary = run_estimator_node(job, on_start=None if args.quiet else lambda line: print(line, file=sys.stderr))
     if args.stats_json:
         write_stats_json(args.stats_json, summary)
     if not args.quiet:
         _print_summary(summary)
     return 0
-
-
-def _inertia(args, profile):
-    from bench.cli.forces import _inertia as parse
-
-    return parse(args, profile)
 
 
 def _print_summary(s: dict) -> None:

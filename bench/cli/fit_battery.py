@@ -7,6 +7,11 @@ from dataclasses import asdict
 from pathlib import Path
 
 from bench.cli._common import command_parser, write_json_out
+from bench.cli.options import (
+    add_json_argument,
+    add_plant_argument,
+    add_vehicle_argument,
+)
 
 
 def add_subparser(sub) -> None:
@@ -29,18 +34,18 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s) of one electric drive")
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile (YAML file or shipped name)")
-    p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path: its OCV, capacity, R(T)")
+    add_vehicle_argument(p, help="the logged vehicle's profile (YAML file or shipped name)")
+    add_plant_argument(p, help="plant name (plants/NAME.yaml) or path: its OCV, capacity, R(T)")
     p.add_argument("--out", default=None, metavar="FILE", help="write the fit as YAML (plant overrides under 'battery:')")
-    p.add_argument("--json", dest="json_out", default=None, metavar="FILE", help="write the fit as JSON ('-' for stdout)")
+    add_json_argument(p, metavar="FILE", help="write the fit as JSON ('-' for stdout)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from bench.codec.profile import load_profile
     from bench.estimator.offline import forces_from_log
     from bench.plant.battery_fit import fit_trace
     from bench.plant.params import load_plant
-    from bench.codec.profile import load_profile
 
     profile = load_profile(args.vehicle)
     plant = load_plant(args.plant)

@@ -5,6 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench.cli._common import command_parser, write_json_out
+from bench.cli.options import (
+    add_json_argument,
+    add_lenient_argument,
+    add_vehicle_argument,
+)
 
 
 def add_subparser(sub) -> None:
@@ -27,20 +32,20 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings, one drive each")
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged diesel's profile (YAML file or shipped name)")
+    add_vehicle_argument(p, help="the logged diesel's profile (YAML file or shipped name)")
     p.add_argument("--drive-inertia", type=float, default=None, metavar="KGM2",
                    help="crankshaft + flywheel inertia [kg m^2] (default: the profile's inertia_kgm2.drive)")
-    p.add_argument("--json", dest="json_out", default=None, metavar="FILE", help="write the fit as JSON ('-' for stdout)")
-    p.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
+    add_json_argument(p, metavar="FILE", help="write the fit as JSON ('-' for stdout)")
+    add_lenient_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     import dataclasses
 
+    from bench.codec.profile import load_profile
     from bench.core.errors import ParameterError
     from bench.estimator.offline import DriveInertia, engine_gain_from_logs
-    from bench.codec.profile import load_profile
 
     profile = load_profile(args.vehicle)
     if profile.kind != "diesel":

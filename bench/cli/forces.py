@@ -6,7 +6,15 @@ import json
 import pathlib
 import sys
 
-from bench.cli._common import add_estimator_arguments, command_parser
+from bench.cli._common import command_parser
+from bench.cli.options import (
+    add_cutoff_argument,
+    add_dt_argument,
+    add_estimator_arguments,
+    add_json_argument,
+    add_lenient_argument,
+    add_vehicle_argument,
+)
 
 
 def add_subparser(sub) -> None:
@@ -28,17 +36,18 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings, one drive each")
-    p.add_argument("--vehicle", required=True, action="append", metavar="PROFILE",
-                   help="the logged vehicle's profile (YAML, or a shipped name such as c30_diesel); once for all recordings, or once per recording in order")
-    p.add_argument("--dt", type=float, default=0.01, metavar="S", help="grid step [s] (default 0.01)")
-    p.add_argument("--cutoff", type=float, default=1.0, metavar="HZ", help="zero-phase Butterworth cutoff [Hz] (default 1)")
+    add_vehicle_argument(p, repeat=True,
+                         help="the logged vehicle's profile (YAML, or a shipped name such as c30_diesel); once for all recordings, or once per recording in order")
+    add_dt_argument(p, default=0.01, help="grid step [s] (default 0.01)")
+    add_cutoff_argument(p, default=1.0, help="zero-phase Butterworth cutoff [Hz] for speed and torques (default 1; "
+                        "bench estimate filters causally, default 2)")
     add_estimator_arguments(p)
     p.add_argument("--csv", default=None, metavar="PATH",
                    help="write the time series: a file for one recording, a directory (NAME.forces.csv) for several")
     p.add_argument("--csv-every", type=int, default=10, metavar="N", help="every N-th grid sample in the CSV (default 10: 0.1 s)")
     p.add_argument("--plot", default=None, metavar="PNG", help="plot F_ext and speed over distance (needs the 'plot' extra)")
-    p.add_argument("--json", dest="json_out", default=None, metavar="PATH", help="write the table as JSON ('-' for stdout)")
-    p.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
+    add_json_argument(p, help="write the table as JSON ('-' for stdout)")
+    add_lenient_argument(p)
     p.add_argument("--no-shift-lookahead", action="store_true",
                    help="diesel: keep the causal shift rules of the real-time estimator (default: regear each shift "
                         "from the lock after it and add the synchroniser's impulse)")
@@ -46,9 +55,9 @@ def add_subparser(sub) -> None:
 
 
 def run(args) -> int:
+    from bench.codec.profile import load_profile
     from bench.core.errors import ParameterError
     from bench.estimator.offline import drive_stats, forces_from_log, write_csv
-    from bench.codec.profile import load_profile
     from bench.estimator.rls import road_load_batch, run_on_trace
 
     recs = [pathlib.Path(r) for r in args.recordings]
@@ -63,7 +72,7 @@ def run(args) -> int:
     vehicles = args.vehicle * len(recs) if len(args.vehicle) == 1 else args.vehicle
     names = _unique_names(recs)
     traces, stats = [], []
-    for rec, name, veh in zip(recs, names, vehicles):
+    for rec, name, veh in zip(recs, names, vehicles, strict=True):
         prof = profiles[veh]
         tr = forces_from_log(rec, prof, dt_s=args.dt, cutoff_hz=args.cutoff, lenient=args.lenient,
                              mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction,
@@ -86,7 +95,7 @@ def run(args) -> int:
     _print_table(stats, traces)
     if args.json_out:
         doc = {}
-        for st, tr in zip(stats, traces):
+        for st, tr in zip(stats, traces, strict=True):
             d = st.as_json()
             rls = d.pop("rls")
             d.update(rls)
@@ -105,21 +114,10 @@ def run(args) -> int:
 
 def _inertia(args, profile):
     """The profile's inertias with the ones given on the command line in their place."""
-    import dataclasses
+    from bench.estimator.runner import drive_inertia
 
-    from bench.core.errors import ParameterError
-    from bench.estimator.offline import DriveInertia
-
-    given = {}
-    for flag, field, v in (("--wheel-inertia", "wheels_kgm2", args.wheel_inertia),
-                           ("--drive-inertia", "drive_kgm2", args.drive_inertia),
-                           ("--gearbox-inertia", "gearbox_input_kgm2", args.gearbox_inertia)):
-        if v is None:
-            continue
-        if not v >= 0:
-            raise ParameterError(f"{flag} must be >= 0 kg m^2 (got {v})")
-        given[field] = float(v)
-    return dataclasses.replace(DriveInertia.of(profile), **given)
+    return drive_inertia(profile, wheels_kgm2=args.wheel_inertia, drive_kgm2=args.drive_inertia,
+                         gearbox_input_kgm2=args.gearbox_inertia)
 
 
 def _unique_names(recs: list[pathlib.Path]) -> list[str]:
@@ -192,7 +190,7 @@ def plot(traces, names, path: str) -> None:
     except ImportError:
         raise BenchError("--plot needs matplotlib: pip install 'xev-bench[plot]'") from None
     fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(11, 6.5))
-    for tr, name in zip(traces, names):
+    for tr, name in zip(traces, names, strict=True):
         _, f1 = series_1s(tr)
         _, d1 = series_1s(tr, tr.dist_m)
         ax1.plot(d1 / 1000, f1, lw=0.8, label=name)

@@ -6,8 +6,21 @@ import json
 import math
 import sys
 
-from bench.bus.spec import add_bus_arguments
 from bench.cli._common import command_parser
+from bench.cli.options import (
+    add_aux_current_argument,
+    add_bus_arguments,
+    add_duration_argument,
+    add_json_argument,
+    add_plant_argument,
+    add_quiet_argument,
+    add_session_arguments,
+    add_set_argument,
+    add_soc_initial_argument,
+    add_speed_argument,
+    add_tx_safety_arguments,
+    add_vehicle_argument,
+)
 
 
 def add_subparser(sub) -> None:
@@ -18,7 +31,7 @@ def add_subparser(sub) -> None:
         description=(
             "Start the replay, the F_ext estimator and the plant together, optionally with a recorder and "
             "the dashboard. Without --bus everything runs in this process on a private virtual bus (no "
-            "hardware needed). With --bus each node is its own process (bench replay/estimate/plant/record), "
+            "hardware needed). With --bus each node (replay, estimate, plant, record) is its own process, "
             "supervised: a node that dies is reported and the run stops with exit 1. With --listen-only "
             "nothing is ever sent on --bus: the estimator and plant run on a private bus fed by a copy of "
             "the live traffic (a test drive). At --speed F estimator and plant run in recording time. At the "
@@ -35,30 +48,29 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="*", metavar="REC", help="recording(s) to replay, one after the other")
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile: a YAML file (e.g. dbc/c30_diesel.yaml) or a shipped name (c30_diesel)")
-    p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
+    add_vehicle_argument(p, help="the logged vehicle's profile: a YAML file (e.g. dbc/c30_diesel.yaml) or a shipped name (c30_diesel)")
+    add_plant_argument(p)
     add_bus_arguments(p, help_suffix=". Omitted: an in-process virtual bus")
-    p.add_argument("--speed", type=float, default=1.0, metavar="F", help="replay speed factor (default 1; estimator and plant follow it)")
+    add_speed_argument(p, allow_max=False, help="replay speed factor (default 1; estimator and plant follow it)")
     p.add_argument("--record", metavar="OUT", help="record the bus (every frame, bench frames included) to OUT (format by suffix)")
     p.add_argument("--dashboard", action="store_true", help="show the live dashboard in this terminal")
-    p.add_argument("--listen-only", action="store_true", help="never send on --bus (a live car): nodes run on a private bus")
-    p.add_argument("--allow-tx", action="store_true", help="allow the nodes to transmit on a real interface (not vcan/virtual)")
-    p.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
-                   help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are taken "
-                        "(default: the session's listen_before_tx_s with --session, else 1)")
-    p.add_argument("--session", metavar="FILE",
-                   help="with --bus: the plant runs this session's plant node (external BMS/inverter ECUs, its allow-list)")
-    p.add_argument("--node", metavar="NAME", help="with --session: which plant node (default: the only one)")
-    p.add_argument("--aux-current", type=float, default=None, metavar="A",
-                   help="auxiliary current drawn from the pack when the log has none (diesel logs) [A]")
-    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE", help="override a plant parameter (repeatable)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds of recording time")
+    add_tx_safety_arguments(
+        p, listen_only_help="never send on --bus (a live car): nodes run on a private bus",
+        allow_tx_help="allow the nodes to transmit on a real interface (not vcan/virtual)",
+        listen_before_tx_help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are "
+        "taken (default: the session's listen_before_tx_s with --session, else 1)")
+    add_session_arguments(
+        p, session_help="with --bus: the plant runs this session's plant node (external BMS/inverter ECUs, its allow-list)",
+        node_help="with --session: which plant node (default: the only one)")
+    add_aux_current_argument(p, help="auxiliary current drawn from the pack when the log has none (diesel logs) [A]")
+    add_soc_initial_argument(p)
+    add_set_argument(p)
+    add_duration_argument(p, help="stop after S seconds of recording time")
     p.add_argument("--no-offline", action="store_true", help="skip the offline comparison")
     p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
                    help="separate processes: how long the estimator and plant may take to start publishing (default 60)")
-    p.add_argument("--json", dest="json_path", metavar="PATH", help="write real-time, offline and comparison figures as JSON")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors and the final table")
+    add_json_argument(p, dest="json_path", help="write real-time, offline and comparison figures as JSON")
+    add_quiet_argument(p, help="print nothing but errors and the final table")
     p.set_defaults(func=run)
 
 

@@ -6,6 +6,16 @@ import sys
 from pathlib import Path
 
 from bench.cli._common import command_parser
+from bench.cli.options import (
+    add_aux_current_argument,
+    add_dt_argument,
+    add_json_argument,
+    add_mass_compensate_argument,
+    add_plant_argument,
+    add_set_argument,
+    add_soc_initial_argument,
+    add_vehicle_argument,
+)
 
 
 def add_subparser(sub) -> None:
@@ -30,24 +40,22 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s) of one drive (consecutive files are joined)")
-    p.add_argument("--vehicle", required=True, metavar="PROFILE", help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
-    p.add_argument("--plant", required=True, metavar="PLANT", help="plant name (plants/NAME.yaml) or path")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a plant parameter, e.g. motor.torque_scale=0.8 (repeatable)")
-    p.add_argument("--mass-compensate", type=float, default=0.0, metavar="KG",
-                   help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: f_r*g*KG)")
-    p.add_argument("--aux-current", type=float, default=None, metavar="A",
-                   help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
+    add_vehicle_argument(p, help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
+    add_plant_argument(p)
+    add_set_argument(p, help="override a plant parameter, e.g. motor.torque_scale=0.8 (repeatable)")
+    add_mass_compensate_argument(p, default=0.0,
+                                 help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: f_r*g*KG)")
+    add_aux_current_argument(p, help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
     p.add_argument("--aux-mean", action="store_true", help="use the mean of the log's I_batt - I_inv instead of its samples")
-    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help="start SOC 0..1 (default: the log's, else the plant's)")
+    add_soc_initial_argument(p)
     p.add_argument("--cell-temp", default="auto", metavar="auto|log|log-mean|plant|C",
                    help="the plant's cell temperature: 'log' (the logged battery temperature, sample by sample), "
                         "'log-mean' (its mean over the drive), 'plant' (the plant file's, 25 degC: the thesis), or a "
                         "number in degC; default: the log's when it has one and no --set battery.cell_temp_c, else the plant's")
     p.add_argument("--battery-fit", default=None, metavar="FILE",
                    help="apply a pack identified from a log by 'bench fit-battery' (R0 scale, RC branch); --set wins")
-    p.add_argument("--dt", type=float, default=0.01, metavar="S", help="simulation step [s] (default 0.01)")
-    p.add_argument("--json", dest="json_out", default=None, metavar="FILE", help="write the summary as JSON ('-' for stdout)")
+    add_dt_argument(p, default=0.01, help="simulation step [s] (default 0.01)")
+    add_json_argument(p, metavar="FILE", help="write the summary as JSON ('-' for stdout)")
     p.add_argument("--csv", dest="csv_out", default=None, metavar="FILE", help="write the time series (10 Hz) as CSV")
     p.add_argument("--plot", default=None, metavar="PNG", help="plot SOC and energy over distance (needs the 'plot' extra)")
     p.set_defaults(func=run)
@@ -73,9 +81,9 @@ def run(args) -> int:
     from rich.markup import escape
     from rich.table import Table
 
-    from bench.plant.params import load_plant, parse_overrides
     from bench.codec.profile import load_profile
     from bench.orchestrate.simulate import plot, simulate_recording, write_csv, write_json
+    from bench.plant.params import load_plant, parse_overrides
 
     profile = load_profile(args.vehicle)
     overrides = parse_overrides(args.sets)

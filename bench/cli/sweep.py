@@ -6,6 +6,14 @@ import argparse
 import sys
 
 from bench.cli._common import command_parser
+from bench.cli.options import (
+    add_aux_current_argument,
+    add_dt_argument,
+    add_mass_compensate_argument,
+    add_set_argument,
+    add_soc_initial_argument,
+    add_vehicle_argument,
+)
 from bench.core.errors import ParameterError
 
 
@@ -31,24 +39,21 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings (.blf .asc .log .trc .mf4 ...)")
-    p.add_argument("--vehicle", action="append", required=True, metavar="PROFILE",
-                   help="the logged vehicle's profile (YAML); repeat as PATTERN=PROFILE (fnmatch on the "
+    add_vehicle_argument(p, repeat=True,
+                         help="the logged vehicle's profile (YAML); repeat as PATTERN=PROFILE (fnmatch on the "
                         "recording's name, first match wins) for fleets of several vehicles, with one plain "
                         "PROFILE as the default")
     p.add_argument("--plant", nargs="+", action="extend", required=True, metavar="PLANT",
                    help="plant files (plants/*.yaml) to simulate each recording with")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=V1,V2,...",
-                   help="override a plant parameter with each listed value (repeatable; the grid is the "
+    add_set_argument(p, metavar="KEY=V1,V2,...",
+                     help="override a plant parameter with each listed value (repeatable; the grid is the "
                         "cartesian product), e.g. motor.torque_scale=0.8,1.0,1.2")
-    p.add_argument("--mass-compensate", type=float, default=None, metavar="KG",
-                   help="as bench simulate: add the rolling resistance of KG more mass to F_ext (thesis 5.1.2)")
-    p.add_argument("--aux-current", type=float, default=None, metavar="A",
-                   help="as bench simulate: auxiliary current from the pack [A] for logs without one (diesel)")
+    add_mass_compensate_argument(p, help="as bench simulate: add the rolling resistance of KG more mass to F_ext (thesis 5.1.2)")
+    add_aux_current_argument(p, help="as bench simulate: auxiliary current from the pack [A] for logs without one (diesel)")
     p.add_argument("--aux-mean", action="store_true",
                    help="as bench simulate: use the mean of the log's I_batt - I_inv instead of its samples")
-    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC",
-                   help="as bench simulate: start SOC 0..1 (default: the log's, else the plant's)")
-    p.add_argument("--dt", type=float, default=None, metavar="S", help="as bench simulate: simulation step [s] (default 0.01)")
+    add_soc_initial_argument(p, help="as bench simulate: start SOC 0..1 (default: the log's, else the plant's)")
+    add_dt_argument(p, default=None, help="as bench simulate: simulation step [s] (default 0.01)")
     p.add_argument("--out", required=True, metavar="TABLE",
                    help="results table: .parquet (needs pyarrow, the 'dask' extra) or .csv")
     p.add_argument("--workers", type=int, default=None, metavar="N",

@@ -138,3 +138,17 @@ class ScaledClock:
 
     def sleep_until(self, deadline: float) -> None:
         self.base.sleep_until(self._origin + (deadline - self._origin) / self.factor)
+
+
+def clock_for_time_scale(factor: float) -> Clock:
+    """A node's clock: wall time at ``factor`` 1, else recording time of a replay at speed ``factor``.
+
+    :raises ParameterError: ``factor`` is not a finite number > 0.
+    """
+    import math
+
+    from bench.core.errors import ParameterError
+
+    if not (factor > 0 and math.isfinite(factor)):
+        raise ParameterError(f"--time-scale must be a finite number > 0 (got {factor})")
+    return MonotonicClock() if factor == 1.0 else ScaledClock(MonotonicClock(), factor)

@@ -50,7 +50,6 @@ or an external ECU owns on that bus. On a ``listen_only`` bus every allow-list i
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import pathlib
 from typing import Any
@@ -58,6 +57,7 @@ from typing import Any
 import yaml
 
 from bench.bus.spec import BusSpec, parse_bus_spec
+from bench.bus.txsafety import TxSafety
 from bench.codec.protected import ProtectedDatabase
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
@@ -189,13 +189,13 @@ class TxPolicy:
     allow_tx: bool
     listen_before_tx_s: float
 
-    def as_args(self, cli: argparse.Namespace | None = None) -> argparse.Namespace:
-        """Flags for :func:`~bench.bus.txsafety.make_tx_guard`: the session's, tightened or
+    def safety(self, cli: TxSafety | None = None) -> TxSafety:
+        """Settings for :func:`~bench.bus.txsafety.make_tx_guard`: the session's, tightened or
         allowed further by the command line (``--listen-only`` always wins; ``--allow-tx`` adds)."""
-        lo = self.listen_only or bool(getattr(cli, "listen_only", False))
-        at = self.allow_tx or bool(getattr(cli, "allow_tx", False))
-        s = getattr(cli, "listen_before_tx", None)
-        return argparse.Namespace(listen_only=lo, allow_tx=at, listen_before_tx=self.listen_before_tx_s if s is None else s)
+        cli = cli or TxSafety()
+        s = cli.listen_before_tx_s
+        return TxSafety(listen_only=self.listen_only or cli.listen_only, allow_tx=self.allow_tx or cli.allow_tx,
+                        listen_before_tx_s=self.listen_before_tx_s if s is None else s)
 
 
 class Session:

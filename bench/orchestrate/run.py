@@ -8,7 +8,8 @@ Three ways to wire the nodes, chosen from the flags:
   and a queue per reader; with five readers at --speed 10 the GIL hand-overs starved the
   plant). This is the embedded default: no hardware, no vcan.
 * **separate processes** (``--bus vcan0`` or any other bus): replay, estimator, plant and
-  recorder are each ``bench <node>`` in a process of its own, so the GIL never couples the
+  recorder each run in a process of its own (:mod:`bench.orchestrate.node`, started with the
+  node's typed job as JSON and calling the stage's API), so the GIL never couples the
   replay's timing to the plant's step. This process supervises them: a node that dies is
   reported with its last error line and the run stops with a non-zero exit.
 * **listen-only** (``--listen-only``, a live car): nothing may be sent on the car's bus, so
@@ -33,7 +34,6 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -42,7 +42,8 @@ from typing import Any, Callable
 
 import can
 
-from bench.bus.spec import open_bus, parse_bus_spec
+from bench.bus.spec import BusSettings, open_bus, parse_bus_spec
+from bench.bus.txsafety import TxSafety
 from bench.core.clock import MonotonicClock, ScaledClock
 from bench.core.errors import BenchError, BusError, ParameterError
 from bench.bus.node import RxQueue, TxGuard
@@ -581,67 +582,70 @@ class Run:
                       bus_name=f"{self.cfg.bus} (listen-only)" if listen_only else "in-process")
 
     # ---- separate processes ----------------------------------------------------------------
-    def _bench_cmd(self, *args: str) -> list[str]:
-        return [sys.executable, "-m", "bench", *args]
-
-    def _bus_args(self) -> list[str]:
+    def _bus_settings(self) -> BusSettings:
         cfg = self.cfg
-        a = ["--bus", cfg.bus]
-        if cfg.bitrate:
-            a += ["--bitrate", str(cfg.bitrate)]
-        if cfg.fd:
-            a += ["--fd"]
-        if cfg.data_bitrate:
-            a += ["--data-bitrate", str(cfg.data_bitrate)]
-        return a
+        return BusSettings(cfg.bus, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
 
-    def _tx_args(self) -> list[str]:
-        a = [] if self.cfg.listen_before_tx_s is None else ["--listen-before-tx", str(self.cfg.listen_before_tx_s)]
-        if self.cfg.allow_tx:
-            a.append("--allow-tx")
-        return a
+    def _tx_safety(self) -> TxSafety:
+        """The node processes' transmit safety: ``listen_before_tx_s`` None leaves each node its
+        own default (a session's ``listen_before_tx_s``, else 1 s)."""
+        return TxSafety(allow_tx=self.cfg.allow_tx, listen_before_tx_s=self.cfg.listen_before_tx_s)
+
+    def _node_jobs(self, tmp: Path) -> dict[str, tuple[Any, str | None]]:
+        """Each node process's job and stats file, by node name, in start order (the replay last)."""
+        from bench.estimator.runner import EstimateJob
+        from bench.hil.runner import PlantJob
+        from bench.recording.recorder import RecordJob
+        from bench.replay.runner import ReplayJob
+
+        cfg = self.cfg
+        bus, tx = self._bus_settings(), self._tx_safety()
+        jobs: dict[str, tuple[Any, str | None]] = {}
+        if cfg.record:
+            jobs["record"] = (RecordJob(out=cfg.record, bus=bus), None)
+        # the plant runs the session's plant node, if one is given: external BMS/inverter, allow-list
+        jobs["plant"] = (PlantJob(plant=cfg.plant, session=cfg.session, node=cfg.node, bus=bus, tx=tx,
+                                  aux_current_a=0.0 if cfg.aux_current_a is None else cfg.aux_current_a,
+                                  soc_initial=self._soc_initial(), sets=list(cfg.sets), time_scale=cfg.speed),
+                         str(tmp / "plant.json"))
+        # the drive and gearbox inertias as bench estimate's flags default them (0)
+        jobs["estimate"] = (EstimateJob(vehicle=cfg.vehicle_path, bus=bus, tx=tx, drive_kgm2=0.0, gearbox_input_kgm2=0.0,
+                                        time_scale=cfg.speed), str(tmp / "estimate.json"))
+        if cfg.recordings:
+            # no BENCH_CMD on the bus: the dashboard's commands reach the replay as SIGUSR1, once
+            jobs["replay"] = (ReplayJob(recordings=list(cfg.recordings), bus=bus, speed=cfg.speed, commands=False,
+                                        keys=False), str(tmp / "replay.json"))
+        return jobs
 
     def _run_processes(self) -> int:
         cfg = self.cfg
         spec = parse_bus_spec(cfg.bus)
         tmp = Path(tempfile.mkdtemp(prefix="bench-run-"))
+        jobs = self._node_jobs(tmp)
         procs: dict[str, subprocess.Popen] = {}
         logs: dict[str, Any] = {}
         col_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
         col_q = RxQueue()
         notifier = can.Notifier(col_bus, [col_q], timeout=0.05)
 
-        def start(name: str, argv: list[str]) -> None:
-            logs[name] = open(tmp / f"{name}.err", "w+")
-            procs[name] = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=logs[name], stdin=subprocess.DEVNULL,
-                                           start_new_session=True)
+        def start(name: str) -> None:
+            from bench.orchestrate.node import node_argv
 
-        scale = ["--time-scale", repr(cfg.speed)]
+            job, stats_json = jobs[name]
+            logs[name] = open(tmp / f"{name}.err", "w+")
+            procs[name] = subprocess.Popen(node_argv(name, job, stats_json), stdout=subprocess.DEVNULL,
+                                           stderr=logs[name], stdin=subprocess.DEVNULL, start_new_session=True)
+
         rc = 0
         try:
-            if cfg.record:
-                start("record", self._bench_cmd("record", *self._bus_args(), cfg.record))
-            plant_argv = self._bench_cmd("plant", *self._bus_args(), *self._tx_args(), "--plant", cfg.plant, *scale,
-                                         "--quiet", "--stats-json", str(tmp / "plant.json"))
-            soc0 = self._soc_initial()
-            if soc0 is not None:
-                plant_argv += ["--soc-initial", repr(soc0)]
-            if cfg.aux_current_a is not None:
-                plant_argv += ["--aux-current", repr(cfg.aux_current_a)]
-            for item in cfg.sets:
-                plant_argv += ["--set", item]
-            if cfg.session:  # the plant runs the session's plant node: external BMS/inverter, allow-list
-                plant_argv += ["--session", cfg.session] + (["--node", cfg.node] if cfg.node else [])
-            start("plant", plant_argv)
-            start("estimate", self._bench_cmd("estimate", *self._bus_args(), *self._tx_args(), "--vehicle", cfg.vehicle_path,
-                                              *scale, "--quiet", "--stats-json", str(tmp / "estimate.json")))
+            for name in ("record", "plant", "estimate"):
+                if name in jobs:
+                    start(name)
             self._wait_ready(procs, logs, col_q)
-            if cfg.recordings:
-                # --no-commands: the dashboard's BENCH_CMD reaches the replay as SIGUSR1 below, once
-                start("replay", self._bench_cmd("replay", *cfg.recordings, *self._bus_args(), "--speed", repr(cfg.speed),
-                                                "--quiet", "--no-commands", "--stats-json", str(tmp / "replay.json")))
+            if "replay" in jobs:
+                start("replay")
 
-                def pause_replay(_paused: bool) -> None:  # bench replay toggles its pause on SIGUSR1
+                def pause_replay(_paused: bool) -> None:  # the replay node toggles its pause on SIGUSR1
                     if procs["replay"].poll() is None:
                         procs["replay"].send_signal(signal.SIGUSR1)
 

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import collections
 import copy
+import dataclasses
 import os
 import pathlib
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import can
 
+from bench.bus.spec import BusSettings
 from bench.core.errors import RecordingError
 from bench.recording.idfilter import IdSelector
 from bench.recording.reader import open_writer
@@ -130,3 +133,58 @@ def record(bus: can.BusABC, path: str | os.PathLike, stop: threading.Event, *, d
         notifier.stop()
         rec.stop()
     return rec
+
+
+@dataclasses.dataclass
+class RecordJob:
+    """A bus to record to ``out`` (format by suffix; every field JSON-serialisable).
+
+    :param duration_s: stop after this long [s, wall time]; None = until ``stop``.
+    :param include: ids to record only (``0x100-0x1FF,0x3A0``); ``exclude``: ids never to record.
+    :param max_bytes: rotate files at this size [bytes] (0 = one file).
+    """
+
+    out: str
+    bus: BusSettings = dataclasses.field(default_factory=BusSettings)
+    duration_s: float | None = None
+    include: str | None = None
+    exclude: str | None = None
+    max_bytes: int = 0
+
+
+def check_out_path(out: str) -> None:
+    """Fail now if ``out``'s suffix names no format we write.
+
+    :raises ParameterError: unknown or no suffix.
+    """
+    from bench.core.errors import ParameterError
+    from bench.recording.reader import READ_SUFFIXES
+
+    sfx = [s.lower() for s in pathlib.Path(out).suffixes]
+    fmt = sfx[-2] if sfx[-1:] == [".gz"] and len(sfx) > 1 else (sfx[-1] if sfx else "")
+    if fmt not in READ_SUFFIXES:
+        raise ParameterError(f"{out}: unknown log format {fmt or '(no suffix)'!r} (known: {', '.join(READ_SUFFIXES)})")
+
+
+def run_record(job: RecordJob, stop: threading.Event | None = None, *,
+               on_start: Callable[[can.BusABC], None] | None = None) -> Recorder:
+    """Record ``job``'s bus until ``stop`` (or SIGINT/SIGTERM in the main thread) or ``duration_s``.
+
+    :param on_start: called with the open bus just before recording starts.
+    :returns: the stopped :class:`Recorder`.
+    :raises BenchError: bad settings, a bus that cannot be opened, the file cannot be written.
+    """
+    from bench.core.signals import stop_on_signals
+    from bench.recording.idfilter import selector_from_args
+
+    selector = selector_from_args(job.include, job.exclude)
+    check_out_path(job.out)
+    stop = stop or threading.Event()
+    bus = job.bus.open()
+    try:
+        with stop_on_signals(stop):
+            if on_start is not None:
+                on_start(bus)
+            return record(bus, job.out, stop, duration_s=job.duration_s, selector=selector, max_bytes=job.max_bytes)
+    finally:
+        bus.shutdown()

@@ -34,8 +34,6 @@ import dataclasses
 import errno
 import itertools
 import math
-import os
-import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
@@ -43,8 +41,8 @@ from typing import Any
 import can
 
 from bench.core.clock import Clock
-from bench.recording.idfilter import IdSelector
 from bench.core.stats import Histogram
+from bench.recording.idfilter import IdSelector
 
 #: Longest single sleep [s]: stop and pause requests are noticed within this time.
 WAIT_SLICE_S = 0.05
@@ -146,79 +144,6 @@ class ReplayStats:
         }
 
 
-def set_realtime(priority: int = 50) -> None:
-    """Run the calling thread under ``SCHED_FIFO`` at ``priority`` (1-99), Linux only.
-
-    A real-time thread is woken as soon as its timer fires (the kernel applies no timer
-    slack to it) and is not preempted by ordinary processes, which is what keeps replay
-    lateness low on a busy machine. The kernel's RT throttling (by default 95 % of each
-    second) still leaves time to the rest of the system.
-
-    :raises ParameterError: not permitted (needs root or CAP_SYS_NICE) or not supported.
-    """
-    from bench.core.errors import ParameterError
-
-    if not 1 <= priority <= 99:
-        raise ParameterError(f"--realtime {priority}: priority must be within 1..99")
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, OSError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ParameterError(f"--realtime: cannot switch to SCHED_FIFO priority {priority}: {reason} (needs root or CAP_SYS_NICE)") from None
-
-
-#: ``prctl`` option that sets the calling thread's timer slack (linux/prctl.h).
-_PR_SET_TIMERSLACK = 29
-
-
-def set_timer_slack(slack_ns: int = 1) -> bool:
-    """Set the calling thread's timer slack [ns] (Linux; default 50,000 ns); False where unsupported.
-
-    The kernel may fire an ordinary (``SCHED_OTHER``) thread's timers up to its slack late,
-    so every ``time.sleep`` overshoots by about that much (measured p50 72 µs for a 100 µs
-    sleep on the shared 2-core VM, 21 µs with 1 ns). ``SCHED_FIFO`` threads get no slack.
-    """
-    if not sys.platform.startswith("linux") or slack_ns < 1:
-        return False
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
-
-
-#: ``BENCH_CMD.CmdTarget`` values a replay obeys (dbc/bench.dbc: 0 ALL, 3 REPLAY)
-CMD_TARGETS = (0, 3)
-
-
-def obey_command(codec, msg: can.Message, pause: threading.Event) -> str | None:
-    """Apply a ``BENCH_CMD`` frame's Pause/Resume to ``pause``; what was done, or None.
-
-    Frames of other ids, for another target, or failing the bench frame checks (length,
-    CRC-8) are ignored, as a node ignores them.
-    :param codec: a :class:`bench.codec.frames.BenchCodec`.
-    """
-    from bench.core.errors import DecodeError
-
-    if msg.is_extended_id or msg.arbitration_id != codec.frame_id("BENCH_CMD"):
-        return None
-    try:
-        _, v = codec.decode(msg)
-    except DecodeError:
-        return None
-    if v.get("CmdTarget") not in CMD_TARGETS:
-        return None
-    if v.get("Pause"):
-        pause.set()
-        return "pause"
-    if v.get("Resume"):
-        pause.clear()
-        return "resume"
-    return None
-
-
 def _retryable(exc: BaseException) -> bool:
     return isinstance(exc, (can.CanError, OSError)) or getattr(exc, "errno", None) == errno.ENOBUFS
 
@@ -248,7 +173,9 @@ class Replayer:
         if not self.sources:
             raise ValueError("nothing to replay: no sources")
         self.buses = buses
-        self._single = hasattr(buses, "send")  # one bus (or a bus-like wrapper) for every frame
+        # one bus (or a bus-like wrapper) for every frame, else the channel → bus mapping
+        self._single: can.BusABC | None = buses if hasattr(buses, "send") else None  # type: ignore[assignment]
+        self._routes: Mapping[Any, can.BusABC] = {} if self._single is not None else buses  # type: ignore[assignment]
         self.clock = clock
         self.options = options or ReplayOptions()
         self.on_progress = on_progress
@@ -259,7 +186,7 @@ class Replayer:
 
     def _progress(self, t0: float | None) -> None:
         now = self.clock.now()
-        if t0 is not None and now >= self._next_progress:
+        if t0 is not None and now >= self._next_progress and self.on_progress is not None:
             self.stats.duration_s = now - t0 - self.stats.paused_s
             self.on_progress(self.stats)
             self._next_progress = now + self.options.progress_interval_s
@@ -267,10 +194,9 @@ class Replayer:
     # -- sending -------------------------------------------------------------------
 
     def _bus_for(self, msg: can.Message) -> can.BusABC | None:
-        buses = self.buses
-        if self._single:
-            return buses
-        return buses.get(msg.channel)
+        if self._single is not None:
+            return self._single
+        return self._routes.get(msg.channel)
 
     def _send(self, bus: can.BusABC, msg: can.Message, stop: threading.Event) -> bool:
         try:
@@ -390,7 +316,7 @@ class Replayer:
                 file_base = last_rec
             passes += 1
             st.loops_done = passes
-            if n_pass == 0:
+            if n_pass == 0 or prev_t is None or first_t is None:
                 return  # nothing in the window: looping again would spin forever
             span = prev_t - first_t
             mean_gap = span / (n_pass - 1) if n_pass > 1 else 0.0
@@ -414,7 +340,7 @@ class Replayer:
         lateness_add = st.lateness.add_us
         sent_by_bus = st.sent_by_bus
         bus_names: dict[int, str] = {}
-        single = self.buses if self._single else None
+        single = self._single
         frames = self.frames()
         # Open the file and decode the first container before the clock starts, so the
         # first frames are not late by the time it takes to start reading.

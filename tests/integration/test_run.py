@@ -253,5 +253,5 @@ def test_node_processes_get_listen_before_tx_only_when_given(root):
 
     base = dict(recordings=[], vehicle_path=str(root / "dbc/c30_electric.yaml"), plant="c30_electric", bus="vcan0")
     # not given: each node's own default applies (a --session's listen_before_tx_s, else 1 s)
-    assert "--listen-before-tx" not in Run(RunConfig(**base))._tx_args()
-    assert Run(RunConfig(**base, listen_before_tx_s=0.2))._tx_args() == ["--listen-before-tx", "0.2"]
+    assert Run(RunConfig(**base))._tx_safety().listen_before_tx_s is None
+    assert Run(RunConfig(**base, listen_before_tx_s=0.2))._tx_safety().listen_before_tx_s == 0.2

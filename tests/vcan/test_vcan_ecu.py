@@ -5,7 +5,6 @@ no timing is asserted."""
 
 from __future__ import annotations
 
-import argparse
 import threading
 
 import can
@@ -18,15 +17,13 @@ from bench.codec.protected import ProtectedDatabase
 from bench.core.errors import SessionError
 from bench.bus.node import TxRefused
 from bench.hil.session import DEFAULT_DBC
-from bench.bus.txsafety import make_tx_guard
+from bench.bus.txsafety import TxSafety, make_tx_guard
 
 pytestmark = pytest.mark.vcan
 
 
-def _args(**kw):
-    base = {"listen_only": False, "allow_tx": False, "listen_before_tx": 1.0}
-    base.update(kw)
-    return argparse.Namespace(**base)
+def _args(listen_only=False, listen_before_tx=1.0):
+    return TxSafety(listen_only=listen_only, allow_tx=False, listen_before_tx_s=listen_before_tx)
 
 
 def test_listen_before_tx_and_listen_only_on_vcan(vcan0):

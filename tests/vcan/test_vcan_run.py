@@ -43,7 +43,7 @@ def test_bench_run_as_processes_on_vcan0_and_a_killed_node(vcan0, root, tmp_path
                 if m is not None and m.arbitration_id == status_id:
                     running = codec.decode(m)[1]["NodeState"] == 1
         assert running, f"the plant never ran on estimator frames over vcan0 (exit {p.poll()})"
-        subprocess.run(["pkill", "-KILL", "-f", "bench plant --bus vcan0"], check=False)
+        subprocess.run(["pkill", "-KILL", "-f", "bench.orchestrate.node plant"], check=False)  # the plant process
         _, err = p.communicate(timeout=timeout_s(30, 120))
     finally:
         if p.poll() is None:

@@ -10,16 +10,22 @@ import pytest
 from bench.bus.spec import BusSpec, open_bus
 from bench.core.errors import SessionError
 from bench.bus.node import TxRefused
-from bench.bus.txsafety import add_tx_safety_arguments, make_tx_guard
+from bench.bus.txsafety import TxSafety, make_tx_guard
+from bench.cli.options import add_tx_safety_arguments, tx_safety
 
 VCAN0 = BusSpec("socketcan", "vcan0")
 PCAN = BusSpec("pcan", "PCAN_USBBUS1")
 
 
-def _args(*argv):
+def _parse(*argv):
     p = argparse.ArgumentParser()
     add_tx_safety_arguments(p)
     return p.parse_args(list(argv))
+
+
+def _args(*argv):
+    """The transmit-safety settings the flags give."""
+    return tx_safety(_parse(*argv))
 
 
 def _count(bus):
@@ -32,10 +38,10 @@ def _count(bus):
 def test_flags_parse_and_exclude_each_other():
     a = _args()
     # not given: None, so a session's listen_before_tx_s can apply (make_tx_guard falls back to 1 s)
-    assert (a.allow_tx, a.listen_only, a.listen_before_tx) == (False, False, None)
-    assert _args("--listen-before-tx", "0.2").listen_before_tx == 0.2
+    assert a == TxSafety(allow_tx=False, listen_only=False, listen_before_tx_s=None)
+    assert _args("--listen-before-tx", "0.2").listen_before_tx_s == 0.2
     with pytest.raises(SystemExit):
-        _args("--allow-tx", "--listen-only")
+        _parse("--allow-tx", "--listen-only")
 
 
 def test_listen_only_sends_nothing_counted_on_the_bus(vchannel):
@@ -98,7 +104,7 @@ def test_virtual_bus_skips_the_listen(vchannel):
 def test_negative_listen_time_is_refused(vchannel):
     with open_bus(f"virtual:{vchannel}") as bus:
         with pytest.raises(SessionError, match="must be >= 0"):
-            make_tx_guard(bus, VCAN0, [1], argparse.Namespace(listen_before_tx=-1.0))
+            make_tx_guard(bus, VCAN0, [1], TxSafety(listen_before_tx_s=-1.0))
 
 
 def test_listen_only_nodes_run_and_send_nothing(vchannel):

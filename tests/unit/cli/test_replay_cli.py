@@ -199,13 +199,13 @@ def _cmd(codec, **values):
 def test_replay_obeys_bench_cmd_pause_and_resume_for_it_only(vchannel):
     import threading
 
-    from bench.cli.replay import _BusCommands
+    from bench.replay.control import BusCommands
     from bench.codec.frames import BenchCodec
 
     codec = BenchCodec()
     pause, stop = threading.Event(), threading.Event()
     with can.Bus(interface="virtual", channel=vchannel) as replay_bus, can.Bus(interface="virtual", channel=vchannel) as ops:
-        with _BusCommands([replay_bus], pause, stop) as cmds:
+        with BusCommands([replay_bus], pause, stop) as cmds:
             def sent(msg, want):
                 ops.send(msg)
                 deadline = time.monotonic() + 5.0

@@ -7,6 +7,7 @@ import textwrap
 
 import pytest
 
+from bench.bus.txsafety import TxSafety
 from bench.core.errors import SessionError
 from bench.hil.session import load_session
 
@@ -53,7 +54,7 @@ def test_listen_only_session_sends_nothing():
     assert s.buses["car"].spec.is_real
     for n in s.nodes:
         assert s.allow_list(n) == frozenset()
-        assert s.tx_policy(n).as_args().listen_only
+        assert s.tx_policy(n).safety().listen_only
 
 
 def test_all_simulated_has_no_supervision():
@@ -64,21 +65,21 @@ def test_all_simulated_has_no_supervision():
 def test_policy_and_command_line():
     s = load_session(SESSIONS / "bench_bms_hil.yaml")
     pol = s.tx_policy("plant")
-    a = pol.as_args(argparse.Namespace(listen_only=True, allow_tx=False, listen_before_tx=None))
-    assert a.listen_only and a.listen_before_tx == 1.0
-    assert pol.as_args(argparse.Namespace(allow_tx=True, listen_before_tx=0.2)).allow_tx
+    a = pol.safety(TxSafety(listen_only=True, allow_tx=False, listen_before_tx_s=None))
+    assert a.listen_only and a.listen_before_tx_s == 1.0
+    assert pol.safety(TxSafety(allow_tx=True, listen_before_tx_s=0.2)).allow_tx
 
 
 def test_session_listen_time_applies_unless_the_flag_is_given(tmp_path):
-    from bench.bus.txsafety import add_tx_safety_arguments
+    from bench.cli.options import add_tx_safety_arguments, tx_safety
 
     s = load_session(_write(tmp_path, BASE.replace("  b: virtual:x", "  b: {spec: virtual:x, listen_before_tx_s: 0.3}")))
     parser = argparse.ArgumentParser()
     add_tx_safety_arguments(parser)
     pol = s.tx_policy("plant")
     assert pol.listen_before_tx_s == 0.3
-    assert pol.as_args(parser.parse_args([])).listen_before_tx == 0.3
-    assert pol.as_args(parser.parse_args(["--listen-before-tx", "0"])).listen_before_tx == 0.0
+    assert pol.safety(tx_safety(parser.parse_args([]))).listen_before_tx_s == 0.3
+    assert pol.safety(tx_safety(parser.parse_args(["--listen-before-tx", "0"]))).listen_before_tx_s == 0.0
 
 
 def _write(tmp_path, text):

@@ -10,9 +10,8 @@ import threading
 import pytest
 
 import bench.core.clock as clock_mod
-from bench.cli.replay import WAIT_US_NORMAL, WAIT_US_REALTIME, frozen_heap, prepare_sender_thread, replay_clock
+from bench.replay.realtime import WAIT_US_NORMAL, WAIT_US_REALTIME, frozen_heap, prepare_sender_thread, replay_clock, set_timer_slack
 from bench.core.clock import MonotonicClock
-from bench.replay.scheduler import set_timer_slack
 
 
 class Timeline:

@@ -1,0 +1,238 @@
+"""Flags shared by several subcommands: each defined here once, with one type and default.
+
+A command passes what differs (whether ``--speed`` takes ``max``, the ``--cutoff`` default, the
+help of ``--vehicle``) and turns the parsed flags into the stages' typed settings with
+:func:`bus_settings` and :func:`tx_safety`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from bench.bus.spec import BusSettings
+from bench.bus.txsafety import DEFAULT_LISTEN_S, TxSafety
+
+# ---- types ------------------------------------------------------------------------------------
+
+
+def speed_factor(text: str) -> float:
+    """``--speed`` where the command can go as fast as possible: a number > 0, or ``max`` (= inf)."""
+    if text.lower() in ("max", "inf"):
+        return math.inf
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number or 'max'") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError("speed must be a positive number or 'max'")
+    return v
+
+
+def real_time_speed(text: str) -> float:
+    """``--speed`` of a real-time command: a finite number > 0 (no ``max``)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError("speed must be a finite number > 0")
+    return v
+
+
+def positive_seconds(text: str) -> float:
+    """A duration [s]: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError("duration must be > 0 seconds")
+    return v
+
+
+def nonneg_seconds(text: str) -> float:
+    """A time [s] that may be 0: a finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError("must be >= 0 seconds")
+    return v
+
+
+# ---- the bus and transmit safety -------------------------------------------------------------
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help_suffix: str = "") -> None:
+    """``--bus``, ``--bitrate``, ``--fd`` and ``--data-bitrate`` (read with :func:`bus_settings`)."""
+    g = parser.add_argument_group("bus")
+    g.add_argument(
+        "--bus",
+        metavar="SPEC",
+        required=required,
+        help="vcan0/can0 (SocketCAN), virtual:NAME, or INTERFACE:CHANNEL (pcan:PCAN_USBBUS1, kvaser:0, "
+        "slcan:/dev/ttyACM0 ...); default: python-can's can.rc / CAN_INTERFACE + CAN_CHANNEL" + help_suffix,
+    )
+    g.add_argument("--bitrate", type=int, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
+    g.add_argument("--fd", action="store_true", help="open the bus for CAN FD")
+    g.add_argument("--data-bitrate", type=int, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
+
+
+def bus_settings(args: argparse.Namespace) -> BusSettings:
+    """The bus the parsed bus flags name."""
+    return BusSettings(args.bus, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate)
+
+
+def add_tx_safety_arguments(parser: argparse.ArgumentParser, *, allow_tx_help: str | None = None,
+                            listen_only_help: str | None = None, listen_before_tx_help: str | None = None) -> None:
+    """``--allow-tx``, ``--listen-only`` and ``--listen-before-tx S`` (read with :func:`tx_safety`);
+    ``bench run`` words them for its nodes."""
+    g = parser.add_argument_group("transmit safety")
+    m = g.add_mutually_exclusive_group()
+    m.add_argument("--allow-tx", action="store_true",
+                   help=allow_tx_help or "allow transmitting on a real interface (anything but vcan* and virtual:)")
+    m.add_argument("--listen-only", action="store_true",
+                   help=listen_only_help or "never transmit anything (e.g. dashboard or estimator on a live car)")
+    # default None: a session file's listen_before_tx_s applies unless the flag is given
+    g.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
+                   help=listen_before_tx_help or "on a bus that is not virtual, listen this long before transmitting "
+                   "and refuse to start if an id this node sends is already there (default: the session's "
+                   f"listen_before_tx_s, else {DEFAULT_LISTEN_S:g} s; 0 = off)")
+
+
+def tx_safety(args: argparse.Namespace) -> TxSafety:
+    """The transmit-safety settings the parsed flags give."""
+    return TxSafety(listen_only=bool(args.listen_only), allow_tx=bool(args.allow_tx),
+                    listen_before_tx_s=args.listen_before_tx)
+
+
+# ---- inputs --------------------------------------------------------------------------------
+
+
+def add_lenient_argument(p: Any) -> None:
+    """``--lenient``: the readers' bad-record policy (:func:`bench.recording.reader.read_log`)."""
+    p.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
+
+
+def add_vehicle_argument(p: Any, *, help: str, required: bool = True, repeat: bool = False) -> None:
+    """``--vehicle PROFILE``: a logged vehicle's profile (YAML file or shipped name)."""
+    kw: dict[str, Any] = {"action": "append"} if repeat else {}
+    p.add_argument("--vehicle", required=required, metavar="PROFILE", help=help, **kw)
+
+
+def add_plant_argument(p: Any, *, help: str = "plant name (plants/NAME.yaml) or path", required: bool = True) -> None:
+    """``--plant PLANT``: a plant name or file."""
+    p.add_argument("--plant", required=required, metavar="PLANT", help=help)
+
+
+def add_set_argument(p: Any, *, help: str = "override a plant parameter (repeatable)", metavar: str = "KEY=VALUE") -> None:
+    """``--set KEY=VALUE`` (repeatable) into ``args.sets``."""
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar=metavar, help=help)
+
+
+def add_session_arguments(p: Any, *, session_help: str, node_help: str, node_metavar: str = "NAME") -> None:
+    """``--session FILE`` and ``--node NAME`` (which of its nodes)."""
+    p.add_argument("--session", metavar="FILE", help=session_help)
+    p.add_argument("--node", metavar=node_metavar, help=node_help)
+
+
+def add_soc_initial_argument(p: Any, *, help: str = "start SOC 0..1 (default: the log's, else the plant's)") -> None:
+    """``--soc-initial SOC``."""
+    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help=help)
+
+
+def add_aux_current_argument(p: Any, *, help: str, default: float | None = None) -> None:
+    """``--aux-current A``: the pack's auxiliary current where the log has none [A]."""
+    p.add_argument("--aux-current", type=float, default=default, metavar="A", help=help)
+
+
+# ---- numerics ------------------------------------------------------------------------------
+
+
+def add_speed_argument(p: Any, *, allow_max: bool, help: str, metavar: str | None = None) -> None:
+    """``--speed F`` (default 1): :func:`speed_factor` where ``allow_max``, else :func:`real_time_speed`."""
+    p.add_argument("--speed", type=speed_factor if allow_max else real_time_speed, default=1.0,
+                   metavar=metavar or ("F|max" if allow_max else "F"), help=help)
+
+
+def add_dt_argument(p: Any, *, default: float | None, help: str) -> None:
+    """``--dt S``: the command's fixed step [s]."""
+    p.add_argument("--dt", type=float, default=default, metavar="S", help=help)
+
+
+def add_cutoff_argument(p: Any, *, default: float, help: str) -> None:
+    """``--cutoff HZ``: the Butterworth cutoff of speed and torques [Hz].
+
+    The offline estimate (``bench forces``) filters zero-phase and the real-time one
+    (``bench estimate``) causally: different filters, so each command passes its own default.
+    """
+    p.add_argument("--cutoff", type=float, default=default, metavar="HZ", help=help)
+
+
+def add_mass_compensate_argument(p: Any, *, help: str, default: float | None = None) -> None:
+    """``--mass-compensate KG`` (thesis 5.1.2)."""
+    p.add_argument("--mass-compensate", type=float, default=default, metavar="KG", help=help)
+
+
+def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
+    """The F_ext corrections shared by ``bench estimate`` (real time) and ``bench forces`` (offline)."""
+    add_mass_compensate_argument(
+        p, help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
+    p.add_argument("--wheel-inertia", type=float, default=None, metavar="KGM2",
+                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass "
+                        "(default: the profile's inertia_kgm2.wheels, else 0 as the thesis)")
+    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
+                        "flywheel, whose J*dw/dt never reaches the wheels (default: the profile's, else 0)")
+    p.add_argument("--gearbox-inertia", type=float, default=0.0, metavar="KGM2",
+                   help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "
+                        "engaged gear (default: the profile's, else 0)")
+    p.add_argument("--no-auto-zero", action="store_true",
+                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
+    p.add_argument("--no-engine-balance", action="store_true",
+                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
+                        "from the engine torque and the engine's balance")
+    p.add_argument("--no-diesel-correction", action="store_true",
+                   help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)")
+
+
+# ---- running and output ----------------------------------------------------------------------
+
+
+def add_duration_argument(p: Any, *, help: str = "stop after S seconds") -> None:
+    """``--duration S`` (a number > 0; default: no limit)."""
+    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S", help=help)
+
+
+def add_quiet_argument(p: Any, *, help: str, short: bool = False) -> None:
+    """``--quiet`` (and ``-q`` where ``short``)."""
+    names = ("--quiet", "-q") if short else ("--quiet",)
+    p.add_argument(*names, action="store_true", help=help)
+
+
+def add_json_argument(p: Any, *, help: str, dest: str = "json_out", metavar: str = "PATH") -> None:
+    """``--json PATH`` (``-`` for stdout where the command says so)."""
+    p.add_argument("--json", dest=dest, default=None, metavar=metavar, help=help)
+
+
+def add_stats_json_argument(p: Any, *, help: str = "write the exit summary as JSON") -> None:
+    """``--stats-json PATH``: a node's exit summary."""
+    p.add_argument("--stats-json", default=None, metavar="PATH", help=help)
+
+
+def add_id_filter_arguments(p: Any, *, exclude_help: str = "never these ids") -> None:
+    """``--include IDS`` and ``--exclude IDS`` (:func:`bench.recording.idfilter.parse_id_list`)."""
+    p.add_argument("--include", metavar="IDS", help="only these ids (hex, lists and ranges: 0x100-0x1FF,0x3A0)")
+    p.add_argument("--exclude", metavar="IDS", help=exclude_help)
+
+
+def add_node_run_arguments(p: argparse.ArgumentParser) -> None:
+    """``--time-scale``, ``--duration``, ``--stats-json`` and ``--quiet`` of the real-time node commands."""
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="F",
+                   help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)")
+    add_duration_argument(p)
+    add_stats_json_argument(p)
+    add_quiet_argument(p, help="print nothing but errors")

@@ -1,0 +1,137 @@
+"""One node of ``bench run``'s multi-process mode, in a process of its own.
+
+The supervisor (:mod:`bench.orchestrate.run`) starts ``python -m bench.orchestrate.node KIND
+CONFIG``, where CONFIG is the node's typed job (:class:`~bench.replay.runner.ReplayJob`,
+:class:`~bench.estimator.runner.EstimateJob`, :class:`~bench.hil.runner.PlantJob`,
+:class:`~bench.recording.recorder.RecordJob`) serialised as JSON by :func:`node_argv`. The
+child calls the same stage API the ``bench`` commands call; no command-line flags are parsed
+again. SIGTERM (and SIGINT) stop the node cleanly: its summary goes to ``stats_json`` and a
+recording is closed. Errors print one line ``error: ...`` on stderr (the supervisor reports the
+last line) and exit with the error's code; a replay that could not send every frame exits 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import typing
+from typing import Any
+
+#: KIND → (module, job class) of each node the supervisor can start.
+JOBS = {
+    "replay": ("bench.replay.runner", "ReplayJob"),
+    "estimate": ("bench.estimator.runner", "EstimateJob"),
+    "plant": ("bench.hil.runner", "PlantJob"),
+    "record": ("bench.recording.recorder", "RecordJob"),
+}
+
+
+def _job_class(kind: str) -> type:
+    import importlib
+
+    if kind not in JOBS:
+        raise ValueError(f"unknown node kind {kind!r} (known: {', '.join(JOBS)})")
+    module, name = JOBS[kind]
+    cls: type = getattr(importlib.import_module(module), name)
+    return cls
+
+
+def _build(cls: Any, data: Any) -> Any:
+    """``data`` (parsed JSON) as an instance of ``cls``: nested dataclasses, lists of tuples."""
+    if dataclasses.is_dataclass(cls) and isinstance(cls, type):
+        hints = typing.get_type_hints(cls)
+        return cls(**{f.name: _build(hints[f.name], data[f.name]) for f in dataclasses.fields(cls) if f.name in data})
+    origin = typing.get_origin(cls)
+    if origin is list and isinstance(data, list):
+        (item,) = typing.get_args(cls)
+        return [_build(item, v) for v in data]
+    if origin is tuple and isinstance(data, list):
+        return tuple(data)
+    return data
+
+
+def encode(kind: str, job: Any, stats_json: str | None = None) -> str:
+    """The JSON a node process is started with."""
+    if not isinstance(job, _job_class(kind)):
+        raise TypeError(f"a {kind} node takes a {JOBS[kind][1]}, not {type(job).__name__}")
+    return json.dumps({"kind": kind, "job": dataclasses.asdict(job), "stats_json": stats_json})  # type: ignore[call-overload]
+
+
+def decode(text: str) -> tuple[str, Any, str | None]:
+    """``(kind, job, stats_json)`` from :func:`encode`'s JSON."""
+    doc = json.loads(text)
+    kind = doc["kind"]
+    return kind, _build(_job_class(kind), doc["job"]), doc.get("stats_json")
+
+
+def node_argv(kind: str, job: Any, stats_json: str | None = None) -> list[str]:
+    """The command line that runs ``job`` as a ``kind`` node in a new Python process."""
+    return [sys.executable, "-m", "bench.orchestrate.node", kind, encode(kind, job, stats_json)]
+
+
+def _write_json(path: str | None, doc: dict[str, Any]) -> None:
+    if path is None:
+        return
+    from bench.core.errors import BenchError
+
+    try:
+        with open(path, "w") as f:
+            json.dump(doc, f, indent=2)
+    except OSError as exc:
+        raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:
+    """Run one node in this process (quietly); its exit code.
+
+    :raises BenchError: as the node's stage API raises.
+    """
+    if kind == "replay":
+        from bench.replay.runner import run_replay
+
+        result = run_replay(job)
+        _write_json(stats_json, result.as_dict())
+        if result.error is not None:
+            raise result.error
+        return 1 if result.stats.frames_failed else 0
+    if kind == "estimate":
+        from bench.estimator.runner import run_estimator_node
+
+        _write_json(stats_json, run_estimator_node(job))
+        return 0
+    if kind == "plant":
+        from bench.hil.runner import run_plant_node
+
+        _write_json(stats_json, run_plant_node(job))
+        return 0
+    if kind == "record":
+        from bench.recording.recorder import run_record
+
+        run_record(job)
+        return 0
+    raise ValueError(f"unknown node kind {kind!r}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m bench.orchestrate.node KIND CONFIG``; the node's exit code."""
+    from bench.core.errors import BenchError
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print("usage: python -m bench.orchestrate.node KIND CONFIG_JSON (started by bench run)", file=sys.stderr)
+        return 2
+    try:
+        kind, job, stats_json = decode(args[1])
+        if kind != args[0]:
+            raise ValueError(f"node kind {args[0]!r} does not match its config ({kind!r})")
+        return run_node(kind, job, stats_json)
+    except BenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
