@@ -9,6 +9,7 @@ from bench.cli._common import command_parser
 from bench.cli.options import (
     add_bus_arguments,
     add_duration_argument,
+    add_loop_argument,
     add_speed_argument,
     add_tx_safety_arguments,
     add_vehicle_argument,
@@ -51,7 +52,7 @@ def add_subparser(sub) -> None:
     g.add_argument("--from-log", metavar="REC", help="play REC into an in-process virtual bus and show it "
                    "(the player obeys the pause/resume keys, as the replay node does)")
     add_speed_argument(g, allow_max=False, help="with --from-log: time scale (default 1)")
-    g.add_argument("--loop", type=int, default=1, metavar="N", help="with --from-log: passes, 0 = forever (default 1)")
+    add_loop_argument(g, help="with --from-log: passes, 0 = forever (default 1)")
     p.set_defaults(func=run)
 
 

@@ -13,6 +13,7 @@ from bench.cli.options import (
     add_estimator_arguments,
     add_json_argument,
     add_lenient_argument,
+    add_plot_argument,
     add_vehicle_argument,
 )
 
@@ -45,7 +46,7 @@ def add_subparser(sub) -> None:
     p.add_argument("--csv", default=None, metavar="PATH",
                    help="write the time series: a file for one recording, a directory (NAME.forces.csv) for several")
     p.add_argument("--csv-every", type=int, default=10, metavar="N", help="every N-th grid sample in the CSV (default 10: 0.1 s)")
-    p.add_argument("--plot", default=None, metavar="PNG", help="plot F_ext and speed over distance (needs the 'plot' extra)")
+    add_plot_argument(p, help="plot F_ext and speed over distance (needs the 'plot' extra)")
     add_json_argument(p, help="write the table as JSON ('-' for stdout)")
     add_lenient_argument(p)
     p.add_argument("--no-shift-lookahead", action="store_true",

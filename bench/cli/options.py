@@ -63,6 +63,17 @@ def nonneg_seconds(text: str) -> float:
     return v
 
 
+def loop_count(text: str) -> int:
+    """``--loop N``: passes over a recording, 0 = forever."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError("must be >= 0 (0 = forever)")
+    return v
+
+
 # ---- the bus and transmit safety -------------------------------------------------------------
 
 
@@ -158,6 +169,16 @@ def add_speed_argument(p: Any, *, allow_max: bool, help: str, metavar: str | Non
                    metavar=metavar or ("F|max" if allow_max else "F"), help=help)
 
 
+def add_loop_argument(p: Any, *, help: str) -> None:
+    """``--loop N`` (default 1; 0 = forever)."""
+    p.add_argument("--loop", type=loop_count, default=1, metavar="N", help=help)
+
+
+def add_aux_mean_argument(p: Any, *, help: str = "use the mean of the log's I_batt - I_inv instead of its samples") -> None:
+    """``--aux-mean``: the offline simulation's auxiliary current as the log's mean."""
+    p.add_argument("--aux-mean", action="store_true", help=help)
+
+
 def add_dt_argument(p: Any, *, default: float | None, help: str) -> None:
     """``--dt S``: the command's fixed step [s]."""
     p.add_argument("--dt", type=float, default=default, metavar="S", help=help)
@@ -221,6 +242,11 @@ def add_json_argument(p: Any, *, help: str, dest: str = "json_out", metavar: str
 def add_stats_json_argument(p: Any, *, help: str = "write the exit summary as JSON") -> None:
     """``--stats-json PATH``: a node's exit summary."""
     p.add_argument("--stats-json", default=None, metavar="PATH", help=help)
+
+
+def add_plot_argument(p: Any, *, help: str) -> None:
+    """``--plot PNG`` (needs the 'plot' extra)."""
+    p.add_argument("--plot", default=None, metavar="PNG", help=help)
 
 
 def add_id_filter_arguments(p: Any, *, exclude_help: str = "never these ids") -> None:

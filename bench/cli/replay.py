@@ -19,8 +19,10 @@ from bench.cli.options import (
     add_bus_arguments,
     add_id_filter_arguments,
     add_lenient_argument,
+    add_loop_argument,
     add_quiet_argument,
     add_speed_argument,
+    add_stats_json_argument,
     bus_settings,
 )
 from bench.core.errors import ParameterError
@@ -37,16 +39,6 @@ def _nonneg(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not (v >= 0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError("must be a number >= 0")
-    return v
-
-
-def _loops(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError("must be >= 0 (0 = forever)")
     return v
 
 
@@ -77,7 +69,7 @@ def add_subparser(sub) -> None:
                    "numbers it (1 = CAN 1 in BLF/ASC/TRC) or a channel name from a candump log (can0=vcan1)")
     g = p.add_argument_group("timing")
     add_speed_argument(g, allow_max=True, help="time scale (0.5, 2, 10 ...) or 'max' (as fast as the bus accepts); default 1")
-    g.add_argument("--loop", type=_loops, default=1, metavar="N", help="play N times, 0 = forever; timestamps continue across loops (default 1)")
+    add_loop_argument(g, help="play N times, 0 = forever; timestamps continue across loops (default 1)")
     g.add_argument("--start", type=_nonneg, default=0.0, metavar="S", help="start at this offset into the recording [s]")
     g.add_argument("--end", type=_nonneg, default=None, metavar="S", help="stop at this offset into the recording [s]")
     g.add_argument("--skip-gaps", type=_nonneg, default=None, metavar="S", help="cap silent gaps to S seconds")
@@ -105,7 +97,7 @@ def add_subparser(sub) -> None:
                    "for ALL or REPLAY, e.g. the space key of `bench dash --commands` on another terminal)")
     o = p.add_argument_group("output")
     add_quiet_argument(o, short=True, help="no progress bar and no summary")
-    o.add_argument("--stats-json", metavar="PATH", help="write the summary figures as JSON to PATH")
+    add_stats_json_argument(o, help="write the summary figures as JSON to PATH")
     p.set_defaults(func=run)
 
 

@@ -8,10 +8,12 @@ from pathlib import Path
 from bench.cli._common import command_parser
 from bench.cli.options import (
     add_aux_current_argument,
+    add_aux_mean_argument,
     add_dt_argument,
     add_json_argument,
     add_mass_compensate_argument,
     add_plant_argument,
+    add_plot_argument,
     add_set_argument,
     add_soc_initial_argument,
     add_vehicle_argument,
@@ -46,7 +48,7 @@ def add_subparser(sub) -> None:
     add_mass_compensate_argument(p, default=0.0,
                                  help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: f_r*g*KG)")
     add_aux_current_argument(p, help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
-    p.add_argument("--aux-mean", action="store_true", help="use the mean of the log's I_batt - I_inv instead of its samples")
+    add_aux_mean_argument(p)
     add_soc_initial_argument(p)
     p.add_argument("--cell-temp", default="auto", metavar="auto|log|log-mean|plant|C",
                    help="the plant's cell temperature: 'log' (the logged battery temperature, sample by sample), "
@@ -57,7 +59,7 @@ def add_subparser(sub) -> None:
     add_dt_argument(p, default=0.01, help="simulation step [s] (default 0.01)")
     add_json_argument(p, metavar="FILE", help="write the summary as JSON ('-' for stdout)")
     p.add_argument("--csv", dest="csv_out", default=None, metavar="FILE", help="write the time series (10 Hz) as CSV")
-    p.add_argument("--plot", default=None, metavar="PNG", help="plot SOC and energy over distance (needs the 'plot' extra)")
+    add_plot_argument(p, help="plot SOC and energy over distance (needs the 'plot' extra)")
     p.set_defaults(func=run)
 
 

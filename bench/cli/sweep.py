@@ -8,6 +8,7 @@ import sys
 from bench.cli._common import command_parser
 from bench.cli.options import (
     add_aux_current_argument,
+    add_aux_mean_argument,
     add_dt_argument,
     add_mass_compensate_argument,
     add_set_argument,
@@ -50,8 +51,7 @@ def add_subparser(sub) -> None:
                         "cartesian product), e.g. motor.torque_scale=0.8,1.0,1.2")
     add_mass_compensate_argument(p, help="as bench simulate: add the rolling resistance of KG more mass to F_ext (thesis 5.1.2)")
     add_aux_current_argument(p, help="as bench simulate: auxiliary current from the pack [A] for logs without one (diesel)")
-    p.add_argument("--aux-mean", action="store_true",
-                   help="as bench simulate: use the mean of the log's I_batt - I_inv instead of its samples")
+    add_aux_mean_argument(p, help="as bench simulate: use the mean of the log's I_batt - I_inv instead of its samples")
     add_soc_initial_argument(p, help="as bench simulate: start SOC 0..1 (default: the log's, else the plant's)")
     add_dt_argument(p, default=None, help="as bench simulate: simulation step [s] (default 0.01)")
     p.add_argument("--out", required=True, metavar="TABLE",
