@@ -51,13 +51,13 @@ or an external ECU owns on that bus. On a ``listen_only`` bus every allow-list i
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import pathlib
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 from bench.bus.spec import BusSpec
+from bench.bus.txsafety import TxSafety
 from bench.codec.protected import ProtectedDatabase
 from bench.core.errors import SessionError
 from bench.core.resources import data_dir
@@ -150,19 +150,13 @@ class TxPolicy:
     allow_tx: bool
     listen_before_tx_s: float
 
-    def as_args(self, cli: argparse.Namespace | None = None) -> argparse.Namespace:
-        """Flags for :func:`~bench.bus.txsafety.make_tx_guard`: the session's, tightened or
-        allowed further by the command line (``--listen-only`` always wins; ``--allow-tx`` adds).
-
-        :param cli: the command's parsed arguments; a command without a transmit-safety flag
-            (:func:`bench.bus.txsafety.add_tx_safety_arguments`) leaves the session's value,
-            as :func:`~bench.bus.txsafety.make_tx_guard` reads them.
-        """
-        flags = vars(cli) if cli is not None else {}
-        lo = self.listen_only or bool(flags.get("listen_only", False))
-        at = self.allow_tx or bool(flags.get("allow_tx", False))
-        s = flags.get("listen_before_tx")
-        return argparse.Namespace(listen_only=lo, allow_tx=at, listen_before_tx=self.listen_before_tx_s if s is None else s)
+    def safety(self, cli: TxSafety | None = None) -> TxSafety:
+        """Settings for :func:`~bench.bus.txsafety.make_tx_guard`: the session's, tightened or
+        allowed further by the command line (``--listen-only`` always wins; ``--allow-tx`` adds)."""
+        cli = cli or TxSafety()
+        s = cli.listen_before_tx_s
+        return TxSafety(listen_only=self.listen_only or cli.listen_only, allow_tx=self.allow_tx or cli.allow_tx,
+                        listen_before_tx_s=self.listen_before_tx_s if s is None else s)
 
 
 @dataclasses.dataclass
