@@ -57,7 +57,7 @@ def add_subparser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.ecu.runner import EcuJob, run_emulator
+    from bench.hil.ecu_runner import EcuJob, run_emulator
 
     faults = []
     if args.fault:

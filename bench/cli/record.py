@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     rec = run_record(job, on_start=started)
     if not args.quiet:
-        span = (rec.last_ts - rec.first_ts) if rec.first_ts is not None else 0.0
+        span = (rec.last_ts - rec.first_ts) if rec.first_ts is not None and rec.last_ts is not None else 0.0
         print(f"recorded {rec.recorded:,} frames ({rec.filtered:,} filtered out) spanning {span:.3f} s to {args.out}", file=sys.stderr)
         for e in rec.bus_errors:
             print(f"warning: bus error while recording: {e}", file=sys.stderr)

@@ -26,11 +26,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import can
 import numpy as np
 
 from bench.core.errors import ProfileError
+
+if TYPE_CHECKING:
+    from cantools.database.can import Database
 
 __all__ = ["FieldSpec", "FrameDecoder", "DecodeStats", "SignalSeries", "decode_log"]
 
@@ -98,7 +102,7 @@ class DecodeStats:
         }
 
 
-def _refs_of(profile_or_refs) -> tuple[object, Mapping[str, object]]:
+def _refs_of(profile_or_refs: Any) -> tuple[Database, Mapping[str, Any]]:
     if hasattr(profile_or_refs, "signals") and hasattr(profile_or_refs, "db"):
         return profile_or_refs.db, profile_or_refs.signals
     raise TypeError("FrameDecoder needs a VehicleProfile (with .db and .signals)")
@@ -119,7 +123,7 @@ class FrameDecoder:
         self.stats = DecodeStats()
         self.fields: dict[int, list[FieldSpec]] = {}
         self.fallback: dict[int, list[tuple[str, str, float, float]]] = {}
-        self._messages: dict[int, object] = {}
+        self._messages: dict[int, Any] = {}  # cantools Messages (their decode() is typed for container frames too)
         self._fast: dict[int, Callable[[bytes], list[tuple[str, float]]]] = {}
         for role in wanted:
             ref = refs[role]
@@ -272,9 +276,9 @@ def decode_log(frames: Iterable[can.Message], decoder: FrameDecoder) -> dict[str
         for role, name, lo, hi in decoder.fallback.get(fid, ()):
             vals = np.full(len(ts), np.nan)
             message = decoder._messages[fid]
-            for i, data in enumerate(d_by_id[fid]):
+            for i, payload in enumerate(d_by_id[fid]):
                 try:
-                    x = message.decode(data, decode_choices=False, scaling=True, allow_truncated=True).get(name)
+                    x = message.decode(payload, decode_choices=False, scaling=True, allow_truncated=True).get(name)
                 except Exception:
                     x = None
                 if x is not None:

@@ -75,7 +75,8 @@ def run_estimator_node(job: EstimateJob, stop: threading.Event | None = None, *,
         opened or may not be sent on.
     """
     from bench.codec.profile import load_profile
-    from bench.estimator.realtime import EstimatorNode, RealtimeEstimator
+    from bench.codec.frames import BenchCodec
+    from bench.estimator.realtime import NODE_MESSAGES, EstimatorNode, RealtimeEstimator
 
     if job.order < 1 or job.order > 8:
         raise ParameterError(f"--order must be 1..8 (got {job.order})")
@@ -92,8 +93,9 @@ def run_estimator_node(job: EstimateJob, stop: threading.Event | None = None, *,
     spec = parse_bus_spec(job.bus.spec)
     stop = stop or threading.Event()
     with job.bus.open() as bus:
-        node = EstimatorNode(est, None, clock, sync=job.sync)
-        node.tx = make_tx_guard(bus, spec, node.ids(), job.tx, name="estimate")
+        codec = BenchCodec()
+        tx = make_tx_guard(bus, spec, [codec.frame_id(n) for n in NODE_MESSAGES], job.tx, name="estimate")
+        node = EstimatorNode(est, tx, clock, codec=codec, sync=job.sync)
         if on_start is not None:
             on_start(f"estimate: {profile.name} on {spec}, {job.rate_hz:g} Hz, cutoff {job.cutoff_hz:g} Hz, "
                      f"output delay {est.delay_s * 1e3:.0f} ms, stale after {job.stale_factor:g} cycles, sync {job.sync}")

@@ -58,18 +58,7 @@ def _session_node(job: PlantJob) -> tuple[Any, Any, PlantJob]:
 
     assert job.session is not None
     s = load_session(job.session)
-    plants = [n for n in s.nodes.values() if n.kind == "plant"]
-    if job.node is None:
-        if len(plants) != 1:
-            names = ", ".join(n.name for n in plants) or "none"
-            raise SessionError(f"{job.session}: name the plant node with --node (plant nodes: {names})")
-        node = plants[0]
-    else:
-        found = s.nodes.get(job.node)
-        if found is None or found.kind != "plant":
-            names = ", ".join(n.name for n in plants) or "none"
-            raise SessionError(f"{job.session}: no plant node {job.node!r} (plant nodes: {names})")
-        node = found
+    node = s.pick_node("plant", job.node, "plant")
     if job.plant is None and node.plant_path is not None:
         job = dataclasses.replace(job, plant=str(node.plant_path))
     bus = s.buses[node.bus]

@@ -223,6 +223,23 @@ class Session:
         except OSError as e:
             raise SessionError(f"{self.path}: key event_log: cannot open {self.event_log} ({e.strerror})") from None
 
+    def pick_node(self, kind: str, name: str | None, what: str) -> NodeConfig:
+        """The node ``name`` of ``kind`` (``"plant"``, ``"ecu"`` ...), or the only one of that kind
+        when ``name`` is None; ``what`` names the kind in messages ("plant", "emulator").
+
+        :raises SessionError: no such node, or several without ``name`` (naming those there are).
+        """
+        of_kind = [n for n in self.nodes.values() if n.kind == kind]
+        names = ", ".join(n.name for n in of_kind) or "none"
+        if name is None:
+            if len(of_kind) != 1:
+                raise SessionError(f"{self.path}: name the {what} node with --node ({what} nodes: {names})")
+            return of_kind[0]
+        found = self.nodes.get(name)
+        if found is None or found.kind != kind:
+            raise SessionError(f"{self.path}: no {what} node {name!r} ({what} nodes: {names})")
+        return found
+
     def emulator_faults(self, node: str) -> list[FaultSpec]:
         """The faults emulator node ``node`` injects."""
         return list(self.nodes[node].faults)

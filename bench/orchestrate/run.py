@@ -161,7 +161,7 @@ class RealtimeResults:
         out["soc_initial"] = self.soc_first if self.soc_first is not None else nan
         out["soc_final_sim"] = self.soc_last if self.soc_last is not None else nan
         out["dsoc_sim_pct"] = 100.0 * (out["soc_initial"] - out["soc_final_sim"])
-        if self.soc_log_first is not None:
+        if self.soc_log_first is not None and self.soc_log_last is not None:
             d_log = 100.0 * (self.soc_log_first - self.soc_log_last)
             out["dsoc_log_pct"] = d_log
             out["dsoc_rel_err_pct"] = 100.0 * (d_log - out["dsoc_sim_pct"]) / d_log if d_log else nan
@@ -682,7 +682,11 @@ class Run:
         sup.start()
         dash_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
         try:
-            watcher = threading.Thread(target=lambda: (sup.join(), self.stop.set()), daemon=True)
+            def end_with_the_run() -> None:
+                sup.join()
+                self.stop.set()
+
+            watcher = threading.Thread(target=end_with_the_run, daemon=True)
             watcher.start()  # the run ending (replay done, a node died) closes the dashboard too
             # operator keys transmit BENCH_CMD: on a real interface only with --allow-tx
             run_dashboard(dash_bus, profile=self.profile, bitrate=cfg.bitrate or 500_000, stop_event=self.stop,

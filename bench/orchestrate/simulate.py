@@ -237,7 +237,7 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple:
         raise ParameterError(f"cell_temp must be 'auto', 'log', 'log-mean', 'plant' or a number in °C (got {mode!r})")
     if mode == "plant" or (mode == "auto" and "battery.cell_temp_c" in overrides):
         return None, "plant override" if "battery.cell_temp_c" in overrides else "plant"
-    t = logged_cell_temp_c(trace)
+    t = logged_cell_temp_c(trace.batt_temp_logged_c)
     if t is None:
         if mode in ("log", "log-mean"):
             src = ",".join(trace.source or ["the log"])

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import yaml
@@ -41,8 +41,19 @@ from bench.core.errors import ParameterError, RecordingError
 from bench.plant.params import SCHEMA, PlantParams, read_yaml
 from bench.plant.tables import FloatArray
 
-if TYPE_CHECKING:
-    from bench.estimator.offline import ForceTrace
+
+
+class BatteryLog(Protocol):
+    """What :func:`fit_trace` reads of a decoded drive (a :class:`bench.estimator.offline.ForceTrace`
+    has it): time [s] and the logged pack voltage [V], current [A, + discharging], cell
+    temperature [°C] and SOC [0..1], None where the log has no such signal."""
+
+    source: list[str]
+    t_s: FloatArray
+    batt_v_logged: FloatArray | None
+    batt_i_logged: FloatArray | None
+    batt_temp_logged_c: FloatArray | None
+    soc_logged: FloatArray | None
 
 FORMAT = "xev-bench-battery-fit/1"
 #: the plant overrides a fit file sets
@@ -179,8 +190,8 @@ def fit_arrays(t_s: ArrayLike, v_v: ArrayLike, i_a: ArrayLike, temp_c: ArrayLike
                       ocv_slope_err_v=slope, rms_v=res, rms_r_only_v=res0, n_samples=int(ok.sum()))
 
 
-def fit_trace(trace: ForceTrace, plant: PlantParams, *, source: str | None = None) -> BatteryFit:
-    """:func:`fit_arrays` on a :class:`bench.estimator.offline.ForceTrace` of an electric log.
+def fit_trace(trace: BatteryLog, plant: PlantParams, *, source: str | None = None) -> BatteryFit:
+    """:func:`fit_arrays` on a decoded electric drive (:class:`BatteryLog`, e.g. a ForceTrace).
 
     :raises ParameterError: the log lacks battery voltage, current, temperature or SOC.
     """

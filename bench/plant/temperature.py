@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bench.plant.tables import FloatArray
-
-if TYPE_CHECKING:
-    from bench.estimator.offline import ForceTrace
-
 
 #: a logged cell temperature outside this open range [°C] is no reading: a BMS sends its raw 0
 #: (−40 °C in the C30's DBC) or its maximum before it has measured, and NaN when a frame was bad
@@ -43,11 +37,11 @@ def held_cell_temp_c(series: ArrayLike) -> tuple[FloatArray | None, int]:
     return held, bad
 
 
-def logged_cell_temp_c(trace: ForceTrace) -> float | None:
-    """The drive's mean logged battery (cell) temperature [°C] over its valid readings (see
-    :data:`CELL_TEMP_VALID_C`), or None if the log has none."""
-    if trace.batt_temp_logged_c is None:
+def logged_cell_temp_c(series: ArrayLike | None) -> float | None:
+    """The mean of a logged battery (cell) temperature series [°C] over its valid readings (see
+    :data:`CELL_TEMP_VALID_C`), or None if there is no series or no valid reading."""
+    if series is None:
         return None
-    t = np.asarray(trace.batt_temp_logged_c, dtype=float)
+    t = np.asarray(series, dtype=float)
     t = t[_valid_cell_temp(t)]
     return float(t.mean()) if t.size else None

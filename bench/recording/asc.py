@@ -15,7 +15,7 @@ import can
 from can.io.asc import ASC_MESSAGE_REGEX, ASC_TRIGGER_REGEX, ASCReader
 from can.util import dlc2len
 
-from bench.recording.reader import ReadStats, _check_frame, _emit_bad, _open
+from bench.recording.reader import ReadStats, _emit_bad, _frame_ok, _open
 
 _ASC_DATE = re.compile(r"date\s+\w+\s+(?P<datetime_string>.+)", re.IGNORECASE)
 _ASC_BASE = re.compile(r"base\s+(?P<base>hex|dec)(?:\s+timestamps\s+(?P<timestamp_format>absolute|relative))?", re.IGNORECASE)
@@ -83,11 +83,8 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             if len(msg.data) != want:
                 _emit_bad(st, lenient, p, where, f"frame says {want} data bytes but has {len(msg.data)}: {line[:60]!r}")
                 continue
-            problem = _check_frame(msg)
-            if problem:
-                _emit_bad(st, lenient, p, where, problem)
-                continue
-            yield msg, lineno
+            if _frame_ok(msg, st, lenient, p, where):
+                yield msg, lineno
     finally:
         f.close()
 

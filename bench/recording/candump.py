@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import can
 
-from bench.recording.reader import ReadStats, _check_frame, _emit_bad, _open
+from bench.recording.reader import ReadStats, _emit_bad, _frame_ok, _open
 
 _CAN_ERR_FLAG = 0x20000000
 _CAN_ERR_BUSERROR = 0x00000080
@@ -70,11 +70,8 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             except ValueError as exc:
                 _emit_bad(st, lenient, p, where, f"bad candump line ({exc}): {temp[:60]!r}")
                 continue
-            problem = _check_frame(msg)
-            if problem:
-                _emit_bad(st, lenient, p, where, problem)
-                continue
-            yield msg, lineno
+            if _frame_ok(msg, st, lenient, p, where):
+                yield msg, lineno
     finally:
         f.close()
 

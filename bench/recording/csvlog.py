@@ -8,7 +8,7 @@ from collections.abc import Iterator
 
 import can
 
-from bench.recording.reader import ReadStats, _Bad, _check_frame, _emit_bad, _open
+from bench.recording.reader import ReadStats, _Bad, _emit_bad, _frame_ok, _open
 
 
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
@@ -31,11 +31,8 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             except (ValueError, TypeError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}")
                 continue
-            problem = _check_frame(msg)
-            if problem:
-                _emit_bad(st, lenient, p, where, problem)
-                continue
-            yield msg, lineno
+            if _frame_ok(msg, st, lenient, p, where):
+                yield msg, lineno
     finally:
         f.close()
 

@@ -8,7 +8,7 @@ just stops at a truncated end), so the text formats are parsed line by line and
 BLF's container layer is checked, with python-can's parsers underneath, each format
 in its own module (:mod:`bench.recording.blf`, ``asc``, ``candump``, ``csvlog``,
 ``trc``, ``mf4``, ``sqlite``; imported on first use). This module holds the policy
-the format modules raise into (``_Bad``, ``_emit_bad``, ``_check_frame``) and applies it.
+the format modules raise into (``_Bad``, ``_emit_bad``, ``_check_frame``/``_frame_ok``) and applies it.
 
 The policy, the same for all formats:
 
@@ -232,6 +232,15 @@ def _check_frame(msg: can.Message) -> str | None:
     return None
 
 
+def _frame_ok(msg: can.Message, st: ReadStats, lenient: bool, p: pathlib.Path, where: str) -> bool:
+    """:func:`_check_frame`, with a problem raised (strict) or counted (lenient): True to yield ``msg``."""
+    problem = _check_frame(msg)
+    if problem:
+        _emit_bad(st, lenient, p, where, problem)
+        return False
+    return True
+
+
 def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     """Frames of a python-can reader made by ``reader_factory()`` (MF4, SQLite), each checked."""
     try:
@@ -251,11 +260,8 @@ def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bo
             except Exception as exc:
                 raise _Bad(f": frame {frames + 1}", f"unreadable record: {str(exc) or type(exc).__name__}", fatal=True) from None
             frames += 1
-            problem = _check_frame(msg)
-            if problem:
-                _emit_bad(st, lenient, p, f": frame {frames}", problem)
-                continue
-            yield msg, frames
+            if _frame_ok(msg, st, lenient, p, f": frame {frames}"):
+                yield msg, frames
     finally:
         try:
             reader.stop()

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import can
 from can.io.trc import TRCReader
 
-from bench.recording.reader import ReadStats, _Bad, _check_frame, _emit_bad, _open
+from bench.recording.reader import ReadStats, _Bad, _emit_bad, _frame_ok, _open
 
 
 class _LineCounter:
@@ -67,11 +67,8 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 continue
             if isinstance(msg.channel, int):
                 msg.channel -= 1  # TRC numbers buses from 1; python-can's BLF/ASC readers from 0
-            problem = _check_frame(msg)
-            if problem:
-                _emit_bad(st, lenient, p, where, problem)
-                continue
-            yield msg, lineno
+            if _frame_ok(msg, st, lenient, p, where):
+                yield msg, lineno
     finally:
         f.close()
 

@@ -36,7 +36,7 @@ import itertools
 import math
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from typing import Any
+from typing import Any, Protocol
 
 import can
 
@@ -48,6 +48,14 @@ from bench.recording.idfilter import IdSelector
 WAIT_SLICE_S = 0.05
 #: How many send errors :attr:`ReplayStats.errors` keeps (counts are exact).
 MAX_ERRORS_KEPT = 10
+
+
+class FrameSink(Protocol):
+    """What the replay sends to: a python-can bus, or a bus-like wrapper (the in-process hub,
+    a transmit guard) with python-can's ``send``."""
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None: ...
+
 
 Source = Callable[[], Iterable[can.Message]]
 
@@ -163,7 +171,7 @@ class Replayer:
     def __init__(
         self,
         sources: Source | Iterable[Source],
-        buses: can.BusABC | Mapping[Any, can.BusABC],
+        buses: FrameSink | Mapping[Any, FrameSink],
         clock: Clock,
         options: ReplayOptions | None = None,
         *,
@@ -174,8 +182,8 @@ class Replayer:
             raise ValueError("nothing to replay: no sources")
         self.buses = buses
         # one bus (or a bus-like wrapper) for every frame, else the channel → bus mapping
-        self._single: can.BusABC | None = buses if hasattr(buses, "send") else None  # type: ignore[assignment]
-        self._routes: Mapping[Any, can.BusABC] = {} if self._single is not None else buses  # type: ignore[assignment]
+        self._single: FrameSink | None = buses if hasattr(buses, "send") else None
+        self._routes: Mapping[Any, FrameSink] = {} if self._single is not None else buses  # type: ignore[assignment]
         self.clock = clock
         self.options = options or ReplayOptions()
         self.on_progress = on_progress
@@ -193,12 +201,12 @@ class Replayer:
 
     # -- sending -------------------------------------------------------------------
 
-    def _bus_for(self, msg: can.Message) -> can.BusABC | None:
+    def _bus_for(self, msg: can.Message) -> FrameSink | None:
         if self._single is not None:
             return self._single
         return self._routes.get(msg.channel)
 
-    def _send(self, bus: can.BusABC, msg: can.Message, stop: threading.Event) -> bool:
+    def _send(self, bus: FrameSink, msg: can.Message, stop: threading.Event) -> bool:
         try:
             bus.send(msg)
             self._consecutive_failures = 0
@@ -206,7 +214,7 @@ class Replayer:
         except Exception as exc:  # noqa: BLE001 -- every interface raises its own type
             return self._retry(bus, msg, stop, exc)
 
-    def _retry(self, bus: can.BusABC, msg: can.Message, stop: threading.Event, first: BaseException) -> bool:
+    def _retry(self, bus: FrameSink, msg: can.Message, stop: threading.Event, first: BaseException) -> bool:
         """The bus refused ``msg`` with ``first``: retry with back-off; False if it never went out."""
         if not _retryable(first):
             raise first

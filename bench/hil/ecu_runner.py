@@ -60,18 +60,7 @@ def _from_session(job: EcuJob) -> tuple[ProtectedDatabase, list[FaultSpec], EcuJ
 
     assert job.session is not None
     s = load_session(job.session)
-    emus = [n for n in s.nodes.values() if n.kind == "ecu"]
-    if job.node is None:
-        if len(emus) != 1:
-            names = ", ".join(n.name for n in emus) or "none"
-            raise SessionError(f"{job.session}: name the emulator node with --node (emulator nodes: {names})")
-        node = emus[0]
-    else:
-        found = s.nodes.get(job.node)
-        if found is None or found.kind != "ecu":
-            names = ", ".join(n.name for n in emus) or "none"
-            raise SessionError(f"{job.session}: no emulator node {job.node!r} (emulator nodes: {names})")
-        node = found
+    node = s.pick_node("ecu", job.node, "emulator")
     kind = node.emulate
     if job.kind is not None and job.kind != kind:
         raise SessionError(f"{job.session}: node {node.name} emulates kind {kind}, not {job.kind}")
