@@ -42,7 +42,8 @@ import shlex
 import subprocess
 import sys
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 SCHEMA = 1
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -86,6 +87,13 @@ def machine_info() -> dict:
         "cpu_count": os.cpu_count(),
         "cpu_model": cpu_model(),
     }
+
+
+def machine_line() -> str:
+    """One line for a benchmark's table: architecture, CPU count and model, Python version."""
+    m = machine_info()
+    model = f" ({m['cpu_model']})" if m["cpu_model"] else ""
+    return f"{m['machine']}, {m['cpu_count']} CPUs{model}, Python {m['python']}"
 
 
 def _git(root: pathlib.Path, *args: str) -> str | None:

@@ -29,9 +29,10 @@ from rich.console import Console
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from bench.dashboard import DashboardModel, render  # noqa: E402
-from bench.codec.profile import load_profile  # noqa: E402
 from test_dash import synthetic_drive  # noqa: E402  (the tests' synthetic session)
+
+from bench.codec.profile import load_profile  # noqa: E402
+from bench.dashboard import DashboardModel, render  # noqa: E402
 
 
 def _feed_us(frames, profile) -> float:

@@ -48,16 +48,16 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.estimator.realtime import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
 import dataclasses  # noqa: E402
 
+from bench.codec.profile import load_profile  # noqa: E402
 from bench.estimator.calibration import engine_gain_from_logs  # noqa: E402
 from bench.estimator.drivestats import drive_stats, series_1s  # noqa: E402
 from bench.estimator.fext import DriveInertia  # noqa: E402
 from bench.estimator.offline import forces_from_log  # noqa: E402
-from bench.recording.reader import read_log  # noqa: E402
-from bench.codec.profile import load_profile  # noqa: E402
+from bench.estimator.realtime import EstimatorNode, RealtimeEstimator, run_on_frames  # noqa: E402
 from bench.estimator.rls import run_on_trace  # noqa: E402
+from bench.recording.reader import read_log  # noqa: E402
 
 #: Rotating inertias of the logged cars [kg m^2]: the profiles' ``inertia_kgm2`` (dbc/c30_*.yaml, with
 #: their sources), which ``forces_from_log`` and ``RealtimeEstimator`` take by default. They are also
@@ -195,9 +195,9 @@ def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
     """p50/p99/max latency [µs] from the newest needed input frame to the BENCH_FEXT frame."""
     import can
 
-    from bench.core.clock import MonotonicClock
-    from bench.codec.frames import BenchCodec
     from bench.bus.node import TxGuard
+    from bench.codec.frames import BenchCodec
+    from bench.core.clock import MonotonicClock
 
     prof = load_profile(ROOT / "dbc" / "c30_electric.yaml")
     est = RealtimeEstimator(prof, inertia=INERTIA["electric"])
@@ -316,7 +316,10 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="skip the thesis-method comparison runs")
     ap.add_argument("--ablation", action="store_true", help="also run each 2026-12-15 correction switched off")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/forces_accuracy.json
+    from _results import (  # benchmarks/_results.py: also writes benchmarks/results/forces_accuracy.json
+        Results,
+        machine_line,
+    )
     result_file = Results("forces_accuracy", ap)
     args = ap.parse_args()
     d = pathlib.Path(args.dir)
@@ -338,7 +341,7 @@ def main() -> int:
     if lat:
         doc["latency_us_p99"] = lat["frame"]["p99"]
         doc["latency"] = lat
-    doc["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
+    doc["machine"] = machine_line()
     result_file.save(doc, args)
     if args.json:
         print(json.dumps(doc, indent=1))
@@ -373,9 +376,9 @@ def main() -> int:
                                                f"({row['compensated_vs_electric_pct']:+.1f} %)")
                 print(f"  {dname:3} F_ext mean {row['f_ext_mean_n']:7.1f} N (truth {row['truth_n']:7.1f}){extra}")
     if lat:
-        for sync, l in lat.items():
-            print(f"\nlatency input frame -> BENCH_FEXT ({sync} sync, {l['frames']} frames): p50 {l['p50']:.0f} us, "
-                  f"p99 {l['p99']:.0f} us, max {l['max']:.0f} us; node step compute p99 {l['node_compute_us_p99']:.0f} us")
+        for sync, lt in lat.items():
+            print(f"\nlatency input frame -> BENCH_FEXT ({sync} sync, {lt['frames']} frames): p50 {lt['p50']:.0f} us, "
+                  f"p99 {lt['p99']:.0f} us, max {lt['max']:.0f} us; node step compute p99 {lt['node_compute_us_p99']:.0f} us")
     if "decode" in doc:
         dd = doc["decode"]
         print(f"\ndecode per frame (CPU): compiled {dd['fast_decode_us']:.1f} us, cantools {dd['cantools_decode_us']:.1f} us; "

@@ -46,20 +46,20 @@ import can
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench.bus.node import PeriodicRunner, RxQueue, TxGuard, TxRefused  # noqa: E402
 from bench.bus.spec import open_bus  # noqa: E402
+from bench.bus.txsafety import TxSafety, make_tx_guard  # noqa: E402
+from bench.codec.protected import ProtectedDatabase  # noqa: E402
 from bench.core.clock import MonotonicClock  # noqa: E402
 from bench.ecu.bms import BmsEmulator  # noqa: E402
-from bench.codec.protected import ProtectedDatabase  # noqa: E402
 from bench.ecu.faults import KINDS, FaultSpec  # noqa: E402
 from bench.ecu.inverter import InverterEmulator  # noqa: E402
 from bench.hil.adapters import ExternalBms, ExternalInverter, HilNode  # noqa: E402
-from bench.bus.node import PeriodicRunner, RxQueue, TxGuard, TxRefused  # noqa: E402
-from bench.plant.model import Plant  # noqa: E402
-from bench.plant.params import load_plant  # noqa: E402
 from bench.hil.hil_plant import HilPlant  # noqa: E402
 from bench.hil.session import DEFAULT_DBC  # noqa: E402
 from bench.hil.supervise import RUN, SAFE, EventLog  # noqa: E402
-from bench.bus.txsafety import TxSafety, make_tx_guard  # noqa: E402
+from bench.plant.model import Plant  # noqa: E402
+from bench.plant.params import load_plant  # noqa: E402
 
 STEP_S = 0.01
 V_REF_MPS, F_EXT_N = 15.0, 300.0  # a steady 54 km/h cruise against 300 N
@@ -219,14 +219,18 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
 
 def measured(ecu: str, kind: str, dbs: dict, params, *, attempts: int, **kw) -> dict:
     """:func:`trial` until one has no false alarm before the onset (at most ``attempts``)."""
-    spurious, events = 0, []
-    for i in range(attempts):
+    spurious, events, tried = 0, [], 0
+    while True:
         r = trial(ecu, kind, dbs, params, **kw)
-        if not r["spurious_faults"]:
+        tried += 1
+        if not r["spurious_faults"] or tried >= attempts:
             break
         spurious += r["spurious_faults"]
         events += r["false_alarm_events"]
-    r["attempts"] = i + 1
+    if r["spurious_faults"]:  # the last attempt had false alarms too
+        spurious += r["spurious_faults"]
+        events += r["false_alarm_events"]
+    r["attempts"] = tried
     r["spurious_faults"] = spurious  # over every attempt (the last one included when all had some)
     r["false_alarm_events"] = events
     return r
@@ -242,7 +246,7 @@ def main() -> int:
     ap.add_argument("--recover", type=float, default=0.5, metavar="S", help="healthy time to leave SAFE (default 0.5)")
     ap.add_argument("--attempts", type=int, default=3, metavar="N",
                     help="repeat a trial that had a false alarm before the onset, up to N times (default 3)")
-    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/hil_faults.json
+    from _results import Results, machine_line  # benchmarks/_results.py: also writes benchmarks/results/hil_faults.json
     result_file = Results("hil_faults", ap)
     args = ap.parse_args()
     kinds = [k for k in args.kinds.split(",") if k]
@@ -277,7 +281,7 @@ def main() -> int:
     out = dict(res)
     out["frames_outside_allowlist"] = total_outside
     out["false_alarms"] = sum(r["spurious_faults"] for _k, _e, r in rows)
-    out["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
+    out["machine"] = machine_line()
     out["settings"] = {"step_ms": STEP_S * 1e3, "fault_at_s": args.fault_at, "fault_for_s": args.fault_for, "recover_s": args.recover}
     result_file.save(out, args)
     if args.json:

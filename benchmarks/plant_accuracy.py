@@ -46,11 +46,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.codec.profile import load_profile  # noqa: E402
 from bench.estimator.offline import forces_from_log  # noqa: E402
+from bench.orchestrate.simulate import simulate_recording  # noqa: E402
 from bench.plant.battery_fit import fit_trace  # noqa: E402
 from bench.plant.params import load_plant  # noqa: E402
-from bench.codec.profile import load_profile  # noqa: E402
-from bench.orchestrate.simulate import simulate_recording  # noqa: E402
 
 ELECTRIC = ("N", "S")
 DIESEL = ("N1", "N2", "S1", "S2")
@@ -65,7 +65,10 @@ def main() -> int:
     ap.add_argument("--dir", default=str(ROOT / "recordings"), help="folder with the six drives (default recordings/)")
     ap.add_argument("--plant", default="c30_electric", help="plant (default c30_electric)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/plant_accuracy.json
+    from _results import (  # benchmarks/_results.py: also writes benchmarks/results/plant_accuracy.json
+        Results,
+        machine_line,
+    )
     result_file = Results("plant_accuracy", ap)
     a = ap.parse_args()
     d = Path(a.dir)
@@ -170,7 +173,7 @@ def main() -> int:
     if a.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"plant accuracy: {plant.name} on {d} (shared 2-core x86_64 VM)")
+    print(f"plant accuracy: {plant.name} on {d} ({machine_line()})")
     print("electric drives vs their truth (targets: energy within 2 %, dSOC within 3 %); "
           "logged cell temperature + pack fitted on the other drive")
     print(f"  {'drive':5} {'E sim':>7} {'E true':>7} {'err %':>6} {'dSOC sim':>8} {'true':>6} {'err %':>6} {'BMS log':>7} "

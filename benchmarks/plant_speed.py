@@ -166,11 +166,11 @@ def bench_fastsim(repeats: int) -> dict:
 def bench_rt(seconds: float) -> dict:
     import can
 
-    from bench.core.clock import MonotonicClock
-    from bench.codec.frames import BenchCodec
     from bench.bus.node import TxGuard
-    from bench.hil.plant_node import PlantNode
+    from bench.codec.frames import BenchCodec
+    from bench.core.clock import MonotonicClock
     from bench.core.stats import Histogram
+    from bench.hil.plant_node import PlantNode
 
     ch = f"plant_speed_{time.monotonic_ns()}"
     bus = can.Bus(interface="virtual", channel=ch)
@@ -232,7 +232,10 @@ def main() -> int:
     ap.add_argument("--batch-sizes", default="1000,5000,10000",
                     help="comma-separated batch sizes for the numpy scaling table ('' to skip; default 1000,5000,10000)")
     ap.add_argument("--rt-seconds", type=float, default=20.0, help="real-time node run [s] (default 20)")
-    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/plant_speed.json
+    from _results import (  # benchmarks/_results.py: also writes benchmarks/results/plant_speed.json
+        Results,
+        machine_line,
+    )
     result_file = Results("plant_speed", ap)
     a = ap.parse_args()
     if a.quick:
@@ -264,7 +267,7 @@ def main() -> int:
             out["batch_vehicle_s_per_cpu_s"] = bn["vehicle_s_per_cpu_s"]
     out.update(bench_fastsim(3 if a.quick else 10))
     out.update(bench_rt(a.rt_seconds))
-    out["machine"] = "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]
+    out["machine"] = machine_line()
     if out.get("fastsim_vehicle_s_per_cpu_s"):
         out["batch_numpy_over_fastsim"] = out["batch_numpy_vehicle_s_per_cpu_s"] / out["fastsim_vehicle_s_per_cpu_s"]
     out["load_average"] = list(os.getloadavg())

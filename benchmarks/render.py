@@ -23,7 +23,8 @@ import difflib
 import math
 import pathlib
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from _results import RESULTS_DIR, ROOT, read_result
 
@@ -357,8 +358,8 @@ def _forces_accuracy(r: dict) -> list[str]:
     if lat:
         out.append(table(["latency, input frame → `BENCH_FEXT`", "frames", "p50 [µs]", "p99 [µs]", "max [µs]",
                           "node step compute p99 [µs]"], [
-            [f"`{sync}` sync", num(l.get("frames"), 0), num(l.get("p50"), 0), num(l.get("p99"), 0),
-             num(l.get("max"), 0), num(l.get("node_compute_us_p99"), 0)] for sync, l in lat.items()]))
+            [f"`{sync}` sync", num(lt.get("frames"), 0), num(lt.get("p50"), 0), num(lt.get("p99"), 0),
+             num(lt.get("max"), 0), num(lt.get("node_compute_us_p99"), 0)] for sync, lt in lat.items()]))
     dec = r.get("decode") or {}
     if dec:
         out.append(table(["decoding, CPU per frame", "µs"], [

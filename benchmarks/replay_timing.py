@@ -50,8 +50,6 @@ import os
 import pathlib
 import random
 import resource
-import statistics
-import struct
 import subprocess
 import sys
 import tempfile
@@ -386,7 +384,10 @@ def main() -> int:
     ap.add_argument("--no-receive", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--realtime", type=int, default=None, nargs="?", const=50, metavar="PRIO",
                     help="also run both tools' sending threads under SCHED_FIFO PRIO (default 50; needs root)")
-    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/replay_timing.json
+    from _results import (  # benchmarks/_results.py: also writes benchmarks/results/replay_timing.json
+        Results,
+        machine_line,
+    )
     result_file = Results("replay_timing", ap)
     args = ap.parse_args()
     if args.worker:
@@ -451,7 +452,7 @@ def main() -> int:
     meta = {"recording_frames": n, "recording_fps": round(rate, 1), "recording_s": args.seconds, "repeat": args.repeat,
             "spin_floor": floor,
             "bus": args.bus or "virtual (fresh channel per run)", "load_before": load_before, "load_after": _load(),
-            "machine": "shared 2-core x86_64 VM, Python %d.%d.%d" % sys.version_info[:3]}
+            "machine": machine_line()}
     for f in tmp.iterdir():
         f.unlink()
     tmp.rmdir()
@@ -476,7 +477,7 @@ def main() -> int:
               f"{f['gaps_over_20us_per_s']:g} gaps > 20 µs per s ({f['gaps_over_100us_per_s']:g} > 100 µs), "
               f"{f['time_lost_pct']:g} % of the time lost, gap p50/p99/max {f['gap_us_p50']:g}/{f['gap_us_p99']:g}/"
               f"{f['gap_us_max']:g} µs")
-    print("(shared 2-core VM: other jobs were running; see the load average above)")
+    print(f"({machine_line()}; other jobs may run beside it: see the load average above)")
     return 0
 
 

@@ -65,7 +65,10 @@ def main() -> None:
     ap.add_argument("--km", type=float, default=5.0)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--json", action="store_true")
-    from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/synth_speed.json
+    from _results import (  # benchmarks/_results.py: also writes benchmarks/results/synth_speed.json
+        Results,
+        machine_line,
+    )
     result_file = Results("synth_speed", ap)
     a = ap.parse_args()
     res = {}
@@ -76,7 +79,7 @@ def main() -> None:
     if a.json:
         print(json.dumps(res))
         return
-    print(f"bench synth speed, first {a.km:g} km of torslanda-saro S (CPU time, best of {a.repeat}; shared 2-core VM)")
+    print(f"bench synth speed, first {a.km:g} km of torslanda-saro S (CPU time, best of {a.repeat}; {machine_line()})")
     keys = list(res["electric"])
     print(f"{'':24s}{'electric':>14s}{'diesel':>14s}")
     for k in keys:

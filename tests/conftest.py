@@ -6,7 +6,6 @@ import pathlib
 import sys
 import uuid
 
-import can
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent / "support"))  # tests/support: shared helpers

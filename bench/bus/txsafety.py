@@ -18,13 +18,13 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Iterable
+from collections.abc import Iterable
 
 import can
 
+from bench.bus.node import TxGuard, TxRefused, check_ids_free
 from bench.bus.spec import BusSpec, parse_bus_spec
 from bench.core.errors import SessionError
-from bench.bus.node import TxGuard, TxRefused, check_ids_free
 
 DEFAULT_LISTEN_S = 1.0
 

@@ -74,8 +74,8 @@ def run_estimator_node(job: EstimateJob, stop: threading.Event | None = None, *,
     :raises BenchError: bad settings, a profile that does not load, a bus that cannot be
         opened or may not be sent on.
     """
-    from bench.codec.profile import load_profile
     from bench.codec.frames import BenchCodec
+    from bench.codec.profile import load_profile
     from bench.estimator.realtime import NODE_MESSAGES, EstimatorNode, RealtimeEstimator
 
     if job.order < 1 or job.order > 8:

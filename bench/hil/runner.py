@@ -11,7 +11,7 @@ from typing import Any
 from bench.bus.spec import BusSettings, parse_bus_spec
 from bench.bus.txsafety import TxSafety, make_tx_guard
 from bench.core.clock import clock_for_time_scale
-from bench.core.errors import BenchError, ParameterError, SessionError
+from bench.core.errors import BenchError, ParameterError
 from bench.core.signals import stop_on_signals
 
 #: Plant step without a session's ``step_ms`` [s].

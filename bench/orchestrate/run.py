@@ -37,16 +37,17 @@ import subprocess
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import can
 
+from bench.bus.node import RxQueue, TxGuard
 from bench.bus.spec import BusSettings, open_bus, parse_bus_spec
 from bench.bus.txsafety import TxSafety
 from bench.core.clock import MonotonicClock, ScaledClock
 from bench.core.errors import BenchError, BusError, ParameterError
-from bench.bus.node import RxQueue, TxGuard
 
 #: Figures compared between the real-time run and the offline simulation, with units.
 COMPARED = (
@@ -449,7 +450,7 @@ class Run:
             replayer = None
             if cfg.recordings:
                 from bench.recording.reader import read_log
-                from bench.replay.scheduler import ReplayOptions, Replayer
+                from bench.replay.scheduler import Replayer, ReplayOptions
 
                 sources = [(lambda p=p: read_log(p)) for p in cfg.recordings]
                 replayer = Replayer(sources, hub, base, ReplayOptions(speed=cfg.speed))
@@ -571,8 +572,8 @@ class Run:
 
     def _dashboard(self, queue: RxQueue, hub, *, listen_only: bool) -> None:
         """The dashboard in this thread (it owns the terminal); its keys become BENCH_CMD frames."""
-        from bench.dashboard import run_dashboard
         from bench.codec.frames import BenchCodec
+        from bench.dashboard import run_dashboard
 
         send = None
         if not listen_only:

@@ -42,7 +42,6 @@ from bench.plant.params import SCHEMA, PlantParams, read_yaml
 from bench.plant.tables import FloatArray
 
 
-
 class BatteryLog(Protocol):
     """What :func:`fit_trace` reads of a decoded drive (a :class:`bench.estimator.offline.ForceTrace`
     has it): time [s] and the logged pack voltage [V], current [A, + discharging], cell

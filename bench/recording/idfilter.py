@@ -39,7 +39,7 @@ class IdFilter:
         object.__setattr__(self, "_lows", [lo for lo, _ in self.ranges])
 
     @classmethod
-    def from_ranges(cls, ranges: Iterable[tuple[int, int]]) -> "IdFilter":
+    def from_ranges(cls, ranges: Iterable[tuple[int, int]]) -> IdFilter:
         merged: list[list[int]] = []
         for lo, hi in sorted(ranges):
             if merged and lo <= merged[-1][1] + 1:

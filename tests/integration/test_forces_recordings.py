@@ -9,13 +9,12 @@ import json
 import numpy as np
 import pytest
 
-from bench.estimator.realtime import RealtimeEstimator, run_on_frames
+from bench.codec.profile import load_profile
 from bench.estimator.drivestats import series_1s
 from bench.estimator.fext import DriveInertia
 from bench.estimator.offline import forces_from_log
+from bench.estimator.realtime import RealtimeEstimator, run_on_frames
 from bench.recording.reader import read_log
-from bench.codec.profile import load_profile
-
 from fext_synth import ROOT
 
 REC = ROOT / "recordings"
@@ -80,8 +79,8 @@ def test_realtime_matches_offline_on_a_real_drive():
 
 def test_electric_trace_carries_the_logged_cell_temperature(root):
     """The C30 Electric profile's batt_temp role (BMS_Pack.BattTempMax) reaches the trace, held per sample."""
-    from bench.estimator.offline import forces_from_log
     from bench.codec.profile import load_profile
+    from bench.estimator.offline import forces_from_log
 
     tr = forces_from_log([root / "recordings" / "N.blf"], load_profile(root / "dbc" / "c30_electric.yaml"))
     temp = tr.batt_temp_logged_c

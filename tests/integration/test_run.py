@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 
 import can
@@ -10,8 +9,8 @@ import pytest
 
 from bench.bus.spec import open_bus
 from bench.cli import main
-from bench.core.errors import ParameterError
 from bench.codec.frames import BenchCodec
+from bench.core.errors import ParameterError
 from bench.orchestrate.run import NodeDied, RealtimeResults, Run, RunConfig, compare
 
 
@@ -141,10 +140,11 @@ def test_a_node_that_dies_stops_the_run_with_exit_1(short_drives, root, monkeypa
 
 def test_listen_only_never_sends_on_the_live_bus(short_drives, root, vchannel):
     """A live car: frames come in on the car's bus; nothing may go out on it."""
+    import threading
+
     from bench.core.clock import MonotonicClock
     from bench.recording.reader import read_log
-    from bench.replay.scheduler import ReplayOptions, Replayer
-    import threading
+    from bench.replay.scheduler import Replayer, ReplayOptions
 
     car = f"virtual:{vchannel}"
     cfg = RunConfig(recordings=[], bus=car, listen_only=True, vehicle_path=str(root / "dbc/c30_electric.yaml"),
@@ -181,9 +181,9 @@ def test_dashboard_beside_supervisor_ends_with_the_run(monkeypatch, root, vchann
     import io
     import time as _time
 
-    import bench.dashboard as dashboard
     from rich.console import Console
 
+    import bench.dashboard as dashboard
     from bench.bus.spec import parse_bus_spec
 
     real = dashboard.run_dashboard

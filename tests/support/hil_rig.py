@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import can
 
+from bench.bus.node import TxGuard
 from bench.bus.spec import open_bus
+from bench.codec.protected import ProtectedDatabase
 from bench.core.clock import FakeClock
 from bench.ecu.bms import BmsEmulator
-from bench.codec.protected import ProtectedDatabase
 from bench.ecu.inverter import InverterEmulator
 from bench.hil.adapters import ExternalBms, ExternalInverter, HilNode, PlantSignals
-from bench.bus.node import TxGuard
 from bench.hil.session import DEFAULT_DBC
 from bench.hil.supervise import EventLog
 
@@ -26,12 +26,16 @@ def drain(bus: can.BusABC) -> list[can.Message]:
     return out
 
 
+#: the simulated pack and motor while cruising: 40 A, 360 V, 25 °C, 80 Nm, 3000 rpm
+CRUISE = PlantSignals(40.0, 360.0, 25.0, 80.0, 3000.0)
+
+
 class Rig:
     """``with Rig(vchannel, faults_bms=[...]) as rig: rig.run_until(3.0)``; ``rig.seen`` holds
     every frame on the bus as (t, frame), as an independent listener received it."""
 
     def __init__(self, channel: str, *, ecus=("bms", "inverter"), faults=None, recover_s=0.5, params=None,
-                 signals=PlantSignals(40.0, 360.0, 25.0, 80.0, 3000.0)):
+                 signals=CRUISE):
         faults = faults or {}
         params = params or {}
         self.clock = FakeClock(0.0)

@@ -10,14 +10,14 @@ import threading
 import can
 import pytest
 
-from bench.bus.spec import open_bus
-from bench.core.clock import MonotonicClock
-from bench.ecu.bms import BmsEmulator
-from bench.codec.protected import ProtectedDatabase
-from bench.core.errors import SessionError
 from bench.bus.node import TxRefused
-from bench.hil.session import DEFAULT_DBC
+from bench.bus.spec import open_bus
 from bench.bus.txsafety import TxSafety, make_tx_guard
+from bench.codec.protected import ProtectedDatabase
+from bench.core.clock import MonotonicClock
+from bench.core.errors import SessionError
+from bench.ecu.bms import BmsEmulator
+from bench.hil.session import DEFAULT_DBC
 
 pytestmark = pytest.mark.vcan
 

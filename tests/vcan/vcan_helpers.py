@@ -39,7 +39,7 @@ class Frame:
     data: bytes
 
     @classmethod
-    def of(cls, msg: can.Message) -> "Frame":
+    def of(cls, msg: can.Message) -> Frame:
         fd = bool(msg.is_fd)
         return cls(msg.arbitration_id, bool(msg.is_extended_id), bool(msg.is_remote_frame), fd,
                    bool(msg.bitrate_switch) if fd else False, msg.dlc,
@@ -84,7 +84,7 @@ def make_messages(n: int, rate_fps: float, *, seed: int = 7, fd: bool = True) ->
     ext_ids = [rng.randrange(0x800, 0x1FFFFF00) for _ in range(8)]
     msgs = []
     t = 1_700_000_000.0
-    for i in range(n):
+    for _ in range(n):
         t += rng.uniform(0.2, 1.8) / rate_fps
         ext = rng.random() < 0.2
         aid = rng.choice(ext_ids if ext else std_ids)
@@ -201,7 +201,7 @@ class Candump:
         self.path, self.channel = path, channel
         self.proc: subprocess.Popen | None = None
 
-    def start(self) -> "Candump":
+    def start(self) -> Candump:
         out = open(self.path, "w")
         # line-buffered so the markers can be seen while it runs; 8 MB receive buffer as root
         cmd = ["candump", "-L", "-r", str(8 << 20), self.channel]

@@ -56,7 +56,7 @@ def test_wrap_keeps_the_result_and_says_where_and_when(repo):
     assert doc["duration_s"] >= 0
     m = doc["machine"]
     assert {"platform", "machine", "python", "implementation", "cpu_count", "cpu_model"} <= set(m)
-    assert m["python"] == "%d.%d.%d" % sys.version_info[:3]
+    assert m["python"] == "{}.{}.{}".format(*sys.version_info[:3])
     la = doc["load_average"]
     if hasattr(__import__("os"), "getloadavg"):
         assert len(la["start"]) == 3 and len(la["end"]) == 3

@@ -3,9 +3,9 @@ import threading
 import can
 import pytest
 
+from bench.bus.node import PeriodicRunner, RxQueue, TxGuard, TxRefused, check_ids_free
 from bench.bus.spec import open_bus
 from bench.core.clock import FakeClock
-from bench.bus.node import PeriodicRunner, RxQueue, TxGuard, TxRefused, check_ids_free
 
 
 def test_runner_hits_absolute_deadlines_without_drift():

@@ -7,11 +7,11 @@ import argparse
 import can
 import pytest
 
-from bench.bus.spec import BusSpec, open_bus
-from bench.core.errors import SessionError
 from bench.bus.node import TxRefused
+from bench.bus.spec import BusSpec, open_bus
 from bench.bus.txsafety import TxSafety, make_tx_guard
 from bench.cli.options import add_tx_safety_arguments, tx_safety
+from bench.core.errors import SessionError
 
 VCAN0 = BusSpec("socketcan", "vcan0")
 PCAN = BusSpec("pcan", "PCAN_USBBUS1")
@@ -109,10 +109,10 @@ def test_negative_listen_time_is_refused(vchannel):
 
 def test_listen_only_nodes_run_and_send_nothing(vchannel):
     """An emulator and the HIL node under --listen-only: they step normally, the bus stays silent."""
-    from hil_rig import DBS, drain
     from bench.ecu.bms import BmsEmulator
     from bench.hil.adapters import ExternalBms, HilNode, PlantSignals
     from bench.hil.supervise import EventLog
+    from hil_rig import DBS, drain
 
     with open_bus(f"virtual:{vchannel}") as a, open_bus(f"virtual:{vchannel}") as b, \
             open_bus(f"virtual:{vchannel}") as listener:

@@ -10,7 +10,6 @@ import can
 import pytest
 
 from bench.cli import main
-
 from fext_synth import ROOT, make_drive
 
 E_PROFILE = str(ROOT / "dbc" / "c30_electric.yaml")

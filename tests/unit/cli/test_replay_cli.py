@@ -199,8 +199,8 @@ def _cmd(codec, **values):
 def test_replay_obeys_bench_cmd_pause_and_resume_for_it_only(vchannel):
     import threading
 
-    from bench.replay.control import BusCommands
     from bench.codec.frames import BenchCodec
+    from bench.replay.control import BusCommands
 
     codec = BenchCodec()
     pause, stop = threading.Event(), threading.Event()

@@ -7,11 +7,10 @@ import io
 import pytest
 from rich.console import Console
 
+import sweep_sim
+from bench.cli import main
 from bench.orchestrate import sweep
 from bench.orchestrate.sweep import simulation
-from bench.cli import main
-
-import sweep_sim
 from sweep_inputs import grid, write_blf
 
 
@@ -81,9 +80,9 @@ def test_progress_bar_on_a_terminal(inputs, tmp_path):
 
 @pytest.mark.slow
 def test_end_to_end_real_simulation_two_workers(capsys, root, drives, tmp_path):
-    from bench.plant.params import load_plant
     from bench.codec.profile import load_profile
     from bench.orchestrate.simulate import simulate_recording
+    from bench.plant.params import load_plant
 
     out = tmp_path / "r.parquet"
     argv = [drives / "e1.blf", drives / "e2.blf", drives / "cut.blf", "--vehicle", root / "dbc/c30_electric.yaml",

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-
 import can
 import numpy as np
 import pytest
 
 from bench.codec.decode import FrameDecoder, decode_log
-
 from fext_synth import load_profile
 
 

@@ -8,9 +8,9 @@ import can
 import pytest
 
 from bench.codec.crc import crc8_sae_j1850
-from bench.core.errors import DecodeError
 from bench.codec.frames import BenchCodec
 from bench.codec.protected import CounterChecker, CounterStatus
+from bench.core.errors import DecodeError
 
 
 @pytest.mark.parametrize("data,crc", [

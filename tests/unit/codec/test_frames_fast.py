@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from bench.codec.crc import crc8_sae_j1850
-from bench.core.errors import DecodeError
 from bench.codec.frames import BENCH_DBC_PATH, BenchCodec
 from bench.codec.protected import load_dbc
+from bench.core.errors import DecodeError
 
 N_RANDOM = 300  # value sets per message (each one encode + decode); the whole file runs in ~1 s
 

@@ -6,8 +6,8 @@ import shutil
 
 import pytest
 
-from bench.core.errors import ProfileError
 from bench.codec.profile import VehicleProfile, load_profile
+from bench.core.errors import ProfileError
 
 
 def test_shipped_profiles_load(root):

@@ -17,11 +17,10 @@ import pytest
 from rich.console import Console
 
 from bench.cli import main
-from bench.dashboard import run_dashboard
 from bench.codec.frames import BenchCodec
-from bench.recording.writer import open_writer
 from bench.codec.profile import load_profile
-
+from bench.dashboard import run_dashboard
+from bench.recording.writer import open_writer
 from dash_frames import synthetic_drive
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]

@@ -10,11 +10,12 @@ import pytest
 from rich.console import Console
 
 from bench.bus.load import frame_bits
-from bench.dashboard import Dashboard, DashboardModel, render, sparkline
-from bench.dashboard.render import health_panel, layout_kind
 from bench.codec.frames import BenchCodec
 from bench.codec.profile import load_profile
+from bench.dashboard import Dashboard, DashboardModel, render, sparkline
+from bench.dashboard.render import health_panel, layout_kind
 from dash_frames import T0, synthetic_drive, vehicle_frame
+
 
 def screen(snap, width, height, **kw) -> str:
     console = Console(record=True, width=width, height=height, file=io.StringIO(), color_system=None)

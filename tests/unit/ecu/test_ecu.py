@@ -6,15 +6,16 @@ import sys
 import pytest
 from cantools.autosar import check_profile2_crc
 
-from hil_rig import DBS, drain
 from bench.bus.spec import open_bus
 from bench.cli import main
 from bench.codec.crc import crc8_sae_j1850
-from bench.ecu.bms import FAULT as BMS_FAULT, BmsEmulator, BmsParams
 from bench.codec.protected import CHECKSUM, RANGE, ProtectedDatabase
+from bench.core.errors import DatabaseError, ParameterError
+from bench.ecu.bms import FAULT as BMS_FAULT
+from bench.ecu.bms import BmsEmulator, BmsParams
 from bench.ecu.faults import FaultInjector, FaultSpec
 from bench.ecu.inverter import InverterEmulator, InverterParams
-from bench.core.errors import DatabaseError, ParameterError
+from hil_rig import DBS, drain
 
 
 @pytest.mark.parametrize("db", ["bms", "inverter"])

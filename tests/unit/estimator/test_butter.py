@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from bench.estimator.butter import butter_lowpass_sos, sos_group_delay_samples, sos_response
 from bench.core.errors import ParameterError
+from bench.estimator.butter import butter_lowpass_sos, sos_group_delay_samples, sos_response
 
 
 @pytest.mark.parametrize("order", [1, 2, 3, 4, 5, 6])

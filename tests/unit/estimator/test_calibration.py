@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from bench.estimator.calibration import EngineGainCalibrator, MotorGainCalibrator, standstill_offset
-
 from fext_synth import load_profile
 
 

@@ -7,7 +7,6 @@ import math
 import pytest
 
 from bench.estimator.diesel import CLUTCH, LOCKED, NEUTRAL, SLIP, DieselTorqueCorrector
-
 from fext_synth import DIESEL_FINAL, DIESEL_GEARS
 
 

@@ -16,7 +16,6 @@ from bench.estimator.fext import (
     prop_torque_electric,
     t_ext_nm,
 )
-
 from fext_synth import load_profile
 
 

@@ -13,7 +13,6 @@ from bench.core.errors import ParameterError, RecordingError
 from bench.estimator.drivelog import cumulative_fuel
 from bench.estimator.drivestats import drive_stats, series_1s
 from bench.estimator.offline import forces_from_log, write_csv
-
 from fext_synth import make_drive
 
 

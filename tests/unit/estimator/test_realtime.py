@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 
 from bench.core.errors import ParameterError
-from bench.estimator.realtime import STALE_BITS, RealtimeEstimator, SosFilter, run_on_frames
 from bench.estimator.offline import forces_from_log
+from bench.estimator.realtime import STALE_BITS, RealtimeEstimator, SosFilter, run_on_frames
 from bench.recording.reader import read_log
-
 from fext_synth import load_profile, make_drive
 
 

@@ -7,7 +7,6 @@ import pytest
 
 from bench.estimator.diesel import CLUTCH, LOCKED, SLIP
 from bench.estimator.shift import shift_lookahead
-
 from fext_synth import DIESEL_FINAL, DIESEL_GEARS
 
 

@@ -8,22 +8,22 @@ import threading
 import can
 import pytest
 
-from hil_rig import DBS, STEP_S, Rig, drain
+from bench.bus.node import TxGuard
+from bench.codec.frames import BenchCodec
 from bench.core.clock import FakeClock, MonotonicClock
+from bench.core.resources import data_dir
 from bench.ecu.bms import BmsEmulator, BmsParams
 from bench.ecu.faults import FaultSpec
-from bench.codec.frames import BenchCodec
-from bench.bus.node import TxGuard
+from bench.hil.hil_plant import HilPlant
+from bench.hil.plant_node import STATE_RUN, STATE_SAFE, PlantNode
+from bench.hil.session_file import load_session
+from bench.hil.supervise import EventLog
 from bench.plant import kernel
 from bench.plant.external import BatteryLimits, MotorActuals
 from bench.plant.model import Plant
 from bench.plant.offline import LOSS_KEYS
 from bench.plant.params import load_plant
-from bench.hil.plant_node import STATE_RUN, STATE_SAFE, PlantNode
-from bench.hil.hil_plant import HilPlant
-from bench.core.resources import data_dir
-from bench.hil.session_file import load_session
-from bench.hil.supervise import EventLog
+from hil_rig import DBS, STEP_S, Rig, drain
 
 
 def balance_pct(plant: Plant) -> float:
@@ -71,7 +71,7 @@ def test_plant_obeys_discharge_and_charge_limits(c30):
 
 def test_current_limit_and_zero_limits(c30):
     p = Plant(c30)
-    for k in range(800):
+    for _ in range(800):
         s = p.step(0.01, 25.0, 100.0, limits=BatteryLimits(90e3, 40e3, max_discharge_a=50.0))
         assert s.i_batt_a <= 50.0 * (1 + 1e-6)
     p = Plant(c30)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import can
 import pytest
 
-from bench.core.clock import FakeClock
-from bench.codec.frames import BenchCodec
 from bench.bus.node import TxGuard
-from bench.plant.params import load_plant
+from bench.codec.frames import BenchCodec
+from bench.core.clock import FakeClock
 from bench.hil.plant_node import FAULT_CHECKSUM, FAULT_INPUT_TIMEOUT, STATE_INIT, STATE_RUN, STATE_SAFE, PlantNode
+from bench.plant.params import load_plant
 
 
 @pytest.fixture

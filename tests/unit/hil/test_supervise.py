@@ -6,13 +6,23 @@ with the fault flag), and recovers after the healthy time or by ClearFault."""
 import can
 import pytest
 
-from hil_rig import DBS, STEP_S, Rig
 from bench.ecu.faults import FaultSpec
 from bench.hil.adapters import ZERO_LIMITS
 from bench.hil.supervise import (
-    FAULT_BABBLE, FAULT_CHECKSUM, FAULT_COUNTER, FAULT_RANGE, FAULT_TIMEOUT, INIT, RUN, SAFE,
-    MessageMonitor, MonitorConfig, Supervisor, EventLog,
+    FAULT_BABBLE,
+    FAULT_CHECKSUM,
+    FAULT_COUNTER,
+    FAULT_RANGE,
+    FAULT_TIMEOUT,
+    INIT,
+    RUN,
+    SAFE,
+    EventLog,
+    MessageMonitor,
+    MonitorConfig,
+    Supervisor,
 )
+from hil_rig import DBS, STEP_S, Rig
 
 EXPECTED_BIT = {
     "silence": FAULT_TIMEOUT, "delay": FAULT_TIMEOUT, "stuck_counter": FAULT_COUNTER, "skip_counter": FAULT_COUNTER,

@@ -3,13 +3,13 @@ beside its own, and holds zero torque while the BMS is faulty."""
 
 import pytest
 
-from hil_rig import STEP_S, Rig
 from bench.ecu.bms import BmsParams
 from bench.ecu.faults import FaultSpec
 from bench.hil.adapters import BatteryLimits, HilInputs, MotorActuals
+from bench.hil.hil_plant import HilPlant
 from bench.plant.model import Plant
 from bench.plant.params import load_plant
-from bench.hil.hil_plant import HilPlant
+from hil_rig import STEP_S, Rig
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from fext_synth import make_drive
 from bench.cli import main
-from bench.plant.params import load_plant
 from bench.orchestrate.simulate import DIESEL_KWH_PER_L, simulate_recording
+from bench.plant.params import load_plant
+from fext_synth import make_drive
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[3]
 

@@ -3,19 +3,15 @@
 from __future__ import annotations
 
 import os
-import pathlib
 import shutil
 
-import can
 import pytest
 
+import sweep_sim
+from bench.core.errors import BenchError, ParameterError, ProfileError, RecordingError
 from bench.orchestrate import sweep
 from bench.orchestrate.sweep import runner
-from bench.core.errors import BenchError, ParameterError, ProfileError, RecordingError
-
-import sweep_sim
 from sweep_inputs import grid, read_rows, write_blf
-
 
 # --------------------------------------------------------------------------- grid and keys
 

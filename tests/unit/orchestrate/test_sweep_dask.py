@@ -6,10 +6,9 @@ import sys
 
 import pytest
 
-from bench.orchestrate import sweep
-from bench.core.errors import BenchError
-
 import sweep_sim
+from bench.core.errors import BenchError
+from bench.orchestrate import sweep
 from sweep_inputs import grid, read_rows
 
 distributed = pytest.importorskip("dask.distributed")

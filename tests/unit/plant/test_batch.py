@@ -7,16 +7,13 @@ optional RC branch (alone and mixed with R-only variants).
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
-import yaml
 
 from bench.plant import batch
 from bench.plant.batch import simulate_batch
 from bench.plant.offline import simulate_arrays
 from bench.plant.params import load_plant
-
 from plant_files import copy_plant, cycle
 
 KEYS = ("batt_chem_j", "batt_terminal_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",

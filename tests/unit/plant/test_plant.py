@@ -17,7 +17,6 @@ from bench.plant.model import Plant
 from bench.plant.offline import LOSS_KEYS, simulate_arrays
 from bench.plant.params import PLANTS_DIR, load_plant
 from bench.plant.tables import Table1D, Table2D
-
 from plant_files import copy_plant
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -13,7 +13,6 @@ from bench.plant import kernel
 from bench.plant.model import Plant
 from bench.plant.offline import LOSS_KEYS, simulate_arrays
 from bench.plant.params import load_plant
-
 from plant_files import copy_plant, cycle
 
 RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 20.0}

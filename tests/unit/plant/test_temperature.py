@@ -9,7 +9,6 @@ from bench.core.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.batch import simulate_batch
 from bench.plant.offline import at_cell_temp, simulate_arrays, temperature_segments
-
 from plant_files import cycle
 
 RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 30.0}

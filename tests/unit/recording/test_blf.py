@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
-from log_errors import assert_strict_error, read_lenient
 
 from bench.core.errors import RecordingError
 from bench.recording.reader import ReadStats, read_log
+from log_errors import assert_strict_error, read_lenient
 
 
 def test_flags_survive_reading(data_dir):

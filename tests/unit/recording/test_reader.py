@@ -6,10 +6,10 @@ import gzip
 
 import can
 import pytest
-from log_errors import assert_strict_error
 
 from bench.core.errors import RecordingError
 from bench.recording.reader import ReadStats, read_log
+from log_errors import assert_strict_error
 
 
 def _key(m: can.Message):

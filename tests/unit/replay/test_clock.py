@@ -10,8 +10,15 @@ import threading
 import pytest
 
 import bench.core.clock as clock_mod
-from bench.replay.realtime import WAIT_US_NORMAL, WAIT_US_REALTIME, frozen_heap, prepare_sender_thread, replay_clock, set_timer_slack
 from bench.core.clock import MonotonicClock
+from bench.replay.realtime import (
+    WAIT_US_NORMAL,
+    WAIT_US_REALTIME,
+    frozen_heap,
+    prepare_sender_thread,
+    replay_clock,
+    set_timer_slack,
+)
 
 
 class Timeline:
