@@ -109,8 +109,9 @@ def git_info(root: pathlib.Path = ROOT) -> dict:
     sha = _git(root, "rev-parse", "HEAD")
     if sha is None:
         return {"commit": None, "dirty": None, "dirty_files": []}
-    status = _git(root, "status", "--porcelain", "--untracked-files=no", "--", ".",
-                  *(f":(exclude){p}" for p in NOT_CODE))
+    status = _git(
+        root, "status", "--porcelain", "--untracked-files=no", "--", ".", *(f":(exclude){p}" for p in NOT_CODE)
+    )
     files = [line[3:] for line in (status or "").splitlines() if line.strip()]
     return {"commit": sha.strip(), "dirty": None if status is None else bool(files), "dirty_files": files[:20]}
 
@@ -223,7 +224,9 @@ class Results:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--no-save", action="store_true",
-                        help="do not write the result file (default: benchmarks/results/NAME.json)")
-    parser.add_argument("--results-dir", default=None, metavar="DIR",
-                        help="write the result file to DIR instead of benchmarks/results/")
+    parser.add_argument(
+        "--no-save", action="store_true", help="do not write the result file (default: benchmarks/results/NAME.json)"
+    )
+    parser.add_argument(
+        "--results-dir", default=None, metavar="DIR", help="write the result file to DIR instead of benchmarks/results/"
+    )

@@ -66,13 +66,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/dashboard_cost.json
+
     result_file = Results("dashboard_cost", ap)
     args = ap.parse_args()
     profile = load_profile(ROOT / "dbc" / "c30_electric.yaml")
     frames = synthetic_drive(30.0, profile=profile)
     rnd = random.Random(0)
-    foreign = [can.Message(timestamp=f.timestamp, arbitration_id=rnd.randrange(0x100, 0x500), is_extended_id=False,
-                           data=bytes(rnd.getrandbits(8) for _ in range(8))) for f in frames]
+    foreign = [
+        can.Message(
+            timestamp=f.timestamp,
+            arbitration_id=rnd.randrange(0x100, 0x500),
+            is_extended_id=False,
+            data=bytes(rnd.getrandbits(8) for _ in range(8)),
+        )
+        for f in frames
+    ]
     feed_bench = _feed_us(frames, profile)
     feed_foreign = _feed_us(foreign, profile)
     bits_worst = _bits_us(foreign, "worst")

@@ -95,8 +95,11 @@ ABLATIONS = {
     "no_eff_curve": ({"trans_eff_curve": None}, {}, None),
     "no_gearbox_inertia": ({}, {}, "no_gearbox_inertia"),
     "no_shift_lookahead": ({}, {"lookahead_shifts": False}, None),
-    "before": ({"driveline_drag": None, "gearbox_drag": None, "brake_pushout_bar": 0.0, "trans_eff_curve": None},
-               {"self_calibrate": False, "lookahead_shifts": False}, "no_gearbox_inertia"),
+    "before": (
+        {"driveline_drag": None, "gearbox_drag": None, "brake_pushout_bar": 0.0, "trans_eff_curve": None},
+        {"self_calibrate": False, "lookahead_shifts": False},
+        "no_gearbox_inertia",
+    ),
 }
 
 
@@ -121,12 +124,20 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False, same_car: 
     out["offline_s"] = round(time.perf_counter() - t, 2)
     f_true = truth_on(tr, tj, npz)
     m, r, est, tru = errors(tr, f_true)
-    out.update(mean_err_pct=round(m, 2), rms_1s_err_pct=round(r, 2), f_ext_mean_n=round(est, 1), truth_f_ext_mean_n=round(tru, 1))
+    out.update(
+        mean_err_pct=round(m, 2),
+        rms_1s_err_pct=round(r, 2),
+        f_ext_mean_n=round(est, 1),
+        truth_f_ext_mean_n=round(tru, 1),
+    )
     if prof is not prof_own:
         own = forces_from_log(path, prof_own, inertia=inertia)
         om, orr, _, _ = errors(own, f_true)
-        out["own_drive_gain"] = {"mean_err_pct": round(om, 2), "rms_1s_err_pct": round(orr, 2),
-                                 "gain": own.notes.get("engine_gain_self_calibration", {}).get("gain")}
+        out["own_drive_gain"] = {
+            "mean_err_pct": round(om, 2),
+            "rms_1s_err_pct": round(orr, 2),
+            "gain": own.notes.get("engine_gain_self_calibration", {}).get("gain"),
+        }
     out["torque_zero_offset_nm"] = tr.notes.get("torque_zero_offset_nm")
     cal = tr.notes.get("motor_gain_self_calibration") or tr.notes.get("engine_gain_self_calibration")
     if cal is not None:
@@ -151,7 +162,9 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False, same_car: 
         out["diesel_states_s"] = tr.notes["diesel_states_s"]
     # the thesis's method, and (diesel) the signal rules alone
     bare = dataclasses.replace(prof_own, **ABLATIONS["before"][0])
-    variants = {"thesis": (bare, dict(auto_zero=False, correct_diesel=False, self_calibrate=False, inertia=DriveInertia()))}
+    variants = {
+        "thesis": (bare, dict(auto_zero=False, correct_diesel=False, self_calibrate=False, inertia=DriveInertia()))
+    }
     if kind == "diesel":
         variants["signal_rules"] = (prof, dict(inertia=inertia, engine_balance=False))
     for label, (pr, kw) in variants.items():
@@ -180,12 +193,20 @@ def evaluate(path: pathlib.Path, quick: bool, ablation: bool = False, same_car: 
     keep = npz["v"] > 3.0
     vt = npz["v"][keep]
     fx = np.linalg.lstsq(np.column_stack([np.ones_like(vt), vt, vt * vt]), npz["f_ext"][keep], rcond=None)[0]
-    out["rls"] = {"a_n": round(a, 1), "b_n_per_mps": round(b, 3), "c_n_per_mps2": round(c, 4),
-                  "truth_f_ext_fit_a_n": round(float(fx[0]), 1), "truth_f_ext_fit_c_n_per_mps2": round(float(fx[2]), 4),
-                  "truth_a_n": round(fit["a_n"], 1), "truth_b_n_per_mps": round(fit["b_n_per_mps"], 3),
-                  "truth_c_n_per_mps2": round(fit["c_n_per_mps2"], 4),
-                  "a_err_pct": round(100 * (a / fit["a_n"] - 1), 1), "c_err_pct": round(100 * (c / fit["c_n_per_mps2"] - 1), 1),
-                  "mass_kg": round(rls.mass_kg, 0), "mass_valid": rls.mass_valid}
+    out["rls"] = {
+        "a_n": round(a, 1),
+        "b_n_per_mps": round(b, 3),
+        "c_n_per_mps2": round(c, 4),
+        "truth_f_ext_fit_a_n": round(float(fx[0]), 1),
+        "truth_f_ext_fit_c_n_per_mps2": round(float(fx[2]), 4),
+        "truth_a_n": round(fit["a_n"], 1),
+        "truth_b_n_per_mps": round(fit["b_n_per_mps"], 3),
+        "truth_c_n_per_mps2": round(fit["c_n_per_mps2"], 4),
+        "a_err_pct": round(100 * (a / fit["a_n"] - 1), 1),
+        "c_err_pct": round(100 * (c / fit["c_n_per_mps2"] - 1), 1),
+        "mass_kg": round(rls.mass_kg, 0),
+        "mass_valid": rls.mass_valid,
+    }
     st = drive_stats(tr, path.name)
     out["table_5_1"] = {k: round(v, 3) for k, v in st.as_json().items() if isinstance(v, float)}
     return out
@@ -253,9 +274,13 @@ def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
     g = g[(g > s[0]) & (g < s[-1])]
     idx = np.searchsorted(s, g, side="right") - 1
     lat_us = (g - s[idx]) * 1e6
-    return {"frames": int(len(lat_us)), "p50": round(float(np.percentile(lat_us, 50)), 1),
-            "p99": round(float(np.percentile(lat_us, 99)), 1), "max": round(float(lat_us.max()), 1),
-            "node_compute_us_p99": node.compute.percentile_us(99)}
+    return {
+        "frames": int(len(lat_us)),
+        "p50": round(float(np.percentile(lat_us, 50)), 1),
+        "p99": round(float(np.percentile(lat_us, 99)), 1),
+        "max": round(float(lat_us.max()), 1),
+        "node_compute_us_p99": node.compute.percentile_us(99),
+    }
 
 
 def decode_speed(rec: pathlib.Path, n: int = 60000) -> dict:
@@ -283,8 +308,12 @@ def decode_speed(rec: pathlib.Path, n: int = 60000) -> dict:
     t = time.process_time()
     decode_log(iter(frames), FrameDecoder(prof))
     bulk_us = (time.process_time() - t) / len(frames) * 1e6
-    return {"fast_decode_us": round(fast_us, 2), "cantools_decode_us": round(cantools_us, 2),
-            "bulk_decode_us_per_frame": round(bulk_us, 2), "frames": len(ours)}
+    return {
+        "fast_decode_us": round(fast_us, 2),
+        "cantools_decode_us": round(cantools_us, 2),
+        "bulk_decode_us_per_frame": round(bulk_us, 2),
+        "frames": len(ours),
+    }
 
 
 def compare(results: dict) -> dict:
@@ -299,10 +328,13 @@ def compare(results: dict) -> dict:
             if d not in results:
                 continue
             f = results[d]["f_ext_mean_n"]
-            row[d] = {"f_ext_mean_n": f, "truth_n": results[d]["truth_f_ext_mean_n"],
-                      "vs_electric_pct": round(100 * (f / results[e]["f_ext_mean_n"] - 1), 1),
-                      "compensated_n": round(f + comp, 1),
-                      "compensated_vs_electric_pct": round(100 * ((f + comp) / results[e]["f_ext_mean_n"] - 1), 1)}
+            row[d] = {
+                "f_ext_mean_n": f,
+                "truth_n": results[d]["truth_f_ext_mean_n"],
+                "vs_electric_pct": round(100 * (f / results[e]["f_ext_mean_n"] - 1), 1),
+                "compensated_n": round(f + comp, 1),
+                "compensated_vs_electric_pct": round(100 * ((f + comp) / results[e]["f_ext_mean_n"] - 1), 1),
+            }
         out[e] = row
     out["mass_compensation_n"] = round(comp, 1)
     return out
@@ -320,6 +352,7 @@ def main() -> int:
         Results,
         machine_line,
     )
+
     result_file = Results("forces_accuracy", ap)
     args = ap.parse_args()
     d = pathlib.Path(args.dir)
@@ -351,38 +384,60 @@ def main() -> int:
     print(hdr)
     for name, r in results.items():
         rl = r["rls"]
-        print(f"{name:6} {r['mean_err_pct']:>10.2f} {r['rms_1s_err_pct']:>10.2f} {r.get('thesis_mean_err_pct', float('nan')):>13.2f} "
-              f"{r.get('thesis_rms_1s_err_pct', float('nan')):>12.2f} {r['realtime_vs_offline_pct']:>11.3f} "
-              f"{rl['a_n']:>8.1f} ({rl['truth_a_n']:.1f}) {rl['c_n_per_mps2']:>8.4f} ({rl['truth_c_n_per_mps2']:.4f})")
+        print(
+            f"{name:6} {r['mean_err_pct']:>10.2f} {r['rms_1s_err_pct']:>10.2f} {r.get('thesis_mean_err_pct', float('nan')):>13.2f} "
+            f"{r.get('thesis_rms_1s_err_pct', float('nan')):>12.2f} {r['realtime_vs_offline_pct']:>11.3f} "
+            f"{rl['a_n']:>8.1f} ({rl['truth_a_n']:.1f}) {rl['c_n_per_mps2']:>8.4f} ({rl['truth_c_n_per_mps2']:.4f})"
+        )
     for name, r in results.items():
         cal = r.get("gain_self_calibration")
         if cal:
-            print(f"  {name}: torque gain self-calibration {cal.get('gain')} (split: "
-                  + ", ".join(f"{k} {cal.get(k)}" for k in ("motoring", "regenerating", "first_half", "second_half") if k in cal)
-                  + f"; {cal['samples']} samples), real time {r.get('realtime_gain')}")
+            print(
+                f"  {name}: torque gain self-calibration {cal.get('gain')} (split: "
+                + ", ".join(
+                    f"{k} {cal.get(k)}" for k in ("motoring", "regenerating", "first_half", "second_half") if k in cal
+                )
+                + f"; {cal['samples']} samples), real time {r.get('realtime_gain')}"
+            )
         if "ablation" in r:
-            print(f"  {name}: with one correction off (mean / 1-s RMS %): "
-                  + "; ".join(f"{k} {v['mean_err_pct']:+.2f} / {v['rms_1s_err_pct']:.2f}" for k, v in r["ablation"].items()))
+            print(
+                f"  {name}: with one correction off (mean / 1-s RMS %): "
+                + "; ".join(
+                    f"{k} {v['mean_err_pct']:+.2f} / {v['rms_1s_err_pct']:.2f}" for k, v in r["ablation"].items()
+                )
+            )
     for name, r in results.items():
         if "signal_rules_mean_err_pct" in r:
-            print(f"  {name}: diesel signal rules without engine balance: mean {r['signal_rules_mean_err_pct']:+.2f} %, "
-                  f"RMS {r['signal_rules_rms_1s_err_pct']:.2f} %; states [s] {r['diesel_states_s']}")
+            print(
+                f"  {name}: diesel signal rules without engine balance: mean {r['signal_rules_mean_err_pct']:+.2f} %, "
+                f"RMS {r['signal_rules_rms_1s_err_pct']:.2f} %; states [s] {r['diesel_states_s']}"
+            )
     c = doc["comparison"]
     print(f"\nN vs N1/N2 and S vs S1/S2 (mass compensation {c['mass_compensation_n']} N, thesis 5.1.2)")
     for e in ("S", "N"):
         if e in c:
             for dname, row in c[e].items():
-                extra = "" if dname == e else (f"  {row['vs_electric_pct']:+.1f} % vs {e}; compensated {row['compensated_n']:.1f} N "
-                                               f"({row['compensated_vs_electric_pct']:+.1f} %)")
+                extra = (
+                    ""
+                    if dname == e
+                    else (
+                        f"  {row['vs_electric_pct']:+.1f} % vs {e}; compensated {row['compensated_n']:.1f} N "
+                        f"({row['compensated_vs_electric_pct']:+.1f} %)"
+                    )
+                )
                 print(f"  {dname:3} F_ext mean {row['f_ext_mean_n']:7.1f} N (truth {row['truth_n']:7.1f}){extra}")
     if lat:
         for sync, lt in lat.items():
-            print(f"\nlatency input frame -> BENCH_FEXT ({sync} sync, {lt['frames']} frames): p50 {lt['p50']:.0f} us, "
-                  f"p99 {lt['p99']:.0f} us, max {lt['max']:.0f} us; node step compute p99 {lt['node_compute_us_p99']:.0f} us")
+            print(
+                f"\nlatency input frame -> BENCH_FEXT ({sync} sync, {lt['frames']} frames): p50 {lt['p50']:.0f} us, "
+                f"p99 {lt['p99']:.0f} us, max {lt['max']:.0f} us; node step compute p99 {lt['node_compute_us_p99']:.0f} us"
+            )
     if "decode" in doc:
         dd = doc["decode"]
-        print(f"\ndecode per frame (CPU): compiled {dd['fast_decode_us']:.1f} us, cantools {dd['cantools_decode_us']:.1f} us; "
-              f"bulk decode_log {dd['bulk_decode_us_per_frame']:.2f} us/frame of the log")
+        print(
+            f"\ndecode per frame (CPU): compiled {dd['fast_decode_us']:.1f} us, cantools {dd['cantools_decode_us']:.1f} us; "
+            f"bulk decode_log {dd['bulk_decode_us_per_frame']:.2f} us/frame of the log"
+        )
     print(f"\n{doc['machine']} (other helpers running at the same time)")
     return 0
 

@@ -62,16 +62,27 @@ def measure(frames: int, repeat: int) -> dict:
     msgs = [fast.encode(name, vals) for name, vals in inputs]
     for m in msgs:  # both paths agree on this workload before timing it
         assert fast.decode(m) == slow.decode(m)
-    assert [bytes(fast.encode(n, v, counter=3).data) for n, v in inputs] == \
-           [bytes(slow.encode(n, v, counter=3).data) for n, v in inputs]
+    assert [bytes(fast.encode(n, v, counter=3).data) for n, v in inputs] == [
+        bytes(slow.encode(n, v, counter=3).data) for n, v in inputs
+    ]
     res = {
         "encode_us": _time_per_item(lambda it: fast.encode(it[0], it[1]), inputs, frames, repeat),
         "decode_us": _time_per_item(fast.decode, msgs, frames, repeat),
         "cantools_encode_us": _time_per_item(lambda it: slow.encode(it[0], it[1]), inputs, frames, repeat),
         "cantools_decode_us": _time_per_item(slow.decode, msgs, frames, repeat),
         "can_message_us": _time_per_item(
-            lambda m: can.Message(arbitration_id=m.arbitration_id, data=bytearray(m.data), is_extended_id=False,
-                                  dlc=8, timestamp=0.0, channel=None), msgs, frames, repeat),
+            lambda m: can.Message(
+                arbitration_id=m.arbitration_id,
+                data=bytearray(m.data),
+                is_extended_id=False,
+                dlc=8,
+                timestamp=0.0,
+                channel=None,
+            ),
+            msgs,
+            frames,
+            repeat,
+        ),
     }
     res = {k: round(v, 2) for k, v in res.items()}
     res["encode_speedup"] = round(res["cantools_encode_us"] / res["encode_us"], 1)
@@ -86,6 +97,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5, help="timed runs; the best is reported (default 5)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/frame_codec.json
+
     result_file = Results("frame_codec", ap)
     a = ap.parse_args()
     r = measure(a.frames, a.repeat)
@@ -93,8 +105,10 @@ def main() -> int:
     if a.json:
         print(json.dumps(r))
         return 0
-    print(f"bench frame codec, {len(BenchCodec().db.messages)} messages of dbc/bench.dbc round-robin, "
-          f"best of {a.repeat} x {a.frames} frames")
+    print(
+        f"bench frame codec, {len(BenchCodec().db.messages)} messages of dbc/bench.dbc round-robin, "
+        f"best of {a.repeat} x {a.frames} frames"
+    )
     print(f"Python {platform.python_version()}, shared 2-core VM, load average {r['loadavg_1min']}")
     print(f"{'per frame [us]':<16}{'fast':>10}{'cantools':>10}{'speed-up':>10}")
     print(f"{'encode':<16}{r['encode_us']:>10.2f}{r['cantools_encode_us']:>10.2f}{r['encode_speedup']:>9.1f}x")

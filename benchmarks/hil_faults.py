@@ -91,10 +91,14 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
     try:
         bench_tx, bench_rx, listen = bus(a), bus(b), bus(a)
         log = EventLog()
-        node = HilNode([ExternalBms(dbs["bms"]), ExternalInverter(dbs["inverter"])], dbs["bench"], None,
-                       recover_s=recover_s, log=log)
-        guard = make_tx_guard(bench_tx, f"virtual:{a}", node.tx_ids,
-                              TxSafety(listen_before_tx_s=1.0), name="bench")
+        node = HilNode(
+            [ExternalBms(dbs["bms"]), ExternalInverter(dbs["inverter"])],
+            dbs["bench"],
+            None,
+            recover_s=recover_s,
+            log=log,
+        )
+        guard = make_tx_guard(bench_tx, f"virtual:{a}", node.tx_ids, TxSafety(listen_before_tx_s=1.0), name="bench")
         node.tx = guard
         stamper = Stamper()
         notifiers.append(can.Notifier(listen, [stamper], timeout=0.05))
@@ -103,7 +107,9 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
             db = dbs[name]
             etx, erx = bus(b), bus(a)
             faults = [FaultSpec(kind, at_s=fault_at_s, for_s=fault_for_s)] if name == ecu else []
-            emu = cls(db, TxGuard(etx, [pm.frame_id for pm in db.sent_by(node_name)], name=name), faults=faults, step_s=STEP_S)
+            emu = cls(
+                db, TxGuard(etx, [pm.frame_id for pm in db.sent_by(node_name)], name=name), faults=faults, step_s=STEP_S
+            )
             emus[name] = (emu, erx)
         rxq = RxQueue()
         notifiers.append(can.Notifier(bench_rx, [rxq], timeout=0.05))
@@ -113,7 +119,9 @@ def trial(ecu: str, kind: str, dbs: dict, params, *, fault_at_s: float, fault_fo
         transitions: list[float] = []  # when the session entered SAFE [perf_counter s]
 
         prev = [node.supervisor.state]
-        trace: list[tuple[float, float, float, bool, bool]] = []  # (time, v_mps, plant torque, safe, torque from the inverter)
+        trace: list[
+            tuple[float, float, float, bool, bool]
+        ] = []  # (time, v_mps, plant torque, safe, torque from the inverter)
 
         def bench_step(t: float) -> None:
             hin = node.step(t, rxq.drain(), hp.signals(), late_s=clock.now() - t)
@@ -241,12 +249,20 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--kinds", default=",".join(KINDS), help="fault kinds, comma-separated (default: all)")
     ap.add_argument("--ecus", default="bms,inverter", help="faulty ECUs, comma-separated (default: bms,inverter)")
-    ap.add_argument("--fault-at", type=float, default=1.0, metavar="S", help="fault onset after the ECU starts (default 1)")
+    ap.add_argument(
+        "--fault-at", type=float, default=1.0, metavar="S", help="fault onset after the ECU starts (default 1)"
+    )
     ap.add_argument("--fault-for", type=float, default=1.0, metavar="S", help="fault duration (default 1)")
     ap.add_argument("--recover", type=float, default=0.5, metavar="S", help="healthy time to leave SAFE (default 0.5)")
-    ap.add_argument("--attempts", type=int, default=3, metavar="N",
-                    help="repeat a trial that had a false alarm before the onset, up to N times (default 3)")
+    ap.add_argument(
+        "--attempts",
+        type=int,
+        default=3,
+        metavar="N",
+        help="repeat a trial that had a false alarm before the onset, up to N times (default 3)",
+    )
     from _results import Results, machine_line  # benchmarks/_results.py: also writes benchmarks/results/hil_faults.json
+
     result_file = Results("hil_faults", ap)
     args = ap.parse_args()
     kinds = [k for k in args.kinds.split(",") if k]
@@ -265,8 +281,16 @@ def main() -> int:
     for kind in kinds:
         by = {}
         for ecu in ecus:
-            r = measured(ecu, kind, dbs, params, attempts=args.attempts, fault_at_s=args.fault_at,
-                         fault_for_s=args.fault_for, recover_s=args.recover)
+            r = measured(
+                ecu,
+                kind,
+                dbs,
+                params,
+                attempts=args.attempts,
+                fault_at_s=args.fault_at,
+                fault_for_s=args.fault_for,
+                recover_s=args.recover,
+            )
             by[ecu] = r
             total_outside += r["frames_outside_allowlist"]
             rows.append((kind, ecu, r))
@@ -282,26 +306,41 @@ def main() -> int:
     out["frames_outside_allowlist"] = total_outside
     out["false_alarms"] = sum(r["spurious_faults"] for _k, _e, r in rows)
     out["machine"] = machine_line()
-    out["settings"] = {"step_ms": STEP_S * 1e3, "fault_at_s": args.fault_at, "fault_for_s": args.fault_for, "recover_s": args.recover}
+    out["settings"] = {
+        "step_ms": STEP_S * 1e3,
+        "fault_at_s": args.fault_at,
+        "fault_for_s": args.fault_for,
+        "recover_s": args.recover,
+    }
     result_file.save(out, args)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     print(f"HIL fault handling, real time on virtual buses ({out['machine']}); bench step {STEP_S * 1e3:g} ms,")
-    print(f"fault {args.fault_for:g} s from {args.fault_at:g} s, healthy time to recover {args.recover:g} s. Times from fault onset.")
-    print(f"{'fault':<14}{'ECU':<10}{'detect ms':>10}{'safe ms':>9}{'recovered':>10}{'recover ms*':>12}{'outside':>8}"
-          f"{'refused':>8}{'late p99 us':>12}{'false alarms':>13}{'v@onset m/s':>12}{'T safe Nm':>10}")
+    print(
+        f"fault {args.fault_for:g} s from {args.fault_at:g} s, healthy time to recover {args.recover:g} s. Times from fault onset."
+    )
+    print(
+        f"{'fault':<14}{'ECU':<10}{'detect ms':>10}{'safe ms':>9}{'recovered':>10}{'recover ms*':>12}{'outside':>8}"
+        f"{'refused':>8}{'late p99 us':>12}{'false alarms':>13}{'v@onset m/s':>12}{'T safe Nm':>10}"
+    )
     for kind, ecu, r in rows:
+
         def f(x):
             return "—" if x is None else f"{x:.1f}"
-        print(f"{kind:<14}{ecu:<10}{f(r['detect_ms']):>10}{f(r['safe_ms']):>9}{('yes' if r['recovered'] else 'NO'):>10}"
-              f"{f(r['recover_ms_after_fault_end']):>12}{r['frames_outside_allowlist']:>8}{r['tx_refused']:>8}"
-              f"{r['bench_lateness_us_p99']:>12.0f}{r['spurious_faults']:>13}"
-              f"{f(r['plant_speed_at_onset_mps']):>12}{r['plant_torque_max_in_safe_nm']:>10.1f}")
+
+        print(
+            f"{kind:<14}{ecu:<10}{f(r['detect_ms']):>10}{f(r['safe_ms']):>9}{('yes' if r['recovered'] else 'NO'):>10}"
+            f"{f(r['recover_ms_after_fault_end']):>12}{r['frames_outside_allowlist']:>8}{r['tx_refused']:>8}"
+            f"{r['bench_lateness_us_p99']:>12.0f}{r['spurious_faults']:>13}"
+            f"{f(r['plant_speed_at_onset_mps']):>12}{r['plant_torque_max_in_safe_nm']:>10.1f}"
+        )
     print(f"frames the bench sent outside its allow-list: {total_outside}   (* after the fault ended)")
     print(f"false alarms (faults before the onset, trial repeated): {out['false_alarms']}")
-    print("v@onset: the plant's speed at the onset, from rest towards 15 m/s on the inverter's torque;"
-          " T safe: its largest torque while safe")
+    print(
+        "v@onset: the plant's speed at the onset, from rest towards 15 m/s on the inverter's torque;"
+        " T safe: its largest torque while safe"
+    )
     return 0
 
 

@@ -88,9 +88,15 @@ def bench_single(repeats: int) -> dict:
         r = simulate_arrays(p, t, v, f, 0.7, dt_s=0.01)
         cpu.append(time.process_time() - c0)
     c = statistics.median(cpu)
-    out = {"single_rt_factor": r.duration_s / c, "single_cpu_s": c, "single_steps": r.n_steps,
-           "single_duration_s": r.duration_s, "single_us_per_step": c / r.n_steps * 1e6,
-           "single_balance_err_pct": r.balance_error_pct, "single_speed_rms_kmh": r.speed_rms_kmh}
+    out = {
+        "single_rt_factor": r.duration_s / c,
+        "single_cpu_s": c,
+        "single_steps": r.n_steps,
+        "single_duration_s": r.duration_s,
+        "single_us_per_step": c / r.n_steps * 1e6,
+        "single_balance_err_pct": r.balance_error_pct,
+        "single_speed_rms_kmh": r.speed_rms_kmh,
+    }
     from bench.plant import accel
 
     if accel.available():
@@ -111,8 +117,10 @@ def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "num
     t, v = on_grid(tu, vu)
     keep = t <= seconds
     t, v = t[keep], v[keep]
-    variants = [p.with_overrides({"chassis.mass_extra_kg": float(k % 20) * 15.0, "motor.torque_scale": 0.8 + 0.02 * (k % 11)})
-                for k in range(min(n_variants, 220))]
+    variants = [
+        p.with_overrides({"chassis.mass_extra_kg": float(k % 20) * 15.0, "motor.torque_scale": 0.8 + 0.02 * (k % 11)})
+        for k in range(min(n_variants, 220))
+    ]
     variants = (variants * (n_variants // len(variants) + 1))[:n_variants]
     cpu = []
     for _ in range(repeats):
@@ -121,15 +129,23 @@ def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "num
         cpu.append(time.process_time() - c0)
     c = statistics.median(cpu)
     dur = b.n_steps * dt_s
-    return {"vehicle_s_per_cpu_s": n_variants * dur / c, "cpu_s": c, "n_variants": n_variants, "drive_s": dur,
-            "balance_err_pct_max": float(b.balance_error_pct.max())}
+    return {
+        "vehicle_s_per_cpu_s": n_variants * dur / c,
+        "cpu_s": c,
+        "n_variants": n_variants,
+        "drive_s": dur,
+        "balance_err_pct_max": float(b.balance_error_pct.max()),
+    }
 
 
 def bench_fastsim(repeats: int) -> dict:
     try:
         import fastsim as fsim
     except ImportError:
-        return {"fastsim_vehicle_s_per_cpu_s": None, "fastsim_note": "fastsim not installed (pip install 'xev-bench[fastsim]')"}
+        return {
+            "fastsim_vehicle_s_per_cpu_s": None,
+            "fastsim_note": "fastsim not installed (pip install 'xev-bench[fastsim]')",
+        }
     veh = fsim.Vehicle.from_resource("2016 Nissan Leaf 30 kWh thrml.yaml")
     veh.set_save_interval(1)
     cyc = fsim.Cycle.from_resource("udds.csv")
@@ -147,20 +163,34 @@ def bench_fastsim(repeats: int) -> dict:
     dist = float(d["veh"]["history"]["dist_meters"][-1])
     dur = float(np.asarray(d["cyc"]["time_seconds"])[-1])
     # ours on the same trace: the C30 Electric drive under the Leaf's road load, mass and auxiliaries
-    p = load_plant("c30_electric", {"chassis.mass_curb_kg": LEAF["mass_kg"], "chassis.mass_driver_kg": 0.0,
-                                    "chassis.wheel_radius_m": LEAF["wheel_radius_m"]})
+    p = load_plant(
+        "c30_electric",
+        {
+            "chassis.mass_curb_kg": LEAF["mass_kg"],
+            "chassis.mass_driver_kg": 0.0,
+            "chassis.wheel_radius_m": LEAF["wheel_radius_m"],
+        },
+    )
     tu, vu = cycle("udds")
     t, v = on_grid(tu, vu)
     c0 = time.process_time()
     r = simulate_arrays(p, t, v, leaf_f_ext(v), LEAF["aux_w"] / 360.0, dt_s=0.01, soc_initial=0.8)
     ours_cpu = time.process_time() - c0
-    return {"fastsim_vehicle_s_per_cpu_s": dur / c, "fastsim_cpu_s": c, "fastsim_udds_s": dur,
-            "fastsim_udds_km": dist / 1000, "fastsim_batt_chem_kwh": e_chem / 3.6e6, "fastsim_batt_elec_kwh": e_elec / 3.6e6,
-            "fastsim_wh_per_km": e_chem / 3600 / (dist / 1000),
-            "ours_udds_km": r.dist_m / 1000, "ours_batt_chem_kwh": r.energies_j["batt_chem_j"] / 3.6e6,
-            "ours_batt_terminal_kwh": r.energies_j["batt_terminal_j"] / 3.6e6,
-            "ours_wh_per_km": r.energies_j["batt_chem_j"] / 3600 / (r.dist_m / 1000),
-            "ours_udds_rt_factor": r.duration_s / ours_cpu, "ours_udds_speed_rms_kmh": r.speed_rms_kmh}
+    return {
+        "fastsim_vehicle_s_per_cpu_s": dur / c,
+        "fastsim_cpu_s": c,
+        "fastsim_udds_s": dur,
+        "fastsim_udds_km": dist / 1000,
+        "fastsim_batt_chem_kwh": e_chem / 3.6e6,
+        "fastsim_batt_elec_kwh": e_elec / 3.6e6,
+        "fastsim_wh_per_km": e_chem / 3600 / (dist / 1000),
+        "ours_udds_km": r.dist_m / 1000,
+        "ours_batt_chem_kwh": r.energies_j["batt_chem_j"] / 3.6e6,
+        "ours_batt_terminal_kwh": r.energies_j["batt_terminal_j"] / 3.6e6,
+        "ours_wh_per_km": r.energies_j["batt_chem_j"] / 3600 / (r.dist_m / 1000),
+        "ours_udds_rt_factor": r.duration_s / ours_cpu,
+        "ours_udds_speed_rms_kmh": r.speed_rms_kmh,
+    }
 
 
 def bench_rt(seconds: float) -> dict:
@@ -185,10 +215,24 @@ def bench_rt(seconds: float) -> dict:
         k = 0
         while not stop.is_set():
             vk = 50.0 + 30.0 * np.sin(k * 0.01 / 20.0)
-            feed.send(codec.encode("BENCH_FEXT", {"FExt": 350.0, "TExt": 107.0, "VehSpdRef": vk, "FExtValid": 1, "StaleMask": 0}))
+            feed.send(
+                codec.encode(
+                    "BENCH_FEXT", {"FExt": 350.0, "TExt": 107.0, "VehSpdRef": vk, "FExtValid": 1, "StaleMask": 0}
+                )
+            )
             if k % 10 == 0:
-                feed.send(codec.encode("BENCH_AUX", {"IAux": 8.0, "SocLogged": 80.0, "BattVoltLogged": 360.0,
-                                                     "BattCurrLogged": 40.0, "AuxValid": 1}))
+                feed.send(
+                    codec.encode(
+                        "BENCH_AUX",
+                        {
+                            "IAux": 8.0,
+                            "SocLogged": 80.0,
+                            "BattVoltLogged": 360.0,
+                            "BattCurrLogged": 40.0,
+                            "AuxValid": 1,
+                        },
+                    )
+                )
             k += 1
             clock.sleep_until(t0 + k * 0.01)
             while sink.recv(timeout=0) is not None:
@@ -216,10 +260,17 @@ def bench_rt(seconds: float) -> dict:
         th.join(2)
         for b in (bus, feed, sink):
             b.shutdown()
-    return {"rt_step_us_p99": s["compute_us_p99"], "rt_step_us_p50": s["compute_us_p50"], "rt_step_us_max": s["compute_us_max"],
-            "rt_lateness_us_p99": s["lateness_us_p99"], "rt_late_steps": s["late_steps"], "rt_steps": s["steps"],
-            "rt_deadline_misses": s["deadline_misses"], "rt_step_cpu_us_p50": cpu.percentile_us(50),
-            "rt_step_cpu_us_p99": cpu.percentile_us(99)}
+    return {
+        "rt_step_us_p99": s["compute_us_p99"],
+        "rt_step_us_p50": s["compute_us_p50"],
+        "rt_step_us_max": s["compute_us_max"],
+        "rt_lateness_us_p99": s["lateness_us_p99"],
+        "rt_late_steps": s["late_steps"],
+        "rt_steps": s["steps"],
+        "rt_deadline_misses": s["deadline_misses"],
+        "rt_step_cpu_us_p50": cpu.percentile_us(50),
+        "rt_step_cpu_us_p99": cpu.percentile_us(99),
+    }
 
 
 def main() -> int:
@@ -227,15 +278,21 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     ap.add_argument("--batch-n", type=int, default=1000, help="variants in the batch (default 1000)")
-    ap.add_argument("--batch-seconds", type=float, default=120.0, help="drive length of the batch run [s] (default 120)")
+    ap.add_argument(
+        "--batch-seconds", type=float, default=120.0, help="drive length of the batch run [s] (default 120)"
+    )
     ap.add_argument("--batch-repeats", type=int, default=3, help="runs of the numpy batch, median taken (default 3)")
-    ap.add_argument("--batch-sizes", default="1000,5000,10000",
-                    help="comma-separated batch sizes for the numpy scaling table ('' to skip; default 1000,5000,10000)")
+    ap.add_argument(
+        "--batch-sizes",
+        default="1000,5000,10000",
+        help="comma-separated batch sizes for the numpy scaling table ('' to skip; default 1000,5000,10000)",
+    )
     ap.add_argument("--rt-seconds", type=float, default=20.0, help="real-time node run [s] (default 20)")
     from _results import (  # benchmarks/_results.py: also writes benchmarks/results/plant_speed.json
         Results,
         machine_line,
     )
+
     result_file = Results("plant_speed", ap)
     a = ap.parse_args()
     if a.quick:
@@ -275,32 +332,77 @@ def main() -> int:
     if a.json:
         print(json.dumps(out, indent=2))
         return 0
-    rows = [("one 30-min drive at 10 ms (pure Python)", f"{out['single_rt_factor']:,.0f}x real time ({out['single_us_per_step']:.2f} us/step)")]
-    if "single_rt_factor_numba" in out:
-        rows.append(("one 30-min drive at 10 ms (numba, 'fast' extra)", f"{out['single_rt_factor_numba']:,.0f}x real time"))
-    rows += [
-        (f"batch of {a.batch_n} variants at 10 ms (numpy)", f"{out['batch_numpy_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"),
-        (f"batch of {a.batch_n} variants at 0.1 s (numpy)", f"{out['batch_numpy_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s"),
+    rows = [
+        (
+            "one 30-min drive at 10 ms (pure Python)",
+            f"{out['single_rt_factor']:,.0f}x real time ({out['single_us_per_step']:.2f} us/step)",
+        )
     ]
-    rows += [(f"batch of {n} variants at 10 ms (numpy, one run)", f"{x:,.0f} vehicle-s per CPU-s")
-             for n, x in out["batch_numpy_scaling"].items()]
+    if "single_rt_factor_numba" in out:
+        rows.append(
+            ("one 30-min drive at 10 ms (numba, 'fast' extra)", f"{out['single_rt_factor_numba']:,.0f}x real time")
+        )
+    rows += [
+        (
+            f"batch of {a.batch_n} variants at 10 ms (numpy)",
+            f"{out['batch_numpy_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
+        ),
+        (
+            f"batch of {a.batch_n} variants at 0.1 s (numpy)",
+            f"{out['batch_numpy_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s",
+        ),
+    ]
+    rows += [
+        (f"batch of {n} variants at 10 ms (numpy, one run)", f"{x:,.0f} vehicle-s per CPU-s")
+        for n, x in out["batch_numpy_scaling"].items()
+    ]
     if "batch_numba_vehicle_s_per_cpu_s" in out:
-        rows.append((f"batch of {a.batch_n} variants at 10 ms (numba)", f"{out['batch_numba_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"))
+        rows.append(
+            (
+                f"batch of {a.batch_n} variants at 10 ms (numba)",
+                f"{out['batch_numba_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
+            )
+        )
     if out.get("fastsim_vehicle_s_per_cpu_s"):
         rows += [
-            ("FASTSim 3.1 UDDS, 2016 Leaf, 1 s step (Rust)", f"{out['fastsim_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s"),
-            ("UDDS battery energy: FASTSim Leaf", f"{out['fastsim_batt_chem_kwh']:.3f} kWh ({out['fastsim_wh_per_km']:.0f} Wh/km)"),
-            ("UDDS battery energy: ours, C30 drive, Leaf load", f"{out['ours_batt_chem_kwh']:.3f} kWh ({out['ours_wh_per_km']:.0f} Wh/km)"),
+            (
+                "FASTSim 3.1 UDDS, 2016 Leaf, 1 s step (Rust)",
+                f"{out['fastsim_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
+            ),
+            (
+                "UDDS battery energy: FASTSim Leaf",
+                f"{out['fastsim_batt_chem_kwh']:.3f} kWh ({out['fastsim_wh_per_km']:.0f} Wh/km)",
+            ),
+            (
+                "UDDS battery energy: ours, C30 drive, Leaf load",
+                f"{out['ours_batt_chem_kwh']:.3f} kWh ({out['ours_wh_per_km']:.0f} Wh/km)",
+            ),
         ]
-    rows.append(("real-time node step compute p50 / p99 / max",
-                 f"{out['rt_step_us_p50']:.0f} / {out['rt_step_us_p99']:.0f} / {out['rt_step_us_max']:.0f} us (budget 1000 us = 10 % of 10 ms)"))
-    rows.append(("real-time step CPU time (thread) p50 / p99", f"{out['rt_step_cpu_us_p50']:.0f} / {out['rt_step_cpu_us_p99']:.0f} us"))
-    rows.append(("real-time lateness p99, late steps", f"{out['rt_lateness_us_p99']:.0f} us, {out['rt_late_steps']} of {out['rt_steps']}"))
+    rows.append(
+        (
+            "real-time node step compute p50 / p99 / max",
+            f"{out['rt_step_us_p50']:.0f} / {out['rt_step_us_p99']:.0f} / {out['rt_step_us_max']:.0f} us (budget 1000 us = 10 % of 10 ms)",
+        )
+    )
+    rows.append(
+        (
+            "real-time step CPU time (thread) p50 / p99",
+            f"{out['rt_step_cpu_us_p50']:.0f} / {out['rt_step_cpu_us_p99']:.0f} us",
+        )
+    )
+    rows.append(
+        (
+            "real-time lateness p99, late steps",
+            f"{out['rt_lateness_us_p99']:.0f} us, {out['rt_late_steps']} of {out['rt_steps']}",
+        )
+    )
     if "batch_numpy_over_fastsim" in out:
         rows.append((f"numpy batch ({a.batch_n} at 10 ms) / FASTSim", f"{out['batch_numpy_over_fastsim']:.2f}x"))
     w = max(len(r[0]) for r in rows)
     la = out["load_average"]
-    print(f"plant speed ({out['machine']}; load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; figures vary with other load)")
+    print(
+        f"plant speed ({out['machine']}; load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; figures vary with other load)"
+    )
     for k, v in rows:
         print(f"  {k:<{w}}  {v}")
     return 0

@@ -88,6 +88,7 @@ def met(ok: bool | None) -> str:
 
 def table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     """A Markdown table; cells are used as given (strings) or through :func:`num`."""
+
     def cell(c: Any) -> str:
         s = c if isinstance(c, str) else num(c)
         return s.replace("|", "\\|").replace("\n", " ")
@@ -133,8 +134,10 @@ def stamp(doc: dict) -> str:
         lines.append("*Environment* " + ", ".join(f"`{k}={v}`" for k, v in env.items()) + ".")
     pkg = doc.get("bench_package")
     if pkg and pkg != "bench":
-        lines.append(f"*Warning*: `bench` was imported from `{pkg}`, not from this checkout, so the commit above "
-                     "may not be the code measured.")
+        lines.append(
+            f"*Warning*: `bench` was imported from `{pkg}`, not from this checkout, so the commit above "
+            "may not be the code measured."
+        )
     return "\n".join(f"{s}  " if i < len(lines) - 1 else s for i, s in enumerate(lines))
 
 
@@ -151,13 +154,20 @@ class Bench:
 
 def _replay_timing(r: dict) -> list[str]:
     tools = [k for k in ("bench", "player", "bench_realtime", "player_realtime") if isinstance(r.get(k), dict)]
-    label = {"bench": "bench", "player": "player", "bench_realtime": "bench, `--realtime`",
-             "player_realtime": "player, `--realtime`"}
+    label = {
+        "bench": "bench",
+        "player": "player",
+        "bench_realtime": "bench, `--realtime`",
+        "player_realtime": "player, `--realtime`",
+    }
     rows_spec = [
         ("frames sent / received", lambda t: f"{num(t.get('sent'), 0)} / {num(t.get('received'), 0)}"),
         ("lateness p50 [µs]", lambda t: num(t.get("lateness_us_p50"))),
         ("lateness p99 [µs]", lambda t: num(t.get("lateness_us_p99"))),
-        ("lateness p99 of each run [µs]", lambda t: " · ".join(num(x, 0) for x in t.get("p99_all_runs") or []) or MISSING),
+        (
+            "lateness p99 of each run [µs]",
+            lambda t: " · ".join(num(x, 0) for x in t.get("p99_all_runs") or []) or MISSING,
+        ),
         ("lateness max [µs]", lambda t: num(t.get("lateness_us_max"))),
         ("frames > 1 ms late [%]", lambda t: num(t.get("late_over_1ms_pct"), 2)),
         ("drift over the recording [ms]", lambda t: num(t.get("drift_ms"), 3)),
@@ -167,15 +177,22 @@ def _replay_timing(r: dict) -> list[str]:
     ]
     out = [table([""] + [label[t] for t in tools], [[name] + [f(r[t]) for t in tools] for name, f in rows_spec])]
     meta = r.get("meta") or {}
-    out.append(table(["recording", "value"], [
-        ["frames", num(meta.get("recording_frames"), 0)],
-        ["length [s]", num(meta.get("recording_s"), 1)],
-        ["frames/s", num(meta.get("recording_fps"), 0)],
-        ["timing runs per tool (median run shown)", num(meta.get("repeat"), 0)],
-        ["bus", meta.get("bus", MISSING)],
-        ["load average before / after (the script's own reading)",
-         f"{meta.get('load_before', MISSING)} / {meta.get('load_after', MISSING)}"],
-    ]))
+    out.append(
+        table(
+            ["recording", "value"],
+            [
+                ["frames", num(meta.get("recording_frames"), 0)],
+                ["length [s]", num(meta.get("recording_s"), 1)],
+                ["frames/s", num(meta.get("recording_fps"), 0)],
+                ["timing runs per tool (median run shown)", num(meta.get("repeat"), 0)],
+                ["bus", meta.get("bus", MISSING)],
+                [
+                    "load average before / after (the script's own reading)",
+                    f"{meta.get('load_before', MISSING)} / {meta.get('load_after', MISSING)}",
+                ],
+            ],
+        )
+    )
     trows = []
     for sfx, what in (("", "default priority"), ("_realtime", "`--realtime`")):
         b, p = r.get("bench" + sfx), r.get("player" + sfx)
@@ -183,27 +200,65 @@ def _replay_timing(r: dict) -> list[str]:
             continue
         bp, pp = b.get("lateness_us_p99"), p.get("lateness_us_p99")
         ratio = pp / bp if bp and pp is not None else None
-        trows.append([f"lateness p99: player / bench, {what}", "≥ 5", num(ratio, 2), met(None if ratio is None else ratio >= 5)])
+        trows.append(
+            [f"lateness p99: player / bench, {what}", "≥ 5", num(ratio, 2), met(None if ratio is None else ratio >= 5)]
+        )
         lossless = b.get("sent") == b.get("received") and (b.get("max_fps") or 0) > 0
-        trows.append([f"zero loss (bench), {what}", "received = sent", f"{num(b.get('received'), 0)} / {num(b.get('sent'), 0)}",
-                      met(lossless)])
+        trows.append(
+            [
+                f"zero loss (bench), {what}",
+                "received = sent",
+                f"{num(b.get('received'), 0)} / {num(b.get('sent'), 0)}",
+                met(lossless),
+            ]
+        )
         fps = b.get("max_fps")
-        trows.append([f"sustained frames/s without loss (bench), {what}", "≥ 20,000", num(fps, 0),
-                      met(None if fps is None else fps >= 20_000)])
+        trows.append(
+            [
+                f"sustained frames/s without loss (bench), {what}",
+                "≥ 20,000",
+                num(fps, 0),
+                met(None if fps is None else fps >= 20_000),
+            ]
+        )
     if trows:
         out.append(table(["what", "target", "measured", ""], trows))
     floor = meta.get("spin_floor") or {}
     if floor:
-        out.append(table(["a thread that never sleeps", *floor.keys()], [
-            [name, *(num(get(f, key), nd) for f in floor.values())] for name, key, nd in (
-                ("time spun [s]", "spun_s", 2), ("gaps > 20 µs per second", "gaps_over_20us_per_s", 1),
-                ("gaps > 100 µs per second", "gaps_over_100us_per_s", 1), ("time lost [%]", "time_lost_pct", 2),
-                ("gap p50 [µs]", "gap_us_p50", 1), ("gap p99 [µs]", "gap_us_p99", 1), ("gap max [µs]", "gap_us_max", 1))]))
+        out.append(
+            table(
+                ["a thread that never sleeps", *floor.keys()],
+                [
+                    [name, *(num(get(f, key), nd) for f in floor.values())]
+                    for name, key, nd in (
+                        ("time spun [s]", "spun_s", 2),
+                        ("gaps > 20 µs per second", "gaps_over_20us_per_s", 1),
+                        ("gaps > 100 µs per second", "gaps_over_100us_per_s", 1),
+                        ("time lost [%]", "time_lost_pct", 2),
+                        ("gap p50 [µs]", "gap_us_p50", 1),
+                        ("gap p99 [µs]", "gap_us_p99", 1),
+                        ("gap max [µs]", "gap_us_max", 1),
+                    )
+                ],
+            )
+        )
     big = get(r, "bench", "big") or {}
     if big:
-        out.append(table(["big file, frames", "BLF [MB]", "frames/s", "peak RSS [MB]", "RSS after frames sent [MB]"], [
-            [num(int(n), 0), num(d.get("file_mb"), 1), num(d.get("fps"), 0), num(d.get("peak_rss_mb"), 1),
-             ", ".join(f"{num(k, 0)}: {num(v, 1)}" for k, v in d.get("rss_samples") or [])] for n, d in big.items()]))
+        out.append(
+            table(
+                ["big file, frames", "BLF [MB]", "frames/s", "peak RSS [MB]", "RSS after frames sent [MB]"],
+                [
+                    [
+                        num(int(n), 0),
+                        num(d.get("file_mb"), 1),
+                        num(d.get("fps"), 0),
+                        num(d.get("peak_rss_mb"), 1),
+                        ", ".join(f"{num(k, 0)}: {num(v, 1)}" for k, v in d.get("rss_samples") or []),
+                    ]
+                    for n, d in big.items()
+                ],
+            )
+        )
     return out
 
 
@@ -231,25 +286,42 @@ def _replay_memory(r: dict) -> list[str]:
 
 
 def _dashboard_cost(r: dict) -> list[str]:
-    return [table(["what", "cost"], [
-        ["feeding one bench frame (length, CRC, alive counter, decode) [µs]", num(r.get("feed_us_per_frame_bench"))],
-        ["feeding one foreign frame (rates, bus load) [µs]", num(r.get("feed_us_per_frame_foreign"))],
-        ["snapshot + draw, 80×24 [ms]", num(r.get("draw_ms_80x24"))],
-        ["snapshot + draw, 160×40 [ms]", num(r.get("draw_ms_160x40"))],
-        ["one core at the default redraw rate, 160×40 [%]", num(r.get("core_pct_at_10hz_160x40"))],
-        ["frames/s the model alone could take on one core", num(r.get("max_fps_one_core"), 0)],
-        ["one frame length, worst-case formula [µs]", num(r.get("frame_bits_us_worst"))],
-        ["one frame length, `--stuffing exact`, a payload not seen before [µs]", num(r.get("frame_bits_us_exact"))],
-    ])]
+    return [
+        table(
+            ["what", "cost"],
+            [
+                [
+                    "feeding one bench frame (length, CRC, alive counter, decode) [µs]",
+                    num(r.get("feed_us_per_frame_bench")),
+                ],
+                ["feeding one foreign frame (rates, bus load) [µs]", num(r.get("feed_us_per_frame_foreign"))],
+                ["snapshot + draw, 80×24 [ms]", num(r.get("draw_ms_80x24"))],
+                ["snapshot + draw, 160×40 [ms]", num(r.get("draw_ms_160x40"))],
+                ["one core at the default redraw rate, 160×40 [%]", num(r.get("core_pct_at_10hz_160x40"))],
+                ["frames/s the model alone could take on one core", num(r.get("max_fps_one_core"), 0)],
+                ["one frame length, worst-case formula [µs]", num(r.get("frame_bits_us_worst"))],
+                [
+                    "one frame length, `--stuffing exact`, a payload not seen before [µs]",
+                    num(r.get("frame_bits_us_exact")),
+                ],
+            ],
+        )
+    ]
 
 
 def _synth_speed(r: dict) -> list[str]:
     cars = [c for c in ("electric", "diesel") if isinstance(r.get(c), dict)]
-    spec = [("simulated time [s]", "sim_s", 1), ("truth model CPU [s]", "model_cpu_s", 3),
-            ("truth model, × real time", "realtime_factor", 1), ("truth model per step [µs]", "us_per_step", 1),
-            ("frames", "frames", 0), ("sampling, arbitration and packing, CPU [s]", "frames_cpu_s", 3),
-            ("BLF writing, CPU [s]", "blf_cpu_s", 3), ("BLF writing, frames/s", "blf_frames_per_s", 0),
-            ("BLF bytes per frame", "blf_bytes_per_frame", 2)]
+    spec = [
+        ("simulated time [s]", "sim_s", 1),
+        ("truth model CPU [s]", "model_cpu_s", 3),
+        ("truth model, × real time", "realtime_factor", 1),
+        ("truth model per step [µs]", "us_per_step", 1),
+        ("frames", "frames", 0),
+        ("sampling, arbitration and packing, CPU [s]", "frames_cpu_s", 3),
+        ("BLF writing, CPU [s]", "blf_cpu_s", 3),
+        ("BLF writing, frames/s", "blf_frames_per_s", 0),
+        ("BLF bytes per frame", "blf_bytes_per_frame", 2),
+    ]
     rows = [[name] + [num(get(r, c, key), nd) for c in cars] for name, key, nd in spec]
     rows.append(["energy balance residual (relative)"] + [sci(get(r, c, "energy_residual_rel")) for c in cars])
     return [table(["what"] + [f"C30 {c.capitalize()}" for c in cars], rows)]
@@ -260,113 +332,266 @@ def _hil_faults(r: dict) -> list[str]:
     rows = []
     for k in kinds:
         for ecu, e in r[k]["by_ecu"].items():
-            rows.append([f"`{k}`", ecu, num(e.get("detect_ms")), num(e.get("safe_ms")), yes_no(e.get("recovered")),
-                         num(e.get("recover_ms_after_fault_end"), 0), num(e.get("frames_outside_allowlist"), 0),
-                         num(e.get("tx_refused"), 0), num(e.get("bench_lateness_us_p99"), 0),
-                         num(e.get("bench_missed_deadlines"), 0), num(e.get("spurious_faults"), 0),
-                         num(e.get("attempts"), 0), e.get("fault_flags") or MISSING])
-    out = [table(["fault", "ECU", "detect [ms]", "safe [ms]", "recovered", "recovered after the end [ms]",
-                  "frames outside allow-list", "foreign sends refused", "bench lateness p99 [µs]",
-                  "missed deadlines", "false alarms", "attempts", "supervisor's flags"], rows)]
+            rows.append(
+                [
+                    f"`{k}`",
+                    ecu,
+                    num(e.get("detect_ms")),
+                    num(e.get("safe_ms")),
+                    yes_no(e.get("recovered")),
+                    num(e.get("recover_ms_after_fault_end"), 0),
+                    num(e.get("frames_outside_allowlist"), 0),
+                    num(e.get("tx_refused"), 0),
+                    num(e.get("bench_lateness_us_p99"), 0),
+                    num(e.get("bench_missed_deadlines"), 0),
+                    num(e.get("spurious_faults"), 0),
+                    num(e.get("attempts"), 0),
+                    e.get("fault_flags") or MISSING,
+                ]
+            )
+    out = [
+        table(
+            [
+                "fault",
+                "ECU",
+                "detect [ms]",
+                "safe [ms]",
+                "recovered",
+                "recovered after the end [ms]",
+                "frames outside allow-list",
+                "foreign sends refused",
+                "bench lateness p99 [µs]",
+                "missed deadlines",
+                "false alarms",
+                "attempts",
+                "supervisor's flags",
+            ],
+            rows,
+        )
+    ]
     s = r.get("settings") or {}
-    out.append(table(["", "value"], [
-        ["bench step [ms]", num(s.get("step_ms"), 1)],
-        ["fault onset after the ECU's start [s]", num(s.get("fault_at_s"), 1)],
-        ["fault duration [s]", num(s.get("fault_for_s"), 1)],
-        ["healthy time to leave the safe state [s]", num(s.get("recover_s"), 1)],
-        ["frames the bench sent outside its allow-list, all trials", num(r.get("frames_outside_allowlist"), 0)],
-        ["false alarms (trial repeated), all trials", num(r.get("false_alarms"), 0)],
-        ["every fault detected and recovered from",
-         met(all(r[k].get("detect_ms") is not None and r[k].get("recovered") for k in kinds) if kinds else None)],
-    ]))
+    out.append(
+        table(
+            ["", "value"],
+            [
+                ["bench step [ms]", num(s.get("step_ms"), 1)],
+                ["fault onset after the ECU's start [s]", num(s.get("fault_at_s"), 1)],
+                ["fault duration [s]", num(s.get("fault_for_s"), 1)],
+                ["healthy time to leave the safe state [s]", num(s.get("recover_s"), 1)],
+                ["frames the bench sent outside its allow-list, all trials", num(r.get("frames_outside_allowlist"), 0)],
+                ["false alarms (trial repeated), all trials", num(r.get("false_alarms"), 0)],
+                [
+                    "every fault detected and recovered from",
+                    met(
+                        all(r[k].get("detect_ms") is not None and r[k].get("recovered") for k in kinds)
+                        if kinds
+                        else None
+                    ),
+                ],
+            ],
+        )
+    )
     return out
 
 
 def _sweep_speed(r: dict) -> list[str]:
     runs = list((r.get("wall_s") or {}).keys())
-    out = [table(["run", "wall [s]", "workers' CPU [s]", "failed"], [
-        [k, num(get(r, "wall_s", k), 1), num(get(r, "cpu_s", k), 1), num(get(r, "failed", k), 0)] for k in runs])]
-    out.append(table(["figure", "value"], [
-        ["combinations (recordings × plants × values)", num(r.get("combinations"), 0)],
-        ["drive-hours per sweep", num(r.get("drive_h_per_sweep"), 2)],
-        ["drive-hours per wall minute, one worker", num(r.get("drive_h_per_wall_min_1_worker"), 2)],
-        ["drive-hours per wall minute, two workers", num(r.get("drive_h_per_wall_min_2_workers"), 2)],
-        ["drive-hours per wall minute, Dask, two workers", num(r.get("drive_h_per_wall_min_dask_2_workers"), 2)],
-        ["two workers / one", num(r.get("speedup_2_workers"), 2)],
-        ["drive-hours per CPU minute of the workers", num(r.get("drive_h_per_cpu_min"), 2)],
-        ["CPUs", num(r.get("cpus"), 0)],
-        ["load average at the end (the script's own reading)", num(r.get("load_avg"), 2)],
-    ]))
+    out = [
+        table(
+            ["run", "wall [s]", "workers' CPU [s]", "failed"],
+            [[k, num(get(r, "wall_s", k), 1), num(get(r, "cpu_s", k), 1), num(get(r, "failed", k), 0)] for k in runs],
+        )
+    ]
+    out.append(
+        table(
+            ["figure", "value"],
+            [
+                ["combinations (recordings × plants × values)", num(r.get("combinations"), 0)],
+                ["drive-hours per sweep", num(r.get("drive_h_per_sweep"), 2)],
+                ["drive-hours per wall minute, one worker", num(r.get("drive_h_per_wall_min_1_worker"), 2)],
+                ["drive-hours per wall minute, two workers", num(r.get("drive_h_per_wall_min_2_workers"), 2)],
+                [
+                    "drive-hours per wall minute, Dask, two workers",
+                    num(r.get("drive_h_per_wall_min_dask_2_workers"), 2),
+                ],
+                ["two workers / one", num(r.get("speedup_2_workers"), 2)],
+                ["drive-hours per CPU minute of the workers", num(r.get("drive_h_per_cpu_min"), 2)],
+                ["CPUs", num(r.get("cpus"), 0)],
+                ["load average at the end (the script's own reading)", num(r.get("load_avg"), 2)],
+            ],
+        )
+    )
     return out
 
 
 def _forces_accuracy(r: dict) -> list[str]:
     drives = [k for k, v in r.items() if isinstance(v, dict) and "mean_err_pct" in v]
-    out = [table(["drive", "vehicle", "F_ext mean / truth [N]", "mean error [%]", "1-s RMS error [%]",
-                  "thesis method: mean / 1-s RMS [%]", "real time vs offline [%]", "real time valid [%]",
-                  "RLS A [N] (truth)", "RLS C [N/(m/s)²] (truth)"], [
-        [d, get(r, d, "vehicle", default=MISSING),
-         f"{num(get(r, d, 'f_ext_mean_n'))} / {num(get(r, d, 'truth_f_ext_mean_n'))}",
-         num(get(r, d, "mean_err_pct"), 2, sign=True), num(get(r, d, "rms_1s_err_pct"), 2),
-         f"{num(get(r, d, 'thesis_mean_err_pct'), 2, sign=True)} / {num(get(r, d, 'thesis_rms_1s_err_pct'), 2)}",
-         num(get(r, d, "realtime_vs_offline_pct"), 3, sign=True), num(get(r, d, "realtime_valid_pct"), 1),
-         f"{num(get(r, d, 'rls', 'a_n'))} ({num(get(r, d, 'rls', 'truth_a_n'))})",
-         f"{num(get(r, d, 'rls', 'c_n_per_mps2'), 4)} ({num(get(r, d, 'rls', 'truth_c_n_per_mps2'), 4)})"]
-        for d in drives])]
+    out = [
+        table(
+            [
+                "drive",
+                "vehicle",
+                "F_ext mean / truth [N]",
+                "mean error [%]",
+                "1-s RMS error [%]",
+                "thesis method: mean / 1-s RMS [%]",
+                "real time vs offline [%]",
+                "real time valid [%]",
+                "RLS A [N] (truth)",
+                "RLS C [N/(m/s)²] (truth)",
+            ],
+            [
+                [
+                    d,
+                    get(r, d, "vehicle", default=MISSING),
+                    f"{num(get(r, d, 'f_ext_mean_n'))} / {num(get(r, d, 'truth_f_ext_mean_n'))}",
+                    num(get(r, d, "mean_err_pct"), 2, sign=True),
+                    num(get(r, d, "rms_1s_err_pct"), 2),
+                    f"{num(get(r, d, 'thesis_mean_err_pct'), 2, sign=True)} / {num(get(r, d, 'thesis_rms_1s_err_pct'), 2)}",
+                    num(get(r, d, "realtime_vs_offline_pct"), 3, sign=True),
+                    num(get(r, d, "realtime_valid_pct"), 1),
+                    f"{num(get(r, d, 'rls', 'a_n'))} ({num(get(r, d, 'rls', 'truth_a_n'))})",
+                    f"{num(get(r, d, 'rls', 'c_n_per_mps2'), 4)} ({num(get(r, d, 'rls', 'truth_c_n_per_mps2'), 4)})",
+                ]
+                for d in drives
+            ],
+        )
+    ]
     cal_rows = []
     for d in drives:
         cal = get(r, d, "gain_self_calibration")
         if isinstance(cal, dict):
-            split = ", ".join(f"{k.replace('_', ' ')} {num(cal.get(k), 4)}"
-                              for k in ("motoring", "regenerating", "first_half", "second_half") if k in cal)
-            cal_rows.append([d, num(cal.get("gain"), 4), split or MISSING, num(cal.get("samples"), 0),
-                             num(get(r, d, "realtime_gain"), 4)])
+            split = ", ".join(
+                f"{k.replace('_', ' ')} {num(cal.get(k), 4)}"
+                for k in ("motoring", "regenerating", "first_half", "second_half")
+                if k in cal
+            )
+            cal_rows.append(
+                [
+                    d,
+                    num(cal.get("gain"), 4),
+                    split or MISSING,
+                    num(cal.get("samples"), 0),
+                    num(get(r, d, "realtime_gain"), 4),
+                ]
+            )
     if cal_rows:
-        out.append(table(["drive", "torque gain, self-calibrated offline", "split-sample", "samples",
-                          "real time"], cal_rows))
-    diesel_rows = [[d, f"{num(get(r, d, 'signal_rules_mean_err_pct'), 2, sign=True)} / "
-                       f"{num(get(r, d, 'signal_rules_rms_1s_err_pct'), 2)}",
-                    num(get(r, d, "torque_gain_other_drives"), 4),
-                    f"{num(get(r, d, 'own_drive_gain', 'mean_err_pct'), 2, sign=True)} / "
-                    f"{num(get(r, d, 'own_drive_gain', 'rms_1s_err_pct'), 2)}"]
-                   for d in drives if get(r, d, "vehicle") == "diesel"]
+        out.append(
+            table(["drive", "torque gain, self-calibrated offline", "split-sample", "samples", "real time"], cal_rows)
+        )
+    diesel_rows = [
+        [
+            d,
+            f"{num(get(r, d, 'signal_rules_mean_err_pct'), 2, sign=True)} / "
+            f"{num(get(r, d, 'signal_rules_rms_1s_err_pct'), 2)}",
+            num(get(r, d, "torque_gain_other_drives"), 4),
+            f"{num(get(r, d, 'own_drive_gain', 'mean_err_pct'), 2, sign=True)} / "
+            f"{num(get(r, d, 'own_drive_gain', 'rms_1s_err_pct'), 2)}",
+        ]
+        for d in drives
+        if get(r, d, "vehicle") == "diesel"
+    ]
     if diesel_rows:
-        out.append(table(["diesel drive", "signal rules without engine balance: mean / 1-s RMS [%]",
-                          "ECM gain from the car's other drives", "with its own drive's gain: mean / 1-s RMS [%]"],
-                         diesel_rows))
+        out.append(
+            table(
+                [
+                    "diesel drive",
+                    "signal rules without engine balance: mean / 1-s RMS [%]",
+                    "ECM gain from the car's other drives",
+                    "with its own drive's gain: mean / 1-s RMS [%]",
+                ],
+                diesel_rows,
+            )
+        )
     abl = {d: get(r, d, "ablation") for d in drives if isinstance(get(r, d, "ablation"), dict)}
     if abl:
         names = sorted({k for a in abl.values() for k in a})
-        out.append(table(["one correction off: mean / 1-s RMS [%]", *abl.keys()], [
-            [f"`{n}`", *(f"{num(get(a, n, 'mean_err_pct'), 2, sign=True)} / {num(get(a, n, 'rms_1s_err_pct'), 2)}"
-                         if n in a else MISSING for a in abl.values())] for n in names]))
+        out.append(
+            table(
+                ["one correction off: mean / 1-s RMS [%]", *abl.keys()],
+                [
+                    [
+                        f"`{n}`",
+                        *(
+                            f"{num(get(a, n, 'mean_err_pct'), 2, sign=True)} / {num(get(a, n, 'rms_1s_err_pct'), 2)}"
+                            if n in a
+                            else MISSING
+                            for a in abl.values()
+                        ),
+                    ]
+                    for n in names
+                ],
+            )
+        )
     comp = r.get("comparison") or {}
     crow = []
     for e, ds in comp.items():
         if not isinstance(ds, dict):
             continue
         for d, row in ds.items():
-            crow.append([e, d, num(row.get("f_ext_mean_n")), num(row.get("truth_n")),
-                         num(row.get("vs_electric_pct"), 1, sign=True) if d != e else MISSING,
-                         num(row.get("compensated_n")) if d != e else MISSING,
-                         num(row.get("compensated_vs_electric_pct"), 1, sign=True) if d != e else MISSING])
+            crow.append(
+                [
+                    e,
+                    d,
+                    num(row.get("f_ext_mean_n")),
+                    num(row.get("truth_n")),
+                    num(row.get("vs_electric_pct"), 1, sign=True) if d != e else MISSING,
+                    num(row.get("compensated_n")) if d != e else MISSING,
+                    num(row.get("compensated_vs_electric_pct"), 1, sign=True) if d != e else MISSING,
+                ]
+            )
     if crow:
-        out.append(table(["electric", "drive", "F_ext mean [N]", "truth [N]", "vs electric [%]",
-                          f"with mass compensation ({num(comp.get('mass_compensation_n'))} N) [N]",
-                          "compensated vs electric [%]"], crow))
+        out.append(
+            table(
+                [
+                    "electric",
+                    "drive",
+                    "F_ext mean [N]",
+                    "truth [N]",
+                    "vs electric [%]",
+                    f"with mass compensation ({num(comp.get('mass_compensation_n'))} N) [N]",
+                    "compensated vs electric [%]",
+                ],
+                crow,
+            )
+        )
     lat = r.get("latency") or {}
     if lat:
-        out.append(table(["latency, input frame → `BENCH_FEXT`", "frames", "p50 [µs]", "p99 [µs]", "max [µs]",
-                          "node step compute p99 [µs]"], [
-            [f"`{sync}` sync", num(lt.get("frames"), 0), num(lt.get("p50"), 0), num(lt.get("p99"), 0),
-             num(lt.get("max"), 0), num(lt.get("node_compute_us_p99"), 0)] for sync, lt in lat.items()]))
+        out.append(
+            table(
+                [
+                    "latency, input frame → `BENCH_FEXT`",
+                    "frames",
+                    "p50 [µs]",
+                    "p99 [µs]",
+                    "max [µs]",
+                    "node step compute p99 [µs]",
+                ],
+                [
+                    [
+                        f"`{sync}` sync",
+                        num(lt.get("frames"), 0),
+                        num(lt.get("p50"), 0),
+                        num(lt.get("p99"), 0),
+                        num(lt.get("max"), 0),
+                        num(lt.get("node_compute_us_p99"), 0),
+                    ]
+                    for sync, lt in lat.items()
+                ],
+            )
+        )
     dec = r.get("decode") or {}
     if dec:
-        out.append(table(["decoding, CPU per frame", "µs"], [
-            ["compiled decoder (`FrameDecoder.decode`)", num(dec.get("fast_decode_us"), 2)],
-            ["cantools (`decode_message`)", num(dec.get("cantools_decode_us"), 2)],
-            ["bulk `decode_log`, per frame of the log", num(dec.get("bulk_decode_us_per_frame"), 2)],
-        ]))
+        out.append(
+            table(
+                ["decoding, CPU per frame", "µs"],
+                [
+                    ["compiled decoder (`FrameDecoder.decode`)", num(dec.get("fast_decode_us"), 2)],
+                    ["cantools (`decode_message`)", num(dec.get("cantools_decode_us"), 2)],
+                    ["bulk `decode_log`, per frame of the log", num(dec.get("bulk_decode_us_per_frame"), 2)],
+                ],
+            )
+        )
     return out
 
 
@@ -374,42 +599,96 @@ def _plant_speed(r: dict) -> list[str]:
     fs = r.get("fastsim_vehicle_s_per_cpu_s")
     ratio = r.get("batch_numpy_over_fastsim")
     dur, steps = r.get("single_duration_s"), r.get("single_steps")
-    drive = (f"one {num(dur / 60, 0)}-min drive at {num(dur / steps * 1000, 0)} ms steps" if dur and steps
-             else "one drive")
+    drive = (
+        f"one {num(dur / 60, 0)}-min drive at {num(dur / steps * 1000, 0)} ms steps" if dur and steps else "one drive"
+    )
     rows = [
-        [f"{drive}, pure Python, × real time", num(r.get("single_rt_factor"), 0),
-         "≥ 1,000", met(None if r.get("single_rt_factor") is None else r["single_rt_factor"] >= 1000)],
+        [
+            f"{drive}, pure Python, × real time",
+            num(r.get("single_rt_factor"), 0),
+            "≥ 1,000",
+            met(None if r.get("single_rt_factor") is None else r["single_rt_factor"] >= 1000),
+        ],
         ["the same, CPU per step [µs]", num(r.get("single_us_per_step"), 2), "", ""],
-        ["the same, numba, × real time", num(r.get("single_rt_factor_numba"), 0) if "single_rt_factor_numba" in r
-         else "numba not installed", "", ""],
-        [f"batch, numpy, {num(r.get('batch_numpy_n_variants'), 0)} variants on {num(r.get('batch_numpy_drive_s'), 0)} s "
-         "of UDDS, 10 ms, vehicle-s per CPU-s (median)", num(r.get("batch_numpy_vehicle_s_per_cpu_s"), 0), "", ""],
+        [
+            "the same, numba, × real time",
+            num(r.get("single_rt_factor_numba"), 0) if "single_rt_factor_numba" in r else "numba not installed",
+            "",
+            "",
+        ],
+        [
+            f"batch, numpy, {num(r.get('batch_numpy_n_variants'), 0)} variants on {num(r.get('batch_numpy_drive_s'), 0)} s "
+            "of UDDS, 10 ms, vehicle-s per CPU-s (median)",
+            num(r.get("batch_numpy_vehicle_s_per_cpu_s"), 0),
+            "",
+            "",
+        ],
     ]
     for n, x in (r.get("batch_numpy_scaling") or {}).items():
         rows.append([f"batch, numpy, {num(int(n), 0)} variants, 10 ms, one run", num(x, 0), "", ""])
     rows += [
-        ["batch, numpy, 0.1 s step, vehicle-s per CPU-s", num(r.get("batch_numpy_vehicle_s_per_cpu_s_dt100ms"), 0), "", ""],
-        ["batch, numba, 10 ms, vehicle-s per CPU-s", num(r.get("batch_numba_vehicle_s_per_cpu_s"), 0)
-         if "batch_numba_vehicle_s_per_cpu_s" in r else "numba not installed", "", ""],
-        ["FASTSim, UDDS, its 2016 Leaf, 1 s step, vehicle-s per CPU-s", num(fs, 0) if fs is not None
-         else (r.get("fastsim_note") or "not measured"), "", ""],
-        ["numpy batch / FASTSim", num(ratio, 2) if ratio is not None else MISSING, "≥ 1", met(None if ratio is None else ratio >= 1)],
-        ["real-time node step compute (wall) p50 / p99 / max [µs]",
-         f"{num(r.get('rt_step_us_p50'), 0)} / {num(r.get('rt_step_us_p99'), 0)} / {num(r.get('rt_step_us_max'), 0)}",
-         "p99 < 1,000", met(None if r.get("rt_step_us_p99") is None else r["rt_step_us_p99"] < 1000)],
-        ["real-time step, its thread's CPU time p50 / p99 [µs]",
-         f"{num(r.get('rt_step_cpu_us_p50'), 0)} / {num(r.get('rt_step_cpu_us_p99'), 0)}", "", ""],
-        ["real-time lateness p99 [µs]; late steps / steps; deadline misses",
-         f"{num(r.get('rt_lateness_us_p99'), 0)}; {num(r.get('rt_late_steps'), 0)} / {num(r.get('rt_steps'), 0)}; "
-         f"{num(r.get('rt_deadline_misses'), 0)}", "", ""],
+        [
+            "batch, numpy, 0.1 s step, vehicle-s per CPU-s",
+            num(r.get("batch_numpy_vehicle_s_per_cpu_s_dt100ms"), 0),
+            "",
+            "",
+        ],
+        [
+            "batch, numba, 10 ms, vehicle-s per CPU-s",
+            num(r.get("batch_numba_vehicle_s_per_cpu_s"), 0)
+            if "batch_numba_vehicle_s_per_cpu_s" in r
+            else "numba not installed",
+            "",
+            "",
+        ],
+        [
+            "FASTSim, UDDS, its 2016 Leaf, 1 s step, vehicle-s per CPU-s",
+            num(fs, 0) if fs is not None else (r.get("fastsim_note") or "not measured"),
+            "",
+            "",
+        ],
+        [
+            "numpy batch / FASTSim",
+            num(ratio, 2) if ratio is not None else MISSING,
+            "≥ 1",
+            met(None if ratio is None else ratio >= 1),
+        ],
+        [
+            "real-time node step compute (wall) p50 / p99 / max [µs]",
+            f"{num(r.get('rt_step_us_p50'), 0)} / {num(r.get('rt_step_us_p99'), 0)} / {num(r.get('rt_step_us_max'), 0)}",
+            "p99 < 1,000",
+            met(None if r.get("rt_step_us_p99") is None else r["rt_step_us_p99"] < 1000),
+        ],
+        [
+            "real-time step, its thread's CPU time p50 / p99 [µs]",
+            f"{num(r.get('rt_step_cpu_us_p50'), 0)} / {num(r.get('rt_step_cpu_us_p99'), 0)}",
+            "",
+            "",
+        ],
+        [
+            "real-time lateness p99 [µs]; late steps / steps; deadline misses",
+            f"{num(r.get('rt_lateness_us_p99'), 0)}; {num(r.get('rt_late_steps'), 0)} / {num(r.get('rt_steps'), 0)}; "
+            f"{num(r.get('rt_deadline_misses'), 0)}",
+            "",
+            "",
+        ],
     ]
     out = [table(["what", "figure", "target", ""], rows)]
     if fs is not None:
-        out.append(table(["UDDS, the same trace", "FASTSim (Leaf)", "ours (C30 drive, Leaf road load and mass)"], [
-            ["distance [km]", num(r.get("fastsim_udds_km"), 2), num(r.get("ours_udds_km"), 2)],
-            ["battery energy, chemical [kWh]", num(r.get("fastsim_batt_chem_kwh"), 3), num(r.get("ours_batt_chem_kwh"), 3)],
-            ["Wh/km", num(r.get("fastsim_wh_per_km"), 0), num(r.get("ours_wh_per_km"), 0)],
-        ]))
+        out.append(
+            table(
+                ["UDDS, the same trace", "FASTSim (Leaf)", "ours (C30 drive, Leaf road load and mass)"],
+                [
+                    ["distance [km]", num(r.get("fastsim_udds_km"), 2), num(r.get("ours_udds_km"), 2)],
+                    [
+                        "battery energy, chemical [kWh]",
+                        num(r.get("fastsim_batt_chem_kwh"), 3),
+                        num(r.get("ours_batt_chem_kwh"), 3),
+                    ],
+                    ["Wh/km", num(r.get("fastsim_wh_per_km"), 0), num(r.get("ours_wh_per_km"), 0)],
+                ],
+            )
+        )
     return out
 
 
@@ -418,45 +697,141 @@ def _plant_accuracy(r: dict) -> list[str]:
     diesel = [d for d in ("N1", "N2", "S1", "S2") if isinstance(r.get(d), dict)]
     out = []
     if elec:
-        out.append(table(["drive", "battery energy sim / truth [kWh]", "error [%]", "ΔSOC sim / truth [%]", "error [%]",
-                          "ΔSOC BMS log [%], (log − sim)/log [%]", "speed RMS [km/h]", "balance error [%]",
-                          "configuration"], [
-            [d,
-             f"{num(get(r, d, 'e_batt_sim_kwh'), 3)} / {num(get(r, d, 'e_batt_true_kwh'), 3)}",
-             num(get(r, d, "energy_err_pct"), 2, sign=True),
-             f"{num(get(r, d, 'dsoc_sim_pct'), 2)} / {num(get(r, d, 'dsoc_true_pct'), 2)}",
-             num(get(r, d, "dsoc_err_pct"), 2, sign=True),
-             f"{num(get(r, d, 'dsoc_log_pct'), 2)}, {num(get(r, d, 'dsoc_thesis_rel_err_pct'), 2, sign=True)}",
-             num(get(r, d, "speed_rms_kmh"), 3), sci(get(r, d, "balance_err_pct"), 0),
-             get(r, d, "configuration", default=MISSING)] for d in elec]))
+        out.append(
+            table(
+                [
+                    "drive",
+                    "battery energy sim / truth [kWh]",
+                    "error [%]",
+                    "ΔSOC sim / truth [%]",
+                    "error [%]",
+                    "ΔSOC BMS log [%], (log − sim)/log [%]",
+                    "speed RMS [km/h]",
+                    "balance error [%]",
+                    "configuration",
+                ],
+                [
+                    [
+                        d,
+                        f"{num(get(r, d, 'e_batt_sim_kwh'), 3)} / {num(get(r, d, 'e_batt_true_kwh'), 3)}",
+                        num(get(r, d, "energy_err_pct"), 2, sign=True),
+                        f"{num(get(r, d, 'dsoc_sim_pct'), 2)} / {num(get(r, d, 'dsoc_true_pct'), 2)}",
+                        num(get(r, d, "dsoc_err_pct"), 2, sign=True),
+                        f"{num(get(r, d, 'dsoc_log_pct'), 2)}, {num(get(r, d, 'dsoc_thesis_rel_err_pct'), 2, sign=True)}",
+                        num(get(r, d, "speed_rms_kmh"), 3),
+                        sci(get(r, d, "balance_err_pct"), 0),
+                        get(r, d, "configuration", default=MISSING),
+                    ]
+                    for d in elec
+                ],
+            )
+        )
         rows = []
         for d in elec:
             for vn, v in (get(r, d, "variants") or {}).items():
-                rows.append([d, f"`{vn}`", num(v.get("cell_temp_c"), 1), num(v.get("energy_err_pct"), 2, sign=True),
-                             num(v.get("dsoc_err_pct"), 2, sign=True), num(v.get("charge_sim_vs_log_pct"), 2, sign=True),
-                             num(v.get("loss_battery_kwh"), 3), num(v.get("loss_battery_rc_kwh"), 3)])
-            rows.append([d, "the logged current over the plant's capacity", MISSING, MISSING,
-                         num(get(r, d, "dsoc_coulomb_log_err_pct"), 2, sign=True), MISSING, MISSING, MISSING])
-        out.append(table(["drive", "battery variant", "cell T [°C]", "energy error [%]", "ΔSOC error [%]",
-                          "charge vs log [%]", "R0 loss [kWh]", "RC loss [kWh]"], rows))
-        out.append(table(["pack fitted on", "used for", "R0 × R(T)", "at [°C]", "R0 [mΩ]", "R1 / R0", "τ [s]",
-                          "voltage residual RMS [V]", "R only [V]"], [
-            [get(r, d, "fit_cross", "fitted_on", default=MISSING), d, num(get(r, d, "fit_cross", "r0_scale"), 3),
-             num(get(r, d, "fit_cross", "temp_c"), 1),
-             num(None if get(r, d, "fit_cross", "r0_pack_ohm") is None else 1000 * get(r, d, "fit_cross", "r0_pack_ohm"), 1),
-             num(get(r, d, "fit_cross", "rc_r1_ratio"), 3), num(get(r, d, "fit_cross", "rc_tau_s"), 1),
-             num(get(r, d, "fit_cross", "rms_v"), 3), num(get(r, d, "fit_cross", "rms_r_only_v"), 3)] for d in elec]))
+                rows.append(
+                    [
+                        d,
+                        f"`{vn}`",
+                        num(v.get("cell_temp_c"), 1),
+                        num(v.get("energy_err_pct"), 2, sign=True),
+                        num(v.get("dsoc_err_pct"), 2, sign=True),
+                        num(v.get("charge_sim_vs_log_pct"), 2, sign=True),
+                        num(v.get("loss_battery_kwh"), 3),
+                        num(v.get("loss_battery_rc_kwh"), 3),
+                    ]
+                )
+            rows.append(
+                [
+                    d,
+                    "the logged current over the plant's capacity",
+                    MISSING,
+                    MISSING,
+                    num(get(r, d, "dsoc_coulomb_log_err_pct"), 2, sign=True),
+                    MISSING,
+                    MISSING,
+                    MISSING,
+                ]
+            )
+        out.append(
+            table(
+                [
+                    "drive",
+                    "battery variant",
+                    "cell T [°C]",
+                    "energy error [%]",
+                    "ΔSOC error [%]",
+                    "charge vs log [%]",
+                    "R0 loss [kWh]",
+                    "RC loss [kWh]",
+                ],
+                rows,
+            )
+        )
+        out.append(
+            table(
+                [
+                    "pack fitted on",
+                    "used for",
+                    "R0 × R(T)",
+                    "at [°C]",
+                    "R0 [mΩ]",
+                    "R1 / R0",
+                    "τ [s]",
+                    "voltage residual RMS [V]",
+                    "R only [V]",
+                ],
+                [
+                    [
+                        get(r, d, "fit_cross", "fitted_on", default=MISSING),
+                        d,
+                        num(get(r, d, "fit_cross", "r0_scale"), 3),
+                        num(get(r, d, "fit_cross", "temp_c"), 1),
+                        num(
+                            None
+                            if get(r, d, "fit_cross", "r0_pack_ohm") is None
+                            else 1000 * get(r, d, "fit_cross", "r0_pack_ohm"),
+                            1,
+                        ),
+                        num(get(r, d, "fit_cross", "rc_r1_ratio"), 3),
+                        num(get(r, d, "fit_cross", "rc_tau_s"), 1),
+                        num(get(r, d, "fit_cross", "rms_v"), 3),
+                        num(get(r, d, "fit_cross", "rms_r_only_v"), 3),
+                    ]
+                    for d in elec
+                ],
+            )
+        )
     if diesel:
-        out.append(table(["diesel drive", "ΔSOC sim [%], (log − sim)/log [%]", "+ mass compensation",
-                          "energy vs electric truth [%] (+ mass comp.)", "diesel fuel energy [kWh]", "speed RMS [km/h]"], [
-            [d, f"{num(get(r, d, 'dsoc_sim_pct'), 2)}, {num(get(r, d, 'dsoc_thesis_rel_err_pct'), 2, sign=True)}",
-             f"{num(get(r, d, 'dsoc_sim_pct_mass_comp'), 2)}, {num(get(r, d, 'dsoc_thesis_rel_err_pct_mass_comp'), 2, sign=True)}",
-             f"{num(get(r, d, 'energy_err_pct'), 1, sign=True)} ({num(get(r, d, 'energy_err_pct_mass_comp'), 1, sign=True)})",
-             num(get(r, d, "diesel_fuel_energy_kwh"), 2), num(get(r, d, "speed_rms_kmh"), 3)] for d in diesel]))
+        out.append(
+            table(
+                [
+                    "diesel drive",
+                    "ΔSOC sim [%], (log − sim)/log [%]",
+                    "+ mass compensation",
+                    "energy vs electric truth [%] (+ mass comp.)",
+                    "diesel fuel energy [kWh]",
+                    "speed RMS [km/h]",
+                ],
+                [
+                    [
+                        d,
+                        f"{num(get(r, d, 'dsoc_sim_pct'), 2)}, {num(get(r, d, 'dsoc_thesis_rel_err_pct'), 2, sign=True)}",
+                        f"{num(get(r, d, 'dsoc_sim_pct_mass_comp'), 2)}, {num(get(r, d, 'dsoc_thesis_rel_err_pct_mass_comp'), 2, sign=True)}",
+                        f"{num(get(r, d, 'energy_err_pct'), 1, sign=True)} ({num(get(r, d, 'energy_err_pct_mass_comp'), 1, sign=True)})",
+                        num(get(r, d, "diesel_fuel_energy_kwh"), 2),
+                        num(get(r, d, "speed_rms_kmh"), 3),
+                    ]
+                    for d in diesel
+                ],
+            )
+        )
     trows = []
     for d in elec:
         e, s, v = get(r, d, "energy_err_pct"), get(r, d, "dsoc_err_pct"), get(r, d, "speed_rms_kmh")
-        trows.append([f"{d}: battery energy", "within ±2 %", num(e, 2, sign=True), met(None if e is None else abs(e) <= 2)])
+        trows.append(
+            [f"{d}: battery energy", "within ±2 %", num(e, 2, sign=True), met(None if e is None else abs(e) <= 2)]
+        )
         trows.append([f"{d}: ΔSOC", "within ±3 %", num(s, 2, sign=True), met(None if s is None else abs(s) <= 3)])
     for d in elec + diesel:
         v = get(r, d, "speed_rms_kmh")
@@ -467,19 +842,41 @@ def _plant_accuracy(r: dict) -> list[str]:
 
 
 def _frame_codec(r: dict) -> list[str]:
-    return [table(["per frame [µs]", "fast path", "cantools path", "speed-up"], [
-        ["encode (values → `can.Message`)", num(r.get("encode_us"), 2), num(r.get("cantools_encode_us"), 2),
-         f"{num(r.get('encode_speedup'), 1)}×"],
-        ["decode (`can.Message` → CRC check → values)", num(r.get("decode_us"), 2), num(r.get("cantools_decode_us"), 2),
-         f"{num(r.get('decode_speedup'), 1)}×"],
-        ["of which `can.Message()` alone", num(r.get("can_message_us"), 2), "", ""],
-    ]), table(["setting", "value"], [["frames per timed run", num(r.get("frames"), 0)],
-                                    ["timed runs (best taken)", num(r.get("repeat"), 0)],
-                                    ["load average, 1 min (the script's own reading)", num(r.get("loadavg_1min"), 2)]])]
+    return [
+        table(
+            ["per frame [µs]", "fast path", "cantools path", "speed-up"],
+            [
+                [
+                    "encode (values → `can.Message`)",
+                    num(r.get("encode_us"), 2),
+                    num(r.get("cantools_encode_us"), 2),
+                    f"{num(r.get('encode_speedup'), 1)}×",
+                ],
+                [
+                    "decode (`can.Message` → CRC check → values)",
+                    num(r.get("decode_us"), 2),
+                    num(r.get("cantools_decode_us"), 2),
+                    f"{num(r.get('decode_speedup'), 1)}×",
+                ],
+                ["of which `can.Message()` alone", num(r.get("can_message_us"), 2), "", ""],
+            ],
+        ),
+        table(
+            ["setting", "value"],
+            [
+                ["frames per timed run", num(r.get("frames"), 0)],
+                ["timed runs (best taken)", num(r.get("repeat"), 0)],
+                ["load average, 1 min (the script's own reading)", num(r.get("loadavg_1min"), 2)],
+            ],
+        ),
+    ]
 
 
 BENCHES: tuple[Bench, ...] = (
-    Bench("replay_timing", "Replay timing", """\
+    Bench(
+        "replay_timing",
+        "Replay timing",
+        """\
 How punctually `bench replay` sends a recording, against python-can's own player loop on the same
 bus. The script writes a seeded BLF with the density of real traffic (many ids at mixed periods,
 bursts, frames spaced by their wire time) and replays it with bench's `Replayer` (what `bench
@@ -492,16 +889,25 @@ bench's tail) is shown. The maximum rate is a dense recording at `--speed max`, 
 every frame arrived. With `--realtime` both senders (and the receivers one priority below) run
 under `SCHED_FIFO`. The last table is the machine's floor: how often a thread that never sleeps
 loses its CPU. On a shared virtual machine that floor, not the sender's wait, sets the tail: read
-the medians as the tools' behaviour and the tails as the machine's.""", _replay_timing),
-    Bench("replay_memory", "Replay memory", """\
+the medians as the tools' behaviour and the tails as the machine's.""",
+        _replay_timing,
+    ),
+    Bench(
+        "replay_memory",
+        "Replay memory",
+        """\
 Whether a multi-gigabyte recording replays in constant memory. The script writes a seeded CAN FD
 BLF of the requested size in uncompressed containers (as a logger writing without compression
 does) and runs the real command line, `python -m bench replay FILE --speed max --quiet
 --stats-json`, in a child process, sampling its resident set (`VmRSS`) and peak (`VmHWM`) from
 `/proc` at a fixed interval. Constant memory means the largest sample equals the first one taken
 once start-up (the imports) is over, within a few MB; the growth row below is that difference.""",
-          _replay_memory),
-    Bench("dashboard_cost", "Dashboard cost", """\
+        _replay_memory,
+    ),
+    Bench(
+        "dashboard_cost",
+        "Dashboard cost",
+        """\
 What the live dashboard costs: CPU time per received frame and per screen drawn. The script feeds
 `bench.dashboard.DashboardModel` with synthetic bench traffic (every bench frame at its DBC cycle
 time plus the electric car's speed, pack and SOC frames) and with as many foreign frames (an
@@ -509,14 +915,24 @@ undecoded bus), best of several runs, then draws snapshots with rich to an in-me
 terminal sizes. The frame-length rows are the bus-load meter's cost per frame, by the worst-case
 formula and by exact bit stuffing of a payload not seen before. CPU time
 (`time.process_time`), so other load on the machine moves these figures less than wall time would,
-but it still moves them (caches, frequency).""", _dashboard_cost),
-    Bench("synth_speed", "Synthetic drives", """\
+but it still moves them (caches, frequency).""",
+        _dashboard_cost,
+    ),
+    Bench(
+        "synth_speed",
+        "Synthetic drives",
+        """\
 How fast `bench synth` makes a drive: the electric and the diesel truth models over the first
 kilometres of the Torslanda–Särö route, then sampling, arbitration and packing of their CAN frames,
 then writing the BLF (python-can's `BLFWriter`), each timed in CPU time, best of the runs. "× real
 time" is simulated seconds per CPU second of the truth model; the energy residual is the truth
-model's own balance check (how far the books of energy in and out fail to close).""", _synth_speed),
-    Bench("hil_faults", "HIL fault handling", """\
+model's own balance check (how far the books of energy in and out fail to close).""",
+        _synth_speed,
+    ),
+    Bench(
+        "hil_faults",
+        "HIL fault handling",
+        """\
 ECU faults in real time: for every fault kind and each emulated ECU (BMS, inverter) one trial runs
 on python-can virtual buses with the real clock. The bench node runs the electric plant with
 `bench.hil.HilNode` supervising both ECUs and sending through its allow-list guard; the ECU
@@ -527,15 +943,25 @@ SAFE, "recovered" when it saw the bench running again with torque enabled after 
 Each trial also tries to send a foreign id, through the guard and straight on the bus; none may
 reach the listener. A fault the supervisor reports before the onset (a starved emulator thread
 really is silent on the bus) is a false alarm: that trial is repeated. The figures depend on the machine's scheduling: read them as
-soft real time.""", _hil_faults),
-    Bench("sweep_speed", "Sweep throughput", """\
+soft real time.""",
+        _hil_faults,
+    ),
+    Bench(
+        "sweep_speed",
+        "Sweep throughput",
+        """\
 How many drive-hours `bench sweep` simulates per wall minute: its engine (`bench.sweep.run_sweep`,
 the real offline simulation) over a grid of the committed recordings × plants × `--set` values,
 from an empty table, once with one local worker and once with two (and with `--dask`, on a local
 Dask cluster). Wall time includes everything a user waits for: starting the workers, loading
 profiles and plants, estimating F_ext, simulating, writing the table. Per CPU minute of the workers
-is what one core does when nothing else competes for it.""", _sweep_speed),
-    Bench("forces_accuracy", "F_ext accuracy and estimator latency", """\
+is what one core does when nothing else competes for it.""",
+        _sweep_speed,
+    ),
+    Bench(
+        "forces_accuracy",
+        "F_ext accuracy and estimator latency",
+        """\
 How well the offline estimator (`forces_from_log`) recovers the external force F_ext on the
 generated drives, against their ground truth on the same time samples: the mean error while moving,
 and the RMS of one-second window means relative to the truth's mean. Beside it the thesis's method
@@ -545,16 +971,26 @@ and the road-load fit by recursive least squares against the truth's. The compar
 electric drives against the diesel drives of the same direction, as the thesis did, with and
 without the mass compensation. The latency is `bench estimate`'s node in-process on a virtual bus
 with the real clock, from the newest input frame it needed to its `BENCH_FEXT` frame, in both the
-frame-synchronous and the fixed-rate mode.""", _forces_accuracy),
-    Bench("plant_speed", "Plant speed", """\
+frame-synchronous and the fixed-rate mode.""",
+        _forces_accuracy,
+    ),
+    Bench(
+        "plant_speed",
+        "Plant speed",
+        """\
 How fast the plant simulates, in CPU time of the process (`time.process_time`): one long drive at
 the real-time step with the pure-Python kernel (and numba where installed); a batch of variants
 (plants of different mass and torque scale) on the start of UDDS with the numpy engine, at several
 batch sizes and at the thesis's log rate; NREL's FASTSim on UDDS with its own Leaf at its own step,
 beside our plant on the same trace; and the real-time node's step (input drain, plant step, frame
 encoding, send on a virtual bus) on the monotonic clock. FASTSim is an optional extra: without it
-its rows say so.""", _plant_speed),
-    Bench("plant_accuracy", "Plant accuracy", """\
+its rows say so.""",
+        _plant_speed,
+    ),
+    Bench(
+        "plant_accuracy",
+        "Plant accuracy",
+        """\
 How well the plant (`plants/c30_electric.yaml`) reproduces the logged electric car, and what it
 predicts from the diesel logs. F_ext comes from each BLF through `bench.forces`, and the plant is
 driven along the logged speed. Electric drives are scored against their own truth; the validated
@@ -563,14 +999,21 @@ the *other* electric drive, so nothing is scored with a fit of itself. The varia
 of the battery model. Diesel drives are scored against the electric drive of the same direction (as
 the thesis did: another drive, so those differences are not plant errors), without and with the
 rolling-resistance mass compensation. These are accuracy figures: the load on the machine does not
-enter them.""", _plant_accuracy),
-    Bench("frame_codec", "Bench frame codec", """\
+enter them.""",
+        _plant_accuracy,
+    ),
+    Bench(
+        "frame_codec",
+        "Bench frame codec",
+        """\
 Per-frame cost of the bench's own frame codec (`bench.frames.BenchCodec`, used by the estimator,
 plant and HIL nodes): every message of `dbc/bench.dbc` encoded and decoded round-robin with the
 generated integer code, and for comparison with the same codec forced through cantools'
 `Message.encode`/`decode` (same saturation, counter, CRC and `can.Message`). Both paths give the same
 bytes and values, which the script checks before timing. Best of several timed runs
-(`time.perf_counter`): on a shared machine the minimum is the least disturbed figure.""", _frame_codec),
+(`time.perf_counter`): on a shared machine the minimum is the least disturbed figure.""",
+        _frame_codec,
+    ),
 )
 
 HEADER = """\
@@ -596,8 +1039,10 @@ def section(b: Bench, doc: dict | None) -> str:
     try:
         blocks = b.tables(result if isinstance(result, dict) else {})
     except Exception as e:  # noqa: BLE001 - a result file of another shape must not stop the page
-        blocks = [f"The result file does not have the fields this page reads ({type(e).__name__}: {e}); "
-                  f"rerun `python benchmarks/{b.name}.py`."]
+        blocks = [
+            f"The result file does not have the fields this page reads ({type(e).__name__}: {e}); "
+            f"rerun `python benchmarks/{b.name}.py`."
+        ]
     return head + "\n" + stamp(doc) + "\n\n" + "\n\n".join(blocks) + "\n"
 
 
@@ -617,7 +1062,9 @@ def anchor(b: Bench) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if the page differs from what the results render")
-    ap.add_argument("--results-dir", default=str(RESULTS_DIR), metavar="DIR", help="result files (default benchmarks/results/)")
+    ap.add_argument(
+        "--results-dir", default=str(RESULTS_DIR), metavar="DIR", help="result files (default benchmarks/results/)"
+    )
     ap.add_argument("--out", default=str(DOC), metavar="PATH", help="the page (default docs/performance.md)")
     a = ap.parse_args(argv)
     text = render(a.results_dir)

@@ -36,10 +36,29 @@ from replay_timing import write_blf_containers  # noqa: E402 -- the BLF containe
 RATE_FPS = 10_000.0
 
 # one CAN_FD_MESSAGE object: base header, v1 header, the FD message with 64 data bytes
-OBJ = np.dtype([("sig", "S4"), ("hsize", "<u2"), ("hver", "<u2"), ("osize", "<u4"), ("otype", "<u4"),
-                ("flags", "<u4"), ("client", "<u2"), ("over", "<u2"), ("ts", "<u8"),
-                ("chan", "<u2"), ("mflags", "u1"), ("dlc", "u1"), ("id", "<u4"), ("flen", "<u4"), ("arb", "u1"),
-                ("fdflags", "u1"), ("valid", "u1"), ("pad", "u1", (5,)), ("data", "u1", (64,))])
+OBJ = np.dtype(
+    [
+        ("sig", "S4"),
+        ("hsize", "<u2"),
+        ("hver", "<u2"),
+        ("osize", "<u4"),
+        ("otype", "<u4"),
+        ("flags", "<u4"),
+        ("client", "<u2"),
+        ("over", "<u2"),
+        ("ts", "<u8"),
+        ("chan", "<u2"),
+        ("mflags", "u1"),
+        ("dlc", "u1"),
+        ("id", "<u4"),
+        ("flen", "<u4"),
+        ("arb", "u1"),
+        ("fdflags", "u1"),
+        ("valid", "u1"),
+        ("pad", "u1", (5,)),
+        ("data", "u1", (64,)),
+    ]
+)
 
 
 def write_fd_blf(path: pathlib.Path, size_bytes: float, seed: int = 3) -> int:
@@ -52,7 +71,13 @@ def write_fd_blf(path: pathlib.Path, size_bytes: float, seed: int = 3) -> int:
     rng = np.random.default_rng(seed)
     ids = rng.choice(np.arange(0x080, 0x7F0), 200, replace=False).astype("<u4")
     base = np.zeros(per, dtype=OBJ)
-    base["sig"], base["hsize"], base["hver"], base["osize"], base["otype"] = b"LOBJ", 32, 1, OBJ.itemsize, blf.CAN_FD_MESSAGE
+    base["sig"], base["hsize"], base["hver"], base["osize"], base["otype"] = (
+        b"LOBJ",
+        32,
+        1,
+        OBJ.itemsize,
+        blf.CAN_FD_MESSAGE,
+    )
     base["flags"] = blf.TIME_ONE_NANS
     base["chan"], base["dlc"], base["fdflags"], base["valid"] = 1, 15, 1, 64  # DLC 15 = 64 bytes, EDL
     base["data"][:, 8:] = rng.integers(0, 256, (per, 56), dtype="u1")
@@ -87,8 +112,20 @@ def _status_mb(pid: int) -> dict[str, float]:
 def replay_sampled(path: pathlib.Path, interval_s: float) -> dict:
     """Run ``bench replay PATH --speed max`` in a child, sampling its RSS; returns the figures."""
     stats_path = path.with_name(path.stem + ".stats.json")
-    cmd = [sys.executable, "-m", "bench", "replay", str(path), "--bus", f"virtual:memory-{os.getpid()}",
-           "--speed", "max", "--quiet", "--stats-json", str(stats_path)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bench",
+        "replay",
+        str(path),
+        "--bus",
+        f"virtual:memory-{os.getpid()}",
+        "--speed",
+        "max",
+        "--quiet",
+        "--stats-json",
+        str(stats_path),
+    ]
     t0 = time.perf_counter()
     child = subprocess.Popen(cmd, cwd=ROOT)
     samples: list[tuple[float, float, float]] = []
@@ -96,8 +133,7 @@ def replay_sampled(path: pathlib.Path, interval_s: float) -> dict:
         time.sleep(interval_s)
         st = _status_mb(child.pid)
         if st:
-            samples.append((round(time.perf_counter() - t0, 1), round(st["VmRSS"], 1),
-                            round(st["VmHWM"], 1)))
+            samples.append((round(time.perf_counter() - t0, 1), round(st["VmRSS"], 1), round(st["VmHWM"], 1)))
     wall_s = time.perf_counter() - t0
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
     return {"rc": child.returncode, "wall_s": round(wall_s, 1), "samples": samples, "stats": stats}
@@ -106,11 +142,17 @@ def replay_sampled(path: pathlib.Path, interval_s: float) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--gib", type=float, default=4.0, help="size of the BLF [GiB] (default 4)")
-    ap.add_argument("--keep", type=pathlib.Path, default=None, metavar="PATH",
-                    help="write the BLF here and keep it (reused if it exists) instead of a temporary folder")
+    ap.add_argument(
+        "--keep",
+        type=pathlib.Path,
+        default=None,
+        metavar="PATH",
+        help="write the BLF here and keep it (reused if it exists) instead of a temporary folder",
+    )
     ap.add_argument("--interval", type=float, default=10.0, help="RSS sampling interval [s] (default 10)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/replay_memory.json
+
     result_file = Results("replay_memory", ap)
     args = ap.parse_args()
     tmp = None
@@ -160,14 +202,21 @@ def main() -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"bench replay --speed max of a {out['file_gib']:.2f} GiB BLF ({out['frames']:,} CAN FD frames, "
-              f"{(out['log_s'] or 0) / 60:.1f} min of log), load {out['load_before']}")
-        rows = [("frames sent / failed", f"{out['frames_sent']:,} / {out['frames_failed']}"),
-                ("replay wall time [s]", f"{out['replay_wall_s']:.1f}"),
-                ("frames/s", f"{out['fps']:,.0f}"),
-                ("RSS after 10 % / last / max sample [MB]", f"{out['rss_first_mb']} / {out['rss_last_mb']} / {out['rss_max_mb']}"),
-                ("peak RSS (VmHWM) [MB]", f"{out['peak_rss_mb']}"),
-                ("samples", f"{len(out['rss_samples'])} every {args.interval:g} s")]
+        print(
+            f"bench replay --speed max of a {out['file_gib']:.2f} GiB BLF ({out['frames']:,} CAN FD frames, "
+            f"{(out['log_s'] or 0) / 60:.1f} min of log), load {out['load_before']}"
+        )
+        rows = [
+            ("frames sent / failed", f"{out['frames_sent']:,} / {out['frames_failed']}"),
+            ("replay wall time [s]", f"{out['replay_wall_s']:.1f}"),
+            ("frames/s", f"{out['fps']:,.0f}"),
+            (
+                "RSS after 10 % / last / max sample [MB]",
+                f"{out['rss_first_mb']} / {out['rss_last_mb']} / {out['rss_max_mb']}",
+            ),
+            ("peak RSS (VmHWM) [MB]", f"{out['peak_rss_mb']}"),
+            ("samples", f"{len(out['rss_samples'])} every {args.interval:g} s"),
+        ]
         w = max(len(k) for k, _ in rows)
         for k, v in rows:
             print(f"  {k:<{w}}  {v}")

@@ -97,8 +97,9 @@ def write_traffic_blf(path: pathlib.Path, seconds: float, seed: int = 1) -> int:
     with can.io.BLFWriter(str(path)) as w:
         for seq, (t, arb, ext) in enumerate(events):
             data = seq.to_bytes(4, "little") + rng.randbytes(4)
-            w.on_message_received(can.Message(timestamp=T0_UNIX + (t - t_first), arbitration_id=arb,
-                                              is_extended_id=ext, data=data))
+            w.on_message_received(
+                can.Message(timestamp=T0_UNIX + (t - t_first), arbitration_id=arb, is_extended_id=ext, data=data)
+            )
     return len(events)
 
 
@@ -113,7 +114,9 @@ def write_blf_containers(path: pathlib.Path, chunks, n: int, span_s: float, *, c
         for raw in chunks:
             body = zlib.compress(raw, 1) if compress else raw
             osize = blf.OBJ_HEADER_BASE_STRUCT.size + blf.LOG_CONTAINER_STRUCT.size + len(body)
-            f.write(blf.OBJ_HEADER_BASE_STRUCT.pack(b"LOBJ", blf.OBJ_HEADER_BASE_STRUCT.size, 1, osize, blf.LOG_CONTAINER))
+            f.write(
+                blf.OBJ_HEADER_BASE_STRUCT.pack(b"LOBJ", blf.OBJ_HEADER_BASE_STRUCT.size, 1, osize, blf.LOG_CONTAINER)
+            )
             f.write(blf.LOG_CONTAINER_STRUCT.pack(blf.ZLIB_DEFLATE if compress else blf.NO_COMPRESSION, len(raw)))
             f.write(body)
             f.write(b"\0" * (osize % 4))
@@ -122,8 +125,11 @@ def write_blf_containers(path: pathlib.Path, chunks, n: int, span_s: float, *, c
         f.seek(0)
         st = blf.timestamp_to_systemtime(T0_UNIX)
         sp = blf.timestamp_to_systemtime(T0_UNIX + span_s)
-        f.write(blf.FILE_HEADER_STRUCT.pack(b"LOGG", blf.FILE_HEADER_SIZE, 5, 0, 0, 0, 2, 6, 8, 1, size, uncompressed,
-                                            n, 0, *st, *sp))
+        f.write(
+            blf.FILE_HEADER_STRUCT.pack(
+                b"LOGG", blf.FILE_HEADER_SIZE, 5, 0, 0, 0, 2, 6, 8, 1, size, uncompressed, n, 0, *st, *sp
+            )
+        )
 
 
 def write_dense_blf(path: pathlib.Path, n: int, rate_fps: float = 10_000.0, seed: int = 2) -> int:
@@ -135,9 +141,24 @@ def write_dense_blf(path: pathlib.Path, n: int, rate_fps: float = 10_000.0, seed
     from can.io import blf
 
     per = 2730  # 2730 × 48 B objects ≈ 128 KiB per container
-    dt = np.dtype([("sig", "S4"), ("hsize", "<u2"), ("hver", "<u2"), ("osize", "<u4"), ("otype", "<u4"),
-                   ("flags", "<u4"), ("client", "<u2"), ("over", "<u2"), ("ts", "<u8"),
-                   ("chan", "<u2"), ("mflags", "u1"), ("dlc", "u1"), ("id", "<u4"), ("data", "u1", (8,))])
+    dt = np.dtype(
+        [
+            ("sig", "S4"),
+            ("hsize", "<u2"),
+            ("hver", "<u2"),
+            ("osize", "<u4"),
+            ("otype", "<u4"),
+            ("flags", "<u4"),
+            ("client", "<u2"),
+            ("over", "<u2"),
+            ("ts", "<u8"),
+            ("chan", "<u2"),
+            ("mflags", "u1"),
+            ("dlc", "u1"),
+            ("id", "<u4"),
+            ("data", "u1", (8,)),
+        ]
+    )
     assert dt.itemsize == 48
     rng = np.random.default_rng(seed)
     ids = rng.choice(np.arange(0x080, 0x7F0), 200, replace=False).astype("<u4")
@@ -181,7 +202,9 @@ def _open(spec: str, **kw):
     return open_bus(spec, **kw)
 
 
-def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtime: int = 0, rx_realtime: bool = True) -> dict:
+def worker(
+    tool: str, path: str, speed: float, spec: str, receive: bool, realtime: int = 0, rx_realtime: bool = True
+) -> dict:
     """Replay ``path`` with ``tool`` and measure at a receiver on the same bus."""
     import can
 
@@ -235,6 +258,7 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
     sent = 0
     try:
         if tool == "bench":
+
             def progress(st):
                 if not rss_samples or st.frames_sent - rss_samples[-1][0] >= 250_000:
                     rss_samples.append((st.frames_sent, round(_rss_mb(), 1)))
@@ -246,8 +270,12 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
                 v = os.environ.get(name)
                 return None if v is None else float(v)
 
-            clock = replay_clock(bool(realtime), env_us("REPLAY_TIMING_SPIN_US"), env_us("REPLAY_TIMING_FINE_US"),
-                                 env_us("REPLAY_TIMING_HOLD_US"))
+            clock = replay_clock(
+                bool(realtime),
+                env_us("REPLAY_TIMING_SPIN_US"),
+                env_us("REPLAY_TIMING_FINE_US"),
+                env_us("REPLAY_TIMING_HOLD_US"),
+            )
             if os.environ.get("REPLAY_TIMING_SWITCH_US"):
                 sys.setswitchinterval(float(os.environ["REPLAY_TIMING_SWITCH_US"]) * 1e-6)
             from bench.replay.realtime import frozen_heap
@@ -284,7 +312,13 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
         tx.shutdown()
         if rx is not None:
             rx.shutdown()
-    out = {"tool": tool, "sent": sent, "failed": failed, "send_s": round(t_send, 4), "peak_rss_mb": round(_peak_rss_mb(), 1)}
+    out = {
+        "tool": tool,
+        "sent": sent,
+        "failed": failed,
+        "send_s": round(t_send, 4),
+        "peak_rss_mb": round(_peak_rss_mb(), 1),
+    }
     if not receive:
         rss_samples.append((sent, round(_rss_mb(), 1)))
         out["rss_samples"] = rss_samples
@@ -317,8 +351,20 @@ def worker(tool: str, path: str, speed: float, spec: str, receive: bool, realtim
 
 
 def _child(tool: str, path: pathlib.Path, speed: float, spec: str, receive: bool = True, realtime: int = 0) -> dict:
-    cmd = [sys.executable, __file__, "--worker", tool, "--path", str(path), "--speed", "max" if math.isinf(speed) else repr(speed),
-           "--bus", spec, "--realtime", str(realtime)] + ([] if receive else ["--no-receive"])
+    cmd = [
+        sys.executable,
+        __file__,
+        "--worker",
+        tool,
+        "--path",
+        str(path),
+        "--speed",
+        "max" if math.isinf(speed) else repr(speed),
+        "--bus",
+        spec,
+        "--realtime",
+        str(realtime),
+    ] + ([] if receive else ["--no-receive"])
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     if res.returncode != 0:
         raise SystemExit(f"worker {tool} failed:\n{res.stderr}")
@@ -352,12 +398,17 @@ def spin_floor(realtime: int = 0, chunks: int = 3, chunk_s: float = 0.8) -> dict
             spun += last - t0
             time.sleep(0.2)
         g = np.array(gaps) * 1e6
-        out.update({"spun_s": round(spun, 2), "gaps_over_20us_per_s": round(len(g) / spun, 1),
-                    "gaps_over_100us_per_s": round(float(np.sum(g > 100)) / spun, 1),
-                    "time_lost_pct": round(float(g.sum()) / (spun * 1e6) * 100, 2),
-                    "gap_us_p50": round(float(np.percentile(g, 50)), 1) if g.size else 0.0,
-                    "gap_us_p99": round(float(np.percentile(g, 99)), 1) if g.size else 0.0,
-                    "gap_us_max": round(float(g.max()), 1) if g.size else 0.0})
+        out.update(
+            {
+                "spun_s": round(spun, 2),
+                "gaps_over_20us_per_s": round(len(g) / spun, 1),
+                "gaps_over_100us_per_s": round(float(np.sum(g > 100)) / spun, 1),
+                "time_lost_pct": round(float(g.sum()) / (spun * 1e6) * 100, 2),
+                "gap_us_p50": round(float(np.percentile(g, 50)), 1) if g.size else 0.0,
+                "gap_us_p99": round(float(np.percentile(g, 99)), 1) if g.size else 0.0,
+                "gap_us_max": round(float(g.max()), 1) if g.size else 0.0,
+            }
+        )
 
     th = threading.Thread(target=body, name="spin-floor")
     th.start()
@@ -373,27 +424,55 @@ def _load() -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="length of the timing recording [s] (default 20)")
-    ap.add_argument("--repeat", type=int, default=3, help="timing runs per tool; the median run is reported (default 3)")
+    ap.add_argument(
+        "--repeat", type=int, default=3, help="timing runs per tool; the median run is reported (default 3)"
+    )
     ap.add_argument("--bus", default=None, help="bus spec for both tools (default: a fresh virtual bus per run)")
-    ap.add_argument("--big", nargs="?", const=5_000_000, type=int, default=0, metavar="N",
-                    help="also replay an N-frame BLF (default 5,000,000) and N/10 at --speed max, sampling RSS")
+    ap.add_argument(
+        "--big",
+        nargs="?",
+        const=5_000_000,
+        type=int,
+        default=0,
+        metavar="N",
+        help="also replay an N-frame BLF (default 5,000,000) and N/10 at --speed max, sampling RSS",
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object {bench: {...}, player: {...}}")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--path", help=argparse.SUPPRESS)
     ap.add_argument("--speed", default="1", help=argparse.SUPPRESS)
     ap.add_argument("--no-receive", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--realtime", type=int, default=None, nargs="?", const=50, metavar="PRIO",
-                    help="also run both tools' sending threads under SCHED_FIFO PRIO (default 50; needs root)")
+    ap.add_argument(
+        "--realtime",
+        type=int,
+        default=None,
+        nargs="?",
+        const=50,
+        metavar="PRIO",
+        help="also run both tools' sending threads under SCHED_FIFO PRIO (default 50; needs root)",
+    )
     from _results import (  # benchmarks/_results.py: also writes benchmarks/results/replay_timing.json
         Results,
         machine_line,
     )
+
     result_file = Results("replay_timing", ap)
     args = ap.parse_args()
     if args.worker:
         speed = math.inf if args.speed == "max" else float(args.speed)
-        print(json.dumps(worker(args.worker, args.path, speed, args.bus, not args.no_receive, args.realtime or 0,
-                               rx_realtime=os.environ.get("REPLAY_TIMING_RX_REALTIME", "1") != "0")))
+        print(
+            json.dumps(
+                worker(
+                    args.worker,
+                    args.path,
+                    speed,
+                    args.bus,
+                    not args.no_receive,
+                    args.realtime or 0,
+                    rx_realtime=os.environ.get("REPLAY_TIMING_RX_REALTIME", "1") != "0",
+                )
+            )
+        )
         return 0
 
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="replay-timing-"))
@@ -425,11 +504,15 @@ def main() -> int:
         mx = maxrun[tool]
         lossless = mx["received"] == mx["sent"] and mx.get("failed", 0) == 0
         result[tool + ("_realtime" if rt else "")] = {
-            "sent": m["sent"], "received": m["received"],
-            "lateness_us_p50": m["lateness_us_p50"], "lateness_us_p99": m["lateness_us_p99"],
-            "lateness_us_max": m["lateness_us_max"], "drift_ms": m["drift_ms"],
+            "sent": m["sent"],
+            "received": m["received"],
+            "lateness_us_p50": m["lateness_us_p50"],
+            "lateness_us_p99": m["lateness_us_p99"],
+            "lateness_us_max": m["lateness_us_max"],
+            "drift_ms": m["drift_ms"],
             "max_fps": mx["max_fps"] if lossless else 0.0,
-            "max_fps_sent": mx["sent"], "max_fps_received": mx["received"],
+            "max_fps_sent": mx["sent"],
+            "max_fps_received": mx["received"],
             "max_fps_cpu_us_per_frame": mx["cpu_us_per_frame"],
             "peak_rss_mb": max(m["peak_rss_mb"], mx["peak_rss_mb"]),
             "late_over_1ms_pct": m["late_over_1ms_pct"],
@@ -442,17 +525,29 @@ def main() -> int:
             write_dense_blf(p, frames)
             mb = p.stat().st_size / 2**20
             res = _child("bench", p, math.inf, spec(f"big{frames}"), receive=False)
-            big[str(frames)] = {"file_mb": round(mb, 1), "peak_rss_mb": res["peak_rss_mb"], "fps": res["max_fps"],
-                                "rss_samples": res["rss_samples"], "sent": res["sent"]}
+            big[str(frames)] = {
+                "file_mb": round(mb, 1),
+                "peak_rss_mb": res["peak_rss_mb"],
+                "fps": res["max_fps"],
+                "rss_samples": res["rss_samples"],
+                "sent": res["sent"],
+            }
             p.unlink()
         result["bench"]["big"] = big
     floor = {"default": spin_floor(0)}
     if args.realtime:
         floor["realtime"] = spin_floor(args.realtime)
-    meta = {"recording_frames": n, "recording_fps": round(rate, 1), "recording_s": args.seconds, "repeat": args.repeat,
-            "spin_floor": floor,
-            "bus": args.bus or "virtual (fresh channel per run)", "load_before": load_before, "load_after": _load(),
-            "machine": machine_line()}
+    meta = {
+        "recording_frames": n,
+        "recording_fps": round(rate, 1),
+        "recording_s": args.seconds,
+        "repeat": args.repeat,
+        "spin_floor": floor,
+        "bus": args.bus or "virtual (fresh channel per run)",
+        "load_before": load_before,
+        "load_after": _load(),
+        "machine": machine_line(),
+    }
     for f in tmp.iterdir():
         f.unlink()
     tmp.rmdir()
@@ -461,8 +556,10 @@ def main() -> int:
     if args.json:
         print(json.dumps({**result, "meta": meta}))
         return 0
-    print(f"replay timing: {n:,} frames over {args.seconds:g} s ({rate:,.0f} frames/s, 150 ids, bursts of 20), "
-          f"bus {meta['bus']}, {args.repeat} runs each (median shown), load {load_before} -> {meta['load_after']}")
+    print(
+        f"replay timing: {n:,} frames over {args.seconds:g} s ({rate:,.0f} frames/s, 150 ids, bursts of 20), "
+        f"bus {meta['bus']}, {args.repeat} runs each (median shown), load {load_before} -> {meta['load_after']}"
+    )
     for rt in modes:
         sfx = "_realtime" if rt else ""
         if rt:
@@ -470,13 +567,17 @@ def main() -> int:
         _table(result["bench" + sfx], result["player" + sfx])
     for frames, d in big.items():
         samples = ", ".join(f"{k:,}: {v} MB" for k, v in d["rss_samples"])
-        print(f"big file: {int(frames):,} frames, {d['file_mb']:.0f} MB BLF at --speed max: {d['fps']:,.0f} frames/s, "
-              f"peak RSS {d['peak_rss_mb']:.1f} MB (RSS after frames sent — {samples})")
+        print(
+            f"big file: {int(frames):,} frames, {d['file_mb']:.0f} MB BLF at --speed max: {d['fps']:,.0f} frames/s, "
+            f"peak RSS {d['peak_rss_mb']:.1f} MB (RSS after frames sent — {samples})"
+        )
     for mode, f in floor.items():
-        print(f"machine floor ({mode} priority, a thread spinning {f['spun_s']:g} s without sleeping): "
-              f"{f['gaps_over_20us_per_s']:g} gaps > 20 µs per s ({f['gaps_over_100us_per_s']:g} > 100 µs), "
-              f"{f['time_lost_pct']:g} % of the time lost, gap p50/p99/max {f['gap_us_p50']:g}/{f['gap_us_p99']:g}/"
-              f"{f['gap_us_max']:g} µs")
+        print(
+            f"machine floor ({mode} priority, a thread spinning {f['spun_s']:g} s without sleeping): "
+            f"{f['gaps_over_20us_per_s']:g} gaps > 20 µs per s ({f['gaps_over_100us_per_s']:g} > 100 µs), "
+            f"{f['time_lost_pct']:g} % of the time lost, gap p50/p99/max {f['gap_us_p50']:g}/{f['gap_us_p99']:g}/"
+            f"{f['gap_us_max']:g} µs"
+        )
     print(f"({machine_line()}; other jobs may run beside it: see the load average above)")
     return 0
 
@@ -491,16 +592,26 @@ def _table(b: dict, p: dict) -> None:
         ("frames > 1 ms late [%]", f"{b['late_over_1ms_pct']:.3f}", f"{p['late_over_1ms_pct']:.3f}"),
         ("drift at end [ms]", f"{b['drift_ms']:.3f}", f"{p['drift_ms']:.3f}"),
         ("max frames/s, no loss", f"{b['max_fps']:,.0f}", f"{p['max_fps']:,.0f}"),
-        ("  CPU per frame [µs] (tx+rx)", f"{b['max_fps_cpu_us_per_frame']:.2f}", f"{p['max_fps_cpu_us_per_frame']:.2f}"),
+        (
+            "  CPU per frame [µs] (tx+rx)",
+            f"{b['max_fps_cpu_us_per_frame']:.2f}",
+            f"{p['max_fps_cpu_us_per_frame']:.2f}",
+        ),
         ("peak RSS [MB]", f"{b['peak_rss_mb']:.1f}", f"{p['peak_rss_mb']:.1f}"),
-        ("p99 of each run [µs]", " ".join(f"{x:,.0f}" for x in b["p99_all_runs"]), " ".join(f"{x:,.0f}" for x in p["p99_all_runs"])),
+        (
+            "p99 of each run [µs]",
+            " ".join(f"{x:,.0f}" for x in b["p99_all_runs"]),
+            " ".join(f"{x:,.0f}" for x in p["p99_all_runs"]),
+        ),
     ]
     for name, x, y in rows:
         print(f"{name:28}{x:>14}{y:>20}")
     ratio = p["lateness_us_p99"] / b["lateness_us_p99"] if b["lateness_us_p99"] > 0 else math.inf
-    print(f"targets: p99 bench <= player/5: {'met' if ratio >= 5 else 'NOT met'} (player/bench = {ratio:.1f}); "
-          f"zero loss: {'met' if b['sent'] == b['received'] and b['max_fps'] > 0 else 'NOT met'}; "
-          f">= 20,000 frames/s: {'met' if b['max_fps'] >= 20_000 else 'NOT met'}")
+    print(
+        f"targets: p99 bench <= player/5: {'met' if ratio >= 5 else 'NOT met'} (player/bench = {ratio:.1f}); "
+        f"zero loss: {'met' if b['sent'] == b['received'] and b['max_fps'] > 0 else 'NOT met'}; "
+        f">= 20,000 frames/s: {'met' if b['max_fps'] >= 20_000 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

@@ -64,13 +64,22 @@ def _log_duration_s(path: str) -> float:
     return _DUR[path]
 
 
-def run_once(combos, workers: int | None, scheduler: str | None = None, prepared=None) -> tuple[float, float, int, float]:
+def run_once(
+    combos, workers: int | None, scheduler: str | None = None, prepared=None
+) -> tuple[float, float, int, float]:
     """One sweep from an empty table; (wall s, drive h, failed, workers' CPU s)."""
     with tempfile.TemporaryDirectory() as d:
         out = pathlib.Path(d) / "bench.parquet"
         t0 = time.perf_counter()
-        report = sweep.run_sweep(combos, out, workers=workers, scheduler=scheduler, progress=False,
-                                 flush_every=max(10, len(combos) // 10), prepared=prepared)
+        report = sweep.run_sweep(
+            combos,
+            out,
+            workers=workers,
+            scheduler=scheduler,
+            progress=False,
+            flush_every=max(10, len(combos) // 10),
+            prepared=prepared,
+        )
         wall = time.perf_counter() - t0
         rows = sweep.ResultTable(out).read()
     for r in report.error_rows[:3]:
@@ -81,22 +90,34 @@ def run_once(combos, workers: int | None, scheduler: str | None = None, prepared
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--recordings", nargs="+", default=None,
-                    help="recordings (default: recordings/*.blf)")
-    ap.add_argument("--vehicle", action="append", default=None,
-                    help="as bench sweep --vehicle (default: N?/S? diesel logs → dbc/c30_diesel.yaml, others → dbc/c30_electric.yaml)")
+    ap.add_argument("--recordings", nargs="+", default=None, help="recordings (default: recordings/*.blf)")
+    ap.add_argument(
+        "--vehicle",
+        action="append",
+        default=None,
+        help="as bench sweep --vehicle (default: N?/S? diesel logs → dbc/c30_diesel.yaml, others → dbc/c30_electric.yaml)",
+    )
     ap.add_argument("--plant", nargs="+", default=None, help="plants (default: plants/c30_electric.yaml)")
-    ap.add_argument("--set", dest="sets", action="append", default=None,
-                    help="as bench sweep --set (default: motor.torque_scale=0.9,1.0)")
+    ap.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=None,
+        help="as bench sweep --set (default: motor.torque_scale=0.9,1.0)",
+    )
     ap.add_argument("--dask", action="store_true", help="also run on a 2-worker Dask LocalCluster (127.0.0.1)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     from _results import Results  # benchmarks/_results.py: also writes benchmarks/results/sweep_speed.json
+
     result_file = Results("sweep_speed", ap, argv)
     args = ap.parse_args(argv)
 
     recs = args.recordings or sorted(str(p) for p in (ROOT / "recordings").glob("*.blf"))
-    vehicles = args.vehicle or [f"N?.blf={ROOT / 'dbc/c30_diesel.yaml'}", f"S?.blf={ROOT / 'dbc/c30_diesel.yaml'}",
-                                str(ROOT / "dbc/c30_electric.yaml")]
+    vehicles = args.vehicle or [
+        f"N?.blf={ROOT / 'dbc/c30_diesel.yaml'}",
+        f"S?.blf={ROOT / 'dbc/c30_diesel.yaml'}",
+        str(ROOT / "dbc/c30_electric.yaml"),
+    ]
     plants = args.plant or [str(ROOT / "plants/c30_electric.yaml")]
     sets = sweep.parse_sets(args.sets if args.sets is not None else ["motor.torque_scale=0.9,1.0"])
     if not recs:
@@ -112,8 +133,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.dask:
         from dask.distributed import LocalCluster
 
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          scheduler_port=0, dashboard_address="127.0.0.1:0") as cluster:
+        with LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            scheduler_port=0,
+            dashboard_address="127.0.0.1:0",
+        ) as cluster:
             runs["dask, 2 workers"] = run_once(combos, None, cluster.scheduler_address, prepared)
 
     def rate(name: str) -> float | None:
@@ -142,16 +169,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"sweep: {len(recs)} recordings × {len(plants)} plants × "
-          f"{' × '.join(str(len(v)) for _, v in sets) or '1'} override values = {len(combos)} combinations, "
-          f"{out['drive_h_per_sweep']:.2f} drive-hours per sweep")
+    print(
+        f"sweep: {len(recs)} recordings × {len(plants)} plants × "
+        f"{' × '.join(str(len(v)) for _, v in sets) or '1'} override values = {len(combos)} combinations, "
+        f"{out['drive_h_per_sweep']:.2f} drive-hours per sweep"
+    )
     print(f"{'run':<18}{'wall [s]':>10}{'drive-h':>10}{'drive-h / wall min':>21}{'worker CPU [s]':>16}{'failed':>8}")
     for name, (wall, dh, failed, cpu) in runs.items():
         print(f"{name:<18}{wall:>10.1f}{dh:>10.2f}{dh / (wall / 60.0):>21.2f}{cpu:>16.1f}{failed:>8}")
     if out["speedup_2_workers"]:
         print(f"2 workers vs 1: ×{out['speedup_2_workers']:.2f}")
     if out["drive_h_per_cpu_min"]:
-        print(f"per CPU minute of the workers (independent of other load): {out['drive_h_per_cpu_min']:.2f} drive-hours")
+        print(
+            f"per CPU minute of the workers (independent of other load): {out['drive_h_per_cpu_min']:.2f} drive-hours"
+        )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {MACHINE}; {os.cpu_count()} CPUs; load average at the end {load:.1f}")
     return 0

@@ -35,16 +35,22 @@ from bench.synth.weather import draw_weather
 def one(vehicle: str, km: float) -> dict:
     route = get_route("torslanda-saro", "S").truncated(km * 1000)
     weather = draw_weather(np.random.default_rng(1))
-    car = (ElectricTruth(route, weather, np.random.default_rng(2), soc0=0.9) if vehicle == "electric"
-           else DieselTruth(route, weather, np.random.default_rng(2)))
+    car = (
+        ElectricTruth(route, weather, np.random.default_rng(2), soc0=0.9)
+        if vehicle == "electric"
+        else DieselTruth(route, weather, np.random.default_rng(2))
+    )
     driver = HumanDriver(route, np.random.default_rng(3), car.body.mass_kg, car.feel, dt_s=2 * car.dt)
     c0 = time.process_time()
     h = car.run(driver)
     c1 = time.process_time()
     db = cantools.database.load_file(str(DBC_DIR / f"c30_{vehicle}.dbc"), strict=True)
     rng = np.random.default_rng(4)
-    sampler = _electric_sampler(h, rng, car.body.r_wheel_m) if vehicle == "electric" else \
-        _diesel_sampler(h, rng, car.body.r_wheel_m, weather.temp_c)
+    sampler = (
+        _electric_sampler(h, rng, car.body.r_wheel_m)
+        if vehicle == "electric"
+        else _diesel_sampler(h, rng, car.body.r_wheel_m, weather.temp_c)
+    )
     ts, ids, data, lengths = build_frames(db, rng, float(h["t"][-1]), sampler)
     c2 = time.process_time()
     with tempfile.TemporaryDirectory() as d:
@@ -53,11 +59,18 @@ def one(vehicle: str, km: float) -> dict:
         c3 = time.process_time()
         size = os.path.getsize(p)
     sim_s = float(h["t"][-1])
-    return {"sim_s": round(sim_s, 1), "model_cpu_s": round(c1 - c0, 3), "realtime_factor": round(sim_s / (c1 - c0), 1),
-            "us_per_step": round((c1 - c0) / (sim_s / car.dt) * 1e6, 1), "frames": n,
-            "frames_cpu_s": round(c2 - c1, 3), "blf_cpu_s": round(c3 - c2, 3),
-            "blf_frames_per_s": round(n / (c3 - c2)), "blf_bytes_per_frame": round(size / n, 2),
-            "energy_residual_rel": car.balance()["residual_rel"]}
+    return {
+        "sim_s": round(sim_s, 1),
+        "model_cpu_s": round(c1 - c0, 3),
+        "realtime_factor": round(sim_s / (c1 - c0), 1),
+        "us_per_step": round((c1 - c0) / (sim_s / car.dt) * 1e6, 1),
+        "frames": n,
+        "frames_cpu_s": round(c2 - c1, 3),
+        "blf_cpu_s": round(c3 - c2, 3),
+        "blf_frames_per_s": round(n / (c3 - c2)),
+        "blf_bytes_per_frame": round(size / n, 2),
+        "energy_residual_rel": car.balance()["residual_rel"],
+    }
 
 
 def main() -> None:
@@ -69,6 +82,7 @@ def main() -> None:
         Results,
         machine_line,
     )
+
     result_file = Results("synth_speed", ap)
     a = ap.parse_args()
     res = {}

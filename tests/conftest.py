@@ -74,4 +74,3 @@ def c30():
     from bench.plant.params import load_plant
 
     return load_plant("c30_electric")
-

@@ -73,7 +73,14 @@ def _worst_stuffed(destuffed_bits: int) -> int:
     return destuffed_bits + (destuffed_bits - 1) // 4 if destuffed_bits > 0 else 0
 
 
-def frame_bits(is_fd: bool, is_extended: bool, data_len: int, stuffing: Stuffing | str = Stuffing.WORST, *, intermission: bool = True) -> int:
+def frame_bits(
+    is_fd: bool,
+    is_extended: bool,
+    data_len: int,
+    stuffing: Stuffing | str = Stuffing.WORST,
+    *,
+    intermission: bool = True,
+) -> int:
     """Bits on the wire of a frame with ``data_len`` payload bytes (no content needed).
 
     Classic, 11-bit id, 8 bytes: 111 bits without stuffing, 135 worst case (3-bit
@@ -136,8 +143,24 @@ def message_bits(msg: can.Message, stuffing: Stuffing | str = Stuffing.WORST, *,
     if stuffing is Stuffing.EXACT:
         payload = bytes(msg.data[:n]).ljust(n, b"\x00")
         if msg.is_fd:
-            return _fd_exact(msg.arbitration_id, ext, payload, bool(msg.bitrate_switch), bool(msg.error_state_indicator), intermission)
-        return WireBits(_classic_exact(msg.arbitration_id, ext, bool(msg.is_remote_frame), msg.dlc if msg.is_remote_frame else n, payload, intermission))
+            return _fd_exact(
+                msg.arbitration_id,
+                ext,
+                payload,
+                bool(msg.bitrate_switch),
+                bool(msg.error_state_indicator),
+                intermission,
+            )
+        return WireBits(
+            _classic_exact(
+                msg.arbitration_id,
+                ext,
+                bool(msg.is_remote_frame),
+                msg.dlc if msg.is_remote_frame else n,
+                payload,
+                intermission,
+            )
+        )
     total = frame_bits(bool(msg.is_fd), ext, n, stuffing, intermission=intermission)
     if not (msg.is_fd and msg.bitrate_switch):
         return WireBits(total)
@@ -237,7 +260,13 @@ class BusLoadMeter:
     :raises ValueError: a non-positive bitrate or window.
     """
 
-    def __init__(self, bitrate: float, data_bitrate: float | None = None, window_s: float = 1.0, stuffing: Stuffing | str = Stuffing.WORST) -> None:
+    def __init__(
+        self,
+        bitrate: float,
+        data_bitrate: float | None = None,
+        window_s: float = 1.0,
+        stuffing: Stuffing | str = Stuffing.WORST,
+    ) -> None:
         if not bitrate or bitrate <= 0:
             raise ValueError(f"bitrate must be > 0 bit/s, not {bitrate!r}")
         if data_bitrate is not None and data_bitrate <= 0:

@@ -108,7 +108,9 @@ class TxGuard:
     :param name: node name used in messages.
     """
 
-    def __init__(self, bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool = False, name: str = "node") -> None:
+    def __init__(
+        self, bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool = False, name: str = "node"
+    ) -> None:
         self.bus = bus
         self.allowed = frozenset(int(i) for i in allowed_ids)
         self.listen_only = listen_only
@@ -171,7 +173,11 @@ class RunnerStats:
     compute: Histogram = dataclasses.field(default_factory=Histogram)
 
     def summary(self) -> dict[str, float]:
-        out: dict[str, float] = {"steps": self.steps, "late_steps": self.late_steps, "missed_deadlines": self.missed_deadlines}
+        out: dict[str, float] = {
+            "steps": self.steps,
+            "late_steps": self.late_steps,
+            "missed_deadlines": self.missed_deadlines,
+        }
         out.update(self.lateness.summary("lateness_us_"))
         out.update(self.compute.summary("compute_us_"))
         out.pop("lateness_us_count")
@@ -189,8 +195,9 @@ class PeriodicRunner:
     ``step`` receives the deadline it serves, so simulated time stays on the grid.
     """
 
-    def __init__(self, period_s: float, clock: Clock, *, late_s: float | None = None,
-                 max_catch_up_s: float = 0.5) -> None:
+    def __init__(
+        self, period_s: float, clock: Clock, *, late_s: float | None = None, max_catch_up_s: float = 0.5
+    ) -> None:
         if not period_s > 0:
             raise ValueError("period_s must be > 0")
         if max_catch_up_s < 0:

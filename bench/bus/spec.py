@@ -65,7 +65,9 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
         try:
             cfg = dict(can.util.load_config())
         except (can.CanInterfaceNotImplementedError, ValueError) as exc:
-            raise BusError(f"no usable bus in python-can's configuration (can.rc, CAN_INTERFACE, ~/.canrc): {exc}") from None
+            raise BusError(
+                f"no usable bus in python-can's configuration (can.rc, CAN_INTERFACE, ~/.canrc): {exc}"
+            ) from None
         interface = cfg.pop("interface", None)
         channel = cfg.pop("channel", None)
         if not interface or channel is None:

@@ -39,18 +39,35 @@ def add_subparser(sub) -> None:
     add_tx_safety_arguments(p)
     add_vehicle_argument(p, required=False, help="logged-vehicle profile (YAML) whose signals are shown as 'logged'")
     p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="extra DBC to decode with (repeatable)")
-    p.add_argument("--bms-soc", metavar="MSG.SIGNAL", help="an external BMS's SOC [%%] in one of the --dbc files "
-                   "(default: BMS_Status.SOC when dbc/ecu_bms.dbc is given)")
-    p.add_argument("--stuffing", choices=[s.value for s in Stuffing], default=Stuffing.WORST.value,
-                   help="stuff bits counted in the bus load: worst (default, as canbusload), none, or exact "
-                   "(the frame's real stuff bits; about 25 µs of CPU per new payload)")
-    p.add_argument("--refresh", type=float, default=10.0, metavar="HZ", help="redraw rate, 1-60 Hz (default 10; "
-                   "a 160x40 screen costs about 20 ms to draw)")
+    p.add_argument(
+        "--bms-soc",
+        metavar="MSG.SIGNAL",
+        help="an external BMS's SOC [%%] in one of the --dbc files "
+        "(default: BMS_Status.SOC when dbc/ecu_bms.dbc is given)",
+    )
+    p.add_argument(
+        "--stuffing",
+        choices=[s.value for s in Stuffing],
+        default=Stuffing.WORST.value,
+        help="stuff bits counted in the bus load: worst (default, as canbusload), none, or exact "
+        "(the frame's real stuff bits; about 25 µs of CPU per new payload)",
+    )
+    p.add_argument(
+        "--refresh",
+        type=float,
+        default=10.0,
+        metavar="HZ",
+        help="redraw rate, 1-60 Hz (default 10; a 160x40 screen costs about 20 ms to draw)",
+    )
     add_duration_argument(p)
     p.add_argument("--ascii", action="store_true", help="ASCII sparklines (for terminals without UTF-8)")
     g = p.add_argument_group("playing a log (no bus needed)")
-    g.add_argument("--from-log", metavar="REC", help="play REC into an in-process virtual bus and show it "
-                   "(the player obeys the pause/resume keys, as the replay node does)")
+    g.add_argument(
+        "--from-log",
+        metavar="REC",
+        help="play REC into an in-process virtual bus and show it "
+        "(the player obeys the pause/resume keys, as the replay node does)",
+    )
     add_speed_argument(g, allow_max=False, help="with --from-log: time scale (default 1)")
     add_loop_argument(g, help="with --from-log: passes, 0 = forever (default 1)")
     p.set_defaults(func=run)
@@ -59,7 +76,19 @@ def add_subparser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from bench.dashboard.live import DashJob, run_live_dashboard
 
-    return run_live_dashboard(DashJob(
-        bus=bus_settings(args), tx=tx_safety(args), vehicle=args.vehicle, dbcs=list(args.dbc), bms_soc=args.bms_soc,
-        stuffing=args.stuffing, refresh_hz=args.refresh, duration_s=args.duration,
-        ascii_only=True if args.ascii else None, from_log=args.from_log, speed=args.speed, loop=args.loop))
+    return run_live_dashboard(
+        DashJob(
+            bus=bus_settings(args),
+            tx=tx_safety(args),
+            vehicle=args.vehicle,
+            dbcs=list(args.dbc),
+            bms_soc=args.bms_soc,
+            stuffing=args.stuffing,
+            refresh_hz=args.refresh,
+            duration_s=args.duration,
+            ascii_only=True if args.ascii else None,
+            from_log=args.from_log,
+            speed=args.speed,
+            loop=args.loop,
+        )
+    )

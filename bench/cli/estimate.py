@@ -39,18 +39,35 @@ def add_subparser(sub) -> None:
             bench estimate --bus vcan0 --vehicle dbc/c30_electric.yaml --sync clock --rate 50 --duration 60
         """,
     )
-    add_vehicle_argument(p, help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
+    add_vehicle_argument(
+        p, help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)"
+    )
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="output rate and filter design rate (default 100)")
-    add_cutoff_argument(p, default=2.0, help="causal Butterworth cutoff [Hz] for speed and torques (default 2; "
-                        "bench forces filters zero-phase, default 1)")
+    p.add_argument(
+        "--rate", type=float, default=100.0, metavar="HZ", help="output rate and filter design rate (default 100)"
+    )
+    add_cutoff_argument(
+        p,
+        default=2.0,
+        help="causal Butterworth cutoff [Hz] for speed and torques (default 2; "
+        "bench forces filters zero-phase, default 1)",
+    )
     p.add_argument("--order", type=int, default=2, metavar="N", help="Butterworth order (default 2)")
-    p.add_argument("--stale-factor", type=float, default=10.0, metavar="N",
-                   help="a signal older than N cycle times (GenMsgCycleTime) is stale (default 10)")
-    p.add_argument("--sync", choices=("frame", "clock"), default="frame",
-                   help="step right after a needed input frame (default; falls back to the clock after 1.5 periods) "
-                        "or strictly on the clock")
+    p.add_argument(
+        "--stale-factor",
+        type=float,
+        default=10.0,
+        metavar="N",
+        help="a signal older than N cycle times (GenMsgCycleTime) is stale (default 10)",
+    )
+    p.add_argument(
+        "--sync",
+        choices=("frame", "clock"),
+        default="frame",
+        help="step right after a needed input frame (default; falls back to the clock after 1.5 periods) "
+        "or strictly on the clock",
+    )
     add_estimator_arguments(p)
     add_node_run_arguments(p)
     p.set_defaults(func=run)
@@ -59,13 +76,25 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     from bench.estimator.runner import EstimateJob, run_estimator_node
 
-    job = EstimateJob(vehicle=args.vehicle, bus=bus_settings(args), tx=tx_safety(args), rate_hz=args.rate,
-                      cutoff_hz=args.cutoff, order=args.order, stale_factor=args.stale_factor, sync=args.sync,
-                      mass_compensate_kg=args.mass_compensate, wheels_kgm2=args.wheel_inertia,
-                      drive_kgm2=args.drive_inertia, gearbox_input_kgm2=args.gearbox_inertia,
-                      auto_zero=not args.no_auto_zero, engine_balance=not args.no_engine_balance,
-                      correct_diesel=not args.no_diesel_correction, time_scale=args.time_scale,
-                      duration_s=args.duration)
+    job = EstimateJob(
+        vehicle=args.vehicle,
+        bus=bus_settings(args),
+        tx=tx_safety(args),
+        rate_hz=args.rate,
+        cutoff_hz=args.cutoff,
+        order=args.order,
+        stale_factor=args.stale_factor,
+        sync=args.sync,
+        mass_compensate_kg=args.mass_compensate,
+        wheels_kgm2=args.wheel_inertia,
+        drive_kgm2=args.drive_inertia,
+        gearbox_input_kgm2=args.gearbox_inertia,
+        auto_zero=not args.no_auto_zero,
+        engine_balance=not args.no_engine_balance,
+        correct_diesel=not args.no_diesel_correction,
+        time_scale=args.time_scale,
+        duration_s=args.duration,
+    )
     summary = run_estimator_node(job, on_start=None if args.quiet else lambda line: print(line, file=sys.stderr))
     if args.stats_json:
         write_stats_json(args.stats_json, summary)
@@ -77,14 +106,24 @@ def run(args) -> int:
 def _print_summary(s: dict) -> None:
     e = s["estimator"]
     stale = ", ".join(f"{k} {v}" for k, v in e["stale_events"].items() if v) or "none"
-    print(f"steps {s['steps']} (valid {e['valid_steps']}, invalid {e['invalid_steps']}), frames in {s['rx_frames']}, "
-          f"send failures {s['send_failures']}", file=sys.stderr)
-    print(f"latency input->F_ext p50 {s['latency_us_p50']:.0f} us, p99 {s['latency_us_p99']:.0f} us, max {s['latency_us_max']:.0f} us; "
-          f"compute p99 {s['compute_us_p99']:.0f} us; late steps {s['late_steps']}, deadline misses {s['deadline_misses']}",
-          file=sys.stderr)
-    print(f"stale events: {stale}; decode: wrong length {e['decode']['wrong_length']}, bad values {e['decode']['bad_value']}",
-          file=sys.stderr)
+    print(
+        f"steps {s['steps']} (valid {e['valid_steps']}, invalid {e['invalid_steps']}), frames in {s['rx_frames']}, "
+        f"send failures {s['send_failures']}",
+        file=sys.stderr,
+    )
+    print(
+        f"latency input->F_ext p50 {s['latency_us_p50']:.0f} us, p99 {s['latency_us_p99']:.0f} us, max {s['latency_us_max']:.0f} us; "
+        f"compute p99 {s['compute_us_p99']:.0f} us; late steps {s['late_steps']}, deadline misses {s['deadline_misses']}",
+        file=sys.stderr,
+    )
+    print(
+        f"stale events: {stale}; decode: wrong length {e['decode']['wrong_length']}, bad values {e['decode']['bad_value']}",
+        file=sys.stderr,
+    )
     if "rls" in s:
         r = s["rls"]
-        print(f"road load (RLS): A {r['rls_a_n']:.1f} N, B {r['rls_b_n_per_mps']:.3f} N/(m/s), C {r['rls_c_n_per_mps2']:.4f} N/(m/s)^2"
-              f" ({'valid' if r['rls_valid'] else 'not yet valid'}), mass {r['rls_mass_kg']:.0f} kg", file=sys.stderr)
+        print(
+            f"road load (RLS): A {r['rls_a_n']:.1f} N, B {r['rls_b_n_per_mps']:.3f} N/(m/s), C {r['rls_c_n_per_mps2']:.4f} N/(m/s)^2"
+            f" ({'valid' if r['rls_valid'] else 'not yet valid'}), mass {r['rls_mass_kg']:.0f} kg",
+            file=sys.stderr,
+        )

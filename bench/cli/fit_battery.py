@@ -36,7 +36,9 @@ def add_subparser(sub) -> None:
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s) of one electric drive")
     add_vehicle_argument(p, help="the logged vehicle's profile (YAML file or shipped name)")
     add_plant_argument(p, help="plant name (plants/NAME.yaml) or path: its OCV, capacity, R(T)")
-    p.add_argument("--out", default=None, metavar="FILE", help="write the fit as YAML (plant overrides under 'battery:')")
+    p.add_argument(
+        "--out", default=None, metavar="FILE", help="write the fit as YAML (plant overrides under 'battery:')"
+    )
     add_json_argument(p, metavar="FILE", help="write the fit as JSON ('-' for stdout)")
     p.set_defaults(func=run)
 
@@ -55,9 +57,12 @@ def run(args) -> int:
         fit.write(args.out)
     if args.json_out and write_json_out(args.json_out, asdict(fit)):
         return 0
-    print(f"{fit.source}: pack at {fit.temp_c:.2f} degC (mean logged): R0 = {fit.r0_pack_ohm * 1000:.1f} mOhm "
-          f"(x{fit.r0_scale:.3f} the table's {fit.r_table_pack_ohm * 1000:.1f}), R1 = {fit.r1_pack_ohm * 1000:.1f} mOhm "
-          f"(R1/R0 {fit.rc_r1_ratio:.3f}), tau = {fit.rc_tau_s:.1f} s; OCV offset {fit.ocv_offset_v:+.2f} V; "
-          f"RMS residual {fit.rms_v:.3f} V (R only: {fit.rms_r_only_v:.3f} V)"
-          + (f"; written to {args.out}" if args.out else ""), file=sys.stdout)
+    print(
+        f"{fit.source}: pack at {fit.temp_c:.2f} degC (mean logged): R0 = {fit.r0_pack_ohm * 1000:.1f} mOhm "
+        f"(x{fit.r0_scale:.3f} the table's {fit.r_table_pack_ohm * 1000:.1f}), R1 = {fit.r1_pack_ohm * 1000:.1f} mOhm "
+        f"(R1/R0 {fit.rc_r1_ratio:.3f}), tau = {fit.rc_tau_s:.1f} s; OCV offset {fit.ocv_offset_v:+.2f} V; "
+        f"RMS residual {fit.rms_v:.3f} V (R only: {fit.rms_r_only_v:.3f} V)"
+        + (f"; written to {args.out}" if args.out else ""),
+        file=sys.stdout,
+    )
     return 0

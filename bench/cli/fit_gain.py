@@ -33,8 +33,13 @@ def add_subparser(sub) -> None:
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings, one drive each")
     add_vehicle_argument(p, help="the logged diesel's profile (YAML file or shipped name)")
-    p.add_argument("--drive-inertia", type=float, default=None, metavar="KGM2",
-                   help="crankshaft + flywheel inertia [kg m^2] (default: the profile's inertia_kgm2.drive)")
+    p.add_argument(
+        "--drive-inertia",
+        type=float,
+        default=None,
+        metavar="KGM2",
+        help="crankshaft + flywheel inertia [kg m^2] (default: the profile's inertia_kgm2.drive)",
+    )
     add_json_argument(p, metavar="FILE", help="write the fit as JSON ('-' for stdout)")
     add_lenient_argument(p)
     p.set_defaults(func=run)
@@ -50,7 +55,9 @@ def run(args) -> int:
 
     profile = load_profile(args.vehicle)
     if profile.kind != "diesel":
-        raise ParameterError(f"{profile.path}: fit-gain needs a diesel profile (the ECM's crank torque; got {profile.kind})")
+        raise ParameterError(
+            f"{profile.path}: fit-gain needs a diesel profile (the ECM's crank torque; got {profile.kind})"
+        )
     inertia = DriveInertia.of(profile)
     if args.drive_inertia is not None:
         if not args.drive_inertia > 0:

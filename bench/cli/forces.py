@@ -37,21 +37,37 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings, one drive each")
-    add_vehicle_argument(p, repeat=True,
-                         help="the logged vehicle's profile (YAML, or a shipped name such as c30_diesel); once for all recordings, or once per recording in order")
+    add_vehicle_argument(
+        p,
+        repeat=True,
+        help="the logged vehicle's profile (YAML, or a shipped name such as c30_diesel); once for all recordings, or once per recording in order",
+    )
     add_dt_argument(p, default=0.01, help="grid step [s] (default 0.01)")
-    add_cutoff_argument(p, default=1.0, help="zero-phase Butterworth cutoff [Hz] for speed and torques (default 1; "
-                        "bench estimate filters causally, default 2)")
+    add_cutoff_argument(
+        p,
+        default=1.0,
+        help="zero-phase Butterworth cutoff [Hz] for speed and torques (default 1; "
+        "bench estimate filters causally, default 2)",
+    )
     add_estimator_arguments(p)
-    p.add_argument("--csv", default=None, metavar="PATH",
-                   help="write the time series: a file for one recording, a directory (NAME.forces.csv) for several")
-    p.add_argument("--csv-every", type=int, default=10, metavar="N", help="every N-th grid sample in the CSV (default 10: 0.1 s)")
+    p.add_argument(
+        "--csv",
+        default=None,
+        metavar="PATH",
+        help="write the time series: a file for one recording, a directory (NAME.forces.csv) for several",
+    )
+    p.add_argument(
+        "--csv-every", type=int, default=10, metavar="N", help="every N-th grid sample in the CSV (default 10: 0.1 s)"
+    )
     add_plot_argument(p, help="plot F_ext and speed over distance (needs the 'plot' extra)")
     add_json_argument(p, help="write the table as JSON ('-' for stdout)")
     add_lenient_argument(p)
-    p.add_argument("--no-shift-lookahead", action="store_true",
-                   help="diesel: keep the causal shift rules of the real-time estimator (default: regear each shift "
-                        "from the lock after it and add the synchroniser's impulse)")
+    p.add_argument(
+        "--no-shift-lookahead",
+        action="store_true",
+        help="diesel: keep the causal shift rules of the real-time estimator (default: regear each shift "
+        "from the lock after it and add the synchroniser's impulse)",
+    )
     p.set_defaults(func=run)
 
 
@@ -64,7 +80,9 @@ def run(args) -> int:
 
     recs = [pathlib.Path(r) for r in args.recordings]
     if len(args.vehicle) not in (1, len(recs)):
-        raise ParameterError(f"--vehicle given {len(args.vehicle)} times for {len(recs)} recordings: give it once, or once per recording")
+        raise ParameterError(
+            f"--vehicle given {len(args.vehicle)} times for {len(recs)} recordings: give it once, or once per recording"
+        )
     if args.csv_every < 1:
         raise ParameterError(f"--csv-every must be >= 1 (got {args.csv_every})")
     profiles = {}
@@ -76,11 +94,19 @@ def run(args) -> int:
     traces, stats = [], []
     for rec, name, veh in zip(recs, names, vehicles, strict=True):
         prof = profiles[veh]
-        tr = forces_from_log(rec, prof, dt_s=args.dt, cutoff_hz=args.cutoff, lenient=args.lenient,
-                             mass_compensate_kg=args.mass_compensate, correct_diesel=not args.no_diesel_correction,
-                             inertia=_inertia(args, prof), auto_zero=not args.no_auto_zero,
-                             engine_balance=not args.no_engine_balance,
-                             lookahead_shifts=not args.no_shift_lookahead)
+        tr = forces_from_log(
+            rec,
+            prof,
+            dt_s=args.dt,
+            cutoff_hz=args.cutoff,
+            lenient=args.lenient,
+            mass_compensate_kg=args.mass_compensate,
+            correct_diesel=not args.no_diesel_correction,
+            inertia=_inertia(args, prof),
+            auto_zero=not args.no_auto_zero,
+            engine_balance=not args.no_engine_balance,
+            lookahead_shifts=not args.no_shift_lookahead,
+        )
         rls = run_on_trace(tr)
         a, b, c = road_load_batch(tr.speed_mps[tr.moving & tr.valid], tr.f_ext_n[tr.moving & tr.valid])
         extra = rls.as_dict()
@@ -118,8 +144,9 @@ def _inertia(args, profile):
     """The profile's inertias with the ones given on the command line in their place."""
     from bench.estimator.runner import drive_inertia
 
-    return drive_inertia(profile, wheels_kgm2=args.wheel_inertia, drive_kgm2=args.drive_inertia,
-                         gearbox_input_kgm2=args.gearbox_inertia)
+    return drive_inertia(
+        profile, wheels_kgm2=args.wheel_inertia, drive_kgm2=args.drive_inertia, gearbox_input_kgm2=args.gearbox_inertia
+    )
 
 
 def _unique_names(recs: list[pathlib.Path]) -> list[str]:
@@ -168,13 +195,27 @@ def _print_table(stats, traces) -> None:
         t.add_row(escape(label), *[fmt(s) for s in stats])
     if any(s.mass_compensation_n for s in stats):
         t.add_row(escape("mass compensation [N]"), *[f"{s.mass_compensation_n:.1f}" for s in stats])
-        t.add_row(escape("increase of F_ext,mean [%]"),
-                  *[f"{100 * s.mass_compensation_n / max(s.f_ext_mean_n - s.mass_compensation_n, 1e-9):.1f}" for s in stats])
+        t.add_row(
+            escape("increase of F_ext,mean [%]"),
+            *[f"{100 * s.mass_compensation_n / max(s.f_ext_mean_n - s.mass_compensation_n, 1e-9):.1f}" for s in stats],
+        )
     if any(tr.diesel_state is not None for tr in traces):
-        for key, label in (("clutch_pressed", "clutch pressed [s]"), ("slip_reconstructed", "slip reconstructed [s]"),
-                           ("neutral", "neutral [s]")):
-            t.add_row(escape(label), *[(f"{tr.notes['diesel_states_s'][key]:.1f}" if isinstance(tr.notes.get("diesel_states_s"), dict) else "")
-                               for tr in traces])
+        for key, label in (
+            ("clutch_pressed", "clutch pressed [s]"),
+            ("slip_reconstructed", "slip reconstructed [s]"),
+            ("neutral", "neutral [s]"),
+        ):
+            t.add_row(
+                escape(label),
+                *[
+                    (
+                        f"{tr.notes['diesel_states_s'][key]:.1f}"
+                        if isinstance(tr.notes.get("diesel_states_s"), dict)
+                        else ""
+                    )
+                    for tr in traces
+                ],
+            )
     t.add_row(escape("valid samples [%]"), *[f"{s.valid_pct:.1f}" for s in stats])
     Console(file=sys.stdout, width=max(100, 26 + 16 * len(stats))).print(t)
 

@@ -97,27 +97,45 @@ def bus_settings(args: argparse.Namespace) -> BusSettings:
     return BusSettings(args.bus, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate)
 
 
-def add_tx_safety_arguments(parser: argparse.ArgumentParser, *, allow_tx_help: str | None = None,
-                            listen_only_help: str | None = None, listen_before_tx_help: str | None = None) -> None:
+def add_tx_safety_arguments(
+    parser: argparse.ArgumentParser,
+    *,
+    allow_tx_help: str | None = None,
+    listen_only_help: str | None = None,
+    listen_before_tx_help: str | None = None,
+) -> None:
     """``--allow-tx``, ``--listen-only`` and ``--listen-before-tx S`` (read with :func:`tx_safety`);
     ``bench run`` words them for its nodes."""
     g = parser.add_argument_group("transmit safety")
     m = g.add_mutually_exclusive_group()
-    m.add_argument("--allow-tx", action="store_true",
-                   help=allow_tx_help or "allow transmitting on a real interface (anything but vcan* and virtual:)")
-    m.add_argument("--listen-only", action="store_true",
-                   help=listen_only_help or "never transmit anything (e.g. dashboard or estimator on a live car)")
+    m.add_argument(
+        "--allow-tx",
+        action="store_true",
+        help=allow_tx_help or "allow transmitting on a real interface (anything but vcan* and virtual:)",
+    )
+    m.add_argument(
+        "--listen-only",
+        action="store_true",
+        help=listen_only_help or "never transmit anything (e.g. dashboard or estimator on a live car)",
+    )
     # default None: a session file's listen_before_tx_s applies unless the flag is given
-    g.add_argument("--listen-before-tx", type=float, default=None, metavar="S",
-                   help=listen_before_tx_help or "on a bus that is not virtual, listen this long before transmitting "
-                   "and refuse to start if an id this node sends is already there (default: the session's "
-                   f"listen_before_tx_s, else {DEFAULT_LISTEN_S:g} s; 0 = off)")
+    g.add_argument(
+        "--listen-before-tx",
+        type=float,
+        default=None,
+        metavar="S",
+        help=listen_before_tx_help
+        or "on a bus that is not virtual, listen this long before transmitting "
+        "and refuse to start if an id this node sends is already there (default: the session's "
+        f"listen_before_tx_s, else {DEFAULT_LISTEN_S:g} s; 0 = off)",
+    )
 
 
 def tx_safety(args: argparse.Namespace) -> TxSafety:
     """The transmit-safety settings the parsed flags give."""
-    return TxSafety(listen_only=bool(args.listen_only), allow_tx=bool(args.allow_tx),
-                    listen_before_tx_s=args.listen_before_tx)
+    return TxSafety(
+        listen_only=bool(args.listen_only), allow_tx=bool(args.allow_tx), listen_before_tx_s=args.listen_before_tx
+    )
 
 
 # ---- inputs --------------------------------------------------------------------------------
@@ -139,7 +157,9 @@ def add_plant_argument(p: Any, *, help: str = "plant name (plants/NAME.yaml) or 
     p.add_argument("--plant", required=required, metavar="PLANT", help=help)
 
 
-def add_set_argument(p: Any, *, help: str = "override a plant parameter (repeatable)", metavar: str = "KEY=VALUE") -> None:
+def add_set_argument(
+    p: Any, *, help: str = "override a plant parameter (repeatable)", metavar: str = "KEY=VALUE"
+) -> None:
     """``--set KEY=VALUE`` (repeatable) into ``args.sets``."""
     p.add_argument("--set", dest="sets", action="append", default=[], metavar=metavar, help=help)
 
@@ -165,8 +185,13 @@ def add_aux_current_argument(p: Any, *, help: str, default: float | None = None)
 
 def add_speed_argument(p: Any, *, allow_max: bool, help: str, metavar: str | None = None) -> None:
     """``--speed F`` (default 1): :func:`speed_factor` where ``allow_max``, else :func:`real_time_speed`."""
-    p.add_argument("--speed", type=speed_factor if allow_max else real_time_speed, default=1.0,
-                   metavar=metavar or ("F|max" if allow_max else "F"), help=help)
+    p.add_argument(
+        "--speed",
+        type=speed_factor if allow_max else real_time_speed,
+        default=1.0,
+        metavar=metavar or ("F|max" if allow_max else "F"),
+        help=help,
+    )
 
 
 def add_loop_argument(p: Any, *, help: str) -> None:
@@ -174,7 +199,9 @@ def add_loop_argument(p: Any, *, help: str) -> None:
     p.add_argument("--loop", type=loop_count, default=1, metavar="N", help=help)
 
 
-def add_aux_mean_argument(p: Any, *, help: str = "use the mean of the log's I_batt - I_inv instead of its samples") -> None:
+def add_aux_mean_argument(
+    p: Any, *, help: str = "use the mean of the log's I_batt - I_inv instead of its samples"
+) -> None:
     """``--aux-mean``: the offline simulation's auxiliary current as the log's mean."""
     p.add_argument("--aux-mean", action="store_true", help=help)
 
@@ -201,23 +228,48 @@ def add_mass_compensate_argument(p: Any, *, help: str, default: float | None = N
 def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     """The F_ext corrections shared by ``bench estimate`` (real time) and ``bench forces`` (offline)."""
     add_mass_compensate_argument(
-        p, help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)")
-    p.add_argument("--wheel-inertia", type=float, default=None, metavar="KGM2",
-                   help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass "
-                        "(default: the profile's inertia_kgm2.wheels, else 0 as the thesis)")
-    p.add_argument("--drive-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
-                        "flywheel, whose J*dw/dt never reaches the wheels (default: the profile's, else 0)")
-    p.add_argument("--gearbox-inertia", type=float, default=0.0, metavar="KGM2",
-                   help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "
-                        "engaged gear (default: the profile's, else 0)")
-    p.add_argument("--no-auto-zero", action="store_true",
-                   help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)")
-    p.add_argument("--no-engine-balance", action="store_true",
-                   help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
-                        "from the engine torque and the engine's balance")
-    p.add_argument("--no-diesel-correction", action="store_true",
-                   help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)")
+        p, help="add the rolling resistance of KG more mass (0.013*g*KG) to F_ext while moving (thesis 5.1.2)"
+    )
+    p.add_argument(
+        "--wheel-inertia",
+        type=float,
+        default=None,
+        metavar="KGM2",
+        help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass "
+        "(default: the profile's inertia_kgm2.wheels, else 0 as the thesis)",
+    )
+    p.add_argument(
+        "--drive-inertia",
+        type=float,
+        default=0.0,
+        metavar="KGM2",
+        help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
+        "flywheel, whose J*dw/dt never reaches the wheels (default: the profile's, else 0)",
+    )
+    p.add_argument(
+        "--gearbox-inertia",
+        type=float,
+        default=0.0,
+        metavar="KGM2",
+        help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "
+        "engaged gear (default: the profile's, else 0)",
+    )
+    p.add_argument(
+        "--no-auto-zero",
+        action="store_true",
+        help="keep the torque signal's offset (default: its median at rest is taken off, if under 1 %% of range)",
+    )
+    p.add_argument(
+        "--no-engine-balance",
+        action="store_true",
+        help="diesel: correct the propulsion-torque signal by the clutch/ratio rules instead of rebuilding it "
+        "from the engine torque and the engine's balance",
+    )
+    p.add_argument(
+        "--no-diesel-correction",
+        action="store_true",
+        help="pass the diesel propulsion-torque signal on as logged (to see the clutch artefacts)",
+    )
 
 
 # ---- running and output ----------------------------------------------------------------------
@@ -257,8 +309,13 @@ def add_id_filter_arguments(p: Any, *, exclude_help: str = "never these ids") ->
 
 def add_node_run_arguments(p: argparse.ArgumentParser) -> None:
     """``--time-scale``, ``--duration``, ``--stats-json`` and ``--quiet`` of the real-time node commands."""
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="F",
-                   help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)")
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)",
+    )
     add_duration_argument(p)
     add_stats_json_argument(p)
     add_quiet_argument(p, help="print nothing but errors")

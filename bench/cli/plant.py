@@ -43,13 +43,21 @@ def add_subparser(sub) -> None:
     )
     add_plant_argument(p, required=False, help="plant name (plants/NAME.yaml) or path (default: the session's)")
     add_session_arguments(
-        p, session_help="run the plant node of this session file: its bus, plant, step and tx policy, and its "
+        p,
+        session_help="run the plant node of this session file: its bus, plant, step and tx policy, and its "
         "external ECUs in the loop (BMS limits / inverter torque; their faults → torque 0)",
-        node_help="with --session: which plant node (default: the only one)")
+        node_help="with --session: which plant node (default: the only one)",
+    )
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
     add_dt_argument(p, default=None, help="fixed step [s] (default: the session's step_ms, else 0.01)")
-    p.add_argument("--hold", type=float, default=0.5, metavar="S", help="hold a missing input this long before the safe state (default 0.5)")
+    p.add_argument(
+        "--hold",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="hold a missing input this long before the safe state (default 0.5)",
+    )
     add_aux_current_argument(p, default=0.0, help="aux current without BENCH_AUX [A] (default 0)")
     add_soc_initial_argument(p, help="start SOC 0..1 (default: the plant's)")
     add_set_argument(p)
@@ -60,9 +68,20 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     from bench.hil.runner import PlantJob, run_plant_node
 
-    job = PlantJob(plant=args.plant, session=args.session, node=args.node, bus=bus_settings(args), tx=tx_safety(args),
-                   dt_s=args.dt, hold_s=args.hold, aux_current_a=args.aux_current, soc_initial=args.soc_initial,
-                   sets=list(args.sets), time_scale=args.time_scale, duration_s=args.duration)
+    job = PlantJob(
+        plant=args.plant,
+        session=args.session,
+        node=args.node,
+        bus=bus_settings(args),
+        tx=tx_safety(args),
+        dt_s=args.dt,
+        hold_s=args.hold,
+        aux_current_a=args.aux_current,
+        soc_initial=args.soc_initial,
+        sets=list(args.sets),
+        time_scale=args.time_scale,
+        duration_s=args.duration,
+    )
     summary = run_plant_node(job, on_start=None if args.quiet else lambda line: print(line, file=sys.stderr))
     if args.stats_json:
         write_stats_json(args.stats_json, summary)
@@ -73,13 +92,24 @@ def run(args) -> int:
 
 def print_plant_summary(s: dict) -> None:
     """The plant node's exit summary on stderr."""
-    print(f"steps {s['steps']} (safe {s['safe_steps']}), frames in {s['rx_frames']} (bad {s['bad_frames']}, "
-          f"counter errors {s['counter_errors']}), send failures {s['send_failures']}", file=sys.stderr)
-    print(f"step compute p50 {s['compute_us_p50']:.0f} us, p99 {s['compute_us_p99']:.0f} us, max {s['compute_us_max']:.0f} us; "
-          f"lateness p50 {s['lateness_us_p50']:.0f} us, p99 {s['lateness_us_p99']:.0f} us, max {s['lateness_us_max']:.0f} us; "
-          f"late steps {s['late_steps']}, deadline misses {s['deadline_misses']}", file=sys.stderr)
-    print(f"SOC {100 * s['soc']:.2f} %, {s['dist_km']:.3f} km, battery energy {s['energy_kwh']:.4f} kWh", file=sys.stderr)
+    print(
+        f"steps {s['steps']} (safe {s['safe_steps']}), frames in {s['rx_frames']} (bad {s['bad_frames']}, "
+        f"counter errors {s['counter_errors']}), send failures {s['send_failures']}",
+        file=sys.stderr,
+    )
+    print(
+        f"step compute p50 {s['compute_us_p50']:.0f} us, p99 {s['compute_us_p99']:.0f} us, max {s['compute_us_max']:.0f} us; "
+        f"lateness p50 {s['lateness_us_p50']:.0f} us, p99 {s['lateness_us_p99']:.0f} us, max {s['lateness_us_max']:.0f} us; "
+        f"late steps {s['late_steps']}, deadline misses {s['deadline_misses']}",
+        file=sys.stderr,
+    )
+    print(
+        f"SOC {100 * s['soc']:.2f} %, {s['dist_km']:.3f} km, battery energy {s['energy_kwh']:.4f} kWh", file=sys.stderr
+    )
     if "hil_safe_steps" in s:
         bms = "" if s.get("soc_bms") is None else f", BMS SOC {100 * s['soc_bms']:.2f} %"
-        print(f"HIL: {s['hil_safe_steps']} safe steps, {s['hil_frames_sent']} frames sent to the ECUs/status, "
-              f"session state {s['hil_state']}, fault flags 0x{s['hil_fault_flags']:X}{bms}", file=sys.stderr)
+        print(
+            f"HIL: {s['hil_safe_steps']} safe steps, {s['hil_frames_sent']} frames sent to the ECUs/status, "
+            f"session state {s['hil_state']}, fault flags 0x{s['hil_fault_flags']:X}{bms}",
+            file=sys.stderr,
+        )

@@ -51,15 +51,26 @@ def add_subparser(sub) -> None:
     add_bus_arguments(p)
     add_duration_argument(p)
     add_id_filter_arguments(p)
-    p.add_argument("--max-bytes", type=_size, default=0, metavar="SIZE",
-                   help="rotate to a new file at this size (500000, 100M, 2G); files are named OUT_TIMESTAMP_#NNN.SFX")
+    p.add_argument(
+        "--max-bytes",
+        type=_size,
+        default=0,
+        metavar="SIZE",
+        help="rotate to a new file at this size (500000, 100M, 2G); files are named OUT_TIMESTAMP_#NNN.SFX",
+    )
     add_quiet_argument(p, short=True, help="no messages except errors")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    job = RecordJob(out=args.out, bus=bus_settings(args), duration_s=args.duration, include=args.include,
-                    exclude=args.exclude, max_bytes=args.max_bytes)
+    job = RecordJob(
+        out=args.out,
+        bus=bus_settings(args),
+        duration_s=args.duration,
+        include=args.include,
+        exclude=args.exclude,
+        max_bytes=args.max_bytes,
+    )
 
     def started(bus) -> None:
         if not args.quiet:
@@ -69,7 +80,10 @@ def run(args: argparse.Namespace) -> int:
     rec = run_record(job, on_start=started)
     if not args.quiet:
         span = (rec.last_ts - rec.first_ts) if rec.first_ts is not None and rec.last_ts is not None else 0.0
-        print(f"recorded {rec.recorded:,} frames ({rec.filtered:,} filtered out) spanning {span:.3f} s to {args.out}", file=sys.stderr)
+        print(
+            f"recorded {rec.recorded:,} frames ({rec.filtered:,} filtered out) spanning {span:.3f} s to {args.out}",
+            file=sys.stderr,
+        )
         for e in rec.bus_errors:
             print(f"warning: bus error while recording: {e}", file=sys.stderr)
     return 0

@@ -64,37 +64,77 @@ def add_subparser(sub) -> None:
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording(s) to replay, one after the other")
     add_bus_arguments(p, help_suffix="; with --map, the bus for channels not mapped")
-    p.add_argument("--map", action="append", default=[], metavar="CH=SPEC",
-                   help="send recording channel CH to bus SPEC (repeatable). CH is the channel as the logging tool "
-                   "numbers it (1 = CAN 1 in BLF/ASC/TRC) or a channel name from a candump log (can0=vcan1)")
+    p.add_argument(
+        "--map",
+        action="append",
+        default=[],
+        metavar="CH=SPEC",
+        help="send recording channel CH to bus SPEC (repeatable). CH is the channel as the logging tool "
+        "numbers it (1 = CAN 1 in BLF/ASC/TRC) or a channel name from a candump log (can0=vcan1)",
+    )
     g = p.add_argument_group("timing")
-    add_speed_argument(g, allow_max=True, help="time scale (0.5, 2, 10 ...) or 'max' (as fast as the bus accepts); default 1")
+    add_speed_argument(
+        g, allow_max=True, help="time scale (0.5, 2, 10 ...) or 'max' (as fast as the bus accepts); default 1"
+    )
     add_loop_argument(g, help="play N times, 0 = forever; timestamps continue across loops (default 1)")
-    g.add_argument("--start", type=_nonneg, default=0.0, metavar="S", help="start at this offset into the recording [s]")
+    g.add_argument(
+        "--start", type=_nonneg, default=0.0, metavar="S", help="start at this offset into the recording [s]"
+    )
     g.add_argument("--end", type=_nonneg, default=None, metavar="S", help="stop at this offset into the recording [s]")
     g.add_argument("--skip-gaps", type=_nonneg, default=None, metavar="S", help="cap silent gaps to S seconds")
     f = p.add_argument_group("frames")
     add_id_filter_arguments(f, exclude_help="never these ids (e.g. the ids of real ECUs on the bus)")
     f.add_argument("--tx-only", action="store_true", help="only frames the log marks as transmitted (Tx)")
     add_lenient_argument(f)
-    f.add_argument("--retry-for", type=_nonneg, default=0.5, metavar="S",
-                   help="keep retrying a frame the bus refuses (full transmit queue) for up to S seconds, "
-                   "with back-off, before counting it as not sent (default 0.5)")
-    f.add_argument("--realtime", type=int, nargs="?", const=50, default=None, metavar="PRIO",
-                   help="send from a SCHED_FIFO real-time thread (priority PRIO, default 50; needs root or "
-                   "CAP_SYS_NICE): much lower lateness on a busy machine")
-    f.add_argument("--spin-us", type=_nonneg, default=None, metavar="US",
-                   help=f"stop sleeping this long before each deadline and spin (default {WAIT_US_NORMAL[0]:g} µs, "
-                   f"{WAIT_US_REALTIME[0]:g} with --realtime)")
-    f.add_argument("--fine-us", type=_nonneg, default=None, metavar="US",
-                   help="of the spin, the last US µs yield with sched_yield; before that the sender naps with "
-                   f"sleep(0) (default {WAIT_US_NORMAL[1]:g} µs, {WAIT_US_REALTIME[1]:g} with --realtime)")
-    f.add_argument("--hold-us", type=_nonneg, default=None, metavar="US",
-                   help="of the spin, the last US µs keep the GIL, so no other thread of the process holds it at "
-                   f"the deadline (default {WAIT_US_NORMAL[2]:g} µs, {WAIT_US_REALTIME[2]:g} with --realtime)")
-    f.add_argument("--no-commands", dest="commands", action="store_false",
-                   help="ignore BENCH_CMD Pause/Resume frames on the bus (by default the replay obeys those "
-                   "for ALL or REPLAY, e.g. the space key of `bench dash --commands` on another terminal)")
+    f.add_argument(
+        "--retry-for",
+        type=_nonneg,
+        default=0.5,
+        metavar="S",
+        help="keep retrying a frame the bus refuses (full transmit queue) for up to S seconds, "
+        "with back-off, before counting it as not sent (default 0.5)",
+    )
+    f.add_argument(
+        "--realtime",
+        type=int,
+        nargs="?",
+        const=50,
+        default=None,
+        metavar="PRIO",
+        help="send from a SCHED_FIFO real-time thread (priority PRIO, default 50; needs root or "
+        "CAP_SYS_NICE): much lower lateness on a busy machine",
+    )
+    f.add_argument(
+        "--spin-us",
+        type=_nonneg,
+        default=None,
+        metavar="US",
+        help=f"stop sleeping this long before each deadline and spin (default {WAIT_US_NORMAL[0]:g} µs, "
+        f"{WAIT_US_REALTIME[0]:g} with --realtime)",
+    )
+    f.add_argument(
+        "--fine-us",
+        type=_nonneg,
+        default=None,
+        metavar="US",
+        help="of the spin, the last US µs yield with sched_yield; before that the sender naps with "
+        f"sleep(0) (default {WAIT_US_NORMAL[1]:g} µs, {WAIT_US_REALTIME[1]:g} with --realtime)",
+    )
+    f.add_argument(
+        "--hold-us",
+        type=_nonneg,
+        default=None,
+        metavar="US",
+        help="of the spin, the last US µs keep the GIL, so no other thread of the process holds it at "
+        f"the deadline (default {WAIT_US_NORMAL[2]:g} µs, {WAIT_US_REALTIME[2]:g} with --realtime)",
+    )
+    f.add_argument(
+        "--no-commands",
+        dest="commands",
+        action="store_false",
+        help="ignore BENCH_CMD Pause/Resume frames on the bus (by default the replay obeys those "
+        "for ALL or REPLAY, e.g. the space key of `bench dash --commands` on another terminal)",
+    )
     o = p.add_argument_group("output")
     add_quiet_argument(o, short=True, help="no progress bar and no summary")
     add_stats_json_argument(o, help="write the summary figures as JSON to PATH")
@@ -108,21 +148,26 @@ def format_summary(st: ReplayStats, *, speed: float, read: list[tuple[str, ReadS
     lines = [
         f"frames sent      {st.frames_sent:,}   (skipped {st.frames_skipped:,}, error frames {st.error_frames:,}, not sent {not_sent})",
         f"duration         {st.duration_s:.3f} s   (log time {st.log_time_s:.3f} s, speed {sp}, loops {st.loops_done}"
-        + (f", paused {st.paused_s:.1f} s" if st.paused_s else "") + ")",
+        + (f", paused {st.paused_s:.1f} s" if st.paused_s else "")
+        + ")",
         f"achieved         {st.fps:,.1f} frames/s",
     ]
     if math.isinf(speed):
         lines.append("lateness         n/a at --speed max")
     else:
         h = st.lateness
-        lines.append(f"lateness         p50 {h.percentile_us(50):,.1f} µs   p99 {h.percentile_us(99):,.1f} µs   max {h.max_us:,.1f} µs")
+        lines.append(
+            f"lateness         p50 {h.percentile_us(50):,.1f} µs   p99 {h.percentile_us(99):,.1f} µs   max {h.max_us:,.1f} µs"
+        )
     lines.append(f"tx retries       {st.tx_retries:,}")
     if len(st.sent_by_bus) > 1:
         lines.append("per bus          " + ", ".join(f"{k}: {v:,}" for k, v in st.sent_by_bus.items()))
     for path, rs in read or []:
         if rs.skipped or rs.reordered or rs.truncated:
-            lines.append(f"lenient          {path}: {rs.skipped:,} bad records skipped, {rs.reordered:,} timestamps clamped"
-                         + (", file truncated" if rs.truncated else ""))
+            lines.append(
+                f"lenient          {path}: {rs.skipped:,} bad records skipped, {rs.reordered:,} timestamps clamped"
+                + (", file truncated" if rs.truncated else "")
+            )
             lines.extend(f"                   {p}" for p in rs.problems[:5])
     if st.frames_failed:
         lines.append(f"NOT SENT         {st.frames_failed:,} frames could not be sent; first errors:")
@@ -141,8 +186,14 @@ class _Progress:
 
         self.console = Console()
         self.speed = speed
-        self.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
-                                 console=self.console, transient=True, refresh_per_second=8)
+        self.progress = Progress(
+            SpinnerColumn(),
+            TextColumn("{task.description}"),
+            TimeElapsedColumn(),
+            console=self.console,
+            transient=True,
+            refresh_per_second=8,
+        )
         self.task = self.progress.add_task("starting", total=None)
         self.paused: threading.Event | None = None
 
@@ -156,8 +207,12 @@ class _Progress:
     def update(self, st: ReplayStats) -> None:
         lat = "" if math.isinf(self.speed) else f"  lateness p99 {st.lateness.percentile_us(99):,.0f} µs"
         state = "  [yellow]PAUSED[/] (space/SIGUSR1)" if self.paused is not None and self.paused.is_set() else ""
-        self.progress.update(self.task, description=f"log {st.log_time_s:9.3f} s  sent {st.frames_sent:,}  {st.fps:,.0f} f/s{lat}"
-                             + (f"  [red]not sent {st.frames_failed}[/]" if st.frames_failed else "") + state)
+        self.progress.update(
+            self.task,
+            description=f"log {st.log_time_s:9.3f} s  sent {st.frames_sent:,}  {st.fps:,.0f} f/s{lat}"
+            + (f"  [red]not sent {st.frames_failed}[/]" if st.frames_failed else "")
+            + state,
+        )
 
 
 def _maps(items: list[str]) -> list[tuple[str, str]]:
@@ -173,12 +228,26 @@ def _maps(items: list[str]) -> list[tuple[str, str]]:
 
 def job_from_args(args: argparse.Namespace) -> ReplayJob:
     """The replay the parsed flags describe."""
-    return ReplayJob(recordings=list(args.recordings), bus=bus_settings(args), maps=_maps(args.map),
-                     speed=args.speed, loop=args.loop, start_s=args.start, end_s=args.end,
-                     skip_gaps_s=args.skip_gaps, include=args.include, exclude=args.exclude,
-                     tx_only=args.tx_only, retry_budget_s=args.retry_for, lenient=args.lenient,
-                     realtime=args.realtime, spin_us=args.spin_us, fine_us=args.fine_us, hold_us=args.hold_us,
-                     commands=args.commands)
+    return ReplayJob(
+        recordings=list(args.recordings),
+        bus=bus_settings(args),
+        maps=_maps(args.map),
+        speed=args.speed,
+        loop=args.loop,
+        start_s=args.start,
+        end_s=args.end,
+        skip_gaps_s=args.skip_gaps,
+        include=args.include,
+        exclude=args.exclude,
+        tx_only=args.tx_only,
+        retry_budget_s=args.retry_for,
+        lenient=args.lenient,
+        realtime=args.realtime,
+        spin_us=args.spin_us,
+        fine_us=args.fine_us,
+        hold_us=args.hold_us,
+        commands=args.commands,
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -48,27 +48,40 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="*", metavar="REC", help="recording(s) to replay, one after the other")
-    add_vehicle_argument(p, help="the logged vehicle's profile: a YAML file (e.g. dbc/c30_diesel.yaml) or a shipped name (c30_diesel)")
+    add_vehicle_argument(
+        p, help="the logged vehicle's profile: a YAML file (e.g. dbc/c30_diesel.yaml) or a shipped name (c30_diesel)"
+    )
     add_plant_argument(p)
     add_bus_arguments(p, help_suffix=". Omitted: an in-process virtual bus")
     add_speed_argument(p, allow_max=False, help="replay speed factor (default 1; estimator and plant follow it)")
-    p.add_argument("--record", metavar="OUT", help="record the bus (every frame, bench frames included) to OUT (format by suffix)")
+    p.add_argument(
+        "--record", metavar="OUT", help="record the bus (every frame, bench frames included) to OUT (format by suffix)"
+    )
     p.add_argument("--dashboard", action="store_true", help="show the live dashboard in this terminal")
     add_tx_safety_arguments(
-        p, listen_only_help="never send on --bus (a live car): nodes run on a private bus",
+        p,
+        listen_only_help="never send on --bus (a live car): nodes run on a private bus",
         allow_tx_help="allow the nodes to transmit on a real interface (not vcan/virtual)",
         listen_before_tx_help="on a non-virtual bus each node listens S seconds and refuses to start if its ids are "
-        "taken (default: the session's listen_before_tx_s with --session, else 1)")
+        "taken (default: the session's listen_before_tx_s with --session, else 1)",
+    )
     add_session_arguments(
-        p, session_help="with --bus: the plant runs this session's plant node (external BMS/inverter ECUs, its allow-list)",
-        node_help="with --session: which plant node (default: the only one)")
+        p,
+        session_help="with --bus: the plant runs this session's plant node (external BMS/inverter ECUs, its allow-list)",
+        node_help="with --session: which plant node (default: the only one)",
+    )
     add_aux_current_argument(p, help="auxiliary current drawn from the pack when the log has none (diesel logs) [A]")
     add_soc_initial_argument(p)
     add_set_argument(p)
     add_duration_argument(p, help="stop after S seconds of recording time")
     p.add_argument("--no-offline", action="store_true", help="skip the offline comparison")
-    p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
-                   help="separate processes: how long the estimator and plant may take to start publishing (default 60)")
+    p.add_argument(
+        "--startup-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="separate processes: how long the estimator and plant may take to start publishing (default 60)",
+    )
     add_json_argument(p, dest="json_path", help="write real-time, offline and comparison figures as JSON")
     add_quiet_argument(p, help="print nothing but errors and the final table")
     p.set_defaults(func=run)
@@ -91,12 +104,28 @@ def run(args) -> int:
     from bench.orchestrate.run import Run, RunConfig, print_report
 
     cfg = RunConfig(
-        recordings=list(args.recordings), vehicle_path=args.vehicle, plant=args.plant, bus=args.bus, speed=args.speed,
-        record=args.record, dashboard=args.dashboard, listen_only=args.listen_only, allow_tx=args.allow_tx,
-        listen_before_tx_s=args.listen_before_tx, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
-        aux_current_a=args.aux_current, soc_initial=args.soc_initial, sets=list(args.sets), offline=not args.no_offline,
-        duration_s=args.duration, quiet=args.quiet, startup_timeout_s=args.startup_timeout,
-        session=args.session, node=args.node,
+        recordings=list(args.recordings),
+        vehicle_path=args.vehicle,
+        plant=args.plant,
+        bus=args.bus,
+        speed=args.speed,
+        record=args.record,
+        dashboard=args.dashboard,
+        listen_only=args.listen_only,
+        allow_tx=args.allow_tx,
+        listen_before_tx_s=args.listen_before_tx,
+        bitrate=args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        aux_current_a=args.aux_current,
+        soc_initial=args.soc_initial,
+        sets=list(args.sets),
+        offline=not args.no_offline,
+        duration_s=args.duration,
+        quiet=args.quiet,
+        startup_timeout_s=args.startup_timeout,
+        session=args.session,
+        node=args.node,
     )
     console = Console()
     r = Run(cfg, out=console)

@@ -41,21 +41,36 @@ def add_subparser(sub) -> None:
             bench simulate recordings/N.blf --vehicle dbc/c30_electric.yaml --plant v60_ev --set motor.torque_scale=0.8 --json out.json --csv out.csv --plot soc.png
         """,
     )
-    p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s) of one drive (consecutive files are joined)")
-    add_vehicle_argument(p, help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)")
+    p.add_argument(
+        "recordings", nargs="+", metavar="REC", help="recording file(s) of one drive (consecutive files are joined)"
+    )
+    add_vehicle_argument(
+        p, help="the logged vehicle's profile: a YAML file, or a shipped name (c30_electric, c30_diesel)"
+    )
     add_plant_argument(p)
     add_set_argument(p, help="override a plant parameter, e.g. motor.torque_scale=0.8 (repeatable)")
-    add_mass_compensate_argument(p, default=0.0,
-                                 help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: f_r*g*KG)")
-    add_aux_current_argument(p, help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)")
+    add_mass_compensate_argument(
+        p, default=0.0, help="add the rolling resistance of KG more mass to F_ext (thesis 5.1.2: f_r*g*KG)"
+    )
+    add_aux_current_argument(
+        p, help="auxiliary current from the pack [A] (diesel logs have none; the thesis used the electric logs' mean)"
+    )
     add_aux_mean_argument(p)
     add_soc_initial_argument(p)
-    p.add_argument("--cell-temp", default="auto", metavar="auto|log|log-mean|plant|C",
-                   help="the plant's cell temperature: 'log' (the logged battery temperature, sample by sample), "
-                        "'log-mean' (its mean over the drive), 'plant' (the plant file's, 25 degC: the thesis), or a "
-                        "number in degC; default: the log's when it has one and no --set battery.cell_temp_c, else the plant's")
-    p.add_argument("--battery-fit", default=None, metavar="FILE",
-                   help="apply a pack identified from a log by 'bench fit-battery' (R0 scale, RC branch); --set wins")
+    p.add_argument(
+        "--cell-temp",
+        default="auto",
+        metavar="auto|log|log-mean|plant|C",
+        help="the plant's cell temperature: 'log' (the logged battery temperature, sample by sample), "
+        "'log-mean' (its mean over the drive), 'plant' (the plant file's, 25 degC: the thesis), or a "
+        "number in degC; default: the log's when it has one and no --set battery.cell_temp_c, else the plant's",
+    )
+    p.add_argument(
+        "--battery-fit",
+        default=None,
+        metavar="FILE",
+        help="apply a pack identified from a log by 'bench fit-battery' (R0 scale, RC branch); --set wins",
+    )
     add_dt_argument(p, default=0.01, help="simulation step [s] (default 0.01)")
     add_json_argument(p, metavar="FILE", help="write the summary as JSON ('-' for stdout)")
     p.add_argument("--csv", dest="csv_out", default=None, metavar="FILE", help="write the time series (10 Hz) as CSV")
@@ -94,9 +109,18 @@ def run(args) -> int:
 
         overrides = {**load_fit(args.battery_fit), **overrides}
     params = load_plant(args.plant)
-    sr = simulate_recording([Path(r) for r in args.recordings], profile, params, overrides, mass_compensate_kg=args.mass_compensate,
-                            dt_s=args.dt, aux_current_a=args.aux_current, aux_mode="mean" if args.aux_mean else "trace",
-                            soc_initial=args.soc_initial, cell_temp=_cell_temp_arg(args.cell_temp))
+    sr = simulate_recording(
+        [Path(r) for r in args.recordings],
+        profile,
+        params,
+        overrides,
+        mass_compensate_kg=args.mass_compensate,
+        dt_s=args.dt,
+        aux_current_a=args.aux_current,
+        aux_mode="mean" if args.aux_mean else "trace",
+        soc_initial=args.soc_initial,
+        cell_temp=_cell_temp_arg(args.cell_temp),
+    )
     if args.json_out == "-":
         print(write_json(sr, None))
     else:
@@ -128,7 +152,18 @@ def run(args) -> int:
         row("energy per km [Wh/km]", "wh_per_km", "{:.1f}")
         row("work against F_ext [kWh]", "ext_work_kwh")
         row("kinetic energy change [kWh]", "kinetic_change_kwh")
-        for k in ("motor", "inverter", "transmission", "battery", "battery_rc", "brake", "drag", "aux", "engine", "generator"):
+        for k in (
+            "motor",
+            "inverter",
+            "transmission",
+            "battery",
+            "battery_rc",
+            "brake",
+            "drag",
+            "aux",
+            "engine",
+            "generator",
+        ):
             if s.get(f"loss_{k}_kwh"):
                 row(f"loss {k.replace('_', ' ')} [kWh]", f"loss_{k}_kwh")
         row("energy balance error [%]", "balance_err_pct", "{:.2e}")

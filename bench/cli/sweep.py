@@ -40,41 +40,92 @@ def add_subparser(sub) -> None:
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recordings (.blf .asc .log .trc .mf4 ...)")
-    add_vehicle_argument(p, repeat=True,
-                         help="the logged vehicle's profile (YAML); repeat as PATTERN=PROFILE (fnmatch on the "
-                        "recording's name, first match wins) for fleets of several vehicles, with one plain "
-                        "PROFILE as the default")
-    p.add_argument("--plant", nargs="+", action="extend", required=True, metavar="PLANT",
-                   help="plant files (plants/*.yaml) to simulate each recording with")
-    add_set_argument(p, metavar="KEY=V1,V2,...",
-                     help="override a plant parameter with each listed value (repeatable; the grid is the "
-                        "cartesian product), e.g. motor.torque_scale=0.8,1.0,1.2")
-    add_mass_compensate_argument(p, help="as bench simulate: add the rolling resistance of KG more mass to F_ext (thesis 5.1.2)")
-    add_aux_current_argument(p, help="as bench simulate: auxiliary current from the pack [A] for logs without one (diesel)")
+    add_vehicle_argument(
+        p,
+        repeat=True,
+        help="the logged vehicle's profile (YAML); repeat as PATTERN=PROFILE (fnmatch on the "
+        "recording's name, first match wins) for fleets of several vehicles, with one plain "
+        "PROFILE as the default",
+    )
+    p.add_argument(
+        "--plant",
+        nargs="+",
+        action="extend",
+        required=True,
+        metavar="PLANT",
+        help="plant files (plants/*.yaml) to simulate each recording with",
+    )
+    add_set_argument(
+        p,
+        metavar="KEY=V1,V2,...",
+        help="override a plant parameter with each listed value (repeatable; the grid is the "
+        "cartesian product), e.g. motor.torque_scale=0.8,1.0,1.2",
+    )
+    add_mass_compensate_argument(
+        p, help="as bench simulate: add the rolling resistance of KG more mass to F_ext (thesis 5.1.2)"
+    )
+    add_aux_current_argument(
+        p, help="as bench simulate: auxiliary current from the pack [A] for logs without one (diesel)"
+    )
     add_aux_mean_argument(p, help="as bench simulate: use the mean of the log's I_batt - I_inv instead of its samples")
     add_soc_initial_argument(p, help="as bench simulate: start SOC 0..1 (default: the log's, else the plant's)")
     add_dt_argument(p, default=None, help="as bench simulate: simulation step [s] (default 0.01)")
-    p.add_argument("--out", required=True, metavar="TABLE",
-                   help="results table: .parquet (needs pyarrow, the 'dask' extra) or .csv")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: the number of CPUs)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:8786; needs the 'dask' extra)")
-    p.add_argument("--ship-files", action="store_true",
-                   help="send the recordings' contents to the workers (for cluster workers that do not "
-                        "share this filesystem; with --no-validate also the profiles' and plants' files); "
-                        "default: send paths")
-    p.add_argument("--timeout", type=float, default=None, metavar="S",
-                   help="give up on a combination after S seconds (an error row; local workers only)")
-    p.add_argument("--no-resume", dest="resume", action="store_false",
-                   help="start a new table instead of skipping combinations already in it")
-    p.add_argument("--flush-every", type=int, default=10, metavar="N",
-                   help="rewrite the table after every N results (and at least every 30 s; default 10)")
-    p.add_argument("--no-validate", dest="validate", action="store_false",
-                   help="do not load every profile and plant/override set here before starting; each worker "
-                        "loads them from their files instead (which it then needs)")
-    p.add_argument("--progress", dest="progress", action="store_true", default=None,
-                   help="always draw the progress bar (default: only on a terminal)")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="TABLE",
+        help="results table: .parquet (needs pyarrow, the 'dask' extra) or .csv",
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, metavar="N", help="local worker processes (default: the number of CPUs)"
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:8786; needs the 'dask' extra)",
+    )
+    p.add_argument(
+        "--ship-files",
+        action="store_true",
+        help="send the recordings' contents to the workers (for cluster workers that do not "
+        "share this filesystem; with --no-validate also the profiles' and plants' files); "
+        "default: send paths",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="give up on a combination after S seconds (an error row; local workers only)",
+    )
+    p.add_argument(
+        "--no-resume",
+        dest="resume",
+        action="store_false",
+        help="start a new table instead of skipping combinations already in it",
+    )
+    p.add_argument(
+        "--flush-every",
+        type=int,
+        default=10,
+        metavar="N",
+        help="rewrite the table after every N results (and at least every 30 s; default 10)",
+    )
+    p.add_argument(
+        "--no-validate",
+        dest="validate",
+        action="store_false",
+        help="do not load every profile and plant/override set here before starting; each worker "
+        "loads them from their files instead (which it then needs)",
+    )
+    p.add_argument(
+        "--progress",
+        dest="progress",
+        action="store_true",
+        default=None,
+        help="always draw the progress bar (default: only on a terminal)",
+    )
     p.add_argument("--no-progress", dest="progress", action="store_false", help="never draw the progress bar")
     p.set_defaults(func=run)
 
@@ -97,8 +148,13 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--dt {args.dt}: must be in (0, 1] s")
     if args.soc_initial is not None and not 0.0 <= args.soc_initial <= 1.0:
         raise ParameterError(f"--soc-initial {args.soc_initial}: must be in 0..1")
-    options = {"dt_s": args.dt, "mass_compensate_kg": args.mass_compensate or None, "aux_current_a": args.aux_current,
-               "aux_mode": "mean" if args.aux_mean else None, "soc_initial": args.soc_initial}
+    options = {
+        "dt_s": args.dt,
+        "mass_compensate_kg": args.mass_compensate or None,
+        "aux_current_a": args.aux_current,
+        "aux_mode": "mean" if args.aux_mean else None,
+        "soc_initial": args.soc_initial,
+    }
     combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets, options)
     # loaded once here (a bad key stops everything now); the workers get the loaded objects
     prepared = sweep.prepare_inputs(combos) if args.validate else None

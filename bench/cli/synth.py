@@ -57,12 +57,23 @@ def add_subparser(sub) -> None:
     p.add_argument("--direction", help="torslanda-saro: S (Torslanda to Saro) or N; city/highway: F or R")
     p.add_argument("--vehicle", choices=("electric", "diesel"), default="electric", help="truth vehicle")
     p.add_argument("--seed", type=_pos_int, default=1, help="seed of driver, weather, noise and timing")
-    p.add_argument("--start", default="2013-04-09T08:00:00Z", metavar="ISO",
-                   help="absolute start time of the log, UTC (default 2013-04-09T08:00:00Z)")
+    p.add_argument(
+        "--start",
+        default="2013-04-09T08:00:00Z",
+        metavar="ISO",
+        help="absolute start time of the log, UTC (default 2013-04-09T08:00:00Z)",
+    )
     p.add_argument("--soc0", type=float, default=0.9, help="electric: initial true SOC 0..1 (default 0.9)")
-    p.add_argument("--max-distance-km", type=_pos_float, metavar="KM", help="stop the drive after KM (short test drives)")
-    p.add_argument("--filler-ids", type=_pos_int, default=0, metavar="N",
-                   help="add N extra ids (0x500..) of random payload, for bus-density benchmarks")
+    p.add_argument(
+        "--max-distance-km", type=_pos_float, metavar="KM", help="stop the drive after KM (short test drives)"
+    )
+    p.add_argument(
+        "--filler-ids",
+        type=_pos_int,
+        default=0,
+        metavar="N",
+        help="add N extra ids (0x500..) of random payload, for bus-density benchmarks",
+    )
     p.add_argument("--filler-rate", type=_pos_float, default=10.0, metavar="HZ", help="frames per second per filler id")
     p.add_argument("--no-truth", action="store_true", help="write the BLF only")
     p.add_argument("--out", metavar="OUT.blf", help="output BLF (required unless --thesis)")
@@ -97,27 +108,46 @@ def run(args: argparse.Namespace) -> int:
     report = []
     for name, spec, out in jobs:
         t0 = time.perf_counter()
-        drive = synthesize(spec, name, max_distance_m=args.max_distance_km * 1000 if args.max_distance_km else None,
-                           filler_ids=args.filler_ids, filler_rate_hz=args.filler_rate)
+        drive = synthesize(
+            spec,
+            name,
+            max_distance_m=args.max_distance_km * 1000 if args.max_distance_km else None,
+            filler_ids=args.filler_ids,
+            filler_rate_hz=args.filler_rate,
+        )
         t1 = time.perf_counter()
         res = write_drive(drive, out, truth=not args.no_truth)
         t2 = time.perf_counter()
         tr = drive.truth
-        res.update(name=name, vehicle=spec.vehicle, route=tr["route"], direction=tr["direction"],
-                   distance_km=round(tr["distance_m"] / 1000, 3), duration_s=round(tr["duration_s"], 2),
-                   f_ext_mean_n=round(tr["f_ext"]["mean_moving_n"], 1),
-                   energy_balance_residual_rel=tr["energy_balance"]["residual_rel"],
-                   blf_bytes=os.path.getsize(out), model_s=round(t1 - t0, 2), write_s=round(t2 - t1, 2))
+        res.update(
+            name=name,
+            vehicle=spec.vehicle,
+            route=tr["route"],
+            direction=tr["direction"],
+            distance_km=round(tr["distance_m"] / 1000, 3),
+            duration_s=round(tr["duration_s"], 2),
+            f_ext_mean_n=round(tr["f_ext"]["mean_moving_n"], 1),
+            energy_balance_residual_rel=tr["energy_balance"]["residual_rel"],
+            blf_bytes=os.path.getsize(out),
+            model_s=round(t1 - t0, 2),
+            write_s=round(t2 - t1, 2),
+        )
         if spec.vehicle == "electric":
             res["batt_energy_kwh"] = round(tr["electric"]["batt_energy_kwh"], 4)
         else:
             res["fuel_l"] = round(tr["diesel"]["fuel_l"], 4)
         report.append(res)
         if not args.json:
-            extra = (f"battery {res['batt_energy_kwh']:.3f} kWh" if "batt_energy_kwh" in res else f"fuel {res['fuel_l']:.3f} l")
-            print(f"{out}: {res['frames']} frames, {res['blf_bytes'] / 1e6:.2f} MB, {res['distance_km']} km in "
-                  f"{res['duration_s']:.0f} s, mean F_ext {res['f_ext_mean_n']} N, {extra}, energy balance "
-                  f"{res['energy_balance_residual_rel']:.1e} (made in {t2 - t0:.1f} s)")
+            extra = (
+                f"battery {res['batt_energy_kwh']:.3f} kWh"
+                if "batt_energy_kwh" in res
+                else f"fuel {res['fuel_l']:.3f} l"
+            )
+            print(
+                f"{out}: {res['frames']} frames, {res['blf_bytes'] / 1e6:.2f} MB, {res['distance_km']} km in "
+                f"{res['duration_s']:.0f} s, mean F_ext {res['f_ext_mean_n']} N, {extra}, energy balance "
+                f"{res['energy_balance_residual_rel']:.1e} (made in {t2 - t0:.1f} s)"
+            )
     if args.json:
         print(json.dumps(report[0] if len(report) == 1 else {"drives": report}))
     return 0

@@ -76,8 +76,21 @@ def _compile_signal(role: str, frame_id: int, message, sig) -> FieldSpec:
         raise ProfileError(f"signal {message.name}.{sig.name} does not fit in its {length_bytes}-byte message")
     lo = -math.inf if sig.minimum is None else float(sig.minimum)
     hi = math.inf if sig.maximum is None else float(sig.maximum)
-    return FieldSpec(role, frame_id, message.name, sig.name, length_bytes, big, shift, int(sig.length),
-                     bool(sig.is_signed), float(sig.scale), float(sig.offset), lo, hi)
+    return FieldSpec(
+        role,
+        frame_id,
+        message.name,
+        sig.name,
+        length_bytes,
+        big,
+        shift,
+        int(sig.length),
+        bool(sig.is_signed),
+        float(sig.scale),
+        float(sig.offset),
+        lo,
+        hi,
+    )
 
 
 @dataclasses.dataclass
@@ -307,7 +320,7 @@ def _vector_extract(payloads: list[bytes], length: int, spec: FieldSpec) -> np.n
     buf = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, length)
     padded = np.zeros((buf.shape[0], 8), dtype=np.uint8)
     if spec.big_endian:
-        padded[:, 8 - length:] = buf  # right-aligned: the payload is the low bytes of a big-endian u64
+        padded[:, 8 - length :] = buf  # right-aligned: the payload is the low bytes of a big-endian u64
         word = padded.view(">u8").reshape(-1).astype(np.uint64)
     else:
         padded[:, :length] = buf

@@ -54,8 +54,9 @@ class BenchCodec(ProtectedDatabase):
         super().__init__(BENCH_DBC_PATH if db is None else "<database>", db)
         for pm in self.by_name.values():
             if pm.checksum_signal != CHECKSUM_SIGNAL or pm.counter_signal != COUNTER_SIGNAL:
-                raise DatabaseError(f"{pm.name} (0x{pm.frame_id:03X}): bench frames need signals "
-                                    f"{COUNTER_SIGNAL} and {CHECKSUM_SIGNAL}")
+                raise DatabaseError(
+                    f"{pm.name} (0x{pm.frame_id:03X}): bench frames need signals {COUNTER_SIGNAL} and {CHECKSUM_SIGNAL}"
+                )
             if pm.counter_modulo != COUNTER_MODULO:
                 raise DatabaseError(f"{pm.name} (0x{pm.frame_id:03X}): {COUNTER_SIGNAL} must be 4 bits")
         self._counter = dict.fromkeys(self.by_name, 0)
@@ -74,8 +75,14 @@ class BenchCodec(ProtectedDatabase):
         except KeyError:
             raise DecodeError(f"unknown bench message {msg_name!r}; known: {', '.join(sorted(self.by_name))}") from None
 
-    def encode(self, msg_name: str, values: Mapping[str, float], counter: int | None = None,
-               timestamp: float = 0.0, channel=None) -> can.Message:
+    def encode(
+        self,
+        msg_name: str,
+        values: Mapping[str, float],
+        counter: int | None = None,
+        timestamp: float = 0.0,
+        channel=None,
+    ) -> can.Message:
         """Encode ``values`` into a frame, filling AliveCounter and Checksum.
 
         Values outside a signal's [min, max] saturate (the DBC documents every field

@@ -89,8 +89,20 @@ REQUIRED_ROLES = {
     "electric": ("speed", "brake_pressure", "motor_torque"),
     "diesel": ("speed", "brake_pressure", "prop_torque"),
 }
-_KEYS_COMMON = {"format", "name", "kind", "dbc", "mass_kg", "wheel_radius_m", "brake_c_nm_per_bar", "signals",
-                "brake_pushout_bar", "driveline_drag", "torque_gain", "inertia_kgm2"}
+_KEYS_COMMON = {
+    "format",
+    "name",
+    "kind",
+    "dbc",
+    "mass_kg",
+    "wheel_radius_m",
+    "brake_c_nm_per_bar",
+    "signals",
+    "brake_pushout_bar",
+    "driveline_drag",
+    "torque_gain",
+    "inertia_kgm2",
+}
 _KEYS_KIND = {
     "electric": {"gear_ratio": True, "trans_eff": True, "trans_eff_curve": False, "loss_maps": False},
     "diesel": {"gear_ratios": False, "final_drive": False, "trans_eff": False, "gearbox_drag": False},
@@ -173,8 +185,9 @@ class VehicleProfile:
         try:
             return self.signals[role]
         except KeyError:
-            raise ProfileError(f"{self.path}: no signal for role {role!r}; profile has: "
-                               f"{', '.join(sorted(self.signals))}") from None
+            raise ProfileError(
+                f"{self.path}: no signal for role {role!r}; profile has: {', '.join(sorted(self.signals))}"
+            ) from None
 
 
 def _lines(node: yaml.MappingNode) -> dict[str, list[tuple[int, yaml.Node]]]:
@@ -250,8 +263,9 @@ def load_profile(path: str | Path) -> VehicleProfile:
     allowed = _KEYS_COMMON | set(_KEYS_KIND[kind])
     for k in data:
         if k not in allowed:
-            raise ProfileError(f"{at(str(k))}: unknown key {k!r} for a {kind} profile; "
-                               f"allowed: {', '.join(sorted(allowed))}")
+            raise ProfileError(
+                f"{at(str(k))}: unknown key {k!r} for a {kind} profile; allowed: {', '.join(sorted(allowed))}"
+            )
     name = need("name")
     if not isinstance(name, str) or not name.strip():
         raise ProfileError(f"{at('name')}: key 'name': must be a non-empty string")
@@ -277,14 +291,19 @@ def load_profile(path: str | Path) -> VehicleProfile:
     wheel_radius_m = need_number("wheel_radius_m", 0.1, 1.5)
     brake_c = need_number("brake_c_nm_per_bar", 1.0, 2000.0)
     req = _KEYS_KIND[kind]
-    gear_ratio = (need_number if req["gear_ratio"] else number)("gear_ratio", 0.5, 30.0) if "gear_ratio" in req else None
+    gear_ratio = (
+        (need_number if req["gear_ratio"] else number)("gear_ratio", 0.5, 30.0) if "gear_ratio" in req else None
+    )
     trans_eff = (need_number if req["trans_eff"] else number)("trans_eff", 0.5, 1.0)
     final_drive = number("final_drive", 0.5, 10.0) if "final_drive" in req else None
     gear_ratios = None
     if kind == "diesel" and data.get("gear_ratios") is not None:
         g = data["gear_ratios"]
-        if (not isinstance(g, list) or not g
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (0.2 < x < 10) for x in g)):
+        if (
+            not isinstance(g, list)
+            or not g
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (0.2 < x < 10) for x in g)
+        ):
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': a list of ratios in (0.2, 10), 1st gear first")
         if any(b >= a for a, b in itertools.pairwise(g)):
             raise ProfileError(f"{at('gear_ratios')}: key 'gear_ratios': must decrease from 1st gear to top gear")
@@ -317,8 +336,11 @@ def load_profile(path: str | Path) -> VehicleProfile:
             raise ProfileError(f"{where}: a mapping with exactly {xname!r} and {yname!r} (lists)")
         xs, ys = c[xname], c[yname]
         for nm, arr in ((xname, xs), (yname, ys)):
-            if (not isinstance(arr, list) or len(arr) < 2
-                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in arr)):
+            if (
+                not isinstance(arr, list)
+                or len(arr) < 2
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in arr)
+            ):
                 raise ProfileError(f"{where}.{nm}: a list of at least 2 finite numbers")
         if len(xs) != len(ys):
             raise ProfileError(f"{where}: {xname} has {len(xs)} points, {yname} {len(ys)}")
@@ -331,8 +353,14 @@ def load_profile(path: str | Path) -> VehicleProfile:
     loss_maps = None
     if kind == "electric" and data.get("loss_maps") is not None:
         lm = data["loss_maps"]
-        if not isinstance(lm, dict) or set(lm) != {"motor", "inverter"} or not all(isinstance(v, str) for v in lm.values()):
-            raise ProfileError(f"{at('loss_maps')}: key 'loss_maps': a mapping with 'motor' and 'inverter' component files")
+        if (
+            not isinstance(lm, dict)
+            or set(lm) != {"motor", "inverter"}
+            or not all(isinstance(v, str) for v in lm.values())
+        ):
+            raise ProfileError(
+                f"{at('loss_maps')}: key 'loss_maps': a mapping with 'motor' and 'inverter' component files"
+            )
         loss_maps = {}
         for k, rel in lm.items():
             fp = (path.parent / rel).resolve()
@@ -367,18 +395,25 @@ def load_profile(path: str | Path) -> VehicleProfile:
         cycle_ms = None
         if isinstance(spec, str) and spec.count(".") == 1:
             msg_name, sig_name = spec.split(".")
-        elif isinstance(spec, dict) and set(spec) <= {"message", "signal", "cycle_ms"} and {"message", "signal"} <= set(spec):
+        elif (
+            isinstance(spec, dict)
+            and set(spec) <= {"message", "signal", "cycle_ms"}
+            and {"message", "signal"} <= set(spec)
+        ):
             msg_name, sig_name, cycle_ms = str(spec["message"]), str(spec["signal"]), spec.get("cycle_ms")
         else:
             raise ProfileError(f"{where}: expected MESSAGE.SIGNAL or {{message:, signal:, cycle_ms:}}, got {spec!r}")
         m = messages.get(msg_name)
         if m is None:
-            raise ProfileError(f"{where}: message {msg_name!r} not in {dbc_path.name}; messages: "
-                               f"{', '.join(sorted(messages))}")
+            raise ProfileError(
+                f"{where}: message {msg_name!r} not in {dbc_path.name}; messages: {', '.join(sorted(messages))}"
+            )
         sig = next((s for s in m.signals if s.name == sig_name), None)
         if sig is None:
-            raise ProfileError(f"{where}: signal {sig_name!r} not in {msg_name} of {dbc_path.name}; signals: "
-                               f"{', '.join(s.name for s in m.signals)}")
+            raise ProfileError(
+                f"{where}: signal {sig_name!r} not in {msg_name} of {dbc_path.name}; signals: "
+                f"{', '.join(s.name for s in m.signals)}"
+            )
         units = ROLE_UNITS[role]
         if units and sig.unit and sig.unit not in units:
             raise ProfileError(f"{where}: {msg_name}.{sig_name} is in {sig.unit!r}, role {role} needs {units[0]!r}")
@@ -391,10 +426,26 @@ def load_profile(path: str | Path) -> VehicleProfile:
     if missing:
         raise ProfileError(f"{at('signals')}: key 'signals': a {kind} profile needs roles {', '.join(missing)}")
 
-    return VehicleProfile(path=path, name=name.strip(), kind=kind, dbc_path=dbc_path, db=db, signals=signals,
-                          mass_kg=mass_kg, wheel_radius_m=wheel_radius_m, brake_c_nm_per_bar=brake_c,
-                          gear_ratio=gear_ratio, trans_eff=trans_eff, gear_ratios=gear_ratios,
-                          final_drive=final_drive, brake_pushout_bar=pushout, torque_gain=torque_gain,
-                          torque_gain_given=torque_gain_given,
-                          driveline_drag=curves.get("driveline_drag"), gearbox_drag=curves.get("gearbox_drag"),
-                          trans_eff_curve=curves.get("trans_eff_curve"), loss_maps=loss_maps, inertia_kgm2=inertia)
+    return VehicleProfile(
+        path=path,
+        name=name.strip(),
+        kind=kind,
+        dbc_path=dbc_path,
+        db=db,
+        signals=signals,
+        mass_kg=mass_kg,
+        wheel_radius_m=wheel_radius_m,
+        brake_c_nm_per_bar=brake_c,
+        gear_ratio=gear_ratio,
+        trans_eff=trans_eff,
+        gear_ratios=gear_ratios,
+        final_drive=final_drive,
+        brake_pushout_bar=pushout,
+        torque_gain=torque_gain,
+        torque_gain_given=torque_gain_given,
+        driveline_drag=curves.get("driveline_drag"),
+        gearbox_drag=curves.get("gearbox_drag"),
+        trans_eff_curve=curves.get("trans_eff_curve"),
+        loss_maps=loss_maps,
+        inertia_kgm2=inertia,
+    )

@@ -131,8 +131,20 @@ def _compile_plan(m, counter: str | None, checksum: str | None, modulo: int) -> 
         if not all(math.isfinite(x) for x in (s.minimum, s.maximum, base.scale, base.offset)):
             return None
         raw_min, raw_max = (-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed else (0, mask)
-        plan.append(_SignalPlan(s.name, s.start, mask, raw_min, raw_max, s.minimum, s.maximum,
-                                base.scale, base.offset, isinstance(base, LinearIntegerConversion)))
+        plan.append(
+            _SignalPlan(
+                s.name,
+                s.start,
+                mask,
+                raw_min,
+                raw_max,
+                s.minimum,
+                s.maximum,
+                base.scale,
+                base.offset,
+                isinstance(base, LinearIntegerConversion),
+            )
+        )
     return tuple(plan), tuple(decode_plan)
 
 
@@ -164,14 +176,18 @@ def _make_packer(msg_name: str, plan: tuple, counter_shift: int | None):
             f"        v = {sp.hi!r}",
         ]
         if sp.int_conversion:  # LinearIntegerConversion.numeric_scaled_to_raw
-            lines += [f"    r = v - {sp.offset!r}",
-                      f"    q, rem = divmod(r, {sp.scale!r})",
-                      f"    raw = round(q) if rem == 0 else round(r / {sp.scale!r})"]
+            lines += [
+                f"    r = v - {sp.offset!r}",
+                f"    q, rem = divmod(r, {sp.scale!r})",
+                f"    raw = round(q) if rem == 0 else round(r / {sp.scale!r})",
+            ]
         else:  # LinearConversion / IdentityConversion (scale 1, offset 0: the same value)
             lines.append(f"    raw = round((v - {sp.offset!r}) / {sp.scale!r})")
-        lines += [f"    if raw < {sp.raw_min} or raw > {sp.raw_max}:",
-                  "        return None",
-                  f"    word |= (raw & {sp.mask}) << {sp.shift}"]
+        lines += [
+            f"    if raw < {sp.raw_min} or raw > {sp.raw_max}:",
+            "        return None",
+            f"    word |= (raw & {sp.mask}) << {sp.shift}",
+        ]
     lines.append("    return word")
     ns = {"DecodeError": DecodeError}
     exec("\n".join(lines), ns)  # noqa: S102 - code built from the database's numbers above
@@ -236,9 +252,13 @@ class ProtectedMessage:
         self._crc_bytes: tuple[int, ...] | None = None
         if cs is not None:
             if self.algorithm not in ALGORITHMS:
-                raise DatabaseError(f"{where}: ChecksumAlgorithm {self.algorithm!r} unknown (known: {', '.join(ALGORITHMS)})")
+                raise DatabaseError(
+                    f"{where}: ChecksumAlgorithm {self.algorithm!r} unknown (known: {', '.join(ALGORITHMS)})"
+                )
             if cs.length != 8 or cs.start % 8 or cs.byte_order != "little_endian":
-                raise DatabaseError(f"{where}: checksum signal {cs.name} must be one whole byte (start a multiple of 8, length 8)")
+                raise DatabaseError(
+                    f"{where}: checksum signal {cs.name} must be one whole byte (start a multiple of 8, length 8)"
+                )
             self._cs_byte = cs.start // 8
             if self.algorithm == "CRC8_SAE_J1850":
                 self._crc_bytes = tuple(j for j in range(msg.length) if j != self._cs_byte)
@@ -252,7 +272,9 @@ class ProtectedMessage:
             if len(ids) != 16 or not all(0 <= i <= 255 for i in ids):
                 raise DatabaseError(f"{where}: AUTOSAR_E2E_P2 needs E2EDataIDList with 16 byte values, got {raw!r}")
             if self._cs_byte != 0 or ac is None or ac.start != 8 or ac.length != 4:
-                raise DatabaseError(f"{where}: AUTOSAR_E2E_P2 needs Checksum in byte 0 and a 4-bit AliveCounter at bit 8")
+                raise DatabaseError(
+                    f"{where}: AUTOSAR_E2E_P2 needs Checksum in byte 0 and a 4-bit AliveCounter at bit 8"
+                )
             self.data_ids = ids
         skip = {self.checksum_signal, self.counter_signal}
         # (name, min, max) of every signal the DBC gives a real range
@@ -284,8 +306,16 @@ class ProtectedMessage:
         return crc ^ _CRC_XOROUT
 
     # -- encode -----------------------------------------------------------------------------
-    def encode(self, values: Mapping[str, float], counter: int = 0, *, saturate: bool = False,
-               corrupt_checksum: bool = False, timestamp: float = 0.0, channel=None) -> can.Message:
+    def encode(
+        self,
+        values: Mapping[str, float],
+        counter: int = 0,
+        *,
+        saturate: bool = False,
+        corrupt_checksum: bool = False,
+        timestamp: float = 0.0,
+        channel=None,
+    ) -> can.Message:
         """A frame with ``values`` (physical), ``counter`` (mod 2^n) and a correct checksum.
 
         :param saturate: every data signal must be given and values outside a signal's
@@ -303,8 +333,14 @@ class ProtectedMessage:
         if self.checksum_signal:
             c = self.checksum(data, counter)
             data[self._cs_byte] = (c ^ 0xFF) if corrupt_checksum else c
-        return can.Message(arbitration_id=self.frame_id, is_extended_id=self.is_extended, data=data,
-                           dlc=len(data), timestamp=timestamp, channel=channel)
+        return can.Message(
+            arbitration_id=self.frame_id,
+            is_extended_id=self.is_extended,
+            data=data,
+            dlc=len(data),
+            timestamp=timestamp,
+            channel=channel,
+        )
 
     def _encode_cantools(self, values: Mapping[str, float], counter: int, saturate: bool) -> bytearray:
         """Payload with checksum 0 through cantools (strict when saturating, after the same checks)."""
@@ -361,16 +397,22 @@ class ProtectedMessage:
             the message on a wrong length, a payload cantools cannot decode or a checksum mismatch.
         """
         if len(data) != self.length:
-            raise DecodeError(f"{where + ': ' if where else ''}frame 0x{self.frame_id:03X} ({self.name}): "
-                              f"length {len(data)}, expected {self.length}")
+            raise DecodeError(
+                f"{where + ': ' if where else ''}frame 0x{self.frame_id:03X} ({self.name}): "
+                f"length {len(data)}, expected {self.length}"
+            )
         try:
             vals, ok = self._open(data)
         except Exception as exc:  # cantools raises several types
-            raise DecodeError(f"{where + ': ' if where else ''}frame 0x{self.frame_id:03X} ({self.name}): {exc}") from None
+            raise DecodeError(
+                f"{where + ': ' if where else ''}frame 0x{self.frame_id:03X} ({self.name}): {exc}"
+            ) from None
         if not ok:
             want = self.checksum(data, int(vals[self.counter_signal]) if self.counter_signal else 0)
-            raise DecodeError(f"{where + ': ' if where else ''}frame 0x{self.frame_id:03X} ({self.name}): "
-                              f"checksum 0x{data[self._cs_byte]:02X}, expected 0x{want:02X}")
+            raise DecodeError(
+                f"{where + ': ' if where else ''}frame 0x{self.frame_id:03X} ({self.name}): "
+                f"checksum 0x{data[self._cs_byte]:02X}, expected 0x{want:02X}"
+            )
         return vals
 
     def check(self, data: bytes | bytearray) -> Decoded:

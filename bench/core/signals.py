@@ -10,8 +10,9 @@ from typing import Any
 
 
 @contextlib.contextmanager
-def stop_on_signals(stop: threading.Event,
-                    signals: Iterable[int] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[threading.Event]:
+def stop_on_signals(
+    stop: threading.Event, signals: Iterable[int] = (signal.SIGINT, signal.SIGTERM)
+) -> Iterator[threading.Event]:
     """Within the block, the given signals set ``stop`` instead of killing the process.
 
     A node's loop then ends cleanly and its summary, recording or stats file is written.

@@ -132,8 +132,14 @@ class Dashboard:
     :param send: callable sending a frame, or None when listen-only.
     """
 
-    def __init__(self, model: DashboardModel, *, send: Callable[[can.Message], Any] | None = None,
-                 listen_only: bool = False, on_command: Callable[[str], Any] | None = None) -> None:
+    def __init__(
+        self,
+        model: DashboardModel,
+        *,
+        send: Callable[[can.Message], Any] | None = None,
+        listen_only: bool = False,
+        on_command: Callable[[str], Any] | None = None,
+    ) -> None:
         self.model = model
         self.listen_only = listen_only or send is None or model.codec is None
         self.send = send
@@ -217,7 +223,15 @@ def run_dashboard(
     from bench.bus.node import RxQueue, TxGuard
 
     stop = stop_event if stop_event is not None else threading.Event()
-    model = DashboardModel(profile=profile, dbs=dbcs, bitrate=bitrate, data_bitrate=data_bitrate, stuffing=stuffing, title=title, bms_soc=bms_soc)
+    model = DashboardModel(
+        profile=profile,
+        dbs=dbcs,
+        bitrate=bitrate,
+        data_bitrate=data_bitrate,
+        stuffing=stuffing,
+        title=title,
+        bms_soc=bms_soc,
+    )
     notifier = None
     if isinstance(source, can.BusABC):
         rxq = RxQueue()
@@ -243,11 +257,16 @@ def run_dashboard(
         return w if last is None or abs(w - last) < WALL_CLOCK_SLACK_S else None
 
     def frame() -> Any:
-        return render(model.snapshot(now_for_model()), console.width, console.height, bus_name=bus_name, ascii_only=ascii_only)
+        return render(
+            model.snapshot(now_for_model()), console.width, console.height, bus_name=bus_name, ascii_only=ascii_only
+        )
 
     try:
-        live_ctx = Live(console=console, screen=True, auto_refresh=False, redirect_stdout=False, redirect_stderr=False) \
-            if console.is_terminal else contextlib.nullcontext()
+        live_ctx = (
+            Live(console=console, screen=True, auto_refresh=False, redirect_stdout=False, redirect_stderr=False)
+            if console.is_terminal
+            else contextlib.nullcontext()
+        )
         with keys, live_ctx as live:
             next_t = time.monotonic()
             last_draw = -math.inf

@@ -40,8 +40,10 @@ class LogFeeder:
         self.error: BaseException | None = None
         self._rx = RxQueue()
         self._notifier = can.Notifier(self.bus, [self._rx], timeout=0.05)
-        self._threads = [threading.Thread(target=self._play, name="dash-log", daemon=True),
-                         threading.Thread(target=self._commands, name="dash-log-cmd", daemon=True)]
+        self._threads = [
+            threading.Thread(target=self._play, name="dash-log", daemon=True),
+            threading.Thread(target=self._commands, name="dash-log-cmd", daemon=True),
+        ]
 
     def start(self) -> LogFeeder:
         for t in self._threads:

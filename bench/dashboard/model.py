@@ -47,7 +47,10 @@ SILENT_CYCLES = 10
 # Quantity → candidate sources in priority order: ("bench", MESSAGE, SIGNAL) or
 # ("role", PROFILE_ROLE). Units are the displayed ones; converters below.
 QUANTITIES: dict[str, tuple[str, tuple[tuple[str, ...], ...]]] = {
-    "speed_logged_kmh": ("km/h", (("role", "speed"), ("bench", "BENCH_FEXT", "VehSpdRef"), ("bench", "BENCH_DRIVER", "VehSpdRef"))),
+    "speed_logged_kmh": (
+        "km/h",
+        (("role", "speed"), ("bench", "BENCH_FEXT", "VehSpdRef"), ("bench", "BENCH_DRIVER", "VehSpdRef")),
+    ),
     "speed_sim_kmh": ("km/h", (("bench", "BENCH_DRIVER", "VehSpdSim"),)),
     "f_ext_n": ("N", (("bench", "BENCH_FEXT", "FExt"),)),
     "t_ext_nm": ("Nm", (("bench", "BENCH_FEXT", "TExt"),)),
@@ -79,7 +82,15 @@ QUANTITIES: dict[str, tuple[str, tuple[tuple[str, ...], ...]]] = {
     "bms_max_chg_kw": ("kW", (("dbc", "BMS_Limits", "MaxChargePower"),)),
 }
 #: Quantities kept as a history for sparklines.
-HISTORY_KEYS = ("speed_logged_kmh", "speed_sim_kmh", "f_ext_n", "motor_trq_nm", "soc_sim_pct", "soc_logged_pct", "batt_power_kw")
+HISTORY_KEYS = (
+    "speed_logged_kmh",
+    "speed_sim_kmh",
+    "f_ext_n",
+    "motor_trq_nm",
+    "soc_sim_pct",
+    "soc_logged_pct",
+    "batt_power_kw",
+)
 
 _PCT_OF_UNIT = {"throttle_pct": 100.0, "brake_pct": 100.0}
 
@@ -155,7 +166,9 @@ class NodeHealth:
     @property
     def bad(self) -> bool:
         """True when the node needs the operator's attention (highlighted)."""
-        return bool(self.faults) or self.silent or self.state in ("SAFE", "FAULT") or self.watchdog in ("WARN", "EXPIRED")
+        return (
+            bool(self.faults) or self.silent or self.state in ("SAFE", "FAULT") or self.watchdog in ("WARN", "EXPIRED")
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,7 +213,18 @@ class Snapshot:
 
 
 class _IdState:
-    __slots__ = ("frame_id", "is_extended", "name", "message", "count", "times", "last", "bad", "decoded_for", "decoded")
+    __slots__ = (
+        "frame_id",
+        "is_extended",
+        "name",
+        "message",
+        "count",
+        "times",
+        "last",
+        "bad",
+        "decoded_for",
+        "decoded",
+    )
 
     def __init__(self, frame_id: int, is_extended: bool, name: str | None, message: Any) -> None:
         self.frame_id = frame_id
@@ -285,14 +309,20 @@ class DashboardModel:
             for role, ref in profile.signals.items():
                 msg = profile.db.get_message_by_name(ref.message)
                 sig = msg.get_signal_by_name(ref.signal)
-                self._roles[role] = ((int(msg.frame_id), bool(msg.is_extended_frame)), sig.name, *self._role_scale(role, sig))
+                self._roles[role] = (
+                    (int(msg.frame_id), bool(msg.is_extended_frame)),
+                    sig.name,
+                    *self._role_scale(role, sig),
+                )
         self._ids: dict[tuple[int, bool], _IdState] = {}
         self.bench_frames = 0
         self.bench_bad: collections.Counter[str] = collections.Counter()
         self.bench_values: dict[str, tuple[float, dict[str, float]]] = {}
         self.unknown_frames = 0
         self.t_first: float | None = None
-        self._history: dict[str, collections.deque[float]] = {k: collections.deque(maxlen=max(2, int(round(history_s / sample_s)))) for k in HISTORY_KEYS}
+        self._history: dict[str, collections.deque[float]] = {
+            k: collections.deque(maxlen=max(2, int(round(history_s / sample_s)))) for k in HISTORY_KEYS
+        }
         self._next_sample: float | None = None
         # logged battery energy ∫ V·I dt [J] from the logged current and voltage
         self._e_logged_j: float | None = None
@@ -312,12 +342,16 @@ class DashboardModel:
         msg_name, _, sig_name = ref.partition(".")
         key = self._by_name.get(msg_name)
         if key is None or not sig_name:
-            raise DatabaseError(f"{what} {ref!r}: expected MESSAGE.SIGNAL of a loaded DBC; messages: "
-                                f"{', '.join(sorted(self._by_name)) or 'none'}")
+            raise DatabaseError(
+                f"{what} {ref!r}: expected MESSAGE.SIGNAL of a loaded DBC; messages: "
+                f"{', '.join(sorted(self._by_name)) or 'none'}"
+            )
         message = self._messages[key][1]
         if sig_name not in {sg.name for sg in message.signals}:
-            raise DatabaseError(f"{what} {ref!r}: {msg_name} has no signal {sig_name!r}; it has: "
-                                f"{', '.join(sg.name for sg in message.signals)}")
+            raise DatabaseError(
+                f"{what} {ref!r}: {msg_name} has no signal {sig_name!r}; it has: "
+                f"{', '.join(sg.name for sg in message.signals)}"
+            )
         return msg_name, sig_name
 
     @staticmethod
@@ -578,10 +612,20 @@ class DashboardModel:
                     text = str(choice) if choice is not None else _fmt_num(v)
                     parts.append(f"{s.name}={text}{(' ' + s.unit) if s.unit and choice is None else ''}")
                 sigs = ", ".join(parts)
-            rows.append(IdRow(key[0], key[1], st.name, len(times) / self.window_s, st.count,
-                              len(last.data) if last is not None else 0,
-                              bytes(last.data).hex(" ").upper() if last is not None else "",
-                              sigs, max(0.0, now - float(last.timestamp)) if last is not None else math.inf, st.bad))
+            rows.append(
+                IdRow(
+                    key[0],
+                    key[1],
+                    st.name,
+                    len(times) / self.window_s,
+                    st.count,
+                    len(last.data) if last is not None else 0,
+                    bytes(last.data).hex(" ").upper() if last is not None else "",
+                    sigs,
+                    max(0.0, now - float(last.timestamp)) if last is not None else math.inf,
+                    st.bad,
+                )
+            )
         return BusSnapshot(
             total_fps=self.meter.frames_per_s(now),
             load_pct=self.meter.load_pct(now),
@@ -614,20 +658,22 @@ class DashboardModel:
             faults = tuple(FAULT_BITS.get(b, f"bit {b}") for b in range(8) if flags >> b & 1)
             cerr = self.counters.stuck.get(name, 0) + self.counters.skipped.get(name, 0)
             h = health_by_node.get(node)
-            out.append(NodeHealth(
-                node=node,
-                state=state,
-                faults=faults,
-                lateness_us=v.get("StepLateness"),
-                misses=None if v.get("DeadlineMisses") is None else int(v["DeadlineMisses"]),
-                watchdog=wd,
-                age_s=age,
-                silent=age > SILENT_CYCLES * cycle_s,
-                counter_errors=cerr,
-                checksum_errors=self.bench_bad.get(f"{name}:bad", 0),
-                step_p99_us=h[1].get("StepTimeP99") if h else None,
-                late_steps=int(h[1]["LateSteps"]) if h and "LateSteps" in h[1] else None,
-            ))
+            out.append(
+                NodeHealth(
+                    node=node,
+                    state=state,
+                    faults=faults,
+                    lateness_us=v.get("StepLateness"),
+                    misses=None if v.get("DeadlineMisses") is None else int(v["DeadlineMisses"]),
+                    watchdog=wd,
+                    age_s=age,
+                    silent=age > SILENT_CYCLES * cycle_s,
+                    counter_errors=cerr,
+                    checksum_errors=self.bench_bad.get(f"{name}:bad", 0),
+                    step_p99_us=h[1].get("StepTimeP99") if h else None,
+                    late_steps=int(h[1]["LateSteps"]) if h and "LateSteps" in h[1] else None,
+                )
+            )
         return tuple(out)
 
 

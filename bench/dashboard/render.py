@@ -41,8 +41,15 @@ SPARK_LABELS = {
     "soc_logged_pct": "SOC logged",
     "batt_power_kw": "batt power",
 }
-SPARK_UNITS = {"speed_logged_kmh": "km/h", "speed_sim_kmh": "km/h", "f_ext_n": "N", "motor_trq_nm": "Nm",
-               "soc_sim_pct": "%", "soc_logged_pct": "%", "batt_power_kw": "kW"}
+SPARK_UNITS = {
+    "speed_logged_kmh": "km/h",
+    "speed_sim_kmh": "km/h",
+    "f_ext_n": "N",
+    "motor_trq_nm": "Nm",
+    "soc_sim_pct": "%",
+    "soc_logged_pct": "%",
+    "batt_power_kw": "kW",
+}
 BAD = "bold red"
 WARN = "yellow"
 
@@ -58,7 +65,7 @@ def sparkline(values: Sequence[float], width: int, *, ascii_only: bool = False) 
         step = len(vals) / width
         out = []
         for i in range(width):
-            bucket = [v for v in vals[int(i * step):int((i + 1) * step)] if not math.isnan(v)]
+            bucket = [v for v in vals[int(i * step) : int((i + 1) * step)] if not math.isnan(v)]
             out.append(sum(bucket) / len(bucket) if bucket else math.nan)
         vals = out
     good = [v for v in vals if not math.isnan(v)]
@@ -93,8 +100,14 @@ def _cell(x: Text | str, style: str = "") -> Text:
     return x.copy() if isinstance(x, Text) else Text(str(x), style=style)
 
 
-def text_table(rows: Sequence[Sequence[Text | str]], *, justify: str = "", max_widths: Sequence[int | None] = (),
-               header: Sequence[str] | None = None, row_styles: Sequence[str] | None = None) -> Text:
+def text_table(
+    rows: Sequence[Sequence[Text | str]],
+    *,
+    justify: str = "",
+    max_widths: Sequence[int | None] = (),
+    header: Sequence[str] | None = None,
+    row_styles: Sequence[str] | None = None,
+) -> Text:
     """Rows of cells as one no-wrap ``Text``, columns padded to their widest cell (``justify``
     has one letter per column, ``l``/``r``; ``max_widths`` truncates with an ellipsis). Much
     cheaper to draw 15 times a second than a rich ``Table``; the last column is never padded."""
@@ -142,7 +155,9 @@ class _Rows:
         self.rows: list[list[Text | str]] = []
 
     def add(self, label: str, value: Text, extra: Text | str = "") -> None:
-        self.rows.append([Text(label, style="cyan"), value, extra if isinstance(extra, Text) else Text(extra, style="dim")])
+        self.rows.append(
+            [Text(label, style="cyan"), value, extra if isinstance(extra, Text) else Text(extra, style="dim")]
+        )
 
     def text(self) -> Text:
         return text_table(self.rows, justify="lrl")
@@ -164,12 +179,19 @@ def vehicle_panel(s: Snapshot, words: bool = True) -> Panel:
     g.add("F_ext", fmt(v("f_ext_n"), 0), Text(valid, style="green" if s.est_valid else BAD))
     g.add("T_ext", fmt(v("t_ext_nm"), 0))
     g.add("distance", fmt(v("distance_km"), 2))
-    for key, label, digits, valid_key in (("mass_est_kg", "mass est", 0, "mass_valid"), ("grade_est_pct", "grade est", 1, "grade_valid")):
+    for key, label, digits, valid_key in (
+        ("mass_est_kg", "mass est", 0, "mass_valid"),
+        ("grade_est_pct", "grade est", 1, "grade_valid"),
+    ):
         r = v(key)
         if r is not None:
             ok = v(valid_key)
             good = ok is not None and bool(ok.value)
-            g.add(label, fmt(r, digits) if good else Text(fmt(r, digits).plain, style="dim"), "" if good else "not yet valid")
+            g.add(
+                label,
+                fmt(r, digits) if good else Text(fmt(r, digits).plain, style="dim"),
+                "" if good else "not yet valid",
+            )
     return Panel(g.text(), title="vehicle", title_align="left", box=box.ROUNDED, padding=(0, 1))
 
 
@@ -219,8 +241,20 @@ def spark_panel(s: Snapshot, width: int, *, ascii_only: bool = False) -> Panel:
         hist = s.history.get(key, ())
         good = [x for x in hist if not math.isnan(x)]
         rng = f"{min(good):.0f}…{max(good):.0f} {SPARK_UNITS[key]}" if good else "no data"
-        rows.append([Text(label, style="cyan"), Text(sparkline(hist, spark_w, ascii_only=ascii_only), style="green"), Text(rng, style="dim")])
-    return Panel(text_table(rows, justify="llr"), title=f"last {s.history_s:.0f} s", title_align="left", box=box.ROUNDED, padding=(0, 1))
+        rows.append(
+            [
+                Text(label, style="cyan"),
+                Text(sparkline(hist, spark_w, ascii_only=ascii_only), style="green"),
+                Text(rng, style="dim"),
+            ]
+        )
+    return Panel(
+        text_table(rows, justify="llr"),
+        title=f"last {s.history_s:.0f} s",
+        title_align="left",
+        box=box.ROUNDED,
+        padding=(0, 1),
+    )
 
 
 def _node_detail(n) -> Text:
@@ -249,14 +283,34 @@ def health_rows(s: Snapshot) -> list[tuple[Text, Text, Text]]:
     rows: list[tuple[bool, tuple[Text, Text, Text]]] = []
     if s.est_valid is not None:
         detail = Text(f"stale: {', '.join(s.stale_inputs)}", style=BAD) if s.stale_inputs else Text("")
-        rows.append((not s.est_valid, (Text("F_ext est", style="cyan"),
-                                       Text("valid" if s.est_valid else "INVALID", style="green" if s.est_valid else BAD), detail)))
+        rows.append(
+            (
+                not s.est_valid,
+                (
+                    Text("F_ext est", style="cyan"),
+                    Text("valid" if s.est_valid else "INVALID", style="green" if s.est_valid else BAD),
+                    detail,
+                ),
+            )
+        )
     for n in s.nodes:
         state = "SILENT" if n.silent else ("FAULT" if n.faults and n.state == "RUN" else n.state)
-        rows.append((n.bad, (Text(n.node, style="cyan"), Text(state, style=BAD if n.bad else "green"), _node_detail(n))))
+        rows.append(
+            (n.bad, (Text(n.node, style="cyan"), Text(state, style=BAD if n.bad else "green"), _node_detail(n)))
+        )
     if s.bench_bad_frames or s.bench_counter_errors:
-        rows.append((True, (Text("frames", style="cyan"), Text("BAD", style=BAD),
-                            Text(f"{s.bench_bad_frames} bad checksum/length, {s.bench_counter_errors} counter errors", style=BAD))))
+        rows.append(
+            (
+                True,
+                (
+                    Text("frames", style="cyan"),
+                    Text("BAD", style=BAD),
+                    Text(
+                        f"{s.bench_bad_frames} bad checksum/length, {s.bench_counter_errors} counter errors", style=BAD
+                    ),
+                ),
+            )
+        )
     if not rows:
         return [(Text("no bench node seen", style="dim"), Text(""), Text(""))]
     rows.sort(key=lambda r: not r[0])  # stable: attention first, else DBC order
@@ -265,13 +319,19 @@ def health_rows(s: Snapshot) -> list[tuple[Text, Text, Text]]:
 
 def health_panel(s: Snapshot, max_rows: int | None = None) -> Panel:
     rows = health_rows(s)
-    shown = rows if max_rows is None or len(rows) <= max_rows else rows[:max(1, max_rows - 1)]
+    shown = rows if max_rows is None or len(rows) <= max_rows else rows[: max(1, max_rows - 1)]
     cells = [list(r) for r in shown]
     if len(shown) < len(rows):
         cells.append([Text(f"+{len(rows) - len(shown)} more", style="dim"), Text(""), Text("")])
     bad = any(n.bad for n in s.nodes) or s.est_valid is False or s.bench_bad_frames > 0
-    return Panel(text_table(cells, justify="lll"), title="health", title_align="left", box=box.ROUNDED,
-                 border_style=BAD if bad else "", padding=(0, 1))
+    return Panel(
+        text_table(cells, justify="lll"),
+        title="health",
+        title_align="left",
+        box=box.ROUNDED,
+        border_style=BAD if bad else "",
+        padding=(0, 1),
+    )
 
 
 def bus_summary(s: Snapshot, *, compact: bool = False) -> Text:
@@ -286,7 +346,10 @@ def bus_summary(s: Snapshot, *, compact: bool = False) -> Text:
     t.append(f" @ {rate}" + ("" if compact else f" ({b.stuffing} stuffing)"), style="dim")
     t.append("  err " if compact else "  error frames ")
     t.append(str(b.error_frames), style=BAD if b.error_frames else "")
-    t.append(f"  unknown {len(b.unknown_ids)}" if compact else f"  unknown ids {len(b.unknown_ids)}", style=WARN if b.unknown_ids else "")
+    t.append(
+        f"  unknown {len(b.unknown_ids)}" if compact else f"  unknown ids {len(b.unknown_ids)}",
+        style=WARN if b.unknown_ids else "",
+    )
     if b.unknown_ids and not compact:
         shown = ", ".join(b.unknown_ids[:4]) + (" …" if len(b.unknown_ids) > 4 else "")
         t.append(f" ({shown}; {b.unknown_frames} frames)", style="dim")
@@ -306,13 +369,27 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
     styles: list[str] = []
     for r in shown:
         styles.append(BAD if r.bad else ("dim" if r.fps == 0 else ""))
-        cells.append([r.id_text, Text(r.name or "unknown", style=WARN if r.name is None else ""), f"{r.fps:.0f}", str(r.dlc),
-                      r.signals if signals and r.signals else r.data_hex])
+        cells.append(
+            [
+                r.id_text,
+                Text(r.name or "unknown", style=WARN if r.name is None else ""),
+                f"{r.fps:.0f}",
+                str(r.dlc),
+                r.signals if signals and r.signals else r.data_hex,
+            ]
+        )
     more = len(id_rows) - len(shown)
     parts: list[RenderableType] = [bus_summary(s, compact=compact)]
     if rows > 0:
-        parts.append(text_table(cells, justify="llrrl", max_widths=(8, 22), row_styles=styles,
-                                header=["id", "message", "f/s", "dlc", "signals" if signals else "data"]))
+        parts.append(
+            text_table(
+                cells,
+                justify="llrrl",
+                max_widths=(8, 22),
+                row_styles=styles,
+                header=["id", "message", "f/s", "dlc", "signals" if signals else "data"],
+            )
+        )
     if more > 0 and lines > 1:
         parts.append(Text(f"… {more} more ids", style="dim"))
     return Panel(Group(*parts), title="bus", title_align="left", box=box.ROUNDED, padding=(0, 1))
@@ -371,7 +448,9 @@ def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_on
     row1_h = 9 + (1 if s.values.get("soc_bms_pct") is not None else 0)  # battery panel rows + borders
     if kind == "wide":
         row1 = Layout(size=row1_h)
-        row1.split_row(Layout(vehicle_panel(s, words)), Layout(powertrain_panel(s, words)), Layout(battery_panel(s, words)))
+        row1.split_row(
+            Layout(vehicle_panel(s, words)), Layout(powertrain_panel(s, words)), Layout(battery_panel(s, words))
+        )
         row2_h = max(len(SPARK_LABELS), health_n) + 2
         row2 = Layout(size=row2_h)
         spark_w = int(width * 0.55)

@@ -35,7 +35,9 @@ class EcuEmulator(abc.ABC):
     main_message = ""
     main_signal = ""
 
-    def __init__(self, db: ProtectedDatabase, tx: TxGuard | None, *, faults: Iterable[FaultSpec] = (), step_s: float = 0.01) -> None:
+    def __init__(
+        self, db: ProtectedDatabase, tx: TxGuard | None, *, faults: Iterable[FaultSpec] = (), step_s: float = 0.01
+    ) -> None:
         self.db = db
         self.tx = tx
         self.step_s = step_s
@@ -48,7 +50,9 @@ class EcuEmulator(abc.ABC):
         self.faults = list(faults)
         for f in self.faults:
             if f.message not in (None, "all") and f.message not in names:
-                raise ParameterError(f"fault {f.kind}: {self.node} does not send {f.message!r} (it sends {', '.join(sorted(names))})")
+                raise ParameterError(
+                    f"fault {f.kind}: {self.node} does not send {f.message!r} (it sends {', '.join(sorted(names))})"
+                )
             if f.signal is not None:
                 target = db[f.message if f.message not in (None, "all") else self.main_message]
                 if f.signal not in dict((r[0], r) for r in target.ranges):
@@ -114,7 +118,10 @@ class EcuEmulator(abc.ABC):
             ctr = self._counter[pm.name]
             self._counter[pm.name] = (ctr + 1) % (pm.counter_modulo or 1)
             vals = self.values(pm.name, t)
-            inj = next((i for i in self.injectors if i.spec.active(rel) and i.spec.applies_to(pm.name, self.main_message)), None)
+            inj = next(
+                (i for i in self.injectors if i.spec.active(rel) and i.spec.applies_to(pm.name, self.main_message)),
+                None,
+            )
             frames_out = inj.emit(rel, pm, vals, ctr) if inj else [pm.encode(vals, ctr)]
             for f in frames_out:
                 self.last_frames[pm.name] = f
@@ -134,7 +141,9 @@ class EcuEmulator(abc.ABC):
         if self.tx.send(msg):
             self.sent += 1
 
-    def run(self, bus: can.BusABC, clock: Clock, stop: threading.Event | None = None, *, duration_s: float | None = None) -> RunnerStats:
+    def run(
+        self, bus: can.BusABC, clock: Clock, stop: threading.Event | None = None, *, duration_s: float | None = None
+    ) -> RunnerStats:
         """Run in real time on ``bus`` until ``stop`` is set or ``duration_s`` has passed."""
         rxq = RxQueue()
         notifier = can.Notifier(bus, [rxq], timeout=0.05)

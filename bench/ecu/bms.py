@@ -48,7 +48,9 @@ class BmsParams:
         if not 0 <= self.soc0_pct <= 100:
             raise ParameterError("BMS parameter soc0_pct must be within 0..100")
         if not self.soc_min_pct < self.soc_derate_low_pct <= self.soc_derate_high_pct < self.soc_max_pct:
-            raise ParameterError("BMS parameters need soc_min_pct < soc_derate_low_pct <= soc_derate_high_pct < soc_max_pct")
+            raise ParameterError(
+                "BMS parameters need soc_min_pct < soc_derate_low_pct <= soc_derate_high_pct < soc_max_pct"
+            )
         if not self.temp_derate_c < self.temp_max_c:
             raise ParameterError("BMS parameters need temp_derate_c < temp_max_c")
 

@@ -86,7 +86,9 @@ class InverterEmulator(EcuEmulator):
             self.torque_nm = 0.0
         w = self.speed_rpm * math.pi / 30.0
         p_mech = self.torque_nm * w
-        p_dc = (p_mech / self.p.efficiency if p_mech >= 0 else p_mech * self.p.efficiency) + (self.p.idle_loss_w if commanded else 0.0)
+        p_dc = (p_mech / self.p.efficiency if p_mech >= 0 else p_mech * self.p.efficiency) + (
+            self.p.idle_loss_w if commanded else 0.0
+        )
         self.dc_current_a = p_dc / self.dc_voltage_v if self.dc_voltage_v > 1.0 else 0.0
         if "INV_TrqReq" not in self.last_input_t:
             self.state = INIT

@@ -27,8 +27,13 @@ from bench.estimator.fext import DriveInertia
 if TYPE_CHECKING:
     from bench.codec.profile import VehicleProfile
 
-__all__ = ["MotorGainCalibrator", "EngineGainCalibrator", "engine_gain_from_logs", "standstill_offset",
-           "signal_range_nm"]
+__all__ = [
+    "MotorGainCalibrator",
+    "EngineGainCalibrator",
+    "engine_gain_from_logs",
+    "standstill_offset",
+    "signal_range_nm",
+]
 
 Array = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -63,8 +68,15 @@ class MotorGainCalibrator:
     :raises ParameterError: unreadable or malformed loss-map files.
     """
 
-    def __init__(self, loss_maps: dict[str, Path], *, min_power_w: float = 5000.0, min_speed_radps: float = 100.0,
-                 min_samples: int = 600, gain_range: tuple[float, float] = (0.9, 1.1)) -> None:
+    def __init__(
+        self,
+        loss_maps: dict[str, Path],
+        *,
+        min_power_w: float = 5000.0,
+        min_speed_radps: float = 100.0,
+        min_samples: int = 600,
+        gain_range: tuple[float, float] = (0.9, 1.1),
+    ) -> None:
         self.l_motor = _loss_map(loss_maps["motor"], "motor")
         self.l_inv = _loss_map(loss_maps["inverter"], "inverter")
         self.min_power_w = float(min_power_w)
@@ -102,8 +114,15 @@ class MotorGainCalibrator:
                 self._k = self.gain = k
         return True
 
-    def fit(self, t_signal_nm: Array, w_radps: Array, v_dc_v: Array, i_dc_a: Array, use: BoolArray | None = None,
-            iterations: int = 3) -> dict[str, Any]:
+    def fit(
+        self,
+        t_signal_nm: Array,
+        w_radps: Array,
+        v_dc_v: Array,
+        i_dc_a: Array,
+        use: BoolArray | None = None,
+        iterations: int = 3,
+    ) -> dict[str, Any]:
         """Batch fit over arrays (``use``: bool mask of samples allowed); returns the figures.
 
         Keys: ``gain`` (None when too few samples or outside ``gain_range``), ``samples``, and the
@@ -140,10 +159,18 @@ class MotorGainCalibrator:
         k, rb = one(idx)
         res, b = rb if rb is not None else (None, None)
         half = len(idx) // 2
-        parts = {"motoring": idx[x[idx] > 0], "regenerating": idx[x[idx] < 0], "first_half": idx[:half], "second_half": idx[half:]}
-        out: dict[str, Any] = {"samples": int(len(idx)), "fitted": None if k is None else round(k, 5),
-               "residual_w": None if res is None else round(res, 1),
-               "offset_w": None if b is None else round(b, 1)}
+        parts = {
+            "motoring": idx[x[idx] > 0],
+            "regenerating": idx[x[idx] < 0],
+            "first_half": idx[:half],
+            "second_half": idx[half:],
+        }
+        out: dict[str, Any] = {
+            "samples": int(len(idx)),
+            "fitted": None if k is None else round(k, 5),
+            "residual_w": None if res is None else round(res, 1),
+            "offset_w": None if b is None else round(b, 1),
+        }
         for name, ii in parts.items():
             kk, _ = one(ii)
             out[name] = None if kk is None else round(kk, 5)
@@ -179,8 +206,16 @@ class EngineGainCalibrator:
         before the switch opens, a hesitant one longer.
     """
 
-    def __init__(self, j_engine_kgm2: float, *, pre_s: float = 0.25, post_s: float = 0.6, window: int = 5,
-                 min_samples: int = 300, gain_range: tuple[float, float] = (0.9, 1.1)) -> None:
+    def __init__(
+        self,
+        j_engine_kgm2: float,
+        *,
+        pre_s: float = 0.25,
+        post_s: float = 0.6,
+        window: int = 5,
+        min_samples: int = 300,
+        gain_range: tuple[float, float] = (0.9, 1.1),
+    ) -> None:
         if not j_engine_kgm2 > 0:
             raise ParameterError(f"engine inertia must be > 0 for the gain calibration (got {j_engine_kgm2})")
         self.j = float(j_engine_kgm2)
@@ -214,8 +249,9 @@ class EngineGainCalibrator:
                 if self.gain_range[0] <= k <= self.gain_range[1]:
                     self.gain = k
 
-    def add(self, t_s: float, clutch_pressed: bool, torque_nm: float, engine_rpm: float,
-            speed_kmh: float | None = None) -> None:
+    def add(
+        self, t_s: float, clutch_pressed: bool, torque_nm: float, engine_rpm: float, speed_kmh: float | None = None
+    ) -> None:
         """One ECM frame's torque and engine speed at ``t_s`` [s], with the clutch switch's state
         and the vehicle speed [km/h] (None: not known, never standing)."""
         buf = self._buf
@@ -241,9 +277,9 @@ class EngineGainCalibrator:
             if (i - h - 1 < 0 and not self._trimmed) or buf[i][0] - t_first < self.pre_s:
                 continue
             win = self.window
-            x = sum(b[1] for b in buf[i - h:i + h + 1]) / win
-            w_after = sum(b[2] for b in buf[i + 1 - h:i + h + 2]) / win
-            w_before = sum(b[2] for b in buf[i - 1 - h:i + h]) / win
+            x = sum(b[1] for b in buf[i - h : i + h + 1]) / win
+            w_after = sum(b[2] for b in buf[i + 1 - h : i + h + 2]) / win
+            w_before = sum(b[2] for b in buf[i - 1 - h : i + h]) / win
             y = self.j * (w_after - w_before) / (buf[i + 1][0] - buf[i - 1][0])
             self._update(x, y)
         if self._next > 4 * self.window and self._next > len(buf) // 2:
@@ -252,14 +288,16 @@ class EngineGainCalibrator:
             self._next -= drop
             self._trimmed = True
 
-    def samples(self, t_s: Array, clutch_pressed: BoolArray, torque_nm: Array, engine_rpm: Array,
-                speed_kmh: Array | None = None) -> tuple[Array, Array]:
+    def samples(
+        self, t_s: Array, clutch_pressed: BoolArray, torque_nm: Array, engine_rpm: Array, speed_kmh: Array | None = None
+    ) -> tuple[Array, Array]:
         """The (ECM torque, J_e·α) pairs of a drive's ECM frames that :meth:`fit` regresses [Nm]."""
         x_all, y_all, sel, _ = self._select(t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh)
         return x_all[sel], y_all[sel]
 
-    def _select(self, t_s: Array, clutch_pressed: BoolArray, torque_nm: Array, engine_rpm: Array,
-                speed_kmh: Array | None) -> tuple[Array, Array, BoolArray, Array]:
+    def _select(
+        self, t_s: Array, clutch_pressed: BoolArray, torque_nm: Array, engine_rpm: Array, speed_kmh: Array | None
+    ) -> tuple[Array, Array, BoolArray, Array]:
         t = np.asarray(t_s, dtype=np.float64)
         cs = np.asarray(clutch_pressed, dtype=bool)
         tq = np.asarray(torque_nm, dtype=np.float64)
@@ -276,29 +314,40 @@ class EngineGainCalibrator:
         starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
         sel = np.zeros(n, dtype=bool)
         h = self.window // 2
-        stood = np.zeros(n, dtype=bool) if speed_kmh is None else np.asarray(speed_kmh, dtype=np.float64) < self.stop_kmh
+        stood = (
+            np.zeros(n, dtype=bool) if speed_kmh is None else np.asarray(speed_kmh, dtype=np.float64) < self.stop_kmh
+        )
         for a, b in zip(starts, ends, strict=False):
-            stop = np.flatnonzero(stood[a:b + 1])
+            stop = np.flatnonzero(stood[a : b + 1])
             last = b if len(stop) == 0 else a + int(stop[0]) - 1  # the last sample before the car stood
             if last < a:
                 continue
             ii = np.arange(a, last + 1)
-            ok = (t[ii] - t[a] >= self.pre_s) & (t[last] - t[ii] >= self.post_s) & (ii - h - 1 >= a) & (ii + h + 1 <= last)
+            ok = (
+                (t[ii] - t[a] >= self.pre_s)
+                & (t[last] - t[ii] >= self.post_s)
+                & (ii - h - 1 >= a)
+                & (ii + h + 1 <= last)
+            )
             sel[ii[ok]] = True
         return x_all, y_all, sel, t
 
-    def fit(self, t_s: Array, clutch_pressed: BoolArray, torque_nm: Array, engine_rpm: Array,
-            speed_kmh: Array | None = None) -> dict[str, Any]:
+    def fit(
+        self, t_s: Array, clutch_pressed: BoolArray, torque_nm: Array, engine_rpm: Array, speed_kmh: Array | None = None
+    ) -> dict[str, Any]:
         """Batch fit over a drive's ECM frames; returns ``gain`` (None if not determined) and figures.
 
         ``speed_kmh``: the vehicle speed at the same instants (None: never standing).
         """
         x_all, y_all, sel, t = self._select(t_s, clutch_pressed, torque_nm, engine_rpm, speed_kmh)
         n = len(t)
-        out: dict[str, Any] = {"samples": int(np.count_nonzero(sel)), "clutch_open_s": round(float(np.count_nonzero(sel)) * (
-            float(np.median(np.diff(t))) if n > 1 else 0.0), 1), "j_engine_kgm2": self.j}
+        out: dict[str, Any] = {
+            "samples": int(np.count_nonzero(sel)),
+            "clutch_open_s": round(float(np.count_nonzero(sel)) * (float(np.median(np.diff(t))) if n > 1 else 0.0), 1),
+            "j_engine_kgm2": self.j,
+        }
         half = np.flatnonzero(sel)
-        parts = {"all": half, "first_half": half[:len(half) // 2], "second_half": half[len(half) // 2:]}
+        parts = {"all": half, "first_half": half[: len(half) // 2], "second_half": half[len(half) // 2 :]}
         for name, ii in parts.items():
             kk = _slope_gain(x_all[ii], y_all[ii]) if len(ii) >= self.min_samples else None
             out["fitted" if name == "all" else name] = None if kk is None else round(kk, 5)
@@ -317,8 +366,13 @@ def _slope_gain(x: Array, y: Array) -> float | None:
     return float(np.dot(xc, xc)) / cov if cov > 0 else None
 
 
-def engine_gain_from_logs(paths_per_drive: Sequence[Paths], profile: VehicleProfile,
-                          inertia: DriveInertia | None = None, *, lenient: bool = False) -> dict[str, Any]:
+def engine_gain_from_logs(
+    paths_per_drive: Sequence[Paths],
+    profile: VehicleProfile,
+    inertia: DriveInertia | None = None,
+    *,
+    lenient: bool = False,
+) -> dict[str, Any]:
     """The diesel ECM's crank-torque gain from the declutched engine over several drives of one car.
 
     Every drive's clutch-open samples (:class:`EngineGainCalibrator`) go into one regression: the
@@ -344,8 +398,13 @@ def engine_gain_from_logs(paths_per_drive: Sequence[Paths], profile: VehicleProf
         if missing:
             raise RecordingError(f"{name}: cannot fit the ECM gain: no {', '.join(missing)} signal")
         te = series["engine_torque"]
-        args = (te.t_s, hold_series(series["clutch"], te.t_s) >= 0.5, te.values / gain0,
-                interp_series(series["engine_speed"], te.t_s), interp_series(series["speed"], te.t_s))
+        args = (
+            te.t_s,
+            hold_series(series["clutch"], te.t_s) >= 0.5,
+            te.values / gain0,
+            interp_series(series["engine_speed"], te.t_s),
+            interp_series(series["speed"], te.t_s),
+        )
         x, y = cal.samples(*args)
         xs.append(x)
         ys.append(y)
@@ -354,9 +413,12 @@ def engine_gain_from_logs(paths_per_drive: Sequence[Paths], profile: VehicleProf
     k = _slope_gain(x, y) if len(x) >= cal.min_samples else None
     lo, hi = cal.gain_range
     gain = None if k is None or not lo <= k <= hi else k * gain0
-    return {"torque_gain": None if gain is None else round(gain, 5), "samples": int(len(x)), "drives": per,
-            "j_engine_kgm2": cal.j}
-
+    return {
+        "torque_gain": None if gain is None else round(gain, 5),
+        "samples": int(len(x)),
+        "drives": per,
+        "j_engine_kgm2": cal.j,
+    }
 
 
 def signal_range_nm(profile: VehicleProfile, role: str) -> float:
@@ -366,8 +428,9 @@ def signal_range_nm(profile: VehicleProfile, role: str) -> float:
     return max(abs(sig.minimum or 0.0), abs(sig.maximum or 0.0)) or 1000.0
 
 
-def standstill_offset(values: np.ndarray, at_rest: np.ndarray, dt_s: float, range_nm: float,
-                      *, min_s: float = 1.0, max_frac: float = 0.01) -> tuple[float, str | None]:
+def standstill_offset(
+    values: np.ndarray, at_rest: np.ndarray, dt_s: float, range_nm: float, *, min_s: float = 1.0, max_frac: float = 0.01
+) -> tuple[float, str | None]:
     """Zero offset of a torque signal from samples where the machine delivers none [Nm].
 
     At rest (car stopped, electric machine not turning; diesel idling at a standstill, whose
@@ -383,4 +446,3 @@ def standstill_offset(values: np.ndarray, at_rest: np.ndarray, dt_s: float, rang
     if abs(off) > max_frac * range_nm:
         return 0.0, f"not applied: {off:.2f} Nm at rest exceeds {max_frac:.0%} of the range (creep torque?)"
     return off, None
-

@@ -17,13 +17,28 @@ import numpy.typing as npt
 
 from bench.core.errors import ParameterError
 
-__all__ = ["DieselTorqueCorrector", "correct_series", "LOCKED", "CLUTCH", "SLIP", "NEUTRAL", "STANDSTILL",
-           "NO_RATIO", "STATE_NAMES"]
+__all__ = [
+    "DieselTorqueCorrector",
+    "correct_series",
+    "LOCKED",
+    "CLUTCH",
+    "SLIP",
+    "NEUTRAL",
+    "STANDSTILL",
+    "NO_RATIO",
+    "STATE_NAMES",
+]
 
 #: Diesel corrector states (stored per sample in ForceTrace.diesel_state).
 LOCKED, CLUTCH, SLIP, NEUTRAL, STANDSTILL, NO_RATIO = 0, 1, 2, 3, 4, 5
-STATE_NAMES = {LOCKED: "locked", CLUTCH: "clutch_pressed", SLIP: "slip_reconstructed", NEUTRAL: "neutral",
-               STANDSTILL: "standstill", NO_RATIO: "no_ratio_signal"}
+STATE_NAMES = {
+    LOCKED: "locked",
+    CLUTCH: "clutch_pressed",
+    SLIP: "slip_reconstructed",
+    NEUTRAL: "neutral",
+    STANDSTILL: "standstill",
+    NO_RATIO: "no_ratio_signal",
+}
 
 
 class DieselTorqueCorrector:
@@ -56,10 +71,19 @@ class DieselTorqueCorrector:
     :param wheel_radius_m: logged wheel radius [m].
     """
 
-    def __init__(self, gear_ratios: Sequence[float] | None, final_drive: float | None, wheel_radius_m: float, *,
-                 tol: float = 0.05, slip_hold_s: float = 1.5, launch_kmh: float = 12.0,
-                 standstill_kmh: float = 1.0, engine_inertia_kgm2: float = 0.0,
-                 lock_accel_tol_radps2: float = 100.0) -> None:
+    def __init__(
+        self,
+        gear_ratios: Sequence[float] | None,
+        final_drive: float | None,
+        wheel_radius_m: float,
+        *,
+        tol: float = 0.05,
+        slip_hold_s: float = 1.5,
+        launch_kmh: float = 12.0,
+        standstill_kmh: float = 1.0,
+        engine_inertia_kgm2: float = 0.0,
+        lock_accel_tol_radps2: float = 100.0,
+    ) -> None:
         if not gear_ratios or final_drive is None or not final_drive > 0:
             raise ParameterError("diesel torque correction needs gear_ratios and a positive final_drive")
         self.total = sorted((float(g) * float(final_drive) for g in gear_ratios), reverse=True)
@@ -85,10 +109,17 @@ class DieselTorqueCorrector:
         self.t_locked = -math.inf
         self.shifted = False
 
-    def correct(self, t_s: float, signal_nm: float, speed_mps: float, clutch_pressed: bool,
-                engine_rpm: float | None, engine_accel_radps2: float = 0.0,
-                engine_torque_nm: float | None = None,
-                wheel_accel_radps2: float | None = None) -> tuple[float, int]:
+    def correct(
+        self,
+        t_s: float,
+        signal_nm: float,
+        speed_mps: float,
+        clutch_pressed: bool,
+        engine_rpm: float | None,
+        engine_accel_radps2: float = 0.0,
+        engine_torque_nm: float | None = None,
+        wheel_accel_radps2: float | None = None,
+    ) -> tuple[float, int]:
         """Corrected wheel-axle torque [Nm] and the state code for one sample at ``t_s`` [s].
 
         ``engine_accel_radps2`` (dω_e/dt) removes the torque that accelerates the engine's own
@@ -110,8 +141,9 @@ class DieselTorqueCorrector:
         """
         self.ratio_used = 0.0
         if engine_torque_nm is not None and engine_rpm is not None and engine_rpm == engine_rpm:
-            state, ratio = self._balance_ratio(t_s, speed_mps, clutch_pressed, engine_rpm, engine_accel_radps2,
-                                               wheel_accel_radps2)
+            state, ratio = self._balance_ratio(
+                t_s, speed_mps, clutch_pressed, engine_rpm, engine_accel_radps2, wheel_accel_radps2
+            )
             self.counts[STATE_NAMES[state]] += 1
             self.ratio_used = ratio
             t_clutch = engine_torque_nm - self.crank_offset_nm - self.j_engine * engine_accel_radps2
@@ -126,8 +158,15 @@ class DieselTorqueCorrector:
     def _turns_with(self, gk: float, alpha_e: float, alpha_w: float | None) -> bool:
         return alpha_w is None or abs(alpha_e - gk * alpha_w) <= self.lock_accel_tol
 
-    def _balance_ratio(self, t_s: float, speed_mps: float, clutch_pressed: bool, engine_rpm: float, alpha_e: float,
-                       alpha_w: float | None = None) -> tuple[int, float]:
+    def _balance_ratio(
+        self,
+        t_s: float,
+        speed_mps: float,
+        clutch_pressed: bool,
+        engine_rpm: float,
+        alpha_e: float,
+        alpha_w: float | None = None,
+    ) -> tuple[int, float]:
         """State and the total ratio the clutch torque reaches the wheels through (engine balance)."""
         total = self.total
         w_e = engine_rpm * (math.pi / 30.0)
@@ -169,8 +208,9 @@ class DieselTorqueCorrector:
         self.t_locked = t_s
         self.shifted = False
 
-    def _correct(self, t_s: float, signal_nm: float, speed_mps: float, clutch_pressed: bool,
-                 engine_rpm: float | None) -> tuple[int, float]:
+    def _correct(
+        self, t_s: float, signal_nm: float, speed_mps: float, clutch_pressed: bool, engine_rpm: float | None
+    ) -> tuple[int, float]:
         if engine_rpm is None or engine_rpm != engine_rpm:
             if clutch_pressed:
                 return CLUTCH, 0.0
@@ -212,7 +252,6 @@ class DieselTorqueCorrector:
         return NEUTRAL, 0.0
 
 
-
 def correct_series(
     corr: DieselTorqueCorrector,
     t_abs: npt.NDArray[np.float64],
@@ -238,8 +277,9 @@ def correct_series(
     te: list[float | None] = t_eng.tolist() if t_eng is not None else [None] * n
     aw: list[float | None] = alpha_w.tolist() if alpha_w is not None else [None] * n
     correct = corr.correct
-    for i, (t, x, v, c, e, a, q, w) in enumerate(zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(),
-                                                     er, al, te, aw, strict=False)):
+    for i, (t, x, v, c, e, a, q, w) in enumerate(
+        zip(t_abs.tolist(), t_sig.tolist(), speed_mps.tolist(), cl.tolist(), er, al, te, aw, strict=False)
+    ):
         out[i], states[i] = correct(t, x, v, c >= 0.5, e, a, q, w)
         ratio[i] = corr.ratio_used
     return out, states, ratio

@@ -21,7 +21,17 @@ if TYPE_CHECKING:
     from bench.codec.profile import VehicleProfile
     from bench.recording.reader import ReadStats
 
-__all__ = ["Paths", "as_paths", "decode_files", "interp", "interp_series", "hold", "hold_series", "fresh", "cumulative_fuel"]
+__all__ = [
+    "Paths",
+    "as_paths",
+    "decode_files",
+    "interp",
+    "interp_series",
+    "hold",
+    "hold_series",
+    "fresh",
+    "cumulative_fuel",
+]
 
 #: one recording, or the consecutive files of one drive
 Paths = Union[str, "os.PathLike[str]", Iterable[Union[str, "os.PathLike[str]"]]]
@@ -41,9 +51,9 @@ def as_paths(paths: Paths) -> list[pathlib.Path]:
     return out
 
 
-
-def decode_files(paths: list[pathlib.Path], profile: VehicleProfile,
-                 lenient: bool) -> tuple[dict[str, SignalSeries], DecodeStats, list[tuple[str, ReadStats]]]:
+def decode_files(
+    paths: list[pathlib.Path], profile: VehicleProfile, lenient: bool
+) -> tuple[dict[str, SignalSeries], DecodeStats, list[tuple[str, ReadStats]]]:
     """Decode each file, shifting a file whose time restarts so the segments follow each other."""
     from bench.recording.reader import ReadStats, read_log
 
@@ -58,8 +68,10 @@ def decode_files(paths: list[pathlib.Path], profile: VehicleProfile,
         read_stats.append((str(p), rs))
         _add_stats(total, dec.stats)
         if not series:
-            raise RecordingError(f"{p}: no frame of the profile {profile.name!r} in this recording "
-                                 f"(ids {', '.join(f'0x{i:X}' for i in sorted(dec.frame_ids))})")
+            raise RecordingError(
+                f"{p}: no frame of the profile {profile.name!r} in this recording "
+                f"(ids {', '.join(f'0x{i:X}' for i in sorted(dec.frame_ids))})"
+            )
         t_first = min(s.t_s[0] for s in series.values())
         shift = 0.0
         if t_end_prev is not None and t_first <= t_end_prev:
@@ -69,7 +81,9 @@ def decode_files(paths: list[pathlib.Path], profile: VehicleProfile,
         t_end_prev = max(s.t_s[-1] for s in series.values()) + shift
     out: dict[str, SignalSeries] = {}
     for role, parts in merged.items():
-        out[role] = SignalSeries(role, np.concatenate([s.t_s for s in parts]), np.concatenate([s.values for s in parts]))
+        out[role] = SignalSeries(
+            role, np.concatenate([s.t_s for s in parts]), np.concatenate([s.values for s in parts])
+        )
     return out, total, read_stats
 
 
@@ -128,4 +142,3 @@ def cumulative_fuel(values_ul: Array) -> tuple[Array, int]:
     resets = d < 0
     d = np.where(resets, v, d)  # after a reset the counter restarted from 0
     return np.cumsum(d), int(np.count_nonzero(resets))
-

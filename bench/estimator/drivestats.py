@@ -85,9 +85,9 @@ def drive_stats(trace: ForceTrace, name: str | None = None, *, rls: dict[str, An
     )
 
 
-
-def series_1s(trace: ForceTrace, values: npt.NDArray[np.float64] | None = None,
-              window_s: float = 1.0) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+def series_1s(
+    trace: ForceTrace, values: npt.NDArray[np.float64] | None = None, window_s: float = 1.0
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Window averages of ``values`` (default F_ext) over consecutive ``window_s`` windows: (t_mid, mean)."""
     x = trace.f_ext_n if values is None else values
     k = max(1, int(round(window_s / trace.dt_s)))

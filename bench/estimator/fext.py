@@ -57,8 +57,9 @@ MOVING_KMH = 1.0
 STOPPED_KMH = 0.05
 
 
-def t_ext_nm(t_prop_nm: FloatOrArray, t_brake_nm: FloatOrArray, accel_mps2: FloatOrArray,
-             m_eff_kg: float, wheel_radius_m: float) -> FloatOrArray:
+def t_ext_nm(
+    t_prop_nm: FloatOrArray, t_brake_nm: FloatOrArray, accel_mps2: FloatOrArray, m_eff_kg: float, wheel_radius_m: float
+) -> FloatOrArray:
     """External torque at the wheel axle ``T_prop − T_brake − m·r·a`` [Nm] (thesis eq. 4.3–4.4)."""
     return t_prop_nm - t_brake_nm - m_eff_kg * wheel_radius_m * accel_mps2
 
@@ -152,7 +153,7 @@ class DriveInertia:
     def effective_mass_kg(self, profile: VehicleProfile) -> float:
         """The mass in ``m·r·a`` [kg]: body, wheels ``J/r²`` and (electric) the rotor ``J·(g/r)²``."""
         r = float(profile.wheel_radius_m)
-        m_eff = float(profile.mass_kg) + self.wheels_kgm2 / r ** 2
+        m_eff = float(profile.mass_kg) + self.wheels_kgm2 / r**2
         if profile.kind == "electric":
             gear_ratio, _ = electric_reduction(profile)
             m_eff += self.drive_kgm2 * (gear_ratio / r) ** 2

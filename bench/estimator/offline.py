@@ -111,7 +111,6 @@ class ForceTrace:
         return len(self.t_s)
 
 
-
 def _required_roles(profile: VehicleProfile) -> list[str]:
     if profile.kind == "electric":
         return ["speed", "brake_pressure", "motor_torque"]
@@ -142,8 +141,9 @@ class _Grid:
         return interp_series(self.series[role], self.t_abs)
 
 
-def _grid(series: dict[str, SignalSeries], profile: VehicleProfile, needed: list[str], dt_s: float,
-          where: str) -> _Grid:
+def _grid(
+    series: dict[str, SignalSeries], profile: VehicleProfile, needed: list[str], dt_s: float, where: str
+) -> _Grid:
     """Check the needed roles and put the speed on the ``dt_s`` grid of the drive's speed samples.
 
     :raises RecordingError: a needed role without valid frames, or a drive under 10 samples.
@@ -151,8 +151,9 @@ def _grid(series: dict[str, SignalSeries], profile: VehicleProfile, needed: list
     for role in needed:
         if role not in series or len(series[role]) < 2:
             ref = profile.signals[role]
-            raise RecordingError(f"{where}: no valid frames of {ref.message}.{ref.signal} "
-                                 f"(0x{ref.frame_id:X}) for role {role!r}")
+            raise RecordingError(
+                f"{where}: no valid frames of {ref.message}.{ref.signal} (0x{ref.frame_id:X}) for role {role!r}"
+            )
     sp = series["speed"]
     n = int(math.floor((sp.t_s[-1] - sp.t_s[0]) / dt_s)) + 1
     if n < 10:
@@ -162,12 +163,21 @@ def _grid(series: dict[str, SignalSeries], profile: VehicleProfile, needed: list
     speed = interp(sp, t_abs)
     assert speed is not None
     speed_mps_raw = speed / 3.6
-    return _Grid(series=series, t_abs=t_abs, dt_s=dt_s, r=r, speed_mps_raw=speed_mps_raw, w_wheel=speed_mps_raw / r,
-                 turning=speed_mps_raw * 3.6 > STOPPED_KMH, stopped=speed_mps_raw * 3.6 <= STOPPED_KMH)
+    return _Grid(
+        series=series,
+        t_abs=t_abs,
+        dt_s=dt_s,
+        r=r,
+        speed_mps_raw=speed_mps_raw,
+        w_wheel=speed_mps_raw / r,
+        turning=speed_mps_raw * 3.6 > STOPPED_KMH,
+        stopped=speed_mps_raw * 3.6 <= STOPPED_KMH,
+    )
 
 
-def _validity(grid: _Grid, profile: VehicleProfile, needed: list[str],
-              stale_factor: float) -> tuple[BoolArray, dict[str, int]]:
+def _validity(
+    grid: _Grid, profile: VehicleProfile, needed: list[str], stale_factor: float
+) -> tuple[BoolArray, dict[str, int]]:
     """Samples where every needed role is fresh, and the stale sample count per role."""
     valid = np.ones(grid.n, dtype=bool)
     stale_counts = {}
@@ -178,8 +188,16 @@ def _validity(grid: _Grid, profile: VehicleProfile, needed: list[str],
     return valid, stale_counts
 
 
-def _electric_prop_torque(grid: _Grid, profile: VehicleProfile, gain: float, valid: BoolArray, *, auto_zero: bool,
-                          self_calibrate: bool, notes: dict[str, Any]) -> Array:
+def _electric_prop_torque(
+    grid: _Grid,
+    profile: VehicleProfile,
+    gain: float,
+    valid: BoolArray,
+    *,
+    auto_zero: bool,
+    self_calibrate: bool,
+    notes: dict[str, Any],
+) -> Array:
     """Wheel-axle torque from the motor-torque signal: gain, zero offset, self-calibration, 4.9 [Nm]."""
     series, t_abs, stopped = grid.series, grid.t_abs, grid.stopped
     t_motor = grid.on_grid("motor_torque") / gain
@@ -193,15 +211,22 @@ def _electric_prop_torque(grid: _Grid, profile: VehicleProfile, gain: float, val
     loss_maps = profile.loss_maps
     if self_calibrate and loss_maps and mspd is not None and "inv_voltage" in series and "inv_current" in series:
         cal = MotorGainCalibrator(loss_maps)
-        fit = cal.fit(t_motor, mspd * (math.pi / 30.0), grid.on_grid("inv_voltage"), grid.on_grid("inv_current"),
-                      use=~stopped & valid)
+        fit = cal.fit(
+            t_motor,
+            mspd * (math.pi / 30.0),
+            grid.on_grid("inv_voltage"),
+            grid.on_grid("inv_current"),
+            use=~stopped & valid,
+        )
         notes["motor_gain_self_calibration"] = fit
         if fit["gain"] is not None:
             t_motor = t_motor / fit["gain"]
     gear_ratio, trans_eff = electric_reduction(profile)
     curve = profile.trans_eff_curve
     eff: float | Array = trans_eff if curve is None else curve.over(grid.w_wheel)
-    notes["efficiency_rule"] = "motoring T·g·η, regenerating T·g/η" + (" (η vs wheel speed)" if curve is not None else "")
+    notes["efficiency_rule"] = "motoring T·g·η, regenerating T·g/η" + (
+        " (η vs wheel speed)" if curve is not None else ""
+    )
     return prop_torque_electric(t_motor, gear_ratio, eff)
 
 
@@ -213,9 +238,19 @@ class _DieselTorque:
     sync_nm: Array | None  #: the synchronisers' impulses (shift look-ahead only)
 
 
-def _diesel_corrected(grid: _Grid, profile: VehicleProfile, t_prop_signal: Array, gain: float, inertia: DriveInertia,
-                      *, auto_zero: bool, engine_balance: bool, self_calibrate: bool, lookahead_shifts: bool,
-                      notes: dict[str, Any]) -> tuple[_DieselTorque, Array]:
+def _diesel_corrected(
+    grid: _Grid,
+    profile: VehicleProfile,
+    t_prop_signal: Array,
+    gain: float,
+    inertia: DriveInertia,
+    *,
+    auto_zero: bool,
+    engine_balance: bool,
+    self_calibrate: bool,
+    lookahead_shifts: bool,
+    notes: dict[str, Any],
+) -> tuple[_DieselTorque, Array]:
     """The ECU signal corrected (clutch, slip, neutral; engine balance; shift look-ahead).
 
     Returns the corrected torque and the propulsion-torque signal after the gain self-calibration.
@@ -226,18 +261,27 @@ def _diesel_corrected(grid: _Grid, profile: VehicleProfile, t_prop_signal: Array
     offset = 0.0
     if auto_zero and "engine_torque" in series and eng is not None:
         idle = stopped & (eng > 500.0) & (eng < 1100.0)
-        off, why = standstill_offset(grid.on_grid("engine_torque") / gain, idle, dt_s,
-                                     signal_range_nm(profile, "engine_torque"))
+        off, why = standstill_offset(
+            grid.on_grid("engine_torque") / gain, idle, dt_s, signal_range_nm(profile, "engine_torque")
+        )
         notes["torque_zero_offset_nm"] = off if why is None else why
         offset = off if why is None else 0.0
     alpha_e = None if eng is None else np.gradient(eng * (math.pi / 30.0), dt_s)
     t_eng = interp(series.get("engine_torque"), t_abs) if engine_balance else None
     k_cal = 1.0
-    if self_calibrate and inertia.drive_kgm2 > 0 and all(r in series for r in ("engine_torque", "engine_speed", "clutch")):
+    if (
+        self_calibrate
+        and inertia.drive_kgm2 > 0
+        and all(r in series for r in ("engine_torque", "engine_speed", "clutch"))
+    ):
         te = series["engine_torque"]
         fit = EngineGainCalibrator(inertia.drive_kgm2).fit(
-            te.t_s, hold_series(series["clutch"], te.t_s) >= 0.5, te.values / gain,
-            interp_series(series["engine_speed"], te.t_s), interp_series(series["speed"], te.t_s))
+            te.t_s,
+            hold_series(series["clutch"], te.t_s) >= 0.5,
+            te.values / gain,
+            interp_series(series["engine_speed"], te.t_s),
+            interp_series(series["speed"], te.t_s),
+        )
         notes["engine_gain_self_calibration"] = fit
         if fit["gain"] is not None:
             k_cal = fit["gain"]
@@ -246,29 +290,54 @@ def _diesel_corrected(grid: _Grid, profile: VehicleProfile, t_prop_signal: Array
     if t_eng is not None:
         t_eng = t_eng / (gain * k_cal)
     balance = t_eng is not None and eng is not None
-    notes["diesel_method"] = ("engine balance (EngTrq − J_e·dω/dt) × gear" if balance
-                              else "propulsion-torque signal, clutch/slip/neutral rules")
+    notes["diesel_method"] = (
+        "engine balance (EngTrq − J_e·dω/dt) × gear"
+        if balance
+        else "propulsion-torque signal, clutch/slip/neutral rules"
+    )
     alpha_w = moving_average(np.gradient(grid.speed_mps_raw, dt_s) / grid.r, 5) if balance else None
-    corr = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, profile.wheel_radius_m,
-                                 engine_inertia_kgm2=inertia.drive_kgm2)
+    corr = DieselTorqueCorrector(
+        profile.gear_ratios, profile.final_drive, profile.wheel_radius_m, engine_inertia_kgm2=inertia.drive_kgm2
+    )
     corr.crank_offset_nm = offset
-    t_prop_raw, diesel_state, ratio = correct_series(corr, t_abs, t_prop_signal, grid.speed_mps_raw, clutch, eng,
-                                                     alpha_e, t_eng, alpha_w)
+    t_prop_raw, diesel_state, ratio = correct_series(
+        corr, t_abs, t_prop_signal, grid.speed_mps_raw, clutch, eng, alpha_e, t_eng, alpha_w
+    )
     notes["diesel_states_s"] = {k: round(v * dt_s, 2) for k, v in corr.counts.items()}
     sync_nm = None
     if t_eng is not None and alpha_e is not None and lookahead_shifts:
-        la = shift_lookahead(diesel_state, ratio, t_eng - offset - inertia.drive_kgm2 * alpha_e, grid.w_wheel, dt_s,
-                             corr.total, j_input_kgm2=inertia.gearbox_input_kgm2, input_drag=profile.gearbox_drag)
+        la = shift_lookahead(
+            diesel_state,
+            ratio,
+            t_eng - offset - inertia.drive_kgm2 * alpha_e,
+            grid.w_wheel,
+            dt_s,
+            corr.total,
+            j_input_kgm2=inertia.gearbox_input_kgm2,
+            input_drag=profile.gearbox_drag,
+        )
         t_prop_raw, ratio, sync_nm = la["t_prop_nm"], la["gear_ratio"], la["sync_nm"]
-        notes["shift_lookahead"] = {"runs": la["runs"], "samples_regeared": la["changed_samples"],
-                                    "synchro_impulse_ns": round(float(np.sum(sync_nm)) * dt_s / grid.r, 1)}
+        notes["shift_lookahead"] = {
+            "runs": la["runs"],
+            "samples_regeared": la["changed_samples"],
+            "synchro_impulse_ns": round(float(np.sum(sync_nm)) * dt_s / grid.r, 1),
+        }
     return _DieselTorque(t_prop_raw, diesel_state, ratio, sync_nm), t_prop_signal
 
 
-def _diesel_prop_torque(grid: _Grid, profile: VehicleProfile, gain: float, inertia: DriveInertia, *,
-                        correct_diesel: bool, auto_zero: bool, engine_balance: bool, self_calibrate: bool,
-                        lookahead_shifts: bool,
-                        notes: dict[str, Any]) -> tuple[Array, Array, npt.NDArray[np.int8] | None]:
+def _diesel_prop_torque(
+    grid: _Grid,
+    profile: VehicleProfile,
+    gain: float,
+    inertia: DriveInertia,
+    *,
+    correct_diesel: bool,
+    auto_zero: bool,
+    engine_balance: bool,
+    self_calibrate: bool,
+    lookahead_shifts: bool,
+    notes: dict[str, Any],
+) -> tuple[Array, Array, npt.NDArray[np.int8] | None]:
     """Wheel-axle torque from the ECU signal, less the gearbox's losses and input inertia [Nm].
 
     Returns ``(t_prop_raw, t_prop_signal, diesel_state)`` (no state with the correction off).
@@ -276,9 +345,18 @@ def _diesel_prop_torque(grid: _Grid, profile: VehicleProfile, gain: float, inert
     t_prop_signal = grid.on_grid("prop_torque") / gain
     dt: _DieselTorque | None = None
     if correct_diesel:
-        dt, t_prop_signal = _diesel_corrected(grid, profile, t_prop_signal, gain, inertia, auto_zero=auto_zero,
-                                              engine_balance=engine_balance, self_calibrate=self_calibrate,
-                                              lookahead_shifts=lookahead_shifts, notes=notes)
+        dt, t_prop_signal = _diesel_corrected(
+            grid,
+            profile,
+            t_prop_signal,
+            gain,
+            inertia,
+            auto_zero=auto_zero,
+            engine_balance=engine_balance,
+            self_calibrate=self_calibrate,
+            lookahead_shifts=lookahead_shifts,
+            notes=notes,
+        )
         t_prop_raw = dt.t_prop_raw
     else:
         t_prop_raw = t_prop_signal.copy()
@@ -338,8 +416,16 @@ class _Solved:
     mass_comp_n: float
 
 
-def _filter_and_solve(grid: _Grid, t_prop_raw: Array, t_brake_raw: Array, m_eff: float, *, cutoff_hz: float,
-                      order: int, mass_compensate_kg: float | None) -> _Solved:
+def _filter_and_solve(
+    grid: _Grid,
+    t_prop_raw: Array,
+    t_brake_raw: Array,
+    m_eff: float,
+    *,
+    cutoff_hz: float,
+    order: int,
+    mass_compensate_kg: float | None,
+) -> _Solved:
     """Filter speed, T_prop and T_brake alike (zero phase) and solve the F_ext equation on them."""
     from scipy import signal as sps  # offline only: the real-time path must not pay its import
 
@@ -389,12 +475,23 @@ def _add_logged_extras(trace: ForceTrace, grid: _Grid, profile: VehicleProfile) 
         trace.notes["fuel_counter_resets"] = resets
 
 
-def forces_from_log(paths: Paths, profile: VehicleProfile, *, dt_s: float = 0.01, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                    order: int = 2, lenient: bool = False, mass_compensate_kg: float | None = None,
-                    stale_factor: float = 10.0, correct_diesel: bool = True,
-                    inertia: DriveInertia | None = None, auto_zero: bool = True,
-                    engine_balance: bool = True, self_calibrate: bool = True,
-                    lookahead_shifts: bool = True) -> ForceTrace:
+def forces_from_log(
+    paths: Paths,
+    profile: VehicleProfile,
+    *,
+    dt_s: float = 0.01,
+    cutoff_hz: float = DEFAULT_CUTOFF_HZ,
+    order: int = 2,
+    lenient: bool = False,
+    mass_compensate_kg: float | None = None,
+    stale_factor: float = 10.0,
+    correct_diesel: bool = True,
+    inertia: DriveInertia | None = None,
+    auto_zero: bool = True,
+    engine_balance: bool = True,
+    self_calibrate: bool = True,
+    lookahead_shifts: bool = True,
+) -> ForceTrace:
     """F_ext of one drive (one recording, or the consecutive files of one drive) [N].
 
     :param paths: a recording path or a list of them (read through :func:`bench.recording.reader.read_log`).
@@ -440,37 +537,72 @@ def forces_from_log(paths: Paths, profile: VehicleProfile, *, dt_s: float = 0.01
     grid = _grid(series, profile, needed, dt_s, ", ".join(str(p) for p in plist))
     # brakes dissipate only while the wheels turn; at rest their torque is static (a driver
     # holding the pedal at a light) and steps to zero together with the deceleration
-    t_brake_raw = np.where(grid.turning, brake_torque_nm(grid.on_grid("brake_pressure"), float(profile.brake_c_nm_per_bar),
-                                                         float(profile.brake_pushout_bar)), 0.0)
+    t_brake_raw = np.where(
+        grid.turning,
+        brake_torque_nm(
+            grid.on_grid("brake_pressure"), float(profile.brake_c_nm_per_bar), float(profile.brake_pushout_bar)
+        ),
+        0.0,
+    )
     gain = float(profile.torque_gain)
     if profile.torque_gain_given:
         self_calibrate = False  # the profile's calibration (a dyno, bench fit-gain) is the one
     valid, stale_counts = _validity(grid, profile, needed, stale_factor)
     notes: dict[str, Any] = {
-        "decode": dstats.as_dict(), "stale_samples": stale_counts,
-        "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats}}
+        "decode": dstats.as_dict(),
+        "stale_samples": stale_counts,
+        "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats},
+    }
     inertia = inertia if inertia is not None else DriveInertia.of(profile)
     t_prop_signal: Array | None = None
     diesel_state: npt.NDArray[np.int8] | None = None
     if profile.kind == "electric":
-        t_prop_raw = _electric_prop_torque(grid, profile, gain, valid, auto_zero=auto_zero, self_calibrate=self_calibrate,
-                                           notes=notes)
+        t_prop_raw = _electric_prop_torque(
+            grid, profile, gain, valid, auto_zero=auto_zero, self_calibrate=self_calibrate, notes=notes
+        )
     else:
         t_prop_raw, t_prop_signal, diesel_state = _diesel_prop_torque(
-            grid, profile, gain, inertia, correct_diesel=correct_diesel, auto_zero=auto_zero,
-            engine_balance=engine_balance, self_calibrate=self_calibrate, lookahead_shifts=lookahead_shifts, notes=notes)
+            grid,
+            profile,
+            gain,
+            inertia,
+            correct_diesel=correct_diesel,
+            auto_zero=auto_zero,
+            engine_balance=engine_balance,
+            self_calibrate=self_calibrate,
+            lookahead_shifts=lookahead_shifts,
+            notes=notes,
+        )
     t_prop_raw = _less_driveline_drag(grid, profile, t_prop_raw, notes)
     m_eff = inertia.effective_mass_kg(profile)
-    sol = _filter_and_solve(grid, t_prop_raw, t_brake_raw, m_eff, cutoff_hz=cutoff_hz, order=order,
-                            mass_compensate_kg=mass_compensate_kg)
+    sol = _filter_and_solve(
+        grid, t_prop_raw, t_brake_raw, m_eff, cutoff_hz=cutoff_hz, order=order, mass_compensate_kg=mass_compensate_kg
+    )
     notes["effective_mass_kg"] = round(m_eff, 1)
     trace = ForceTrace(
-        t_s=np.arange(grid.n, dtype=np.float64) * dt_s, dist_m=sol.dist_m, speed_mps=sol.speed_mps, accel_mps2=sol.accel_mps2,
-        t_prop_nm=sol.t_prop_nm, t_brake_nm=sol.t_brake_nm, t_ext_nm=sol.t_ext_nm, f_ext_n=sol.f_ext_n,
-        moving=sol.moving, valid=valid, t_prop_raw_nm=t_prop_raw, t_prop_signal_nm=t_prop_signal,
-        diesel_state=diesel_state, source=[str(p) for p in plist], t0_log_s=float(grid.t_abs[0]), profile=profile.name,
-        kind=profile.kind, dt_s=dt_s, cutoff_hz=cutoff_hz, mass_kg=float(profile.mass_kg), wheel_radius_m=grid.r,
-        mass_compensation_n=sol.mass_comp_n, notes=notes,
+        t_s=np.arange(grid.n, dtype=np.float64) * dt_s,
+        dist_m=sol.dist_m,
+        speed_mps=sol.speed_mps,
+        accel_mps2=sol.accel_mps2,
+        t_prop_nm=sol.t_prop_nm,
+        t_brake_nm=sol.t_brake_nm,
+        t_ext_nm=sol.t_ext_nm,
+        f_ext_n=sol.f_ext_n,
+        moving=sol.moving,
+        valid=valid,
+        t_prop_raw_nm=t_prop_raw,
+        t_prop_signal_nm=t_prop_signal,
+        diesel_state=diesel_state,
+        source=[str(p) for p in plist],
+        t0_log_s=float(grid.t_abs[0]),
+        profile=profile.name,
+        kind=profile.kind,
+        dt_s=dt_s,
+        cutoff_hz=cutoff_hz,
+        mass_kg=float(profile.mass_kg),
+        wheel_radius_m=grid.r,
+        mass_compensation_n=sol.mass_comp_n,
+        notes=notes,
     )
     _add_logged_extras(trace, grid, profile)
     return trace
@@ -481,11 +613,26 @@ CSV_COLUMNS = ("time_s", "distance_m", "speed_kmh", "accel_mps2", "t_prop_nm", "
 
 def write_csv(trace: ForceTrace, path: str | os.PathLike[str], *, every: int = 1) -> None:
     """Write the trace as CSV with :data:`CSV_COLUMNS` (``every``-th sample)."""
-    cols = np.column_stack([trace.t_s, trace.dist_m, trace.speed_mps * 3.6, trace.accel_mps2, trace.t_prop_nm,
-                            trace.t_brake_nm, trace.t_ext_nm, trace.f_ext_n])[::every]
+    cols = np.column_stack(
+        [
+            trace.t_s,
+            trace.dist_m,
+            trace.speed_mps * 3.6,
+            trace.accel_mps2,
+            trace.t_prop_nm,
+            trace.t_brake_nm,
+            trace.t_ext_nm,
+            trace.f_ext_n,
+        ]
+    )[::every]
     try:
-        np.savetxt(path, cols, delimiter=",", header=",".join(CSV_COLUMNS), comments="",
-                   fmt=["%.3f", "%.2f", "%.3f", "%.4f", "%.2f", "%.2f", "%.2f", "%.2f"])
+        np.savetxt(
+            path,
+            cols,
+            delimiter=",",
+            header=",".join(CSV_COLUMNS),
+            comments="",
+            fmt=["%.3f", "%.2f", "%.3f", "%.4f", "%.2f", "%.2f", "%.2f", "%.2f"],
+        )
     except OSError as exc:
         raise RecordingError(f"{path}: cannot write CSV: {exc.strerror or exc}") from None
-

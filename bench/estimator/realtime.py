@@ -79,8 +79,15 @@ __all__ = ["FextSample", "RealtimeEstimator", "SosFilter", "STALE_BITS"]
 
 #: StaleMask bit of each role (dbc/bench.dbc, BENCH_FEXT): the diesel's engine speed shares
 #: the clutch bit, since both feed the clutch/neutral handling.
-STALE_BITS = {"speed": 0, "brake_pressure": 1, "motor_torque": 2, "prop_torque": 2, "engine_torque": 2, "clutch": 3,
-              "engine_speed": 3}
+STALE_BITS = {
+    "speed": 0,
+    "brake_pressure": 1,
+    "motor_torque": 2,
+    "prop_torque": 2,
+    "engine_torque": 2,
+    "clutch": 3,
+    "engine_speed": 3,
+}
 
 
 class SosFilter:
@@ -154,15 +161,29 @@ class RealtimeEstimator:
     :raises ParameterError: bad rate/cutoff/stale factor.
     """
 
-    def __init__(self, profile: VehicleProfile, *, rate_hz: float = 100.0, cutoff_hz: float = 2.0, order: int = 2,
-                 stale_factor: float = 10.0, correct_diesel: bool = True, rls_every: int = 10,
-                 mass_compensate_kg: float | None = None, inertia: DriveInertia | None = None,
-                 auto_zero: bool = True, engine_balance: bool = True, self_calibrate: bool = True,
-                 cal_min_samples: int = 100) -> None:
+    def __init__(
+        self,
+        profile: VehicleProfile,
+        *,
+        rate_hz: float = 100.0,
+        cutoff_hz: float = 2.0,
+        order: int = 2,
+        stale_factor: float = 10.0,
+        correct_diesel: bool = True,
+        rls_every: int = 10,
+        mass_compensate_kg: float | None = None,
+        inertia: DriveInertia | None = None,
+        auto_zero: bool = True,
+        engine_balance: bool = True,
+        self_calibrate: bool = True,
+        cal_min_samples: int = 100,
+    ) -> None:
         if not rate_hz > 0:
             raise ParameterError(f"rate_hz must be > 0 (got {rate_hz})")
         if not 0 < cutoff_hz < rate_hz / 2:
-            raise ParameterError(f"cutoff_hz must be within (0, {rate_hz / 2:g}) Hz at {rate_hz:g} Hz (got {cutoff_hz})")
+            raise ParameterError(
+                f"cutoff_hz must be within (0, {rate_hz / 2:g}) Hz at {rate_hz:g} Hz (got {cutoff_hz})"
+            )
         if not stale_factor >= 1:
             raise ParameterError(f"stale_factor must be >= 1 (got {stale_factor})")
         self.profile = profile
@@ -186,8 +207,15 @@ class RealtimeEstimator:
             self.needed = ["speed", "brake_pressure", "motor_torque"]
         elif self.kind == "diesel":
             self.torque_role = "prop_torque"
-            self.needed = ["speed", "brake_pressure", "prop_torque"] + [r for r in ("clutch", "engine_speed") if r in profile.signals]
-            if correct_diesel and engine_balance and "engine_torque" in profile.signals and "engine_speed" in profile.signals:
+            self.needed = ["speed", "brake_pressure", "prop_torque"] + [
+                r for r in ("clutch", "engine_speed") if r in profile.signals
+            ]
+            if (
+                correct_diesel
+                and engine_balance
+                and "engine_torque" in profile.signals
+                and "engine_speed" in profile.signals
+            ):
                 self.needed.append("engine_torque")
         else:
             raise ParameterError(f"{profile.path}: unknown vehicle kind {profile.kind!r}")
@@ -196,35 +224,51 @@ class RealtimeEstimator:
         missing = [r for r in self.needed if r not in profile.signals]
         if missing:
             raise ParameterError(f"{profile.path}: the estimator needs signal(s) for {', '.join(missing)}")
-        self.aux_roles: list[str] = [r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals]
+        self.aux_roles: list[str] = [
+            r for r in ("batt_current", "inv_current", "batt_voltage", "soc", "dod") if r in profile.signals
+        ]
         #: electric: online self-calibration of the motor-torque gain from V·I (bench.estimator.calibration.MotorGainCalibrator)
         self.calibrator = None
         self._cal_roles = ("motor_speed", "inv_voltage", "inv_current")
-        if (self.kind == "electric" and self_calibrate and profile.loss_maps
-                and all(r in profile.signals for r in self._cal_roles)):
+        if (
+            self.kind == "electric"
+            and self_calibrate
+            and profile.loss_maps
+            and all(r in profile.signals for r in self._cal_roles)
+        ):
             self.calibrator = MotorGainCalibrator(profile.loss_maps, min_samples=cal_min_samples)
             self.aux_roles += [r for r in ("inv_voltage",) if r not in self.aux_roles]
             self._cal_age = {r: stale_factor * profile.signals[r].cycle_s for r in self._cal_roles}
-        extra: list[str] = [r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed]
+        extra: list[str] = [
+            r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed
+        ]
         self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + extra)
         inertia = inertia if inertia is not None else DriveInertia.of(profile)
         self.m_eff = inertia.effective_mass_kg(profile)
         self.balance = "engine_torque" in self.needed
         # auto-zero of the torque signal at rest (see bench.estimator.calibration.standstill_offset): running mean
         self.auto_zero = auto_zero
-        self._zero_role = "motor_torque" if self.kind == "electric" else ("engine_torque" if "engine_torque" in profile.signals else None)
+        self._zero_role = (
+            "motor_torque"
+            if self.kind == "electric"
+            else ("engine_torque" if "engine_torque" in profile.signals else None)
+        )
         self._zero_limit = 0.01 * signal_range_nm(profile, self._zero_role) if self._zero_role else 0.0
         self._zero_bin = 0.01
         self._zero_hist = [0] * max(1, int(4.0 * self._zero_limit / self._zero_bin) + 1)
         self._zero_n = 0
         self.torque_offset_nm = 0.0
-        self._rates: dict[str, tuple[float | None, float, float]] = {}  # role -> (rx time, rad/s, rad/s²) of its last frame
+        self._rates: dict[
+            str, tuple[float | None, float, float]
+        ] = {}  # role -> (rx time, rad/s, rad/s²) of its last frame
         self.max_age_s = {r: stale_factor * profile.signals[r].cycle_s for r in self.needed}
         self.stale_factor = stale_factor
         self.needed_ids = frozenset(profile.signals[r].frame_id for r in self.needed)
         fastest = min(profile.signals[r].cycle_s for r in self.needed)
         #: frames of the fastest needed message(s): a frame-synchronous node steps on these
-        self.trigger_ids = frozenset(profile.signals[r].frame_id for r in self.needed if profile.signals[r].cycle_s == fastest)
+        self.trigger_ids = frozenset(
+            profile.signals[r].frame_id for r in self.needed if profile.signals[r].cycle_s == fastest
+        )
         self.value: dict[str, float] = {}
         self.rx_s: dict[str, float] = {}
         sos = butter_lowpass_sos(order, cutoff_hz, self.rate_hz)
@@ -239,16 +283,21 @@ class RealtimeEstimator:
         self.mass_comp_n = mass_compensation_n(mass_compensate_kg)
         self.corrector = None
         if self.kind == "diesel" and correct_diesel:
-            self.corrector = DieselTorqueCorrector(profile.gear_ratios, profile.final_drive, self.r,
-                                                   engine_inertia_kgm2=inertia.drive_kgm2)
+            self.corrector = DieselTorqueCorrector(
+                profile.gear_ratios, profile.final_drive, self.r, engine_inertia_kgm2=inertia.drive_kgm2
+            )
         self.trans_eff_diesel = profile.trans_eff if self.kind == "diesel" else None
         self.j_gearbox_in = inertia.gearbox_input_kgm2 if self.kind == "diesel" else 0.0
         self._w_wheel_prev = 0.0
         #: diesel: online self-calibration of the ECM torque's gain from the declutched engine
         self.engine_calibrator = None
         self._eng_cal_rx: float | None = None
-        if (self.corrector is not None and self_calibrate and inertia.drive_kgm2 > 0
-                and all(r in profile.signals for r in ("engine_torque", "engine_speed", "clutch"))):
+        if (
+            self.corrector is not None
+            and self_calibrate
+            and inertia.drive_kgm2 > 0
+            and all(r in profile.signals for r in ("engine_torque", "engine_speed", "clutch"))
+        ):
             self.engine_calibrator = EngineGainCalibrator(inertia.drive_kgm2, min_samples=cal_min_samples)
         self.counts = EstimatorCounts(stale_events={r: 0 for r in self.needed}, stale_steps={r: 0 for r in self.needed})
         self._was_stale = {r: True for r in self.needed}
@@ -356,12 +405,19 @@ class RealtimeEstimator:
         if valid:
             c.valid_steps += 1
             if self.rls is not None and c.steps % self.rls_every == 0 and moving:
-                self.rls.update(v_mid, f_ext - (self.mass_comp_n if moving else 0.0), (tp_mid - tb_mid) / self.r, accel,
-                                braking=tb_mid > 1.0, mass_ok=state in (None, LOCKED))
+                self.rls.update(
+                    v_mid,
+                    f_ext - (self.mass_comp_n if moving else 0.0),
+                    (tp_mid - tb_mid) / self.r,
+                    accel,
+                    braking=tb_mid > 1.0,
+                    mass_ok=state in (None, LOCKED),
+                )
         else:
             c.invalid_steps += 1
-        out = FextSample(now_s, f_ext, t_ext, max(v_mid, 0.0) * 3.6, accel, tp_mid, tb_mid, valid, mask, moving,
-                         state, last_in)
+        out = FextSample(
+            now_s, f_ext, t_ext, max(v_mid, 0.0) * 3.6, accel, tp_mid, tb_mid, valid, mask, moving, state, last_in
+        )
         self.last = out
         return out
 
@@ -380,8 +436,9 @@ class RealtimeEstimator:
         eff = self.eff_curve.at(w_wheel) if self.eff_curve is not None else self.trans_eff
         return prop_torque_electric(t_m, self.gear_ratio, eff)
 
-    def _diesel_torque(self, now_s: float, sig: float, v_raw: float, turning: bool,
-                       w_wheel: float) -> tuple[float, int | None]:
+    def _diesel_torque(
+        self, now_s: float, sig: float, v_raw: float, turning: bool, w_wheel: float
+    ) -> tuple[float, int | None]:
         """Wheel-axle torque from the ECU signal, corrected, less the gearbox's losses [Nm]; the state."""
         state = None
         t_prop = sig
@@ -401,9 +458,16 @@ class RealtimeEstimator:
                     sig = sig / k
             self.corrector.crank_offset_nm = self.torque_offset_nm / k
             t_eng = self.value.get("engine_torque") if self.balance else None
-            t_prop, state = self.corrector.correct(now_s, sig, v_raw, clutch, rpm, alpha,
-                                                   None if t_eng is None else t_eng / (self.torque_gain * k),
-                                                   self._wheel_accel() if t_eng is not None else None)
+            t_prop, state = self.corrector.correct(
+                now_s,
+                sig,
+                v_raw,
+                clutch,
+                rpm,
+                alpha,
+                None if t_eng is None else t_eng / (self.torque_gain * k),
+                self._wheel_accel() if t_eng is not None else None,
+            )
         eff_diesel = self.trans_eff_diesel
         if eff_diesel:
             t_prop = drivetrain_torque_nm(t_prop, eff_diesel)
@@ -509,17 +573,26 @@ class RealtimeEstimator:
         """Counts for the exit report and --stats-json."""
         c = self.counts
         return {
-            "steps": c.steps, "valid_steps": c.valid_steps, "invalid_steps": c.invalid_steps, "frames": c.frames,
-            "stale_events": dict(c.stale_events), "stale_steps": dict(c.stale_steps),
-            "decode": self.decoder.stats.as_dict(), "delay_ms": round(self.delay_s * 1e3, 1),
+            "steps": c.steps,
+            "valid_steps": c.valid_steps,
+            "invalid_steps": c.invalid_steps,
+            "frames": c.frames,
+            "stale_events": dict(c.stale_events),
+            "stale_steps": dict(c.stale_steps),
+            "decode": self.decoder.stats.as_dict(),
+            "delay_ms": round(self.delay_s * 1e3, 1),
             "diesel_states_steps": dict(self.corrector.counts) if self.corrector is not None else None,
-            "torque_zero_offset_nm": self.torque_offset_nm, "effective_mass_kg": round(self.m_eff, 1),
+            "torque_zero_offset_nm": self.torque_offset_nm,
+            "effective_mass_kg": round(self.m_eff, 1),
         }
 
 
-def run_on_frames(frames: Iterable[can.Message], estimator: RealtimeEstimator, *, t0_s: float | None = None,
-                  ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64],
-                             npt.NDArray[np.bool_]]:
+def run_on_frames(
+    frames: Iterable[can.Message],
+    estimator: RealtimeEstimator,
+    *,
+    t0_s: float | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
     """Drive ``estimator`` through a log in log time: frames by timestamp, a step every ``dt``.
 
     The deterministic twin of ``bench estimate``: each frame is taken at its timestamp and a
@@ -554,7 +627,14 @@ def run_on_frames(frames: Iterable[can.Message], estimator: RealtimeEstimator, *
 
 
 #: bench.dbc messages the estimator node sends.
-NODE_MESSAGES = ("BENCH_FEXT", "BENCH_AUX", "BENCH_ROADLOAD", "BENCH_ROADLOAD_MG", "BENCH_STATUS_EST", "BENCH_HEALTH_EST")
+NODE_MESSAGES = (
+    "BENCH_FEXT",
+    "BENCH_AUX",
+    "BENCH_ROADLOAD",
+    "BENCH_ROADLOAD_MG",
+    "BENCH_STATUS_EST",
+    "BENCH_HEALTH_EST",
+)
 
 
 class EstimatorNode:
@@ -572,8 +652,15 @@ class EstimatorNode:
     :param tx: the node's :class:`~bench.bus.node.TxGuard` (allow-list of :data:`NODE_MESSAGES`).
     """
 
-    def __init__(self, estimator: RealtimeEstimator, tx: TxGuard, clock: Clock, *, codec: BenchCodec | None = None,
-                 sync: str = "frame") -> None:
+    def __init__(
+        self,
+        estimator: RealtimeEstimator,
+        tx: TxGuard,
+        clock: Clock,
+        *,
+        codec: BenchCodec | None = None,
+        sync: str = "frame",
+    ) -> None:
         from bench.codec.frames import BenchCodec
         from bench.core.stats import Histogram
 
@@ -627,8 +714,16 @@ class EstimatorNode:
             if est.on_frame(msg, t_rx):
                 fresh_input = True
         s = est.step(now)
-        self._send("BENCH_FEXT", {"FExt": s.f_ext_n, "TExt": s.t_ext_nm, "VehSpdRef": s.speed_ref_kmh,
-                                  "FExtValid": int(s.valid), "StaleMask": s.stale_mask})
+        self._send(
+            "BENCH_FEXT",
+            {
+                "FExt": s.f_ext_n,
+                "TExt": s.t_ext_nm,
+                "VehSpdRef": s.speed_ref_kmh,
+                "FExtValid": int(s.valid),
+                "StaleMask": s.stale_mask,
+            },
+        )
         sent = clock.now()
         if fresh_input and s.last_input_s == s.last_input_s:
             self.latency.add_s(sent - s.last_input_s)
@@ -639,19 +734,45 @@ class EstimatorNode:
                 self._send("BENCH_AUX", aux)
         if est.rls is not None and self._due("BENCH_ROADLOAD", now, 1.0):
             a, b, c = est.rls.coefficients
-            self._send("BENCH_ROADLOAD", {"RoadLoadA": a, "RoadLoadB": b, "RoadLoadC": c, "RoadLoadValid": int(est.rls.road_valid)})
-            self._send("BENCH_ROADLOAD_MG", {"MassEst": est.rls.mass_kg, "GradeEst": est.rls.grade_pct,
-                                             "MassValid": int(est.rls.mass_valid), "GradeValid": int(est.rls.grade_valid)})
+            self._send(
+                "BENCH_ROADLOAD",
+                {"RoadLoadA": a, "RoadLoadB": b, "RoadLoadC": c, "RoadLoadValid": int(est.rls.road_valid)},
+            )
+            self._send(
+                "BENCH_ROADLOAD_MG",
+                {
+                    "MassEst": est.rls.mass_kg,
+                    "GradeEst": est.rls.grade_pct,
+                    "MassValid": int(est.rls.mass_valid),
+                    "GradeValid": int(est.rls.grade_valid),
+                },
+            )
         if self._due("BENCH_STATUS_EST", now, 0.1):
-            faults = (1 if s.stale_mask else 0) | (8 if est.decoder.stats.bad_value else 0) | (32 if self._late_1s else 0)
+            faults = (
+                (1 if s.stale_mask else 0) | (8 if est.decoder.stats.bad_value else 0) | (32 if self._late_1s else 0)
+            )
             state = 1 if est.counts.valid_steps else 0
-            self._send("BENCH_STATUS_EST", {"NodeState": state, "FaultFlags": faults,
-                                            "StepLateness": min(65535, self._last_lateness_us),
-                                            "DeadlineMisses": min(65535, self.deadline_misses), "WatchdogState": 3})
+            self._send(
+                "BENCH_STATUS_EST",
+                {
+                    "NodeState": state,
+                    "FaultFlags": faults,
+                    "StepLateness": min(65535, self._last_lateness_us),
+                    "DeadlineMisses": min(65535, self.deadline_misses),
+                    "WatchdogState": 3,
+                },
+            )
         if self._due("BENCH_HEALTH_EST", now, 1.0):
             h = self._compute_1s
-            self._send("BENCH_HEALTH_EST", {"StepTimeP50": h.percentile_us(50), "StepTimeP99": h.percentile_us(99),
-                                            "StepTimeMax": h.max_us, "LateSteps": self._late_1s})
+            self._send(
+                "BENCH_HEALTH_EST",
+                {
+                    "StepTimeP50": h.percentile_us(50),
+                    "StepTimeP99": h.percentile_us(99),
+                    "StepTimeMax": h.max_us,
+                    "LateSteps": self._late_1s,
+                },
+            )
             from bench.core.stats import Histogram
 
             self._compute_1s = Histogram()
@@ -724,9 +845,15 @@ class EstimatorNode:
             deadline = now + 1.5 * period
 
     def summary(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"sync": self.sync, "steps": self.steps, "send_failures": self.send_failures,
-               "late_steps": self.late_steps, "deadline_misses": self.deadline_misses,
-               "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows}
+        out: dict[str, Any] = {
+            "sync": self.sync,
+            "steps": self.steps,
+            "send_failures": self.send_failures,
+            "late_steps": self.late_steps,
+            "deadline_misses": self.deadline_misses,
+            "rx_frames": self.rx.received,
+            "rx_overflows": self.rx.overflows,
+        }
         out.update(self.latency.summary("latency_us_"))
         out.update(self.compute.summary("compute_us_"))
         out["estimator"] = self.est.summary()

@@ -63,8 +63,9 @@ class RLS:
 class MultiForgettingRLS:
     """``y = φ1·θ1 + φ2·θ2`` with one forgetting factor per parameter (Vahidi et al. 2005)."""
 
-    def __init__(self, *, lam1: float, lam2: float, theta1: float = 0.0, theta2: float = 0.0,
-                 p1: float = 1e4, p2: float = 1e4) -> None:
+    def __init__(
+        self, *, lam1: float, lam2: float, theta1: float = 0.0, theta2: float = 0.0, p1: float = 1e4, p2: float = 1e4
+    ) -> None:
         self.lam1, self.lam2 = lam1, lam2
         self.theta1, self.theta2 = float(theta1), float(theta2)
         self.p1, self.p2 = float(p1), float(p2)
@@ -99,8 +100,17 @@ class RoadLoadRLS:
     :param min_accel_mps2: |a| needed to update the mass (excitation).
     """
 
-    def __init__(self, mass0_kg: float, *, lam: float = 0.9998, lam_mass: float = 0.9995, lam_grade: float = 0.95,
-                 min_speed_mps: float = 3.0, min_accel_mps2: float = 0.3, min_updates: int = 600) -> None:
+    def __init__(
+        self,
+        mass0_kg: float,
+        *,
+        lam: float = 0.9998,
+        lam_mass: float = 0.9995,
+        lam_grade: float = 0.95,
+        min_speed_mps: float = 3.0,
+        min_accel_mps2: float = 0.3,
+        min_updates: int = 600,
+    ) -> None:
         self.road = RLS(3, lam=lam, p0=1e4, theta0=[ROLLING_COEFF * mass0_kg * G_MPS2, 0.0, 0.35])
         # scale the regressors so the covariance is well conditioned: v/10, (v/10)²
         self.mg = MultiForgettingRLS(lam1=lam_mass, lam2=lam_grade, theta1=mass0_kg, theta2=0.0, p1=1e2, p2=1e5)
@@ -111,8 +121,16 @@ class RoadLoadRLS:
         self.v_min_seen = math.inf
         self.v_max_seen = 0.0
 
-    def update(self, speed_mps: float, f_ext_n: float, f_trac_n: float, accel_mps2: float, *, braking: bool = False,
-               mass_ok: bool = True) -> None:
+    def update(
+        self,
+        speed_mps: float,
+        f_ext_n: float,
+        f_trac_n: float,
+        accel_mps2: float,
+        *,
+        braking: bool = False,
+        mass_ok: bool = True,
+    ) -> None:
         """One sample: speed [m/s], F_ext [N], tractive force (T_prop − T_brake)/r [N], acceleration [m/s²]."""
         if not speed_mps >= self.min_speed_mps or not math.isfinite(f_ext_n):
             return
@@ -156,11 +174,20 @@ class RoadLoadRLS:
 
     def as_dict(self) -> dict[str, float | bool | int]:
         a, b, c = self.coefficients
-        return {"rls_a_n": a, "rls_b_n_per_mps": b, "rls_c_n_per_mps2": c, "rls_valid": self.road_valid,
-                "rls_mass_kg": self.mass_kg, "rls_mass_valid": self.mass_valid, "rls_updates": self.road.updates}
+        return {
+            "rls_a_n": a,
+            "rls_b_n_per_mps": b,
+            "rls_c_n_per_mps2": c,
+            "rls_valid": self.road_valid,
+            "rls_mass_kg": self.mass_kg,
+            "rls_mass_valid": self.mass_valid,
+            "rls_updates": self.road.updates,
+        }
 
 
-def road_load_batch(speed_mps: npt.NDArray[np.float64], f_ext_n: npt.NDArray[np.float64], *, min_speed_mps: float = 3.0) -> tuple[float, float, float]:
+def road_load_batch(
+    speed_mps: npt.NDArray[np.float64], f_ext_n: npt.NDArray[np.float64], *, min_speed_mps: float = 3.0
+) -> tuple[float, float, float]:
     """Ordinary least-squares A, B, C over a whole drive (what RLS with λ = 1 converges to)."""
     keep = speed_mps >= min_speed_mps
     v = speed_mps[keep]
@@ -176,8 +203,15 @@ def run_on_trace(trace: ForceTrace, *, update_dt_s: float = 0.1, **kw: Any) -> R
     r = trace.wheel_radius_m
     tp = trace.t_prop_nm[::k]
     tb = trace.t_brake_nm[::k]
-    for v, f, a, p, b, ok in zip(trace.speed_mps[::k].tolist(), trace.f_ext_n[::k].tolist(), trace.accel_mps2[::k].tolist(),
-                                 tp.tolist(), tb.tolist(), (trace.valid[::k] & trace.moving[::k]).tolist(), strict=False):
+    for v, f, a, p, b, ok in zip(
+        trace.speed_mps[::k].tolist(),
+        trace.f_ext_n[::k].tolist(),
+        trace.accel_mps2[::k].tolist(),
+        tp.tolist(),
+        tb.tolist(),
+        (trace.valid[::k] & trace.moving[::k]).tolist(),
+        strict=False,
+    ):
         if ok:
             est.update(v, f, (p - b) / r, a, braking=b > 1.0)
     return est

@@ -16,16 +16,23 @@ from bench.core.signals import stop_on_signals
 from bench.estimator.fext import DriveInertia
 
 
-def drive_inertia(profile: Any, *, wheels_kgm2: float | None = None, drive_kgm2: float | None = None,
-                  gearbox_input_kgm2: float | None = None) -> DriveInertia:
+def drive_inertia(
+    profile: Any,
+    *,
+    wheels_kgm2: float | None = None,
+    drive_kgm2: float | None = None,
+    gearbox_input_kgm2: float | None = None,
+) -> DriveInertia:
     """The profile's rotating inertias [kg m^2], with the ones given (not None) in their place.
 
     :raises ParameterError: a given inertia < 0 (named by its flag).
     """
     given = {}
-    for flag, field, v in (("--wheel-inertia", "wheels_kgm2", wheels_kgm2),
-                           ("--drive-inertia", "drive_kgm2", drive_kgm2),
-                           ("--gearbox-inertia", "gearbox_input_kgm2", gearbox_input_kgm2)):
+    for flag, field, v in (
+        ("--wheel-inertia", "wheels_kgm2", wheels_kgm2),
+        ("--drive-inertia", "drive_kgm2", drive_kgm2),
+        ("--gearbox-inertia", "gearbox_input_kgm2", gearbox_input_kgm2),
+    ):
         if v is None:
             continue
         if not v >= 0:
@@ -66,8 +73,9 @@ class EstimateJob:
     duration_s: float | None = None
 
 
-def run_estimator_node(job: EstimateJob, stop: threading.Event | None = None, *,
-                       on_start: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_estimator_node(
+    job: EstimateJob, stop: threading.Event | None = None, *, on_start: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """Run the estimator node of ``job`` until ``stop`` or ``duration_s``; its exit summary.
 
     :param on_start: called with a one-line description once the node is set up.
@@ -83,12 +91,21 @@ def run_estimator_node(job: EstimateJob, stop: threading.Event | None = None, *,
     if job.duration_s is not None and not job.duration_s > 0:
         raise ParameterError(f"--duration must be > 0 s (got {job.duration_s})")
     profile = load_profile(job.vehicle)
-    inertia = drive_inertia(profile, wheels_kgm2=job.wheels_kgm2, drive_kgm2=job.drive_kgm2,
-                            gearbox_input_kgm2=job.gearbox_input_kgm2)
-    est = RealtimeEstimator(profile, rate_hz=job.rate_hz, cutoff_hz=job.cutoff_hz, order=job.order,
-                            stale_factor=job.stale_factor, correct_diesel=job.correct_diesel,
-                            mass_compensate_kg=job.mass_compensate_kg, inertia=inertia,
-                            auto_zero=job.auto_zero, engine_balance=job.engine_balance)
+    inertia = drive_inertia(
+        profile, wheels_kgm2=job.wheels_kgm2, drive_kgm2=job.drive_kgm2, gearbox_input_kgm2=job.gearbox_input_kgm2
+    )
+    est = RealtimeEstimator(
+        profile,
+        rate_hz=job.rate_hz,
+        cutoff_hz=job.cutoff_hz,
+        order=job.order,
+        stale_factor=job.stale_factor,
+        correct_diesel=job.correct_diesel,
+        mass_compensate_kg=job.mass_compensate_kg,
+        inertia=inertia,
+        auto_zero=job.auto_zero,
+        engine_balance=job.engine_balance,
+    )
     clock = clock_for_time_scale(job.time_scale)
     spec = parse_bus_spec(job.bus.spec)
     stop = stop or threading.Event()
@@ -97,8 +114,10 @@ def run_estimator_node(job: EstimateJob, stop: threading.Event | None = None, *,
         tx = make_tx_guard(bus, spec, [codec.frame_id(n) for n in NODE_MESSAGES], job.tx, name="estimate")
         node = EstimatorNode(est, tx, clock, codec=codec, sync=job.sync)
         if on_start is not None:
-            on_start(f"estimate: {profile.name} on {spec}, {job.rate_hz:g} Hz, cutoff {job.cutoff_hz:g} Hz, "
-                     f"output delay {est.delay_s * 1e3:.0f} ms, stale after {job.stale_factor:g} cycles, sync {job.sync}")
+            on_start(
+                f"estimate: {profile.name} on {spec}, {job.rate_hz:g} Hz, cutoff {job.cutoff_hz:g} Hz, "
+                f"output delay {est.delay_s * 1e3:.0f} ms, stale after {job.stale_factor:g} cycles, sync {job.sync}"
+            )
         with stop_on_signals(stop):
             summary: dict[str, Any] = node.run(bus, stop, duration_s=job.duration_s)
     return summary

@@ -27,9 +27,19 @@ def moving_average(x: Array, k: int) -> Array:
     return np.convolve(x, np.ones(k) / k, mode="same") if len(x) >= k else x.copy()
 
 
-def shift_lookahead(states: npt.NDArray[np.int8], ratio: Array, t_clutch_nm: Array, w_wheel_radps: Array,
-                    dt_s: float, total_ratios: Iterable[float], *, j_input_kgm2: float = 0.0,
-                    input_drag: Curve | None = None, open_nm: float = 10.0, smooth_n: int = 5) -> dict[str, Any]:
+def shift_lookahead(
+    states: npt.NDArray[np.int8],
+    ratio: Array,
+    t_clutch_nm: Array,
+    w_wheel_radps: Array,
+    dt_s: float,
+    total_ratios: Iterable[float],
+    *,
+    j_input_kgm2: float = 0.0,
+    input_drag: Curve | None = None,
+    open_nm: float = 10.0,
+    smooth_n: int = 5,
+) -> dict[str, Any]:
     """Offline, the gears of every shift from both ends of it (the log's future is known).
 
     A *shift run* is a stretch of clutch-pressed / slip / neutral samples between two locked
@@ -94,7 +104,7 @@ def shift_lookahead(states: npt.NDArray[np.int8], ratio: Array, t_clutch_nm: Arr
         seg = np.zeros(b - a)
         seg[: o1 - a] = old
         if new is not None:
-            seg[o2 - a + 1:] = new
+            seg[o2 - a + 1 :] = new
         changed += int(np.count_nonzero(seg != ratio[a:b]))
         g[a:b] = seg
         runs += 1
@@ -105,4 +115,3 @@ def shift_lookahead(states: npt.NDArray[np.int8], ratio: Array, t_clutch_nm: Arr
                     w_free = max(0.0, w_free - input_drag.at(w_free) / j_input_kgm2 * dt_s)
             sync[o2] = j_input_kgm2 * new * (new * w_wheel_radps[o2] - w_free) / dt_s
     return {"gear_ratio": g, "t_prop_nm": t_clutch_nm * g, "sync_nm": sync, "runs": runs, "changed_samples": changed}
-

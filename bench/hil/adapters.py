@@ -119,7 +119,9 @@ class SignalMapError(ValueError):
         self.role = role
 
 
-def resolve_roles(db: ProtectedDatabase, roles: dict[str, Role], mapping: dict[str, str] | None) -> dict[str, tuple[str, str, float]]:
+def resolve_roles(
+    db: ProtectedDatabase, roles: dict[str, Role], mapping: dict[str, str] | None
+) -> dict[str, tuple[str, str, float]]:
     """``role → (message, signal, factor to the role's unit)`` from ``mapping`` over the defaults.
 
     :raises SignalMapError: unknown role, bad ``Message.Signal``, missing signal, unit that
@@ -140,7 +142,9 @@ def resolve_roles(db: ProtectedDatabase, roles: dict[str, Role], mapping: dict[s
             raise SignalMapError(r, f"role {r}: {ref!r} is not 'Message.Signal'")
         mname, sname = ref.split(".")
         if mname not in db.by_name:
-            raise SignalMapError(r, f"role {r}: {db.path} has no message {mname!r} (known: {', '.join(sorted(db.by_name))})")
+            raise SignalMapError(
+                r, f"role {r}: {db.path} has no message {mname!r} (known: {', '.join(sorted(db.by_name))})"
+            )
         msg = db.by_name[mname].msg
         try:
             sig = msg.get_signal_by_name(sname)
@@ -150,7 +154,9 @@ def resolve_roles(db: ProtectedDatabase, roles: dict[str, Role], mapping: dict[s
         unit = (sig.unit or "").strip()
         factors = _UNITS.get(role.unit, {role.unit: 1.0})
         if unit not in factors and not (unit == "" and role.unit in ("%", "")):
-            raise SignalMapError(r, f"role {r}: signal {ref} is in {unit or 'no unit'!r}, expected {role.unit} ({'/'.join(factors)})")
+            raise SignalMapError(
+                r, f"role {r}: signal {ref} is in {unit or 'no unit'!r}, expected {role.unit} ({'/'.join(factors)})"
+            )
         out[r] = (mname, sname, factors.get(unit, 1.0))
     return out
 
@@ -171,8 +177,15 @@ class ExternalEcu(abc.ABC):
     IN_ROLES: dict[str, Role] = {}
     OUT_ROLES: dict[str, Role] = {}
 
-    def __init__(self, db: ProtectedDatabase, *, ecu: str, signals: dict[str, str] | None = None,
-                 receive: Iterable[str] = (), cfg: dict[str, MonitorConfig] | None = None) -> None:
+    def __init__(
+        self,
+        db: ProtectedDatabase,
+        *,
+        ecu: str,
+        signals: dict[str, str] | None = None,
+        receive: Iterable[str] = (),
+        cfg: dict[str, MonitorConfig] | None = None,
+    ) -> None:
         cfg = cfg or {}
         self.ecu = ecu
         self.db = db
@@ -183,7 +196,9 @@ class ExternalEcu(abc.ABC):
         out_msgs = list(dict.fromkeys(self.map[r][0] for r in self.OUT_ROLES if r in self.map))
         clash = set(in_msgs) & set(out_msgs)
         if clash:
-            raise SignalMapError(next(iter(self.OUT_ROLES)), f"message(s) {', '.join(sorted(clash))} both read from and sent to {ecu}")
+            raise SignalMapError(
+                next(iter(self.OUT_ROLES)), f"message(s) {', '.join(sorted(clash))} both read from and sent to {ecu}"
+            )
         self.monitors = [MessageMonitor(db[n], ecu, cfg.get(n, MonitorConfig())) for n in in_msgs]
         self._mon = {m.name: m for m in self.monitors}
         self.cyclic = [Cyclic(db[n]) for n in out_msgs]
@@ -253,7 +268,11 @@ class ExternalBms(ExternalEcu):
 
     def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:
         # the BMS keeps measuring in the safe state: its SOC must not lose track
-        return {"pack_current_a": sig.pack_current_a, "pack_voltage_v": sig.pack_voltage_v, "cell_temp_c": sig.cell_temp_c}
+        return {
+            "pack_current_a": sig.pack_current_a,
+            "pack_voltage_v": sig.pack_voltage_v,
+            "cell_temp_c": sig.cell_temp_c,
+        }
 
     def contribute(self, safe: bool, out: dict) -> None:
         dis_w, chg_w = self.read("max_discharge_w"), self.read("max_charge_w")
@@ -261,7 +280,9 @@ class ExternalBms(ExternalEcu):
             out["battery_limits"] = ZERO_LIMITS
         else:
             inf = float("inf")
-            out["battery_limits"] = BatteryLimits(dis_w, chg_w, self.read("max_discharge_a", inf), self.read("max_charge_a", inf))
+            out["battery_limits"] = BatteryLimits(
+                dis_w, chg_w, self.read("max_discharge_a", inf), self.read("max_charge_a", inf)
+            )
         out["bms_soc_pct"] = self.read("soc_pct")
 
 
@@ -288,8 +309,12 @@ class ExternalInverter(ExternalEcu):
     def out_values(self, sig: PlantSignals, safe: bool) -> dict[str, float]:
         trq = 0.0 if safe else sig.torque_req_nm
         self.last_torque_req_nm = trq
-        return {"torque_req_nm": trq, "enable": 0.0 if safe else 1.0,
-                "rig_speed_rpm": sig.motor_speed_rpm, "dc_voltage_v": sig.pack_voltage_v}
+        return {
+            "torque_req_nm": trq,
+            "enable": 0.0 if safe else 1.0,
+            "rig_speed_rpm": sig.motor_speed_rpm,
+            "dc_voltage_v": sig.pack_voltage_v,
+        }
 
     def contribute(self, safe: bool, out: dict) -> None:
         trq, spd, cur = self.read("torque_nm"), self.read("speed_rpm"), self.read("dc_current_a")
@@ -309,15 +334,25 @@ class HilNode:
     :param step_s: the calling node's step [s] (a step later than half of it bunches arrivals).
     """
 
-    def __init__(self, adapters: Iterable, bench_db: ProtectedDatabase, tx: TxGuard | None, *,
-                 recover_s: float = 1.0, log: EventLog | None = None, step_s: float = 0.01) -> None:
+    def __init__(
+        self,
+        adapters: Iterable,
+        bench_db: ProtectedDatabase,
+        tx: TxGuard | None,
+        *,
+        recover_s: float = 1.0,
+        log: EventLog | None = None,
+        step_s: float = 0.01,
+    ) -> None:
         self.step_s = step_s
         self.adapters = list(adapters)
         self.supervisor = Supervisor([m for a in self.adapters for m in a.monitors], recover_s=recover_s, log=log)
         self.tx = tx
         self.status = Cyclic(bench_db["BENCH_STATUS_SESSION"])
         self.cmd = bench_db["BENCH_CMD"]
-        self.tx_ids = frozenset([self.status.pm.frame_id] + [pm.frame_id for a in self.adapters for pm in a.tx_messages])
+        self.tx_ids = frozenset(
+            [self.status.pm.frame_id] + [pm.frame_id for a in self.adapters for pm in a.tx_messages]
+        )
         self._last_state: int | None = None
         self._last_flags = 0
         self.deadline_misses = 0
@@ -350,13 +385,17 @@ class HilNode:
         flags = sup.fault_flags
         changed = state != self._last_state or flags != self._last_flags
         if self.status.due(t) or changed:
-            out.append(self.status.frame({
-                "NodeState": state,
-                "FaultFlags": flags,
-                "StepLateness": min(65535.0, self.step_lateness_us),
-                "DeadlineMisses": min(65535, self.deadline_misses),
-                "WatchdogState": sup.watchdog_state(t),
-            }))
+            out.append(
+                self.status.frame(
+                    {
+                        "NodeState": state,
+                        "FaultFlags": flags,
+                        "StepLateness": min(65535.0, self.step_lateness_us),
+                        "DeadlineMisses": min(65535, self.deadline_misses),
+                        "WatchdogState": sup.watchdog_state(t),
+                    }
+                )
+            )
         self._last_state, self._last_flags = state, flags
         if self.tx is not None:
             if self.tx.listen_only:  # nothing may leave; the guard counts what was held back

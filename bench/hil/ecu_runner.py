@@ -68,15 +68,17 @@ def _from_session(job: EcuJob) -> tuple[ProtectedDatabase, list[FaultSpec], EcuJ
     bs = job.bus
     if bs.spec is None:
         bs = dataclasses.replace(bs, spec=str(bus.spec), bitrate=bs.bitrate or bus.bitrate)
-    tx = dataclasses.replace(job.tx, listen_only=job.tx.listen_only or bus.listen_only,
-                             allow_tx=job.tx.allow_tx or bus.allow_tx)
+    tx = dataclasses.replace(
+        job.tx, listen_only=job.tx.listen_only or bus.listen_only, allow_tx=job.tx.allow_tx or bus.allow_tx
+    )
     if node.db is None:  # the loader gives every emulator node its DBC
         raise SessionError(f"{job.session}: node {node.name}: no DBC")
     return node.db, s.emulator_faults(node.name), dataclasses.replace(job, kind=kind, bus=bs, tx=tx)
 
 
-def run_emulator(job: EcuJob, stop: threading.Event | None = None, *,
-                 on_start: Callable[[str], None] | None = None) -> EcuResult:
+def run_emulator(
+    job: EcuJob, stop: threading.Event | None = None, *, on_start: Callable[[str], None] | None = None
+) -> EcuResult:
     """Run the emulator of ``job`` until ``stop``, SIGTERM, Ctrl-C or ``duration_s``.
 
     :param on_start: called with a one-line description once the emulator is set up.
@@ -109,13 +111,26 @@ def run_emulator(job: EcuJob, stop: threading.Event | None = None, *,
         old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
         try:
             if on_start is not None:
-                what = "listen-only, sending nothing" if tx.listen_only else "sending " + ", ".join(pm.name for pm in emu.outputs)
-                plan = "; ".join(f"fault {f.kind} at {f.at_s:g} s" + (f" for {f.for_s:g} s" if f.for_s else "") for f in faults)
+                what = (
+                    "listen-only, sending nothing"
+                    if tx.listen_only
+                    else "sending " + ", ".join(pm.name for pm in emu.outputs)
+                )
+                plan = "; ".join(
+                    f"fault {f.kind} at {f.at_s:g} s" + (f" for {f.for_s:g} s" if f.for_s else "") for f in faults
+                )
                 on_start(f"bench ecu {job.kind}: on {spec}, {what}" + (f"; {plan}" if plan else ""))
             emu.run(bus, MonotonicClock(), stop, duration_s=job.duration_s)
         except KeyboardInterrupt:
             pass
         finally:
             signal.signal(signal.SIGTERM, old)
-        return EcuResult(kind=job.kind, sent=tx.sent, failed=tx.failed, refused=tx.refused, listen_only=tx.listen_only,
-                         injected=sum(i.injected for i in emu.injectors), bad_inputs=emu.bad_inputs)
+        return EcuResult(
+            kind=job.kind,
+            sent=tx.sent,
+            failed=tx.failed,
+            refused=tx.refused,
+            listen_only=tx.listen_only,
+            injected=sum(i.injected for i in emu.injectors),
+            bad_inputs=emu.bad_inputs,
+        )

@@ -28,7 +28,9 @@ from bench.plant.params import PlantParams
 #: bench.dbc messages this node sends
 NODE_MESSAGES = ("BENCH_DRIVER", "BENCH_MOTOR", "BENCH_BATT", "BENCH_SOC", "BENCH_STATUS_PLANT", "BENCH_HEALTH_PLANT")
 STATE_INIT, STATE_RUN, STATE_SAFE, STATE_FAULT, STATE_STOPPED = range(5)
-FAULT_INPUT_TIMEOUT, FAULT_COUNTER, FAULT_CHECKSUM, FAULT_RANGE, FAULT_WATCHDOG, FAULT_OVERRUN = (1 << i for i in range(6))
+FAULT_INPUT_TIMEOUT, FAULT_COUNTER, FAULT_CHECKSUM, FAULT_RANGE, FAULT_WATCHDOG, FAULT_OVERRUN = (
+    1 << i for i in range(6)
+)
 
 
 class PlantNode:
@@ -48,8 +50,19 @@ class PlantNode:
     :param external_motor: the session's motor is the external inverter of ``hil``.
     """
 
-    def __init__(self, params: PlantParams, tx, clock, *, codec=None, dt_s: float = 0.01, hold_s: float = 0.5,
-                 aux_default_a: float = 0.0, hil=None, external_motor: bool = False) -> None:
+    def __init__(
+        self,
+        params: PlantParams,
+        tx,
+        clock,
+        *,
+        codec=None,
+        dt_s: float = 0.01,
+        hold_s: float = 0.5,
+        aux_default_a: float = 0.0,
+        hil=None,
+        external_motor: bool = False,
+    ) -> None:
         from bench.bus.node import RxQueue
         from bench.codec.frames import BenchCodec
         from bench.codec.protected import CounterChecker
@@ -177,14 +190,29 @@ class PlantNode:
         ev = self._every
         u = s.pedal
         if k % ev["BENCH_DRIVER"] == 0:
-            self._send("BENCH_DRIVER", {"ThrottlePos": max(u, 0.0), "BrakePos": min(u, 0.0),
-                                        "VehSpdSim": s.v_mps * 3.6, "VehSpdRef": self.v_ref_mps * 3.6})
+            self._send(
+                "BENCH_DRIVER",
+                {
+                    "ThrottlePos": max(u, 0.0),
+                    "BrakePos": min(u, 0.0),
+                    "VehSpdSim": s.v_mps * 3.6,
+                    "VehSpdRef": self.v_ref_mps * 3.6,
+                },
+            )
         if k % ev["BENCH_MOTOR"] == 0:
-            self._send("BENCH_MOTOR", {"MotorTrq": s.t_motor_nm, "MotorSpd": s.motor_speed_radps * 30.0 / math.pi,
-                                       "MotorTrqReq": self._torque_request(u, s)})
+            self._send(
+                "BENCH_MOTOR",
+                {
+                    "MotorTrq": s.t_motor_nm,
+                    "MotorSpd": s.motor_speed_radps * 30.0 / math.pi,
+                    "MotorTrqReq": self._torque_request(u, s),
+                },
+            )
         if k % ev["BENCH_BATT"] == 0:
-            self._send("BENCH_BATT", {"BattCurrent": s.i_batt_a, "BattVoltage": s.v_batt_v,
-                                      "BattPower": s.v_batt_v * s.i_batt_a / 1000.0})
+            self._send(
+                "BENCH_BATT",
+                {"BattCurrent": s.i_batt_a, "BattVoltage": s.v_batt_v, "BattPower": s.v_batt_v * s.i_batt_a / 1000.0},
+            )
         if k % ev["BENCH_SOC"] == 0:
             e = (self.plant.energies_j["batt_terminal_j"] - self._e0_j) / 3.6e6
             self._send("BENCH_SOC", {"SocSim": 100.0 * s.soc, "EnergyUsed": e, "Distance": s.dist_m / 1000.0})
@@ -193,13 +221,27 @@ class PlantNode:
             faults = self._faults_latched | (FAULT_INPUT_TIMEOUT if timed_out else 0)
             faults |= FAULT_OVERRUN if self._late_1s else 0
             faults |= FAULT_RANGE if s.soc_low_fault else 0
-            self._send("BENCH_STATUS_PLANT", {"NodeState": self.state, "FaultFlags": faults,
-                                              "StepLateness": min(65535.0, self._last_lateness_us),
-                                              "DeadlineMisses": min(65535, self.late_steps), "WatchdogState": 3})
+            self._send(
+                "BENCH_STATUS_PLANT",
+                {
+                    "NodeState": self.state,
+                    "FaultFlags": faults,
+                    "StepLateness": min(65535.0, self._last_lateness_us),
+                    "DeadlineMisses": min(65535, self.late_steps),
+                    "WatchdogState": 3,
+                },
+            )
         if k % ev["BENCH_HEALTH_PLANT"] == 0 and k > 0:
             h = self._compute_1s
-            self._send("BENCH_HEALTH_PLANT", {"StepTimeP50": h.percentile_us(50), "StepTimeP99": h.percentile_us(99),
-                                              "StepTimeMax": h.max_us, "LateSteps": self._late_1s})
+            self._send(
+                "BENCH_HEALTH_PLANT",
+                {
+                    "StepTimeP50": h.percentile_us(50),
+                    "StepTimeP99": h.percentile_us(99),
+                    "StepTimeMax": h.max_us,
+                    "LateSteps": self._late_1s,
+                },
+            )
             self._compute_1s = Histogram()
             self._late_1s = 0
         ended = clock.now()
@@ -245,17 +287,31 @@ class PlantNode:
 
     def summary(self) -> dict:
         s = self.plant.state
-        out: dict[str, Any] = {"steps": self.steps, "safe_steps": self.safe_steps, "late_steps": self.late_steps,
-               "deadline_misses": self.deadline_misses, "send_failures": self.send_failures,
-               "bad_frames": self.bad_frames, "counter_errors": self.counter_errors,
-               "rx_frames": self.rx.received, "rx_overflows": self.rx.overflows,
-               "soc": s.soc, "dist_km": s.dist_m / 1000.0,
-               "energy_kwh": self.plant.energies_j["batt_terminal_j"] / 3.6e6}
+        out: dict[str, Any] = {
+            "steps": self.steps,
+            "safe_steps": self.safe_steps,
+            "late_steps": self.late_steps,
+            "deadline_misses": self.deadline_misses,
+            "send_failures": self.send_failures,
+            "bad_frames": self.bad_frames,
+            "counter_errors": self.counter_errors,
+            "rx_frames": self.rx.received,
+            "rx_overflows": self.rx.overflows,
+            "soc": s.soc,
+            "dist_km": s.dist_m / 1000.0,
+            "energy_kwh": self.plant.energies_j["batt_terminal_j"] / 3.6e6,
+        }
         if self.hil is not None:
             hin = self.hil_in
-            out.update({"hil_safe_steps": self.hil_safe_steps, "hil_frames_sent": self.hil.sent,
-                        "hil_state": self.hil.supervisor.state, "hil_fault_flags": self.hil.supervisor.fault_flags,
-                        "tx_refused": getattr(self.tx, "refused", 0)})
+            out.update(
+                {
+                    "hil_safe_steps": self.hil_safe_steps,
+                    "hil_frames_sent": self.hil.sent,
+                    "hil_state": self.hil.supervisor.state,
+                    "hil_fault_flags": self.hil.supervisor.fault_flags,
+                    "tx_refused": getattr(self.tx, "refused", 0),
+                }
+            )
             if any(a.component == "battery" for a in self.hil.adapters):
                 # the BMS's own SOC beside the simulated one (None: never received)
                 bms_soc = None if hin is None or hin.bms_soc_pct is None else hin.bms_soc_pct / 100.0

@@ -63,13 +63,15 @@ def _session_node(job: PlantJob) -> tuple[Any, Any, PlantJob]:
         job = dataclasses.replace(job, plant=str(node.plant_path))
     bus = s.buses[node.bus]
     if job.bus.spec is None:
-        job = dataclasses.replace(job, bus=dataclasses.replace(job.bus, spec=str(bus.spec),
-                                                               bitrate=job.bus.bitrate or bus.bitrate))
+        job = dataclasses.replace(
+            job, bus=dataclasses.replace(job.bus, spec=str(bus.spec), bitrate=job.bus.bitrate or bus.bitrate)
+        )
     return s, node, job
 
 
-def run_plant_node(job: PlantJob, stop: threading.Event | None = None, *,
-                   on_start: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_plant_node(
+    job: PlantJob, stop: threading.Event | None = None, *, on_start: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """Run the plant node of ``job`` until ``stop`` or ``duration_s``; its exit summary.
 
     :param on_start: called with a one-line description once the node is set up.
@@ -114,18 +116,33 @@ def run_plant_node(job: PlantJob, stop: threading.Event | None = None, *,
             external_motor = session.plant_sources.get("motor") is not None
             ids = session.allow_list(node_cfg.name)
             tx = session.tx_policy(node_cfg.name).safety(tx)
-        node = PlantNode(params, None, clock, dt_s=dt, hold_s=job.hold_s, aux_default_a=job.aux_current_a,
-                         hil=hil, external_motor=bool(external_motor))
+        node = PlantNode(
+            params,
+            None,
+            clock,
+            dt_s=dt,
+            hold_s=job.hold_s,
+            aux_default_a=job.aux_current_a,
+            hil=hil,
+            external_motor=bool(external_motor),
+        )
         if ids is not None and not tx.listen_only:
             missing = set(node.ids()) - set(ids)
             if missing:  # the session loader builds both from the same adapters; never expected
                 assert session is not None and node_cfg is not None
-                raise BenchError(f"{session.path}: node {node_cfg.name}: allow-list lacks " + ", ".join(f"0x{i:X}" for i in sorted(missing)))
+                raise BenchError(
+                    f"{session.path}: node {node_cfg.name}: allow-list lacks "
+                    + ", ".join(f"0x{i:X}" for i in sorted(missing))
+                )
         node.tx = make_tx_guard(bus, spec, node.ids() if ids is None else sorted(ids), tx, name="plant")
         if hil is not None:
             hil.tx = node.tx
         if on_start is not None:
-            ext = "" if hil is None else "; in the loop: " + ", ".join(f"{a.component} = ECU {a.ecu}" for a in hil.adapters)
+            ext = (
+                ""
+                if hil is None
+                else "; in the loop: " + ", ".join(f"{a.component} = ECU {a.ecu}" for a in hil.adapters)
+            )
             on_start(f"plant: {params.name} on {spec}, step {dt * 1e3:g} ms, hold {job.hold_s:g} s{ext}")
         with stop_on_signals(stop):
             max_steps = None if job.duration_s is None else int(round(job.duration_s / dt))

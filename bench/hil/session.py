@@ -73,7 +73,11 @@ if TYPE_CHECKING:
 
 FORMAT = "xev-bench-session/1"
 _DBC_DIR = data_dir("dbc")
-DEFAULT_DBC = {"bms": _DBC_DIR / "ecu_bms.dbc", "inverter": _DBC_DIR / "ecu_inverter.dbc", "bench": _DBC_DIR / "bench.dbc"}
+DEFAULT_DBC = {
+    "bms": _DBC_DIR / "ecu_bms.dbc",
+    "inverter": _DBC_DIR / "ecu_inverter.dbc",
+    "bench": _DBC_DIR / "bench.dbc",
+}
 NODE_KINDS = ("replay", "estimator", "plant", "recorder", "dashboard", "ecu")
 ECU_KINDS = ("bms", "inverter")
 COMPONENTS = {"battery": "bms", "motor": "inverter"}  # plant component -> ECU kind that can replace it
@@ -155,8 +159,11 @@ class TxPolicy:
         allowed further by the command line (``--listen-only`` always wins; ``--allow-tx`` adds)."""
         cli = cli or TxSafety()
         s = cli.listen_before_tx_s
-        return TxSafety(listen_only=self.listen_only or cli.listen_only, allow_tx=self.allow_tx or cli.allow_tx,
-                        listen_before_tx_s=self.listen_before_tx_s if s is None else s)
+        return TxSafety(
+            listen_only=self.listen_only or cli.listen_only,
+            allow_tx=self.allow_tx or cli.allow_tx,
+            listen_before_tx_s=self.listen_before_tx_s if s is None else s,
+        )
 
 
 @dataclasses.dataclass
@@ -201,8 +208,14 @@ class Session:
         adapters = self.make_adapters()
         if not adapters:
             return None
-        return HilNode(adapters, self.bench_db, tx, recover_s=self.recover_s(),
-                       log=log if log is not None else self.open_event_log(), step_s=self.step_s)
+        return HilNode(
+            adapters,
+            self.bench_db,
+            tx,
+            recover_s=self.recover_s(),
+            log=log if log is not None else self.open_event_log(),
+            step_s=self.step_s,
+        )
 
     def recover_s(self) -> float:
         """Healthy time before leaving the safe state: the longest any external ECU asks for [s]."""

@@ -74,7 +74,9 @@ class _Doc:
             for k, v in node.value:
                 kv = k.value
                 if kv in seen:
-                    raise SessionError(f"{self.path}:{k.start_mark.line + 1}: key {_dotted(key + (kv,))!r} given twice (first at line {seen[kv]})")
+                    raise SessionError(
+                        f"{self.path}:{k.start_mark.line + 1}: key {_dotted(key + (kv,))!r} given twice (first at line {seen[kv]})"
+                    )
                 seen[kv] = k.start_mark.line + 1
                 self.lines[key + (kv,)] = k.start_mark.line + 1
                 self._walk(v, key + (kv,))
@@ -107,7 +109,9 @@ def _expect(doc: _Doc, key: Key, value: Any, types: type | tuple[type, ...], wha
     return value
 
 
-def _keys(doc: _Doc, key: Key, d: dict[str, Any], allowed: set[str], required: frozenset[str] | set[str] = frozenset()) -> None:
+def _keys(
+    doc: _Doc, key: Key, d: dict[str, Any], allowed: set[str], required: frozenset[str] | set[str] = frozenset()
+) -> None:
     for k in d:
         if k not in allowed:
             raise doc.error(key + (k,), f"unknown key (allowed here: {', '.join(sorted(allowed))})")
@@ -158,13 +162,21 @@ def load_session(path: str | pathlib.Path) -> Session:
     d = doc.data
     if not isinstance(d, dict):
         raise doc.error((), "a session file is a mapping (format, buses, nodes, plant, ecus)")
-    _keys(doc, (), d, {"format", "name", "step_ms", "event_log", "bench_dbc", "buses", "nodes", "plant", "ecus"}, {"format", "buses"})
+    _keys(
+        doc,
+        (),
+        d,
+        {"format", "name", "step_ms", "event_log", "bench_dbc", "buses", "nodes", "plant", "ecus"},
+        {"format", "buses"},
+    )
     if d["format"] != FORMAT:
         raise doc.error(("format",), f"expected {FORMAT!r}, got {d['format']!r}")
     name = str(d.get("name", doc.path.stem))
     step_s = _number(doc, ("step_ms",), d.get("step_ms", 10), 0.1, 1000) / 1000.0
     event_log = _path(doc, ("event_log",), d["event_log"]) if d.get("event_log") is not None else None
-    bench_db = _db(doc, ("bench_dbc",), _file(doc, ("bench_dbc",), d["bench_dbc"]) if "bench_dbc" in d else DEFAULT_DBC["bench"])
+    bench_db = _db(
+        doc, ("bench_dbc",), _file(doc, ("bench_dbc",), d["bench_dbc"]) if "bench_dbc" in d else DEFAULT_DBC["bench"]
+    )
     for need in ("BENCH_STATUS_SESSION", "BENCH_CMD"):
         if need not in bench_db.by_name:
             raise doc.error(("bench_dbc",), f"{bench_db.path} has no message {need}")
@@ -222,9 +234,11 @@ def _buses(doc: _Doc, raw: Any) -> dict[str, BusConfig]:
         if listen_only and allow_tx:
             raise doc.error(k, "listen_only and allow_tx exclude each other")
         buses[str(bn)] = BusConfig(
-            str(bn), spec,
+            str(bn),
+            spec,
             bitrate=int(_number(doc, k + ("bitrate",), b["bitrate"], 1000, 16_000_000)) if "bitrate" in b else None,
-            listen_only=listen_only, allow_tx=allow_tx,
+            listen_only=listen_only,
+            allow_tx=allow_tx,
             listen_before_tx_s=_number(doc, k + ("listen_before_tx_s",), b.get("listen_before_tx_s", 1.0), 0, 60),
         )
     return buses
@@ -250,25 +264,44 @@ def _ecus(doc: _Doc, raw: Any, buses: dict[str, BusConfig]) -> dict[str, EcuConf
         receive = _expect(doc, k + ("receive",), e.get("receive") or [], list, "a list of message names")
         for i, m in enumerate(receive):
             if m not in db.by_name:
-                raise doc.error(k + ("receive", i), f"{dbc_path} has no message {m!r} (known: {', '.join(sorted(db.by_name))})")
+                raise doc.error(
+                    k + ("receive", i), f"{dbc_path} has no message {m!r} (known: {', '.join(sorted(db.by_name))})"
+                )
         sup = _expect(doc, k + ("supervision",), e.get("supervision") or {}, dict, "a mapping")
         _keys(doc, k + ("supervision",), sup, {"recover_s", "messages"})
         recover_s = _number(doc, k + ("supervision", "recover_s"), sup.get("recover_s", 1.0), 0, 3600)
         monitors: dict[str, MonitorConfig] = {}
-        for mn, mc in (_expect(doc, k + ("supervision", "messages"), sup.get("messages") or {}, dict, "a mapping")).items():
+        for mn, mc in (
+            _expect(doc, k + ("supervision", "messages"), sup.get("messages") or {}, dict, "a mapping")
+        ).items():
             mk = k + ("supervision", "messages", mn)
             if mn not in db.by_name:
                 raise doc.error(mk, f"{dbc_path} has no message {mn!r} (known: {', '.join(sorted(db.by_name))})")
             _expect(doc, mk, mc, dict, "a mapping")
             _keys(doc, mk, mc, {"timeout_ms", "alive_counter", "checksum", "range", "babble_factor"})
-            flags = {f: _flag(doc, mk + (f,), mc[f]) if f in mc else True for f in ("alive_counter", "checksum", "range")}
+            flags = {
+                f: _flag(doc, mk + (f,), mc[f]) if f in mc else True for f in ("alive_counter", "checksum", "range")
+            }
             monitors[mn] = MonitorConfig(
-                timeout_s=_number(doc, mk + ("timeout_ms",), mc["timeout_ms"], 1, 600_000) / 1000.0 if "timeout_ms" in mc else None,
-                check_counter=flags["alive_counter"], check_checksum=flags["checksum"], check_range=flags["range"],
+                timeout_s=_number(doc, mk + ("timeout_ms",), mc["timeout_ms"], 1, 600_000) / 1000.0
+                if "timeout_ms" in mc
+                else None,
+                check_counter=flags["alive_counter"],
+                check_checksum=flags["checksum"],
+                check_range=flags["range"],
                 babble_factor=_number(doc, mk + ("babble_factor",), mc.get("babble_factor", 2.0), 1.1, 1000),
             )
-        ecus[str(en)] = EcuConfig(str(en), e["kind"], dbc_path, db, _bus_of(doc, k + ("bus",), e["bus"], buses),
-                                  dict(signals), list(receive), recover_s, monitors)
+        ecus[str(en)] = EcuConfig(
+            str(en),
+            e["kind"],
+            dbc_path,
+            db,
+            _bus_of(doc, k + ("bus",), e["bus"], buses),
+            dict(signals),
+            list(receive),
+            recover_s,
+            monitors,
+        )
     return ecus
 
 
@@ -291,7 +324,9 @@ def _plant_sources(doc: _Doc, raw: Any, ecus: dict[str, EcuConfig]) -> dict[str,
         if en not in ecus:
             raise doc.error(k + ("ecu",), f"unknown ECU {en!r} (ecus: {', '.join(ecus) or 'none'})")
         if ecus[en].kind != COMPONENTS[comp]:
-            raise doc.error(k + ("ecu",), f"ECU {en} is of kind {ecus[en].kind}; the {comp} needs an ECU of kind {COMPONENTS[comp]}")
+            raise doc.error(
+                k + ("ecu",), f"ECU {en} is of kind {ecus[en].kind}; the {comp} needs an ECU of kind {COMPONENTS[comp]}"
+            )
         plant_sources[comp] = en
     return plant_sources
 
@@ -305,7 +340,9 @@ def _nodes(doc: _Doc, raw: Any, buses: dict[str, BusConfig], ecus: dict[str, Ecu
         _expect(doc, k, n, dict, "a mapping (kind, bus, ...)")
         kind = n.get("kind", nn)
         if kind not in NODE_KINDS:
-            raise doc.error(k + ("kind",) if "kind" in n else k, f"unknown node kind {kind!r} (known: {', '.join(NODE_KINDS)})")
+            raise doc.error(
+                k + ("kind",) if "kind" in n else k, f"unknown node kind {kind!r} (known: {', '.join(NODE_KINDS)})"
+            )
         _keys(doc, k, n, {"kind", "bus"} | _NODE_KEYS[kind], {"bus"})
 
         bus = _bus_of(doc, k + ("bus",), n["bus"], buses)
@@ -315,9 +352,14 @@ def _nodes(doc: _Doc, raw: Any, buses: dict[str, BusConfig], ecus: dict[str, Ecu
 
         name = str(nn)
         if kind == "replay":
-            node = NodeConfig(name, kind, bus, recording_path=file("recording"),
-                              speed=_speed(doc, k + ("speed",), n["speed"]) if "speed" in n else 1.0,
-                              loop=_passes(doc, k + ("loop",), n["loop"]) if "loop" in n else 1)
+            node = NodeConfig(
+                name,
+                kind,
+                bus,
+                recording_path=file("recording"),
+                speed=_speed(doc, k + ("speed",), n["speed"]) if "speed" in n else 1.0,
+                loop=_passes(doc, k + ("loop",), n["loop"]) if "loop" in n else 1,
+            )
         elif kind == "estimator":
             node = NodeConfig(name, kind, bus, profile_path=file("profile"))
         elif kind == "plant":
@@ -331,9 +373,13 @@ def _nodes(doc: _Doc, raw: Any, buses: dict[str, BusConfig], ecus: dict[str, Ecu
                     raise doc.error(k + ("plant",), str(e)) from None
             node = NodeConfig(name, kind, bus, plant_path=plant_path)
         elif kind == "recorder":
-            node = NodeConfig(name, kind, bus, output_path=_path(doc, k + ("output",), n["output"]) if "output" in n else None)
+            node = NodeConfig(
+                name, kind, bus, output_path=_path(doc, k + ("output",), n["output"]) if "output" in n else None
+            )
         elif kind == "dashboard":
-            node = NodeConfig(name, kind, bus, commands=_flag(doc, k + ("commands",), n["commands"]) if "commands" in n else False)
+            node = NodeConfig(
+                name, kind, bus, commands=_flag(doc, k + ("commands",), n["commands"]) if "commands" in n else False
+            )
         else:
             node = _ecu_node(doc, k, n, ecus, name, bus)
         nodes[name] = node
@@ -378,7 +424,10 @@ def _ecu_node(doc: _Doc, k: Key, n: dict[str, Any], ecus: dict[str, EcuConfig], 
     else:
         ecu = None
         if n.get("emulate") not in ECU_KINDS:
-            raise doc.error(k + ("emulate",) if "emulate" in n else k, f"an emulator needs ecu: NAME or emulate: {' | '.join(ECU_KINDS)}")
+            raise doc.error(
+                k + ("emulate",) if "emulate" in n else k,
+                f"an emulator needs ecu: NAME or emulate: {' | '.join(ECU_KINDS)}",
+            )
         kind = str(n["emulate"])
         dbc_path = _file(doc, k + ("dbc",), n["dbc"]) if "dbc" in n else DEFAULT_DBC[kind]
         db = _db(doc, k + ("dbc",), dbc_path)
@@ -390,14 +439,17 @@ def _ecu_node(doc: _Doc, k: Key, n: dict[str, Any], ecus: dict[str, EcuConfig], 
         if f["kind"] not in FAULT_KINDS:
             raise doc.error(fk + ("kind",), f"unknown fault {f['kind']!r} (known: {', '.join(FAULT_KINDS)})")
         try:
-            faults.append(FaultSpec(
-                f["kind"],
-                at_s=_number(doc, fk + ("at_s",), f.get("at_s", 0.0), 0, 1e7),
-                for_s=_number(doc, fk + ("for_s",), f["for_s"], 1e-6, 1e7) if f.get("for_s") is not None else None,
-                message=f.get("message"), signal=f.get("signal"),
-                delay_s=_number(doc, fk + ("delay_s",), f["delay_s"], 0, 1e4) if "delay_s" in f else None,
-                babble_hz=_number(doc, fk + ("babble_hz",), f.get("babble_hz", 2000.0), 1e-3, 1e6),
-            ))
+            faults.append(
+                FaultSpec(
+                    f["kind"],
+                    at_s=_number(doc, fk + ("at_s",), f.get("at_s", 0.0), 0, 1e7),
+                    for_s=_number(doc, fk + ("for_s",), f["for_s"], 1e-6, 1e7) if f.get("for_s") is not None else None,
+                    message=f.get("message"),
+                    signal=f.get("signal"),
+                    delay_s=_number(doc, fk + ("delay_s",), f["delay_s"], 0, 1e4) if "delay_s" in f else None,
+                    babble_hz=_number(doc, fk + ("babble_hz",), f.get("babble_hz", 2000.0), 1e-3, 1e6),
+                )
+            )
         except BenchError as e:
             raise doc.error(fk, str(e)) from None
     try:

@@ -230,7 +230,9 @@ class Supervisor:
     :param log: event log (default: a new one writing to stderr).
     """
 
-    def __init__(self, monitors: Iterable[MessageMonitor], *, recover_s: float = 1.0, log: EventLog | None = None) -> None:
+    def __init__(
+        self, monitors: Iterable[MessageMonitor], *, recover_s: float = 1.0, log: EventLog | None = None
+    ) -> None:
         self.monitors = list(monitors)
         self.by_id = {m.pm.frame_id: m for m in self.monitors}
         if recover_s < 0:
@@ -286,7 +288,9 @@ class Supervisor:
             if m.poll(t):
                 ref = m.last_rx_t if m.last_rx_t is not None else m._start_t
                 assert ref is not None  # started above
-                self._fault(t, m, FAULT_TIMEOUT, f"no frame for {(t - ref) * 1e3:.0f} ms (timeout {m.timeout_s * 1e3:.0f} ms)")
+                self._fault(
+                    t, m, FAULT_TIMEOUT, f"no frame for {(t - ref) * 1e3:.0f} ms (timeout {m.timeout_s * 1e3:.0f} ms)"
+                )
         all_seen = all(m.values is not None for m in self.monitors)
         if self.state == INIT and all_seen and not self.active:
             self.state = RUN

@@ -90,7 +90,9 @@ class RealtimeResults:
 
         self.codec = codec or BenchCodec()
         self.speed = float(speed)
-        self._ids = {self.codec.frame_id(n): n for n in ("BENCH_DRIVER", "BENCH_BATT", "BENCH_SOC", "BENCH_AUX", "BENCH_CMD")}
+        self._ids = {
+            self.codec.frame_id(n): n for n in ("BENCH_DRIVER", "BENCH_BATT", "BENCH_SOC", "BENCH_AUX", "BENCH_CMD")
+        }
         self.bad_frames = 0
         self.n_driver = 0
         self._sq_err = 0.0
@@ -224,8 +226,10 @@ class RunConfig:
 
     def check(self) -> None:
         if not (self.speed > 0 and math.isfinite(self.speed)):
-            raise ParameterError(f"--speed must be a finite number > 0 for a real-time run (got {self.speed}); "
-                                 "use 'bench simulate' for as fast as possible")
+            raise ParameterError(
+                f"--speed must be a finite number > 0 for a real-time run (got {self.speed}); "
+                "use 'bench simulate' for as fast as possible"
+            )
         if self.listen_only and self.bus is None:
             raise ParameterError("--listen-only needs --bus (the live bus to listen to)")
         if not self.recordings and self.bus is None:
@@ -233,8 +237,10 @@ class RunConfig:
         if self.listen_only and self.recordings:
             raise ParameterError("--listen-only replays nothing: drop the recording(s) or --listen-only")
         if self.session is not None and (self.bus is None or self.listen_only):
-            raise ParameterError("--session needs --bus (the bus the session's ECUs are on) and no --listen-only: "
-                                 "its plant node talks to real or emulated ECUs there")
+            raise ParameterError(
+                "--session needs --bus (the bus the session's ECUs are on) and no --listen-only: "
+                "its plant node talks to real or emulated ECUs there"
+            )
         if self.session is not None and not Path(self.session).is_file():
             raise ParameterError(f"{self.session}: no such session file")
         if self.duration_s is not None and not self.duration_s > 0:
@@ -266,10 +272,18 @@ class _ReplayStatus:
         self._next = now + self.PERIOD_S
         st = self.replayer.stats
         state = 4 if st.stopped else 1  # STOPPED / RUN (bench.dbc has no paused state; BENCH_CMD tells the dashboard)
-        self.tx.send(self.codec.encode("BENCH_STATUS_REPLAY", {
-            "NodeState": state, "FaultFlags": 1 if st.frames_failed else 0,
-            "StepLateness": min(65535.0, st.lateness.percentile_us(99)),
-            "DeadlineMisses": min(65535, st.frames_failed), "WatchdogState": 3}))
+        self.tx.send(
+            self.codec.encode(
+                "BENCH_STATUS_REPLAY",
+                {
+                    "NodeState": state,
+                    "FaultFlags": 1 if st.frames_failed else 0,
+                    "StepLateness": min(65535.0, st.lateness.percentile_us(99)),
+                    "DeadlineMisses": min(65535, st.frames_failed),
+                    "WatchdogState": 3,
+                },
+            )
+        )
 
 
 class _Thread(threading.Thread):
@@ -333,9 +347,14 @@ class Run:
 
         # the real-time plant node takes no temperature from the bus: it runs at the plant's cell
         # temperature, so the offline reference does too (like with like)
-        sr = simulate_recording(self.cfg.recordings, self.profile, self.plant_params,
-                                aux_current_a=self.cfg.aux_current_a, soc_initial=self.cfg.soc_initial,
-                                cell_temp="plant")
+        sr = simulate_recording(
+            self.cfg.recordings,
+            self.profile,
+            self.plant_params,
+            aux_current_a=self.cfg.aux_current_a,
+            soc_initial=self.cfg.soc_initial,
+            cell_temp="plant",
+        )
         self.offline_summary = sr.summary()
         return self.offline_summary
 
@@ -457,7 +476,9 @@ class Run:
                 threads.append(_Thread("replay", lambda: replayer.run(self.stop, self.pause)))
                 self._replay_status = _ReplayStatus(replayer, hub)
             if cfg.listen_only:
-                ext_bus = open_bus(parse_bus_spec(cfg.bus), bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+                ext_bus = open_bus(
+                    parse_bus_spec(cfg.bus), bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate
+                )
                 threads.append(_Thread("bridge", lambda: self._bridge(ext_bus, hub)))
             for t in threads:
                 t.start()
@@ -507,8 +528,11 @@ class Run:
     def _duration_over(self) -> bool:
         """--duration counts recording time from the first replayed (or live) frame seen."""
         t0 = self.results.first_other_s
-        return self.cfg.duration_s is not None and t0 is not None and \
-            (time.monotonic() - t0) * self.cfg.speed >= self.cfg.duration_s
+        return (
+            self.cfg.duration_s is not None
+            and t0 is not None
+            and (time.monotonic() - t0) * self.cfg.speed >= self.cfg.duration_s
+        )
 
     def _supervise_threads(self, threads: list[_Thread], col_q: RxQueue, replayer) -> int:
         """Watch node threads; end when the replay ends (plus settling) or on stop."""
@@ -565,8 +589,12 @@ class Run:
             r = self.results
             log_t = replayer.stats.log_time_s if replayer is not None else 0.0
             soc = f"{100 * r.soc_last:.2f} %" if r.soc_last is not None else "-"
-            live.update(Text(f"log {log_t:8.1f} s   distance {r.dist_km:6.2f} km   SOC sim {soc}   "
-                             f"battery {r._e_sim_j / 3.6e6:6.3f} kWh" + ("   PAUSED" if self.pause.is_set() else "")))
+            live.update(
+                Text(
+                    f"log {log_t:8.1f} s   distance {r.dist_km:6.2f} km   SOC sim {soc}   "
+                    f"battery {r._e_sim_j / 3.6e6:6.3f} kWh" + ("   PAUSED" if self.pause.is_set() else "")
+                )
+            )
 
         return update
 
@@ -578,9 +606,16 @@ class Run:
         send = None
         if not listen_only:
             send = TxGuard(hub, [BenchCodec().frame_id("BENCH_CMD")], name="dashboard").send
-        run_dashboard(queue, profile=self.profile, dbcs=[], bitrate=self.cfg.bitrate or 500_000,
-                      listen_only=listen_only, send=send, stop_event=self.stop,
-                      bus_name=f"{self.cfg.bus} (listen-only)" if listen_only else "in-process")
+        run_dashboard(
+            queue,
+            profile=self.profile,
+            dbcs=[],
+            bitrate=self.cfg.bitrate or 500_000,
+            listen_only=listen_only,
+            send=send,
+            stop_event=self.stop,
+            bus_name=f"{self.cfg.bus} (listen-only)" if listen_only else "in-process",
+        )
 
     # ---- separate processes ----------------------------------------------------------------
     def _bus_settings(self) -> BusSettings:
@@ -605,17 +640,33 @@ class Run:
         if cfg.record:
             jobs["record"] = (RecordJob(out=cfg.record, bus=bus), None)
         # the plant runs the session's plant node, if one is given: external BMS/inverter, allow-list
-        jobs["plant"] = (PlantJob(plant=cfg.plant, session=cfg.session, node=cfg.node, bus=bus, tx=tx,
-                                  aux_current_a=0.0 if cfg.aux_current_a is None else cfg.aux_current_a,
-                                  soc_initial=self._soc_initial(), sets=list(cfg.sets), time_scale=cfg.speed),
-                         str(tmp / "plant.json"))
+        jobs["plant"] = (
+            PlantJob(
+                plant=cfg.plant,
+                session=cfg.session,
+                node=cfg.node,
+                bus=bus,
+                tx=tx,
+                aux_current_a=0.0 if cfg.aux_current_a is None else cfg.aux_current_a,
+                soc_initial=self._soc_initial(),
+                sets=list(cfg.sets),
+                time_scale=cfg.speed,
+            ),
+            str(tmp / "plant.json"),
+        )
         # the drive and gearbox inertias as bench estimate's flags default them (0)
-        jobs["estimate"] = (EstimateJob(vehicle=cfg.vehicle_path, bus=bus, tx=tx, drive_kgm2=0.0, gearbox_input_kgm2=0.0,
-                                        time_scale=cfg.speed), str(tmp / "estimate.json"))
+        jobs["estimate"] = (
+            EstimateJob(
+                vehicle=cfg.vehicle_path, bus=bus, tx=tx, drive_kgm2=0.0, gearbox_input_kgm2=0.0, time_scale=cfg.speed
+            ),
+            str(tmp / "estimate.json"),
+        )
         if cfg.recordings:
             # no BENCH_CMD on the bus: the dashboard's commands reach the replay as SIGUSR1, once
-            jobs["replay"] = (ReplayJob(recordings=list(cfg.recordings), bus=bus, speed=cfg.speed, commands=False,
-                                        keys=False), str(tmp / "replay.json"))
+            jobs["replay"] = (
+                ReplayJob(recordings=list(cfg.recordings), bus=bus, speed=cfg.speed, commands=False, keys=False),
+                str(tmp / "replay.json"),
+            )
         return jobs
 
     def _run_processes(self) -> int:
@@ -634,8 +685,13 @@ class Run:
 
             job, stats_json = jobs[name]
             logs[name] = open(tmp / f"{name}.err", "w+")
-            procs[name] = subprocess.Popen(node_argv(name, job, stats_json), stdout=subprocess.DEVNULL,
-                                           stderr=logs[name], stdin=subprocess.DEVNULL, start_new_session=True)
+            procs[name] = subprocess.Popen(
+                node_argv(name, job, stats_json),
+                stdout=subprocess.DEVNULL,
+                stderr=logs[name],
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
 
         rc = 0
         try:
@@ -683,6 +739,7 @@ class Run:
         sup.start()
         dash_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
         try:
+
             def end_with_the_run() -> None:
                 sup.join()
                 self.stop.set()
@@ -690,8 +747,14 @@ class Run:
             watcher = threading.Thread(target=end_with_the_run, daemon=True)
             watcher.start()  # the run ending (replay done, a node died) closes the dashboard too
             # operator keys transmit BENCH_CMD: on a real interface only with --allow-tx
-            run_dashboard(dash_bus, profile=self.profile, bitrate=cfg.bitrate or 500_000, stop_event=self.stop,
-                          listen_only=spec.is_real and not cfg.allow_tx, bus_name=str(spec))
+            run_dashboard(
+                dash_bus,
+                profile=self.profile,
+                bitrate=cfg.bitrate or 500_000,
+                stop_event=self.stop,
+                listen_only=spec.is_real and not cfg.allow_tx,
+                bus_name=str(spec),
+            )
         finally:
             self.stop.set()
             sup.join()
@@ -799,8 +862,14 @@ def print_report(rep: dict, console) -> None:
         for col in ("figure", "unit", "real time", "offline", "difference", "diff %"):
             t.add_column(col, justify="left" if col in ("figure", "unit") else "right")
         for r in rep["comparison"]:
-            t.add_row(r["figure"], r["unit"], _fmt(r["realtime"], r["unit"]), _fmt(r["offline"], r["unit"]),
-                      _fmt(r["diff"], r["unit"]), _fmt(r["diff_pct"], "%"))
+            t.add_row(
+                r["figure"],
+                r["unit"],
+                _fmt(r["realtime"], r["unit"]),
+                _fmt(r["offline"], r["unit"]),
+                _fmt(r["diff"], r["unit"]),
+                _fmt(r["diff_pct"], "%"),
+            )
         console.print(t)
     else:
         t = Table(title="bench run: real-time results")
@@ -812,8 +881,10 @@ def print_report(rep: dict, console) -> None:
     off = rep.get("offline") or {}
     fuel_l = off.get("diesel_fuel_l")
     if fuel_l is not None and math.isfinite(fuel_l):
-        console.print(f"logged diesel: {fuel_l:.3f} l = {off['diesel_fuel_energy_kwh']:.2f} kWh of fuel (9.8 kWh/l); "
-                      f"the simulated electric powertrain: {rep['realtime']['e_batt_sim_kwh']:.2f} kWh at the battery "
-                      "(thesis Fig. 5.18)")
+        console.print(
+            f"logged diesel: {fuel_l:.3f} l = {off['diesel_fuel_energy_kwh']:.2f} kWh of fuel (9.8 kWh/l); "
+            f"the simulated electric powertrain: {rep['realtime']['e_batt_sim_kwh']:.2f} kWh at the battery "
+            "(thesis Fig. 5.18)"
+        )
     for e in rep.get("events", []):
         console.print(f"event: {e}")

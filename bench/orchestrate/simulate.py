@@ -88,16 +88,23 @@ class SimResult:
         e = r.energies_j
         km = r.dist_m / 1000.0
         out: dict = {
-            "recording": self.recording, "plant": self.plant, "kind": self.kind,
-            "duration_s": round(r.duration_s, 3), "dist_km": round(km, 4),
-            "soc_initial": r.soc_initial, "soc_final_sim": r.soc_final,
+            "recording": self.recording,
+            "plant": self.plant,
+            "kind": self.kind,
+            "duration_s": round(r.duration_s, 3),
+            "dist_km": round(km, 4),
+            "soc_initial": r.soc_initial,
+            "soc_final_sim": r.soc_final,
             "dsoc_sim_pct": 100.0 * (r.soc_initial - r.soc_final),
         }
         soc = self._logged_soc()
         if soc is not None:
             d_log = 100.0 * (soc[0] - soc[1])
-            out.update(dsoc_log_pct=d_log, dsoc_diff_pct=d_log - out["dsoc_sim_pct"],
-                       dsoc_rel_err_pct=100.0 * (d_log - out["dsoc_sim_pct"]) / d_log if d_log else math.nan)
+            out.update(
+                dsoc_log_pct=d_log,
+                dsoc_diff_pct=d_log - out["dsoc_sim_pct"],
+                dsoc_rel_err_pct=100.0 * (d_log - out["dsoc_sim_pct"]) / d_log if d_log else math.nan,
+            )
         else:
             out.update(dsoc_log_pct=math.nan, dsoc_diff_pct=math.nan, dsoc_rel_err_pct=math.nan)
         e_sim = e["batt_terminal_j"] / J_PER_KWH
@@ -143,9 +150,15 @@ class SimResult:
         tr = self.trace
         t = h["t_s"]
         cols = {
-            "t_s": t, "dist_m": h["dist_m"], "v_ref_kmh": h["v_ref_mps"] * 3.6, "v_sim_kmh": h["v_mps"] * 3.6,
-            "soc_sim": h["soc"], "v_batt_sim_v": h["v_batt_v"], "i_batt_sim_a": h["i_batt_a"],
-            "t_motor_sim_nm": h["t_motor_nm"], "e_batt_sim_kwh": h["e_term_j"] / J_PER_KWH,
+            "t_s": t,
+            "dist_m": h["dist_m"],
+            "v_ref_kmh": h["v_ref_mps"] * 3.6,
+            "v_sim_kmh": h["v_mps"] * 3.6,
+            "soc_sim": h["soc"],
+            "v_batt_sim_v": h["v_batt_v"],
+            "i_batt_sim_a": h["i_batt_a"],
+            "t_motor_sim_nm": h["t_motor_nm"],
+            "e_batt_sim_kwh": h["e_term_j"] / J_PER_KWH,
         }
         if tr.soc_logged is not None:
             cols["soc_log"] = np.interp(t, tr.t_s, tr.soc_logged)
@@ -158,10 +171,21 @@ class SimResult:
         return cols
 
 
-def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None, *, mass_compensate_kg: float = 0.0,
-                       dt_s: float = 0.01, aux_current_a: float | None = None, aux_mode: str = "trace",
-                       soc_initial: float | None = None, trace=None, record_dt_s: float = 0.1,
-                       cell_temp: str | float = "auto") -> SimResult:
+def simulate_recording(
+    paths,
+    profile,
+    plant_params: PlantParams,
+    overrides=None,
+    *,
+    mass_compensate_kg: float = 0.0,
+    dt_s: float = 0.01,
+    aux_current_a: float | None = None,
+    aux_mode: str = "trace",
+    soc_initial: float | None = None,
+    trace=None,
+    record_dt_s: float = 0.1,
+    cell_temp: str | float = "auto",
+) -> SimResult:
     """Estimate F_ext from ``paths`` (logged as ``profile``) and simulate ``plant_params`` on it.
 
     :param overrides: dotted plant overrides (``{"motor.torque_scale": 0.8}``), validated.
@@ -208,18 +232,35 @@ def simulate_recording(paths, profile, plant_params: PlantParams, overrides=None
         if s.size:
             soc_initial = float(s[0])
     f_ext = np.where(trace.moving, trace.f_ext_n, 0.0)
-    res = simulate_arrays(params, trace.t_s, trace.speed_mps, f_ext, i_aux, dt_s=dt_s, record_dt_s=record_dt_s,
-                          soc_initial=soc_initial, cell_temp_c=temp_series)
+    res = simulate_arrays(
+        params,
+        trace.t_s,
+        trace.speed_mps,
+        f_ext,
+        i_aux,
+        dt_s=dt_s,
+        record_dt_s=record_dt_s,
+        soc_initial=soc_initial,
+        cell_temp_c=temp_series,
+    )
     rec: str | Path
     if paths is None:
         rec = ",".join(trace.source or ["(trace)"])
     else:
         rec = paths if isinstance(paths, (str, Path)) else ",".join(str(p) for p in paths)
-    return SimResult(recording=str(rec), plant=params.name, kind=str(trace.kind), trace=trace, result=res,
-                     aux_source=aux_source, aux_mean_a=float(np.mean(i_aux)), overrides=ov,
-                     cell_temp_c=(round(float(np.mean(temp_series)), 3) if temp_series is not None
-                                  else params.battery.cell_temp_c), cell_temp_source=temp_src,
-                     fuel_density_g_per_l=params.genset.fuel_density_g_per_l if params.genset else 745.0)
+    return SimResult(
+        recording=str(rec),
+        plant=params.name,
+        kind=str(trace.kind),
+        trace=trace,
+        result=res,
+        aux_source=aux_source,
+        aux_mean_a=float(np.mean(i_aux)),
+        overrides=ov,
+        cell_temp_c=(round(float(np.mean(temp_series)), 3) if temp_series is not None else params.battery.cell_temp_c),
+        cell_temp_source=temp_src,
+        fuel_density_g_per_l=params.genset.fuel_density_g_per_l if params.genset else 745.0,
+    )
 
 
 def _cell_temperature(mode, trace, overrides: dict) -> tuple:
@@ -241,8 +282,10 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple:
     if t is None:
         if mode in ("log", "log-mean"):
             src = ",".join(trace.source or ["the log"])
-            raise ParameterError(f"{src}: --cell-temp {mode}, but the log has no valid battery temperature "
-                                 f"(profile role 'batt_temp', readings within {CELL_TEMP_VALID_C}); use 'plant' or a number")
+            raise ParameterError(
+                f"{src}: --cell-temp {mode}, but the log has no valid battery temperature "
+                f"(profile role 'batt_temp', readings within {CELL_TEMP_VALID_C}); use 'plant' or a number"
+            )
         return None, "plant (log has no valid battery temperature)"
     if mode == "log-mean":
         return round(t, 3), "log mean (batt_temp)"
@@ -254,8 +297,7 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple:
 
 def write_json(sr: SimResult, path: str | Path | None) -> str:
     """Summary as JSON (NaN → null); written to ``path`` if given, returned as text."""
-    s = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in sr.summary().items()
-}
+    s = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in sr.summary().items()}
     text = json.dumps(s, indent=2)
     if path:
         try:

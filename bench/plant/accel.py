@@ -74,9 +74,35 @@ def pack_arrays(pk: kernel.Packed) -> kernel.Packed:
     return pk._replace(**scalars, **rep)
 
 
-def run(pk: kernel.Packed, st: FloatArray, acc: FloatArray, vref: kernel.Series, fext: kernel.Series,
-        iaux: kernel.Series, dt_in: float, t0_s: float, dt: float, n: int, rec_every: int, rec: FloatArray) -> int:
+def run(
+    pk: kernel.Packed,
+    st: FloatArray,
+    acc: FloatArray,
+    vref: kernel.Series,
+    fext: kernel.Series,
+    iaux: kernel.Series,
+    dt_in: float,
+    t0_s: float,
+    dt: float,
+    n: int,
+    rec_every: int,
+    rec: FloatArray,
+) -> int:
     """:func:`bench.plant.kernel.run`, compiled (arrays in, arrays updated in place)."""
     f = _compile()
-    return int(f(pk, st, acc, np.ascontiguousarray(vref, dtype=float), np.ascontiguousarray(fext, dtype=float),
-                 np.ascontiguousarray(iaux, dtype=float), float(dt_in), float(t0_s), float(dt), int(n), int(rec_every), rec))
+    return int(
+        f(
+            pk,
+            st,
+            acc,
+            np.ascontiguousarray(vref, dtype=float),
+            np.ascontiguousarray(fext, dtype=float),
+            np.ascontiguousarray(iaux, dtype=float),
+            float(dt_in),
+            float(t0_s),
+            float(dt),
+            int(n),
+            int(rec_every),
+            rec,
+        )
+    )

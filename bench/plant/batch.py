@@ -32,9 +32,34 @@ _Tab: TypeAlias = "kernel.Lut1 | kernel.Lut2"
 _Luts: TypeAlias = "tuple[_Lut] | tuple[_Lut, _Lut]"
 _Outs: TypeAlias = "tuple[FloatArray | None, ...]"
 
-_SCALARS = ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut", "vmax", "dod", "r_pack", "q_as",
-            "soc_min", "soc_max", "i_dis_max", "i_chg_max", "regen_full", "regen_none", "gen_present", "gen_soc_on",
-            "gen_soc_off", "gen_pe", "gen_pm", "gen_fuel_gps", "gen_lhv", "r1", "tau_rc")
+_SCALARS = (
+    "kp",
+    "ki",
+    "r_wheel",
+    "m_eq",
+    "f_brake_max",
+    "ratio",
+    "w_cut",
+    "vmax",
+    "dod",
+    "r_pack",
+    "q_as",
+    "soc_min",
+    "soc_max",
+    "i_dis_max",
+    "i_chg_max",
+    "regen_full",
+    "regen_none",
+    "gen_present",
+    "gen_soc_on",
+    "gen_soc_off",
+    "gen_pe",
+    "gen_pm",
+    "gen_fuel_gps",
+    "gen_lhv",
+    "r1",
+    "tau_rc",
+)
 
 
 @dataclass
@@ -101,7 +126,8 @@ class _Lut:
         self.lo = [min(ext[id(t[-1])][0] for t in kind) for kind in kinds]
         self.hi = [max(ext[id(t[-1])][1] for t in kind) for kind in kinds]
         groups: list[list[tuple[_Tab, ...]]] = (
-            [list(zip(*kinds, strict=True))] if paired else [[(t,) for t in kind] for kind in kinds])
+            [list(zip(*kinds, strict=True))] if paired else [[(t,) for t in kind] for kind in kinds]
+        )
         by_id: dict[tuple[int, ...], int] = {}  # equal tables are usually one object (the uniform-grid cache)
         ids: dict[tuple[Any, ...], int] = {}
         rows: list[FloatArray] = []
@@ -162,8 +188,9 @@ class _Lut:
         i += j.astype(np.intp)
         return i, fx, fy
 
-    def values(self, k: IntArray, fx: FloatArray, fy: FloatArray | None = None,
-               outs: _Outs = (None, None)) -> list[FloatArray]:
+    def values(
+        self, k: IntArray, fx: FloatArray, fy: FloatArray | None = None, outs: _Outs = (None, None)
+    ) -> list[FloatArray]:
         """Interpolated values of every table in a row (one per kind if paired) at rows ``k``."""
         z = self.c.take(k, axis=0)
         res: list[FloatArray] = []
@@ -182,7 +209,9 @@ class _Lut:
             res.append(np.add(lo, hi, out=outs[q]))
         return res
 
-    def at(self, off: IntArray, x: FloatArray, y: FloatArray | None = None, outs: _Outs = (None, None)) -> list[FloatArray]:
+    def at(
+        self, off: IntArray, x: FloatArray, y: FloatArray | None = None, outs: _Outs = (None, None)
+    ) -> list[FloatArray]:
         """:meth:`values` at ``x`` (, ``y``) for table rows ``off`` (one entry per variant)."""
         idx = self.index(x, y)
         k, fx, fy = idx
@@ -199,7 +228,9 @@ def _luts(pks: Sequence[kernel.Packed], a: str, b: str, dim: int, paired: bool) 
     tb: list[_Tab] = [getattr(pk, b) for pk in pks]
     for name, tabs in ((a, ta), (b, tb)):
         if len({t[:-1] for t in tabs}) != 1:
-            raise ParameterError(f"batch: variants use different '{name}' table grids; simulate them in separate batches")
+            raise ParameterError(
+                f"batch: variants use different '{name}' table grids; simulate them in separate batches"
+            )
     if ta[0][:-1] == tb[0][:-1]:
         return (_Lut([ta, tb], dim, paired),)
     return _Lut([ta], dim), _Lut([tb], dim)
@@ -214,8 +245,9 @@ def _pick(luts: _Luts, pos: NDArray[np.bool_], x: FloatArray, y: FloatArray | No
     return both
 
 
-def _both(luts: _Luts, x: FloatArray, y: FloatArray | None = None, outs: _Outs = (None, None),
-          sel: IntArray | None = None) -> list[FloatArray]:
+def _both(
+    luts: _Luts, x: FloatArray, y: FloatArray | None = None, outs: _Outs = (None, None), sel: IntArray | None = None
+) -> list[FloatArray]:
     """Tables ``a`` and ``b`` (see :func:`_luts`) at ``x`` (, ``y``), of variants ``sel`` (default all)."""
     if len(luts) == 1:
         off = luts[0].off[0]
@@ -227,9 +259,18 @@ def _both(luts: _Luts, x: FloatArray, y: FloatArray | None = None, outs: _Outs =
     return res
 
 
-def simulate_batch(variants: list[PlantParams], t_s: ArrayLike, v_ref_mps: ArrayLike, f_ext_n: ArrayLike,
-                   i_aux_a: ArrayLike | None = None, *, dt_s: float = 0.01, soc_initial: ArrayLike | None = None,
-                   engine: str = "numpy", cell_temp_c: ArrayLike | None = None) -> BatchResult:
+def simulate_batch(
+    variants: list[PlantParams],
+    t_s: ArrayLike,
+    v_ref_mps: ArrayLike,
+    f_ext_n: ArrayLike,
+    i_aux_a: ArrayLike | None = None,
+    *,
+    dt_s: float = 0.01,
+    soc_initial: ArrayLike | None = None,
+    engine: str = "numpy",
+    cell_temp_c: ArrayLike | None = None,
+) -> BatchResult:
     """Simulate every plant in ``variants`` along the same drive; figures per variant.
 
     :param soc_initial: start SOC, one number or one per variant (default: each plant's).
@@ -271,8 +312,16 @@ def simulate_batch(variants: list[PlantParams], t_s: ArrayLike, v_ref_mps: Array
         return _run_numpy(pks, soc, vr_in, fe_in, ia_in, dt_in, dt_s, segs[1:])
 
 
-def _run_numpy(pks: list[kernel.Packed], soc: FloatArray, vr_in: FloatArray, fe_in: FloatArray, ia_in: FloatArray,
-               dt_in: float, dt_s: float, segments: Sequence[tuple[int, list[kernel.Packed]]] = ()) -> BatchResult:
+def _run_numpy(
+    pks: list[kernel.Packed],
+    soc: FloatArray,
+    vr_in: FloatArray,
+    fe_in: FloatArray,
+    ia_in: FloatArray,
+    dt_in: float,
+    dt_s: float,
+    segments: Sequence[tuple[int, list[kernel.Packed]]] = (),
+) -> BatchResult:
     """The numpy engine: :func:`bench.plant.kernel.run`'s step for all variants, ~190 array operations a step.
 
     Traction and regeneration are one path with a sign ``s`` (+1 traction, −1 regeneration):
@@ -285,7 +334,9 @@ def _run_numpy(pks: list[kernel.Packed], soc: FloatArray, vr_in: FloatArray, fe_
     """
     N = len(pks)
     P = {k: np.array([getattr(pk, k) for pk in pks], dtype=float) for k in _SCALARS}
-    kp, ki, r, m_eq, f_brake_max, ratio, w_cut = (P[k] for k in ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut"))
+    kp, ki, r, m_eq, f_brake_max, ratio, w_cut = (
+        P[k] for k in ("kp", "ki", "r_wheel", "m_eq", "f_brake_max", "ratio", "w_cut")
+    )
     vmax, dod, r_pack, q_as = P["vmax"], P["dod"], P["r_pack"], P["q_as"]
     soc_min, soc_max, i_dis_max, i_chg_max = P["soc_min"], P["soc_max"], P["i_dis_max"], P["i_chg_max"]
     regen_none = P["regen_none"]
@@ -298,13 +349,21 @@ def _run_numpy(pks: list[kernel.Packed], soc: FloatArray, vr_in: FloatArray, fe_
     rc_e = np.array([math.exp(-dt_s / x) if x > 0.0 else 0.0 for x in tau_rc])  # math.exp as the scalar kernel
     v_rc = np.zeros(N)
 
-    def battery_at(pks_t: list[kernel.Packed]) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], bool,
-                                                         FloatArray, _Luts]:
+    def battery_at(
+        pks_t: list[kernel.Packed],
+    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], bool, FloatArray, _Luts]:
         """What the cell temperature sets: R0, R1 (as rc_b) and the power-limit lookups."""
         r0 = np.array([pk.r_pack for pk in pks_t], dtype=float)
         z = r0 <= 0.0
-        return (r0, 2.0 * r0, 2.0 * (2.0 * r0), z, bool(z.any()),
-                np.array([pk.r1 for pk in pks_t], dtype=float) * (1.0 - rc_e), _luts(pks_t, "pdis", "pchg", 1, False))
+        return (
+            r0,
+            2.0 * r0,
+            2.0 * (2.0 * r0),
+            z,
+            bool(z.any()),
+            np.array([pk.r1 for pk in pks_t], dtype=float) * (1.0 - rc_e),
+            _luts(pks_t, "pdis", "pchg", 1, False),
+        )
 
     r_pack, two_r, four_r, zero_r, any_zero_r, rc_b, lp = battery_at(pks)
     seg_at = [sg[0] for sg in segments] + [-1]
@@ -493,8 +552,20 @@ def _run_numpy(pks: list[kernel.Packed], soc: FloatArray, vr_in: FloatArray, fe_
         x = v1 - vr
         x *= x
         sq_err += x
-    names = ("batt_chem_j", "batt_terminal_j", "battery_loss_j", "aux_j", "motor_loss_j", "inverter_loss_j", "regen_dc_j",
-             "motor_dc_j", "transmission_loss_j", "ext_work_j", "brake_loss_j", "drag_loss_j")
+    names = (
+        "batt_chem_j",
+        "batt_terminal_j",
+        "battery_loss_j",
+        "aux_j",
+        "motor_loss_j",
+        "inverter_loss_j",
+        "regen_dc_j",
+        "motor_dc_j",
+        "transmission_loss_j",
+        "ext_work_j",
+        "brake_loss_j",
+        "drag_loss_j",
+    )
     # (row 12 is the distance, row 13 the RC branch)
     acc = {k: A[q].copy() for q, k in enumerate(names)}
     acc["regen_dc_j"] = -acc["regen_dc_j"]
@@ -507,12 +578,20 @@ def _run_numpy(pks: list[kernel.Packed], soc: FloatArray, vr_in: FloatArray, fe_
     acc["generator_loss_j"] = on_steps * ((P["gen_pm"] - P["gen_pe"]) * dt)
     acc = {k: acc[k] for k in kernel.ACC_NAMES}
     acc["kinetic_change_j"] = 0.5 * m_eq * (v * v - v_start * v_start)
-    return BatchResult(energies_j=acc, soc_initial=soc0, soc_final=soc, dist_m=dist,
-                       speed_rms_kmh=np.sqrt(sq_err / max(n, 1)) * 3.6, n_steps=n, dt_s=dt_s)
+    return BatchResult(
+        energies_j=acc,
+        soc_initial=soc0,
+        soc_final=soc,
+        dist_m=dist,
+        speed_rms_kmh=np.sqrt(sq_err / max(n, 1)) * 3.6,
+        n_steps=n,
+        dt_s=dt_s,
+    )
 
 
-def _limit(idx: IntArray, tm: FloatArray, wm: FloatArray, s: FloatArray, p_av: FloatArray, w_cut: FloatArray,
-           ll: _Luts) -> None:
+def _limit(
+    idx: IntArray, tm: FloatArray, wm: FloatArray, s: FloatArray, p_av: FloatArray, w_cut: FloatArray, ll: _Luts
+) -> None:
     """Cap the torque ``tm`` (in place, variants ``idx``) so the DC power with losses stays within ``p_av``.
 
     Traction: ``tm·wm + loss > p_av`` → ``max((p_av − loss)/wm, 0)``; regeneration (s = −1):
@@ -538,9 +617,16 @@ def _limit(idx: IntArray, tm: FloatArray, wm: FloatArray, s: FloatArray, p_av: F
     tm[idx] = np.where(over, x, t)
 
 
-def _batch_numba(variants: list[PlantParams], segs: list[tuple[int, list[kernel.Packed]]], vr_in: FloatArray,
-                 fe_in: FloatArray, ia_in: FloatArray, dt_in: float, dt_s: float,
-                 soc_initial: ArrayLike | None) -> BatchResult:
+def _batch_numba(
+    variants: list[PlantParams],
+    segs: list[tuple[int, list[kernel.Packed]]],
+    vr_in: FloatArray,
+    fe_in: FloatArray,
+    ia_in: FloatArray,
+    dt_in: float,
+    dt_s: float,
+    soc_initial: ArrayLike | None,
+) -> BatchResult:
     from bench.plant import accel
 
     N = len(variants)
@@ -563,8 +649,20 @@ def _batch_numba(variants: list[PlantParams], segs: list[tuple[int, list[kernel.
         rows = 0
         for q, (k0, pks_t) in enumerate(segs):
             k1 = segs[q + 1][0] if q + 1 < len(segs) else n
-            rows += accel.run(accel.pack_arrays(pks_t[j]), st, acc, vr_in, fe_in, ia_in, dt_in, k0 * dt_s, dt_s, k1 - k0, 1,
-                              rec[rows:])
+            rows += accel.run(
+                accel.pack_arrays(pks_t[j]),
+                st,
+                acc,
+                vr_in,
+                fe_in,
+                ia_in,
+                dt_in,
+                k0 * dt_s,
+                dt_s,
+                k1 - k0,
+                1,
+                rec[rows:],
+            )
         for i, k in enumerate(names):
             acc_all[k][j] = acc[i]
         acc_all["kinetic_change_j"][j] = 0.5 * pk.m_eq * (st[0] ** 2 - vr_in[0] ** 2)
@@ -572,5 +670,6 @@ def _batch_numba(variants: list[PlantParams], segs: list[tuple[int, list[kernel.
         dist[j] = st[5]
         h = rec[:rows]
         rms[j] = np.sqrt(np.mean((h[:, 1] - h[:, 2]) ** 2)) * 3.6 if rows else 0.0
-    return BatchResult(energies_j=acc_all, soc_initial=soc0, soc_final=soc1, dist_m=dist, speed_rms_kmh=rms,
-                       n_steps=n, dt_s=dt_s)
+    return BatchResult(
+        energies_j=acc_all, soc_initial=soc0, soc_final=soc1, dist_m=dist, speed_rms_kmh=rms, n_steps=n, dt_s=dt_s
+    )

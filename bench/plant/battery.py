@@ -52,9 +52,19 @@ class Battery:
     ocv_offset_v: float = 0.0
 
     @classmethod
-    def load(cls, path: str | Path, *, cell_temp_c: float | None, soc_initial: float, capacity_scale: float = 1.0,
-             r0_scale: float | None = None, rc_r1_ratio: float | None = None, rc_tau_s: float | None = None,
-             ocv_offset_v: float | None = None, where: str | None = None) -> Battery:
+    def load(
+        cls,
+        path: str | Path,
+        *,
+        cell_temp_c: float | None,
+        soc_initial: float,
+        capacity_scale: float = 1.0,
+        r0_scale: float | None = None,
+        rc_r1_ratio: float | None = None,
+        rc_tau_s: float | None = None,
+        ocv_offset_v: float | None = None,
+        where: str | None = None,
+    ) -> Battery:
         """Load a battery component file; the keyword values (not None) override its scalars.
 
         :param where: the file that set the overrides (the plant file), named in errors.
@@ -69,18 +79,30 @@ class Battery:
         off = f.scalar("ocv_offset_v", lo=-1e3, hi=1e3, default=0.0) if ocv_offset_v is None else float(ocv_offset_v)
         if r1r > 0.0 and tau <= 0.0:
             src = where if rc_r1_ratio is not None and where else f.path
-            raise ParameterError(f"{src}: battery rc_r1_ratio = {r1r:g} needs rc_tau_s (the RC branch's time constant [s])")
+            raise ParameterError(
+                f"{src}: battery rc_r1_ratio = {r1r:g} needs rc_tau_s (the RC branch's time constant [s])"
+            )
         return cls(
-            name=f.name, path=f.path,
-            cells_series=int(f.scalar("cells_series", lo=1)), cells_parallel=int(f.scalar("cells_parallel", lo=1, default=1)),
+            name=f.name,
+            path=f.path,
+            cells_series=int(f.scalar("cells_series", lo=1)),
+            cells_parallel=int(f.scalar("cells_parallel", lo=1, default=1)),
             capacity_ah=f.scalar("capacity_usable_ah", lo=0.01) * capacity_scale,
-            v_max_v=f.scalar("v_max_v", lo=1.0), dod_fact_v=f.scalar("dod_fact_v", lo=0.0),
-            soc_min=f.scalar("soc_min", lo=0.0, hi=1.0, default=0.10), soc_max=f.scalar("soc_max", lo=0.0, hi=1.0, default=0.90),
+            v_max_v=f.scalar("v_max_v", lo=1.0),
+            dod_fact_v=f.scalar("dod_fact_v", lo=0.0),
+            soc_min=f.scalar("soc_min", lo=0.0, hi=1.0, default=0.10),
+            soc_max=f.scalar("soc_max", lo=0.0, hi=1.0, default=0.90),
             current_discharge_max_a=f.scalar("current_discharge_max_a", lo=0.0),
             current_charge_max_a=f.scalar("current_charge_max_a", lo=0.0),
-            r_cell_ohm=f.table("r_cell_ohm", 1), pwr_discharge_max_w=f.table("pwr_discharge_max_w", 2),
-            pwr_charge_max_w=f.table("pwr_charge_max_w", 2), cell_temp_c=temp, soc_initial=soc_initial,
-            r0_scale=r0s, rc_r1_ratio=r1r, rc_tau_s=tau, ocv_offset_v=off,
+            r_cell_ohm=f.table("r_cell_ohm", 1),
+            pwr_discharge_max_w=f.table("pwr_discharge_max_w", 2),
+            pwr_charge_max_w=f.table("pwr_charge_max_w", 2),
+            cell_temp_c=temp,
+            soc_initial=soc_initial,
+            r0_scale=r0s,
+            rc_r1_ratio=r1r,
+            rc_tau_s=tau,
+            ocv_offset_v=off,
         )
 
     @property

@@ -54,6 +54,7 @@ class BatteryLog(Protocol):
     batt_temp_logged_c: FloatArray | None
     soc_logged: FloatArray | None
 
+
 FORMAT = "xev-bench-battery-fit/1"
 #: the plant overrides a fit file sets
 FIT_KEYS = ("r0_scale", "rc_r1_ratio", "rc_tau_s")
@@ -95,9 +96,11 @@ class BatteryFit:
             "battery": {k: round(float(d[k]), 6) for k in FIT_KEYS},
             "fit": {k: (round(v, 6) if isinstance(v, float) else v) for k, v in d.items() if k not in FIT_KEYS},
         }
-        text = ("# Battery identified from a logged drive by `bench fit-battery` (bench/plant/battery_fit.py).\n"
-                "# Use with: bench simulate REC --plant PLANT --battery-fit THIS_FILE (or --set battery.KEY=VALUE).\n"
-                + yaml.safe_dump(doc, sort_keys=False))
+        text = (
+            "# Battery identified from a logged drive by `bench fit-battery` (bench/plant/battery_fit.py).\n"
+            "# Use with: bench simulate REC --plant PLANT --battery-fit THIS_FILE (or --set battery.KEY=VALUE).\n"
+            + yaml.safe_dump(doc, sort_keys=False)
+        )
         try:
             Path(path).write_text(text)
         except OSError as e:
@@ -113,8 +116,16 @@ def _lag(i_a: FloatArray, tau_s: float, dt_s: float) -> FloatArray:
     return lagged
 
 
-def fit_arrays(t_s: ArrayLike, v_v: ArrayLike, i_a: ArrayLike, temp_c: ArrayLike, soc0: float, plant: PlantParams, *,
-               source: str = "") -> BatteryFit:
+def fit_arrays(
+    t_s: ArrayLike,
+    v_v: ArrayLike,
+    i_a: ArrayLike,
+    temp_c: ArrayLike,
+    soc0: float,
+    plant: PlantParams,
+    *,
+    source: str = "",
+) -> BatteryFit:
     """Fit R0, R1, τ (and the nuisance OCV offset and slope) to logged terminal voltage and current.
 
     :param t_s: uniform time grid [s]; ``v_v`` terminal voltage [V]; ``i_a`` current [A, + discharge];
@@ -143,7 +154,9 @@ def fit_arrays(t_s: ArrayLike, v_v: ArrayLike, i_a: ArrayLike, temp_c: ArrayLike
     if not math.isfinite(soc0):
         raise ParameterError(f"{where}: no initial SOC")
     if np.std(i[ok]) < 5.0:
-        raise ParameterError(f"{where}: the current varies too little (std {np.std(i[ok]):.2f} A < 5 A) to identify the pack")
+        raise ParameterError(
+            f"{where}: the current varies too little (std {np.std(i[ok]):.2f} A < 5 A) to identify the pack"
+        )
     b = plant.battery
     q_as = b.capacity_ah * 3600.0
     charge = np.concatenate([[0.0], np.cumsum(0.5 * (i_cc[1:] + i_cc[:-1]) * dt)])
@@ -155,7 +168,9 @@ def fit_arrays(t_s: ArrayLike, v_v: ArrayLike, i_a: ArrayLike, temp_c: ArrayLike
     # R0 and R1 follow R(T) sample by sample (as the plant runs at a logged temperature): fitted at the mean
     rel: float | FloatArray
     if temp_all.ndim:
-        rel = b.r_cell_ohm(np.where(np.isfinite(temp_all), temp_all, t_mean)) * b.cells_series / b.cells_parallel / r_tab
+        rel = (
+            b.r_cell_ohm(np.where(np.isfinite(temp_all), temp_all, t_mean)) * b.cells_series / b.cells_parallel / r_tab
+        )
         rel = np.asarray(rel, dtype=float)[ok]
     else:
         rel = 1.0
@@ -173,20 +188,39 @@ def fit_arrays(t_s: ArrayLike, v_v: ArrayLike, i_a: ArrayLike, temp_c: ArrayLike
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
     from scipy.optimize import minimize_scalar
 
-    r = minimize_scalar(lambda lt: solve(math.exp(lt))[0], bounds=(math.log(lo), math.log(hi)), method="bounded",
-                        options={"xatol": 1e-3})
+    r = minimize_scalar(
+        lambda lt: solve(math.exp(lt))[0],
+        bounds=(math.log(lo), math.log(hi)),
+        method="bounded",
+        options={"xatol": 1e-3},
+    )
     tau = float(math.exp(r.x)) if r.fun <= rms[k] else float(grid[k])
     res, x = solve(tau)
     off, slope, r0, r1 = (float(z) for z in x)
     if r0 <= 0.0 or r1 < 0.0:
-        raise ParameterError(f"{where}: the fit gave a non-physical pack (R0 = {r0:.4g} Ω, R1 = {r1:.4g} Ω); "
-                             "is the current's sign + for discharge?")
+        raise ParameterError(
+            f"{where}: the fit gave a non-physical pack (R0 = {r0:.4g} Ω, R1 = {r1:.4g} Ω); "
+            "is the current's sign + for discharge?"
+        )
     a0 = np.column_stack([ones, ds, mi])
     x0, *_ = np.linalg.lstsq(a0, y, rcond=None)
     res0 = float(np.sqrt(np.mean((a0 @ x0 - y) ** 2)))
-    return BatteryFit(source=source, plant=plant.name, temp_c=round(t_mean, 3), r0_scale=r0 / r_tab, rc_r1_ratio=r1 / r0,
-                      rc_tau_s=tau, r0_pack_ohm=r0, r1_pack_ohm=r1, r_table_pack_ohm=r_tab, ocv_offset_v=off,
-                      ocv_slope_err_v=slope, rms_v=res, rms_r_only_v=res0, n_samples=int(ok.sum()))
+    return BatteryFit(
+        source=source,
+        plant=plant.name,
+        temp_c=round(t_mean, 3),
+        r0_scale=r0 / r_tab,
+        rc_r1_ratio=r1 / r0,
+        rc_tau_s=tau,
+        r0_pack_ohm=r0,
+        r1_pack_ohm=r1,
+        r_table_pack_ohm=r_tab,
+        ocv_offset_v=off,
+        ocv_slope_err_v=slope,
+        rms_v=res,
+        rms_r_only_v=res0,
+        n_samples=int(ok.sum()),
+    )
 
 
 def fit_trace(trace: BatteryLog, plant: PlantParams, *, source: str | None = None) -> BatteryFit:
@@ -197,8 +231,16 @@ def fit_trace(trace: BatteryLog, plant: PlantParams, *, source: str | None = Non
     src = source or ",".join(trace.source or ["(trace)"])
     v, i, temp_log, soc_log = trace.batt_v_logged, trace.batt_i_logged, trace.batt_temp_logged_c, trace.soc_logged
     if v is None or i is None or temp_log is None or soc_log is None:
-        missing = [n for n, a in (("battery voltage", v), ("battery current", i),
-                                  ("battery temperature (role batt_temp)", temp_log), ("SOC", soc_log)) if a is None]
+        missing = [
+            n
+            for n, a in (
+                ("battery voltage", v),
+                ("battery current", i),
+                ("battery temperature (role batt_temp)", temp_log),
+                ("SOC", soc_log),
+            )
+            if a is None
+        ]
         raise ParameterError(f"{src}: cannot fit the battery: the log has no {', '.join(missing)}")
     s = np.asarray(soc_log, dtype=float)
     s = s[np.isfinite(s)]
@@ -208,8 +250,9 @@ def fit_trace(trace: BatteryLog, plant: PlantParams, *, source: str | None = Non
 
     temp, _bad = held_cell_temp_c(temp_log)
     if temp is None:
-        raise ParameterError(f"{src}: cannot fit the battery: no valid battery temperature "
-                             f"(readings within {CELL_TEMP_VALID_C} °C)")
+        raise ParameterError(
+            f"{src}: cannot fit the battery: no valid battery temperature (readings within {CELL_TEMP_VALID_C} °C)"
+        )
     return fit_arrays(trace.t_s, v, i, temp, float(s[0]), plant, source=src)
 
 

@@ -59,7 +59,9 @@ class ComponentFile:
                 raise ParameterError(f"{path}: scalars.{k}: must be a finite number (got {v!r})")
         self.scalars = scalars
 
-    def scalar(self, name: str, *, lo: float | None = None, hi: float | None = None, default: float | None = None) -> float:
+    def scalar(
+        self, name: str, *, lo: float | None = None, hi: float | None = None, default: float | None = None
+    ) -> float:
         if name not in self.scalars:
             if default is not None:
                 return float(default)

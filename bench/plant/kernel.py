@@ -57,13 +57,52 @@ Series: TypeAlias = "Sequence[float] | NDArray[np.float64]"
 Rows: TypeAlias = "list[list[float]] | NDArray[np.float64]"
 
 ACC_NAMES = (
-    "batt_chem_j", "ext_work_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
-    "brake_loss_j", "drag_loss_j", "aux_j", "batt_terminal_j", "fuel_j", "engine_loss_j", "generator_loss_j",
-    "fuel_g", "regen_dc_j", "motor_dc_j", "battery_rc_loss_j",
+    "batt_chem_j",
+    "ext_work_j",
+    "motor_loss_j",
+    "inverter_loss_j",
+    "transmission_loss_j",
+    "battery_loss_j",
+    "brake_loss_j",
+    "drag_loss_j",
+    "aux_j",
+    "batt_terminal_j",
+    "fuel_j",
+    "engine_loss_j",
+    "generator_loss_j",
+    "fuel_g",
+    "regen_dc_j",
+    "motor_dc_j",
+    "battery_rc_loss_j",
 )
-ST_NAMES = ("v_mps", "soc", "integ", "v_batt_v", "gen_on", "dist_m", "i_batt_a", "t_motor_nm", "u", "f_brake_n", "fault",
-            "v_rc_v")
-REC_NAMES = ("t_s", "v_mps", "v_ref_mps", "soc", "v_batt_v", "i_batt_a", "t_motor_nm", "u", "dist_m", "e_batt_j", "e_term_j", "gen_on")
+ST_NAMES = (
+    "v_mps",
+    "soc",
+    "integ",
+    "v_batt_v",
+    "gen_on",
+    "dist_m",
+    "i_batt_a",
+    "t_motor_nm",
+    "u",
+    "f_brake_n",
+    "fault",
+    "v_rc_v",
+)
+REC_NAMES = (
+    "t_s",
+    "v_mps",
+    "v_ref_mps",
+    "soc",
+    "v_batt_v",
+    "i_batt_a",
+    "t_motor_nm",
+    "u",
+    "dist_m",
+    "e_batt_j",
+    "e_term_j",
+    "gen_on",
+)
 
 
 class Packed(NamedTuple):
@@ -93,15 +132,15 @@ class Packed(NamedTuple):
     gen_pm: float
     gen_fuel_gps: float
     gen_lhv: float
-    ttrac: Lut2   # (x0, ix, nx, y0, iy, ny, values) motor speed × battery voltage
+    ttrac: Lut2  # (x0, ix, nx, y0, iy, ny, values) motor speed × battery voltage
     treg: Lut2
-    lmot: Lut2    # torque × speed
+    lmot: Lut2  # torque × speed
     linv: Lut2
-    pdis: Lut1    # (x0, ix, n, values) vs SOC at the cell temperature
+    pdis: Lut1  # (x0, ix, n, values) vs SOC at the cell temperature
     pchg: Lut1
-    eta: Lut1     # vs wheel speed
-    drag: Lut1    # vs wheel speed
-    r1: float = 0.0      # RC branch resistance [Ω] (0: none)
+    eta: Lut1  # vs wheel speed
+    drag: Lut1  # vs wheel speed
+    r1: float = 0.0  # RC branch resistance [Ω] (0: none)
     tau_rc: float = 0.0  # RC branch time constant [s]
 
 
@@ -125,18 +164,40 @@ def pack(p: PlantParams) -> Packed:
     g = p.genset
     mo = p.motor
     return Packed(
-        kp=p.driver.kp_per_radps, ki=p.driver.ki_per_rad, r_wheel=p.chassis.wheel_radius_m, m_eq=p.equivalent_mass_kg,
-        f_brake_max=p.chassis.brake_force_max_n, ratio=p.transmission.ratio, w_cut=mo.loss_cutoff_speed_radps,
-        vmax=b.v_ocv_max_v, dod=b.dod_fact_v, r_pack=b.r_pack_ohm, q_as=b.capacity_ah * 3600.0,
-        soc_min=b.soc_min, soc_max=b.soc_max, i_dis_max=b.current_discharge_max_a, i_chg_max=b.current_charge_max_a,
-        regen_full=float(mo.regen_soc_factor.x[0]), regen_none=float(mo.regen_soc_factor.x[-1]),
-        gen_present=1.0 if g else 0.0, gen_soc_on=g.soc_on if g else 0.0, gen_soc_off=g.soc_off if g else 0.0,
-        gen_pe=g.elec_power_w if g else 0.0, gen_pm=g.mech_power_w if g else 0.0,
-        gen_fuel_gps=g.fuel_rate_gps if g else 0.0, gen_lhv=g.fuel_lhv_j_per_g if g else 0.0,
-        ttrac=_u2(mo.torque_tractive_max_nm.uniform()), treg=_u2(mo.torque_regen_max_nm.uniform()),
-        lmot=_u2(mo.loss_w.uniform()), linv=_u2(p.inverter.loss_w.uniform()),
-        pdis=_u1(pd), pchg=_u1(pc), eta=_u1(p.transmission.efficiency.uniform()), drag=_u1(p.chassis.drag.torque_nm.uniform()),
-        r1=b.r1_pack_ohm, tau_rc=b.rc_tau_s if b.rc_r1_ratio > 0.0 else 0.0,
+        kp=p.driver.kp_per_radps,
+        ki=p.driver.ki_per_rad,
+        r_wheel=p.chassis.wheel_radius_m,
+        m_eq=p.equivalent_mass_kg,
+        f_brake_max=p.chassis.brake_force_max_n,
+        ratio=p.transmission.ratio,
+        w_cut=mo.loss_cutoff_speed_radps,
+        vmax=b.v_ocv_max_v,
+        dod=b.dod_fact_v,
+        r_pack=b.r_pack_ohm,
+        q_as=b.capacity_ah * 3600.0,
+        soc_min=b.soc_min,
+        soc_max=b.soc_max,
+        i_dis_max=b.current_discharge_max_a,
+        i_chg_max=b.current_charge_max_a,
+        regen_full=float(mo.regen_soc_factor.x[0]),
+        regen_none=float(mo.regen_soc_factor.x[-1]),
+        gen_present=1.0 if g else 0.0,
+        gen_soc_on=g.soc_on if g else 0.0,
+        gen_soc_off=g.soc_off if g else 0.0,
+        gen_pe=g.elec_power_w if g else 0.0,
+        gen_pm=g.mech_power_w if g else 0.0,
+        gen_fuel_gps=g.fuel_rate_gps if g else 0.0,
+        gen_lhv=g.fuel_lhv_j_per_g if g else 0.0,
+        ttrac=_u2(mo.torque_tractive_max_nm.uniform()),
+        treg=_u2(mo.torque_regen_max_nm.uniform()),
+        lmot=_u2(mo.loss_w.uniform()),
+        linv=_u2(p.inverter.loss_w.uniform()),
+        pdis=_u1(pd),
+        pchg=_u1(pc),
+        eta=_u1(p.transmission.efficiency.uniform()),
+        drag=_u1(p.chassis.drag.torque_nm.uniform()),
+        r1=b.r1_pack_ohm,
+        tau_rc=b.rc_tau_s if b.rc_r1_ratio > 0.0 else 0.0,
     )
 
 
@@ -184,8 +245,20 @@ def _l2(t: Lut2, x: float, y: float) -> float:
     return lo + ax * (z10 + ay * (z11 - z10) - lo)
 
 
-def run(pk: Packed, st: Vec, acc: Vec, vref: Series, fext: Series, iaux: Series, dt_in: float, t0_s: float,
-        dt: float, n: int, rec_every: int, rec: Rows) -> int:
+def run(
+    pk: Packed,
+    st: Vec,
+    acc: Vec,
+    vref: Series,
+    fext: Series,
+    iaux: Series,
+    dt_in: float,
+    t0_s: float,
+    dt: float,
+    n: int,
+    rec_every: int,
+    rec: Rows,
+) -> int:
     """Advance the plant ``n`` steps of ``dt`` [s], updating ``st`` and ``acc`` in place.
 
     Inputs ``vref`` [m/s], ``fext`` [N], ``iaux`` [A] are sequences sampled every ``dt_in`` [s]
@@ -196,9 +269,42 @@ def run(pk: Packed, st: Vec, acc: Vec, vref: Series, fext: Series, iaux: Series,
     Written so that numba can compile it unchanged (:mod:`bench.plant.accel`): plain indexing,
     no allocation, helpers resolved as module globals.
     """
-    (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
-     regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
-     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t, r1, tau_rc) = pk
+    (
+        kp,
+        ki,
+        r,
+        m_eq,
+        f_brake_max,
+        ratio,
+        w_cut,
+        vmax,
+        dod,
+        r_pack,
+        q_as,
+        soc_min,
+        soc_max,
+        i_dis_max,
+        i_chg_max,
+        regen_full,
+        regen_none,
+        gen_present,
+        gen_soc_on,
+        gen_soc_off,
+        gen_pe,
+        gen_pm,
+        gen_fuel_gps,
+        gen_lhv,
+        ttrac,
+        treg,
+        lmot,
+        linv,
+        pdis,
+        pchg,
+        eta_t,
+        drag_t,
+        r1,
+        tau_rc,
+    ) = pk
     v = st[0]
     soc = st[1]
     integ = st[2]
@@ -455,9 +561,23 @@ def run(pk: Packed, st: Vec, acc: Vec, vref: Series, fext: Series, iaux: Series,
     return rows
 
 
-def step_ext(pk: Packed, st: list[float], acc: list[float], vr: float, fe: float, ia: float, dt: float,
-             lim_dis_w: float, lim_chg_w: float, lim_dis_a: float, lim_chg_a: float, has_limits: bool,
-             ext_torque_nm: float, ext_dc_a: float, has_motor: bool) -> float:
+def step_ext(
+    pk: Packed,
+    st: list[float],
+    acc: list[float],
+    vr: float,
+    fe: float,
+    ia: float,
+    dt: float,
+    lim_dis_w: float,
+    lim_chg_w: float,
+    lim_dis_a: float,
+    lim_chg_a: float,
+    has_limits: bool,
+    ext_torque_nm: float,
+    ext_dc_a: float,
+    has_motor: bool,
+) -> float:
     """One step of ``dt`` [s] with external ECUs in the loop; returns the driver's torque request [Nm].
 
     The real-time path for hardware in the loop (pure Python; :func:`run` keeps the
@@ -476,9 +596,42 @@ def step_ext(pk: Packed, st: list[float], acc: list[float], vr: float, fe: float
       The torque request (returned) is what the plant's own motor model would have given
       within the battery limits: that is what the inverter is asked for.
     """
-    (kp, ki, r, m_eq, f_brake_max, ratio, w_cut, vmax, dod, r_pack, q_as, soc_min, soc_max, i_dis_max, i_chg_max,
-     regen_full, regen_none, gen_present, gen_soc_on, gen_soc_off, gen_pe, gen_pm, gen_fuel_gps, gen_lhv,
-     ttrac, treg, lmot, linv, pdis, pchg, eta_t, drag_t, r1, tau_rc) = pk
+    (
+        kp,
+        ki,
+        r,
+        m_eq,
+        f_brake_max,
+        ratio,
+        w_cut,
+        vmax,
+        dod,
+        r_pack,
+        q_as,
+        soc_min,
+        soc_max,
+        i_dis_max,
+        i_chg_max,
+        regen_full,
+        regen_none,
+        gen_present,
+        gen_soc_on,
+        gen_soc_off,
+        gen_pe,
+        gen_pm,
+        gen_fuel_gps,
+        gen_lhv,
+        ttrac,
+        treg,
+        lmot,
+        linv,
+        pdis,
+        pchg,
+        eta_t,
+        drag_t,
+        r1,
+        tau_rc,
+    ) = pk
     v, soc, integ, vb, gen_on, v_rc = st[0], st[1], st[2], st[3], st[4], st[11]
     inv_r = 1.0 / r
     if has_limits:

@@ -24,7 +24,7 @@ class PlantState:
     i_batt_a: float = 0.0
     t_motor_nm: float = 0.0
     motor_speed_radps: float = 0.0
-    pedal: float = 0.0          # driver output: > 0 throttle, < 0 brake pedal
+    pedal: float = 0.0  # driver output: > 0 throttle, < 0 brake pedal
     f_brake_n: float = 0.0
     dist_m: float = 0.0
     genset_on: bool = False
@@ -44,8 +44,7 @@ class Plant:
         self._acc = [0.0] * len(kernel.ACC_NAMES)
         self._t = 0.0
         self._v0 = 0.0
-        self._rec: tuple[list[float], ...] | None = (
-            tuple([] for _ in kernel.REC_NAMES) if self.record_every else None)
+        self._rec: tuple[list[float], ...] | None = tuple([] for _ in kernel.REC_NAMES) if self.record_every else None
         self._no_rec: list[list[float]] = []
         self._k = 0
         self._vr = [0.0, 0.0]
@@ -53,8 +52,16 @@ class Plant:
         self._ia = [0.0, 0.0]
         self.torque_request_nm = 0.0
 
-    def step(self, dt_s: float, v_ref_mps: float, f_ext_n: float, i_aux_a: float = 0.0, *,
-             limits: BatteryLimits | None = None, motor: MotorActuals | None = None) -> PlantState:
+    def step(
+        self,
+        dt_s: float,
+        v_ref_mps: float,
+        f_ext_n: float,
+        i_aux_a: float = 0.0,
+        *,
+        limits: BatteryLimits | None = None,
+        motor: MotorActuals | None = None,
+    ) -> PlantState:
         """Advance ``dt_s`` with the inputs held over the step; returns the new state.
 
         :param limits: an external BMS's limits: obeyed for this step instead of the plant's
@@ -74,16 +81,44 @@ class Plant:
         else:
             lim = limits
             self.torque_request_nm = kernel.step_ext(
-                self._pk, self._st, self._acc, v_ref_mps, f_ext_n, i_aux_a, dt_s,
-                lim.max_discharge_w if lim else 0.0, lim.max_charge_w if lim else 0.0,
-                lim.max_discharge_a if lim else 0.0, lim.max_charge_a if lim else 0.0, lim is not None,
-                motor.torque_nm if motor else 0.0, motor.dc_current_a if motor else 0.0, motor is not None)
+                self._pk,
+                self._st,
+                self._acc,
+                v_ref_mps,
+                f_ext_n,
+                i_aux_a,
+                dt_s,
+                lim.max_discharge_w if lim else 0.0,
+                lim.max_charge_w if lim else 0.0,
+                lim.max_discharge_a if lim else 0.0,
+                lim.max_charge_a if lim else 0.0,
+                lim is not None,
+                motor.torque_nm if motor else 0.0,
+                motor.dc_current_a if motor else 0.0,
+                motor is not None,
+            )
         self._t += dt_s
         self._k += 1
         if self._rec is not None and self._k % self.record_every == 0:
             st = self._st
-            for col, x in zip(self._rec, (self._t, st[0], v_ref_mps, st[1], st[3], st[6], st[7], st[8], st[5],
-                                          self._acc[0], self._acc[9], st[4]), strict=True):
+            for col, x in zip(
+                self._rec,
+                (
+                    self._t,
+                    st[0],
+                    v_ref_mps,
+                    st[1],
+                    st[3],
+                    st[6],
+                    st[7],
+                    st[8],
+                    st[5],
+                    self._acc[0],
+                    self._acc[9],
+                    st[4],
+                ),
+                strict=True,
+            ):
                 col.append(x)
         return self.state
 
@@ -91,7 +126,7 @@ class Plant:
         """A step in the safe state: zero motor torque, no load, the driver integrator reset."""
         st = self._st
         st[2] = 0.0
-        pk = self._pk._replace(kp=0.0, ki=0.0)   # pedal 0 → zero torque, no friction brake
+        pk = self._pk._replace(kp=0.0, ki=0.0)  # pedal 0 → zero torque, no friction brake
         self._vr[0] = self._vr[1] = st[0]
         self._fe[0] = self._fe[1] = 0.0
         self._ia[0] = self._ia[1] = 0.0
@@ -103,15 +138,26 @@ class Plant:
     @property
     def state(self) -> PlantState:
         v, soc, _integ, vb, gen_on, dist, ib, tm, u, fb, fault = self._st[:11]
-        return PlantState(t_s=self._t, v_mps=v, soc=soc, v_batt_v=vb, i_batt_a=ib, t_motor_nm=tm,
-                          motor_speed_radps=v / self._pk.r_wheel * self._pk.ratio, pedal=u, f_brake_n=fb,
-                          dist_m=dist, genset_on=gen_on > 0.0, soc_low_fault=fault > 0.0)
+        return PlantState(
+            t_s=self._t,
+            v_mps=v,
+            soc=soc,
+            v_batt_v=vb,
+            i_batt_a=ib,
+            t_motor_nm=tm,
+            motor_speed_radps=v / self._pk.r_wheel * self._pk.ratio,
+            pedal=u,
+            f_brake_n=fb,
+            dist_m=dist,
+            genset_on=gen_on > 0.0,
+            soc_low_fault=fault > 0.0,
+        )
 
     @property
     def energies_j(self) -> dict[str, float]:
         """Cumulative energies by name (:data:`bench.plant.kernel.ACC_NAMES`) plus kinetic change [J]."""
         d = dict(zip(kernel.ACC_NAMES, self._acc, strict=True))
-        d["kinetic_change_j"] = 0.5 * self._pk.m_eq * (self._st[0] ** 2 - self._v0 ** 2)
+        d["kinetic_change_j"] = 0.5 * self._pk.m_eq * (self._st[0] ** 2 - self._v0**2)
         return d
 
     def recorded(self) -> dict[str, list[float]]:

@@ -43,14 +43,16 @@ class Motor:
     def load(cls, path: str | Path, *, torque_scale: float, regen_soc_factor: Table1D) -> Motor:
         f = ComponentFile(path, "motor")
         return cls(
-            name=f.name, path=f.path,
+            name=f.name,
+            path=f.path,
             torque_tractive_max_nm=f.table("torque_tractive_max_nm", 2).scaled(torque_scale),
             torque_regen_max_nm=f.table("torque_regen_max_nm", 2).scaled(torque_scale),
             loss_w=_nonneg(f.table("loss_w", 2), f.path),
             speed_max_radps=f.scalar("speed_max_radps", lo=1.0),
             rotor_inertia_kgm2=f.scalar("rotor_inertia_kgm2", lo=0.0),
             loss_cutoff_speed_radps=f.scalar("loss_cutoff_speed_radps", lo=0.0, default=500 * np.pi / 30),
-            torque_scale=torque_scale, regen_soc_factor=regen_soc_factor,
+            torque_scale=torque_scale,
+            regen_soc_factor=regen_soc_factor,
         )
 
 
@@ -73,5 +75,7 @@ def _nonneg(t: Table2D, path: str) -> Table2D:
 
     if np.any(t.z < 0):
         i, j = (int(k) for k in np.argwhere(t.z < 0)[0])
-        raise ParameterError(f"{path}: tables.{t.z_name} value [{i}][{j}] = {t.z[i, j]:g} is negative (losses are >= 0)")
+        raise ParameterError(
+            f"{path}: tables.{t.z_name} value [{i}][{j}] = {t.z[i, j]:g} is negative (losses are >= 0)"
+        )
     return t

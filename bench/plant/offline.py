@@ -21,8 +21,18 @@ from bench.plant.params import PlantParams
 from bench.plant.tables import FloatArray
 
 #: loss categories reported (the energy balance sums exactly these)
-LOSS_KEYS = ("motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j", "brake_loss_j",
-             "drag_loss_j", "aux_j", "engine_loss_j", "generator_loss_j", "battery_rc_loss_j")
+LOSS_KEYS = (
+    "motor_loss_j",
+    "inverter_loss_j",
+    "transmission_loss_j",
+    "battery_loss_j",
+    "brake_loss_j",
+    "drag_loss_j",
+    "aux_j",
+    "engine_loss_j",
+    "generator_loss_j",
+    "battery_rc_loss_j",
+)
 
 
 @dataclass
@@ -61,8 +71,9 @@ class OfflineResult:
         return float(np.sqrt(np.mean((h["v_mps"] - h["v_ref_mps"]) ** 2)) * 3.6)
 
 
-def _check_inputs(t_s: ArrayLike, v_ref: ArrayLike, f_ext: ArrayLike,
-                  i_aux: ArrayLike | None) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+def _check_inputs(
+    t_s: ArrayLike, v_ref: ArrayLike, f_ext: ArrayLike, i_aux: ArrayLike | None
+) -> tuple[FloatArray, FloatArray, FloatArray, float]:
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1 or t.size < 2:
         raise ParameterError("simulate: t_s must be a 1-D array of at least 2 samples")
@@ -114,10 +125,19 @@ def temperature_segments(cell_temp_c: ArrayLike, dt_in: float, dt_s: float, n: i
     return out
 
 
-def simulate_arrays(params: PlantParams, t_s: ArrayLike, v_ref_mps: ArrayLike, f_ext_n: ArrayLike,
-                    i_aux_a: ArrayLike | None = None, *, dt_s: float = 0.01, record_dt_s: float = 0.1,
-                    soc_initial: float | None = None, engine: str = "python",
-                    cell_temp_c: ArrayLike | None = None) -> OfflineResult:
+def simulate_arrays(
+    params: PlantParams,
+    t_s: ArrayLike,
+    v_ref_mps: ArrayLike,
+    f_ext_n: ArrayLike,
+    i_aux_a: ArrayLike | None = None,
+    *,
+    dt_s: float = 0.01,
+    record_dt_s: float = 0.1,
+    soc_initial: float | None = None,
+    engine: str = "python",
+    cell_temp_c: ArrayLike | None = None,
+) -> OfflineResult:
     """Drive ``params`` along ``v_ref_mps`` against ``f_ext_n`` (+ ``i_aux_a`` from the pack).
 
     :param t_s: uniform time grid of the inputs [s] (any start; only its spacing is used).
@@ -164,7 +184,9 @@ def simulate_arrays(params: PlantParams, t_s: ArrayLike, v_ref_mps: ArrayLike, f
         rec = np.zeros((max(n_rows, 1), len(kernel.REC_NAMES)))
         rows = 0
         for k0, k1, p in bounds:
-            rows += accel.run(accel.pack_arrays(p), st_a, acc_a, v, fe, ia, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec[rows:])
+            rows += accel.run(
+                accel.pack_arrays(p), st_a, acc_a, v, fe, ia, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec[rows:]
+            )
         st, acc = st_a.tolist(), acc_a.tolist()
         cols = rec[:rows].T
     elif engine == "python":
@@ -174,12 +196,22 @@ def simulate_arrays(params: PlantParams, t_s: ArrayLike, v_ref_mps: ArrayLike, f
         rows = 0
         for k0, k1, p in bounds:
             # a slice of the row list holds the same row objects: the kernel fills them in place
-            rows += kernel.run(p, st, acc, vl, fl, il, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec_l[rows:] if rows else rec_l)
+            rows += kernel.run(
+                p, st, acc, vl, fl, il, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec_l[rows:] if rows else rec_l
+            )
         cols = np.asarray(rec_l[:rows], dtype=float).reshape(rows, len(kernel.REC_NAMES)).T
     else:
         raise ParameterError(f"simulate: engine must be 'python' or 'numba' (got {engine!r})")
     energies = dict(zip(kernel.ACC_NAMES, acc, strict=True))
     energies["kinetic_change_j"] = 0.5 * pk.m_eq * (st[0] ** 2 - v0 * v0)
     hist = {k: np.ascontiguousarray(c) for k, c in zip(kernel.REC_NAMES, cols, strict=True)}
-    return OfflineResult(energies_j=energies, history=hist, soc_initial=soc0, soc_final=st[1], duration_s=n * dt_s,
-                         dist_m=st[5], n_steps=n, dt_s=dt_s)
+    return OfflineResult(
+        energies_j=energies,
+        history=hist,
+        soc_initial=soc0,
+        soc_final=st[1],
+        duration_s=n * dt_s,
+        dist_m=st[5],
+        n_steps=n,
+        dt_s=dt_s,
+    )

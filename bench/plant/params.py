@@ -189,11 +189,15 @@ def apply_overrides(doc: dict[str, Any], overrides: Overrides, path: str) -> dic
         sec, k = parts
         if sec == "components":
             if k not in REQUIRED_COMPONENTS + ("genset",):
-                raise ParameterError(f"{path}: override '{key}': unknown component (known: {', '.join(REQUIRED_COMPONENTS + ('genset',))})")
+                raise ParameterError(
+                    f"{path}: override '{key}': unknown component (known: {', '.join(REQUIRED_COMPONENTS + ('genset',))})"
+                )
             doc.setdefault("components", {})[k] = str(value)
             continue
         if sec not in SCHEMA or k not in SCHEMA[sec]:
-            known = [f"{s}.{n}" for s, keys in SCHEMA.items() for n in keys] + [f"components.{c}" for c in REQUIRED_COMPONENTS]
+            known = [f"{s}.{n}" for s, keys in SCHEMA.items() for n in keys] + [
+                f"components.{c}" for c in REQUIRED_COMPONENTS
+            ]
             raise ParameterError(f"{path}: override '{key}': unknown key (known: {', '.join(known)})")
         if isinstance(value, str):
             raise ParameterError(f"{path}: override '{key}': value '{value}' is not a number")
@@ -247,7 +251,9 @@ def build_plant(doc: dict[str, Any], path: str) -> PlantParams:
     files: dict[str, Path] = {}
     for c in comps:
         if c not in REQUIRED_COMPONENTS + ("genset",):
-            raise ParameterError(f"{path}: components.{c}: unknown component (known: {', '.join(REQUIRED_COMPONENTS + ('genset',))})")
+            raise ParameterError(
+                f"{path}: components.{c}: unknown component (known: {', '.join(REQUIRED_COMPONENTS + ('genset',))})"
+            )
     for c in REQUIRED_COMPONENTS + ("genset",):
         if c not in comps:
             if c == "genset":
@@ -264,8 +270,13 @@ def build_plant(doc: dict[str, Any], path: str) -> PlantParams:
     ba = _section(doc, "battery", path, required=False)
     if not mo["regen_soc_full"] < mo["regen_soc_none"]:
         raise ParameterError(f"{path}: motor.regen_soc_full must be below motor.regen_soc_none")
-    regen = Table1D([mo["regen_soc_full"], mo["regen_soc_none"]], [1.0, 0.0], x_name="soc", y_name="factor",
-                    where=f"{path}: motor.regen_soc_*")
+    regen = Table1D(
+        [mo["regen_soc_full"], mo["regen_soc_none"]],
+        [1.0, 0.0],
+        x_name="soc",
+        y_name="factor",
+        where=f"{path}: motor.regen_soc_*",
+    )
     motor = Motor.load(files["motor"], torque_scale=mo["torque_scale"], regen_soc_factor=regen)
     genset = None
     if "genset" in files:
@@ -275,14 +286,27 @@ def build_plant(doc: dict[str, Any], path: str) -> PlantParams:
         raise ParameterError(f"{path}: section 'genset' given but no 'components.genset' file")
     chassis = Chassis(
         mass_kg=ch["mass_curb_kg"] + ch["mass_driver_kg"] + ch["mass_extra_kg"],
-        wheel_radius_m=ch["wheel_radius_m"], wheel_inertia_kgm2=ch["wheel_inertia_kgm2"],
-        brake_force_max_n=ch["brake_force_max_n"], drag=Drag.load(files["drag"]),
+        wheel_radius_m=ch["wheel_radius_m"],
+        wheel_inertia_kgm2=ch["wheel_inertia_kgm2"],
+        brake_force_max_n=ch["brake_force_max_n"],
+        drag=Drag.load(files["drag"]),
     )
     return PlantParams(
-        path=path, name=str(doc.get("name", Path(path).stem)), motor=motor, inverter=Inverter.load(files["inverter"]),
-        battery=Battery.load(files["battery"], cell_temp_c=ba["cell_temp_c"], soc_initial=ba["soc_initial"],
-                             capacity_scale=ba["capacity_scale"], where=path,
-                             **{k: (None if math.isnan(ba[k]) else ba[k]) for k in BATTERY_OPTIONAL}),
-        transmission=Transmission.load(files["transmission"]), chassis=chassis,
-        driver=Driver(dr["kp_per_radps"], dr["ki_per_rad"]), genset=genset, raw=doc,
+        path=path,
+        name=str(doc.get("name", Path(path).stem)),
+        motor=motor,
+        inverter=Inverter.load(files["inverter"]),
+        battery=Battery.load(
+            files["battery"],
+            cell_temp_c=ba["cell_temp_c"],
+            soc_initial=ba["soc_initial"],
+            capacity_scale=ba["capacity_scale"],
+            where=path,
+            **{k: (None if math.isnan(ba[k]) else ba[k]) for k in BATTERY_OPTIONAL},
+        ),
+        transmission=Transmission.load(files["transmission"]),
+        chassis=chassis,
+        driver=Driver(dr["kp_per_radps"], dr["ki_per_rad"]),
+        genset=genset,
+        raw=doc,
     )

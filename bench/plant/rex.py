@@ -37,6 +37,14 @@ class Genset:
         pm = w * t
         eta = float(f.table("generator_efficiency", 1)(pm))
         pe = min(pm * eta, f.scalar("power_elec_max_w", lo=0.0))
-        return cls(name=f.name, path=f.path, soc_on=soc_on, soc_off=soc_off, mech_power_w=pm, elec_power_w=pe,
-                   fuel_rate_gps=fuel, fuel_lhv_j_per_g=f.scalar("fuel_lhv_j_per_g", lo=1.0),
-                   fuel_density_g_per_l=f.scalar("fuel_density_g_per_l", lo=1.0))
+        return cls(
+            name=f.name,
+            path=f.path,
+            soc_on=soc_on,
+            soc_off=soc_off,
+            mech_power_w=pm,
+            elec_power_w=pe,
+            fuel_rate_gps=fuel,
+            fuel_lhv_j_per_g=f.scalar("fuel_lhv_j_per_g", lo=1.0),
+            fuel_density_g_per_l=f.scalar("fuel_density_g_per_l", lo=1.0),
+        )

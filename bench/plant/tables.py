@@ -22,15 +22,39 @@ FloatArray: TypeAlias = NDArray[np.float64]
 
 #: unit suffixes a key may end with (a name without one must be in DIMENSIONLESS)
 UNIT_SUFFIXES = (
-    "_nm", "_radps", "_rpm", "_v", "_a", "_w", "_wh", "_ah", "_ohm", "_c", "_kgm2", "_kg", "_m", "_n",
-    "_gps", "_j_per_g", "_g_per_l", "_mps", "_kmh", "_s", "_per_radps", "_per_rad", "_m2", "_pct",
+    "_nm",
+    "_radps",
+    "_rpm",
+    "_v",
+    "_a",
+    "_w",
+    "_wh",
+    "_ah",
+    "_ohm",
+    "_c",
+    "_kgm2",
+    "_kg",
+    "_m",
+    "_n",
+    "_gps",
+    "_j_per_g",
+    "_g_per_l",
+    "_mps",
+    "_kmh",
+    "_s",
+    "_per_radps",
+    "_per_rad",
+    "_m2",
+    "_pct",
 )
 DIMENSIONLESS = ("soc", "ratio", "efficiency", "factor", "scale", "cells_series", "cells_parallel", "count")
 
 
 def has_unit(name: str) -> bool:
     """True if ``name`` ends with a unit suffix or is a known dimensionless quantity."""
-    return name.endswith(UNIT_SUFFIXES) or any(name == d or name.endswith("_" + d) or name.startswith(d) for d in DIMENSIONLESS)
+    return name.endswith(UNIT_SUFFIXES) or any(
+        name == d or name.endswith("_" + d) or name.startswith(d) for d in DIMENSIONLESS
+    )
 
 
 def _axis(values: ArrayLike, where: str) -> FloatArray:
@@ -111,7 +135,9 @@ class Table1D:
     :raises ParameterError: axis not strictly increasing, wrong length, NaN (message names ``where``).
     """
 
-    def __init__(self, x: ArrayLike, y: ArrayLike, *, x_name: str = "x", y_name: str = "y", where: str = "table") -> None:
+    def __init__(
+        self, x: ArrayLike, y: ArrayLike, *, x_name: str = "x", y_name: str = "y", where: str = "table"
+    ) -> None:
         self.x = _axis(x, f"{where}: axis {x_name}")
         self.y = _values(y, (self.x.size,), f"{where}")
         self.x_name, self.y_name, self.where = x_name, y_name, where
@@ -132,7 +158,9 @@ class Table1D:
         if not isinstance(u, Uniform1D):
             xu = _uniform_axis(self.x, max_points)
             yu = np.interp(xu, self.x, self.y)
-            u = _remember(key, Uniform1D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), tuple(float(v) for v in yu)))
+            u = _remember(
+                key, Uniform1D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), tuple(float(v) for v in yu))
+            )
         return u
 
 
@@ -142,7 +170,17 @@ class Table2D:
     :raises ParameterError: as :class:`Table1D`, or a shape that does not match the axes.
     """
 
-    def __init__(self, x: ArrayLike, y: ArrayLike, z: ArrayLike, *, x_name: str = "x", y_name: str = "y", z_name: str = "z", where: str = "table") -> None:
+    def __init__(
+        self,
+        x: ArrayLike,
+        y: ArrayLike,
+        z: ArrayLike,
+        *,
+        x_name: str = "x",
+        y_name: str = "y",
+        z_name: str = "z",
+        where: str = "table",
+    ) -> None:
         self.x = _axis(x, f"{where}: axis {x_name}")
         self.y = _axis(y, f"{where}: axis {y_name}")
         self.z = _values(z, (self.x.size, self.y.size), where)
@@ -162,11 +200,17 @@ class Table2D:
         fx = (x - self.x[i]) / (self.x[i + 1] - self.x[i])
         fy = (y - self.y[j]) / (self.y[j + 1] - self.y[j])
         z = self.z
-        return (z[i, j] * (1 - fx) * (1 - fy) + z[i + 1, j] * fx * (1 - fy)
-                + z[i, j + 1] * (1 - fx) * fy + z[i + 1, j + 1] * fx * fy)
+        return (
+            z[i, j] * (1 - fx) * (1 - fy)
+            + z[i + 1, j] * fx * (1 - fy)
+            + z[i, j + 1] * (1 - fx) * fy
+            + z[i + 1, j + 1] * fx * fy
+        )
 
     def scaled(self, k: float) -> Table2D:
-        return Table2D(self.x, self.y, self.z * k, x_name=self.x_name, y_name=self.y_name, z_name=self.z_name, where=self.where)
+        return Table2D(
+            self.x, self.y, self.z * k, x_name=self.x_name, y_name=self.y_name, z_name=self.z_name, where=self.where
+        )
 
     def uniform(self, max_points: int = 401) -> Uniform2D:
         key = (2, self.x.tobytes(), self.y.tobytes(), self.z.tobytes(), max_points)
@@ -175,9 +219,18 @@ class Table2D:
             xu = _uniform_axis(self.x, max_points)
             yu = _uniform_axis(self.y, max_points)
             zu = self(xu[:, None], yu[None, :])
-            u = _remember(key, Uniform2D(float(xu[0]), float((xu.size - 1) / (xu[-1] - xu[0])), int(xu.size),
-                                         float(yu[0]), float((yu.size - 1) / (yu[-1] - yu[0])), int(yu.size),
-                                         tuple(float(v) for v in np.ravel(zu))))
+            u = _remember(
+                key,
+                Uniform2D(
+                    float(xu[0]),
+                    float((xu.size - 1) / (xu[-1] - xu[0])),
+                    int(xu.size),
+                    float(yu[0]),
+                    float((yu.size - 1) / (yu[-1] - yu[0])),
+                    int(yu.size),
+                    tuple(float(v) for v in np.ravel(zu)),
+                ),
+            )
         return u
 
 
@@ -205,4 +258,6 @@ def table_from_doc(doc: dict[str, Any], name: str, path: str, axes: dict[str, An
         raise ParameterError(f"{where}: table name has no unit suffix (e.g. loss_w, torque_nm)")
     if len(names) == 1:
         return Table1D(axes[names[0]], t["values"], x_name=names[0], y_name=name, where=where)
-    return Table2D(axes[names[0]], axes[names[1]], t["values"], x_name=names[0], y_name=names[1], z_name=name, where=where)
+    return Table2D(
+        axes[names[0]], axes[names[1]], t["values"], x_name=names[0], y_name=names[1], z_name=name, where=where
+    )

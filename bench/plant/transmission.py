@@ -31,5 +31,10 @@ class Transmission:
         eta = f.table("efficiency", 1)
         if np.any(eta.y <= 0) or np.any(eta.y > 1):
             raise ParameterError(f"{f.path}: tables.efficiency values must be in (0, 1]")
-        return cls(name=f.name, path=f.path, ratio=f.scalar("ratio", lo=0.1, hi=50.0), efficiency=eta,
-                   inertia_motor_side_kgm2=f.scalar("inertia_motor_side_kgm2", lo=0.0, default=0.0))
+        return cls(
+            name=f.name,
+            path=f.path,
+            ratio=f.scalar("ratio", lo=0.1, hi=50.0),
+            efficiency=eta,
+            inertia_motor_side_kgm2=f.scalar("inertia_motor_side_kgm2", lo=0.0, default=0.0),
+        )

@@ -18,7 +18,9 @@ from can.util import dlc2len
 from bench.recording.reader import ReadStats, _emit_bad, _frame_ok, _open
 
 _ASC_DATE = re.compile(r"date\s+\w+\s+(?P<datetime_string>.+)", re.IGNORECASE)
-_ASC_BASE = re.compile(r"base\s+(?P<base>hex|dec)(?:\s+timestamps\s+(?P<timestamp_format>absolute|relative))?", re.IGNORECASE)
+_ASC_BASE = re.compile(
+    r"base\s+(?P<base>hex|dec)(?:\s+timestamps\s+(?P<timestamp_format>absolute|relative))?", re.IGNORECASE
+)
 _ASC_EVENTS = re.compile(r"(?P<no_events>no)?\s*internal\s+events\s+logged", re.IGNORECASE)
 _ASC_FRAMELIKE = re.compile(r"\d+\.\d+\s+\d+\s+[0-9a-f]+x?(\s|$)", re.IGNORECASE)
 _ASC_OTHER = re.compile(r"(//|end\s+triggerblock|\d+\.\d+\s)", re.IGNORECASE)
@@ -87,4 +89,3 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 yield msg, lineno
     finally:
         f.close()
-

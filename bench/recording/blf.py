@@ -33,7 +33,9 @@ def probe_header(p: pathlib.Path) -> None:
             f"{p}: truncated BLF: its header was never finalised (the logger did not close the file); --lenient replays the readable frames"
         )
     if size_hdr and size_hdr != actual:
-        raise RecordingError(f"{p}: truncated BLF: header says {size_hdr} bytes, the file has {actual} (--lenient replays the readable frames)")
+        raise RecordingError(
+            f"{p}: truncated BLF: header says {size_hdr} bytes, the file has {actual} (--lenient replays the readable frames)"
+        )
 
 
 class _CheckedBLFReader(_blf.BLFReader):
@@ -53,7 +55,12 @@ class _CheckedBLFReader(_blf.BLFReader):
             if not data:
                 break
             if len(data) < base.size:
-                raise _Bad(f": byte {offset}", f"truncated BLF: file ends inside an object header after frame {frames}", fatal=not lenient, truncated=True)
+                raise _Bad(
+                    f": byte {offset}",
+                    f"truncated BLF: file ends inside an object header after frame {frames}",
+                    fatal=not lenient,
+                    truncated=True,
+                )
             signature, _, _, obj_size, obj_type = base.unpack(data)
             if signature != b"LOBJ" or obj_size < base.size:
                 what = f"corrupt BLF: no object at byte {offset} (after frame {frames})"
@@ -110,7 +117,9 @@ class _CheckedBLFReader(_blf.BLFReader):
                 st.note(f"{p}: {what}; container skipped")
                 self._tail = b""
         if self._tail:
-            raise _Bad("", f"truncated BLF: file ends inside a frame after frame {frames}", fatal=not lenient, truncated=True)
+            raise _Bad(
+                "", f"truncated BLF: file ends inside a frame after frame {frames}", fatal=not lenient, truncated=True
+            )
         if not hdr_finalised:
             raise _Bad(
                 "",
@@ -126,7 +135,9 @@ class _CheckedBLFReader(_blf.BLFReader):
                 truncated=True,
             )
 
-    def _salvage(self, obj_data: bytes, st: ReadStats, frames: int, p: pathlib.Path) -> Iterator[tuple[can.Message, int]]:
+    def _salvage(
+        self, obj_data: bytes, st: ReadStats, frames: int, p: pathlib.Path
+    ) -> Iterator[tuple[can.Message, int]]:
         """Lenient: yield the whole frames of a container the file cut short."""
         try:
             method, _ = _blf.LOG_CONTAINER_STRUCT.unpack_from(obj_data)
@@ -166,7 +177,11 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
     try:
         head = f.read(_blf.FILE_HEADER_STRUCT.size)
         if len(head) < _blf.FILE_HEADER_STRUCT.size or head[:4] != b"LOGG":
-            what = "file too short for a BLF header" if len(head) < _blf.FILE_HEADER_STRUCT.size else "not a BLF file (no LOGG signature)"
+            what = (
+                "file too short for a BLF header"
+                if len(head) < _blf.FILE_HEADER_STRUCT.size
+                else "not a BLF file (no LOGG signature)"
+            )
             raise _Bad("", what, fatal=True)
         f.seek(0)
         reader = _CheckedBLFReader(f)

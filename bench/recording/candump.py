@@ -44,16 +44,32 @@ def _candump_frame(temp: str) -> can.Message:
         dlc = int(data[1:]) if len(data) > 1 else 0
         if can_id & _CAN_ERR_FLAG and can_id & _CAN_ERR_BUSERROR:
             return can.Message(timestamp=ts, is_error_frame=True, channel=channel)
-        return can.Message(timestamp=ts, arbitration_id=can_id & 0x1FFFFFFF, is_extended_id=len(id_s) > 3,
-                           is_remote_frame=True, is_rx=is_rx, dlc=dlc, channel=channel)
+        return can.Message(
+            timestamp=ts,
+            arbitration_id=can_id & 0x1FFFFFFF,
+            is_extended_id=len(id_s) > 3,
+            is_remote_frame=True,
+            is_rx=is_rx,
+            dlc=dlc,
+            channel=channel,
+        )
     if len(data) % 2:
         raise ValueError(f"odd number of hex digits in data {data!r}")
     payload = bytes.fromhex(data)
     if can_id & _CAN_ERR_FLAG and can_id & _CAN_ERR_BUSERROR:
         return can.Message(timestamp=ts, is_error_frame=True, channel=channel, data=payload)
-    return can.Message(timestamp=ts, arbitration_id=can_id & 0x1FFFFFFF, is_extended_id=len(id_s) > 3,
-                       is_fd=is_fd, is_rx=is_rx, bitrate_switch=brs, error_state_indicator=esi,
-                       dlc=len(payload), data=payload, channel=channel)
+    return can.Message(
+        timestamp=ts,
+        arbitration_id=can_id & 0x1FFFFFFF,
+        is_extended_id=len(id_s) > 3,
+        is_fd=is_fd,
+        is_rx=is_rx,
+        bitrate_switch=brs,
+        error_state_indicator=esi,
+        dlc=len(payload),
+        data=payload,
+        channel=channel,
+    )
 
 
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
@@ -74,4 +90,3 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 yield msg, lineno
     finally:
         f.close()
-

@@ -17,7 +17,11 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
     try:
         header = f.readline()
         if not header.strip().lower().startswith("timestamp"):
-            raise _Bad(":1", "not a python-can CSV log (first line is not the 'timestamp,arbitration_id,...' header)", fatal=True)
+            raise _Bad(
+                ":1",
+                "not a python-can CSV log (first line is not the 'timestamp,arbitration_id,...' header)",
+                fatal=True,
+            )
         for lineno, raw in enumerate(f, 2):
             line = raw.strip()
             if not line:
@@ -25,9 +29,15 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             where = f":{lineno}"
             try:
                 ts, arb, ext, rtr, err, dlc, data = line.split(",")
-                msg = can.Message(timestamp=float(ts), arbitration_id=int(arb, 16), is_extended_id=ext == "1",
-                                  is_remote_frame=rtr == "1", is_error_frame=err == "1", dlc=int(dlc),
-                                  data=b64decode(data, validate=True))
+                msg = can.Message(
+                    timestamp=float(ts),
+                    arbitration_id=int(arb, 16),
+                    is_extended_id=ext == "1",
+                    is_remote_frame=rtr == "1",
+                    is_error_frame=err == "1",
+                    dlc=int(dlc),
+                    data=b64decode(data, validate=True),
+                )
             except (ValueError, TypeError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}")
                 continue
@@ -35,4 +45,3 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 yield msg, lineno
     finally:
         f.close()
-

@@ -12,6 +12,7 @@ from bench.recording.reader import ReadStats, _parse_by_reader
 
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     """Frames of an MF4 file, each with its 1-based number."""
+
     def factory():
         from can.io.mf4 import MF4Reader
 

@@ -82,13 +82,17 @@ def _suffixes(path: pathlib.Path) -> tuple[str, bool]:
     sfx = [s.lower() for s in path.suffixes]
     if sfx and sfx[-1] == ".gz":
         if len(sfx) < 2 or sfx[-2] not in READ_SUFFIXES:
-            raise RecordingError(f"{path}: unknown log format {''.join(path.suffixes)!r} (known: {', '.join(READ_SUFFIXES)}, each optionally .gz)")
+            raise RecordingError(
+                f"{path}: unknown log format {''.join(path.suffixes)!r} (known: {', '.join(READ_SUFFIXES)}, each optionally .gz)"
+            )
         if sfx[-2] in (".db", ".mf4"):
             raise RecordingError(f"{path}: {sfx[-2]} logs cannot be read gzipped; decompress it first")
         return sfx[-2], True
     if not sfx or sfx[-1] not in READ_SUFFIXES:
         shown = path.suffix or "(no suffix)"
-        raise RecordingError(f"{path}: unknown log format {shown!r} (known: {', '.join(READ_SUFFIXES)}, each optionally .gz)")
+        raise RecordingError(
+            f"{path}: unknown log format {shown!r} (known: {', '.join(READ_SUFFIXES)}, each optionally .gz)"
+        )
     return sfx[-1], False
 
 
@@ -115,7 +119,9 @@ def check_log_path(path: str | os.PathLike) -> tuple[pathlib.Path, str, bool]:
     return p, fmt, gz
 
 
-def read_log(path: str | os.PathLike, *, lenient: bool = False, stats: ReadStats | None = None) -> Iterator[can.Message]:
+def read_log(
+    path: str | os.PathLike, *, lenient: bool = False, stats: ReadStats | None = None
+) -> Iterator[can.Message]:
     """Lazily yield every frame of a python-can log, in file order (see module docstring).
 
     Messages keep python-can's fields: ``timestamp`` (log time [s]), ``channel``
@@ -138,13 +144,23 @@ def read_log(path: str | os.PathLike, *, lenient: bool = False, stats: ReadStats
 def _open(p: pathlib.Path, gz: bool, binary: bool):
     """The file as the format modules read it: bytes, or UTF-8 text with bad bytes replaced."""
     if gz:
-        return gzip.open(p, "rb" if binary else "rt", encoding=None if binary else "utf-8", errors=None if binary else "replace")
+        return gzip.open(
+            p, "rb" if binary else "rt", encoding=None if binary else "utf-8", errors=None if binary else "replace"
+        )
     return open(p, "rb") if binary else open(p, encoding="utf-8", errors="replace", newline=None)
 
 
 #: The module of bench.recording that parses each format, imported on first use; each has
 #: ``parse(path, gzipped, stats, lenient)`` yielding (frame, place).
-_FORMAT_MODULES = {".asc": "asc", ".blf": "blf", ".csv": "csvlog", ".db": "sqlite", ".log": "candump", ".mf4": "mf4", ".trc": "trc"}
+_FORMAT_MODULES = {
+    ".asc": "asc",
+    ".blf": "blf",
+    ".csv": "csvlog",
+    ".db": "sqlite",
+    ".log": "candump",
+    ".mf4": "mf4",
+    ".trc": "trc",
+}
 _LINE_FORMATS = (".asc", ".log", ".csv", ".trc")
 
 
@@ -169,7 +185,10 @@ def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: R
                     if ts < last_ts:
                         where = place.format(loc)
                         if not lenient:
-                            raise _Bad(where, f"timestamp {ts:.6f} s goes back {last_ts - ts:.6f} s from the previous frame's (pass --lenient to clamp it)")
+                            raise _Bad(
+                                where,
+                                f"timestamp {ts:.6f} s goes back {last_ts - ts:.6f} s from the previous frame's (pass --lenient to clamp it)",
+                            )
                         st.reordered += 1
                         st.note(f"{p}{where}: timestamp goes back {last_ts - ts:.6f} s; clamped")
                         msg.timestamp = ts = last_ts
@@ -205,7 +224,9 @@ def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: R
     except OSError as exc:
         raise RecordingError(f"{p}: read error after frame {yielded}: {exc.strerror or exc}") from None
     if yielded == 0:
-        raise RecordingError(f"{p}: contains no CAN frames" + (f" ({st.skipped} bad records skipped)" if st.skipped else ""))
+        raise RecordingError(
+            f"{p}: contains no CAN frames" + (f" ({st.skipped} bad records skipped)" if st.skipped else "")
+        )
 
 
 def _emit_bad(st: ReadStats, lenient: bool, p: pathlib.Path, where: str, what: str) -> None:
@@ -241,7 +262,9 @@ def _frame_ok(msg: can.Message, st: ReadStats, lenient: bool, p: pathlib.Path, w
     return True
 
 
-def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
+def _parse_by_reader(
+    reader_factory, p: pathlib.Path, st: ReadStats, lenient: bool
+) -> Iterator[tuple[can.Message, int]]:
     """Frames of a python-can reader made by ``reader_factory()`` (MF4, SQLite), each checked."""
     try:
         reader = reader_factory()
@@ -258,7 +281,9 @@ def _parse_by_reader(reader_factory, p: pathlib.Path, st: ReadStats, lenient: bo
             except StopIteration:
                 break
             except Exception as exc:
-                raise _Bad(f": frame {frames + 1}", f"unreadable record: {str(exc) or type(exc).__name__}", fatal=True) from None
+                raise _Bad(
+                    f": frame {frames + 1}", f"unreadable record: {str(exc) or type(exc).__name__}", fatal=True
+                ) from None
             frames += 1
             if _frame_ok(msg, st, lenient, p, f": frame {frames}"):
                 yield msg, frames

@@ -35,7 +35,9 @@ class Recorder(can.Listener):
         (re-raised by :meth:`stop`).
     """
 
-    def __init__(self, path: str | os.PathLike, *, selector: IdSelector | None = None, max_bytes: int = 0, **writer_kw: Any) -> None:
+    def __init__(
+        self, path: str | os.PathLike, *, selector: IdSelector | None = None, max_bytes: int = 0, **writer_kw: Any
+    ) -> None:
         self.path = path
         self.selector = selector if selector is not None and not selector.passes_all else None
         self.writer = open_writer(path, max_bytes=max_bytes, **writer_kw)
@@ -118,8 +120,15 @@ class Recorder(can.Listener):
             raise RecordingError(f"{self.path}: writing failed: {getattr(err, 'strerror', None) or err}") from None
 
 
-def record(bus: can.BusABC, path: str | os.PathLike, stop: threading.Event, *, duration_s: float | None = None,
-           selector: IdSelector | None = None, max_bytes: int = 0) -> Recorder:
+def record(
+    bus: can.BusABC,
+    path: str | os.PathLike,
+    stop: threading.Event,
+    *,
+    duration_s: float | None = None,
+    selector: IdSelector | None = None,
+    max_bytes: int = 0,
+) -> Recorder:
     """Record ``bus`` to ``path`` until ``stop`` is set or ``duration_s`` [s, wall time] passed.
 
     :returns: the stopped :class:`Recorder` (its counts and first/last timestamps).
@@ -166,8 +175,9 @@ def check_out_path(out: str) -> None:
         raise ParameterError(f"{out}: unknown log format {fmt or '(no suffix)'!r} (known: {', '.join(READ_SUFFIXES)})")
 
 
-def run_record(job: RecordJob, stop: threading.Event | None = None, *,
-               on_start: Callable[[can.BusABC], None] | None = None) -> Recorder:
+def run_record(
+    job: RecordJob, stop: threading.Event | None = None, *, on_start: Callable[[can.BusABC], None] | None = None
+) -> Recorder:
     """Record ``job``'s bus until ``stop`` (or SIGINT/SIGTERM in the main thread) or ``duration_s``.
 
     :param on_start: called with the open bus just before recording starts.

@@ -12,6 +12,7 @@ from bench.recording.reader import ReadStats, _parse_by_reader
 
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     """Frames of a python-can SQLite log, each with its 1-based number."""
+
     def factory():
         import sqlite3
 

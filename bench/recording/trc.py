@@ -71,4 +71,3 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 yield msg, lineno
     finally:
         f.close()
-

@@ -23,7 +23,9 @@ def open_writer(path: str | os.PathLike, *, max_bytes: int = 0, **kwargs: Any) -
     sfx = [s.lower() for s in p.suffixes]
     fmt = sfx[-2] if sfx[-1:] == [".gz"] and len(sfx) >= 2 else (sfx[-1] if sfx else "")
     if fmt not in READ_SUFFIXES:
-        raise RecordingError(f"{p}: unknown log format {''.join(p.suffixes) or '(no suffix)'!r} (known: {', '.join(READ_SUFFIXES)})")
+        raise RecordingError(
+            f"{p}: unknown log format {''.join(p.suffixes) or '(no suffix)'!r} (known: {', '.join(READ_SUFFIXES)})"
+        )
     if p.is_dir():
         raise RecordingError(f"{p}: is a directory")
     try:

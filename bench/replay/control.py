@@ -102,8 +102,9 @@ class TerminalKeys:
             elif not ch:
                 return
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self._done.set()
         if self._thread is not None:
             self._thread.join(0.5)
@@ -136,8 +137,11 @@ class BusCommands:
                 bus.set_filters([{"can_id": cmd_id, "can_mask": 0x7FF, "extended": False}])
             except (can.CanError, NotImplementedError, OSError):
                 # an interface without filters: every frame reaches _loop, obey_command drops the rest
-                print(f"note: {getattr(bus, 'channel_info', bus)}: no id filter; BENCH_CMD is picked out of "
-                      "every received frame", file=sys.stderr)
+                print(
+                    f"note: {getattr(bus, 'channel_info', bus)}: no id filter; BENCH_CMD is picked out of "
+                    "every received frame",
+                    file=sys.stderr,
+                )
             t = threading.Thread(target=self._loop, args=(bus,), name="replay-commands", daemon=True)
             t.start()
             self._threads.append(t)
@@ -152,8 +156,9 @@ class BusCommands:
             if msg is not None and (done := obey_command(self.codec, msg, self.pause)):
                 self.obeyed.append(done)
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.stop.set()
         for t in self._threads:
             t.join(timeout=1.0)
@@ -174,7 +179,9 @@ def replay_signals(stop: threading.Event, pause: threading.Event) -> Iterator[No
 
     old: dict[int, Any] = {}
     handlers: list[tuple[int, Callable[[int, FrameType | None], None]]] = [
-        (signal.SIGINT, on_stop), (signal.SIGTERM, on_stop)]
+        (signal.SIGINT, on_stop),
+        (signal.SIGTERM, on_stop),
+    ]
     usr1: int | None = getattr(signal, "SIGUSR1", None)
     if usr1 is not None:
         handlers.append((usr1, on_usr1))

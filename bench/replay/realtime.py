@@ -53,7 +53,9 @@ def set_realtime(priority: int = 50) -> None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (AttributeError, OSError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
-        raise ParameterError(f"--realtime: cannot switch to SCHED_FIFO priority {priority}: {reason} (needs root or CAP_SYS_NICE)") from None
+        raise ParameterError(
+            f"--realtime: cannot switch to SCHED_FIFO priority {priority}: {reason} (needs root or CAP_SYS_NICE)"
+        ) from None
 
 
 def set_timer_slack(slack_ns: int = 1) -> bool:
@@ -85,8 +87,9 @@ def prepare_sender_thread(realtime: int | None) -> None:
     set_timer_slack(1)
 
 
-def replay_clock(realtime: bool, spin_us: float | None = None, fine_us: float | None = None,
-                 hold_us: float | None = None) -> MonotonicClock:
+def replay_clock(
+    realtime: bool, spin_us: float | None = None, fine_us: float | None = None, hold_us: float | None = None
+) -> MonotonicClock:
     """The clock a replay waits on: the windows for its priority, any of them overridden [µs].
 
     Each window is capped by the one it is part of (hold <= fine <= spin).

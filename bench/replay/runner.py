@@ -143,7 +143,9 @@ class _DefaultRoutes(dict[Any, can.BusABC]):
         return list(super().values()) + [self.default]
 
 
-def _source(path: pathlib.Path, lenient: bool, read: list[tuple[str, ReadStats]]) -> Callable[[], Iterator[can.Message]]:
+def _source(
+    path: pathlib.Path, lenient: bool, read: list[tuple[str, ReadStats]]
+) -> Callable[[], Iterator[can.Message]]:
     """A replay source for ``path``, after checking the file (small ones read through)."""
     rs = ReadStats()
     read.append((str(path), rs))
@@ -163,9 +165,14 @@ def _source(path: pathlib.Path, lenient: bool, read: list[tuple[str, ReadStats]]
     return source
 
 
-def run_replay(job: ReplayJob, *, stop: threading.Event | None = None, pause: threading.Event | None = None,
-               on_progress: Callable[[ReplayStats], None] | None = None,
-               on_start: Callable[[], None] | None = None) -> ReplayResult:
+def run_replay(
+    job: ReplayJob,
+    *,
+    stop: threading.Event | None = None,
+    pause: threading.Event | None = None,
+    on_progress: Callable[[ReplayStats], None] | None = None,
+    on_start: Callable[[], None] | None = None,
+) -> ReplayResult:
     """Replay ``job`` in the calling thread (its sending thread) and return what it did.
 
     Everything is checked before a bus is opened (files, ids, maps, window); a recording error
@@ -180,9 +187,16 @@ def run_replay(job: ReplayJob, *, stop: threading.Event | None = None, pause: th
     routes = channel_routes(job.maps)
     if job.end_s is not None and job.end_s <= job.start_s:
         raise ParameterError(f"--end {job.end_s:g} must be after --start {job.start_s:g}")
-    options = ReplayOptions(speed=job.speed, loop=job.loop, start_s=job.start_s, end_s=job.end_s,
-                            skip_gaps_s=job.skip_gaps_s, selector=selector, tx_only=job.tx_only,
-                            retry_budget_s=job.retry_budget_s)
+    options = ReplayOptions(
+        speed=job.speed,
+        loop=job.loop,
+        start_s=job.start_s,
+        end_s=job.end_s,
+        skip_gaps_s=job.skip_gaps_s,
+        selector=selector,
+        tx_only=job.tx_only,
+        retry_budget_s=job.retry_budget_s,
+    )
     read: list[tuple[str, ReadStats]] = []
     sources = [_source(p, job.lenient, read) for p in paths]
     stop = stop or threading.Event()
@@ -232,4 +246,3 @@ def run_replay(job: ReplayJob, *, stop: threading.Event | None = None, pause: th
         for b in opened:
             b.shutdown()
     return ReplayResult(st, job.speed, [str(p) for p in paths], read, error)
-

@@ -128,8 +128,16 @@ def filler_frames(rng, t_end_s: float, n_ids: int, rate_hz: float, first_id: int
     return t, i, rng.integers(0, 256, (len(t), 8), dtype=np.uint8)
 
 
-def write_blf(path, t0_abs_s: float, ts: np.ndarray, ids: np.ndarray, data: np.ndarray, lengths: np.ndarray,
-              channel: int = 1, compression_level: int = 9) -> int:
+def write_blf(
+    path,
+    t0_abs_s: float,
+    ts: np.ndarray,
+    ids: np.ndarray,
+    data: np.ndarray,
+    lengths: np.ndarray,
+    channel: int = 1,
+    compression_level: int = 9,
+) -> int:
     """Write frames with python-can's BLFWriter at absolute times ``t0_abs_s + ts``; returns the count.
 
     ``channel`` is the BLF's own 1-based channel number (CAN 1 in Vector tools, as the
@@ -139,7 +147,10 @@ def write_blf(path, t0_abs_s: float, ts: np.ndarray, ids: np.ndarray, data: np.n
     with can.BLFWriter(str(path), channel=channel, compression_level=compression_level) as w:
         for t, fid, d, ln in zip(ts.tolist(), ids.tolist(), data, lengths.tolist()):
             # channel=None: BLFWriter writes its own 1-based channel (a message channel would be shifted by +1)
-            w.on_message_received(can.Message(timestamp=t0_abs_s + t, arbitration_id=fid, is_extended_id=False,
-                                              dlc=ln, data=bytes(d[:ln])))
+            w.on_message_received(
+                can.Message(
+                    timestamp=t0_abs_s + t, arbitration_id=fid, is_extended_id=False, dlc=ln, data=bytes(d[:ln])
+                )
+            )
             n += 1
     return n

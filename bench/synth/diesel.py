@@ -60,9 +60,23 @@ RPM = 30.0 / math.pi  # rad/s -> rpm
 _TQ_RPM = (600, 800, 1000, 1250, 1500, 1750, 2500, 3000, 3600, 4200, 4600)
 _TQ_NM = (60, 110, 150, 200, 250, 270, 270, 245, 222, 170, 0)
 
-TERMS = ("indicated", "fuel_chemical", "engine_thermal", "engine_friction", "accessories", "clutch_slip",
-         "gearbox", "synchro", "rolling", "aero", "grade_work", "brake_friction", "axle_drag",
-         "kinetic", "potential_route")
+TERMS = (
+    "indicated",
+    "fuel_chemical",
+    "engine_thermal",
+    "engine_friction",
+    "accessories",
+    "clutch_slip",
+    "gearbox",
+    "synchro",
+    "rolling",
+    "aero",
+    "grade_work",
+    "brake_friction",
+    "axle_drag",
+    "kinetic",
+    "potential_route",
+)
 
 
 def t_full_load_nm(w_radps: float) -> float:
@@ -100,8 +114,8 @@ def bsfc_g_per_kwh(w: float, t_brake: float, t_acc: float = 0.0) -> float:
     return fuel_rate_gps(w, t_ind) * 3.6e6 / (t_brake * w)
 
 
-BITE_TRAVEL = 0.55      # clutch pedal travel where the plates start to bite (1 = pressed)
-FULL_TRAVEL = 0.10      # travel below which the clutch is fully engaged
+BITE_TRAVEL = 0.55  # clutch pedal travel where the plates start to bite (1 = pressed)
+FULL_TRAVEL = 0.10  # travel below which the clutch is fully engaged
 
 
 def clutch_engagement(x: float) -> float:
@@ -113,31 +127,37 @@ def clutch_engagement(x: float) -> float:
 class LaunchStyle:
     """How one driver launches the car from standstill (seeded per driver)."""
 
-    rpm_launch: float       # engine speed held with the throttle while the clutch slips [rpm]
-    bite_err: float         # misjudged bite point [pedal travel; + = believed higher than it is]
-    k_torque: float         # gain error of the driver's idea of the clutch torque needed
-    tau_foot_s: float       # clutch-foot lag [s]
+    rpm_launch: float  # engine speed held with the throttle while the clutch slips [rpm]
+    bite_err: float  # misjudged bite point [pedal travel; + = believed higher than it is]
+    k_torque: float  # gain error of the driver's idea of the clutch torque needed
+    tau_foot_s: float  # clutch-foot lag [s]
     slip_done_radps: float  # engine − input-shaft slip at which the pedal is let fully out [rad/s]
-    t_out_s: float          # time to let the pedal fully out from there [s]
-    tremor: float           # pedal tremor σ [travel]
+    t_out_s: float  # time to let the pedal fully out from there [s]
+    tremor: float  # pedal tremor σ [travel]
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> LaunchStyle:
-        return cls(rpm_launch=float(rng.uniform(1050, 1450)), bite_err=float(rng.uniform(-0.02, 0.02)),
-                   k_torque=float(rng.uniform(0.85, 1.15)), tau_foot_s=float(rng.uniform(0.12, 0.22)),
-                   slip_done_radps=float(rng.uniform(3.0, 8.0)), t_out_s=float(rng.uniform(0.3, 0.6)),
-                   tremor=float(rng.uniform(0.002, 0.006)))
+        return cls(
+            rpm_launch=float(rng.uniform(1050, 1450)),
+            bite_err=float(rng.uniform(-0.02, 0.02)),
+            k_torque=float(rng.uniform(0.85, 1.15)),
+            tau_foot_s=float(rng.uniform(0.12, 0.22)),
+            slip_done_radps=float(rng.uniform(3.0, 8.0)),
+            t_out_s=float(rng.uniform(0.3, 0.6)),
+            tremor=float(rng.uniform(0.002, 0.006)),
+        )
 
 
-def synchronise(m_car_kg: float, v_mps: float, j_in_kgm2: float, g_new: float, w_free_radps: float,
-                r_m: float) -> tuple[float, float]:
+def synchronise(
+    m_car_kg: float, v_mps: float, j_in_kgm2: float, g_new: float, w_free_radps: float, r_m: float
+) -> tuple[float, float]:
     """A synchroniser bringing the free input shaft (at ``w_free_radps``) to the new gear.
 
     Angular momentum is kept, reflected to the wheels through the total ratio ``g_new``:
     ``m·v + J·g·ω_free/r = (m + J·g²/r²)·v'``. Returns the car's speed after it [m/s] and the
     energy the cones turn into heat [J] (≥ 0; 0 when the shaft already turned at ``g·v/r``).
     """
-    m_new = m_car_kg + j_in_kgm2 * g_new ** 2 / r_m ** 2
+    m_new = m_car_kg + j_in_kgm2 * g_new**2 / r_m**2
     v_syn = (m_car_kg * v_mps + j_in_kgm2 * g_new * w_free_radps / r_m) / m_new
     loss = 0.5 * (m_car_kg * v_mps * v_mps + j_in_kgm2 * w_free_radps * w_free_radps - m_new * v_syn * v_syn)
     return v_syn, loss
@@ -156,12 +176,13 @@ class ClutchLaunch:
     the throttle giving the wanted acceleration through the locked driveline.
     """
 
-    RATE_OUT = 2.0   # fastest pedal release [travel/s]
+    RATE_OUT = 2.0  # fastest pedal release [travel/s]
     TAU_FELT_S = 0.3
     TAU_TREMOR_S = 0.3
 
-    def __init__(self, style: LaunchStyle, rng: np.random.Generator, mass_kg: float, r_m: float,
-                 j_e: float, cap_max_nm: float):
+    def __init__(
+        self, style: LaunchStyle, rng: np.random.Generator, mass_kg: float, r_m: float, j_e: float, cap_max_nm: float
+    ):
         self.style, self.rng = style, rng
         self.m, self.r, self.j_e, self.cap_max = mass_kg, r_m, j_e, cap_max_nm
         self.start(1.0)
@@ -178,8 +199,19 @@ class ClutchLaunch:
         self.releasing = False
         self.rate_out = 0.0
 
-    def step(self, dt: float, a_des: float, v: float, a: float, w_e: float, w_in: float, g_tot: float,
-             t_drag_nm: float, t_max_nm: float, thr_driver: float) -> tuple[float, float]:
+    def step(
+        self,
+        dt: float,
+        a_des: float,
+        v: float,
+        a: float,
+        w_e: float,
+        w_in: float,
+        g_tot: float,
+        t_drag_nm: float,
+        t_max_nm: float,
+        thr_driver: float,
+    ) -> tuple[float, float]:
         """One step [s]; returns (pedal travel, throttle 0..1).
 
         ``t_drag_nm`` = engine friction + accessories, ``t_max_nm`` = full-load + friction
@@ -202,8 +234,8 @@ class ClutchLaunch:
             self.rate_out = self.x_out / st.t_out_s
         if self.releasing:
             self.x = max(0.0, self.x - self.rate_out * dt)
-            t_eng = t_want + self.j_e * a_tgt / k_r          # the engine now accelerates with the car
-            f = 1.0 - self.x / self.x_out                     # hand the throttle back to the driver's usual foot
+            t_eng = t_want + self.j_e * a_tgt / k_r  # the engine now accelerates with the car
+            f = 1.0 - self.x / self.x_out  # hand the throttle back to the driver's usual foot
             thr = (1.0 - f) * (t_eng + t_drag_nm) / t_max_nm + f * thr_driver
         else:
             span = BITE_TRAVEL - FULL_TRAVEL
@@ -225,8 +257,14 @@ class DieselTruth:
     W_IDLE = 800.0 / RPM
     V_LAUNCH = 1.5  # [m/s] below this, first gear is engaged with a slipping launch (input shaft < idle)
 
-    def __init__(self, route: Route, weather: Weather, rng: np.random.Generator,
-                 mass_kg: float = 1490.0, r_wheel_m: float = 0.2701):
+    def __init__(
+        self,
+        route: Route,
+        weather: Weather,
+        rng: np.random.Generator,
+        mass_kg: float = 1490.0,
+        r_wheel_m: float = 0.2701,
+    ):
         self.route, self.weather, self.rng = route, weather, rng
         self.body = Body(mass_kg=mass_kg, r_wheel_m=r_wheel_m, j_wheels_kgm2=3.0)
         self.brakes = BrakeDiscs(temp_c=weather.temp_c + 10.0)
@@ -272,16 +310,41 @@ class DieselTruth:
         r = b.r_wheel_m
         rho = w.rho_kgpm3
         books = Books(TERMS)
-        hist = History(("t", "s", "v", "a", "grade", "elev", "headwind", "f_roll", "f_aero", "f_grade", "w_e",
-                        "t_crank", "t_est", "prop_trq", "w_wheel", "p_brake", "clutch_sw", "clutch_x", "gear",
-                        "fuel_ul", "thr", "brk", "pedal_pct", "a_des"))
+        hist = History(
+            (
+                "t",
+                "s",
+                "v",
+                "a",
+                "grade",
+                "elev",
+                "headwind",
+                "f_roll",
+                "f_aero",
+                "f_grade",
+                "w_e",
+                "t_crank",
+                "t_est",
+                "prop_trq",
+                "w_wheel",
+                "p_brake",
+                "clutch_sw",
+                "clutch_x",
+                "gear",
+                "fuel_ul",
+                "thr",
+                "brk",
+                "pedal_pct",
+                "a_des",
+            )
+        )
         v = s = t = a = 0.0
         w_e = self.W_IDLE
         t_ind = t_friction_nm(w_e) + 5.0
         gear = 0
         locked = False
-        x_clutch = 1.0        # pedal travel, 1 = pressed
-        mode = "stopped"      # stopped | launch | drive | press | neutral | release | coast_in
+        x_clutch = 1.0  # pedal travel, 1 = pressed
+        mode = "stopped"  # stopped | launch | drive | press | neutral | release | coast_in
         mode_t = 0.0
         target_gear = 1
         thr_scale = 1.0
@@ -292,7 +355,7 @@ class DieselTruth:
         ac_w = 2500.0 if w.temp_c > 18.0 else 0.0
         # drawn after the accessory load, so the draws before it are those of the earlier model
         launch = ClutchLaunch(LaunchStyle.draw(rng), rng, b.mass_kg, r, self.j_e, self.cap_max)
-        w_free = 0.0          # input-shaft speed while no gear is in [rad/s]
+        w_free = 0.0  # input-shaft speed while no gear is in [rad/s]
         h0 = route.elevation_at(0.0)
         out: DriverOutput | None = None
         n_max = int(t_max_s / dt)
@@ -328,9 +391,18 @@ class DieselTruth:
                     launch.start(x_clutch)
             elif mode == "launch":
                 t_fr = t_friction_nm(w_e)
-                x_clutch, thr_cmd = launch.step(dt, out.a_des_mps2, v, a, w_e, w_in, GEARS[0] * FINAL_DRIVE,
-                                                t_fr + (alt_w + ac_w) / max(w_e, 30.0), t_full_load_nm(w_e) + t_fr,
-                                                thr_cmd)
+                x_clutch, thr_cmd = launch.step(
+                    dt,
+                    out.a_des_mps2,
+                    v,
+                    a,
+                    w_e,
+                    w_in,
+                    GEARS[0] * FINAL_DRIVE,
+                    t_fr + (alt_w + ac_w) / max(w_e, 30.0),
+                    t_full_load_nm(w_e) + t_fr,
+                    thr_cmd,
+                )
                 if x_clutch <= 0.0 and locked:
                     mode = "drive"
                 if decel:
@@ -369,7 +441,7 @@ class DieselTruth:
                     g_new = GEARS[gear - 1] * FINAL_DRIVE
                     # the synchroniser brings the free input shaft to the new gear's speed against
                     # the car: angular momentum kept (reflected through g_new), energy lost
-                    v, e_syn = synchronise(b.mass_kg + b.j_wheels_kgm2 / r ** 2, v, self.j_in, g_new, w_free, r)
+                    v, e_syn = synchronise(b.mass_kg + b.j_wheels_kgm2 / r**2, v, self.j_in, g_new, w_free, r)
                     books.add("synchro", e_syn / dt, dt)
                     w_free = 0.0
                     mode, mode_t = "release", 0.0
@@ -420,17 +492,19 @@ class DieselTruth:
             t_crank = t_ind - t_fr - t_acc
             # ---- body forces
             f_roll, f_aero, f_grade = road_loads(b, rho, v, v_head, grade)
-            p_master = (brk * b.mass_kg * G * r / self.brakes.c_nom_nm_per_bar + self.brakes.p_pushout_bar) if brk > 0 else 0.0
+            p_master = (
+                (brk * b.mass_kg * G * r / self.brakes.c_nom_nm_per_bar + self.brakes.p_pushout_bar) if brk > 0 else 0.0
+            )
             f_brake = self.brakes.torque_nm(p_master) / r
             w_wh = v / r
             f_axle = (1.5 + 0.02 * w_wh) / r if v > 0 else 0.0
             f_res = f_brake + f_roll + f_axle
-            m_v = b.mass_kg + b.j_wheels_kgm2 / r ** 2 + (self.j_in * g_tot ** 2 / r ** 2 if gear else 0.0)
+            m_v = b.mass_kg + b.j_wheels_kgm2 / r**2 + (self.j_in * g_tot**2 / r**2 if gear else 0.0)
             t_spin = (0.5 + 0.002 * w_in) if gear and w_in > 0 else 0.0
             if locked:
                 t_cl_prev = getattr(self, "_t_cl", t_crank)
                 t_loss = 0.025 * abs(t_cl_prev) + t_spin
-                m_tot = m_v + self.j_e * g_tot ** 2 / r ** 2
+                m_tot = m_v + self.j_e * g_tot**2 / r**2
                 f_eng = (t_crank - t_loss) * g_tot / r
                 v_new, v_mid, lam = advance_body(m_tot, v, dt, f_eng - f_grade - f_aero, f_res)
                 w_e_new = v_new / r * g_tot
@@ -459,7 +533,7 @@ class DieselTruth:
                 w_in_new = v_new / r * g_tot
                 if gear and cap > 0 and (w_e_new - w_in_new) * dw <= 0.0:
                     # slip speed changed sign: the plates lock; sync energy goes to the clutch
-                    books.add("clutch_slip", 0.5 * self.j_e * (w_e_new ** 2 - w_in_new ** 2) / dt, dt)
+                    books.add("clutch_slip", 0.5 * self.j_e * (w_e_new**2 - w_in_new**2) / dt, dt)
                     w_e_new = w_in_new
                     locked = True
                     self._t_cl = t_cl
@@ -491,15 +565,42 @@ class DieselTruth:
             t_est = 1.03 * t_crank + 2.0
             v_abs = v / (1.0 + b.r_growth_per_mps2 * v * v)
             prop = t_est * (w_e / max(v_abs / r, 2.0))
-            hist.append(t=t, s=s, v=v, a=a, grade=grade, elev=route.elevation_at(s), headwind=v_head,
-                        f_roll=f_roll if v > 0 else 0.0, f_aero=f_aero, f_grade=f_grade, w_e=w_e, t_crank=t_crank,
-                        t_est=t_est, prop_trq=prop, w_wheel=v_abs / r, p_brake=p_master,
-                        clutch_sw=1.0 if x_clutch > 0.2 else 0.0, clutch_x=x_clutch, gear=float(gear),
-                        fuel_ul=float(fuel_ul_counter), thr=thr, brk=brk, pedal_pct=thr * 100.0,
-                        a_des=out.a_des_mps2)
-        m_v = b.mass_kg + b.j_wheels_kgm2 / r ** 2 + (self.j_in * (GEARS[gear - 1] * FINAL_DRIVE) ** 2 / r ** 2 if gear else 0.0)
-        books.e["kinetic"] = 0.5 * m_v * v * v + 0.5 * self.j_e * (w_e ** 2 - self.W_IDLE ** 2) \
+            hist.append(
+                t=t,
+                s=s,
+                v=v,
+                a=a,
+                grade=grade,
+                elev=route.elevation_at(s),
+                headwind=v_head,
+                f_roll=f_roll if v > 0 else 0.0,
+                f_aero=f_aero,
+                f_grade=f_grade,
+                w_e=w_e,
+                t_crank=t_crank,
+                t_est=t_est,
+                prop_trq=prop,
+                w_wheel=v_abs / r,
+                p_brake=p_master,
+                clutch_sw=1.0 if x_clutch > 0.2 else 0.0,
+                clutch_x=x_clutch,
+                gear=float(gear),
+                fuel_ul=float(fuel_ul_counter),
+                thr=thr,
+                brk=brk,
+                pedal_pct=thr * 100.0,
+                a_des=out.a_des_mps2,
+            )
+        m_v = (
+            b.mass_kg
+            + b.j_wheels_kgm2 / r**2
+            + (self.j_in * (GEARS[gear - 1] * FINAL_DRIVE) ** 2 / r**2 if gear else 0.0)
+        )
+        books.e["kinetic"] = (
+            0.5 * m_v * v * v
+            + 0.5 * self.j_e * (w_e**2 - self.W_IDLE**2)
             + (0.5 * self.j_in * w_free * w_free if not gear else 0.0)
+        )
         books.e["potential_route"] = b.mass_kg * G * (route.elevation_at(s) - h0)
         books.e["engine_thermal"] = books.e["fuel_chemical"] - books.e["indicated"]
         self.fuel_g = fuel_g
@@ -509,10 +610,26 @@ class DieselTruth:
     def balance(self) -> dict:
         """Indicated engine work vs where it went [J]; ``residual_rel`` to close."""
         e = self.books
-        sinks = ("kinetic", "potential_route", "rolling", "aero", "brake_friction", "axle_drag", "engine_friction",
-                 "accessories", "clutch_slip", "gearbox", "synchro")
+        sinks = (
+            "kinetic",
+            "potential_route",
+            "rolling",
+            "aero",
+            "brake_friction",
+            "axle_drag",
+            "engine_friction",
+            "accessories",
+            "clutch_slip",
+            "gearbox",
+            "synchro",
+        )
         total = sum(e[k] for k in sinks)
         scale = sum(abs(e[k]) for k in sinks)
-        return {"source_j": e["indicated"], "sinks_j": total, "residual_j": e["indicated"] - total,
-                "residual_rel": (e["indicated"] - total) / scale, "fuel_chemical_j": e["fuel_chemical"],
-                "grade_work_vs_potential_j": e["grade_work"] - e["potential_route"]}
+        return {
+            "source_j": e["indicated"],
+            "sinks_j": total,
+            "residual_j": e["indicated"] - total,
+            "residual_rel": (e["indicated"] - total) / scale,
+            "fuel_chemical_j": e["fuel_chemical"],
+            "grade_work_vs_potential_j": e["grade_work"] - e["potential_route"],
+        }

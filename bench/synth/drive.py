@@ -34,10 +34,10 @@ MODEL_VERSION = "xev-bench-synth/1"
 class DriveSpec:
     route: str
     direction: str | None
-    vehicle: str          # electric | diesel
+    vehicle: str  # electric | diesel
     seed: int
-    start_utc: str        # ISO 8601
-    soc0: float = 0.9     # electric only
+    start_utc: str  # ISO 8601
+    soc0: float = 0.9  # electric only
 
 
 #: The thesis's six drives between Volvo Torslanda and Särö (spring 2013; initial SOC of N and
@@ -77,6 +77,7 @@ def _quantise_hysteresis(x: np.ndarray, step: float) -> np.ndarray:
 
 def _electric_sampler(h, rng, r_nom):
     t = h["t"]
+
     def ip(col):
         return _interp(t, h[col])
 
@@ -86,37 +87,59 @@ def _electric_sampler(h, rng, r_nom):
     def sample(name, ts):
         k = len(ts)
         if name == "ABS_VehSpd":
-            return {"VehSpd": np.maximum(ip("w_wheel")(ts) * r_nom * 3.6 + n(k, 0.03), 0.0), "VehSpdQF": np.full(k, 3),
-                    "LongAccel": ip("a")(ts) + G * ip("grade")(ts) + n(k, 0.04)}
+            return {
+                "VehSpd": np.maximum(ip("w_wheel")(ts) * r_nom * 3.6 + n(k, 0.03), 0.0),
+                "VehSpdQF": np.full(k, 3),
+                "LongAccel": ip("a")(ts) + G * ip("grade")(ts) + n(k, 0.04),
+            }
         if name == "ABS_Brake":
             p = ip("p_brake")(ts)
-            return {"BrkPedalSw": (ip("brk")(ts) > 0.02).astype(float), "AbsActive": np.zeros(k),
-                    "BrkPress": np.maximum(p + n(k, 0.08), 0.0)}
+            return {
+                "BrkPedalSw": (ip("brk")(ts) > 0.02).astype(float),
+                "AbsActive": np.zeros(k),
+                "BrkPress": np.maximum(p + n(k, 0.08), 0.0),
+            }
         if name == "VCU_Driver":
             return {"AccPedalPos": ip("thr")(ts) * 100.0, "GearSel": np.full(k, 3)}
         if name == "MCU_Torque":
-            return {"EmTrq": 1.01 * ip("t_m")(ts) + 0.4 + n(k, 0.3), "EmSpd": ip("w_m")(ts) * RPM + n(k, 0.5),
-                    "McuState": np.full(k, 2)}
+            return {
+                "EmTrq": 1.01 * ip("t_m")(ts) + 0.4 + n(k, 0.3),
+                "EmSpd": ip("w_m")(ts) * RPM + n(k, 0.5),
+                "McuState": np.full(k, 2),
+            }
         if name == "MCU_DcBus":
             i = ip("i_inv")(ts)
             return {"InvDcVolt": ip("v_batt")(ts) - 0.004 * i + n(k, 0.25), "InvDcCurr": i - 0.2 + n(k, 0.3)}
         if name == "BMS_Pack":
-            return {"BattVolt": ip("v_batt")(ts) + n(k, 0.1), "BattCurr": ip("i_batt")(ts) + 0.15 + n(k, 0.2),
-                    "BattTempMax": ip("temp_batt")(ts) + 2.0, "BmsState": np.full(k, 2)}
+            return {
+                "BattVolt": ip("v_batt")(ts) + n(k, 0.1),
+                "BattCurr": ip("i_batt")(ts) + 0.15 + n(k, 0.2),
+                "BattTempMax": ip("temp_batt")(ts) + 2.0,
+                "BmsState": np.full(k, 2),
+            }
         if name == "DCDC_Status":
             i = ip("i_dcdc")(ts)
-            return {"DcdcHvVolt": ip("v_batt")(ts) - 0.002 * i + n(k, 0.3), "DcdcHvCurr": i + n(k, 0.02),
-                    "DcdcLvVolt": ip("v_lv")(ts) + n(k, 0.02), "DcdcLvCurr": ip("i_lv")(ts) + n(k, 0.3)}
+            return {
+                "DcdcHvVolt": ip("v_batt")(ts) - 0.002 * i + n(k, 0.3),
+                "DcdcHvCurr": i + n(k, 0.02),
+                "DcdcLvVolt": ip("v_lv")(ts) + n(k, 0.02),
+                "DcdcLvCurr": ip("i_lv")(ts) + n(k, 0.3),
+            }
         if name == "BMS_Soc":
             soc = ip("soc_bms")(ts) * 100.0
-            return {"BattSOC": _quantise_hysteresis(soc, 0.32), "BattDOD": _quantise_hysteresis(100.0 - soc, 0.32),
-                    "BattEnergyAvail": np.clip(soc, 0, 100) / 100.0 * 22.7}
+            return {
+                "BattSOC": _quantise_hysteresis(soc, 0.32),
+                "BattDOD": _quantise_hysteresis(100.0 - soc, 0.32),
+                "BattEnergyAvail": np.clip(soc, 0, 100) / 100.0 * 22.7,
+            }
         raise ParameterError(f"c30_electric.dbc: no sensor model for message {name}")
+
     return sample
 
 
 def _diesel_sampler(h, rng, r_nom, amb_c):
     t = h["t"]
+
     def ip(col):
         return _interp(t, h[col])
 
@@ -126,24 +149,37 @@ def _diesel_sampler(h, rng, r_nom, amb_c):
     def sample(name, ts):
         k = len(ts)
         if name == "ABS_VehSpd":
-            return {"VehSpd": np.maximum(ip("w_wheel")(ts) * r_nom * 3.6 + n(k, 0.03), 0.0), "VehSpdQF": np.full(k, 3),
-                    "LongAccel": ip("a")(ts) + G * ip("grade")(ts) + n(k, 0.04)}
+            return {
+                "VehSpd": np.maximum(ip("w_wheel")(ts) * r_nom * 3.6 + n(k, 0.03), 0.0),
+                "VehSpdQF": np.full(k, 3),
+                "LongAccel": ip("a")(ts) + G * ip("grade")(ts) + n(k, 0.04),
+            }
         if name == "ABS_Brake":
-            return {"BrkPedalSw": (ip("brk")(ts) > 0.02).astype(float), "AbsActive": np.zeros(k),
-                    "BrkPress": np.maximum(ip("p_brake")(ts) + n(k, 0.08), 0.0)}
+            return {
+                "BrkPedalSw": (ip("brk")(ts) > 0.02).astype(float),
+                "AbsActive": np.zeros(k),
+                "BrkPress": np.maximum(ip("p_brake")(ts) + n(k, 0.08), 0.0),
+            }
         if name == "ECM_Engine":
-            return {"EngSpd": ip("w_e")(ts) * RPM + n(k, 2.0), "EngTrq": ip("t_est")(ts) + n(k, 0.8),
-                    "AccPedalPos": ip("pedal_pct")(ts)}
+            return {
+                "EngSpd": ip("w_e")(ts) * RPM + n(k, 2.0),
+                "EngTrq": ip("t_est")(ts) + n(k, 0.8),
+                "AccPedalPos": ip("pedal_pct")(ts),
+            }
         if name == "ECM_PropTrq":
             # the ECM computes it from its own samples of crank torque, engine and wheel speed (4.7-4.8)
             w_wh = np.maximum(ip("w_wheel")(ts), 2.0)
             return {"PropTrq": ip("t_est")(ts) * ip("w_e")(ts) / w_wh}
         if name == "ECM_Fuel":
-            return {"FuelCons": np.mod(_hold(t, h["fuel_ul"], ts), 2 ** 24)}
+            return {"FuelCons": np.mod(_hold(t, h["fuel_ul"], ts), 2**24)}
         if name == "ECM_Status":
-            return {"ClutchPedalSw": _hold(t, h["clutch_sw"], ts), "EngRunning": np.ones(k),
-                    "CoolantTemp": amb_c + (88.0 - amb_c) * (1.0 - np.exp(-(ts + 120.0) / 400.0))}
+            return {
+                "ClutchPedalSw": _hold(t, h["clutch_sw"], ts),
+                "EngRunning": np.ones(k),
+                "CoolantTemp": amb_c + (88.0 - amb_c) * (1.0 - np.exp(-(ts + 120.0) / 400.0)),
+            }
         raise ParameterError(f"c30_diesel.dbc: no sensor model for message {name}")
+
     return sample
 
 
@@ -151,8 +187,8 @@ def _diesel_sampler(h, rng, r_nom, amb_c):
 class Drive:
     name: str
     spec: DriveSpec
-    truth: dict            # scalars
-    series: dict           # 10 Hz arrays
+    truth: dict  # scalars
+    series: dict  # 10 Hz arrays
     ts: np.ndarray
     ids: np.ndarray
     data: np.ndarray
@@ -160,8 +196,13 @@ class Drive:
     t0_abs_s: float
 
 
-def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | None = None,
-               filler_ids: int = 0, filler_rate_hz: float = 10.0) -> Drive:
+def synthesize(
+    spec: DriveSpec,
+    name: str = "drive",
+    max_distance_m: float | None = None,
+    filler_ids: int = 0,
+    filler_rate_hz: float = 10.0,
+) -> Drive:
     """Run the truth model for ``spec`` and build its frames and ground truth (deterministic in the seed)."""
     import cantools
 
@@ -193,8 +234,11 @@ def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | Non
     db = cantools.database.load_file(str(dbc), strict=True)
     r_can = np.random.default_rng([spec.seed, 4])
     r_nom = car.body.r_wheel_m
-    sampler = _electric_sampler(h, r_can, r_nom) if spec.vehicle == "electric" else \
-        _diesel_sampler(h, r_can, r_nom, weather.temp_c)
+    sampler = (
+        _electric_sampler(h, r_can, r_nom)
+        if spec.vehicle == "electric"
+        else _diesel_sampler(h, r_can, r_nom, weather.temp_c)
+    )
     t_end = float(h["t"][-1])
     ts, ids, data, lengths = build_frames(db, r_can, t_end, sampler)
     if filler_ids:
@@ -218,51 +262,88 @@ def synthesize(spec: DriveSpec, name: str = "drive", max_distance_m: float | Non
     books_kwh = {k: float(e) / 3.6e6 for k, e in car.books.items()}
     bal = {k: float(x) for k, x in car.balance().items()}
     truth = {
-        "format": MODEL_VERSION, "name": name, "vehicle": spec.vehicle, "route": route.name,
-        "direction": route.direction, "seed": spec.seed, "start_utc": t0.isoformat().replace("+00:00", "Z"),
-        "duration_s": t_end, "distance_m": float(h["s"][-1]), "dbc": dbc.name,
-        "mass_kg": b.mass_kg, "wheel_radius_m": b.r_wheel_m, "brake_c_nm_per_bar": car.brakes.c_nom_nm_per_bar,
-        "cd": CD, "area_m2": AREA_M2, "f_r": F_R, "rho_kgpm3": rho,
-        "weather": {"wind_mean_mps": weather.wind_mean_mps, "wind_dir_from_deg": weather.wind_dir_from_deg,
-                    "gust_sigma_mps": weather.gust_sigma_mps, "temp_c": weather.temp_c,
-                    "pressure_pa": weather.pressure_pa, "headwind_mean_mps": float(h["headwind"][moving].mean())},
-        "speed": {"mean_moving_kmh": float(v[moving].mean() * 3.6), "median_moving_kmh": float(np.median(v[moving]) * 3.6),
-                  "abs_accel_mean_moving_mps2": float(np.abs(h["a"][moving]).mean())},
-        "f_ext": {"mean_moving_n": float(f_ext[moving].mean()), "median_moving_n": float(np.median(f_ext[moving])),
-                  "rolling_mean_moving_n": float(h["f_roll"][moving].mean()),
-                  "aero_mean_moving_n": float(h["f_aero"][moving].mean()),
-                  "grade_mean_moving_n": float(h["f_grade"][moving].mean()),
-                  "work_mj": float(np.sum(f_ext * v) * dt / 1e6),
-                  "definition": "F_ext = F_roll + F_aero + F_grade (thesis 4.2) on the body, moving = v > 0.5 m/s"},
-        "road_load": {"still_air": {"a_n": F_R * b.mass_kg * G, "b_n_per_mps": 0.0, "c_n_per_mps2": 0.5 * rho * CD * AREA_M2},
-                      "this_drive_fit": {"a_n": float(coef[0]), "b_n_per_mps": float(coef[1]), "c_n_per_mps2": float(coef[2])},
-                      "form": "F = A + B*v + C*v^2, v [m/s], flat road; the fit includes this drive's winds"},
+        "format": MODEL_VERSION,
+        "name": name,
+        "vehicle": spec.vehicle,
+        "route": route.name,
+        "direction": route.direction,
+        "seed": spec.seed,
+        "start_utc": t0.isoformat().replace("+00:00", "Z"),
+        "duration_s": t_end,
+        "distance_m": float(h["s"][-1]),
+        "dbc": dbc.name,
+        "mass_kg": b.mass_kg,
+        "wheel_radius_m": b.r_wheel_m,
+        "brake_c_nm_per_bar": car.brakes.c_nom_nm_per_bar,
+        "cd": CD,
+        "area_m2": AREA_M2,
+        "f_r": F_R,
+        "rho_kgpm3": rho,
+        "weather": {
+            "wind_mean_mps": weather.wind_mean_mps,
+            "wind_dir_from_deg": weather.wind_dir_from_deg,
+            "gust_sigma_mps": weather.gust_sigma_mps,
+            "temp_c": weather.temp_c,
+            "pressure_pa": weather.pressure_pa,
+            "headwind_mean_mps": float(h["headwind"][moving].mean()),
+        },
+        "speed": {
+            "mean_moving_kmh": float(v[moving].mean() * 3.6),
+            "median_moving_kmh": float(np.median(v[moving]) * 3.6),
+            "abs_accel_mean_moving_mps2": float(np.abs(h["a"][moving]).mean()),
+        },
+        "f_ext": {
+            "mean_moving_n": float(f_ext[moving].mean()),
+            "median_moving_n": float(np.median(f_ext[moving])),
+            "rolling_mean_moving_n": float(h["f_roll"][moving].mean()),
+            "aero_mean_moving_n": float(h["f_aero"][moving].mean()),
+            "grade_mean_moving_n": float(h["f_grade"][moving].mean()),
+            "work_mj": float(np.sum(f_ext * v) * dt / 1e6),
+            "definition": "F_ext = F_roll + F_aero + F_grade (thesis 4.2) on the body, moving = v > 0.5 m/s",
+        },
+        "road_load": {
+            "still_air": {"a_n": F_R * b.mass_kg * G, "b_n_per_mps": 0.0, "c_n_per_mps2": 0.5 * rho * CD * AREA_M2},
+            "this_drive_fit": {"a_n": float(coef[0]), "b_n_per_mps": float(coef[1]), "c_n_per_mps2": float(coef[2])},
+            "form": "F = A + B*v + C*v^2, v [m/s], flat road; the fit includes this drive's winds",
+        },
         "energy_kwh": books_kwh,
         "energy_balance": bal,
     }
     if isinstance(car, ElectricTruth):
         i_aux = h["i_batt"] - h["i_inv"]
         truth["electric"] = {
-            "batt_energy_kwh": books_kwh["batt_terminal"], "batt_chemical_kwh": books_kwh["batt_chemical"],
-            "soc_start": float(spec.soc0), "soc_end": float(h["soc"][-1]),
+            "batt_energy_kwh": books_kwh["batt_terminal"],
+            "batt_chemical_kwh": books_kwh["batt_chemical"],
+            "soc_start": float(spec.soc0),
+            "soc_end": float(h["soc"][-1]),
             "delta_soc_pct": float((spec.soc0 - h["soc"][-1]) * 100.0),
-            "bms_soc_start_pct": float(h["soc_bms"][0] * 100), "bms_soc_end_pct": float(h["soc_bms"][-1] * 100),
-            "aux_current_mean_a": float(i_aux.mean()), "aux_energy_kwh": books_kwh["aux_dcdc"] + books_kwh["aux_heater"] + books_kwh["aux_ac"],
-            "gear_ratio": car.ratio}
+            "bms_soc_start_pct": float(h["soc_bms"][0] * 100),
+            "bms_soc_end_pct": float(h["soc_bms"][-1] * 100),
+            "aux_current_mean_a": float(i_aux.mean()),
+            "aux_energy_kwh": books_kwh["aux_dcdc"] + books_kwh["aux_heater"] + books_kwh["aux_ac"],
+            "gear_ratio": car.ratio,
+        }
     else:
         assert isinstance(car, DieselTruth)
-        truth["diesel"] = {"fuel_l": car.fuel_g / 828.0, "fuel_energy_kwh": car.fuel_g / 828.0 * 9.8,
-                           "fuel_counter_end_ul": float(h["fuel_ul"][-1]),
-                           "fuel_l_per_100km": car.fuel_g / 828.0 / (h["s"][-1] / 1e5),
-                           "gear_ratios": list(GEARS), "final_drive": FINAL_DRIVE,
-                           "shifts": int(np.sum(np.diff(h["gear"]) != 0))}
+        truth["diesel"] = {
+            "fuel_l": car.fuel_g / 828.0,
+            "fuel_energy_kwh": car.fuel_g / 828.0 * 9.8,
+            "fuel_counter_end_ul": float(h["fuel_ul"][-1]),
+            "fuel_l_per_100km": car.fuel_g / 828.0 / (h["s"][-1] / 1e5),
+            "gear_ratios": list(GEARS),
+            "final_drive": FINAL_DRIVE,
+            "shifts": int(np.sum(np.diff(h["gear"]) != 0)),
+        }
     k = int(round(0.1 / dt))
     cols = ["t", "s", "v", "a", "grade", "elev", "headwind", "f_roll", "f_aero", "f_grade"]
-    cols += ["soc", "soc_bms", "p_batt", "i_batt", "v_batt", "i_inv", "t_m", "p_brake"] if spec.vehicle == "electric" \
+    cols += (
+        ["soc", "soc_bms", "p_batt", "i_batt", "v_batt", "i_inv", "t_m", "p_brake"]
+        if spec.vehicle == "electric"
         else ["w_e", "gear", "clutch_sw", "fuel_ul", "t_crank", "prop_trq", "p_brake"]
-    series = {c: h[c][k - 1::k].astype(np.float32) for c in cols}
-    series["t"] = h["t"][k - 1::k]
-    series["f_ext"] = (h["f_roll"] + h["f_aero"] + h["f_grade"])[k - 1::k].astype(np.float32)
+    )
+    series = {c: h[c][k - 1 :: k].astype(np.float32) for c in cols}
+    series["t"] = h["t"][k - 1 :: k]
+    series["f_ext"] = (h["f_roll"] + h["f_aero"] + h["f_grade"])[k - 1 :: k].astype(np.float32)
     return Drive(name, spec, truth, series, ts, ids, data, lengths, t0.timestamp())
 
 

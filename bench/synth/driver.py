@@ -40,30 +40,38 @@ class DriverTraits:
     pedal_lag_s: float
     mass_guess_factor: float
     res_guess_factor: float
-    shift_up_rpm: float     # diesel: preferred upshift engine speed
-    shift_down_rpm: float   # diesel: downshift below this engine speed
-    clutch_in_s: float      # diesel: clutch press time at a shift
-    shift_s: float          # diesel: time in neutral moving the lever
-    clutch_out_s: float     # diesel: clutch release time at a shift
+    shift_up_rpm: float  # diesel: preferred upshift engine speed
+    shift_down_rpm: float  # diesel: downshift below this engine speed
+    clutch_in_s: float  # diesel: clutch press time at a shift
+    shift_s: float  # diesel: time in neutral moving the lever
+    clutch_out_s: float  # diesel: clutch release time at a shift
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> DriverTraits:
-        return cls(k_cruise=float(rng.uniform(1.0, 1.09)), a_max_mps2=float(rng.uniform(1.0, 2.0)),
-                   b_comf_mps2=float(rng.uniform(1.1, 2.0)), reaction_s=float(rng.uniform(0.3, 0.7)),
-                   pedal_lag_s=float(rng.uniform(0.15, 0.25)), mass_guess_factor=float(rng.uniform(0.9, 1.1)),
-                   res_guess_factor=float(rng.uniform(0.8, 1.2)), shift_up_rpm=float(rng.uniform(1900, 2500)),
-                   shift_down_rpm=float(rng.uniform(1050, 1250)), clutch_in_s=float(rng.uniform(0.15, 0.3)),
-                   shift_s=float(rng.uniform(0.25, 0.5)), clutch_out_s=float(rng.uniform(0.3, 0.6)))
+        return cls(
+            k_cruise=float(rng.uniform(1.0, 1.09)),
+            a_max_mps2=float(rng.uniform(1.0, 2.0)),
+            b_comf_mps2=float(rng.uniform(1.1, 2.0)),
+            reaction_s=float(rng.uniform(0.3, 0.7)),
+            pedal_lag_s=float(rng.uniform(0.15, 0.25)),
+            mass_guess_factor=float(rng.uniform(0.9, 1.1)),
+            res_guess_factor=float(rng.uniform(0.8, 1.2)),
+            shift_up_rpm=float(rng.uniform(1900, 2500)),
+            shift_down_rpm=float(rng.uniform(1050, 1250)),
+            clutch_in_s=float(rng.uniform(0.15, 0.3)),
+            shift_s=float(rng.uniform(0.25, 0.5)),
+            clutch_out_s=float(rng.uniform(0.3, 0.6)),
+        )
 
 
 @dataclass
 class DriverOutput:
-    throttle: float   # 0..1
-    brake: float      # 0..1 brake effort
+    throttle: float  # 0..1
+    brake: float  # 0..1 brake effort
     a_des_mps2: float
     v_target_mps: float
-    holding: bool     # standing at a stop, foot on the brake
-    done: bool        # reached the end and stopped
+    holding: bool  # standing at a stop, foot on the brake
+    done: bool  # reached the end and stopped
 
 
 class HumanDriver:
@@ -77,8 +85,15 @@ class HumanDriver:
     REPLAN_S = 0.1
     LOOKAHEAD_M = 450
 
-    def __init__(self, route: Route, rng: np.random.Generator, mass_kg: float, feel, dt_s: float = 0.01,
-                 traits: DriverTraits | None = None):
+    def __init__(
+        self,
+        route: Route,
+        rng: np.random.Generator,
+        mass_kg: float,
+        feel,
+        dt_s: float = 0.01,
+        traits: DriverTraits | None = None,
+    ):
         self.route = route
         self.rng = rng
         self.t = traits or DriverTraits.draw(rng)
@@ -87,8 +102,10 @@ class HumanDriver:
         self.dt = dt_s
         self.vcap = self._speed_caps(route, rng)
         # per stop: must the driver stop, and for how long
-        self.stops = [(st.s_m, st.kind == "end" or rng.random() < st.p_stop, float(rng.uniform(*st.dwell_s)))
-                      for st in route.stops]
+        self.stops = [
+            (st.s_m, st.kind == "end" or rng.random() < st.p_stop, float(rng.uniform(*st.dwell_s)))
+            for st in route.stops
+        ]
         self.stop_i = 0
         self.wait_left = 0.0
         self.waiting = False
@@ -128,7 +145,7 @@ class HumanDriver:
                 break
             n = int(rng.uniform(200, 900))
             i = int(s)
-            vcap[i:i + n] = np.minimum(vcap[i:i + n], route.limit_kmh[i] / 3.6 * float(rng.uniform(0.65, 0.9)))
+            vcap[i : i + n] = np.minimum(vcap[i : i + n], route.limit_kmh[i] / 3.6 * float(rng.uniform(0.65, 0.9)))
             s += n
         return vcap
 
@@ -151,7 +168,7 @@ class HumanDriver:
         j1 = min(n, i + self.LOOKAHEAD_M)
         if j1 > i + 5:
             d = np.arange(5, j1 - i, 5, dtype=float)
-            cap = vc[i + 5:j1:5][: len(d)] * self.t.k_cruise
+            cap = vc[i + 5 : j1 : 5][: len(d)] * self.t.k_cruise
             b_req = (v * v - cap * cap) / (2.0 * np.maximum(d - 8.0, 2.0))
             b_max = float(b_req.max()) if len(b_req) else 0.0
             if b_max > 0.15:

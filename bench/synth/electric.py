@@ -38,16 +38,40 @@ from bench.synth.vehicle import Body, Books, BrakeDiscs, G, History, advance_bod
 from bench.synth.weather import Weather
 
 DT_S = 0.005
-LOSS_TERMS = ("kinetic", "potential_route", "rolling", "aero", "grade_work", "brake_friction", "axle_drag",
-              "tyre_slip", "reduction", "motor", "inverter", "aux_dcdc", "aux_heater", "aux_ac",
-              "batt_r0", "batt_rc", "batt_terminal", "batt_chemical")
+LOSS_TERMS = (
+    "kinetic",
+    "potential_route",
+    "rolling",
+    "aero",
+    "grade_work",
+    "brake_friction",
+    "axle_drag",
+    "tyre_slip",
+    "reduction",
+    "motor",
+    "inverter",
+    "aux_dcdc",
+    "aux_heater",
+    "aux_ac",
+    "batt_r0",
+    "batt_rc",
+    "batt_terminal",
+    "batt_chemical",
+)
 
 
 class ElectricTruth:
     """The C30 Electric on ``route`` in ``weather``, driven by a seeded human driver."""
 
-    def __init__(self, route: Route, weather: Weather, rng: np.random.Generator, soc0: float = 0.9,
-                 mass_kg: float = 1890.0, r_wheel_m: float = 0.3067):
+    def __init__(
+        self,
+        route: Route,
+        weather: Weather,
+        rng: np.random.Generator,
+        soc0: float = 0.9,
+        mass_kg: float = 1890.0,
+        r_wheel_m: float = 0.3067,
+    ):
         self.route, self.weather, self.rng = route, weather, rng
         self.body = Body(mass_kg=mass_kg, r_wheel_m=r_wheel_m)
         mot = load_component("brusa_hsm1_motor")
@@ -102,12 +126,39 @@ class ElectricTruth:
         dt = self.dt
         rng = self.rng
         r = b.r_wheel_m
-        m_eff = b.mass_kg + b.j_wheels_kgm2 / r ** 2 + self.j_motor * (self.ratio / r) ** 2
+        m_eff = b.mass_kg + b.j_wheels_kgm2 / r**2 + self.j_motor * (self.ratio / r) ** 2
         rho = w.rho_kgpm3
         books = Books(LOSS_TERMS)
-        hist = History(("t", "s", "v", "a", "grade", "elev", "headwind", "f_roll", "f_aero", "f_grade", "t_m",
-                        "w_m", "w_wheel", "p_brake", "i_batt", "v_batt", "i_inv", "i_dcdc", "v_lv", "i_lv",
-                        "soc", "soc_bms", "temp_batt", "thr", "brk", "p_batt"))
+        hist = History(
+            (
+                "t",
+                "s",
+                "v",
+                "a",
+                "grade",
+                "elev",
+                "headwind",
+                "f_roll",
+                "f_aero",
+                "f_grade",
+                "t_m",
+                "w_m",
+                "w_wheel",
+                "p_brake",
+                "i_batt",
+                "v_batt",
+                "i_inv",
+                "i_dcdc",
+                "v_lv",
+                "i_lv",
+                "soc",
+                "soc_bms",
+                "temp_batt",
+                "thr",
+                "brk",
+                "p_batt",
+            )
+        )
         v = 0.0
         s = 0.0
         t = 0.0
@@ -165,7 +216,9 @@ class ElectricTruth:
                     f_rg = min(f_bd, t_rg * self.ratio / r)
                     t_req = min(t_coast, -f_rg * r / self.ratio)
                     f_hyd = f_bd - f_rg
-                    p_master = f_hyd * r / self.brakes.c_nom_nm_per_bar + (self.brakes.p_pushout_bar if f_hyd > 0 else 0)
+                    p_master = f_hyd * r / self.brakes.c_nom_nm_per_bar + (
+                        self.brakes.p_pushout_bar if f_hyd > 0 else 0
+                    )
             t_m += (t_req - t_m) * min(1.0, dt / 0.02)
             # --- wheel-side forces (slip from the previous step)
             eta = self.red_eff(abs(w_wheel))
@@ -229,12 +282,34 @@ class ElectricTruth:
             soc_err += 0.0006 * math.sqrt(dt) * float(rng.standard_normal()) - soc_err * dt / 600.0
             t += dt
             k += 1
-            hist.append(t=t, s=s, v=v, a=a, grade=grade, elev=route.elevation_at(s), headwind=v_head,
-                        f_roll=f_roll if v > 0 else 0.0, f_aero=f_aero, f_grade=f_grade, t_m=t_m, w_m=w_mm,
-                        w_wheel=v / (r * (1.0 + b.r_growth_per_mps2 * v * v)), p_brake=p_master, i_batt=i_b,
-                        v_batt=v_b, i_inv=p_inv / v_b, i_dcdc=p_dcdc / v_b, v_lv=13.9 - 0.004 * aux_12v_w / 14.0,
-                        i_lv=aux_12v_w / 13.9, soc=soc, soc_bms=soc + soc_err, temp_batt=temp_b, thr=thr, brk=brk,
-                        p_batt=v_b * i_b)
+            hist.append(
+                t=t,
+                s=s,
+                v=v,
+                a=a,
+                grade=grade,
+                elev=route.elevation_at(s),
+                headwind=v_head,
+                f_roll=f_roll if v > 0 else 0.0,
+                f_aero=f_aero,
+                f_grade=f_grade,
+                t_m=t_m,
+                w_m=w_mm,
+                w_wheel=v / (r * (1.0 + b.r_growth_per_mps2 * v * v)),
+                p_brake=p_master,
+                i_batt=i_b,
+                v_batt=v_b,
+                i_inv=p_inv / v_b,
+                i_dcdc=p_dcdc / v_b,
+                v_lv=13.9 - 0.004 * aux_12v_w / 14.0,
+                i_lv=aux_12v_w / 13.9,
+                soc=soc,
+                soc_bms=soc + soc_err,
+                temp_batt=temp_b,
+                thr=thr,
+                brk=brk,
+                p_batt=v_b * i_b,
+            )
         books.e["kinetic"] = 0.5 * m_eff * v * v
         books.e["potential_route"] = b.mass_kg * G * (route.elevation_at(s) - h0)
         self.m_eff = m_eff
@@ -244,12 +319,30 @@ class ElectricTruth:
     def balance(self) -> dict:
         """Battery terminal energy vs the sum of where it went [J]; ``residual_rel`` to close."""
         e = self.books
-        sinks = ("kinetic", "potential_route", "rolling", "aero", "brake_friction", "axle_drag", "tyre_slip",
-                 "reduction", "motor", "inverter", "aux_dcdc", "aux_heater", "aux_ac")
+        sinks = (
+            "kinetic",
+            "potential_route",
+            "rolling",
+            "aero",
+            "brake_friction",
+            "axle_drag",
+            "tyre_slip",
+            "reduction",
+            "motor",
+            "inverter",
+            "aux_dcdc",
+            "aux_heater",
+            "aux_ac",
+        )
         total = sum(e[k] for k in sinks)
         chem = e["batt_terminal"] + e["batt_r0"] + e["batt_rc"]
         scale = sum(abs(e[k]) for k in sinks)
-        return {"source_j": e["batt_terminal"], "sinks_j": total, "residual_j": e["batt_terminal"] - total,
-                "residual_rel": (e["batt_terminal"] - total) / scale,
-                "chemical_j": e["batt_chemical"], "chemical_residual_j": e["batt_chemical"] - chem,
-                "grade_work_vs_potential_j": e["grade_work"] - e["potential_route"]}
+        return {
+            "source_j": e["batt_terminal"],
+            "sinks_j": total,
+            "residual_j": e["batt_terminal"] - total,
+            "residual_rel": (e["batt_terminal"] - total) / scale,
+            "chemical_j": e["batt_chemical"],
+            "chemical_residual_j": e["batt_chemical"] - chem,
+            "grade_work_vs_potential_j": e["grade_work"] - e["potential_route"],
+        }

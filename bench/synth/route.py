@@ -31,8 +31,8 @@ class Stop:
     """A place where the driver may have to stop: junction, light, roundabout, or the end."""
 
     s_m: float
-    kind: str          # 'light' | 'junction' | 'roundabout' | 'end'
-    p_stop: float      # probability that the driver has to stop here
+    kind: str  # 'light' | 'junction' | 'roundabout' | 'end'
+    p_stop: float  # probability that the driver has to stop here
     v_pass_kmh: float  # speed through it when not stopping
     dwell_s: tuple[float, float] = (4.0, 30.0)  # range of the waiting time when stopping
 
@@ -45,10 +45,10 @@ class Route:
     direction: str
     s_m: np.ndarray
     elevation_m: np.ndarray
-    grade: np.ndarray          # dh/ds (sine of the slope angle)
-    heading_deg: np.ndarray    # compass direction of travel, 0 = north, 90 = east
+    grade: np.ndarray  # dh/ds (sine of the slope angle)
+    heading_deg: np.ndarray  # compass direction of travel, 0 = north, 90 = east
     limit_kmh: np.ndarray
-    exposure: np.ndarray       # wind exposure factor (1 open road, <1 sheltered, >1 bridge)
+    exposure: np.ndarray  # wind exposure factor (1 open road, <1 sheltered, >1 bridge)
     stops: list[Stop] = field(default_factory=list)
 
     @property
@@ -83,20 +83,41 @@ class Route:
     def truncated(self, length_m: float) -> Route:
         """The first ``length_m`` of the route, ending with a stop (for short test drives)."""
         n = int(min(max(length_m, 100.0), self.length_m)) + 1
-        stops = [st for st in self.stops if st.s_m < n - 30 and st.kind != "end"] + [Stop(float(n - 1), "end", 1.0, 0.0)]
-        return Route(self.name, self.direction, self.s_m[:n].copy(), self.elevation_m[:n].copy(), self.grade[:n].copy(),
-                     self.heading_deg[:n].copy(), self.limit_kmh[:n].copy(), self.exposure[:n].copy(), stops)
+        stops = [st for st in self.stops if st.s_m < n - 30 and st.kind != "end"] + [
+            Stop(float(n - 1), "end", 1.0, 0.0)
+        ]
+        return Route(
+            self.name,
+            self.direction,
+            self.s_m[:n].copy(),
+            self.elevation_m[:n].copy(),
+            self.grade[:n].copy(),
+            self.heading_deg[:n].copy(),
+            self.limit_kmh[:n].copy(),
+            self.exposure[:n].copy(),
+            stops,
+        )
 
     def reversed(self) -> Route:
         """The same road driven the other way."""
         L = self.length_m
-        stops = [Stop(L - st.s_m, st.kind, st.p_stop, st.v_pass_kmh, st.dwell_s) for st in self.stops if st.kind != "end"]
+        stops = [
+            Stop(L - st.s_m, st.kind, st.p_stop, st.v_pass_kmh, st.dwell_s) for st in self.stops if st.kind != "end"
+        ]
         stops.append(Stop(L, "end", 1.0, 0.0))
         stops.sort(key=lambda st: st.s_m)
         stops = [st for st in stops if st.s_m > 1.0]  # the old end is the new start
-        return _finish(self.name, _other(self.direction), self.s_m, self.elevation_m[::-1].copy(),
-                       self.limit_kmh[::-1].copy(), (self.heading_deg[::-1] + 180.0) % 360.0,
-                       self.exposure[::-1].copy(), stops, grade=-self.grade[::-1].copy())
+        return _finish(
+            self.name,
+            _other(self.direction),
+            self.s_m,
+            self.elevation_m[::-1].copy(),
+            self.limit_kmh[::-1].copy(),
+            (self.heading_deg[::-1] + 180.0) % 360.0,
+            self.exposure[::-1].copy(),
+            stops,
+            grade=-self.grade[::-1].copy(),
+        )
 
 
 def _other(direction: str) -> str:
@@ -132,17 +153,73 @@ def _build(name, direction, length_m, elev_pts, limit_pts, heading_pts, exposure
 
 def torslanda_saro() -> Route:
     """Volvo Torslanda → Särö (direction S), 27.0 km."""
-    elev = [(0, 12), (1.0, 18), (2.5, 10), (4.0, 25), (5.5, 15), (7.0, 8), (7.7, 9), (8.5, 49), (9.3, 12),
-            (10.5, 30), (11.5, 22), (13.0, 45), (14.2, 30), (15.5, 55), (16.8, 35), (18.0, 20), (19.0, 28),
-            (20.5, 15), (21.5, 35), (22.8, 20), (24.0, 40), (25.2, 18), (26.2, 12), (27.0, 8)]
-    limits = [(0, 30), (0.5, 50), (1.3, 70), (3.0, 80), (7.3, 70), (9.5, 90), (17.8, 70), (18.6, 80), (20.9, 50),
-              (21.9, 70), (24.4, 50), (25.2, 70), (26.1, 50), (26.7, 30)]
+    elev = [
+        (0, 12),
+        (1.0, 18),
+        (2.5, 10),
+        (4.0, 25),
+        (5.5, 15),
+        (7.0, 8),
+        (7.7, 9),
+        (8.5, 49),
+        (9.3, 12),
+        (10.5, 30),
+        (11.5, 22),
+        (13.0, 45),
+        (14.2, 30),
+        (15.5, 55),
+        (16.8, 35),
+        (18.0, 20),
+        (19.0, 28),
+        (20.5, 15),
+        (21.5, 35),
+        (22.8, 20),
+        (24.0, 40),
+        (25.2, 18),
+        (26.2, 12),
+        (27.0, 8),
+    ]
+    limits = [
+        (0, 30),
+        (0.5, 50),
+        (1.3, 70),
+        (3.0, 80),
+        (7.3, 70),
+        (9.5, 90),
+        (17.8, 70),
+        (18.6, 80),
+        (20.9, 50),
+        (21.9, 70),
+        (24.4, 50),
+        (25.2, 70),
+        (26.1, 50),
+        (26.7, 30),
+    ]
     heading = [(0, 90), (4, 100), (7.5, 120), (8.0, 175), (9.5, 200), (13, 170), (18, 200), (22, 220), (27, 200)]
-    exposure = [(0, 0.8), (7.6, 0.9), (7.9, 1.4), (9.2, 1.4), (9.5, 0.9), (18, 0.9), (20.9, 0.6), (21.9, 1.0),
-                (24.4, 0.6), (25.2, 1.0), (26.1, 0.6), (27, 0.6)]
-    stops = [Stop(500, "junction", 0.8, 20), Stop(1300, "roundabout", 0.3, 28), Stop(4200, "light", 0.45, 70),
-             Stop(7300, "roundabout", 0.4, 30), Stop(17950, "light", 0.5, 45), Stop(21300, "light", 0.4, 50),
-             Stop(24700, "roundabout", 0.3, 28), Stop(26400, "junction", 0.5, 25)]
+    exposure = [
+        (0, 0.8),
+        (7.6, 0.9),
+        (7.9, 1.4),
+        (9.2, 1.4),
+        (9.5, 0.9),
+        (18, 0.9),
+        (20.9, 0.6),
+        (21.9, 1.0),
+        (24.4, 0.6),
+        (25.2, 1.0),
+        (26.1, 0.6),
+        (27, 0.6),
+    ]
+    stops = [
+        Stop(500, "junction", 0.8, 20),
+        Stop(1300, "roundabout", 0.3, 28),
+        Stop(4200, "light", 0.45, 70),
+        Stop(7300, "roundabout", 0.4, 30),
+        Stop(17950, "light", 0.5, 45),
+        Stop(21300, "light", 0.4, 50),
+        Stop(24700, "roundabout", 0.3, 28),
+        Stop(26400, "junction", 0.5, 25),
+    ]
     return _build("torslanda-saro", "S", 27000, elev, limits, heading, exposure, stops)
 
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 G = 9.81
-CD = 0.28          # thesis 4.2.1
-AREA_M2 = 2.18     # thesis 4.2.1
-F_R = 0.013        # thesis 5.1.2
+CD = 0.28  # thesis 4.2.1
+AREA_M2 = 2.18  # thesis 4.2.1
+F_R = 0.013  # thesis 5.1.2
 
 
 @dataclass
@@ -34,7 +34,7 @@ class BrakeDiscs:
     c_nom_nm_per_bar: float = 64.9
     p_pushout_bar: float = 0.3
     temp_c: float = 30.0
-    mu_temp_coeff: float = -0.0004   # pad mu falls 4 % per 100 K above 50 degC
+    mu_temp_coeff: float = -0.0004  # pad mu falls 4 % per 100 K above 50 degC
     heat_cap_j_per_k: float = 4 * 5500.0
     cool_w_per_k_at_0: float = 8.0
     cool_w_per_k_per_mps: float = 2.5

@@ -26,7 +26,7 @@ class Weather:
     pressure_pa: float
     gust_sigma_mps: float
     gust_tau_s: float
-    gust_t_s: np.ndarray        # 1 s grid
+    gust_t_s: np.ndarray  # 1 s grid
     gust_mps: np.ndarray
 
     @property
@@ -48,8 +48,12 @@ class Weather:
         return u * np.cos(np.radians(self.wind_dir_from_deg - heading_deg))
 
 
-def draw_weather(rng: np.random.Generator, duration_s: float = 7200.0,
-                 wind_mean_mps: float | None = None, wind_dir_from_deg: float | None = None) -> Weather:
+def draw_weather(
+    rng: np.random.Generator,
+    duration_s: float = 7200.0,
+    wind_mean_mps: float | None = None,
+    wind_dir_from_deg: float | None = None,
+) -> Weather:
     """Draw the weather of one drive from ``rng`` (optionally fixing the mean wind)."""
     u = float(rng.uniform(1.0, 9.0)) if wind_mean_mps is None else float(wind_mean_mps)
     d = float(rng.normal(225.0, 50.0) % 360.0) if wind_dir_from_deg is None else float(wind_dir_from_deg)

@@ -30,19 +30,39 @@ def mixed_frames() -> list[can.Message]:
         kind = i % 15
         ch = 0 if i % 4 else 1
         if kind == 5:
-            m = can.Message(timestamp=t, arbitration_id=0x18DAF100 + i % 16, is_extended_id=True,
-                            data=bytes([i % 256, 1, 2, 3]), channel=ch, is_rx=False)
+            m = can.Message(
+                timestamp=t,
+                arbitration_id=0x18DAF100 + i % 16,
+                is_extended_id=True,
+                data=bytes([i % 256, 1, 2, 3]),
+                channel=ch,
+                is_rx=False,
+            )
         elif kind == 7:
-            m = can.Message(timestamp=t, arbitration_id=0x300 + i % 8, is_extended_id=False, is_fd=True,
-                            bitrate_switch=True, data=bytes((i + k) % 256 for k in range(32)), channel=ch)
+            m = can.Message(
+                timestamp=t,
+                arbitration_id=0x300 + i % 8,
+                is_extended_id=False,
+                is_fd=True,
+                bitrate_switch=True,
+                data=bytes((i + k) % 256 for k in range(32)),
+                channel=ch,
+            )
         elif kind == 9:
-            m = can.Message(timestamp=t, arbitration_id=0x7DF, is_extended_id=False, is_remote_frame=True,
-                            dlc=8, channel=ch)
+            m = can.Message(
+                timestamp=t, arbitration_id=0x7DF, is_extended_id=False, is_remote_frame=True, dlc=8, channel=ch
+            )
         elif kind == 14 and i == 149:
             m = can.Message(timestamp=t, is_error_frame=True, channel=ch)
         else:
-            m = can.Message(timestamp=t, arbitration_id=0x100 + i % 40, is_extended_id=False,
-                            data=bytes([(i * 7 + k) % 256 for k in range(8)]), channel=ch, is_rx=(i % 3 != 0))
+            m = can.Message(
+                timestamp=t,
+                arbitration_id=0x100 + i % 40,
+                is_extended_id=False,
+                data=bytes([(i * 7 + k) % 256 for k in range(8)]),
+                channel=ch,
+                is_rx=(i % 3 != 0),
+            )
         out.append(m)
     return out
 
@@ -54,8 +74,15 @@ def write(path: pathlib.Path, frames: list[can.Message], **kw) -> None:
 
 
 def many_frames(n: int) -> list[can.Message]:
-    return [can.Message(timestamp=T0 + k * 0.001, arbitration_id=0x100 + k % 200, is_extended_id=False,
-                        data=k.to_bytes(4, "little") + bytes(4)) for k in range(n)]
+    return [
+        can.Message(
+            timestamp=T0 + k * 0.001,
+            arbitration_id=0x100 + k % 200,
+            is_extended_id=False,
+            data=k.to_bytes(4, "little") + bytes(4),
+        )
+        for k in range(n)
+    ]
 
 
 def main() -> None:

@@ -52,10 +52,12 @@ def test_electric_drive_against_truth():
 def test_diesel_drive_against_truth():
     tj, npz, prof = _load("S2")
     mean_err, rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"]), tj, npz)
-    raw_err, raw_rms = _errors(forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False,
-                                               inertia=DriveInertia()), tj, npz)
-    causal_err, causal_rms = _errors(forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"],
-                                                     lookahead_shifts=False), tj, npz)
+    raw_err, raw_rms = _errors(
+        forces_from_log(REC / "S2.blf", prof, correct_diesel=False, auto_zero=False, inertia=DriveInertia()), tj, npz
+    )
+    causal_err, causal_rms = _errors(
+        forces_from_log(REC / "S2.blf", prof, inertia=INERTIA["diesel"], lookahead_shifts=False), tj, npz
+    )
     # measured 2026-12-15 (S2 with the free-running input shaft): −1.0 % / 2.8 % with the shift
     # look-ahead, −0.6 % / 6.4 % with the causal rules alone; raw signal over +20 % / 60 %
     assert abs(mean_err) < 2.0 and rms < 4.0
@@ -66,8 +68,14 @@ def test_diesel_drive_against_truth():
 @pytest.mark.slow
 def test_realtime_matches_offline_on_a_real_drive():
     _, _, prof = _load("S")
-    frames = list(itertools.takewhile(lambda m, t0=[None]: (t0.__setitem__(0, t0[0] if t0[0] is not None else m.timestamp)
-                                                             or m.timestamp - t0[0] < 120.0), read_log(REC / "S.blf")))
+    frames = list(
+        itertools.takewhile(
+            lambda m, t0=[None]: (
+                t0.__setitem__(0, t0[0] if t0[0] is not None else m.timestamp) or m.timestamp - t0[0] < 120.0
+            ),
+            read_log(REC / "S.blf"),
+        )
+    )
     off = forces_from_log(REC / "S.blf", prof, inertia=INERTIA["electric"])
     est = RealtimeEstimator(prof, inertia=INERTIA["electric"])
     t, f, v, ok = run_on_frames(iter(frames), est)
@@ -104,7 +112,6 @@ def test_the_profiles_inertias_are_the_default(root):
     assert np.array_equal(a.f_ext_n, b.f_ext_n) and not np.array_equal(a.f_ext_n, c.f_ext_n)
     assert a.notes["effective_mass_kg"] == b.notes["effective_mass_kg"] > c.notes["effective_mass_kg"]
     assert RealtimeEstimator(prof).m_eff == RealtimeEstimator(prof, inertia=INERTIA["electric"]).m_eff
-
 
 
 @pytest.mark.slow

@@ -24,8 +24,12 @@ def test_checkout_uses_its_own_top_level_directories():
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(ROOT)],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     (whl,) = out.glob("xev_bench-*.whl")
     return whl
@@ -34,8 +38,7 @@ def wheel(tmp_path_factory):
 @pytest.mark.slow
 def test_wheel_ships_every_data_file(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    shipped = [p for name in NAMES for p in (ROOT / name).rglob("*")
-               if p.is_file() and "__pycache__" not in p.parts]
+    shipped = [p for name in NAMES for p in (ROOT / name).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
     assert shipped
     missing = [str(p.relative_to(ROOT)) for p in shipped if "bench/" + p.relative_to(ROOT).as_posix() not in names]
     assert missing == []
@@ -44,8 +47,12 @@ def test_wheel_ships_every_data_file(wheel):
 @pytest.mark.slow
 def test_installed_wheel_finds_its_data_without_the_checkout(wheel, tmp_path):
     site = tmp_path / "site"
-    r = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     probe = (
         "import bench, bench.codec.frames, bench.plant.params as pp, bench.hil.session_file as ss\n"
@@ -59,7 +66,13 @@ def test_installed_wheel_finds_its_data_without_the_checkout(wheel, tmp_path):
         "print(p.name, sorted(s.nodes))\n"
     )
     env = dict(os.environ, PYTHONPATH=str(site))
-    r = subprocess.run([sys.executable, "-c", f"import pathlib; site = pathlib.Path({str(site)!r})\n" + probe],
-                       capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-c", f"import pathlib; site = pathlib.Path({str(site)!r})\n" + probe],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     assert "estimator" in r.stdout

@@ -27,13 +27,31 @@ def test_realtime_results_integrate_in_recording_time():
     for k in range(51):
         t = k * 0.02  # wall seconds
         r.feed(_frame(codec, "BENCH_BATT", {"BattCurrent": 50.0, "BattVoltage": 400.0, "BattPower": 20.0}, t))
-        r.feed(_frame(codec, "BENCH_DRIVER", {"ThrottlePos": 0.2, "BrakePos": 0.0, "VehSpdSim": 50.0 + (1 if k % 2 else -1),
-                                               "VehSpdRef": 50.0}, t))
+        r.feed(
+            _frame(
+                codec,
+                "BENCH_DRIVER",
+                {"ThrottlePos": 0.2, "BrakePos": 0.0, "VehSpdSim": 50.0 + (1 if k % 2 else -1), "VehSpdRef": 50.0},
+                t,
+            )
+        )
     for k, (soc, dist) in enumerate(((80.0, 0.0), (79.5, 0.05), (79.0, 0.1))):
         r.feed(_frame(codec, "BENCH_SOC", {"SocSim": soc, "EnergyUsed": 0.05 * k, "Distance": dist}, k * 0.5))
     for k in range(101):  # every 100 ms of recording time
-        r.feed(_frame(codec, "BENCH_AUX", {"IAux": 2.0, "SocLogged": 80.0 - 0.01 * k, "BattVoltLogged": 400.0,
-                                            "BattCurrLogged": 45.0, "AuxValid": 1}, k * 0.01))
+        r.feed(
+            _frame(
+                codec,
+                "BENCH_AUX",
+                {
+                    "IAux": 2.0,
+                    "SocLogged": 80.0 - 0.01 * k,
+                    "BattVoltLogged": 400.0,
+                    "BattCurrLogged": 45.0,
+                    "AuxValid": 1,
+                },
+                k * 0.01,
+            )
+        )
     s = r.summary()
     assert s["e_batt_sim_kwh"] == pytest.approx(20e3 * 10 / 3.6e6, rel=1e-3)
     assert s["e_batt_log_kwh"] == pytest.approx(18e3 * 10 / 3.6e6, rel=2e-3)
@@ -49,11 +67,22 @@ def test_realtime_results_ignore_bad_frames_gaps_and_invalid_aux():
     codec = BenchCodec()
     r = RealtimeResults(codec=codec)
     good = _frame(codec, "BENCH_BATT", {"BattCurrent": 10.0, "BattVoltage": 400.0, "BattPower": 4.0}, 0.0)
-    bad = can.Message(arbitration_id=good.arbitration_id, data=bytes(good.data[:7]) + bytes([good.data[7] ^ 0xFF]), timestamp=0.02)
+    bad = can.Message(
+        arbitration_id=good.arbitration_id, data=bytes(good.data[:7]) + bytes([good.data[7] ^ 0xFF]), timestamp=0.02
+    )
     r.feed(good)
     r.feed(bad)
-    r.feed(_frame(codec, "BENCH_BATT", {"BattCurrent": 10.0, "BattVoltage": 400.0, "BattPower": 4.0}, 5.0))  # after a pause
-    r.feed(_frame(codec, "BENCH_AUX", {"IAux": 0, "SocLogged": 0, "BattVoltLogged": 0, "BattCurrLogged": 0, "AuxValid": 0}, 0.0))
+    r.feed(
+        _frame(codec, "BENCH_BATT", {"BattCurrent": 10.0, "BattVoltage": 400.0, "BattPower": 4.0}, 5.0)
+    )  # after a pause
+    r.feed(
+        _frame(
+            codec,
+            "BENCH_AUX",
+            {"IAux": 0, "SocLogged": 0, "BattVoltLogged": 0, "BattCurrLogged": 0, "AuxValid": 0},
+            0.0,
+        )
+    )
     s = r.summary()
     assert s["bench_frames_bad"] == 1
     assert s["e_batt_sim_kwh"] == 0.0  # the 5 s gap is not integrated
@@ -61,7 +90,10 @@ def test_realtime_results_ignore_bad_frames_gaps_and_invalid_aux():
 
 
 def test_compare_rows():
-    rows = {r["figure"]: r for r in compare({"e_batt_sim_kwh": 1.02, "dsoc_sim_pct": 3.1}, {"e_batt_sim_kwh": 1.0, "dsoc_sim_pct": 3.0})}
+    rows = {
+        r["figure"]: r
+        for r in compare({"e_batt_sim_kwh": 1.02, "dsoc_sim_pct": 3.1}, {"e_batt_sim_kwh": 1.0, "dsoc_sim_pct": 3.0})
+    }
     assert rows["e_batt_sim_kwh"]["diff"] == pytest.approx(0.02)
     assert rows["e_batt_sim_kwh"]["diff_pct"] == pytest.approx(2.0)
     assert rows["dsoc_sim_pct"]["diff"] == pytest.approx(0.1)
@@ -97,8 +129,14 @@ def test_directory_is_not_a_recording(tmp_path):
 @pytest.mark.slow
 def test_in_process_run_matches_offline_and_records(short_drives, root, tmp_path):
     out = tmp_path / "run.blf"
-    cfg = RunConfig(recordings=[str(short_drives["electric"])], vehicle_path=str(root / "dbc/c30_electric.yaml"),
-                    plant="c30_electric", speed=5.0, record=str(out), quiet=True)
+    cfg = RunConfig(
+        recordings=[str(short_drives["electric"])],
+        vehicle_path=str(root / "dbc/c30_electric.yaml"),
+        plant="c30_electric",
+        speed=5.0,
+        record=str(out),
+        quiet=True,
+    )
     r = Run(cfg)
     assert r.execute() == 0
     rep = r.report()
@@ -110,7 +148,9 @@ def test_in_process_run_matches_offline_and_records(short_drives, root, tmp_path
     assert rt["e_batt_log_kwh"] == pytest.approx(off["e_batt_log_kwh"], rel=0.05)
     assert rep["nodes"]["replay"]["frames_failed"] == 0
     # the real-time plant has no temperature input: the offline reference runs at the plant's too
-    assert off["cell_temp_source"] == "plant" and off["cell_temp_c"] == pytest.approx(r.plant_params.battery.cell_temp_c)
+    assert off["cell_temp_source"] == "plant" and off["cell_temp_c"] == pytest.approx(
+        r.plant_params.battery.cell_temp_c
+    )
     # the recording holds the replayed vehicle frames and the bench's own frames, readable
     ids = set()
     n = 0
@@ -130,8 +170,14 @@ def test_a_node_that_dies_stops_the_run_with_exit_1(short_drives, root, monkeypa
         raise RuntimeError("injected plant failure")
 
     monkeypatch.setattr(plant_node.PlantNode, "step", boom)
-    cfg = RunConfig(recordings=[str(short_drives["electric"])], vehicle_path=str(root / "dbc/c30_electric.yaml"),
-                    plant="c30_electric", speed=20.0, offline=False, quiet=True)
+    cfg = RunConfig(
+        recordings=[str(short_drives["electric"])],
+        vehicle_path=str(root / "dbc/c30_electric.yaml"),
+        plant="c30_electric",
+        speed=20.0,
+        offline=False,
+        quiet=True,
+    )
     r = Run(cfg)
     with pytest.raises(NodeDied, match="node plant died: injected plant failure") as e:
         r.execute()
@@ -147,13 +193,22 @@ def test_listen_only_never_sends_on_the_live_bus(short_drives, root, vchannel):
     from bench.replay.scheduler import Replayer, ReplayOptions
 
     car = f"virtual:{vchannel}"
-    cfg = RunConfig(recordings=[], bus=car, listen_only=True, vehicle_path=str(root / "dbc/c30_electric.yaml"),
-                    plant="c30_electric", speed=1.0, duration_s=4.0, quiet=True)
+    cfg = RunConfig(
+        recordings=[],
+        bus=car,
+        listen_only=True,
+        vehicle_path=str(root / "dbc/c30_electric.yaml"),
+        plant="c30_electric",
+        speed=1.0,
+        duration_s=4.0,
+        quiet=True,
+    )
     r = Run(cfg)
     with open_bus(car) as ecu_bus, open_bus(car) as spy:
         stop = threading.Event()
-        rep = Replayer(lambda: read_log(short_drives["electric"]), ecu_bus, MonotonicClock(),
-                       ReplayOptions(speed=1.0, end_s=4.5))
+        rep = Replayer(
+            lambda: read_log(short_drives["electric"]), ecu_bus, MonotonicClock(), ReplayOptions(speed=1.0, end_s=4.5)
+        )
         t = threading.Thread(target=rep.run, args=(stop,), daemon=True)
         t.start()
         assert r.execute() == 0
@@ -171,8 +226,21 @@ def test_cli_bad_input_one_line(capsys, root):
     assert main(["run", "nosuch.blf", "--vehicle", str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric"]) == 2
     err = capsys.readouterr().err
     assert err.strip() == "error: nosuch.blf: no such file"
-    assert main(["run", "--vehicle", str(root / "dbc/c30_electric.yaml"), "--plant", "nosuch_plant", "--bus", "virtual:x",
-                 "--listen-only"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                "--vehicle",
+                str(root / "dbc/c30_electric.yaml"),
+                "--plant",
+                "nosuch_plant",
+                "--bus",
+                "virtual:x",
+                "--listen-only",
+            ]
+        )
+        == 2
+    )
     assert "nosuch_plant" in capsys.readouterr().err
 
 
@@ -194,8 +262,13 @@ def test_dashboard_beside_supervisor_ends_with_the_run(monkeypatch, root, vchann
         return real(source, console=Console(file=io.StringIO(), width=100), **kw)
 
     monkeypatch.setattr(dashboard, "run_dashboard", quiet_dashboard)
-    cfg = RunConfig(recordings=[], bus=f"virtual:{vchannel}", vehicle_path=str(root / "dbc/c30_electric.yaml"),
-                    plant="c30_electric", quiet=True)
+    cfg = RunConfig(
+        recordings=[],
+        bus=f"virtual:{vchannel}",
+        vehicle_path=str(root / "dbc/c30_electric.yaml"),
+        plant="c30_electric",
+        quiet=True,
+    )
     r = Run(cfg)
     spec = parse_bus_spec(cfg.bus)
     assert r._dashboard_beside(lambda: (_time.sleep(0.3), 0)[1], spec) == 0
@@ -212,8 +285,11 @@ def test_dashboard_beside_supervisor_ends_with_the_run(monkeypatch, root, vchann
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig, inherited_ignore", [("SIGINT", False), ("SIGTERM", False), ("SIGINT", True)],
-                         ids=["ctrl-c", "sigterm", "ctrl-c-started-with-sigint-ignored"])
+@pytest.mark.parametrize(
+    "sig, inherited_ignore",
+    [("SIGINT", False), ("SIGTERM", False), ("SIGINT", True)],
+    ids=["ctrl-c", "sigterm", "ctrl-c-started-with-sigint-ignored"],
+)
 def test_ctrl_c_stops_every_node_and_leaves_the_recording_readable(short_drives, root, tmp_path, sig, inherited_ignore):
     import signal
     import subprocess
@@ -227,10 +303,27 @@ def test_ctrl_c_stops_every_node_and_leaves_the_recording_readable(short_drives,
         signal.signal(signal.SIGINT, signal.SIG_IGN if inherited_ignore else signal.SIG_DFL)
 
     out = tmp_path / "cut.blf"
-    p = subprocess.Popen([sys.executable, "-m", "bench", "run", str(short_drives["electric"]), "--vehicle",
-                          str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric", "--no-offline",
-                          "--record", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=child_setup)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "bench",
+            "run",
+            str(short_drives["electric"]),
+            "--vehicle",
+            str(root / "dbc/c30_electric.yaml"),
+            "--plant",
+            "c30_electric",
+            "--no-offline",
+            "--record",
+            str(out),
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=child_setup,
+    )
     deadline = _time.monotonic() + 60
     while _time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 50_000):
         _time.sleep(0.2)  # BLF blocks are flushed as they fill: the run is under way

@@ -21,7 +21,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def dbs():
-    return {k: cantools.database.load_file(str(ROOT / "dbc" / f"c30_{k}.dbc"), strict=True) for k in ("electric", "diesel")}
+    return {
+        k: cantools.database.load_file(str(ROOT / "dbc" / f"c30_{k}.dbc"), strict=True) for k in ("electric", "diesel")
+    }
 
 
 @pytest.mark.slow
@@ -60,8 +62,19 @@ def test_recording_replays_onto_a_bus_and_decodes(root, dbs, vchannel, name, cap
     stats = tmp_path / "stats.json"
     n = 0
     try:
-        rc = main(["replay", str(root / "recordings" / f"{name}.blf"), "--bus", f"virtual:{vchannel}",
-                   "--speed", "max", "-q", "--stats-json", str(stats)])
+        rc = main(
+            [
+                "replay",
+                str(root / "recordings" / f"{name}.blf"),
+                "--bus",
+                f"virtual:{vchannel}",
+                "--speed",
+                "max",
+                "-q",
+                "--stats-json",
+                str(stats),
+            ]
+        )
         assert rc == 0
         while (m := rx.recv(0)) is not None:
             db.decode_message(m.arbitration_id, m.data)  # raises on an unknown id or a malformed frame

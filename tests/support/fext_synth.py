@@ -112,9 +112,18 @@ def _drive_manual(t_wheel_nm, t_brake_nm, m, r, A, C, dt, drag=None):
     return v, gi, clutch, slip
 
 
-def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed: int = 1,
-               jitter_s: float = 0.0015, drop: dict | None = None, corrupt_every: int = 0,
-               profile=None, motor_gain: float = 1.0) -> tuple[object, Truth]:
+def make_drive(
+    path: pathlib.Path,
+    kind: str,
+    *,
+    duration_s: float = 240.0,
+    seed: int = 1,
+    jitter_s: float = 0.0015,
+    drop: dict | None = None,
+    corrupt_every: int = 0,
+    profile=None,
+    motor_gain: float = 1.0,
+) -> tuple[object, Truth]:
     """Write a synthetic drive to ``path`` (BLF); returns (profile, truth).
 
     The car has the profile's driveline (and gearbox) drag, brake push-out pressure and
@@ -225,13 +234,16 @@ def make_drive(path: pathlib.Path, kind: str, *, duration_s: float = 240.0, seed
                 hi_s = s.maximum if s.maximum is not None else 1e12
                 values[sname] = min(max(val, lo_s), hi_s)
             data = db.encode_message(msg.frame_id, values, strict=False)
-            frames.append(can.Message(timestamp=ts, arbitration_id=msg.frame_id, data=data,
-                                      is_extended_id=False))
+            frames.append(can.Message(timestamp=ts, arbitration_id=msg.frame_id, data=data, is_extended_id=False))
     frames.sort(key=lambda m: m.timestamp)
     if corrupt_every:
         for j in range(0, len(frames), corrupt_every):
-            frames[j] = can.Message(timestamp=frames[j].timestamp, arbitration_id=frames[j].arbitration_id,
-                                    data=bytes(frames[j].data[:5]), is_extended_id=False)
+            frames[j] = can.Message(
+                timestamp=frames[j].timestamp,
+                arbitration_id=frames[j].arbitration_id,
+                data=bytes(frames[j].data[:5]),
+                is_extended_id=False,
+            )
     with can.BLFWriter(str(path)) as w:
         for f in frames:
             w.on_message_received(f)

@@ -34,8 +34,9 @@ class Rig:
     """``with Rig(vchannel, faults_bms=[...]) as rig: rig.run_until(3.0)``; ``rig.seen`` holds
     every frame on the bus as (t, frame), as an independent listener received it."""
 
-    def __init__(self, channel: str, *, ecus=("bms", "inverter"), faults=None, recover_s=0.5, params=None,
-                 signals=CRUISE):
+    def __init__(
+        self, channel: str, *, ecus=("bms", "inverter"), faults=None, recover_s=0.5, params=None, signals=CRUISE
+    ):
         faults = faults or {}
         params = params or {}
         self.clock = FakeClock(0.0)
@@ -51,9 +52,13 @@ class Rig:
             db = DBS[e]
             b = self._open(channel)
             cls, node = (BmsEmulator, "BMS") if e == "bms" else (InverterEmulator, "INV")
-            self.emulators[e] = cls(db, TxGuard(b, [pm.frame_id for pm in db.sent_by(node)], name=e),
-                                    faults=faults.get(e, ()), step_s=STEP_S,
-                                    **({"params": params[e]} if e in params else {}))
+            self.emulators[e] = cls(
+                db,
+                TxGuard(b, [pm.frame_id for pm in db.sent_by(node)], name=e),
+                faults=faults.get(e, ()),
+                step_s=STEP_S,
+                **({"params": params[e]} if e in params else {}),
+            )
             self.emulators[e]._bus = b
             adapters.append(ExternalBms(db) if e == "bms" else ExternalInverter(db))
         self.log = EventLog()

@@ -11,8 +11,16 @@ import yaml
 from bench.plant.params import PLANTS_DIR
 
 
-def cycle(duration_s: float, period_s: float, ramp_s: float, accel_mps2: float, v_max_mps: float, decel_mps2: float,
-          f_extra_n: float = 0.0, dt: float = 0.1):
+def cycle(
+    duration_s: float,
+    period_s: float,
+    ramp_s: float,
+    accel_mps2: float,
+    v_max_mps: float,
+    decel_mps2: float,
+    f_extra_n: float = 0.0,
+    dt: float = 0.1,
+):
     """Repeated launch-cruise-stop: ``(t [s], v_ref [m/s], F_ext [N])`` on a ``dt`` grid.
 
     Each ``period_s``: up at ``accel_mps2`` to ``v_max_mps`` for ``ramp_s``, then down at
@@ -20,8 +28,9 @@ def cycle(duration_s: float, period_s: float, ramp_s: float, accel_mps2: float, 
     """
     t = np.arange(0.0, duration_s + dt / 2, dt)
     ph = t % period_s
-    v = np.where(ph < ramp_s, np.minimum(ph * accel_mps2, v_max_mps),
-                 np.maximum(v_max_mps - (ph - ramp_s) * decel_mps2, 0.0))
+    v = np.where(
+        ph < ramp_s, np.minimum(ph * accel_mps2, v_max_mps), np.maximum(v_max_mps - (ph - ramp_s) * decel_mps2, 0.0)
+    )
     f = np.where(v > 0.05, 250.0 + 0.4 * v * v + f_extra_n, 0.0)
     return t, v, f
 

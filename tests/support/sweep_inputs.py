@@ -14,8 +14,14 @@ from bench.orchestrate import sweep
 def write_blf(path: pathlib.Path, n: int = 200, level: int = 10, dt_s: float = 0.01) -> pathlib.Path:
     with can.BLFWriter(str(path)) as w:
         for i in range(n):
-            w.on_message_received(can.Message(timestamp=1000.0 + i * dt_s, arbitration_id=0x100,
-                                              data=[level + i % 5, 0, 0, 0], is_extended_id=False))
+            w.on_message_received(
+                can.Message(
+                    timestamp=1000.0 + i * dt_s,
+                    arbitration_id=0x100,
+                    data=[level + i % 5, 0, 0, 0],
+                    is_extended_id=False,
+                )
+            )
     return path
 
 
@@ -39,7 +45,9 @@ def inputs(tmp_path):
 
 
 def grid(inputs, sets=("motor.torque_scale=0.8,1.0",), recs=None):
-    return sweep.build_grid(recs or inputs["recs"], str(inputs["vehicle"]), inputs["plants"], sweep.parse_sets(list(sets)))
+    return sweep.build_grid(
+        recs or inputs["recs"], str(inputs["vehicle"]), inputs["plants"], sweep.parse_sets(list(sets))
+    )
 
 
 def read_rows(path):

@@ -19,7 +19,9 @@ from bench.core.errors import ParameterError, RecordingError
 KNOWN_KEYS = {"motor.torque_scale", "test.crash", "test.sleep_s"}
 
 
-def simulate(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict, options: dict | None = None) -> dict:
+def simulate(
+    recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict, options: dict | None = None
+) -> dict:
     """Figures from one combination; raises RecordingError/ParameterError like the real one."""
     for key in overrides:
         if key not in KNOWN_KEYS:

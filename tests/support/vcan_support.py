@@ -84,6 +84,7 @@ def guest_status() -> tuple[bool, str]:
 
 # --------------------------------------------------------------------------- host side
 
+
 class GuestFailure(Exception):
     """A vcan test failed in the guest (or the guest run itself failed); the text says how."""
 
@@ -107,8 +108,20 @@ class GuestSession:
         share = pathlib.Path(tempfile.mkdtemp(prefix="xev-vcan-"))
         results_file = share / "results.json"
         self.output_path = share / "guest-output.txt"
-        argv = [sys.executable, "-m", "pytest", "-p", "vcan_support", "-p", "no:cacheprovider", "-q", "-rfEs", "--durations=0",
-                "--rootdir", str(self.config.rootpath)]
+        argv = [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-p",
+            "vcan_support",
+            "-p",
+            "no:cacheprovider",
+            "-q",
+            "-rfEs",
+            "--durations=0",
+            "--rootdir",
+            str(self.config.rootpath),
+        ]
         if self.config.inipath:
             argv += ["-c", str(self.config.inipath)]
         argv += self.nodeids
@@ -124,8 +137,15 @@ class GuestSession:
         t0 = time.monotonic()
         with open(self.output_path, "wb") as out:
             try:
-                proc = subprocess.run(cmd, cwd=self.config.rootpath, env=env, stdin=subprocess.DEVNULL,
-                                      stdout=out, stderr=subprocess.STDOUT, timeout=self.timeout_s + 120)
+                proc = subprocess.run(
+                    cmd,
+                    cwd=self.config.rootpath,
+                    env=env,
+                    stdin=subprocess.DEVNULL,
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    timeout=self.timeout_s + 120,
+                )
                 rc = proc.returncode
             except subprocess.TimeoutExpired:
                 rc = None
@@ -141,8 +161,10 @@ class GuestSession:
             tail = "\n".join(text.splitlines()[-40:])
             why = "timed out" if rc is None else f"exited {rc}"
             self.error = f"the vcan tests did not run in the QEMU guest (tests/vm/run-in-guest {why}):\n{tail}"
-        self.summary = (f"{len(self.results)} of {len(self.nodeids)} vcan tests ran in the QEMU guest "
-                        f"(boot {boot or '?'}, whole guest session {took:.1f} s; output: {self.output_path})")
+        self.summary = (
+            f"{len(self.results)} of {len(self.nodeids)} vcan tests ran in the QEMU guest "
+            f"(boot {boot or '?'}, whole guest session {took:.1f} s; output: {self.output_path})"
+        )
 
     def outcome(self, nodeid: str) -> dict:
         self.run()

@@ -60,9 +60,25 @@ def shaped_vcan0(net_admin: str):
         if _ip("link", "set", net_admin, "txqueuelen", str(queue_frames)).returncode:
             pytest.fail(f"cannot set txqueuelen {queue_frames} on {net_admin}")
         rate_bit = frames_per_s * 16 * 8
-        q = subprocess.run(["tc", "qdisc", "replace", "dev", net_admin, "root", "tbf", "rate", f"{rate_bit}bit",
-                            "burst", str(16 * queue_frames), "limit", str(16 * queue_frames)],
-                           capture_output=True, text=True)
+        q = subprocess.run(
+            [
+                "tc",
+                "qdisc",
+                "replace",
+                "dev",
+                net_admin,
+                "root",
+                "tbf",
+                "rate",
+                f"{rate_bit}bit",
+                "burst",
+                str(16 * queue_frames),
+                "limit",
+                str(16 * queue_frames),
+            ],
+            capture_output=True,
+            text=True,
+        )
         if q.returncode:
             pytest.skip(f"no token-bucket qdisc here (tc: {q.stderr.strip()})")
 

@@ -69,8 +69,10 @@ def bench_replay_seen(tmp_path_factory, small_log):
     d = tmp_path_factory.mktemp("replay")
     dump = Candump(d / "candump.log").start()
     try:
-        res = run(bench("replay", str(path), "--bus", "vcan0", "--fd", "--speed", "max", "--stats-json", str(d / "s.json")),
-                  host_s=5)
+        res = run(
+            bench("replay", str(path), "--bus", "vcan0", "--fd", "--speed", "max", "--stats-json", str(d / "s.json")),
+            host_s=5,
+        )
     finally:
         seen = dump.stop()
     return res, json.loads((d / "s.json").read_text()) if (d / "s.json").exists() else None, seen
@@ -105,13 +107,21 @@ def test_replay_to_vcan0_and_record_is_a_round_trip(tmp_path, small_log, vcan0):
     _need_command("record")
     path, msgs = small_log
     out = tmp_path / "rec.blf"
-    rec = subprocess.Popen(bench("record", "--bus", vcan0, "--fd", str(out)), stdin=subprocess.DEVNULL,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rec = subprocess.Popen(
+        bench("record", "--bus", vcan0, "--fd", str(out)),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     watch = StderrWatcher(rec)
     try:
         assert watch.wait_for("recording", host_s=4), f"bench record did not start: {watch.text}"
-        res = run(bench("replay", str(path), "--bus", vcan0, "--fd", "--stats-json", str(tmp_path / "s.json")),
-                  host_s=5, realtime_s=_span(msgs))
+        res = run(
+            bench("replay", str(path), "--bus", vcan0, "--fd", "--stats-json", str(tmp_path / "s.json")),
+            host_s=5,
+            realtime_s=_span(msgs),
+        )
         assert res.returncode == 0, res.stderr
         # every frame is in the recorder's socket by now; give it time to take them out
         time.sleep(max(0.5, timeout_s(0.1)))
@@ -139,8 +149,13 @@ def test_recorder_reads_what_cangen_sends(tmp_path, vcan0):
     n = 300
     out = tmp_path / "cangen.blf"
     dump = Candump(tmp_path / "candump.log", vcan0).start()
-    rec = subprocess.Popen(bench("record", "--bus", vcan0, "--fd", str(out)), stdin=subprocess.DEVNULL,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rec = subprocess.Popen(
+        bench("record", "--bus", vcan0, "--fd", str(out)),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     watch = StderrWatcher(rec)
     try:
         assert watch.wait_for("recording", host_s=4), f"bench record did not start: {watch.text}"
@@ -174,8 +189,11 @@ def test_speed_max_with_a_small_txqueue_loses_nothing(tmp_path, shaped_vcan0, ne
     shaped_vcan0(100, queue_frames=10)
     dump = Candump(tmp_path / "candump.log", net_admin).start()
     try:
-        res = run(bench("replay", str(log), "--bus", net_admin, "--speed", "max", "--stats-json", str(tmp_path / "s.json")),
-                  host_s=5, realtime_s=len(msgs) / 100)
+        res = run(
+            bench("replay", str(log), "--bus", net_admin, "--speed", "max", "--stats-json", str(tmp_path / "s.json")),
+            host_s=5,
+            realtime_s=len(msgs) / 100,
+        )
     finally:
         seen = dump.stop()
     assert res.returncode == 0, res.stdout + res.stderr
@@ -193,8 +211,13 @@ def test_bus_going_down_mid_replay_is_reported_not_hung(tmp_path, net_admin):
     msgs = make_messages(1500, 300.0, seed=3, fd=False)  # ~5 s of log
     log = write_blf(tmp_path / "long.blf", msgs)
     stats_path = tmp_path / "s.json"
-    proc = subprocess.Popen(bench("replay", str(log), "--bus", net_admin, "--stats-json", str(stats_path)),
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        bench("replay", str(log), "--bus", net_admin, "--stats-json", str(stats_path)),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert wait_frames(net_admin, 100, host_s=4) == 100, "the replay never got going"
         down = subprocess.run(["ip", "link", "set", net_admin, "down"], capture_output=True, text=True)

@@ -17,7 +17,7 @@ import vcan_support
 
 TESTS_DIR = pathlib.Path(vcan_support.__file__).resolve().parent
 
-INNER_TESTS = '''
+INNER_TESTS = """
 import pytest
 
 pytestmark = pytest.mark.vcan
@@ -34,15 +34,15 @@ def test_skips():
 @pytest.mark.xfail(reason="known bad")
 def test_xfails():
     assert False
-'''
+"""
 
-PLAIN_TEST = '''
+PLAIN_TEST = """
 def test_on_the_host():
     assert True
-'''
+"""
 
 # stands in for tests/vm/run-in-guest: drop its options, run the command "in the guest"
-FAKE_RUNNER = '''#!{python}
+FAKE_RUNNER = """#!{python}
 import os, subprocess, sys
 argv = sys.argv[1:]
 cmd = argv[argv.index("--") + 1:]
@@ -51,7 +51,7 @@ with open(os.environ["FAKE_RUNNER_LOG"], "a") as f:
 env = dict(os.environ, XEV_IN_GUEST="1")
 print("run-in-guest: TCG guest reached the command 0.01 s after start; stand-in", file=sys.stderr)
 sys.exit(subprocess.call(cmd, env=env))
-'''
+"""
 
 
 def _project(tmp_path: pathlib.Path) -> pathlib.Path:
@@ -67,9 +67,28 @@ def _pytest(proj: pathlib.Path, env_extra: dict[str, str]) -> subprocess.Complet
     env = {k: v for k, v in os.environ.items() if not k.startswith(("XEV_", "PYTEST_"))}
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TESTS_DIR), os.environ.get("PYTHONPATH", "")]))
     env.update(env_extra)
-    return subprocess.run([sys.executable, "-m", "pytest", "-p", "vcan_support", "-p", "no:cacheprovider", "-rA",
-                           "-c", str(proj / "pytest.ini"), "--rootdir", str(proj), str(proj)],
-                          cwd=proj, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-p",
+            "vcan_support",
+            "-p",
+            "no:cacheprovider",
+            "-rA",
+            "-c",
+            str(proj / "pytest.ini"),
+            "--rootdir",
+            str(proj),
+            str(proj),
+        ],
+        cwd=proj,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def _fake_rig(tmp_path: pathlib.Path) -> dict[str, str]:
@@ -77,11 +96,17 @@ def _fake_rig(tmp_path: pathlib.Path) -> dict[str, str]:
     cache.mkdir()
     (cache / "vmlinux").write_bytes(b"")
     (cache / "initramfs.cpio").write_bytes(b"")
-    (cache / "guest.json").write_text(json.dumps({"kernel": str(cache / "vmlinux"), "initramfs": str(cache / "initramfs.cpio")}))
+    (cache / "guest.json").write_text(
+        json.dumps({"kernel": str(cache / "vmlinux"), "initramfs": str(cache / "initramfs.cpio")})
+    )
     runner = tmp_path / "fake-run-in-guest"
     runner.write_text(FAKE_RUNNER.format(python=sys.executable))
     runner.chmod(0o755)
-    return {"XEV_GUEST_CACHE": str(cache), "XEV_GUEST_RUNNER": str(runner), "FAKE_RUNNER_LOG": str(tmp_path / "runs.log")}
+    return {
+        "XEV_GUEST_CACHE": str(cache),
+        "XEV_GUEST_RUNNER": str(runner),
+        "FAKE_RUNNER_LOG": str(tmp_path / "runs.log"),
+    }
 
 
 @pytest.fixture
@@ -126,12 +151,14 @@ def test_a_guest_that_reports_nothing_fails_its_tests_with_the_output(tmp_path, 
     proj = _project(tmp_path)
     env = _fake_rig(tmp_path)
     runner = pathlib.Path(env["XEV_GUEST_RUNNER"])
-    runner.write_text(textwrap.dedent(f"""\
+    runner.write_text(
+        textwrap.dedent(f"""\
         #!{sys.executable}
         import sys
         print("run-in-guest: error: the guest did not finish within 5 s before CMD started (boot hung?)", file=sys.stderr)
         sys.exit(124)
-        """))
+        """)
+    )
     res = _pytest(proj, env)
     assert res.returncode == 1
     assert "3 failed, 1 passed, 1 xfailed" in res.stdout, res.stdout

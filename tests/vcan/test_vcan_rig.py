@@ -56,9 +56,27 @@ sys.exit(3)
 def test_a_command_in_the_guest(rig, tmp_path):
     share = tmp_path / "share"
     share.mkdir()
-    res = subprocess.run([*rig, "--timeout", "300", "--txqueuelen", "10", "--rw", str(share), "--block-module", "asammdf",
-                          sys.executable, "-c", INSIDE, str(share)],
-                         capture_output=True, text=True, timeout=360, cwd=tmp_path)
+    res = subprocess.run(
+        [
+            *rig,
+            "--timeout",
+            "300",
+            "--txqueuelen",
+            "10",
+            "--rw",
+            str(share),
+            "--block-module",
+            "asammdf",
+            sys.executable,
+            "-c",
+            INSIDE,
+            str(share),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=360,
+        cwd=tmp_path,
+    )
     assert res.returncode == 3, res.stderr
     assert res.stdout == "to stdout\n"
     assert "to stderr" in res.stderr
@@ -80,8 +98,12 @@ def test_a_guest_that_does_not_finish_is_killed_with_exit_124(rig):
 
 
 def test_a_rig_that_is_not_set_up_is_one_clear_error(tmp_path):
-    res = subprocess.run([sys.executable, str(vcan_support.ROOT / "tests" / "vm" / "run-in-guest"), "--cache", str(tmp_path), "true"],
-                         capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        [sys.executable, str(vcan_support.ROOT / "tests" / "vm" / "run-in-guest"), "--cache", str(tmp_path), "true"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 125
     assert res.stderr.startswith("run-in-guest: error: the guest rig is not set up") and "tests/vm/setup" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1

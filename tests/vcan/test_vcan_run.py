@@ -27,9 +27,26 @@ def test_bench_run_as_processes_on_vcan0_and_a_killed_node(vcan0, root, tmp_path
 
     codec = BenchCodec()
     rec = tmp_path / "run.blf"
-    argv = bench("run", str(root / "recordings" / "N.blf"), "--vehicle", str(root / "dbc/c30_electric.yaml"),
-                 "--plant", "c30_electric", "--bus", "vcan0", "--speed", "1", "--no-offline",
-                 "--listen-before-tx", "0.2", "--startup-timeout", "600", "--quiet", "--record", str(rec))
+    argv = bench(
+        "run",
+        str(root / "recordings" / "N.blf"),
+        "--vehicle",
+        str(root / "dbc/c30_electric.yaml"),
+        "--plant",
+        "c30_electric",
+        "--bus",
+        "vcan0",
+        "--speed",
+        "1",
+        "--no-offline",
+        "--listen-before-tx",
+        "0.2",
+        "--startup-timeout",
+        "600",
+        "--quiet",
+        "--record",
+        str(rec),
+    )
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
         # the plant reports RUN only once BENCH_FEXT crossed the kernel bus from the estimator's

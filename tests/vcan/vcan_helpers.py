@@ -41,9 +41,15 @@ class Frame:
     @classmethod
     def of(cls, msg: can.Message) -> Frame:
         fd = bool(msg.is_fd)
-        return cls(msg.arbitration_id, bool(msg.is_extended_id), bool(msg.is_remote_frame), fd,
-                   bool(msg.bitrate_switch) if fd else False, msg.dlc,
-                   b"" if msg.is_remote_frame else bytes(msg.data))
+        return cls(
+            msg.arbitration_id,
+            bool(msg.is_extended_id),
+            bool(msg.is_remote_frame),
+            fd,
+            bool(msg.bitrate_switch) if fd else False,
+            msg.dlc,
+            b"" if msg.is_remote_frame else bytes(msg.data),
+        )
 
 
 # `bench COMMAND ...` through bench.cli.main, with only COMMAND's module registered: the
@@ -70,11 +76,13 @@ def timeout_s(host_s: float, realtime_s: float = 0.0) -> float:
 
 def run(cmd: list[str], host_s: float, realtime_s: float = 0.0, **kw) -> subprocess.CompletedProcess:
     """Run ``cmd`` to completion under :func:`timeout_s`; output captured as text."""
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s(host_s, realtime_s),
-                          stdin=subprocess.DEVNULL, **kw)
+    return subprocess.run(
+        cmd, capture_output=True, text=True, timeout=timeout_s(host_s, realtime_s), stdin=subprocess.DEVNULL, **kw
+    )
 
 
 # --------------------------------------------------------------------------- recordings
+
 
 def make_messages(n: int, rate_fps: float, *, seed: int = 7, fd: bool = True) -> list[can.Message]:
     """``n`` deterministic frames at about ``rate_fps``: 11- and 29-bit ids, DLC 0-8, remote
@@ -90,15 +98,39 @@ def make_messages(n: int, rate_fps: float, *, seed: int = 7, fd: bool = True) ->
         aid = rng.choice(ext_ids if ext else std_ids)
         kind = rng.random()
         if kind < 0.04:
-            msgs.append(can.Message(timestamp=t, arbitration_id=aid, is_extended_id=ext, is_remote_frame=True,
-                                    dlc=rng.randrange(0, 9), channel=1))
+            msgs.append(
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=aid,
+                    is_extended_id=ext,
+                    is_remote_frame=True,
+                    dlc=rng.randrange(0, 9),
+                    channel=1,
+                )
+            )
         elif fd and kind < 0.12:
             size = rng.choice([12, 16, 20, 24, 32, 48, 64])
-            msgs.append(can.Message(timestamp=t, arbitration_id=aid, is_extended_id=ext, is_fd=True,
-                                    bitrate_switch=rng.random() < 0.5, data=rng.randbytes(size), channel=1))
+            msgs.append(
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=aid,
+                    is_extended_id=ext,
+                    is_fd=True,
+                    bitrate_switch=rng.random() < 0.5,
+                    data=rng.randbytes(size),
+                    channel=1,
+                )
+            )
         else:
-            msgs.append(can.Message(timestamp=t, arbitration_id=aid, is_extended_id=ext,
-                                    data=rng.randbytes(rng.randrange(0, 9)), channel=1))
+            msgs.append(
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=aid,
+                    is_extended_id=ext,
+                    data=rng.randbytes(rng.randrange(0, 9)),
+                    channel=1,
+                )
+            )
     return msgs
 
 
@@ -159,6 +191,7 @@ def parse_candump_line(line: str) -> tuple[float, Frame] | None:
 
 
 # --------------------------------------------------------------------------- sockets
+
 
 def raw_send(channel: str, arbitration_id: int, data: bytes, *, extended: bool = True) -> None:
     """Send one classic frame through a raw AF_CAN socket (no python-can, no import cost)."""

@@ -49,6 +49,7 @@ class BuildError(Exception):
 
 # --------------------------------------------------------------------------- vmlinux
 
+
 def extract_vmlinux(bzimage: pathlib.Path) -> bytes:
     """Return the uncompressed ELF kernel inside ``bzimage``.
 
@@ -82,6 +83,7 @@ def extract_vmlinux(bzimage: pathlib.Path) -> bytes:
 
 
 # --------------------------------------------------------------------------- modules
+
 
 def _modinfo(path: pathlib.Path) -> dict[str, str]:
     """Read the ``key=value`` strings of an ELF64 module's ``.modinfo`` section.
@@ -141,7 +143,9 @@ def resolve_modules(modules_dir: pathlib.Path, wanted: tuple[str, ...] = GUEST_M
         seen.add(key)
         ko = index.get(key)
         if ko is None:
-            raise BuildError(f"{modules_dir}: module {name!r} (needed by {wanted_by}) is neither a .ko file nor built in")
+            raise BuildError(
+                f"{modules_dir}: module {name!r} (needed by {wanted_by}) is neither a .ko file nor built in"
+            )
         for dep in filter(None, _modinfo(ko).get("depends", "").split(",")):
             visit(dep, name)
         order.append(ko)
@@ -152,6 +156,7 @@ def resolve_modules(modules_dir: pathlib.Path, wanted: tuple[str, ...] = GUEST_M
 
 
 # --------------------------------------------------------------------------- cpio
+
 
 class Cpio:
     """A minimal writer of the ``newc`` cpio format the kernel unpacks as initramfs."""

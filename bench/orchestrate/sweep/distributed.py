@@ -10,9 +10,16 @@ from bench.core.errors import BenchError
 from bench.orchestrate.sweep.tasks import FileBundle, SimulateFn, Task, error_line, failed_row, plan_units, run_unit
 
 
-def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | None = None,
-                 bundles: dict[str, tuple] | None = None, *, connect_timeout_s: float = 30.0,
-                 wait_workers_s: float = 60.0, client: Any = None) -> Generator[tuple[Task, dict], None, None]:
+def execute_dask(
+    tasks: Sequence[Task],
+    address: str,
+    simulate: SimulateFn | None = None,
+    bundles: dict[str, tuple] | None = None,
+    *,
+    connect_timeout_s: float = 30.0,
+    wait_workers_s: float = 60.0,
+    client: Any = None,
+) -> Generator[tuple[Task, dict], None, None]:
     """Run tasks on the Dask cluster whose scheduler is at ``address``; yields (task, row).
 
     File bundles and loaded inputs are scattered to the cluster once each and shared by
@@ -36,8 +43,10 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
         try:
             client.wait_for_workers(1, timeout=wait_workers_s)
         except (TimeoutError, OSError):
-            raise BenchError(f"no Dask worker joined the scheduler at {address} within {wait_workers_s:g} s "
-                             f"(start one with: dask worker {address})") from None
+            raise BenchError(
+                f"no Dask worker joined the scheduler at {address} within {wait_workers_s:g} s "
+                f"(start one with: dask worker {address})"
+            ) from None
         scattered: dict[Any, Any] = {}  # by bundle digest, or by id for a loaded object
 
         def remote(b: Any) -> Any:
@@ -52,8 +61,9 @@ def execute_dask(tasks: Sequence[Task], address: str, simulate: SimulateFn | Non
         slots = sum(client.nthreads().values()) or 1
         for unit in plan_units(tasks, slots):
             args = [[remote(b) for b in bundles.get(t.key, ())] for t in unit]
-            f = client.submit(run_unit, unit, simulate, args, key=f"bench-sweep-{unit[0].key}-{os.urandom(4).hex()}",
-                              pure=False)
+            f = client.submit(
+                run_unit, unit, simulate, args, key=f"bench-sweep-{unit[0].key}-{os.urandom(4).hex()}", pure=False
+            )
             futures[f] = unit
         for f in as_completed(list(futures), loop=client.loop):
             unit = futures.pop(f)

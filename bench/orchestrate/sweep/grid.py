@@ -25,10 +25,15 @@ from bench.core.errors import BenchError, ParameterError, ProfileError, Recordin
 
 #: Columns every row has, in table order (override columns ``set.KEY`` follow them).
 INPUT_COLUMNS = (
-    "key", "status", "error",
-    "recording", "recording_sha256",
-    "vehicle", "vehicle_sha256",
-    "plant", "plant_sha256",
+    "key",
+    "status",
+    "error",
+    "recording",
+    "recording_sha256",
+    "vehicle",
+    "vehicle_sha256",
+    "plant",
+    "plant_sha256",
 )
 SET_PREFIX = "set."
 OPT_PREFIX = "opt."
@@ -184,8 +189,9 @@ def _common_root(files: Sequence[pathlib.Path]) -> pathlib.Path:
     return pathlib.Path(os.path.commonpath([str(f.parent) for f in files]))
 
 
-def file_ref(path: str | os.PathLike, *, what: str, error: type[BenchError] = BenchError,
-             also: Iterable[Any] = ()) -> FileRef:
+def file_ref(
+    path: str | os.PathLike, *, what: str, error: type[BenchError] = BenchError, also: Iterable[Any] = ()
+) -> FileRef:
     """Hash a sweep input and what it references.
 
     :param what: its role for the error message ("recording", "plant", "vehicle profile").
@@ -227,7 +233,9 @@ def pick_vehicle(recording: pathlib.Path, vehicles: Sequence[str]) -> str:
         elif default is None:
             default = v
     if default is None:
-        raise ProfileError(f"{recording}: no --vehicle PATTERN=PROFILE matches this recording and no default --vehicle PROFILE is given")
+        raise ProfileError(
+            f"{recording}: no --vehicle PATTERN=PROFILE matches this recording and no default --vehicle PROFILE is given"
+        )
     return default
 
 
@@ -298,8 +306,13 @@ def _plant_path(name_or_path: str | os.PathLike) -> str | os.PathLike:
     return resolve_plant_path(os.fspath(name_or_path))
 
 
-def combination_key(rec: FileRef, vehicle: FileRef, plant: FileRef, overrides: Iterable[tuple[str, Any]],
-                    options: Iterable[tuple[str, Any]] = ()) -> str:
+def combination_key(
+    rec: FileRef,
+    vehicle: FileRef,
+    plant: FileRef,
+    overrides: Iterable[tuple[str, Any]],
+    options: Iterable[tuple[str, Any]] = (),
+) -> str:
     """The stable key of a combination: SHA-256 (first 32 hex digits) over file contents,
     sorted override values, simulation options and the bench version."""
     payload: dict[str, Any] = {

@@ -26,8 +26,15 @@ def _ignore_sigint() -> None:
 
 
 #: What the default simulation imports (some lazily); preloaded once in the forkserver.
-_SIM_MODULES = ("bench.orchestrate.simulate", "bench.estimator.offline", "bench.codec.decode", "bench.recording.reader",
-                "bench.recording.blf", "bench.codec.profile", "bench.plant.params")
+_SIM_MODULES = (
+    "bench.orchestrate.simulate",
+    "bench.estimator.offline",
+    "bench.codec.decode",
+    "bench.recording.reader",
+    "bench.recording.blf",
+    "bench.codec.profile",
+    "bench.plant.params",
+)
 
 
 def _main_imports() -> list[str]:
@@ -95,8 +102,9 @@ def _kill_pool(pool: cf.ProcessPoolExecutor) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
 
 
-def execute_local(tasks: Sequence[Task], workers: int, simulate: SimulateFn | None = None,
-                  bundles: dict[str, tuple] | None = None) -> Generator[tuple[Task, dict], None, None]:
+def execute_local(
+    tasks: Sequence[Task], workers: int, simulate: SimulateFn | None = None, bundles: dict[str, tuple] | None = None
+) -> Generator[tuple[Task, dict], None, None]:
     """Run tasks in ``workers`` local processes; yields (task, row) as they finish.
 
     Tasks go in units (:func:`plan_units`), at most ``2·workers`` units queued at once.

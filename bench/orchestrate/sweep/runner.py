@@ -39,8 +39,10 @@ class SweepReport:
 
     def line(self) -> str:
         ran = self.ok + self.errors
-        s = (f"sweep: {self.total} combinations, {self.skipped} already in the table, {ran} run "
-             f"({self.ok} ok, {self.errors} failed) in {self.wall_s:.1f} s → {self.out}")
+        s = (
+            f"sweep: {self.total} combinations, {self.skipped} already in the table, {ran} run "
+            f"({self.ok} ok, {self.errors} failed) in {self.wall_s:.1f} s → {self.out}"
+        )
         return s + (" (interrupted)" if self.interrupted else "")
 
 
@@ -98,8 +100,9 @@ def run_sweep(
     tasks = [Task.of(c, timeout_s) for c in todo]
     bundles = _worker_inputs(todo, ship_files, prepared)
     if scheduler is not None or dask_client is not None:
-        results = execute_dask(tasks, scheduler or "", simulate, bundles, client=dask_client,
-                               connect_timeout_s=dask_timeout_s)
+        results = execute_dask(
+            tasks, scheduler or "", simulate, bundles, client=dask_client, connect_timeout_s=dask_timeout_s
+        )
         where = f"on {scheduler}" if scheduler else "on the Dask cluster"
     else:
         n = max(1, int(workers or os.cpu_count() or 1))
@@ -145,13 +148,30 @@ def _progress_bar(console: Any, progress: bool | None) -> Any:
 
     console = console or Console(stderr=True)
     show = console.is_terminal if progress is None else progress
-    return Progress(TextColumn("[bold]sweep[/] {task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("ok {task.fields[ok]} · failed {task.fields[err]}"),
-                    TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=not show, transient=False)
+    return Progress(
+        TextColumn("[bold]sweep[/] {task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("ok {task.fields[ok]} · failed {task.fields[err]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        disable=not show,
+        transient=False,
+    )
 
 
-def _collect(results: Generator[tuple[Task, dict], None, None], by_key: dict[str, Combination], rows: dict[str, dict],
-             table: ResultTable, report: SweepReport, bar: Any, where: str, flush_every: int, flush_s: float) -> None:
+def _collect(
+    results: Generator[tuple[Task, dict], None, None],
+    by_key: dict[str, Combination],
+    rows: dict[str, dict],
+    table: ResultTable,
+    report: SweepReport,
+    bar: Any,
+    where: str,
+    flush_every: int,
+    flush_s: float,
+) -> None:
     """Put each result into ``rows`` and ``report`` as it comes, rewriting ``table`` every
     ``flush_every`` results or ``flush_s`` [s] and at the end, also after Ctrl-C (``report.interrupted``)."""
     unflushed = 0

@@ -18,8 +18,15 @@ from bench.core.errors import BenchError
 from bench.orchestrate.sweep.grid import Combination
 
 
-def simulate_summary(recording: pathlib.Path, vehicle: pathlib.Path, plant: pathlib.Path, overrides: dict,
-                     options: dict | None = None, *, trace_key: tuple | None = None) -> dict:
+def simulate_summary(
+    recording: pathlib.Path,
+    vehicle: pathlib.Path,
+    plant: pathlib.Path,
+    overrides: dict,
+    options: dict | None = None,
+    *,
+    trace_key: tuple | None = None,
+) -> dict:
     """Run ``bench simulate`` on one combination; its flat figures (:meth:`bench.orchestrate.simulate.SimResult.summary`).
 
     ``vehicle`` and ``plant`` are paths (loaded here, once per worker, the plant with its

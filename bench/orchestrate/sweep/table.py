@@ -49,11 +49,14 @@ class ResultTable:
                 with open(self.path, newline="", encoding="utf-8") as fh:
                     rows = [{k: (v if v != "" else None) for k, v in r.items()} for r in csv.DictReader(fh)]
         except Exception as exc:  # noqa: BLE001 -- any parse failure means the same thing to the user
-            raise BenchError(f"{self.path}: cannot read the existing results table ({error_line(exc)}); "
-                             "move it away or pass --no-resume") from None
+            raise BenchError(
+                f"{self.path}: cannot read the existing results table ({error_line(exc)}); "
+                "move it away or pass --no-resume"
+            ) from None
         if rows and ("key" not in rows[0] or "status" not in rows[0]):
-            raise BenchError(f"{self.path}: not a sweep results table (no 'key'/'status' columns); "
-                             "move it away or pass --no-resume")
+            raise BenchError(
+                f"{self.path}: not a sweep results table (no 'key'/'status' columns); move it away or pass --no-resume"
+            )
         return rows
 
     def write(self, rows: Sequence[dict]) -> None:
@@ -107,8 +110,11 @@ def _pyarrow():
 
 def _column_type(values: Iterable[Any]):
     pa, _ = _pyarrow()
-    kinds = {("bool" if isinstance(v, bool) else "int" if isinstance(v, int) else
-              "float" if isinstance(v, float) else "str") for v in values if v is not None}
+    kinds = {
+        ("bool" if isinstance(v, bool) else "int" if isinstance(v, int) else "float" if isinstance(v, float) else "str")
+        for v in values
+        if v is not None
+    }
     if not kinds:
         return pa.string()
     if kinds == {"bool"}:

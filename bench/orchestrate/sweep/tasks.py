@@ -52,8 +52,16 @@ class Task:
 
     @classmethod
     def of(cls, c: Combination, timeout_s: float | None = None) -> Task:
-        return cls(c.key, str(c.recording.path), str(c.vehicle.path), str(c.plant.path), c.overrides, c.options,
-                   (c.recording.digest, c.vehicle.digest), timeout_s)
+        return cls(
+            c.key,
+            str(c.recording.path),
+            str(c.vehicle.path),
+            str(c.plant.path),
+            c.overrides,
+            c.options,
+            (c.recording.digest, c.vehicle.digest),
+            timeout_s,
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,7 +87,11 @@ class FileBundle:
 
     def materialize(self, cache_dir: pathlib.Path | None = None) -> pathlib.Path:
         """Write the files under ``cache_dir/<digest>/`` (once; atomically); the main file's path."""
-        base = pathlib.Path(cache_dir or os.environ.get("XEV_BENCH_SWEEP_CACHE") or pathlib.Path(tempfile.gettempdir()) / "xev-bench-sweep")
+        base = pathlib.Path(
+            cache_dir
+            or os.environ.get("XEV_BENCH_SWEEP_CACHE")
+            or pathlib.Path(tempfile.gettempdir()) / "xev-bench-sweep"
+        )
         dest = base / self.digest
         if not dest.is_dir():
             base.mkdir(parents=True, exist_ok=True)
@@ -136,7 +148,9 @@ def run_task(task: Task, simulate: SimulateFn | None = None, *inputs: Any) -> di
                 paths[i] = b
         with _time_limit(task.timeout_s):
             if fn is simulate_summary:
-                figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options), trace_key=task.trace_key)
+                figures = fn(
+                    paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options), trace_key=task.trace_key
+                )
             else:
                 figures = fn(paths[0], paths[1], paths[2], dict(task.overrides), dict(task.options))
         if not isinstance(figures, dict):
@@ -220,7 +234,7 @@ def plan_units(tasks: Sequence[Task], slots: int) -> list[list[Task]]:
     groups: dict[Any, list[Task]] = {}
     for t in tasks:
         groups.setdefault(t.trace_key or t.key, []).append(t)
-    return [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+    return [g[i : i + size] for g in groups.values() for i in range(0, len(g), size)]
 
 
 def run_unit(tasks: Sequence[Task], simulate: SimulateFn | None, inputs: Sequence[tuple]) -> list[dict]:

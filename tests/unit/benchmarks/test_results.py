@@ -48,8 +48,9 @@ def repo(tmp_path):
 def test_wrap_keeps_the_result_and_says_where_and_when(repo):
     result = {"encode_us": 2.5, "nested": {"a": [1, 2]}, "missing": None}
     started = _results.start_info()
-    doc = _results.wrap("frame_codec", result, started=started, argv=[str(repo / "benchmarks" / "x.py"), "--json"],
-                        root=repo)
+    doc = _results.wrap(
+        "frame_codec", result, started=started, argv=[str(repo / "benchmarks" / "x.py"), "--json"], root=repo
+    )
     assert doc["result"] == result
     assert doc["name"] == "frame_codec" and doc["schema"] == _results.SCHEMA
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", doc["date"])
@@ -88,8 +89,10 @@ def test_no_git_no_commit(tmp_path):
 
 
 def test_command_line_quotes_and_keeps_a_script_outside_the_repo(tmp_path):
-    assert _results.command_line([str(ROOT / "benchmarks" / "a.py"), "--x", "two words"], ROOT) == \
-        "python benchmarks/a.py --x 'two words'"
+    assert (
+        _results.command_line([str(ROOT / "benchmarks" / "a.py"), "--x", "two words"], ROOT)
+        == "python benchmarks/a.py --x 'two words'"
+    )
     assert _results.command_line(["/elsewhere/b.py"], ROOT) == "python /elsewhere/b.py"
 
 
@@ -139,8 +142,23 @@ def test_every_benchmark_saves_its_result():
 
 
 def test_a_real_benchmark_writes_its_file_and_prints_the_same_object(tmp_path):
-    r = subprocess.run([sys.executable, str(BENCHMARKS / "frame_codec.py"), "--frames", "50", "--repeat", "1", "--json",
-                        "--results-dir", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(BENCHMARKS / "frame_codec.py"),
+            "--frames",
+            "50",
+            "--repeat",
+            "1",
+            "--json",
+            "--results-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr
     printed = json.loads(r.stdout)
     doc = json.loads((tmp_path / "frame_codec.json").read_text())
@@ -152,12 +170,26 @@ def test_a_real_benchmark_writes_its_file_and_prints_the_same_object(tmp_path):
 
 
 def _doc(name: str, result: dict, **over) -> dict:
-    doc = {"schema": 1, "name": name, "date": "2031-02-03T04:05:06Z", "duration_s": 12.0,
-           "machine": {"platform": "Linux-test-x86_64", "machine": "x86_64", "python": "3.99.1",
-                       "implementation": "CPython", "cpu_count": 7, "cpu_model": "Test CPU 9000"},
-           "load_average": {"start": [1.25, 0.5, 0.25], "end": [3.5, 1.0, 0.75]},
-           "git": {"commit": "0123456789abcdef0123456789abcdef01234567", "dirty": False, "dirty_files": []},
-           "command": f"python benchmarks/{name}.py --json", "env": {}, "bench_package": "bench", "result": result}
+    doc = {
+        "schema": 1,
+        "name": name,
+        "date": "2031-02-03T04:05:06Z",
+        "duration_s": 12.0,
+        "machine": {
+            "platform": "Linux-test-x86_64",
+            "machine": "x86_64",
+            "python": "3.99.1",
+            "implementation": "CPython",
+            "cpu_count": 7,
+            "cpu_model": "Test CPU 9000",
+        },
+        "load_average": {"start": [1.25, 0.5, 0.25], "end": [3.5, 1.0, 0.75]},
+        "git": {"commit": "0123456789abcdef0123456789abcdef01234567", "dirty": False, "dirty_files": []},
+        "command": f"python benchmarks/{name}.py --json",
+        "env": {},
+        "bench_package": "bench",
+        "result": result,
+    }
     doc.update(over)
     return doc
 
@@ -185,9 +217,24 @@ def test_missing_results_say_not_measured_and_nothing_else(tmp_path):
 
 
 def test_tables_and_stamp_come_from_the_file(tmp_path):
-    _write(tmp_path, _doc("frame_codec", {"encode_us": 2.75, "decode_us": 1.25, "cantools_encode_us": 11.0,
-                                          "cantools_decode_us": 2.5, "can_message_us": 0.625, "encode_speedup": 4.0,
-                                          "decode_speedup": 2.0, "frames": 12345, "repeat": 3, "loadavg_1min": 1.5}))
+    _write(
+        tmp_path,
+        _doc(
+            "frame_codec",
+            {
+                "encode_us": 2.75,
+                "decode_us": 1.25,
+                "cantools_encode_us": 11.0,
+                "cantools_decode_us": 2.5,
+                "can_message_us": 0.625,
+                "encode_speedup": 4.0,
+                "decode_speedup": 2.0,
+                "frames": 12345,
+                "repeat": 3,
+                "loadavg_1min": 1.5,
+            },
+        ),
+    )
     text = render.render(tmp_path)
     sec = _section(text, "frame_codec")
     assert "| encode (values → `can.Message`) | 2.75 | 11.00 | 4.0× |" in sec
@@ -199,9 +246,16 @@ def test_tables_and_stamp_come_from_the_file(tmp_path):
 
 
 def test_dirty_tree_and_foreign_package_are_stated(tmp_path):
-    _write(tmp_path, _doc("dashboard_cost", {"feed_us_per_frame_bench": 7.5},
-                          git={"commit": "f" * 40, "dirty": True, "dirty_files": ["bench/x.py"]},
-                          bench_package="/elsewhere/bench", env={"REPLAY_TIMING_HOLD_US": "20"}))
+    _write(
+        tmp_path,
+        _doc(
+            "dashboard_cost",
+            {"feed_us_per_frame_bench": 7.5},
+            git={"commit": "f" * 40, "dirty": True, "dirty_files": ["bench/x.py"]},
+            bench_package="/elsewhere/bench",
+            env={"REPLAY_TIMING_HOLD_US": "20"},
+        ),
+    )
     sec = _section(render.render(tmp_path), "dashboard_cost")
     assert "with uncommitted changes: `bench/x.py`" in sec
     assert "`/elsewhere/bench`" in sec and "`REPLAY_TIMING_HOLD_US=20`" in sec
@@ -228,17 +282,54 @@ def test_a_result_of_another_shape_is_reported_not_rendered(tmp_path):
 
 
 def test_realistic_results_render_their_figures(tmp_path):
-    _write(tmp_path, _doc("replay_timing", {
-        "bench": {"sent": 100, "received": 100, "lateness_us_p50": 2.5, "lateness_us_p99": 150.0, "lateness_us_max": 900.0,
-                  "drift_ms": 0.001, "max_fps": 45000.0, "max_fps_cpu_us_per_frame": 15.0, "peak_rss_mb": 150.0,
-                  "late_over_1ms_pct": 0.1, "p99_all_runs": [140.0, 150.0, 160.0]},
-        "player": {"sent": 100, "received": 100, "lateness_us_p50": 120.0, "lateness_us_p99": 900.0,
-                   "lateness_us_max": 4000.0, "drift_ms": 0.01, "max_fps": 44000.0, "max_fps_cpu_us_per_frame": 15.5,
-                   "peak_rss_mb": 151.0, "late_over_1ms_pct": 0.2, "p99_all_runs": [800.0, 900.0, 1000.0]},
-        "meta": {"recording_frames": 100, "recording_s": 20.0, "repeat": 3, "bus": "virtual",
-                 "spin_floor": {"default": {"spun_s": 2.4, "gaps_over_100us_per_s": 118.0}}}}))
-    _write(tmp_path, _doc("plant_accuracy", {"N": {"energy_err_pct": -1.08, "dsoc_err_pct": -3.5, "speed_rms_kmh": 0.06},
-                                             "S1": {"speed_rms_kmh": 0.7}}))
+    _write(
+        tmp_path,
+        _doc(
+            "replay_timing",
+            {
+                "bench": {
+                    "sent": 100,
+                    "received": 100,
+                    "lateness_us_p50": 2.5,
+                    "lateness_us_p99": 150.0,
+                    "lateness_us_max": 900.0,
+                    "drift_ms": 0.001,
+                    "max_fps": 45000.0,
+                    "max_fps_cpu_us_per_frame": 15.0,
+                    "peak_rss_mb": 150.0,
+                    "late_over_1ms_pct": 0.1,
+                    "p99_all_runs": [140.0, 150.0, 160.0],
+                },
+                "player": {
+                    "sent": 100,
+                    "received": 100,
+                    "lateness_us_p50": 120.0,
+                    "lateness_us_p99": 900.0,
+                    "lateness_us_max": 4000.0,
+                    "drift_ms": 0.01,
+                    "max_fps": 44000.0,
+                    "max_fps_cpu_us_per_frame": 15.5,
+                    "peak_rss_mb": 151.0,
+                    "late_over_1ms_pct": 0.2,
+                    "p99_all_runs": [800.0, 900.0, 1000.0],
+                },
+                "meta": {
+                    "recording_frames": 100,
+                    "recording_s": 20.0,
+                    "repeat": 3,
+                    "bus": "virtual",
+                    "spin_floor": {"default": {"spun_s": 2.4, "gaps_over_100us_per_s": 118.0}},
+                },
+            },
+        ),
+    )
+    _write(
+        tmp_path,
+        _doc(
+            "plant_accuracy",
+            {"N": {"energy_err_pct": -1.08, "dsoc_err_pct": -3.5, "speed_rms_kmh": 0.06}, "S1": {"speed_rms_kmh": 0.7}},
+        ),
+    )
     text = render.render(tmp_path)
     rt = _section(text, "replay_timing")
     assert "| lateness p99 [µs] | 150.0 | 900.0 |" in rt

@@ -147,7 +147,16 @@ def test_saturated_bus_is_100_percent():
 def test_fd_load_uses_data_bitrate():
     meter = BusLoadMeter(500_000, data_bitrate=2_000_000, window_s=1.0, stuffing="none")
     for k in range(100):
-        meter.add(can.Message(timestamp=k / 100, arbitration_id=0x1, is_extended_id=False, is_fd=True, bitrate_switch=True, data=bytes(64)))
+        meter.add(
+            can.Message(
+                timestamp=k / 100,
+                arbitration_id=0x1,
+                is_extended_id=False,
+                is_fd=True,
+                bitrate_switch=True,
+                data=bytes(64),
+            )
+        )
     expected = 100 * (29 / 500_000 + 550 / 2_000_000)
     assert meter.load_pct(now=0.995) == pytest.approx(100 * expected)
 
@@ -160,7 +169,9 @@ def test_error_frames_counted_not_loaded():
     assert meter.load_pct() == pytest.approx(100 * 135 / 250_000)
 
 
-@pytest.mark.parametrize("kwargs", [{"bitrate": 0}, {"bitrate": 500_000, "window_s": 0}, {"bitrate": 500_000, "data_bitrate": -1}])
+@pytest.mark.parametrize(
+    "kwargs", [{"bitrate": 0}, {"bitrate": 500_000, "window_s": 0}, {"bitrate": 500_000, "data_bitrate": -1}]
+)
 def test_meter_rejects_bad_parameters(kwargs):
     with pytest.raises(ValueError):
         BusLoadMeter(**kwargs)

@@ -87,8 +87,11 @@ def test_vcan_needs_no_allow_tx_but_listens_first(vchannel):
         other.send(can.Message(arbitration_id=0x524, data=b""))  # traffic, but not our ids
         g = make_tx_guard(bus, VCAN0, [0x520], _args("--listen-before-tx", "0.05"))
         assert g.allowed == {0x520}
-    with open_bus(f"virtual:{vchannel}") as bus, open_bus(f"virtual:{vchannel}") as other, \
-            open_bus(f"virtual:{vchannel}") as listener:
+    with (
+        open_bus(f"virtual:{vchannel}") as bus,
+        open_bus(f"virtual:{vchannel}") as other,
+        open_bus(f"virtual:{vchannel}") as listener,
+    ):
         other.send(can.Message(arbitration_id=0x520, data=b""))
         with pytest.raises(SessionError, match="0x520 already on the bus"):
             make_tx_guard(bus, VCAN0, [0x520, 0x521], _args("--listen-before-tx", "0.05"), name="plant")
@@ -114,8 +117,11 @@ def test_listen_only_nodes_run_and_send_nothing(vchannel):
     from bench.hil.supervise import EventLog
     from hil_rig import DBS, drain
 
-    with open_bus(f"virtual:{vchannel}") as a, open_bus(f"virtual:{vchannel}") as b, \
-            open_bus(f"virtual:{vchannel}") as listener:
+    with (
+        open_bus(f"virtual:{vchannel}") as a,
+        open_bus(f"virtual:{vchannel}") as b,
+        open_bus(f"virtual:{vchannel}") as listener,
+    ):
         emu = BmsEmulator(DBS["bms"], make_tx_guard(a, f"virtual:{vchannel}", [0x510, 0x511], _args("--listen-only")))
         node = HilNode([ExternalBms(DBS["bms"])], DBS["bench"], None, log=EventLog())
         node.tx = make_tx_guard(b, f"virtual:{vchannel}", node.tx_ids, _args("--listen-only"))

@@ -28,16 +28,43 @@ def drives(tmp_path_factory):
 def test_forces_side_by_side_json_csv(drives, tmp_path, capsys):
     e, dz = drives
     out = tmp_path / "f.json"
-    rc = main(["forces", str(e), str(dz), "--vehicle", E_PROFILE, "--vehicle", D_PROFILE, "--json", str(out),
-               "--csv", str(tmp_path / "csv"), "--mass-compensate", "400"])
+    rc = main(
+        [
+            "forces",
+            str(e),
+            str(dz),
+            "--vehicle",
+            E_PROFILE,
+            "--vehicle",
+            D_PROFILE,
+            "--json",
+            str(out),
+            "--csv",
+            str(tmp_path / "csv"),
+            "--mass-compensate",
+            "400",
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     assert "E.blf" in text and "D.blf" in text and "F_ext,mean [N]" in text and "RLS A [N]" in text
     doc = json.loads(out.read_text())
     assert set(doc) == {"E.blf", "D.blf"}
     for d in doc.values():
-        for key in ("distance_m", "v_mean_kmh", "v_median_kmh", "a_abs_mean_mps2", "f_ext_mean_n", "f_ext_median_n",
-                    "f_ext_per_distance_n", "sum_f_ext_mn", "wheel_energy_kwh", "rls_a_n", "rls_b_n_per_mps", "rls_c_n_per_mps2"):
+        for key in (
+            "distance_m",
+            "v_mean_kmh",
+            "v_median_kmh",
+            "a_abs_mean_mps2",
+            "f_ext_mean_n",
+            "f_ext_median_n",
+            "f_ext_per_distance_n",
+            "sum_f_ext_mn",
+            "wheel_energy_kwh",
+            "rls_a_n",
+            "rls_b_n_per_mps",
+            "rls_c_n_per_mps2",
+        ):
             assert isinstance(d[key], float), key
         assert d["mass_compensation_n"] == pytest.approx(0.013 * 9.81 * 400)
     assert doc["D.blf"]["diesel_states_s"]["clutch_pressed"] > 0
@@ -74,8 +101,20 @@ def test_estimate_node_publishes_valid_fext(drives, vchannel, tmp_path):
     result = {}
 
     def node():
-        result["rc"] = main(["estimate", "--bus", f"virtual:{vchannel}", "--vehicle", E_PROFILE, "--duration", "6",
-                             "--stats-json", str(stats), "--quiet"])
+        result["rc"] = main(
+            [
+                "estimate",
+                "--bus",
+                f"virtual:{vchannel}",
+                "--vehicle",
+                E_PROFILE,
+                "--duration",
+                "6",
+                "--stats-json",
+                str(stats),
+                "--quiet",
+            ]
+        )
 
     rx = can.Bus(interface="virtual", channel=vchannel)
     tx = can.Bus(interface="virtual", channel=vchannel)

@@ -37,17 +37,22 @@ def _parse(*argv):
 
 
 def test_each_command_keeps_its_defaults():
-    assert _parse("estimate", "--vehicle", "c30_electric").cutoff == 2.0   # causal, real time
+    assert _parse("estimate", "--vehicle", "c30_electric").cutoff == 2.0  # causal, real time
     assert _parse("forces", "x.blf", "--vehicle", "c30_electric").cutoff == 1.0  # zero-phase, offline
-    assert _parse("plant", "--plant", "c30_electric").dt is None          # the session's, else 0.01
+    assert _parse("plant", "--plant", "c30_electric").dt is None  # the session's, else 0.01
     assert _parse("simulate", "x.blf", "--vehicle", "v", "--plant", "p").dt == 0.01
     assert _parse("replay", "x.blf", "--speed", "max").speed == math.inf
     assert _parse("run", "--vehicle", "v", "--plant", "p").speed == 1.0
 
 
-@pytest.mark.parametrize("argv", [["run", "--vehicle", "v", "--plant", "p", "--speed", "max"],
-                                  ["dash", "--speed", "max"],
-                                  ["record", "out.blf", "--duration", "0"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "--vehicle", "v", "--plant", "p", "--speed", "max"],
+        ["dash", "--speed", "max"],
+        ["record", "out.blf", "--duration", "0"],
+    ],
+)
 def test_real_time_commands_refuse_what_they_cannot_do(argv, capsys):
     with pytest.raises(SystemExit) as e:
         _parse(*argv)

@@ -15,8 +15,16 @@ import pytest
 
 from bench.cli import main
 
-KEYS = ("frames_sent", "frames_skipped", "frames_failed", "duration_s", "lateness_us_p50",
-        "lateness_us_p99", "lateness_us_max", "tx_retries")
+KEYS = (
+    "frames_sent",
+    "frames_skipped",
+    "frames_failed",
+    "duration_s",
+    "lateness_us_p50",
+    "lateness_us_p99",
+    "lateness_us_max",
+    "tx_retries",
+)
 
 
 def _drain(bus):
@@ -29,8 +37,18 @@ def _drain(bus):
 def test_replay_sends_every_frame_and_writes_stats(data_dir, vchannel, tmp_path, capsys):
     stats = tmp_path / "s.json"
     with can.Bus(interface="virtual", channel=vchannel) as rx:
-        rc = main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}",
-                   "--speed", "max", "--stats-json", str(stats)])
+        rc = main(
+            [
+                "replay",
+                str(data_dir / "replay_mixed.blf"),
+                "--bus",
+                f"virtual:{vchannel}",
+                "--speed",
+                "max",
+                "--stats-json",
+                str(stats),
+            ]
+        )
         got = _drain(rx)
     assert rc == 0
     assert len(got) == 299  # 300 frames, one of them an error frame (counted, never sent)
@@ -50,8 +68,18 @@ def test_replay_sends_every_frame_and_writes_stats(data_dir, vchannel, tmp_path,
 
 def test_summary_reports_lateness_at_real_speed(data_dir, vchannel, capsys):
     with can.Bus(interface="virtual", channel=vchannel) as rx:
-        rc = main(["replay", str(data_dir / "replay_mixed.asc"), "--bus", f"virtual:{vchannel}",
-                   "--speed", "20", "--include", "0x100-0x1FF"])
+        rc = main(
+            [
+                "replay",
+                str(data_dir / "replay_mixed.asc"),
+                "--bus",
+                f"virtual:{vchannel}",
+                "--speed",
+                "20",
+                "--include",
+                "0x100-0x1FF",
+            ]
+        )
         got = _drain(rx)
     assert rc == 0 and got and all(0x100 <= m.arbitration_id <= 0x1FF for m in got)
     out = capsys.readouterr().out
@@ -59,9 +87,22 @@ def test_summary_reports_lateness_at_real_speed(data_dir, vchannel, capsys):
 
 
 def test_map_sends_channels_to_their_buses(data_dir, vchannel, capsys):
-    with can.Bus(interface="virtual", channel=vchannel + "1") as a, can.Bus(interface="virtual", channel=vchannel + "2") as b:
-        rc = main(["replay", str(data_dir / "replay_mixed.blf"), "--speed", "max",
-                   "--map", f"1=virtual:{vchannel}1", "--map", f"2=virtual:{vchannel}2"])
+    with (
+        can.Bus(interface="virtual", channel=vchannel + "1") as a,
+        can.Bus(interface="virtual", channel=vchannel + "2") as b,
+    ):
+        rc = main(
+            [
+                "replay",
+                str(data_dir / "replay_mixed.blf"),
+                "--speed",
+                "max",
+                "--map",
+                f"1=virtual:{vchannel}1",
+                "--map",
+                f"2=virtual:{vchannel}2",
+            ]
+        )
         ga, gb = _drain(a), _drain(b)
     assert rc == 0
     assert len(ga) + len(gb) == 299 and ga and gb
@@ -93,16 +134,25 @@ def test_bad_input_is_one_line_and_exit_2(data_dir, vchannel, capsys, name, mess
 def test_directory_and_bad_flags_exit_2(data_dir, vchannel, capsys):
     assert main(["replay", str(data_dir), "--bus", f"virtual:{vchannel}"]) == 2
     assert "is a directory" in capsys.readouterr().err
-    assert main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--include", "0x1G"]) == 2
+    assert (
+        main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--include", "0x1G"]) == 2
+    )
     assert "'0x1G' is not a hexadecimal CAN id" in capsys.readouterr().err
     assert main(["replay", str(data_dir / "replay_mixed.blf"), "--map", "1vcan0"]) == 2
     assert "expected CH=SPEC" in capsys.readouterr().err
-    assert main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--start", "5", "--end", "2"]) == 2
+    assert (
+        main(
+            ["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--start", "5", "--end", "2"]
+        )
+        == 2
+    )
 
 
 def test_lenient_replays_and_counts(data_dir, vchannel, capsys):
     with can.Bus(interface="virtual", channel=vchannel) as rx:
-        rc = main(["replay", str(data_dir / "bad_garbage.asc"), "--bus", f"virtual:{vchannel}", "--speed", "max", "--lenient"])
+        rc = main(
+            ["replay", str(data_dir / "bad_garbage.asc"), "--bus", f"virtual:{vchannel}", "--speed", "max", "--lenient"]
+        )
         got = _drain(rx)
     assert rc == 0 and len(got) == 299
     out = capsys.readouterr().out
@@ -124,8 +174,22 @@ def test_exit_1_when_frames_cannot_be_sent(data_dir, vchannel, monkeypatch, caps
 
     monkeypatch.setattr(VirtualBus, "send", full)
     stats = tmp_path / "s.json"
-    rc = main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--speed", "max",
-               "--end", "0.05", "--retry-for", "0.002", "--stats-json", str(stats)])
+    rc = main(
+        [
+            "replay",
+            str(data_dir / "replay_mixed.blf"),
+            "--bus",
+            f"virtual:{vchannel}",
+            "--speed",
+            "max",
+            "--end",
+            "0.05",
+            "--retry-for",
+            "0.002",
+            "--stats-json",
+            str(stats),
+        ]
+    )
     assert rc == 1
     out = capsys.readouterr().out
     doc = json.loads(stats.read_text())
@@ -147,8 +211,13 @@ SCRIPT = textwrap.dedent(
 def test_sigusr1_pauses_and_sigterm_stops_with_a_summary(data_dir, tmp_path):
     stats = tmp_path / "s.json"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    p = subprocess.Popen([sys.executable, "-c", SCRIPT, str(data_dir / "replay_multi.blf"), str(stats)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    p = subprocess.Popen(
+        [sys.executable, "-c", SCRIPT, str(data_dir / "replay_multi.blf"), str(stats)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         assert p.stdout.readline().strip() == "ready"
         assert p.stderr.readline().startswith("replaying 1 recording(s) (SIGUSR1 pauses, Ctrl-C stops)")
@@ -178,12 +247,14 @@ def test_realtime_priority_is_validated(data_dir, vchannel, capsys):
 
 
 def test_spin_and_speed_flags_are_validated(data_dir, vchannel, capsys):
-    for flags, msg in ((["--speed", "0"], "speed must be a positive number or 'max'"),
-                       (["--speed", "fast"], "'fast' is not a number or 'max'"),
-                       (["--spin-us", "-1"], "must be a number >= 0"),
-                       (["--fine-us", "x"], "'x' is not a number"),
-                       (["--hold-us", "-5"], "must be a number >= 0"),
-                       (["--loop", "-2"], "must be >= 0 (0 = forever)")):
+    for flags, msg in (
+        (["--speed", "0"], "speed must be a positive number or 'max'"),
+        (["--speed", "fast"], "'fast' is not a number or 'max'"),
+        (["--spin-us", "-1"], "must be a number >= 0"),
+        (["--fine-us", "x"], "'x' is not a number"),
+        (["--hold-us", "-5"], "must be a number >= 0"),
+        (["--loop", "-2"], "must be >= 0 (0 = forever)"),
+    ):
         with pytest.raises(SystemExit) as ei:
             main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", *flags])
         assert ei.value.code == 2
@@ -204,8 +275,12 @@ def test_replay_obeys_bench_cmd_pause_and_resume_for_it_only(vchannel):
 
     codec = BenchCodec()
     pause, stop = threading.Event(), threading.Event()
-    with can.Bus(interface="virtual", channel=vchannel) as replay_bus, can.Bus(interface="virtual", channel=vchannel) as ops:
+    with (
+        can.Bus(interface="virtual", channel=vchannel) as replay_bus,
+        can.Bus(interface="virtual", channel=vchannel) as ops,
+    ):
         with BusCommands([replay_bus], pause, stop) as cmds:
+
             def sent(msg, want):
                 ops.send(msg)
                 deadline = time.monotonic() + 5.0
@@ -215,11 +290,11 @@ def test_replay_obeys_bench_cmd_pause_and_resume_for_it_only(vchannel):
 
             assert sent(_cmd(codec, Pause=1), True)
             assert sent(_cmd(codec, Resume=1), False)
-            assert sent(_cmd(codec, CmdTarget=3, Pause=1), True)      # REPLAY
+            assert sent(_cmd(codec, CmdTarget=3, Pause=1), True)  # REPLAY
             bad = _cmd(codec, Resume=1)
-            bad.data[7] ^= 0xFF                                       # CRC-8 wrong: ignored
+            bad.data[7] ^= 0xFF  # CRC-8 wrong: ignored
             ops.send(bad)
-            ops.send(_cmd(codec, CmdTarget=2, Resume=1))              # for the PLANT: ignored
+            ops.send(_cmd(codec, CmdTarget=2, Resume=1))  # for the PLANT: ignored
             ops.send(can.Message(arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False))
             assert sent(_cmd(codec, CmdTarget=0, Resume=1), False)  # only this one resumes
         assert cmds.obeyed == ["pause", "resume", "pause", "resume"]
@@ -234,9 +309,22 @@ def test_replay_cli_pauses_on_a_bench_cmd_frame(data_dir, vchannel, tmp_path, ca
     stats = tmp_path / "s.json"
     out = {}
     with can.Bus(interface="virtual", channel=vchannel) as ops:
-        t = threading.Thread(target=lambda: out.setdefault("rc", main(
-            ["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--quiet",
-             "--stats-json", str(stats)])))
+        t = threading.Thread(
+            target=lambda: out.setdefault(
+                "rc",
+                main(
+                    [
+                        "replay",
+                        str(data_dir / "replay_mixed.blf"),
+                        "--bus",
+                        f"virtual:{vchannel}",
+                        "--quiet",
+                        "--stats-json",
+                        str(stats),
+                    ]
+                ),
+            )
+        )
         t.start()
         assert ops.recv(30.0) is not None  # the first replayed frame: the replay listens by now
         ops.send(_cmd(codec, Pause=1))
@@ -257,9 +345,23 @@ def test_no_commands_ignores_bench_cmd(data_dir, vchannel, tmp_path):
     stats = tmp_path / "s.json"
     out = {}
     with can.Bus(interface="virtual", channel=vchannel) as ops:
-        t = threading.Thread(target=lambda: out.setdefault("rc", main(
-            ["replay", str(data_dir / "replay_mixed.blf"), "--bus", f"virtual:{vchannel}", "--quiet", "--no-commands",
-             "--stats-json", str(stats)])))
+        t = threading.Thread(
+            target=lambda: out.setdefault(
+                "rc",
+                main(
+                    [
+                        "replay",
+                        str(data_dir / "replay_mixed.blf"),
+                        "--bus",
+                        f"virtual:{vchannel}",
+                        "--quiet",
+                        "--no-commands",
+                        "--stats-json",
+                        str(stats),
+                    ]
+                ),
+            )
+        )
         t.start()
         assert ops.recv(30.0) is not None
         ops.send(_cmd(codec, Pause=1))

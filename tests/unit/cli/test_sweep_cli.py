@@ -27,8 +27,18 @@ def run_cli(capsys, *argv):
 
 def test_bad_set_key_stops_before_running_naming_plant_and_key(capsys, root, rec, tmp_path):
     out = tmp_path / "r.csv"
-    rc, _, err = run_cli(capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c30_electric",
-                         "--set", "motor.torq_scale=0.8,1.0", "--out", out)
+    rc, _, err = run_cli(
+        capsys,
+        rec,
+        "--vehicle",
+        root / "dbc/c30_electric.yaml",
+        "--plant",
+        "c30_electric",
+        "--set",
+        "motor.torq_scale=0.8,1.0",
+        "--out",
+        out,
+    )
     assert rc == 2
     assert err.startswith("error: ") and err.count("\n") == 1
     assert "plants/c30_electric.yaml: override 'motor.torq_scale': unknown key" in err
@@ -37,16 +47,29 @@ def test_bad_set_key_stops_before_running_naming_plant_and_key(capsys, root, rec
 
 
 def test_out_of_range_value_names_the_key(capsys, root, rec, tmp_path):
-    rc, _, err = run_cli(capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", root / "plants/c30_electric.yaml",
-                         "--set", "motor.torque_scale=1.0,50", "--out", tmp_path / "r.csv")
+    rc, _, err = run_cli(
+        capsys,
+        rec,
+        "--vehicle",
+        root / "dbc/c30_electric.yaml",
+        "--plant",
+        root / "plants/c30_electric.yaml",
+        "--set",
+        "motor.torque_scale=1.0,50",
+        "--out",
+        tmp_path / "r.csv",
+    )
     assert rc == 2 and "motor.torque_scale = 50 outside [0.01, 10]" in err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--set", "motor.torque_scale"], "--set 'motor.torque_scale': expected KEY=V1,V2,..."),
-    (["--workers", "0"], "--workers 0: must be at least 1"),
-    (["--out", "r.xlsx"], "must end in .parquet, .pq or .csv"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--set", "motor.torque_scale"], "--set 'motor.torque_scale': expected KEY=V1,V2,..."),
+        (["--workers", "0"], "--workers 0: must be at least 1"),
+        (["--out", "r.xlsx"], "must end in .parquet, .pq or .csv"),
+    ],
+)
 def test_bad_flags_are_one_line(capsys, root, rec, tmp_path, argv, message):
     base = [rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c30_electric"]
     if "--out" not in argv:
@@ -56,25 +79,44 @@ def test_bad_flags_are_one_line(capsys, root, rec, tmp_path, argv, message):
 
 
 def test_missing_files_are_one_line(capsys, root, rec, tmp_path):
-    rc, _, err = run_cli(capsys, tmp_path / "nope.blf", "--vehicle", root / "dbc/c30_electric.yaml",
-                         "--plant", "c30_electric", "--out", tmp_path / "r.csv")
+    rc, _, err = run_cli(
+        capsys,
+        tmp_path / "nope.blf",
+        "--vehicle",
+        root / "dbc/c30_electric.yaml",
+        "--plant",
+        "c30_electric",
+        "--out",
+        tmp_path / "r.csv",
+    )
     assert rc == 2 and "nope.blf: recording not found" in err
-    rc, _, err = run_cli(capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c31",
-                         "--out", tmp_path / "r.csv")
+    rc, _, err = run_cli(
+        capsys, rec, "--vehicle", root / "dbc/c30_electric.yaml", "--plant", "c31", "--out", tmp_path / "r.csv"
+    )
     assert rc == 2 and "unknown plant 'c31'" in err
 
 
 def test_progress_bar_on_a_terminal(inputs, tmp_path):
     buf = io.StringIO()
     console = Console(file=buf, force_terminal=True, width=120)
-    report = sweep.run_sweep(grid(inputs, recs=inputs["recs"][:1]), tmp_path / "r.csv", workers=1,
-                             simulate=sweep_sim.simulate, console=console)
+    report = sweep.run_sweep(
+        grid(inputs, recs=inputs["recs"][:1]),
+        tmp_path / "r.csv",
+        workers=1,
+        simulate=sweep_sim.simulate,
+        console=console,
+    )
     assert report.ok == 4
     text = buf.getvalue()
     assert "sweep" in text and "4/4" in text and "ok 4" in text
     buf2 = io.StringIO()
-    sweep.run_sweep(grid(inputs, recs=inputs["recs"][1:2]), tmp_path / "r2.csv", workers=1,
-                    simulate=sweep_sim.simulate, console=Console(file=buf2, force_terminal=False))
+    sweep.run_sweep(
+        grid(inputs, recs=inputs["recs"][1:2]),
+        tmp_path / "r2.csv",
+        workers=1,
+        simulate=sweep_sim.simulate,
+        console=Console(file=buf2, force_terminal=False),
+    )
     assert buf2.getvalue() == ""  # not a terminal: no bar
 
 
@@ -85,8 +127,21 @@ def test_end_to_end_real_simulation_two_workers(capsys, root, drives, tmp_path):
     from bench.plant.params import load_plant
 
     out = tmp_path / "r.parquet"
-    argv = [drives / "e1.blf", drives / "e2.blf", drives / "cut.blf", "--vehicle", root / "dbc/c30_electric.yaml",
-            "--plant", "c30_electric", "--set", "motor.torque_scale=0.8,1.0", "--workers", "2", "--out", out]
+    argv = [
+        drives / "e1.blf",
+        drives / "e2.blf",
+        drives / "cut.blf",
+        "--vehicle",
+        root / "dbc/c30_electric.yaml",
+        "--plant",
+        "c30_electric",
+        "--set",
+        "motor.torque_scale=0.8,1.0",
+        "--workers",
+        "2",
+        "--out",
+        out,
+    ]
     rc, stdout, err = run_cli(capsys, *argv)
     assert rc == 1  # some combinations failed
     assert "sweep: 6 combinations, 0 already in the table, 6 run (4 ok, 2 failed)" in stdout
@@ -100,8 +155,11 @@ def test_end_to_end_real_simulation_two_workers(capsys, root, drives, tmp_path):
             assert pathlib_name(r["recording"]) == "cut.blf" and "cut.blf" in r["error"]
     # every figure bench simulate reports, identical to running it directly
     r = next(r for r in ok if r["recording"].endswith("e2.blf") and r["set.motor.torque_scale"] == 0.8)
-    direct = simulate_recording([drives / "e2.blf"], load_profile(root / "dbc/c30_electric.yaml"),
-                                load_plant("c30_electric", {"motor.torque_scale": 0.8})).summary()
+    direct = simulate_recording(
+        [drives / "e2.blf"],
+        load_profile(root / "dbc/c30_electric.yaml"),
+        load_plant("c30_electric", {"motor.torque_scale": 0.8}),
+    ).summary()
     direct.pop("recording")
     direct["plant_name"] = direct.pop("plant")
     for k, v in direct.items():
@@ -134,8 +192,12 @@ def test_worker_estimates_each_drive_once_for_all_powertrains(root, drives, monk
 
     monkeypatch.setattr(bench.estimator.offline, "forces_from_log", counting)
     monkeypatch.setattr(simulation, "_TRACE_CACHE", {})
-    combos = sweep.build_grid([drives / "e2.blf"], str(root / "dbc/c30_electric.yaml"), ["c30_electric", "v60_ev"],
-                              sweep.parse_sets(["motor.torque_scale=0.8,1.0"]))
+    combos = sweep.build_grid(
+        [drives / "e2.blf"],
+        str(root / "dbc/c30_electric.yaml"),
+        ["c30_electric", "v60_ev"],
+        sweep.parse_sets(["motor.torque_scale=0.8,1.0"]),
+    )
     prep = sweep.prepare_inputs(combos)
     rows = [sweep.run_task(sweep.Task.of(c), None, None, *prep.of(c)) for c in combos]
     assert len(calls) == 1 and all(r["status"] == "ok" for r in rows)

@@ -17,7 +17,7 @@ def db(request, root):
 
 def _random_value(sig, rng):
     lo = sig.minimum if sig.minimum is not None else sig.offset
-    hi = sig.maximum if sig.maximum is not None else sig.offset + sig.scale * (2 ** sig.length - 1)
+    hi = sig.maximum if sig.maximum is not None else sig.offset + sig.scale * (2**sig.length - 1)
     if sig.choices:
         return rng.choice(sorted(int(k) for k in sig.choices))
     raw_lo = round((lo - sig.offset) / sig.scale)
@@ -76,9 +76,22 @@ def test_vehicle_signals_of_the_thesis(root):
 
 def test_bench_frames_all_have_counter_and_checksum(root):
     db = cantools.database.load_file(str(root / "dbc" / "bench.dbc"), strict=True)
-    required = {"BENCH_FEXT", "BENCH_AUX", "BENCH_ROADLOAD", "BENCH_DRIVER", "BENCH_MOTOR", "BENCH_BATT",
-                "BENCH_SOC", "BENCH_STATUS_EST", "BENCH_STATUS_PLANT", "BENCH_STATUS_REPLAY",
-                "BENCH_STATUS_SESSION", "BENCH_HEALTH_PLANT", "BENCH_HEALTH_EST", "BENCH_CMD"}
+    required = {
+        "BENCH_FEXT",
+        "BENCH_AUX",
+        "BENCH_ROADLOAD",
+        "BENCH_DRIVER",
+        "BENCH_MOTOR",
+        "BENCH_BATT",
+        "BENCH_SOC",
+        "BENCH_STATUS_EST",
+        "BENCH_STATUS_PLANT",
+        "BENCH_STATUS_REPLAY",
+        "BENCH_STATUS_SESSION",
+        "BENCH_HEALTH_PLANT",
+        "BENCH_HEALTH_EST",
+        "BENCH_CMD",
+    }
     assert required <= {m.name for m in db.messages}
     for m in db.messages:
         sigs = {s.name: s for s in m.signals}

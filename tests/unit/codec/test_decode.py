@@ -22,8 +22,14 @@ def _frames(profile, n=300, seed=3):
     for k in range(n):
         fid = ids[k % len(ids)]
         length = profile.db.get_message_by_frame_id(fid).length
-        out.append(can.Message(timestamp=k * 0.001, arbitration_id=fid, data=bytes(rng.integers(0, 256, length, dtype=np.uint8)),
-                               is_extended_id=False))
+        out.append(
+            can.Message(
+                timestamp=k * 0.001,
+                arbitration_id=fid,
+                data=bytes(rng.integers(0, 256, length, dtype=np.uint8)),
+                is_extended_id=False,
+            )
+        )
     return out
 
 

@@ -13,17 +13,20 @@ from bench.codec.protected import CounterChecker, CounterStatus
 from bench.core.errors import DecodeError
 
 
-@pytest.mark.parametrize("data,crc", [
-    (b"123456789", 0x4B),  # reveng catalogue CRC-8/SAE-J1850 check value
-    # AUTOSAR SWS CRC Library, 8-bit SAE J1850 test vectors
-    (bytes.fromhex("00000000"), 0x59),
-    (bytes.fromhex("F20183"), 0x37),
-    (bytes.fromhex("0FAA0055"), 0x79),
-    (bytes.fromhex("00FF5511"), 0xB8),
-    (bytes.fromhex("332255AABBCCDDEEFF"), 0xCB),
-    (bytes.fromhex("926B55"), 0x8C),
-    (bytes.fromhex("FFFFFFFF"), 0x74),
-])
+@pytest.mark.parametrize(
+    "data,crc",
+    [
+        (b"123456789", 0x4B),  # reveng catalogue CRC-8/SAE-J1850 check value
+        # AUTOSAR SWS CRC Library, 8-bit SAE J1850 test vectors
+        (bytes.fromhex("00000000"), 0x59),
+        (bytes.fromhex("F20183"), 0x37),
+        (bytes.fromhex("0FAA0055"), 0x79),
+        (bytes.fromhex("00FF5511"), 0xB8),
+        (bytes.fromhex("332255AABBCCDDEEFF"), 0xCB),
+        (bytes.fromhex("926B55"), 0x8C),
+        (bytes.fromhex("FFFFFFFF"), 0x74),
+    ],
+)
 def test_crc8_sae_j1850_check_values(data, crc):
     assert crc8_sae_j1850(data) == crc
 
@@ -92,8 +95,15 @@ def test_counter_checker_reports_stuck_and_skipped():
     cc = CounterChecker()
     seq = [14, 15, 0, 0, 1, 5, 6]
     got = [cc.check("BENCH_FEXT", c) for c in seq]
-    assert got == [CounterStatus.FIRST, CounterStatus.OK, CounterStatus.OK, CounterStatus.STUCK,
-                   CounterStatus.OK, CounterStatus.SKIPPED, CounterStatus.OK]
+    assert got == [
+        CounterStatus.FIRST,
+        CounterStatus.OK,
+        CounterStatus.OK,
+        CounterStatus.STUCK,
+        CounterStatus.OK,
+        CounterStatus.SKIPPED,
+        CounterStatus.OK,
+    ]
     assert cc.stuck == {"BENCH_FEXT": 1} and cc.skipped == {"BENCH_FEXT": 1}
     cc.reset()
     assert cc.check("BENCH_FEXT", 3) is CounterStatus.FIRST

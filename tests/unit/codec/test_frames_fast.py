@@ -26,7 +26,7 @@ N_RANDOM = 300  # value sets per message (each one encode + decode); the whole f
 # A database that exercises what bench.dbc does not: offsets, signed+offset, integer scale with
 # offset, value tables, a 64-bit-spanning layout, and messages the fast path hands to cantools
 # (big-endian signal, float signal, a DBC range wider than the bit field).
-EXTRA_DBC = '''VERSION ""
+EXTRA_DBC = """VERSION ""
 NS_ :
 BS_:
 BU_: A B
@@ -55,7 +55,7 @@ BO_ 259 WIDE: 8 A
  SG_ Checksum : 56|8@1+ (1,0) [0|255] "" B
 VAL_ 256 Mode 0 "OFF" 1 "ON" 7 "ERR" ;
 SIG_VALTYPE_ 258 Real : 1;
-'''
+"""
 
 COUNTERS = ("AliveCounter", "Checksum")
 
@@ -84,7 +84,7 @@ def reference_encode(db, name: str, values: dict, counter: int) -> bytes:
             data[s.name] = min(max(v, s.minimum), s.maximum)
     payload = bytearray(db.encode_message(name, data, strict=False))
     i = m.get_signal_by_name("Checksum").start // 8
-    payload[i] = crc8_sae_j1850(payload[:i] + payload[i + 1:])
+    payload[i] = crc8_sae_j1850(payload[:i] + payload[i + 1 :])
     return bytes(payload)
 
 
@@ -101,17 +101,17 @@ def random_values(rng: random.Random, m) -> dict:
         elif kind == 1:
             v = hi
         elif kind == 2:
-            v = lo - rng.uniform(0, 10) * (hi - lo + 1)      # below range (negative for most)
+            v = lo - rng.uniform(0, 10) * (hi - lo + 1)  # below range (negative for most)
         elif kind == 3:
-            v = hi + rng.uniform(0, 10) * (hi - lo + 1)      # above range
+            v = hi + rng.uniform(0, 10) * (hi - lo + 1)  # above range
         elif kind == 4:
             v = lo + (rng.randrange(int((hi - lo) / q)) + 0.5) * q  # exactly half an LSB: rounding ties
         elif kind == 5:
             v = rng.choice([0.0, -0.0, 1e300, -1e300, math.inf, -math.inf, -q, q])
         elif kind == 6:
-            v = int(rng.uniform(lo, hi))                     # Python int
+            v = int(rng.uniform(lo, hi))  # Python int
         elif kind == 7:
-            v = np.float64(rng.uniform(lo, hi))              # numpy scalar
+            v = np.float64(rng.uniform(lo, hi))  # numpy scalar
         else:
             v = rng.uniform(lo, hi)
         out[s.name] = v
@@ -160,7 +160,7 @@ def test_decode_matches_cantools_value_for_value(which, bench_db, extra_db):
             payload = bytearray(rng.getrandbits(8) for _ in range(m.length))
             if k < 4:  # all-zero / all-one payloads: sign and range edges
                 payload = bytearray([0x00 if k % 2 else 0xFF] * m.length)
-            payload[i] = crc8_sae_j1850(payload[:i] + payload[i + 1:])
+            payload[i] = crc8_sae_j1850(payload[:i] + payload[i + 1 :])
             frame = can.Message(arbitration_id=m.frame_id, data=payload, is_extended_id=False)
             name, got = codec.decode(frame)
             want = db.decode_message(m.frame_id, bytes(payload), decode_choices=False)
@@ -174,8 +174,10 @@ def test_decode_matches_cantools_value_for_value(which, bench_db, extra_db):
 
 def test_value_table_signals_decode_to_numbers(bench_db):
     codec = BenchCodec(bench_db)
-    msg = codec.encode("BENCH_STATUS_PLANT", {"NodeState": 3, "FaultFlags": 0x81, "StepLateness": 12,
-                                              "DeadlineMisses": 2, "WatchdogState": 2})
+    msg = codec.encode(
+        "BENCH_STATUS_PLANT",
+        {"NodeState": 3, "FaultFlags": 0x81, "StepLateness": 12, "DeadlineMisses": 2, "WatchdogState": 2},
+    )
     _, v = codec.decode(msg)
     assert v["NodeState"] == 3 and type(v["NodeState"]) is int
     assert v["WatchdogState"] == 2
@@ -220,6 +222,8 @@ def test_messages_outside_the_fast_path_still_go_through_cantools(extra_db):
     assert codec.decode(msg)[1]["Real"] == -12.375
     # WIDE: a DBC range the 3-bit field cannot hold: the fast path hands the frame to cantools,
     # which refuses it exactly as before
-    assert bytes(codec.encode("WIDE", {"Narrow": 7}, counter=1).data) == reference_encode(extra_db, "WIDE", {"Narrow": 7}, 1)
+    assert bytes(codec.encode("WIDE", {"Narrow": 7}, counter=1).data) == reference_encode(
+        extra_db, "WIDE", {"Narrow": 7}, 1
+    )
     with pytest.raises(OverflowError):
         codec.encode("WIDE", {"Narrow": 9})

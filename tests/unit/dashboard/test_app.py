@@ -65,8 +65,14 @@ def test_run_dashboard_on_virtual_bus_sends_commands(vchannel):
         feeder.start()
         out = io.StringIO()
         commands: list[str] = []
-        rc = run_dashboard(dash_bus, console=Console(file=out, width=120, height=30, color_system=None),
-                           keys=ScriptedKeys(" rq", sent), on_command=commands.append, refresh_hz=20, bus_name=vchannel)
+        rc = run_dashboard(
+            dash_bus,
+            console=Console(file=out, width=120, height=30, color_system=None),
+            keys=ScriptedKeys(" rq", sent),
+            on_command=commands.append,
+            refresh_hz=20,
+            bus_name=vchannel,
+        )
         stop.set()
         feeder.join()
         assert rc == 0
@@ -92,8 +98,13 @@ def test_listen_only_dashboard_transmits_nothing(vchannel):
         ready = threading.Event()
         ready.set()
         out = io.StringIO()
-        run_dashboard(dash_bus, listen_only=True, console=Console(file=out, width=100, height=30, color_system=None),
-                      keys=ScriptedKeys(" rc q", ready), refresh_hz=20)
+        run_dashboard(
+            dash_bus,
+            listen_only=True,
+            console=Console(file=out, width=100, height=30, color_system=None),
+            keys=ScriptedKeys(" rc q", ready),
+            refresh_hz=20,
+        )
         assert peer.recv(timeout=0.2) is None  # counted on the bus itself: nothing was sent
         assert "listen-only" in out.getvalue()
     finally:
@@ -107,7 +118,10 @@ def test_run_dashboard_stops_on_event_from_another_thread(vchannel):
         stop = threading.Event()
         timer = threading.Timer(0.3, stop.set)
         timer.start()
-        assert run_dashboard(bus, stop_event=stop, console=Console(file=io.StringIO(), width=80, height=24), refresh_hz=10) == 0
+        assert (
+            run_dashboard(bus, stop_event=stop, console=Console(file=io.StringIO(), width=80, height=24), refresh_hz=10)
+            == 0
+        )
         timer.join()
     finally:
         bus.shutdown()
@@ -128,8 +142,19 @@ def recording(tmp_path_factory) -> pathlib.Path:
 def test_cli_from_log_prints_last_screen_when_not_a_terminal(recording, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "120")
     monkeypatch.setenv("LINES", "30")
-    rc = main(["dash", "--from-log", str(recording), "--vehicle", str(ROOT / "dbc/c30_electric.yaml"),
-               "--duration", "1.0", "--speed", "4"])
+    rc = main(
+        [
+            "dash",
+            "--from-log",
+            str(recording),
+            "--vehicle",
+            str(ROOT / "dbc/c30_electric.yaml"),
+            "--duration",
+            "1.0",
+            "--speed",
+            "4",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     assert "log drive.blf x4" in out and "bitrate assumed 500 kbit/s" in out
@@ -137,13 +162,16 @@ def test_cli_from_log_prints_last_screen_when_not_a_terminal(recording, capsys, 
     assert "ABS_VehSpd" in out or "BENCH_" in out
 
 
-@pytest.mark.parametrize("argv,needle", [
-    (["dash", "--bus", "virtual:x", "--dbc", "nope.dbc"], "nope.dbc: no such file"),
-    (["dash", "--bus", "virtual:x", "--from-log", "x.blf"], "either --bus or --from-log"),
-    (["dash", "--from-log", "missing.blf"], "missing.blf"),
-    (["dash", "--bus", "virtual:x", "--refresh", "100"], "--refresh"),
-    (["dash", "--bus", "virtual:x", "--vehicle", "nope.yaml"], "nope.yaml"),
-])
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["dash", "--bus", "virtual:x", "--dbc", "nope.dbc"], "nope.dbc: no such file"),
+        (["dash", "--bus", "virtual:x", "--from-log", "x.blf"], "either --bus or --from-log"),
+        (["dash", "--from-log", "missing.blf"], "missing.blf"),
+        (["dash", "--bus", "virtual:x", "--refresh", "100"], "--refresh"),
+        (["dash", "--bus", "virtual:x", "--vehicle", "nope.yaml"], "nope.yaml"),
+    ],
+)
 def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -197,8 +225,10 @@ def _wait_for(tmux: Tmux, pred, timeout_s: float = 30.0) -> str:
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
 def test_tmux_80x24_keys_pause_reset_quit(recording, tmp_path):
     rc_file = tmp_path / "rc"
-    cmd = (f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} "
-           f"--vehicle dbc/c30_electric.yaml --loop 0; echo $? > {shlex.quote(str(rc_file))}; sleep 60")
+    cmd = (
+        f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} "
+        f"--vehicle dbc/c30_electric.yaml --loop 0; echo $? > {shlex.quote(str(rc_file))}; sleep 60"
+    )
     session = Tmux(cmd, 80, 24)
     try:
         text = _wait_for(session, lambda t: "BENCH_FEXT" in t and "72.1 km/h" in t)
@@ -227,8 +257,10 @@ def test_tmux_80x24_keys_pause_reset_quit(recording, tmp_path):
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
 def test_tmux_wide_terminal_shows_every_panel(recording, tmp_path):
     rc_file = tmp_path / "rc"
-    cmd = (f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} --loop 0 "
-           f"--vehicle dbc/c30_electric.yaml --listen-only; echo $? > {shlex.quote(str(rc_file))}; sleep 60")
+    cmd = (
+        f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} --loop 0 "
+        f"--vehicle dbc/c30_electric.yaml --listen-only; echo $? > {shlex.quote(str(rc_file))}; sleep 60"
+    )
     session = Tmux(cmd, 160, 40)
     try:
         text = _wait_for(session, lambda t: "last 60 s" in t and "FExt=480 N" in t and "▄" in t)
@@ -253,8 +285,10 @@ def test_sigterm_stops_the_dashboard_cleanly(recording, tmp_path):
     import signal as _signal
 
     rc_file = tmp_path / "rc"
-    cmd = (f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} "
-           f"--loop 0; echo $? > {shlex.quote(str(rc_file))}; sleep 60")
+    cmd = (
+        f"env -u COLUMNS -u LINES {shlex.quote(sys.executable)} -m bench dash --from-log {shlex.quote(str(recording))} "
+        f"--loop 0; echo $? > {shlex.quote(str(rc_file))}; sleep 60"
+    )
     session = Tmux(cmd, 80, 24)
     try:
         _wait_for(session, lambda t: "BENCH_FEXT" in t)

@@ -70,7 +70,7 @@ def test_kwh_per_100km_and_reset(model):
     assert s.kwh_per_100km == pytest.approx(19.24 / 72 * 100, rel=0.03)
     model.reset_energy()
     assert model.snapshot().kwh_per_100km is None  # no distance since the reset yet
-    later = synthetic_drive(20.0, t0=T0)[len(synthetic_drive(10.0)):]
+    later = synthetic_drive(20.0, t0=T0)[len(synthetic_drive(10.0)) :]
     model.feed_all(later)
     assert model.snapshot().kwh_per_100km == pytest.approx(19.24 / 72 * 100, rel=0.03)
 
@@ -152,8 +152,12 @@ def test_silent_node_and_stale_values(model):
 def test_bad_checksum_discarded_and_counted():
     codec = BenchCodec()
     m = DashboardModel(bench_codec=codec)
-    good = codec.encode("BENCH_FEXT", {"FExt": 480.0, "TExt": 147.2, "VehSpdRef": 72.0, "FExtValid": 1, "StaleMask": 0}, timestamp=T0)
-    bad = codec.encode("BENCH_FEXT", {"FExt": 9000.0, "TExt": 0, "VehSpdRef": 0, "FExtValid": 1, "StaleMask": 0}, timestamp=T0 + 0.01)
+    good = codec.encode(
+        "BENCH_FEXT", {"FExt": 480.0, "TExt": 147.2, "VehSpdRef": 72.0, "FExtValid": 1, "StaleMask": 0}, timestamp=T0
+    )
+    bad = codec.encode(
+        "BENCH_FEXT", {"FExt": 9000.0, "TExt": 0, "VehSpdRef": 0, "FExtValid": 1, "StaleMask": 0}, timestamp=T0 + 0.01
+    )
     bad.data[7] ^= 0x01
     m.feed(good)
     m.feed(bad)
@@ -203,7 +207,10 @@ def test_dbc_only_is_a_monitor(profile):
     assert not s.has_bench and layout_kind(s, 80, 24) == "monitor"
     text = screen(s, 100, 24)
     assert "VehSpd=72.1 km/h" in text and "BattCurr=50 A" in text
-    assert "50 frames/s" in text.split("ABS_VehSpd")[1].split("\n")[0] or " 50 " in text.split("ABS_VehSpd")[1].split("\n")[0]
+    assert (
+        "50 frames/s" in text.split("ABS_VehSpd")[1].split("\n")[0]
+        or " 50 " in text.split("ABS_VehSpd")[1].split("\n")[0]
+    )
     assert "health" not in text
 
 
@@ -243,7 +250,12 @@ def test_keys_send_bench_cmd_frames(model):
     dash.key("q")
     assert dash.quit
     decoded = [codec.decode(m)[1] for m in sent]
-    assert [(d["Pause"], d["Resume"], d["ResetEnergy"], d["ClearFault"]) for d in decoded] == [(1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1)]
+    assert [(d["Pause"], d["Resume"], d["ResetEnergy"], d["ClearFault"]) for d in decoded] == [
+        (1, 0, 0, 0),
+        (0, 1, 0, 0),
+        (0, 0, 1, 0),
+        (0, 0, 0, 1),
+    ]
     assert [d["CmdTarget"] for d in decoded] == [0, 0, 2, 0]  # ALL, ALL, PLANT, ALL
     assert [d["AliveCounter"] for d in decoded] == [0, 1, 2, 3]
     assert "sent clear fault" in screen(model.snapshot(), 120, 30)
@@ -273,10 +285,37 @@ def test_external_bms_soc_and_limits_shown():
     bms_db = cantools.database.load_file("dbc/ecu_bms.dbc")
     m = DashboardModel(dbs=[bms_db])
     m.feed_all(synthetic_drive(1.0))
-    m.feed(vehicle_frame(bms_db, "BMS_Status", {"Checksum": 0, "AliveCounter": 0, "BmsState": 1, "SOC": 83.4,
-                                           "PackVoltage": 370.0, "PackCurrent": 52.0, "CellTempMax": 25}, T0 + 0.99))
-    m.feed(vehicle_frame(bms_db, "BMS_Limits", {"Checksum": 0, "AliveCounter": 0, "MaxDischargePower": 80.0, "MaxChargePower": 30.0,
-                                           "MaxDischargeCurrent": 200, "MaxChargeCurrent": 80}, T0 + 0.99))
+    m.feed(
+        vehicle_frame(
+            bms_db,
+            "BMS_Status",
+            {
+                "Checksum": 0,
+                "AliveCounter": 0,
+                "BmsState": 1,
+                "SOC": 83.4,
+                "PackVoltage": 370.0,
+                "PackCurrent": 52.0,
+                "CellTempMax": 25,
+            },
+            T0 + 0.99,
+        )
+    )
+    m.feed(
+        vehicle_frame(
+            bms_db,
+            "BMS_Limits",
+            {
+                "Checksum": 0,
+                "AliveCounter": 0,
+                "MaxDischargePower": 80.0,
+                "MaxChargePower": 30.0,
+                "MaxDischargeCurrent": 200,
+                "MaxChargeCurrent": 80,
+            },
+            T0 + 0.99,
+        )
+    )
     s = m.snapshot()
     assert s.get("soc_bms_pct").value == pytest.approx(83.4)
     for w, h in ((80, 24), (160, 40)):
@@ -291,7 +330,9 @@ def test_bms_soc_option_validated_at_load():
     from bench.core.errors import DatabaseError
 
     bms_db = cantools.database.load_file("dbc/ecu_bms.dbc")
-    assert DashboardModel(dbs=[bms_db], bms_soc="BMS_Status.SOC").quantities["soc_bms_pct"][1] == (("dbc", "BMS_Status", "SOC"),)
+    assert DashboardModel(dbs=[bms_db], bms_soc="BMS_Status.SOC").quantities["soc_bms_pct"][1] == (
+        ("dbc", "BMS_Status", "SOC"),
+    )
     with pytest.raises(DatabaseError, match="BMS_Status has no signal 'Soc'; it has: .*SOC"):
         DashboardModel(dbs=[bms_db], bms_soc="BMS_Status.Soc")
     with pytest.raises(DatabaseError, match="messages: .*BMS_Limits"):
@@ -302,7 +343,13 @@ def test_road_load_estimates_shown_with_validity():
     codec = BenchCodec()
     m = DashboardModel(bench_codec=codec)
     m.feed_all(synthetic_drive(0.5, codec=codec))
-    m.feed(codec.encode("BENCH_ROADLOAD_MG", {"MassEst": 1841.0, "GradeEst": -0.6, "MassValid": 0, "GradeValid": 1}, timestamp=T0 + 0.5))
+    m.feed(
+        codec.encode(
+            "BENCH_ROADLOAD_MG",
+            {"MassEst": 1841.0, "GradeEst": -0.6, "MassValid": 0, "GradeValid": 1},
+            timestamp=T0 + 0.5,
+        )
+    )
     text = screen(m.snapshot(), 80, 24)
     mass = [ln for ln in text.split("\n") if "mass est" in ln][0]
     grade = [ln for ln in text.split("\n") if "grade est" in ln][0]

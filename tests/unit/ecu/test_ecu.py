@@ -92,7 +92,14 @@ def test_injected_faults_do_what_they_say():
     assert [len(x) for x in _emit("silence")] == [1, 1, 0, 0, 0, 0]
     assert [x[0].counter for x in _emit("stuck_counter")] == [0, 1, 2, 2, 2, 2]
     assert [x[0].counter for x in _emit("skip_counter")] == [0, 1, 2, 4, 6, 8]
-    assert [x[0].problems for x in _emit("bad_checksum")] == [(), (), (CHECKSUM,), (CHECKSUM,), (CHECKSUM,), (CHECKSUM,)]
+    assert [x[0].problems for x in _emit("bad_checksum")] == [
+        (),
+        (),
+        (CHECKSUM,),
+        (CHECKSUM,),
+        (CHECKSUM,),
+        (CHECKSUM,),
+    ]
     assert [x[0].problems for x in _emit("out_of_range")][1:3] == [(), (RANGE,)]
     # delay 30 ms: the frame due at 20 ms goes out at 50 ms
     assert [[d.counter for d in x] for x in _emit("delay", delay_s=0.03)] == [[0], [1], [], [], [], [2]]
@@ -150,8 +157,10 @@ def test_bms_sends_at_its_cycle_times():
 
 def _inv(emu, t, trq, k, speed=3000.0, enable=1):
     db = DBS["inverter"]
-    frames = [db["INV_TrqReq"].encode({"TorqueReq": trq, "Enable": enable}, k),
-              db["INV_RigState"].encode({"MotorSpeed": speed, "DcVoltage": 360.0}, k)]
+    frames = [
+        db["INV_TrqReq"].encode({"TorqueReq": trq, "Enable": enable}, k),
+        db["INV_RigState"].encode({"MotorSpeed": speed, "DcVoltage": 360.0}, k),
+    ]
     emu.step(t, frames)
 
 
@@ -198,14 +207,21 @@ def test_bench_ecu_cli_fault_and_errors(vchannel, capsys):
     assert rc == 0
     st = [DBS["bms"]["BMS_Status"].check(m.data) for m in frames if m.arbitration_id == 0x510]
     assert st and all(d.problems == (CHECKSUM,) for d in st)
-    assert main(["ecu", "bms", "--bus", f"virtual:{vchannel}", "--fault", "out_of_range", "--fault-signal", "Nope"]) == 2
+    assert (
+        main(["ecu", "bms", "--bus", f"virtual:{vchannel}", "--fault", "out_of_range", "--fault-signal", "Nope"]) == 2
+    )
     assert "has no ranged signal 'Nope'" in capsys.readouterr().err
     assert main(["ecu", "bms", "--bus", "pcan:PCAN_USBBUS1", "--duration", "0.1"]) == 2
 
 
 def test_bench_ecu_help_has_examples():
     out = subprocess.run([sys.executable, "-m", "bench", "ecu", "--help"], capture_output=True, text=True)
-    assert out.returncode == 0 and "examples:" in out.stdout and "--fault-at" in out.stdout and "--listen-only" in out.stdout
+    assert (
+        out.returncode == 0
+        and "examples:" in out.stdout
+        and "--fault-at" in out.stdout
+        and "--listen-only" in out.stdout
+    )
 
 
 def test_bench_ecu_runs_a_session_emulator_node(vchannel, tmp_path, capsys, root):

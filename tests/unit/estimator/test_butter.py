@@ -34,7 +34,9 @@ def test_matches_scipy(order, cutoff_hz, fs_hz):
 
 def test_estimator_delay_is_the_documented_one():
     # README: 112.5 ms at 2 Hz and 100 Hz, 2nd order
-    assert sos_group_delay_samples(butter_lowpass_sos(2, 2.0, 100.0), 0.05, 100.0) / 100.0 == pytest.approx(0.1125, abs=5e-4)
+    assert sos_group_delay_samples(butter_lowpass_sos(2, 2.0, 100.0), 0.05, 100.0) / 100.0 == pytest.approx(
+        0.1125, abs=5e-4
+    )
 
 
 @pytest.mark.parametrize("args", [(0, 2.0, 100.0), (2, 0.0, 100.0), (2, 50.0, 100.0), (2.5, 2.0, 100.0)])

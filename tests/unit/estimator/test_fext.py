@@ -78,4 +78,3 @@ def test_effective_mass_adds_the_rotating_inertias():
     # a diesel's crank inertia is in its ECU torque, not in the mass
     assert ine.effective_mass_kg(diesel) == pytest.approx(diesel.mass_kg + 3.6 / diesel.wheel_radius_m**2)
     assert DriveInertia.of(dataclasses.replace(prof, inertia_kgm2=(1.0, 2.0, 0.0))) == DriveInertia(1.0, 2.0, 0.0)
-

@@ -98,8 +98,17 @@ def test_stats_definitions(electric):
     assert st.v_mean_kmh == pytest.approx(tr.speed_mps[mv].mean() * 3.6)
     assert 0 < st.wheel_energy_kwh
     d = st.as_json()
-    for key in ("distance_m", "v_mean_kmh", "v_median_kmh", "a_abs_mean_mps2", "f_ext_mean_n", "f_ext_median_n",
-                "f_ext_per_distance_n", "sum_f_ext_mn", "wheel_energy_kwh"):
+    for key in (
+        "distance_m",
+        "v_mean_kmh",
+        "v_median_kmh",
+        "a_abs_mean_mps2",
+        "f_ext_mean_n",
+        "f_ext_median_n",
+        "f_ext_per_distance_n",
+        "sum_f_ext_mn",
+        "wheel_energy_kwh",
+    ):
         assert isinstance(d[key], float)
     json.dumps(d)
 

@@ -147,8 +147,9 @@ def test_brake_pushout_and_drag_in_real_time():
     est2 = RealtimeEstimator(prof, rls_every=0)
     _feed_constant(est2, prof, 0.0, 3.0)
     w_wheel = 50.0 / 3.6 / prof.wheel_radius_m
-    assert bare.last.f_ext_n - est2.last.f_ext_n == pytest.approx(prof.driveline_drag.at(w_wheel) / prof.wheel_radius_m,
-                                                                  rel=1e-3)
+    assert bare.last.f_ext_n - est2.last.f_ext_n == pytest.approx(
+        prof.driveline_drag.at(w_wheel) / prof.wheel_radius_m, rel=1e-3
+    )
 
 
 def test_motor_gain_calibrated_online_matches_offline(tmp_path):

@@ -28,9 +28,9 @@ def test_shift_lookahead_regears_from_both_ends():
     j, dt = 0.015, 0.01
     la = shift_lookahead(st, ratio, tcl, w, dt, g, j_input_kgm2=j, input_drag=drag, smooth_n=1)
     gr = la["gear_ratio"]
-    assert np.all(gr[:10] == g[1])            # locked, then the clutch opening in 2nd
-    assert np.all(gr[10:30] == 0.0)           # open: no gear, the input shaft is free
-    assert np.all(gr[30:40] == g[0])          # the clutch closing in 1st, which locks next
+    assert np.all(gr[:10] == g[1])  # locked, then the clutch opening in 2nd
+    assert np.all(gr[10:30] == 0.0)  # open: no gear, the input shaft is free
+    assert np.all(gr[30:40] == g[0])  # the clutch closing in 1st, which locks next
     assert np.allclose(la["t_prop_nm"], tcl * gr)
     # the synchroniser brings the freed shaft (from 2nd's speed, run down on its drag over the
     # open stretch) to 1st's speed at the end of the open stretch: one sample, J*G*(G*w - w_free)/dt
@@ -52,8 +52,15 @@ def test_shift_lookahead_leaves_slip_in_one_gear_and_launches():
     from bench.estimator.diesel import STANDSTILL
 
     st3 = np.array([STANDSTILL] * 5 + [SLIP] * 10 + [LOCKED] * 5, dtype=np.int8)
-    la = shift_lookahead(st3, np.r_[np.full(15, g[0]), np.full(5, g[0] * 1.01)], np.full(20, 40.0), np.full(20, 2.0), 0.01, g,
-                         j_input_kgm2=0.015)
+    la = shift_lookahead(
+        st3,
+        np.r_[np.full(15, g[0]), np.full(5, g[0] * 1.01)],
+        np.full(20, 40.0),
+        np.full(20, 2.0),
+        0.01,
+        g,
+        j_input_kgm2=0.015,
+    )
     assert np.all(la["gear_ratio"][5:15] == g[0]) and not la["sync_nm"].any()
     # a log that starts inside a shift: nothing known before it, the causal gear stays
     st5 = np.array([CLUTCH] * 10 + [LOCKED] * 5, dtype=np.int8)

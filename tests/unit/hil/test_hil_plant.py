@@ -63,9 +63,9 @@ def test_plant_obeys_discharge_and_charge_limits(c30):
         p_free = max(p_free, s0.v_batt_v * s0.i_batt_a)
         p = s1.v_batt_v * s1.i_batt_a
         p_dis, p_chg = max(p_dis, p), min(p_chg, p)
-    assert p_free > 50e3                       # the C30's own tables allow far more
-    assert 15e3 < p_dis <= 20e3 * (1 + 1e-6)   # the BMS's discharge limit, used up to it
-    assert -8e3 * (1 + 1e-6) <= p_chg < -4e3   # the BMS's charge limit while braking from 86 km/h
+    assert p_free > 50e3  # the C30's own tables allow far more
+    assert 15e3 < p_dis <= 20e3 * (1 + 1e-6)  # the BMS's discharge limit, used up to it
+    assert -8e3 * (1 + 1e-6) <= p_chg < -4e3  # the BMS's charge limit while braking from 86 km/h
     assert balance_pct(lim) < 1e-6
 
 
@@ -84,11 +84,11 @@ def test_external_motor_books_the_inverters_current(c30):
     p = Plant(c30)
     s0 = p.state
     s = p.step(0.01, 10.0, 0.0, 3.0, motor=MotorActuals(torque_nm=100.0, speed_rpm=0.0, dc_current_a=20.0))
-    assert s.t_motor_nm == 100.0                       # the inverter's torque, not the model's
-    assert s.i_batt_a == pytest.approx(23.0)           # its DC current plus the aux current
-    ocv = s0.v_batt_v                                  # at rest OCV = terminal voltage
+    assert s.t_motor_nm == 100.0  # the inverter's torque, not the model's
+    assert s.i_batt_a == pytest.approx(23.0)  # its DC current plus the aux current
+    ocv = s0.v_batt_v  # at rest OCV = terminal voltage
     assert s.v_batt_v == pytest.approx(ocv - c30.battery.r_pack_ohm * 23.0)
-    assert p.torque_request_nm > 0                      # what the driver asked of the inverter
+    assert p.torque_request_nm > 0  # what the driver asked of the inverter
     assert balance_pct(p) < 1e-9
 
 
@@ -102,7 +102,7 @@ def test_plant_follows_speed_with_an_emulated_inverter(vchannel, c30):
             t = k * STEP_S
             rig.sig = hp.signals()
             hin = rig.step()
-            st = hp.step(STEP_S, _ref(t), 150.0 + 0.35 * plant.state.v_mps ** 2, 0.0, hin)
+            st = hp.step(STEP_S, _ref(t), 150.0 + 0.35 * plant.state.v_mps**2, 0.0, hin)
             if t > 2.0:
                 errs.append(abs(st.v_mps - _ref(t)))
             if hin.motor is not None:
@@ -114,11 +114,11 @@ def test_plant_follows_speed_with_an_emulated_inverter(vchannel, c30):
         sim_errs = []
         for k in range(int(26.0 / STEP_S)):
             t = k * STEP_S
-            x = sim.step(STEP_S, _ref(t), 150.0 + 0.35 * sim.state.v_mps ** 2)
+            x = sim.step(STEP_S, _ref(t), 150.0 + 0.35 * sim.state.v_mps**2)
             if t > 2.0:
                 sim_errs.append(abs(x.v_mps - _ref(t)))
         assert max(errs) < max(sim_errs) + 0.1 and sum(errs) / len(errs) < 1.3 * sum(sim_errs) / len(sim_errs)
-        assert max(dc) > 50.0 and min(dc) < -10.0                  # it drove and regenerated
+        assert max(dc) > 50.0 and min(dc) < -10.0  # it drove and regenerated
         e = plant.energies_j
         # the inverter's constant 90 % efficiency shows as the drive's loss (motor_loss_j), not the plant's maps
         assert e["inverter_loss_j"] == 0.0 and e["motor_loss_j"] > 0.05 * e["motor_dc_j"]
@@ -130,8 +130,14 @@ def _session_node(vchannel, session_file, clock):
     s = load_session(data_dir("sessions") / session_file)
     bus = can.Bus(interface="virtual", channel=vchannel)
     hil = s.make_hil_node(None, log=EventLog())
-    node = PlantNode(load_plant(s.nodes["plant"].plant_path), None, clock, dt_s=s.step_s, hil=hil,
-                     external_motor=s.plant_sources["motor"] is not None)
+    node = PlantNode(
+        load_plant(s.nodes["plant"].plant_path),
+        None,
+        clock,
+        dt_s=s.step_s,
+        hil=hil,
+        external_motor=s.plant_sources["motor"] is not None,
+    )
     assert set(node.ids()) == set(s.allow_list("plant"))
     node.tx = hil.tx = TxGuard(bus, s.allow_list("plant"), name="plant")
     return s, node, bus
@@ -142,9 +148,13 @@ def test_bms_silence_gives_zero_torque_within_two_cycles_and_recovers(vchannel):
     s, node, bus = _session_node(vchannel, "bench_bms_hil.yaml", clock)
     emu_bus = can.Bus(interface="virtual", channel=vchannel)
     db = s.ecus["bms"].db
-    emu = BmsEmulator(db, TxGuard(emu_bus, [pm.frame_id for pm in db.sent_by("BMS")], name="bms"),
-                      faults=[FaultSpec("silence", at_s=2.0, for_s=0.5)], step_s=STEP_S,
-                      params=BmsParams(max_discharge_kw=30.0))
+    emu = BmsEmulator(
+        db,
+        TxGuard(emu_bus, [pm.frame_id for pm in db.sent_by("BMS")], name="bms"),
+        faults=[FaultSpec("silence", at_s=2.0, for_s=0.5)],
+        step_s=STEP_S,
+        params=BmsParams(max_discharge_kw=30.0),
+    )
     codec = BenchCodec()
     feed = TxGuard(can.Bus(interface="virtual", channel=vchannel), [codec.frame_id("BENCH_FEXT")], name="est")
     probe = can.Bus(interface="virtual", channel=vchannel)
@@ -156,7 +166,11 @@ def test_bms_silence_gives_zero_torque_within_two_cycles_and_recovers(vchannel):
             t = round(k * STEP_S, 9)
             clock.sleep_until(t)
             emu.step(t, drain(emu_bus))
-            feed.send(codec.encode("BENCH_FEXT", {"FExt": 200.0, "TExt": 60.0, "VehSpdRef": 80.0, "FExtValid": 1, "StaleMask": 0}))
+            feed.send(
+                codec.encode(
+                    "BENCH_FEXT", {"FExt": 200.0, "TExt": 60.0, "VehSpdRef": 80.0, "FExtValid": 1, "StaleMask": 0}
+                )
+            )
             for m in drain(bus):
                 node.rx.on_message_received(m)
             node.step(t, t)
@@ -166,7 +180,7 @@ def test_bms_silence_gives_zero_torque_within_two_cycles_and_recovers(vchannel):
                 if m.arbitration_id == status_pm.frame_id:
                     flags.append((t, int(status_pm.check(m.data).values["FaultFlags"])))
         run_p = [p for t, s_, _tq, p in rows if s_ == STATE_RUN]
-        assert run_p and max(run_p) <= 30e3 * (1 + 1e-6)       # the BMS's 30 kW, not the plant's ~90 kW
+        assert run_p and max(run_p) <= 30e3 * (1 + 1e-6)  # the BMS's 30 kW, not the plant's ~90 kW
         # silence from 2.0 s: BMS_Status times out after 60 ms (3 cycles); torque 0 within two of our cycles
         t_safe = next(t for t, s_, _tq, _p in rows if t > 2.0 and s_ == STATE_SAFE)
         assert 2.04 <= t_safe <= 2.06 + 2 * STEP_S
@@ -197,27 +211,47 @@ def test_bench_plant_session_end_to_end_with_the_bms_emulator(vchannel, tmp_path
     stop = threading.Event()
     buses = [can.Bus(interface="virtual", channel=vchannel) for _ in range(3)]
     emu_bus, feed_bus, probe = buses
-    emu = BmsEmulator(db, TxGuard(emu_bus, [pm.frame_id for pm in db.sent_by("BMS")], name="bms"), step_s=0.02,
-                      params=BmsParams(max_discharge_kw=25.0, soc0_pct=75.0))
+    emu = BmsEmulator(
+        db,
+        TxGuard(emu_bus, [pm.frame_id for pm in db.sent_by("BMS")], name="bms"),
+        step_s=0.02,
+        params=BmsParams(max_discharge_kw=25.0, soc0_pct=75.0),
+    )
     codec = BenchCodec()
 
     def feed():
         clock = MonotonicClock()
         t = clock.now()
         while not stop.is_set():
-            feed_bus.send(codec.encode("BENCH_FEXT", {"FExt": 250.0, "TExt": 75.0, "VehSpdRef": 100.0,
-                                                      "FExtValid": 1, "StaleMask": 0}))
+            feed_bus.send(
+                codec.encode(
+                    "BENCH_FEXT", {"FExt": 250.0, "TExt": 75.0, "VehSpdRef": 100.0, "FExtValid": 1, "StaleMask": 0}
+                )
+            )
             t += 0.01
             clock.sleep_until(t)
 
-    threads = [threading.Thread(target=emu.run, args=(emu_bus, MonotonicClock(), stop), daemon=True),
-               threading.Thread(target=feed, daemon=True)]
+    threads = [
+        threading.Thread(target=emu.run, args=(emu_bus, MonotonicClock(), stop), daemon=True),
+        threading.Thread(target=feed, daemon=True),
+    ]
     out = tmp_path / "plant.json"
     try:
         for th in threads:
             th.start()
-        rc = main(["plant", "--session", str(data_dir("sessions") / "bench_bms_hil.yaml"), "--bus", f"virtual:{vchannel}",
-                   "--duration", "3", "--stats-json", str(out)])
+        rc = main(
+            [
+                "plant",
+                "--session",
+                str(data_dir("sessions") / "bench_bms_hil.yaml"),
+                "--bus",
+                f"virtual:{vchannel}",
+                "--duration",
+                "3",
+                "--stats-json",
+                str(out),
+            ]
+        )
         stop.set()
         for th in threads:
             th.join(5)
@@ -231,7 +265,7 @@ def test_bench_plant_session_end_to_end_with_the_bms_emulator(vchannel, tmp_path
     assert rc == 0
     summ = json.loads(out.read_text())
     assert summ["steps"] == 300
-    assert summ["soc_bms"] == pytest.approx(0.75, abs=0.01)      # the BMS's SOC beside the simulated one
+    assert summ["soc_bms"] == pytest.approx(0.75, abs=0.01)  # the BMS's SOC beside the simulated one
     assert summ["soc"] == pytest.approx(0.9, abs=0.01)
     assert summ["tx_refused"] == 0 and summ["hil_frames_sent"] > 100
     # everything the bench sent is in the session's plant allow-list; it sent the BMS its measurements

@@ -36,7 +36,9 @@ def _drain(probe, codec):
 
 
 def _fext(codec, f_n, v_kmh, valid=1):
-    return codec.encode("BENCH_FEXT", {"FExt": f_n, "TExt": f_n * 0.3067, "VehSpdRef": v_kmh, "FExtValid": valid, "StaleMask": 0})
+    return codec.encode(
+        "BENCH_FEXT", {"FExt": f_n, "TExt": f_n * 0.3067, "VehSpdRef": v_kmh, "FExtValid": valid, "StaleMask": 0}
+    )
 
 
 def test_runs_on_input_and_sends_at_cycle_times(buses):
@@ -56,8 +58,14 @@ def test_runs_on_input_and_sends_at_cycle_times(buses):
     counts = {}
     for name, _ in frames:
         counts[name] = counts.get(name, 0) + 1
-    assert counts == {"BENCH_DRIVER": 101, "BENCH_MOTOR": 101, "BENCH_BATT": 50, "BENCH_SOC": 10,
-                      "BENCH_STATUS_PLANT": 10, "BENCH_HEALTH_PLANT": 1}
+    assert counts == {
+        "BENCH_DRIVER": 101,
+        "BENCH_MOTOR": 101,
+        "BENCH_BATT": 50,
+        "BENCH_SOC": 10,
+        "BENCH_STATUS_PLANT": 10,
+        "BENCH_HEALTH_PLANT": 1,
+    }
     drv = [s for n, s in frames if n == "BENCH_DRIVER"][-1]
     assert drv["VehSpdRef"] == pytest.approx(20.0, abs=0.01)
     assert 0 < drv["VehSpdSim"] < 20.0 and drv["ThrottlePos"] > 0
@@ -102,8 +110,11 @@ def test_bad_checksum_is_counted_and_ignored(buses):
     node, clock = _node(bus)
     codec = BenchCodec()
     good = _fext(codec, 100.0, 10.0)
-    bad = can.Message(arbitration_id=good.arbitration_id, data=bytes(good.data[:7]) + bytes([good.data[7] ^ 0xFF]),
-                      is_extended_id=False)
+    bad = can.Message(
+        arbitration_id=good.arbitration_id,
+        data=bytes(good.data[:7]) + bytes([good.data[7] ^ 0xFF]),
+        is_extended_id=False,
+    )
     node.rx.on_message_received(bad)
     node.step(0.01)
     assert node.bad_frames == 1 and node.state == STATE_INIT

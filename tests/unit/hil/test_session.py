@@ -73,7 +73,9 @@ def test_policy_and_command_line():
 def test_session_listen_time_applies_unless_the_flag_is_given(tmp_path):
     from bench.cli.options import add_tx_safety_arguments, tx_safety
 
-    s = load_session(_write(tmp_path, BASE.replace("  b: virtual:x", "  b: {spec: virtual:x, listen_before_tx_s: 0.3}")))
+    s = load_session(
+        _write(tmp_path, BASE.replace("  b: virtual:x", "  b: {spec: virtual:x, listen_before_tx_s: 0.3}"))
+    )
     parser = argparse.ArgumentParser()
     add_tx_safety_arguments(parser)
     pol = s.tx_policy("plant")
@@ -117,32 +119,106 @@ def test_replay_drops_what_others_own(tmp_path):
         ("  b: virtual:x", "  b: {spec: virtual:x, speed: 1}", "s.yaml:3: key buses.b.speed", "unknown key"),
         ("  b: virtual:x", "  b: {spec: 'nope:1'}", "s.yaml:3: key buses.b.spec", "unknown CAN interface 'nope'"),
         ("replay: {bus: b}", "replay: {bus: c}", "s.yaml:6: key nodes.replay.bus", "unknown bus 'c' (buses: b)"),
-        ("plant: {bus: b}", "plant: {bus: b, plant: ROOT/plants/c30_nope.yaml}", "s.yaml:5: key nodes.plant.plant", "not found"),
-        ("plant: {bus: b}", "plant: {bus: b, plant: ROOT/pyproject.toml}", "s.yaml:5: key nodes.plant.plant", "pyproject.toml"),
+        (
+            "plant: {bus: b}",
+            "plant: {bus: b, plant: ROOT/plants/c30_nope.yaml}",
+            "s.yaml:5: key nodes.plant.plant",
+            "not found",
+        ),
+        (
+            "plant: {bus: b}",
+            "plant: {bus: b, plant: ROOT/pyproject.toml}",
+            "s.yaml:5: key nodes.plant.plant",
+            "pyproject.toml",
+        ),
         ("ecu: bms}", "ecu: bmz}", "s.yaml:8: key plant.battery.ecu", "unknown ECU 'bmz'"),
         ("battery:", "motor:", "s.yaml:8: key plant.motor.ecu", "needs an ECU of kind inverter"),
-        ("kind: bms, bus: b}", "kind: bms, bus: b, dbc: nope.dbc}", "s.yaml:10: key ecus.bms.dbc", "file 'nope.dbc' not found"),
-        ("kind: bms, bus: b}", "kind: bms, bus: b, signals: {soc_pct: BMS_Status.Soc}}", "s.yaml:10: key ecus.bms.signals.soc_pct",
-         "message BMS_Status has no signal 'Soc'"),
-        ("kind: bms, bus: b}", "kind: bms, bus: b, signals: {soc_pct: BMS_Status.PackVoltage}}", "key ecus.bms.signals.soc_pct",
-         "is in 'V', expected %"),
-        ("kind: bms, bus: b}", "kind: bms, bus: b, signals: {colour: BMS_Status.SOC}}", "key ecus.bms.signals.colour", "unknown role"),
-        ("kind: bms, bus: b}", "kind: bms, bus: b, supervision: {messages: {BMS_Status: {timeout_ms: 0}}}}",
-         "s.yaml:10: key ecus.bms.supervision.messages.BMS_Status.timeout_ms", "outside 1"),
-        ("kind: bms, bus: b}", "kind: bms, bus: b, receive: [BMS_Nope]}", "key ecus.bms.receive[0]", "no message 'BMS_Nope'"),
-        ("  replay: {bus: b}", "  dash: {kind: dashboard, bus: b, commands: 1}", "s.yaml:6: key nodes.dash.commands", "true or false"),
-        ("  replay: {bus: b}", "  plant2: {kind: plant, bus: b}", "s.yaml:6: key nodes.plant2", "would send 0x518, which node plant already sends"),
-        ("  replay: {bus: b}", "  emu: {kind: ecu, emulate: bms, bus: b}", "s.yaml:6: key nodes.emu",
-         "would send 0x510, which external ECU on bus b already sends"),
-        ("  replay: {bus: b}", "  emu: {kind: ecu, ecu: bms, bus: b, faults: [{kind: silence, for_s: -1}]}",
-         "key nodes.emu.faults[0].for_s", "outside"),
-        ("  replay: {bus: b}", "  emu: {kind: ecu, ecu: bms, bus: b, faults: [{kind: silence, message: INV_Status}]}",
-         "key nodes.emu.faults", "BMS does not send 'INV_Status'"),
-        ("  b: virtual:x", "  b: {spec: virtual:x, listen_only: true}", "key ecus.bms.bus", "listen_only, but the bench must send"),
+        (
+            "kind: bms, bus: b}",
+            "kind: bms, bus: b, dbc: nope.dbc}",
+            "s.yaml:10: key ecus.bms.dbc",
+            "file 'nope.dbc' not found",
+        ),
+        (
+            "kind: bms, bus: b}",
+            "kind: bms, bus: b, signals: {soc_pct: BMS_Status.Soc}}",
+            "s.yaml:10: key ecus.bms.signals.soc_pct",
+            "message BMS_Status has no signal 'Soc'",
+        ),
+        (
+            "kind: bms, bus: b}",
+            "kind: bms, bus: b, signals: {soc_pct: BMS_Status.PackVoltage}}",
+            "key ecus.bms.signals.soc_pct",
+            "is in 'V', expected %",
+        ),
+        (
+            "kind: bms, bus: b}",
+            "kind: bms, bus: b, signals: {colour: BMS_Status.SOC}}",
+            "key ecus.bms.signals.colour",
+            "unknown role",
+        ),
+        (
+            "kind: bms, bus: b}",
+            "kind: bms, bus: b, supervision: {messages: {BMS_Status: {timeout_ms: 0}}}}",
+            "s.yaml:10: key ecus.bms.supervision.messages.BMS_Status.timeout_ms",
+            "outside 1",
+        ),
+        (
+            "kind: bms, bus: b}",
+            "kind: bms, bus: b, receive: [BMS_Nope]}",
+            "key ecus.bms.receive[0]",
+            "no message 'BMS_Nope'",
+        ),
+        (
+            "  replay: {bus: b}",
+            "  dash: {kind: dashboard, bus: b, commands: 1}",
+            "s.yaml:6: key nodes.dash.commands",
+            "true or false",
+        ),
+        (
+            "  replay: {bus: b}",
+            "  plant2: {kind: plant, bus: b}",
+            "s.yaml:6: key nodes.plant2",
+            "would send 0x518, which node plant already sends",
+        ),
+        (
+            "  replay: {bus: b}",
+            "  emu: {kind: ecu, emulate: bms, bus: b}",
+            "s.yaml:6: key nodes.emu",
+            "would send 0x510, which external ECU on bus b already sends",
+        ),
+        (
+            "  replay: {bus: b}",
+            "  emu: {kind: ecu, ecu: bms, bus: b, faults: [{kind: silence, for_s: -1}]}",
+            "key nodes.emu.faults[0].for_s",
+            "outside",
+        ),
+        (
+            "  replay: {bus: b}",
+            "  emu: {kind: ecu, ecu: bms, bus: b, faults: [{kind: silence, message: INV_Status}]}",
+            "key nodes.emu.faults",
+            "BMS does not send 'INV_Status'",
+        ),
+        (
+            "  b: virtual:x",
+            "  b: {spec: virtual:x, listen_only: true}",
+            "key ecus.bms.bus",
+            "listen_only, but the bench must send",
+        ),
         ("  replay: {bus: b}", "  replay: {bus: b}\n  replay: {bus: b}", "s.yaml:7", "given twice (first at line 6)"),
-        ("replay: {bus: b}", "replay: {bus: b, speed: 0}", "s.yaml:6: key nodes.replay.speed", "positive number or 'max'"),
+        (
+            "replay: {bus: b}",
+            "replay: {bus: b, speed: 0}",
+            "s.yaml:6: key nodes.replay.speed",
+            "positive number or 'max'",
+        ),
         ("replay: {bus: b}", "replay: {bus: b, loop: true}", "s.yaml:6: key nodes.replay.loop", "passes >= 0"),
-        ("  replay: {bus: b}", "  rec: {kind: recorder, bus: b, output: 3}", "s.yaml:6: key nodes.rec.output", "expected a path"),
+        (
+            "  replay: {bus: b}",
+            "  rec: {kind: recorder, bus: b, output: 3}",
+            "s.yaml:6: key nodes.rec.output",
+            "expected a path",
+        ),
     ],
 )
 def test_errors_name_file_line_and_key(tmp_path, old, new, where, text):
@@ -176,7 +252,9 @@ def test_a_message_without_cycle_time_needs_a_timeout(tmp_path):
     dbc = (ROOT / "dbc" / "ecu_bms.dbc").read_text().replace('BA_ "GenMsgCycleTime" BO_ 1296 20;\n', "")
     (tmp_path / "bms.dbc").write_text(dbc)
     text = BASE.replace("ecus:\n  bms: {kind: bms, bus: b}", "ecus:\n  bms: {kind: bms, bus: b, dbc: bms.dbc}")
-    with pytest.raises(SessionError, match=r"s.yaml:10: key ecus.bms.supervision.messages: message BMS_Status has no GenMsgCycleTime"):
+    with pytest.raises(
+        SessionError, match=r"s.yaml:10: key ecus.bms.supervision.messages: message BMS_Status has no GenMsgCycleTime"
+    ):
         load_session(_write(tmp_path, text))
     text = text.replace("dbc: bms.dbc}", "dbc: bms.dbc, supervision: {messages: {BMS_Status: {timeout_ms: 100}}}}")
     s = load_session(_write(tmp_path, text))
@@ -189,9 +267,12 @@ def test_make_hil_node_only_with_external_ecus():
 
 
 def test_node_options_are_typed(tmp_path):
-    text = BASE.replace("  replay: {bus: b}", "  replay: {bus: b, speed: max, loop: 0}\n"
-                        "  rec: {kind: recorder, bus: b, output: out/x.blf}\n"
-                        "  emu: {kind: ecu, emulate: inverter, bus: b, faults: [{kind: silence, at_s: 1}]}")
+    text = BASE.replace(
+        "  replay: {bus: b}",
+        "  replay: {bus: b, speed: max, loop: 0}\n"
+        "  rec: {kind: recorder, bus: b, output: out/x.blf}\n"
+        "  emu: {kind: ecu, emulate: inverter, bus: b, faults: [{kind: silence, at_s: 1}]}",
+    )
     s = load_session(_write(tmp_path, text))
     rep, rec, emu = s.nodes["replay"], s.nodes["rec"], s.nodes["emu"]
     assert rep.speed == float("inf") and rep.loop == 0 and rep.recording_path is None

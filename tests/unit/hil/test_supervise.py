@@ -25,8 +25,13 @@ from bench.hil.supervise import (
 from hil_rig import DBS, STEP_S, Rig
 
 EXPECTED_BIT = {
-    "silence": FAULT_TIMEOUT, "delay": FAULT_TIMEOUT, "stuck_counter": FAULT_COUNTER, "skip_counter": FAULT_COUNTER,
-    "bad_checksum": FAULT_CHECKSUM, "out_of_range": FAULT_RANGE, "babble": FAULT_BABBLE,
+    "silence": FAULT_TIMEOUT,
+    "delay": FAULT_TIMEOUT,
+    "stuck_counter": FAULT_COUNTER,
+    "skip_counter": FAULT_COUNTER,
+    "bad_checksum": FAULT_CHECKSUM,
+    "out_of_range": FAULT_RANGE,
+    "babble": FAULT_BABBLE,
 }
 MAIN = {"bms": "BMS_Status", "inverter": "INV_Status"}
 T_FAULT, FOR_S, RECOVER_S = 1.0, 0.5, 0.5
@@ -61,7 +66,11 @@ def test_fault_detected_safe_within_two_cycles_and_recovered(vchannel, ecu, kind
         t_rec = rig.first_state(RUN, after=t_det)
         assert t_rec is not None, "session did not recover"
         assert all(v["TorqueReq"] == 0 for t, v in req if t < t_rec)
-        assert all(h.battery_limits == ZERO_LIMITS for t, h in rig.inputs if t_det <= t < t_rec and h.battery_limits is not None)
+        assert all(
+            h.battery_limits == ZERO_LIMITS
+            for t, h in rig.inputs
+            if t_det <= t < t_rec and h.battery_limits is not None
+        )
         # recovery only after the healthy time, and not long after the fault ended
         assert t_rec - sup.last_bad_t >= RECOVER_S - 1e-9
         # (a delayed stream drains 5 cycles late; the babbling window is 10 cycles long)

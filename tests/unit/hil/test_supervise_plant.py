@@ -18,8 +18,13 @@ def params():
 
 
 def test_plant_obeys_bms_limits_and_reports_bms_soc(vchannel, params):
-    with Rig(vchannel, ecus=("bms",), faults={"bms": [FaultSpec("silence", at_s=3.0, for_s=0.5)]}, recover_s=0.5,
-             params={"bms": BmsParams(max_discharge_kw=15.0, soc0_pct=70.0)}) as rig:
+    with Rig(
+        vchannel,
+        ecus=("bms",),
+        faults={"bms": [FaultSpec("silence", at_s=3.0, for_s=0.5)]},
+        recover_s=0.5,
+        params={"bms": BmsParams(max_discharge_kw=15.0, soc0_pct=70.0)},
+    ) as rig:
         hp = HilPlant(Plant(params))
         p_max = 0.0
         safe_torque = []

@@ -23,14 +23,38 @@ BUS = BusSettings("vcan0", bitrate=500_000, fd=True, data_bitrate=2_000_000)
 TX = TxSafety(allow_tx=True, listen_before_tx_s=0.2)
 
 
-@pytest.mark.parametrize("kind, job", [
-    ("replay", ReplayJob(recordings=["a.blf", "b.blf"], bus=BUS, maps=[("1", "vcan1")], speed=2.5, commands=False,
-                         keys=False, include="0x100-0x1FF")),
-    ("estimate", EstimateJob(vehicle="c30_electric", bus=BUS, tx=TX, drive_kgm2=0.0, time_scale=10.0)),
-    ("plant", PlantJob(plant="c30_electric", session="s.yaml", node="plant", bus=BUS, tx=TX, soc_initial=0.8123456789,
-                       sets=["motor.torque_scale=0.8"], time_scale=10.0)),
-    ("record", RecordJob(out="out.blf", bus=BusSettings("vcan0"), include="0x500")),
-])
+@pytest.mark.parametrize(
+    "kind, job",
+    [
+        (
+            "replay",
+            ReplayJob(
+                recordings=["a.blf", "b.blf"],
+                bus=BUS,
+                maps=[("1", "vcan1")],
+                speed=2.5,
+                commands=False,
+                keys=False,
+                include="0x100-0x1FF",
+            ),
+        ),
+        ("estimate", EstimateJob(vehicle="c30_electric", bus=BUS, tx=TX, drive_kgm2=0.0, time_scale=10.0)),
+        (
+            "plant",
+            PlantJob(
+                plant="c30_electric",
+                session="s.yaml",
+                node="plant",
+                bus=BUS,
+                tx=TX,
+                soc_initial=0.8123456789,
+                sets=["motor.torque_scale=0.8"],
+                time_scale=10.0,
+            ),
+        ),
+        ("record", RecordJob(out="out.blf", bus=BusSettings("vcan0"), include="0x500")),
+    ],
+)
 def test_jobs_round_trip_through_json(kind, job):
     k, back, stats = decode(encode(kind, job, "/tmp/x.json"))
     assert (k, back, stats) == (kind, job, "/tmp/x.json")
@@ -50,8 +74,13 @@ def _env():
 
 def test_replay_node_process_writes_its_stats(data_dir, vchannel, tmp_path):
     stats = tmp_path / "replay.json"
-    job = ReplayJob(recordings=[str(data_dir / "replay_mixed.blf")], bus=BusSettings(f"virtual:{vchannel}"),
-                    speed=float("inf"), commands=False, keys=False)
+    job = ReplayJob(
+        recordings=[str(data_dir / "replay_mixed.blf")],
+        bus=BusSettings(f"virtual:{vchannel}"),
+        speed=float("inf"),
+        commands=False,
+        keys=False,
+    )
     p = subprocess.run(node_argv("replay", job, str(stats)), capture_output=True, text=True, timeout=120, env=_env())
     assert p.returncode == 0, p.stderr
     doc = json.loads(stats.read_text())
@@ -76,8 +105,9 @@ def test_plant_node_process_runs_for_its_duration(vchannel, tmp_path):
 def test_plant_node_process_stops_on_sigterm_and_writes_its_summary(vchannel, tmp_path):
     stats = tmp_path / "plant.json"
     job = PlantJob(plant="c30_electric", bus=BusSettings(f"virtual:{vchannel}"))
-    p = subprocess.Popen(node_argv("plant", job, str(stats)), stderr=subprocess.PIPE, text=True, env=_env(),
-                         start_new_session=True)
+    p = subprocess.Popen(
+        node_argv("plant", job, str(stats)), stderr=subprocess.PIPE, text=True, env=_env(), start_new_session=True
+    )
     try:
         time.sleep(8.0)  # the node imports numpy, cantools ... before it installs its handler and steps
         p.send_signal(signal.SIGTERM)

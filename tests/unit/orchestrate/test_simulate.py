@@ -73,8 +73,24 @@ def test_diesel_prediction_beside_fuel_energy(diesel_drive):
 def test_cli_json_csv_plot(electric_drive, tmp_path, capsys):
     path, _ = electric_drive
     j, c, png = tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png"
-    rc = main(["simulate", str(path), "--vehicle", str(ROOT / "dbc" / "c30_electric.yaml"), "--plant", "c30_electric",
-               "--json", str(j), "--csv", str(c), "--plot", str(png), "--set", "motor.torque_scale=0.9"])
+    rc = main(
+        [
+            "simulate",
+            str(path),
+            "--vehicle",
+            str(ROOT / "dbc" / "c30_electric.yaml"),
+            "--plant",
+            "c30_electric",
+            "--json",
+            str(j),
+            "--csv",
+            str(c),
+            "--plot",
+            str(png),
+            "--set",
+            "motor.torque_scale=0.9",
+        ]
+    )
     assert rc == 0
     out = capsys.readouterr().out
     assert "ΔSOC simulated" in out and "energy balance error" in out
@@ -87,8 +103,18 @@ def test_cli_json_csv_plot(electric_drive, tmp_path, capsys):
 
 def test_cli_bad_override_is_one_line(electric_drive, capsys):
     path, _ = electric_drive
-    rc = main(["simulate", str(path), "--vehicle", str(ROOT / "dbc" / "c30_electric.yaml"), "--plant", "c30_electric",
-               "--set", "motor.nope=1"])
+    rc = main(
+        [
+            "simulate",
+            str(path),
+            "--vehicle",
+            str(ROOT / "dbc" / "c30_electric.yaml"),
+            "--plant",
+            "c30_electric",
+            "--set",
+            "motor.nope=1",
+        ]
+    )
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "motor.nope" in err[0]
@@ -98,8 +124,12 @@ def test_accuracy_benchmark_names_missing_drives(tmp_path):
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "plant_accuracy.py"), "--dir", str(tmp_path)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "plant_accuracy.py"), "--dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2
     assert r.stderr.startswith("error:") and "N.blf" in r.stderr and "bench synth --thesis" in r.stderr
 
@@ -131,7 +161,10 @@ def test_cell_temperature_from_the_log(electric_drive, diesel_drive):
     o = simulate_recording(None, prof, plant, {"battery.cell_temp_c": 30.0}, trace=tr).summary()
     assert o["cell_temp_c"] == 30.0 and o["cell_temp_source"] == "plant override"
     # ... also when it was applied to the plant beforehand (bench sweep's grid, load_plant(..., overrides))
-    for pre in (load_plant("c30_electric", {"battery.cell_temp_c": 30.0}), plant.with_overrides({"battery.cell_temp_c": 30.0})):
+    for pre in (
+        load_plant("c30_electric", {"battery.cell_temp_c": 30.0}),
+        plant.with_overrides({"battery.cell_temp_c": 30.0}),
+    ):
         po = simulate_recording(None, prof, pre, trace=tr).summary()
         assert po["cell_temp_c"] == 30.0 and po["cell_temp_source"] == "plant override"
         assert po["loss_battery_kwh"] == pytest.approx(o["loss_battery_kwh"], rel=1e-12)
@@ -157,9 +190,9 @@ def test_invalid_logged_temperatures_are_held_over(electric_drive):
     tr.batt_temp_logged_c = clean.copy()
     ref = simulate_recording(None, prof, plant, trace=tr).summary()
     bad = clean.copy()
-    bad[: n // 10] = -40.0          # before the first reading: the first valid one
-    bad[n // 2: n // 2 + 50] = np.nan
-    bad[n // 3: n // 3 + 50] = 200.0
+    bad[: n // 10] = -40.0  # before the first reading: the first valid one
+    bad[n // 2 : n // 2 + 50] = np.nan
+    bad[n // 3 : n // 3 + 50] = 200.0
     tr.batt_temp_logged_c = bad
     s = simulate_recording(None, prof, plant, trace=tr).summary()
     assert s["cell_temp_c"] == pytest.approx(15.0) and "invalid samples held" in s["cell_temp_source"]
@@ -180,8 +213,24 @@ def test_cli_fit_battery_and_apply(electric_drive, tmp_path, capsys):
     doc = __import__("yaml").safe_load(fit.read_text())
     assert set(doc["battery"]) == {"r0_scale", "rc_r1_ratio", "rc_tau_s"}
     j = tmp_path / "s.json"
-    rc = main(["simulate", str(path), "--vehicle", veh, "--plant", "c30_electric", "--battery-fit", str(fit),
-               "--set", "battery.rc_tau_s=12", "--cell-temp", "20", "--json", str(j)])
+    rc = main(
+        [
+            "simulate",
+            str(path),
+            "--vehicle",
+            veh,
+            "--plant",
+            "c30_electric",
+            "--battery-fit",
+            str(fit),
+            "--set",
+            "battery.rc_tau_s=12",
+            "--cell-temp",
+            "20",
+            "--json",
+            str(j),
+        ]
+    )
     assert rc == 0
     d = json.loads(j.read_text())
     assert d["set:battery.r0_scale"] == pytest.approx(doc["battery"]["r0_scale"]) and d["set:battery.rc_tau_s"] == 12.0
@@ -199,7 +248,17 @@ def test_cli_fit_battery_on_a_diesel_log_is_one_line(diesel_drive, tmp_path, cap
     assert rc == 2 and len(err) == 1 and "cannot fit the battery" in err[0] and "battery voltage" in err[0]
     bad = tmp_path / "pack.yaml"
     bad.write_text("format: xev-bench-battery-fit/1\nbattery: {r0_scale: -1}\n")
-    rc = main(["simulate", str(path), "--vehicle", str(ROOT / "dbc" / "c30_diesel.yaml"), "--plant", "c30_electric",
-               "--battery-fit", str(bad)])
+    rc = main(
+        [
+            "simulate",
+            str(path),
+            "--vehicle",
+            str(ROOT / "dbc" / "c30_diesel.yaml"),
+            "--plant",
+            "c30_electric",
+            "--battery-fit",
+            str(bad),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "pack.yaml: battery.r0_scale = -1 outside" in err[0]

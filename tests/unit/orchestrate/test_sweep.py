@@ -98,7 +98,7 @@ def test_local_pool_two_workers_writes_every_figure(inputs, tmp_path, suffix):
         assert float(r["set.motor.torque_scale"]) == dict(c.overrides)["motor.torque_scale"]
         assert r["recording"] == str(c.recording.path) and r["plant_sha256"] == c.plant.digest
     header = list(rows[0])
-    assert header[:9] == list(sweep.INPUT_COLUMNS) and header[-len(sweep.RUN_COLUMNS):] == list(sweep.RUN_COLUMNS)
+    assert header[:9] == list(sweep.INPUT_COLUMNS) and header[-len(sweep.RUN_COLUMNS) :] == list(sweep.RUN_COLUMNS)
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
@@ -134,7 +134,9 @@ def test_a_worker_that_dies_fails_only_its_own_combination(inputs, tmp_path, wor
 def test_resume_skips_ok_rows_and_reruns_errors(inputs, tmp_path):
     out = tmp_path / "r.parquet"
     (inputs["dir"] / "marker" / "FAIL").write_text("")  # plant a.yaml fails this time
-    first = sweep.run_sweep(grid(inputs, recs=inputs["recs"][:2]), out, workers=2, simulate=sweep_sim.simulate, progress=False)
+    first = sweep.run_sweep(
+        grid(inputs, recs=inputs["recs"][:2]), out, workers=2, simulate=sweep_sim.simulate, progress=False
+    )
     assert (first.ok, first.errors) == (4, 4)
     before = {r["key"]: r for r in read_rows(out)}
     (inputs["dir"] / "marker" / "FAIL").unlink()
@@ -147,8 +149,9 @@ def test_resume_skips_ok_rows_and_reruns_errors(inputs, tmp_path):
             assert after[k]["worker"] == r["worker"] and after[k]["elapsed_s"] == r["elapsed_s"]
     third = sweep.run_sweep(grid(inputs), out, workers=2, simulate=sweep_sim.simulate, progress=False)
     assert (third.skipped, third.ok) == (12, 0)
-    fresh = sweep.run_sweep(grid(inputs, recs=inputs["recs"][:1]), out, workers=1, simulate=sweep_sim.simulate,
-                            resume=False, progress=False)
+    fresh = sweep.run_sweep(
+        grid(inputs, recs=inputs["recs"][:1]), out, workers=1, simulate=sweep_sim.simulate, resume=False, progress=False
+    )
     assert fresh.ok == 4 and len(read_rows(out)) == 4
 
 
@@ -214,13 +217,21 @@ def test_ship_files_materializes_a_bundle_with_its_layout(inputs, tmp_path, monk
 
 def test_ship_files_locally_runs_from_the_worker_copies(inputs, tmp_path):
     out = tmp_path / "r.csv"
-    report = sweep.run_sweep(grid(inputs, recs=inputs["recs"][:1]), out, workers=2, ship_files=True,
-                             simulate=sweep_sim.simulate, progress=False)
+    report = sweep.run_sweep(
+        grid(inputs, recs=inputs["recs"][:1]),
+        out,
+        workers=2,
+        ship_files=True,
+        simulate=sweep_sim.simulate,
+        progress=False,
+    )
     assert report.ok == 4
     rows = read_rows(out)
     assert all("xev-bench-sweep" in r["recording_dir"] for r in rows)
-    expected = sorted(sweep_sim.simulate(c.recording.path, c.vehicle.path, c.plant.path, dict(c.overrides))["energy_wh"]
-                      for c in grid(inputs, recs=inputs["recs"][:1]))
+    expected = sorted(
+        sweep_sim.simulate(c.recording.path, c.vehicle.path, c.plant.path, dict(c.overrides))["energy_wh"]
+        for c in grid(inputs, recs=inputs["recs"][:1])
+    )
     assert sorted(float(r["energy_wh"]) for r in rows) == pytest.approx(expected, rel=1e-12)
 
 
@@ -230,7 +241,9 @@ def test_error_line_is_one_line_with_the_place():
     except KeyError as exc:
         line = sweep.error_line(exc)
     assert line.startswith("KeyError: 'missing' (at test_sweep.py:") and "\n" not in line
-    assert sweep.error_line(RecordingError("a.blf: frame 3: truncated\n")) == "RecordingError: a.blf: frame 3: truncated"
+    assert (
+        sweep.error_line(RecordingError("a.blf: frame 3: truncated\n")) == "RecordingError: a.blf: frame 3: truncated"
+    )
 
 
 def test_set_values_naming_component_files_are_plant_inputs(inputs):
@@ -246,13 +259,26 @@ def test_set_values_naming_component_files_are_plant_inputs(inputs):
 
 def test_simulation_options_are_inputs_and_reach_the_simulation(inputs, tmp_path):
     plain = grid(inputs, recs=inputs["recs"][:1])
-    with_opt = sweep.build_grid(inputs["recs"][:1], str(inputs["vehicle"]), inputs["plants"],
-                                sweep.parse_sets(["motor.torque_scale=0.8,1.0"]), {"mass_compensate_kg": 500.0, "dt_s": None})
+    with_opt = sweep.build_grid(
+        inputs["recs"][:1],
+        str(inputs["vehicle"]),
+        inputs["plants"],
+        sweep.parse_sets(["motor.torque_scale=0.8,1.0"]),
+        {"mass_compensate_kg": 500.0, "dt_s": None},
+    )
     assert not {c.key for c in plain} & {c.key for c in with_opt}
     assert with_opt[0].options == (("mass_compensate_kg", 500.0),)
     # no options: the same keys as a grid built without the argument
-    assert [c.key for c in sweep.build_grid(inputs["recs"][:1], str(inputs["vehicle"]), inputs["plants"],
-                                            sweep.parse_sets(["motor.torque_scale=0.8,1.0"]), {"dt_s": None})] == [c.key for c in plain]
+    assert [
+        c.key
+        for c in sweep.build_grid(
+            inputs["recs"][:1],
+            str(inputs["vehicle"]),
+            inputs["plants"],
+            sweep.parse_sets(["motor.torque_scale=0.8,1.0"]),
+            {"dt_s": None},
+        )
+    ] == [c.key for c in plain]
     with pytest.raises(ParameterError, match="unknown simulation option 'dt'"):
         sweep.build_grid(inputs["recs"][:1], str(inputs["vehicle"]), inputs["plants"], (), {"dt": 0.1})
     out = tmp_path / "r.csv"
@@ -265,7 +291,11 @@ def test_simulation_options_are_inputs_and_reach_the_simulation(inputs, tmp_path
 
 def test_units_group_a_drive_and_keep_workers_busy():
     def tasks(n_recs, n_var):
-        return [sweep.Task(f"k{r}-{v}", f"r{r}", "v", "p", (), (), (f"r{r}", "v")) for r in range(n_recs) for v in range(n_var)]
+        return [
+            sweep.Task(f"k{r}-{v}", f"r{r}", "v", "p", (), (), (f"r{r}", "v"))
+            for r in range(n_recs)
+            for v in range(n_var)
+        ]
 
     units = sweep.plan_units(tasks(6, 2), 2)  # 12 tasks, at most 3 a unit: one unit per drive
     assert [[t.key for t in u] for u in units] == [[f"k{r}-0", f"k{r}-1"] for r in range(6)]

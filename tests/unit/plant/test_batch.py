@@ -16,9 +16,25 @@ from bench.plant.offline import simulate_arrays
 from bench.plant.params import load_plant
 from plant_files import copy_plant, cycle
 
-KEYS = ("batt_chem_j", "batt_terminal_j", "motor_loss_j", "inverter_loss_j", "transmission_loss_j", "battery_loss_j",
-        "brake_loss_j", "drag_loss_j", "aux_j", "ext_work_j", "regen_dc_j", "motor_dc_j", "fuel_g", "fuel_j",
-        "engine_loss_j", "generator_loss_j", "battery_rc_loss_j")
+KEYS = (
+    "batt_chem_j",
+    "batt_terminal_j",
+    "motor_loss_j",
+    "inverter_loss_j",
+    "transmission_loss_j",
+    "battery_loss_j",
+    "brake_loss_j",
+    "drag_loss_j",
+    "aux_j",
+    "ext_work_j",
+    "regen_dc_j",
+    "motor_dc_j",
+    "fuel_g",
+    "fuel_j",
+    "engine_loss_j",
+    "generator_loss_j",
+    "battery_rc_loss_j",
+)
 
 
 def hard_drive(duration_s=80.0, dt=0.1):
@@ -67,7 +83,11 @@ def test_range_extender_genset_same_as_scalar():
 
 
 def test_mixed_plants_same_as_scalar():
-    variants = [load_plant("c30_electric"), load_plant("v60_ev"), load_plant("c30_electric", {"chassis.mass_extra_kg": 300})]
+    variants = [
+        load_plant("c30_electric"),
+        load_plant("v60_ev"),
+        load_plant("c30_electric", {"chassis.mass_extra_kg": 300}),
+    ]
     t, v, f = hard_drive(60.0)
     b = simulate_batch(variants + variants[:1], t, v, f, 3.0, soc_initial=0.6, dt_s=0.01)
     assert_same(b, variants + variants[:1], t, v, f, 3.0, 0.6, 0.01)
@@ -89,8 +109,15 @@ def _edited_plant(tmp_path):
     def drag(doc):  # drag on other wheel speeds than the transmission efficiency
         doc["axes"]["wheel_speed_radps"] = [x * 2 for x in doc["axes"]["wheel_speed_radps"]]
 
-    return copy_plant(tmp_path, {"brusa_hsm1_motor.yaml": motor, "brusa_inverter.yaml": inverter,
-                                 "enerdel_24kwh_battery.yaml": battery, "c30e_axle_drag_100c.yaml": drag})
+    return copy_plant(
+        tmp_path,
+        {
+            "brusa_hsm1_motor.yaml": motor,
+            "brusa_inverter.yaml": inverter,
+            "enerdel_24kwh_battery.yaml": battery,
+            "c30e_axle_drag_100c.yaml": drag,
+        },
+    )
 
 
 def test_tables_on_their_own_grids_same_as_scalar(tmp_path):
@@ -126,9 +153,12 @@ def test_rc_branch_same_as_scalar(soc0):
     # RC variants beside R-only ones (which skip nothing: they run the RC arithmetic with R1 = 0),
     # a cold pack whose limits bind, and a scaled R0
     c30 = load_plant("c30_electric")
-    variants = [c30.with_overrides(RC), c30,
-                c30.with_overrides({**RC, "battery.cell_temp_c": -20.0, "motor.torque_scale": 2.0}),
-                c30.with_overrides({"battery.r0_scale": 1.3, "battery.rc_r1_ratio": 1.2, "battery.rc_tau_s": 5.0})]
+    variants = [
+        c30.with_overrides(RC),
+        c30,
+        c30.with_overrides({**RC, "battery.cell_temp_c": -20.0, "motor.torque_scale": 2.0}),
+        c30.with_overrides({"battery.r0_scale": 1.3, "battery.rc_r1_ratio": 1.2, "battery.rc_tau_s": 5.0}),
+    ]
     t, v, f = hard_drive()
     b = simulate_batch(variants, t, v, f, 6.0, soc_initial=soc0, dt_s=0.02)
     assert np.all(b.energies_j["battery_rc_loss_j"][[0, 2, 3]] > 0) and b.energies_j["battery_rc_loss_j"][1] == 0.0

@@ -11,8 +11,19 @@ from bench.core.errors import ParameterError
 from bench.plant.battery_fit import FIT_KEYS, fit_arrays, load_fit
 
 
-def pack_log(plant, *, r0_scale, r1_ratio, tau_s, temp_c, ocv_err=lambda soc: 0.0 * soc, soc0=0.8, seed=2, dt=0.1,
-             duration_s=1800.0):
+def pack_log(
+    plant,
+    *,
+    r0_scale,
+    r1_ratio,
+    tau_s,
+    temp_c,
+    ocv_err=lambda soc: 0.0 * soc,
+    soc0=0.8,
+    seed=2,
+    dt=0.1,
+    duration_s=1800.0,
+):
     """Terminal voltage of a Thevenin pack (the plant's OCV + ``ocv_err``) under a random pulsed current."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration_s, dt)
@@ -20,7 +31,7 @@ def pack_log(plant, *, r0_scale, r1_ratio, tau_s, temp_c, ocv_err=lambda soc: 0.
     k = 0
     while k < t.size:
         n = int(rng.uniform(2, 40) / dt)
-        i[k:k + n] = rng.choice([-60.0, -20.0, 0.0, 10.0, 30.0, 80.0, 140.0])
+        i[k : k + n] = rng.choice([-60.0, -20.0, 0.0, 10.0, 30.0, 80.0, 140.0])
         k += n
     b = plant.battery
     r0 = float(b.r_cell_ohm(temp_c)) * b.cells_series / b.cells_parallel * r0_scale
@@ -65,17 +76,21 @@ def test_the_fit_file_round_trips_into_plant_overrides(c30, tmp_path):
     assert ov == pytest.approx(f.overrides(), rel=1e-5)
     b = c30.with_overrides(ov).battery
     assert b.rc_tau_s == pytest.approx(f.rc_tau_s, rel=1e-5)
-    assert b.r_pack_ohm == pytest.approx(c30.with_overrides({"battery.cell_temp_c": 25.0}).battery.r_pack_ohm * f.r0_scale,
-                                         rel=1e-5)
+    assert b.r_pack_ohm == pytest.approx(
+        c30.with_overrides({"battery.cell_temp_c": 25.0}).battery.r_pack_ohm * f.r0_scale, rel=1e-5
+    )
 
 
-@pytest.mark.parametrize("text, match", [
-    ("format: other/1\nbattery: {r0_scale: 1}\n", "key 'format' must be"),
-    ("format: xev-bench-battery-fit/1\n", "missing section 'battery'"),
-    ("format: xev-bench-battery-fit/1\nbattery: {r0: 1}\n", r"battery.r0: unknown key"),
-    ("format: xev-bench-battery-fit/1\nbattery: {rc_tau_s: .nan}\n", r"battery.rc_tau_s: must be a finite number"),
-    ("format: [\n", r"pack.yaml:\d+: invalid YAML"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("format: other/1\nbattery: {r0_scale: 1}\n", "key 'format' must be"),
+        ("format: xev-bench-battery-fit/1\n", "missing section 'battery'"),
+        ("format: xev-bench-battery-fit/1\nbattery: {r0: 1}\n", r"battery.r0: unknown key"),
+        ("format: xev-bench-battery-fit/1\nbattery: {rc_tau_s: .nan}\n", r"battery.rc_tau_s: must be a finite number"),
+        ("format: [\n", r"pack.yaml:\d+: invalid YAML"),
+    ],
+)
 def test_bad_fit_files_named(tmp_path, text, match):
     p = tmp_path / "pack.yaml"
     p.write_text(text)

@@ -24,10 +24,13 @@ def test_loader_is_libyaml_when_available():
     assert component_file._LOADER is (yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader)
 
 
-@pytest.mark.parametrize("text,line", [
-    ("format: xev-bench-component/1\ncomponent: motor\nscalars:\n  j_kgm2: [1, 2\n  k_nm: 3\n", 5),
-    ("format: xev-bench-component/1\ncomponent: : motor\n", 2),
-])
+@pytest.mark.parametrize(
+    "text,line",
+    [
+        ("format: xev-bench-component/1\ncomponent: motor\nscalars:\n  j_kgm2: [1, 2\n  k_nm: 3\n", 5),
+        ("format: xev-bench-component/1\ncomponent: : motor\n", 2),
+    ],
+)
 def test_invalid_yaml_names_file_and_line(tmp_path, text, line):
     p = tmp_path / "m.yaml"
     p.write_text(text)

@@ -30,13 +30,13 @@ def drive(duration_s=600.0, dt=0.1, seed=3, mass=1890.0):
     k = 0
     while k < t.size:
         seg = int(rng.uniform(15, 60) / dt)
-        target[k:k + seg] = rng.choice([0.0, 30.0, 50.0, 80.0, 110.0]) / 3.6
+        target[k : k + seg] = rng.choice([0.0, 30.0, 50.0, 80.0, 110.0]) / 3.6
         k += seg
     v = np.zeros(t.size)
     for i in range(1, t.size):
         v[i] = v[i - 1] + np.clip(target[i] - v[i - 1], -1.5 * dt, 1.2 * dt)
     grade = 0.02 * np.sin(2 * np.pi * t / 300.0)
-    f = np.where(v > 0.05, 0.013 * mass * 9.81 + 0.5 * 1.2 * 0.28 * 2.18 * v ** 2 + mass * 9.81 * grade, 0.0)
+    f = np.where(v > 0.05, 0.013 * mass * 9.81 + 0.5 * 1.2 * 0.28 * 2.18 * v**2 + mass * 9.81 * grade, 0.0)
     return t, v, f
 
 
@@ -60,7 +60,10 @@ def test_non_monotonic_axis_names_file_and_key(tmp_path):
     doc = yaml.safe_load(f.read_text())
     doc["axes"]["battery_v"][3] = doc["axes"]["battery_v"][2]
     f.write_text(yaml.safe_dump(doc))
-    with pytest.raises(ParameterError, match=r"brusa_hsm1_motor\.yaml: tables\.torque_tractive_max_nm: axis battery_v not strictly increasing at index 3"):
+    with pytest.raises(
+        ParameterError,
+        match=r"brusa_hsm1_motor\.yaml: tables\.torque_tractive_max_nm: axis battery_v not strictly increasing at index 3",
+    ):
         load_plant(plant)
 
 
@@ -70,7 +73,10 @@ def test_wrong_shape_and_missing_scalar(tmp_path):
     doc = yaml.safe_load(f.read_text())
     doc["tables"]["loss_w"]["values"].pop()
     f.write_text(yaml.safe_dump(doc))
-    with pytest.raises(ParameterError, match=r"brusa_inverter\.yaml: tables\.loss_w: values have shape \(44, 45\), axes need \(45, 45\)"):
+    with pytest.raises(
+        ParameterError,
+        match=r"brusa_inverter\.yaml: tables\.loss_w: values have shape \(44, 45\), axes need \(45, 45\)",
+    ):
         load_plant(plant)
     f = tmp_path / "components" / "c30e_reduction.yaml"
     doc = yaml.safe_load(f.read_text())
@@ -95,14 +101,18 @@ def test_plant_file_key_errors(tmp_path):
         load_plant(plant)
     doc["components"]["battery"] = "components/brusa_inverter.yaml"
     plant.write_text(yaml.safe_dump(doc))
-    with pytest.raises(ParameterError, match=r"brusa_inverter\.yaml: key 'component' is 'inverter', this slot needs 'battery'"):
+    with pytest.raises(
+        ParameterError, match=r"brusa_inverter\.yaml: key 'component' is 'inverter', this slot needs 'battery'"
+    ):
         load_plant(plant)
 
 
 def test_overrides_validated_and_applied(c30):
     p = c30.with_overrides({"motor.torque_scale": 0.8, "chassis.mass_curb_kg": 1800})
     assert p.motor.torque_scale == 0.8
-    assert p.motor.torque_tractive_max_nm(100.0, 360.0) == pytest.approx(0.8 * c30.motor.torque_tractive_max_nm(100.0, 360.0))
+    assert p.motor.torque_tractive_max_nm(100.0, 360.0) == pytest.approx(
+        0.8 * c30.motor.torque_tractive_max_nm(100.0, 360.0)
+    )
     assert p.chassis.mass_kg == pytest.approx(c30.chassis.mass_kg + 65)
     with pytest.raises(ParameterError, match="override 'motor.torq': unknown key"):
         c30.with_overrides({"motor.torq": 1})
@@ -116,7 +126,9 @@ def test_tables_clamp_and_bilinear():
     t2 = Table2D([0, 1], [0, 2], [[0, 2], [1, 3]])
     assert t2(0.5, 1.0) == pytest.approx(1.5)
     u = t2.uniform()
-    assert kernel._l2((u.x0, u.inv_dx, u.nx, u.y0, u.inv_dy, u.ny, u.values), 0.25, 1.5) == pytest.approx(float(t2(0.25, 1.5)))
+    assert kernel._l2((u.x0, u.inv_dx, u.nx, u.y0, u.inv_dy, u.ny, u.values), 0.25, 1.5) == pytest.approx(
+        float(t2(0.25, 1.5))
+    )
     # non-uniform axes are resampled; values at the breakpoints are kept
     t3 = Table1D([0, 1, 10], [0, 1, 2]).uniform()
     assert kernel._l1((t3.x0, t3.inv_dx, len(t3.values), t3.values), 1.0) == pytest.approx(1.0)
@@ -158,7 +170,11 @@ def test_energy_balance_closes_and_tracks(name):
     assert e["regen_dc_j"] > 0.0 and e["brake_loss_j"] > 0.0
     # SOC drop is the coulomb count of the battery current
     assert r.soc_initial - r.soc_final == pytest.approx(
-        e["batt_chem_j"] / (p.battery.capacity_ah * 3600) / np.mean(p.battery.ocv_v(np.array([r.soc_initial, r.soc_final]))), rel=2e-3)
+        e["batt_chem_j"]
+        / (p.battery.capacity_ah * 3600)
+        / np.mean(p.battery.ocv_v(np.array([r.soc_initial, r.soc_final]))),
+        rel=2e-3,
+    )
     # aux energy is the pack voltage times the aux current
     assert e["aux_j"] == pytest.approx(8.0 * np.mean(r.history["v_batt_v"]) * r.duration_s, rel=5e-3)
 
@@ -191,7 +207,9 @@ def test_no_traction_below_soc_min(c30):
 def test_discharge_power_limit_holds(c30):
     # full throttle from rest at 12 % SOC: the pack's 40-ish kW limit, not the motor's 82 kW, bounds the power
     t = np.arange(0, 30.0, 0.1)
-    r = simulate_arrays(c30, t, np.where(t < 0.05, 0.0, 30.0), np.full(t.size, 300.0), soc_initial=0.12, record_dt_s=0.01)
+    r = simulate_arrays(
+        c30, t, np.where(t < 0.05, 0.0, 30.0), np.full(t.size, 300.0), soc_initial=0.12, record_dt_s=0.01
+    )
     h = r.history
     p_term = h["v_batt_v"] * h["i_batt_a"]
     lim = np.interp(h["soc"], [0.1, 0.5], [40e3, 100e3])
@@ -243,7 +261,11 @@ def test_batch_matches_scalar(c30):
     from bench.plant.batch import simulate_batch
 
     t, v, f = drive(duration_s=90.0, seed=11)
-    variants = [c30, c30.with_overrides({"motor.torque_scale": 0.8}), c30.with_overrides({"chassis.mass_extra_kg": 250})]
+    variants = [
+        c30,
+        c30.with_overrides({"motor.torque_scale": 0.8}),
+        c30.with_overrides({"chassis.mass_extra_kg": 250}),
+    ]
     b = simulate_batch(variants, t, v, f, 4.0, soc_initial=0.7, dt_s=0.05)
     for j, p in enumerate(variants):
         r = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7, dt_s=0.05)
@@ -276,5 +298,7 @@ def test_numba_engine_matches_python(c30):
     b = simulate_arrays(c30, t, v, f, 4.0, soc_initial=0.7, engine="numba")
     assert b.soc_final == pytest.approx(a.soc_final, abs=1e-12)
     assert np.allclose(a.history["v_mps"], b.history["v_mps"], atol=1e-9)
-    nb = simulate_batch([c30, c30.with_overrides({"motor.torque_scale": 0.9})], t, v, f, 4.0, soc_initial=0.7, engine="numba")
+    nb = simulate_batch(
+        [c30, c30.with_overrides({"motor.torque_scale": 0.9})], t, v, f, 4.0, soc_initial=0.7, engine="numba"
+    )
     assert nb.soc_final[0] == pytest.approx(a.soc_final, abs=1e-12)

@@ -26,7 +26,9 @@ def test_without_rc_keys_the_r_only_model_exactly(c30):
     # an RC branch of zero resistance, whatever its time constant, is the thesis's model to the bit
     t, v, f = stop_and_go()
     a = simulate_arrays(c30, t, v, f, 6.0, soc_initial=0.7)
-    b = simulate_arrays(c30.with_overrides({"battery.rc_r1_ratio": 0.0, "battery.rc_tau_s": 7.0}), t, v, f, 6.0, soc_initial=0.7)
+    b = simulate_arrays(
+        c30.with_overrides({"battery.rc_r1_ratio": 0.0, "battery.rc_tau_s": 7.0}), t, v, f, 6.0, soc_initial=0.7
+    )
     assert a.soc_final == b.soc_final
     assert a.energies_j == b.energies_j
     assert a.energies_j["battery_rc_loss_j"] == 0.0
@@ -73,7 +75,10 @@ def test_ocv_offset_shifts_the_open_circuit_voltage(c30):
     assert p.battery.ocv_v(0.5) == pytest.approx(c30.battery.ocv_v(0.5) - 2.0)
     assert kernel.initial_state(p)[3] == pytest.approx(p.battery.ocv_v(p.battery.soc_initial))
     t, v, f = stop_and_go(60.0)
-    assert simulate_arrays(p, t, v, f, 6.0, soc_initial=0.7).soc_final < simulate_arrays(c30, t, v, f, 6.0, soc_initial=0.7).soc_final
+    assert (
+        simulate_arrays(p, t, v, f, 6.0, soc_initial=0.7).soc_final
+        < simulate_arrays(c30, t, v, f, 6.0, soc_initial=0.7).soc_final
+    )
 
 
 def test_external_step_matches_the_kernel_with_rc(c30):

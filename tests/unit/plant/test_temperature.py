@@ -33,8 +33,10 @@ def test_history_decimation_does_not_move_a_temperature_change(c30):
     v = np.where(t < 8.0, np.minimum(t * 2.5, 20.0), np.maximum(20.0 - (t - 8.0) * 3.0, 0.0))
     f = np.where(v > 0.05, 850.0 + 0.4 * v * v, 0.0)
     tc = np.where(t < 8.033, 0.0, 40.0)
-    runs = [simulate_arrays(p, t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, record_dt_s=rd, cell_temp_c=tc)
-            for rd in (0.1, 0.01, 0.0)]
+    runs = [
+        simulate_arrays(p, t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, record_dt_s=rd, cell_temp_c=tc)
+        for rd in (0.1, 0.01, 0.0)
+    ]
     b = simulate_batch([p], t, v, f, 5.0, soc_initial=0.6, dt_s=0.001, cell_temp_c=tc)
     for r in runs[1:]:
         assert r.soc_final == runs[0].soc_final and r.energies_j == runs[0].energies_j

@@ -45,7 +45,9 @@ def test_corrupt_container_names_its_byte_and_frame(data_dir):
         for _ in read_log(path):
             pass
     # the tail is zlib's own wording, which depends on the zlib build
-    assert str(ei.value).startswith(f"{path}: corrupt BLF container at byte 1002 (after frame 85): Error -3 while decompressing data: ")
+    assert str(ei.value).startswith(
+        f"{path}: corrupt BLF container at byte 1002 (after frame 85): Error -3 while decompressing data: "
+    )
     assert "\n" not in str(ei.value)
 
 

@@ -13,8 +13,12 @@ def test_parse_id_list():
     assert str(f) == "0x100-0x1FF,0x3A0-0x3A1,0x7E8"
     assert 0x100 in f and 0x1FF in f and 0x3A1 in f and 0x7E8 in f
     assert 0xFF not in f and 0x200 not in f and 0x7E9 not in f
-    for bad, msg in [("0x100-", "empty id"), ("12G", "not a hexadecimal"), ("0x200-0x100", "ends before"),
-                     ("0x20000000", "outside")]:
+    for bad, msg in [
+        ("0x100-", "empty id"),
+        ("12G", "not a hexadecimal"),
+        ("0x200-0x100", "ends before"),
+        ("0x20000000", "outside"),
+    ]:
         with pytest.raises(ParameterError, match=msg):
             parse_id_list(bad)
 

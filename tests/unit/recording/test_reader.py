@@ -13,8 +13,17 @@ from log_errors import assert_strict_error
 
 
 def _key(m: can.Message):
-    return (m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.is_error_frame, m.is_fd,
-            m.bitrate_switch, m.dlc, bytes(m.data), m.channel)
+    return (
+        m.arbitration_id,
+        m.is_extended_id,
+        m.is_remote_frame,
+        m.is_error_frame,
+        m.is_fd,
+        m.bitrate_switch,
+        m.dlc,
+        bytes(m.data),
+        m.channel,
+    )
 
 
 def test_blf_asc_and_candump_hold_the_same_frames(data_dir):
@@ -86,7 +95,9 @@ def test_gzip_cut_short(tmp_path, data_dir):
     p = tmp_path / "cut.asc.gz"
     whole = gzip.compress((data_dir / "replay_mixed.asc").read_bytes())
     p.write_bytes(whole[: len(whole) // 2])
-    with pytest.raises(RecordingError, match=r"cut\.asc\.gz: compressed stream is truncated or corrupt after frame \d+"):
+    with pytest.raises(
+        RecordingError, match=r"cut\.asc\.gz: compressed stream is truncated or corrupt after frame \d+"
+    ):
         list(read_log(p))
     st = ReadStats()
     got = list(read_log(p, lenient=True, stats=st))
@@ -101,6 +112,7 @@ def test_file_with_no_frames(tmp_path):
 
 
 # ----------------------------------------------------------------------------- lenient
+
 
 def test_lenient_clamps_backwards_timestamps(data_dir):
     st = ReadStats()

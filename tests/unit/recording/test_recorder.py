@@ -46,8 +46,13 @@ RECORDER = textwrap.dedent(
 @pytest.mark.parametrize("suffix, sig", [(".blf", signal.SIGTERM), (".asc", signal.SIGINT), (".log", signal.SIGTERM)])
 def test_a_signal_leaves_a_complete_readable_file(tmp_path, suffix, sig):
     out = tmp_path / f"rec{suffix}"
-    p = subprocess.Popen([sys.executable, "-c", RECORDER, str(out)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    p = subprocess.Popen(
+        [sys.executable, "-c", RECORDER, str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )
     try:
         assert p.stderr.readline().startswith("recording Virtual bus channel rec to ")
         time.sleep(0.7)
@@ -98,8 +103,9 @@ def test_record_unknown_suffix_is_exit_2(vchannel, tmp_path, capsys):
 def test_rotation_by_size(tmp_path):
     rec = Recorder(tmp_path / "rot.asc", max_bytes=4000)
     for k in range(400):
-        rec.on_message_received(can.Message(timestamp=1.0 + k * 0.001, arbitration_id=0x100, is_extended_id=False,
-                                            data=bytes(8)))
+        rec.on_message_received(
+            can.Message(timestamp=1.0 + k * 0.001, arbitration_id=0x100, is_extended_id=False, data=bytes(8))
+        )
     rec.stop()
     files = sorted(tmp_path.glob("rot*.asc"))
     assert len(files) > 3

@@ -12,8 +12,10 @@ from bench.recording.writer import open_writer
 
 @pytest.mark.parametrize("suffix", [".asc.gz", ".log.gz", ".trc", ".csv", ".db", ".mf4"])
 def test_write_read_round_trip_other_formats(tmp_path, suffix):
-    frames = [can.Message(timestamp=1000.0 + k * 0.01, arbitration_id=0x100 + k, is_extended_id=False,
-                          data=bytes([k, 1, 2])) for k in range(20)]
+    frames = [
+        can.Message(timestamp=1000.0 + k * 0.01, arbitration_id=0x100 + k, is_extended_id=False, data=bytes([k, 1, 2]))
+        for k in range(20)
+    ]
     path = tmp_path / f"x{suffix}"
     w = open_writer(path)
     for m in frames:

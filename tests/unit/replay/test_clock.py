@@ -99,12 +99,15 @@ def test_a_past_deadline_returns_at_once(monkeypatch):
     assert tl.log == []
 
 
-@pytest.mark.parametrize("kw, msg", [
-    (dict(spin_s=-1e-6), ">= 0"),
-    (dict(spin_s=1e-4, hold_s=-1e-6), ">= 0"),
-    (dict(spin_s=1e-4, fine_s=2e-4), "hold_s <= fine_s <= spin_s"),
-    (dict(spin_s=1e-4, fine_s=1e-5, hold_s=2e-5), "hold_s <= fine_s <= spin_s"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (dict(spin_s=-1e-6), ">= 0"),
+        (dict(spin_s=1e-4, hold_s=-1e-6), ">= 0"),
+        (dict(spin_s=1e-4, fine_s=2e-4), "hold_s <= fine_s <= spin_s"),
+        (dict(spin_s=1e-4, fine_s=1e-5, hold_s=2e-5), "hold_s <= fine_s <= spin_s"),
+    ],
+)
 def test_bad_windows_are_refused(kw, msg):
     with pytest.raises(ValueError, match=msg):
         MonotonicClock(**kw)

@@ -17,8 +17,10 @@ from bench.replay.scheduler import WAIT_SLICE_S, Replayer, ReplayOptions
 
 def frames(times, ids=None, **kw):
     ids = ids or [0x100 + k for k in range(len(times))]
-    return [can.Message(timestamp=t, arbitration_id=i, is_extended_id=False, data=bytes([k % 256]), **kw)
-            for k, (t, i) in enumerate(zip(times, ids))]
+    return [
+        can.Message(timestamp=t, arbitration_id=i, is_extended_id=False, data=bytes([k % 256]), **kw)
+        for k, (t, i) in enumerate(zip(times, ids))
+    ]
 
 
 class Pair:
@@ -49,7 +51,9 @@ def pair(vchannel):
 class ClockedBus:
     """Wraps a bus: each send costs ``cost_s`` on the FakeClock and is logged with the clock time."""
 
-    def __init__(self, bus, clock: FakeClock, cost_s: float = 0.0, fail_first: int = 0, fail_always: bool = False) -> None:
+    def __init__(
+        self, bus, clock: FakeClock, cost_s: float = 0.0, fail_first: int = 0, fail_always: bool = False
+    ) -> None:
         self.bus, self.clock, self.cost_s = bus, clock, cost_s
         self.fail_left = fail_first
         self.fail_always = fail_always
@@ -275,8 +279,16 @@ def test_stop_during_a_long_gap_is_prompt(pair):
 def test_summary_keys(pair):
     st = run(frames([0.0, 0.5]), pair.tx, FakeClock(0.0))
     d = st.as_dict()
-    for key in ("frames_sent", "frames_skipped", "frames_failed", "duration_s", "lateness_us_p50",
-                "lateness_us_p99", "lateness_us_max", "tx_retries"):
+    for key in (
+        "frames_sent",
+        "frames_skipped",
+        "frames_failed",
+        "duration_s",
+        "lateness_us_p50",
+        "lateness_us_p99",
+        "lateness_us_max",
+        "tx_retries",
+    ):
         assert key in d
     assert d["frames_sent"] == 2 and d["duration_s"] == 0.5
     pair.received()
@@ -290,8 +302,10 @@ def test_memory_is_constant_for_a_long_stream(vchannel):
     bus.sent = _Counter()
 
     def source():
-        return (can.Message(timestamp=k * 1e-4, arbitration_id=0x100 + k % 300, is_extended_id=False, data=b"12345678")
-                for k in range(30_000))
+        return (
+            can.Message(timestamp=k * 1e-4, arbitration_id=0x100 + k % 300, is_extended_id=False, data=b"12345678")
+            for k in range(30_000)
+        )
 
     tracemalloc.start()
     st = Replayer(source, bus, clock, ReplayOptions()).run()

@@ -90,11 +90,16 @@ def test_electric_truth_and_soc_quantisation(short, root):
     f = tr["f_ext"]
     assert f["rolling_mean_moving_n"] == pytest.approx(0.013 * 1890 * 9.81, rel=0.01)
     db = cantools.database.load_file(str(root / "dbc" / "c30_electric.dbc"), strict=True)
-    socs = [db.decode_message(m.arbitration_id, m.data)["BattSOC"] for m in can.BLFReader(str(blf))
-            if m.arbitration_id == 0x3A0]
+    socs = [
+        db.decode_message(m.arbitration_id, m.data)["BattSOC"]
+        for m in can.BLFReader(str(blf))
+        if m.arbitration_id == 0x3A0
+    ]
     assert socs and all(abs(s / 0.32 - round(s / 0.32)) < 1e-6 for s in socs)
     npz = np.load(blf.parent / "el.truth.npz")
-    assert {"t", "s", "v", "grade", "headwind", "f_ext", "f_roll", "f_aero", "f_grade", "soc", "p_batt"} <= set(npz.files)
+    assert {"t", "s", "v", "grade", "headwind", "f_ext", "f_roll", "f_aero", "f_grade", "soc", "p_batt"} <= set(
+        npz.files
+    )
     np.testing.assert_allclose(npz["f_ext"], npz["f_roll"] + npz["f_aero"] + npz["f_grade"], rtol=1e-5, atol=1e-2)
 
 
@@ -160,8 +165,26 @@ def test_cli_bad_input_is_one_line(capsys, tmp_path):
 @pytest.mark.slow
 def test_cli_writes_blf_and_truth(tmp_path, capsys):
     out = tmp_path / "h.blf"
-    rc = main(["synth", "--route", "highway", "--vehicle", "electric", "--seed", "3", "--max-distance-km", "0.3",
-               "--out", str(out), "--filler-ids", "3", "--filler-rate", "20", "--json"])
+    rc = main(
+        [
+            "synth",
+            "--route",
+            "highway",
+            "--vehicle",
+            "electric",
+            "--seed",
+            "3",
+            "--max-distance-km",
+            "0.3",
+            "--out",
+            str(out),
+            "--filler-ids",
+            "3",
+            "--filler-rate",
+            "20",
+            "--json",
+        ]
+    )
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["frames"] == sum(1 for _ in can.BLFReader(str(out)))
@@ -213,13 +236,13 @@ def test_synchroniser_keeps_momentum():
     """The truth's synchroniser: the free input shaft pulled to the new gear against the car."""
     from bench.synth.diesel import FINAL_DRIVE, GEARS, synchronise
 
-    m, r, j = 1490.0 + 3.0 / 0.2701 ** 2, 0.2701, 0.015
+    m, r, j = 1490.0 + 3.0 / 0.2701**2, 0.2701, 0.015
     v = 10.0
     for g_old, g_new in ((GEARS[1], GEARS[2]), (GEARS[2], GEARS[1]), (GEARS[1], GEARS[0])):
         G_old, G_new = g_old * FINAL_DRIVE, g_new * FINAL_DRIVE
         w_free = G_old * v / r * 0.95  # run down a little while out of gear
         v1, loss = synchronise(m, v, j, G_new, w_free, r)
-        m_new = m + j * G_new ** 2 / r ** 2
+        m_new = m + j * G_new**2 / r**2
         assert m * v + j * G_new * w_free / r == pytest.approx(m_new * v1, rel=1e-12)
         assert loss > 0.0
         # an upshift's shaft turns too fast for the new gear and pushes the car; a downshift pulls it back
