@@ -241,7 +241,7 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--drive-inertia",
         type=float,
-        default=0.0,
+        default=None,
         metavar="KGM2",
         help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
         "flywheel, whose J*dw/dt never reaches the wheels (default: the profile's, else 0)",
@@ -249,7 +249,7 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--gearbox-inertia",
         type=float,
-        default=0.0,
+        default=None,
         metavar="KGM2",
         help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "
         "engaged gear (default: the profile's, else 0)",

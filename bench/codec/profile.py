@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING
 import cantools
 import yaml
 
-from bench.core.errors import ProfileError
+from bench.core.errors import ProfileError, yaml_error_place
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -234,9 +234,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}" if mark is not None else ""
-        raise ProfileError(f"{path}{where}: invalid YAML: {getattr(exc, 'problem', exc)}") from None
+        raise ProfileError(yaml_error_place(path, exc)) from None
     if not isinstance(data, dict) or not isinstance(root, yaml.MappingNode):
         raise ProfileError(f"{path}: a profile is a YAML mapping of keys (see README, section data)")
 

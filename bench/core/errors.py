@@ -42,3 +42,10 @@ class ParameterError(BenchError):
 
 class SessionError(BenchError):
     """A bench session file is invalid, or the session refuses to start (transmit safety)."""
+
+
+def yaml_error_place(path: object, exc: BaseException) -> str:
+    """``path:LINE: invalid YAML (problem)`` for a PyYAML error, one line, for any loader's message."""
+    mark = getattr(exc, "problem_mark", None)
+    at = f":{mark.line + 1}" if mark is not None else ""
+    return f"{path}{at}: invalid YAML ({getattr(exc, 'problem', None) or exc})"

@@ -14,7 +14,7 @@ import yaml
 
 from bench.bus.spec import parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
-from bench.core.errors import BenchError, SessionError
+from bench.core.errors import BenchError, SessionError, yaml_error_place
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.hil.session import (
@@ -58,9 +58,7 @@ class _Doc:
         try:
             node = yaml.compose(text, Loader=yaml.SafeLoader)
         except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            at = f":{mark.line + 1}" if mark is not None else ""
-            raise SessionError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+            raise SessionError(yaml_error_place(path, e)) from None
         self.lines: dict[Key, int] = {}
         if node is None:
             raise SessionError(f"{path}: empty session file")

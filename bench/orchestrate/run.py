@@ -654,11 +654,9 @@ class Run:
             ),
             str(tmp / "plant.json"),
         )
-        # the drive and gearbox inertias as bench estimate's flags default them (0)
+        # the profile's inertias, as in-process and as bench estimate takes them by default
         jobs["estimate"] = (
-            EstimateJob(
-                vehicle=cfg.vehicle_path, bus=bus, tx=tx, drive_kgm2=0.0, gearbox_input_kgm2=0.0, time_scale=cfg.speed
-            ),
+            EstimateJob(vehicle=cfg.vehicle_path, bus=bus, tx=tx, time_scale=cfg.speed),
             str(tmp / "estimate.json"),
         )
         if cfg.recordings:

@@ -8,7 +8,7 @@ from typing import Any, Literal, overload
 import numpy as np
 import yaml
 
-from bench.core.errors import ParameterError
+from bench.core.errors import ParameterError, yaml_error_place
 from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
@@ -33,9 +33,7 @@ class ComponentFile:
         try:
             doc = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
         except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            at = f":{mark.line + 1}" if mark is not None else ""
-            raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+            raise ParameterError(yaml_error_place(path, e)) from None
         if not isinstance(doc, dict):
             raise ParameterError(f"{path}: a component file is a mapping with format, component, scalars, axes, tables")
         if doc.get("format") != FORMAT:

@@ -21,7 +21,7 @@ from typing import Any, TypeAlias
 
 import yaml
 
-from bench.core.errors import ParameterError
+from bench.core.errors import ParameterError, yaml_error_place
 from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
@@ -116,9 +116,7 @@ def read_yaml(path: str | Path, what: str) -> Any:
     except OSError as e:
         raise ParameterError(f"{path}: cannot read {what} ({e.strerror})") from None
     except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        at = f":{mark.line + 1}" if mark is not None else ""
-        raise ParameterError(f"{path}{at}: invalid YAML ({getattr(e, 'problem', e)})") from None
+        raise ParameterError(yaml_error_place(path, e)) from None
 
 
 def resolve_plant_path(name_or_path: str | Path) -> Path:

@@ -164,6 +164,16 @@ def test_forces_gearbox_inertia_and_shift_lookahead_flags(drives, tmp_path, caps
     # the same drive, the same distance; the shifts' torques differ
     assert a["distance_m"] == pytest.approx(b["distance_m"])
     assert a["f_ext_mean_n"] != pytest.approx(b["f_ext_mean_n"], rel=1e-6)
+    # without the flags, the profile's inertia_kgm2 (drive 0.20, gearbox_input 0.015): the same figures
+    assert main(["forces", str(dz), "--vehicle", D_PROFILE, "--json", str(tmp_path / "c.json")]) == 0
+    c = json.loads((tmp_path / "c.json").read_text())["D.blf"]
+    assert c["f_ext_mean_n"] == pytest.approx(a["f_ext_mean_n"], rel=1e-12)
+    assert (
+        main(["forces", str(dz), "--vehicle", D_PROFILE, "--drive-inertia", "0", "--json", str(tmp_path / "d.json")])
+        == 0
+    )
+    d = json.loads((tmp_path / "d.json").read_text())["D.blf"]
+    assert d["f_ext_mean_n"] != pytest.approx(a["f_ext_mean_n"], rel=1e-9)  # a flag replaces the profile's value
     capsys.readouterr()
     assert main(["forces", str(dz), "--vehicle", D_PROFILE, "--gearbox-inertia", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
