@@ -27,12 +27,11 @@ import can
 from rich.console import Console
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))
-
-from test_dash import synthetic_drive  # noqa: E402  (the tests' synthetic session)
+sys.path.insert(0, str(ROOT / "tests" / "support"))
 
 from bench.codec.profile import load_profile  # noqa: E402
 from bench.dashboard import DashboardModel, render  # noqa: E402
+from dash_frames import synthetic_drive  # noqa: E402  (the tests' synthetic session)
 
 
 def _feed_us(frames, profile) -> float:

@@ -133,6 +133,20 @@ def test_no_save_writes_nothing(tmp_path):
     assert _results.read_result("demo", tmp_path) is None
 
 
+@pytest.mark.parametrize("name", SCRIPTS)
+def test_every_benchmark_starts(name):
+    """Its imports resolve (bench's modules and the test helpers it borrows) and it parses flags."""
+    r = subprocess.run(
+        [sys.executable, str(BENCHMARKS / f"{name}.py"), "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "--json" in r.stdout
+
+
 def test_every_benchmark_saves_its_result():
     assert len(SCRIPTS) >= 10
     for name in SCRIPTS:
