@@ -935,7 +935,7 @@ model's own balance check (how far the books of energy in and out fail to close)
         """\
 ECU faults in real time: for every fault kind and each emulated ECU (BMS, inverter) one trial runs
 on python-can virtual buses with the real clock. The bench node runs the electric plant with
-`bench.hil.HilNode` supervising both ECUs and sending through its allow-list guard; the ECU
+`bench.hil.adapters.HilNode` supervising both ECUs and sending through its allow-list guard; the ECU
 emulators run in their own threads, and one of them gets the fault for a while; an independent
 listener stamps every frame the bench sends. "Detect" is when the supervisor entered the safe state,
 "safe" when the listener has seen both a zero, disabled torque request and a status frame saying
@@ -950,7 +950,7 @@ soft real time.""",
         "sweep_speed",
         "Sweep throughput",
         """\
-How many drive-hours `bench sweep` simulates per wall minute: its engine (`bench.sweep.run_sweep`,
+How many drive-hours `bench sweep` simulates per wall minute: its engine (`bench.orchestrate.sweep.run_sweep`,
 the real offline simulation) over a grid of the committed recordings × plants × `--set` values,
 from an empty table, once with one local worker and once with two (and with `--dask`, on a local
 Dask cluster). Wall time includes everything a user waits for: starting the workers, loading
@@ -992,7 +992,7 @@ its rows say so.""",
         "Plant accuracy",
         """\
 How well the plant (`plants/c30_electric.yaml`) reproduces the logged electric car, and what it
-predicts from the diesel logs. F_ext comes from each BLF through `bench.forces`, and the plant is
+predicts from the diesel logs. F_ext comes from each BLF through `bench.estimator.offline`, and the plant is
 driven along the logged speed. Electric drives are scored against their own truth; the validated
 configuration is the logged cell temperature with the pack that `bench fit-battery` identified on
 the *other* electric drive, so nothing is scored with a fit of itself. The variants show each step
@@ -1006,7 +1006,7 @@ enter them.""",
         "frame_codec",
         "Bench frame codec",
         """\
-Per-frame cost of the bench's own frame codec (`bench.frames.BenchCodec`, used by the estimator,
+Per-frame cost of the bench's own frame codec (`bench.codec.frames.BenchCodec`, used by the estimator,
 plant and HIL nodes): every message of `dbc/bench.dbc` encoded and decoded round-robin with the
 generated integer code, and for comparison with the same codec forced through cantools'
 `Message.encode`/`decode` (same saturation, counter, CRC and `can.Message`). Both paths give the same
