@@ -350,6 +350,19 @@ def _frames(
             tail, resync = b"", True
             continue
         want = obj_size - base_size
+        if file_size is not None and file_size_hdr == file_size and offset + obj_size > file_size:
+            # the header says the file is whole, so an object past its end is corrupt, not cut off
+            what = f"corrupt BLF: object at byte {offset} has size {obj_size}, the file has {file_size - offset} bytes from there (after frame {frames})"
+            if not lenient:
+                raise _Bad("", what)
+            st.skipped += 1
+            st.note(f"{p}: {what}; resynchronising")
+            resumed = _resync(f, offset + 1)
+            if resumed is None:
+                return
+            offset = resumed
+            tail, resync = b"", True
+            continue
         if file_size is not None:
             want = min(want, max(file_size - offset - base_size, 0))  # never ask for more than is there
         elif obj_size > MAX_CONTAINER_SIZE:
@@ -412,10 +425,10 @@ def _frames(
                 yield msg, frames
         except _BadObject as bad:
             at = bad.pos - len(tail)
-            where = f": object {bad.n} at byte {at} of the container at byte {obj_offset}"
+            where = f": object {bad.n} at byte {at} of the container at byte {obj_offset} (after frame {frames})"
             if at < 0:  # it began in the previous container
-                where = f": object {bad.n} (begun in the container before the one at byte {obj_offset})"
-            what = f"{bad.what} (after frame {frames})"
+                where = f": object {bad.n}, begun in the container before the one at byte {obj_offset} (after frame {frames})"
+            what = bad.what
             if not lenient:
                 raise _Bad(where, what) from None
             st.skipped += 1
