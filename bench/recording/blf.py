@@ -100,12 +100,10 @@ def _header_size_problem(size: int, file_size: int | None) -> str | None:
     least = _blf.FILE_HEADER_STRUCT.size
     if size < least:
         return f"file header size {size} (a BLF file header is at least {least} bytes)"
-    if size > MAX_FILE_HEADER_SIZE or (file_size is not None and size > file_size):
-        return (
-            f"file header size {size} (the file has {file_size} bytes)"
-            if file_size is not None and size > file_size
-            else f"file header size {size} (at most {MAX_FILE_HEADER_SIZE})"
-        )
+    if file_size is not None and size > file_size:
+        return f"file header size {size} (the file has {file_size} bytes)"
+    if size > MAX_FILE_HEADER_SIZE:
+        return f"file header size {size} (at most {MAX_FILE_HEADER_SIZE})"
     return None
 
 

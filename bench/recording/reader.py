@@ -4,8 +4,9 @@
 .csv .mf4 .db`` (and ``.asc.gz``, ``.log.gz``, ``.blf.gz`` …). python-can's
 readers treat bad input three different ways (ASC skips bad lines silently,
 candump raises a bare ``ValueError``, BLF raises an empty ``BLFParseError`` or
-just stops at a truncated end), so the text formats are parsed line by line and
-BLF's container layer is checked, with python-can's parsers underneath, each format
+just stops at a truncated end, and loops forever on an object of size 0), so the text
+formats are parsed line by line with python-can's parsers underneath and BLF is parsed
+object by object with every object checked, each format
 in its own module (:mod:`bench.recording.blf`, ``asc``, ``candump``, ``csvlog``,
 ``trc``, ``mf4``, ``sqlite``; imported on first use). This module holds the policy
 the format modules raise into (``_Bad``, ``_emit_bad``, ``_check_frame``/``_frame_ok``) and applies it.
