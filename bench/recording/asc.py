@@ -26,6 +26,22 @@ _ASC_FRAMELIKE = re.compile(r"\d+\.\d+\s+\d+\s+[0-9a-f]+x?(\s|$)", re.IGNORECASE
 _ASC_OTHER = re.compile(r"(//|end\s+triggerblock|\d+\.\d+\s)", re.IGNORECASE)
 
 
+def _classic_data_bytes(rest: str, base: int) -> int:
+    """How many data bytes a classic frame's line gives (``ID DIR d DLC B0 B1 ...``, then optional
+    ``Length = ...`` fields): the byte tokens after the DLC, up to the first one that is no byte."""
+    n = 0
+    for tok in rest.split()[4:]:
+        if len(tok) > (2 if base == 16 else 3):
+            break
+        try:
+            if not 0 <= int(tok, base) <= 255:
+                break
+        except ValueError:
+            break
+        n += 1
+    return n
+
+
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     """Frames of an ASC file, each with its line number."""
     # python-can's ASCReader.__iter__ skips every line it cannot parse; this loop
@@ -79,6 +95,16 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                     kwargs["channel"] = int(channel) - 1
                     msg = r._process_classic_can_frame(rest, kwargs)
                     want = 0 if msg.is_remote_frame or msg.is_error_frame else min(8, dlc2len(msg.dlc))
+                    # python-can keeps the first min(8, DLC) bytes and drops the rest silently
+                    given = want if want == 0 else _classic_data_bytes(rest, r._converted_base)
+                    if given > 8:
+                        _emit_bad(
+                            st, lenient, p, where, f"classic CAN frame with {given} data bytes (max 8): {line[:60]!r}"
+                        )
+                        continue
+                    if given > want:
+                        _emit_bad(st, lenient, p, where, f"frame says {want} data bytes but has {given}: {line[:60]!r}")
+                        continue
             except (ValueError, IndexError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad CAN frame ({exc}): {line[:60]!r}")
                 continue

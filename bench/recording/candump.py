@@ -10,7 +10,9 @@ import can
 from bench.recording.reader import ReadStats, _emit_bad, _frame_ok, _open
 
 _CAN_ERR_FLAG = 0x20000000
-_CAN_ERR_BUSERROR = 0x00000080
+#: the largest id candump writes for an error frame (CAN_ERR_FLAG | CAN_ERR_MASK)
+_CAN_ERR_MAX = 0x3FFFFFFF
+_HEX = frozenset("0123456789abcdefABCDEF")
 
 
 def _candump_frame(temp: str) -> can.Message:
@@ -34,19 +36,27 @@ def _candump_frame(temp: str) -> can.Message:
     id_s, data = frame.split("#", 1)
     can_id = int(id_s, 16)
     channel: int | str = int(channel_s) if channel_s.isdigit() else channel_s
+    if can_id & _CAN_ERR_FLAG and can_id <= _CAN_ERR_MAX:
+        # SocketCAN's error frames: CAN_ERR_FLAG and the error class in the id, details in the data
+        if len(data) % 2 or data.startswith("#"):
+            raise ValueError(f"error frame data {data!r} is not hex bytes")
+        return can.Message(timestamp=ts, is_error_frame=True, channel=channel, data=bytes.fromhex(data))
+    if can_id > 0x1FFFFFFF:
+        raise ValueError(f"id {id_s} is wider than 29 bits (and not an error frame)")
     is_fd = brs = esi = False
     if data and data[0] == "#":
+        # CAN FD: '##' then one hex digit of flags (BRS 1, ESI 2), then 0-64 data bytes
+        if len(data) < 2 or data[1] not in _HEX:
+            raise ValueError("CAN FD frame '##' needs one hex digit of flags after it (e.g. 123##1AABB)")
         is_fd = True
         fd_flags = int(data[1], 16)
         brs, esi = bool(fd_flags & 0x01), bool(fd_flags & 0x02)
         data = data[2:]
     if data and data[0].lower() == "r":
         dlc = int(data[1:]) if len(data) > 1 else 0
-        if can_id & _CAN_ERR_FLAG and can_id & _CAN_ERR_BUSERROR:
-            return can.Message(timestamp=ts, is_error_frame=True, channel=channel)
         return can.Message(
             timestamp=ts,
-            arbitration_id=can_id & 0x1FFFFFFF,
+            arbitration_id=can_id,
             is_extended_id=len(id_s) > 3,
             is_remote_frame=True,
             is_rx=is_rx,
@@ -56,11 +66,9 @@ def _candump_frame(temp: str) -> can.Message:
     if len(data) % 2:
         raise ValueError(f"odd number of hex digits in data {data!r}")
     payload = bytes.fromhex(data)
-    if can_id & _CAN_ERR_FLAG and can_id & _CAN_ERR_BUSERROR:
-        return can.Message(timestamp=ts, is_error_frame=True, channel=channel, data=payload)
     return can.Message(
         timestamp=ts,
-        arbitration_id=can_id & 0x1FFFFFFF,
+        arbitration_id=can_id,
         is_extended_id=len(id_s) > 3,
         is_fd=is_fd,
         is_rx=is_rx,

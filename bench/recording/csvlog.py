@@ -41,6 +41,15 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             except (ValueError, TypeError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}")
                 continue
+            if not 0 <= msg.dlc <= 64:
+                _emit_bad(st, lenient, p, where, f"DLC {msg.dlc} is not a data length (0 to 64): {line[:60]!r}")
+                continue
+            # python-can's writer puts the byte count in the dlc column; remote frames carry none
+            if not (msg.is_remote_frame or msg.is_error_frame) and len(msg.data) != msg.dlc:
+                _emit_bad(
+                    st, lenient, p, where, f"row says {msg.dlc} data bytes but has {len(msg.data)}: {line[:60]!r}"
+                )
+                continue
             if _frame_ok(msg, st, lenient, p, where):
                 yield msg, lineno
     finally:

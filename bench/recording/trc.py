@@ -7,6 +7,7 @@ from collections.abc import Iterator
 
 import can
 from can.io.trc import TRCReader
+from can.util import dlc2len
 
 from bench.recording.reader import ReadStats, _Bad, _emit_bad, _frame_ok, _open
 
@@ -36,6 +37,23 @@ class _LineCounter:
         self.f.close()
 
 
+def _length_problem(r: TRCReader, cols: tuple[str, ...], msg: can.Message) -> str | None:
+    """A 2.x record whose data bytes disagree with its length column (python-can keeps whatever
+    bytes the data column has); 1.x records are parsed byte by byte for their DLC already."""
+    if not r.columns or msg.is_remote_frame or msg.is_error_frame:
+        return None
+    n = len(msg.data)
+    if "l" in r.columns:  # the data length [bytes]
+        want = {int(cols[r.columns["l"]])}
+    elif msg.is_fd:  # "L": the DLC code (python-can's writer puts the byte count there)
+        want = {dlc2len(msg.dlc), msg.dlc}
+    else:
+        want = {min(8, msg.dlc)}
+    if n in want:
+        return None
+    return f"record says {min(want)} data bytes but has {n}"
+
+
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     """Frames of a TRC file, each with its line number (channels renumbered from 0)."""
     f = _LineCounter(_open(p, gz, binary=False))
@@ -57,13 +75,17 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             if not temp or temp.startswith(";"):
                 continue
             where = f":{lineno}"
+            cols = tuple(temp.split(maxsplit=r._num_columns))
             try:
-                msg = r._parse_cols(tuple(temp.split(maxsplit=r._num_columns)))
+                msg = r._parse_cols(cols)
             except (ValueError, IndexError, KeyError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad TRC record ({str(exc) or type(exc).__name__}): {temp[:60]!r}")
                 continue
             if msg is None:
                 st.ignored += 1
+                continue
+            if problem := _length_problem(r, cols, msg):
+                _emit_bad(st, lenient, p, where, f"{problem}: {temp[:60]!r}")
                 continue
             if isinstance(msg.channel, int):
                 msg.channel -= 1  # TRC numbers buses from 1; python-can's BLF/ASC readers from 0
