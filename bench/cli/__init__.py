@@ -16,7 +16,8 @@ import pkgutil
 import sys
 
 from bench import __version__
-from bench.core.errors import BenchError
+from bench.cli._common import BenchArgumentParser
+from bench.core.errors import BenchError, one_line
 
 #: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
 ORDER = ["replay", "record", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]
@@ -46,7 +47,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The ``bench`` parser; with ``only``, just that subcommand is imported (a node's
     start-up then skips every other command's imports, which matters in the slow vcan guest
     and for ``bench run``'s node processes)."""
-    parser = argparse.ArgumentParser(
+    parser = BenchArgumentParser(
         prog="bench",
         description="xev-bench: replay CAN recordings, estimate the road load F_ext, and drive a "
         "simulated electric powertrain against it, offline or in real time on a bus.",
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     except BenchError as exc:
         if debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         return 130

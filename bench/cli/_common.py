@@ -4,7 +4,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import textwrap
+from typing import NoReturn
+
+
+class BenchArgumentParser(argparse.ArgumentParser):
+    """argparse with the bench's error style: one line ``error: ...`` and a hint, exit 2.
+
+    argparse prints the whole usage before a bad flag's message; the bench prints only
+    ``error: bench simulate: argument --soc-initial: ... (bench simulate --help)``.
+    Subcommand parsers are of the same class (argparse makes them with the parent's).
+    """
+
+    def error(self, message: str) -> NoReturn:
+        from bench.core.errors import one_line
+
+        print(f"error: {self.prog}: {one_line(message)} ({self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
 
 
 def command_parser(sub, name: str, *, help: str, description: str, examples: str) -> argparse.ArgumentParser:

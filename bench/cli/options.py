@@ -63,6 +63,25 @@ def nonneg_seconds(text: str) -> float:
     return v
 
 
+def finite_number(text: str) -> float:
+    """A finite number (no ``nan``/``inf``)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
+    return v
+
+
+def unit_fraction(text: str) -> float:
+    """A fraction in [0, 1] (a state of charge)."""
+    v = finite_number(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be in [0, 1]")
+    return v
+
+
 def loop_count(text: str) -> int:
     """``--loop N``: passes over a recording, 0 = forever."""
     try:
@@ -172,12 +191,12 @@ def add_session_arguments(p: Any, *, session_help: str, node_help: str, node_met
 
 def add_soc_initial_argument(p: Any, *, help: str = "start SOC 0..1 (default: the log's, else the plant's)") -> None:
     """``--soc-initial SOC``."""
-    p.add_argument("--soc-initial", type=float, default=None, metavar="SOC", help=help)
+    p.add_argument("--soc-initial", type=unit_fraction, default=None, metavar="SOC", help=help)
 
 
 def add_aux_current_argument(p: Any, *, help: str, default: float | None = None) -> None:
     """``--aux-current A``: the pack's auxiliary current where the log has none [A]."""
-    p.add_argument("--aux-current", type=float, default=default, metavar="A", help=help)
+    p.add_argument("--aux-current", type=finite_number, default=default, metavar="A", help=help)
 
 
 # ---- numerics ------------------------------------------------------------------------------
@@ -222,7 +241,7 @@ def add_cutoff_argument(p: Any, *, default: float, help: str) -> None:
 
 def add_mass_compensate_argument(p: Any, *, help: str, default: float | None = None) -> None:
     """``--mass-compensate KG`` (thesis 5.1.2)."""
-    p.add_argument("--mass-compensate", type=float, default=default, metavar="KG", help=help)
+    p.add_argument("--mass-compensate", type=finite_number, default=default, metavar="KG", help=help)
 
 
 def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
@@ -232,7 +251,7 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--wheel-inertia",
-        type=float,
+        type=finite_number,
         default=None,
         metavar="KGM2",
         help="rotating inertia of all wheels with tyres [kg m^2], added as J/r^2 to the mass "
@@ -240,7 +259,7 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--drive-inertia",
-        type=float,
+        type=finite_number,
         default=0.0,
         metavar="KGM2",
         help="electric: motor rotor + reduction input [kg m^2] (adds J*(g/r)^2); diesel: crankshaft + "
@@ -248,7 +267,7 @@ def add_estimator_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--gearbox-inertia",
-        type=float,
+        type=finite_number,
         default=0.0,
         metavar="KGM2",
         help="diesel: gearbox input shaft with the clutch disc [kg m^2], spun with the wheels through the "

@@ -42,3 +42,13 @@ class ParameterError(BenchError):
 
 class SessionError(BenchError):
     """A bench session file is invalid, or the session refuses to start (transmit safety)."""
+
+
+def one_line(text: str) -> str:
+    """``text`` as one printable line: whitespace runs (newlines too) become one space and any
+    other non-printable character is escaped (``\\x00``), so a binary file's bytes quoted in an
+    error (cantools, YAML) cannot garble the terminal."""
+    out = " ".join(text.split())
+    if out.isprintable():
+        return out
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in out)

@@ -57,3 +57,45 @@ def test_real_time_commands_refuse_what_they_cannot_do(argv, capsys):
     with pytest.raises(SystemExit) as e:
         _parse(*argv)
     assert e.value.code == 2
+
+
+def test_number_types_refuse_nan_and_out_of_range():
+    from bench.cli.options import finite_number, unit_fraction
+
+    assert finite_number("-400") == -400.0 and unit_fraction("0") == 0.0 and unit_fraction("1") == 1.0
+    for bad, msg in (("nan", "must be a finite number"), ("inf", "must be a finite number"), ("x", "is not a number")):
+        with pytest.raises(argparse.ArgumentTypeError, match=msg):
+            finite_number(bad)
+    for bad, msg in (("nan", "must be a finite number"), ("-0.5", r"must be in \[0, 1\]"), ("1.01", r"\[0, 1\]")):
+        with pytest.raises(argparse.ArgumentTypeError, match=msg):
+            unit_fraction(bad)
+
+
+@pytest.mark.parametrize(
+    "argv,line",
+    [
+        (
+            ["simulate", "r.blf", "--vehicle", "v", "--plant", "p", "--soc-initial", "nan"],
+            "error: bench simulate: argument --soc-initial: 'nan': must be a finite number (bench simulate --help)",
+        ),
+        (
+            ["plant", "--plant", "p", "--soc-initial", "-0.5"],
+            "error: bench plant: argument --soc-initial: '-0.5': must be in [0, 1] (bench plant --help)",
+        ),
+        (
+            ["forces", "r.blf", "--vehicle", "v", "--mass-compensate", "nan"],
+            "error: bench forces: argument --mass-compensate: 'nan': must be a finite number (bench forces --help)",
+        ),
+        (["nosuch"], None),
+    ],
+)
+def test_a_bad_flag_is_one_error_line_without_usage(argv, line, capsys):
+    from bench.cli import main
+
+    with pytest.raises(SystemExit) as ei:
+        main(argv)
+    assert ei.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("error: bench") and err[0].endswith("--help)"), err
+    if line:
+        assert err[0] == line
