@@ -49,12 +49,12 @@ import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeGuard
 
 import cantools
 import yaml
 
-from bench.core.errors import ProfileError
+from bench.core.errors import ProfileError, one_line
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -190,6 +190,30 @@ class VehicleProfile:
             ) from None
 
 
+def _cycle_ok(v: object) -> TypeGuard[float]:
+    """A message period [ms]: a number > 0 and <= 60000 (not a bool)."""
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and 0 < v <= 60000
+
+
+def _no_duplicate_keys(node: yaml.Node, path: Path, prefix: str = "") -> None:
+    """Refuse a key given twice in any mapping of the document (PyYAML keeps the last silently).
+
+    :raises ProfileError: ``path:LINE: key 'a.b' given twice (first at line N)``.
+    """
+    if isinstance(node, yaml.MappingNode):
+        seen: dict[str, int] = {}
+        for k, v in node.value:
+            name = f"{prefix}{k.value}"
+            line = k.start_mark.line + 1
+            if k.value in seen:
+                raise ProfileError(f"{path}:{line}: key {name!r} given twice (first at line {seen[k.value]})")
+            seen[k.value] = line
+            _no_duplicate_keys(v, path, f"{name}.")
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _no_duplicate_keys(v, path, f"{prefix[:-1]}[{i}]." if prefix else f"[{i}].")
+
+
 def _lines(node: yaml.MappingNode) -> dict[str, list[tuple[int, yaml.Node]]]:
     """Map of key -> (line, value node) of a YAML mapping node; duplicate keys are errors."""
     out: dict[str, list[tuple[int, yaml.Node]]] = {}
@@ -245,9 +269,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
     def at(key: str) -> str:
         return f"{path}:{keys[key][0][0]}" if key in keys else str(path)
 
-    for k, occ in keys.items():
-        if len(occ) > 1:
-            raise ProfileError(f"{path}:{occ[1][0]}: key {k!r} given twice (first at line {occ[0][0]})")
+    _no_duplicate_keys(root, path)
 
     def need(key: str):
         if key not in data or data[key] is None:
@@ -377,7 +399,8 @@ def load_profile(path: str | Path) -> VehicleProfile:
     except FileNotFoundError:
         raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not exist") from None
     except Exception as exc:
-        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not load: {exc}") from None
+        reason = one_line(str(exc)) or type(exc).__name__
+        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not load: {reason}") from None
     if not isinstance(db, cantools.database.can.Database):
         raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} is not a CAN database")
 
@@ -417,10 +440,19 @@ def load_profile(path: str | Path) -> VehicleProfile:
         units = ROLE_UNITS[role]
         if units and sig.unit and sig.unit not in units:
             raise ProfileError(f"{where}: {msg_name}.{sig_name} is in {sig.unit!r}, role {role} needs {units[0]!r}")
-        if cycle_ms is None:
+        if cycle_ms is not None:
+            if not _cycle_ok(cycle_ms):
+                raise ProfileError(
+                    f"{where}: cycle_ms {cycle_ms!r} is not a period: give the message's cycle in ms, "
+                    "a number > 0 and <= 60000"
+                )
+        else:
             cycle_ms = m.cycle_time
-        if isinstance(cycle_ms, bool) or not isinstance(cycle_ms, (int, float)) or not 0 < cycle_ms <= 60000:
-            raise ProfileError(f"{where}: {msg_name} has no GenMsgCycleTime in {dbc_path.name}; give cycle_ms")
+            if not _cycle_ok(cycle_ms):
+                raise ProfileError(
+                    f"{where}: {msg_name} has no GenMsgCycleTime in {dbc_path.name} (got {cycle_ms!r}); "
+                    "give cycle_ms (ms, > 0 and <= 60000)"
+                )
         signals[role] = SignalRef(role, msg_name, sig_name, m.frame_id, float(cycle_ms) / 1000.0)
     missing = [r for r in REQUIRED_ROLES[kind] if r not in signals]
     if missing:

@@ -41,7 +41,7 @@ from cantools.database.conversion import BaseConversion, LinearIntegerConversion
 from bench.codec.crc import INIT as _CRC_INIT
 from bench.codec.crc import TABLE as _CRC_TABLE
 from bench.codec.crc import XOROUT as _CRC_XOROUT
-from bench.core.errors import DatabaseError, DecodeError
+from bench.core.errors import DatabaseError, DecodeError, one_line
 
 ALGORITHMS = ("CRC8_SAE_J1850", "AUTOSAR_E2E_P2")
 
@@ -62,7 +62,7 @@ def load_dbc(path: str | pathlib.Path) -> cantools.database.can.Database:
     try:
         db = cantools.database.load_file(str(p), strict=True)
     except Exception as exc:  # cantools raises several types; all mean "bad file"
-        reason = " ".join(str(exc).split()) or type(exc).__name__
+        reason = one_line(str(exc)) or type(exc).__name__
         raise DatabaseError(f"{p}: {reason}") from None
     if not isinstance(db, cantools.database.can.Database):
         raise DatabaseError(f"{p}: not a CAN database (a diagnostics database?)")

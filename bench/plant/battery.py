@@ -77,6 +77,12 @@ class Battery:
         r1r = f.scalar("rc_r1_ratio", lo=0.0, hi=10.0, default=0.0) if rc_r1_ratio is None else float(rc_r1_ratio)
         tau = f.scalar("rc_tau_s", lo=0.01, hi=1e5, default=0.0) if rc_tau_s is None else float(rc_tau_s)
         off = f.scalar("ocv_offset_v", lo=-1e3, hi=1e3, default=0.0) if ocv_offset_v is None else float(ocv_offset_v)
+        soc_min = f.scalar("soc_min", lo=0.0, hi=1.0, default=0.10)
+        soc_max = f.scalar("soc_max", lo=0.0, hi=1.0, default=0.90)
+        if not soc_min < soc_max:
+            raise ParameterError(
+                f"{f.path}: battery soc_min = {soc_min:g} must be below soc_max = {soc_max:g} (the usable SOC window)"
+            )
         if r1r > 0.0 and tau <= 0.0:
             src = where if rc_r1_ratio is not None and where else f.path
             raise ParameterError(
@@ -90,8 +96,8 @@ class Battery:
             capacity_ah=f.scalar("capacity_usable_ah", lo=0.01) * capacity_scale,
             v_max_v=f.scalar("v_max_v", lo=1.0),
             dod_fact_v=f.scalar("dod_fact_v", lo=0.0),
-            soc_min=f.scalar("soc_min", lo=0.0, hi=1.0, default=0.10),
-            soc_max=f.scalar("soc_max", lo=0.0, hi=1.0, default=0.90),
+            soc_min=soc_min,
+            soc_max=soc_max,
             current_discharge_max_a=f.scalar("current_discharge_max_a", lo=0.0),
             current_charge_max_a=f.scalar("current_charge_max_a", lo=0.0),
             r_cell_ohm=f.table("r_cell_ohm", 1),

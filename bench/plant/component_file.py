@@ -27,9 +27,11 @@ class ComponentFile:
     def __init__(self, path: str | Path, kind: str) -> None:
         self.path = str(path)
         try:
-            text = Path(path).read_text()
+            text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ParameterError(f"{path}: cannot read component file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise ParameterError(f"{path}: cannot read component file (not a text file: YAML is UTF-8 text)") from None
         try:
             doc = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
         except yaml.YAMLError as e:

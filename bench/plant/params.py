@@ -112,9 +112,11 @@ def read_yaml(path: str | Path, what: str) -> Any:
     :raises ParameterError: ``path: cannot read <what> (...)``, or ``path:LINE: invalid YAML (...)``.
     """
     try:
-        return yaml.safe_load(Path(path).read_text())
+        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
     except OSError as e:
         raise ParameterError(f"{path}: cannot read {what} ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{path}: cannot read {what} (not a text file: a YAML file is UTF-8 text)") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f":{mark.line + 1}" if mark is not None else ""
