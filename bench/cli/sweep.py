@@ -16,6 +16,7 @@ from bench.cli.options import (
     add_vehicle_argument,
 )
 from bench.core.errors import ParameterError
+from bench.core.writable import check_writable
 
 
 def add_subparser(sub) -> None:
@@ -146,8 +147,6 @@ def run(args: argparse.Namespace) -> int:
         sweep.warm_up_local()
     if args.dt is not None and not 0 < args.dt <= 1.0:
         raise ParameterError(f"--dt {args.dt}: must be in (0, 1] s")
-    if args.soc_initial is not None and not 0.0 <= args.soc_initial <= 1.0:
-        raise ParameterError(f"--soc-initial {args.soc_initial}: must be in 0..1")
     options = {
         "dt_s": args.dt,
         "mass_compensate_kg": args.mass_compensate or None,
@@ -155,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
         "aux_mode": "mean" if args.aux_mean else None,
         "soc_initial": args.soc_initial,
     }
+    check_writable(args.out)  # before the sweep computes anything
     combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets, options)
     # loaded once here (a bad key stops everything now); the workers get the loaded objects
     prepared = sweep.prepare_inputs(combos) if args.validate else None

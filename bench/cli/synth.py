@@ -11,6 +11,7 @@ from pathlib import Path
 
 from bench.cli._common import command_parser
 from bench.core.errors import ParameterError
+from bench.core.writable import check_writable
 
 
 def _pos_int(text: str) -> int:
@@ -105,6 +106,11 @@ def run(args: argparse.Namespace) -> int:
             raise ParameterError(f"--soc0 {args.soc0}: must be within 0.05..1")
         spec = DriveSpec(args.route, args.direction, args.vehicle, args.seed, args.start, args.soc0)
         jobs.append((Path(args.out).stem, spec, Path(args.out)))
+    # before the drives are computed: a path that cannot be written fails now, in one line
+    if args.thesis:
+        check_writable(args.thesis, flag="--thesis", folder=True)
+    else:
+        check_writable(args.out)
     report = []
     for name, spec, out in jobs:
         t0 = time.perf_counter()
