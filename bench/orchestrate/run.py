@@ -368,8 +368,13 @@ class Run:
     # ---- the real-time part -----------------------------------------------------------------
     def execute(self) -> int:
         """Run everything; returns the exit code (0 ok, 1 a node failed or frames were lost)."""
-        self.run_offline()
         cfg = self.cfg
+        if not cfg.offline:  # (the offline run reads every recording through first anyway)
+            from bench.replay.runner import precheck_recording
+
+            for rec in cfg.recordings:
+                precheck_recording(rec)  # a bad record fails now, before any node starts
+        self.run_offline()
         with self._stop_on_signals():
             if cfg.bus is None or cfg.listen_only:
                 rc = self._run_in_process()

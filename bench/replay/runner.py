@@ -155,14 +155,23 @@ def _source(
         vars(rs).update(vars(ReadStats()))
         return read_log(path, lenient=lenient, stats=rs)
 
-    # Bad input should fail before the first frame goes out: small files are read through
-    # once up front; bigger ones are checked as they stream (a BLF's header still up front).
-    if lenient or path.stat().st_size > PRECHECK_MAX_BYTES:
-        read_log(path, lenient=lenient, stats=ReadStats()).close()  # type: ignore[attr-defined]  # a generator
-    else:
-        for _ in read_log(path):
-            pass
+    precheck_recording(path, lenient=lenient)
     return source
+
+
+def precheck_recording(path: str | pathlib.Path, *, lenient: bool = False) -> None:
+    """Fail on bad input before the first frame goes out: a recording up to
+    :data:`PRECHECK_MAX_BYTES` is read through once; a bigger one (or any with ``lenient``)
+    has only its path and header checked here, the rest as it streams.
+
+    :raises RecordingError: the first bad record, naming the file and the place.
+    """
+    p = pathlib.Path(path)
+    if lenient or p.stat().st_size > PRECHECK_MAX_BYTES:
+        read_log(p, lenient=lenient, stats=ReadStats()).close()  # type: ignore[attr-defined]  # a generator
+    else:
+        for _ in read_log(p):
+            pass
 
 
 def run_replay(
