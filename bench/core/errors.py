@@ -49,3 +49,13 @@ def yaml_error_place(path: object, exc: BaseException) -> str:
     mark = getattr(exc, "problem_mark", None)
     at = f":{mark.line + 1}" if mark is not None else ""
     return f"{path}{at}: invalid YAML ({getattr(exc, 'problem', None) or exc})"
+
+
+def one_line(text: str) -> str:
+    """``text`` as one printable line: whitespace runs (newlines too) become one space and any
+    other non-printable character is escaped (``\\x00``), so a binary file's bytes quoted in an
+    error (cantools, YAML) cannot garble the terminal."""
+    out = " ".join(text.split())
+    if out.isprintable():
+        return out
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in out)
