@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import pathlib
 import textwrap
+from collections.abc import Iterable
 
 
 def command_parser(sub, name: str, *, help: str, description: str, examples: str) -> argparse.ArgumentParser:
@@ -20,27 +23,92 @@ def command_parser(sub, name: str, *, help: str, description: str, examples: str
     return p
 
 
-def write_stats_json(path: str, summary: dict) -> None:
-    """Write a node's exit summary as JSON.
+def write_stats_json(path: str, summary: dict, *, flag: str = "--stats-json") -> None:
+    """Write a node's exit summary as JSON (through :func:`bench.core.outputs.open_output`).
 
-    :raises BenchError: the file cannot be written (one line naming it).
+    :raises OutputError: the file cannot be written (one line naming the flag and the file).
     """
-    from bench.core.errors import BenchError
+    from bench.core.outputs import open_output
 
-    try:
-        with open(path, "w") as f:
-            json.dump(summary, f, indent=2)
-    except OSError as exc:
-        raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    with open_output(path, flag=flag) as f:
+        json.dump(summary, f, indent=2)
 
 
-def write_json_out(path: str, doc: dict) -> bool:
+def write_json_out(path: str, doc: dict, *, flag: str = "--json") -> bool:
     """``--json PATH``: ``doc`` to stdout for ``-`` (returns True: print nothing else), else to the file.
 
-    :raises BenchError: the file cannot be written (one line naming it).
+    :raises OutputError: the file cannot be written (one line naming the flag and the file).
     """
     if path == "-":
         print(json.dumps(doc, indent=2))
         return True
-    write_stats_json(path, doc)
+    write_stats_json(path, doc, flag=flag)
     return False
+
+
+def file_out(path: str | None) -> str | None:
+    """An output flag's file: None for none, or for ``-`` (stdout)."""
+    return None if path in (None, "-") else path
+
+
+def refuse_overwriting_inputs(
+    outputs: Iterable[tuple[str, str | os.PathLike | None]],
+    *,
+    recordings: Iterable[str | os.PathLike] = (),
+    profiles: Iterable[str | None] = (),
+    plants: Iterable[str | None] = (),
+    sets: Iterable[str] = (),
+    sessions: Iterable[str | None] = (),
+    files: Iterable[tuple[str, str | os.PathLike | None]] = (),
+    buses: Iterable[str | None] = (),
+) -> None:
+    """Refuse (:func:`bench.core.outputs.check_outputs`) any ``(flag, path)`` of ``outputs`` that is
+    one of the command's inputs: the recordings, the vehicle profiles and plants (names or files,
+    with the files they name: DBC, component files), the component files ``--set
+    components.X=FILE`` names, sessions (and what they name), other ``(role, file)`` inputs, and
+    a bus whose channel is a file (``slcan:/dev/ttyACM0``).
+
+    :raises OutputError: one line naming the flag and the file.
+    """
+    from bench.core.errors import BenchError
+    from bench.core.outputs import check_outputs, input_files
+
+    inputs = input_files("recording", recordings)
+    plant_paths: list[pathlib.Path] = []
+    for v in profiles:
+        if v is None:
+            continue
+        from bench.codec.profile import resolve_profile
+
+        try:
+            path = resolve_profile(v)
+        except BenchError:
+            continue  # the profile's loader reports it
+        inputs += input_files("vehicle profile", [path], references=True)
+    for v in plants:
+        if v is None:
+            continue
+        from bench.plant.params import resolve_plant_path
+
+        try:
+            path = resolve_plant_path(v)
+        except BenchError:
+            continue
+        plant_paths.append(path)
+        inputs += input_files("plant file", [path], references=True)
+    for spec in sets:
+        key, sep, value = spec.partition("=")
+        if sep and key.strip().startswith("components."):
+            for base in plant_paths:
+                cand = pathlib.Path(value.strip())
+                cand = cand if cand.is_absolute() else base.parent / cand
+                if cand.is_file():
+                    inputs += input_files("component file", [cand], references=True)
+    inputs += input_files("session", sessions, references=True)
+    for what, file in files:
+        inputs += input_files(what, [file], references=True)
+    for bus in buses:
+        channel = (bus or "").partition(":")[2].strip()
+        if channel and os.path.exists(channel):
+            inputs += input_files("bus device", [channel])
+    check_outputs(outputs, inputs)

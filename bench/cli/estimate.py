@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from bench.cli._common import command_parser, write_stats_json
+from bench.cli._common import command_parser, refuse_overwriting_inputs, write_stats_json
 from bench.cli.options import (
     add_bus_arguments,
     add_cutoff_argument,
@@ -76,6 +76,7 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     from bench.estimator.runner import EstimateJob, run_estimator_node
 
+    refuse_overwriting_inputs([("--stats-json", args.stats_json)], profiles=[args.vehicle], buses=[args.bus])
     job = EstimateJob(
         vehicle=args.vehicle,
         bus=bus_settings(args),

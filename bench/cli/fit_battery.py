@@ -6,7 +6,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-from bench.cli._common import command_parser, write_json_out
+from bench.cli._common import command_parser, file_out, refuse_overwriting_inputs, write_json_out
 from bench.cli.options import (
     add_json_argument,
     add_plant_argument,
@@ -49,12 +49,18 @@ def run(args) -> int:
     from bench.plant.battery_fit import fit_trace
     from bench.plant.params import load_plant
 
+    refuse_overwriting_inputs(
+        [("--out", args.out), ("--json", file_out(args.json_out))],
+        recordings=args.recordings,
+        profiles=[args.vehicle],
+        plants=[args.plant],
+    )
     profile = load_profile(args.vehicle)
     plant = load_plant(args.plant)
     trace = forces_from_log([Path(r) for r in args.recordings], profile)
     fit = fit_trace(trace, plant)
     if args.out:
-        fit.write(args.out)
+        fit.write(args.out, flag="--out")
     if args.json_out and write_json_out(args.json_out, asdict(fit)):
         return 0
     print(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.cli._common import command_parser, write_json_out
+from bench.cli._common import command_parser, file_out, refuse_overwriting_inputs, write_json_out
 from bench.cli.options import (
     add_json_argument,
     add_lenient_argument,
@@ -53,6 +53,9 @@ def run(args) -> int:
     from bench.estimator.calibration import engine_gain_from_logs
     from bench.estimator.fext import DriveInertia
 
+    refuse_overwriting_inputs(
+        [("--json", file_out(args.json_out))], recordings=args.recordings, profiles=[args.vehicle]
+    )
     profile = load_profile(args.vehicle)
     if profile.kind != "diesel":
         raise ParameterError(

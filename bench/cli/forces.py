@@ -6,7 +6,7 @@ import json
 import pathlib
 import sys
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, file_out, refuse_overwriting_inputs
 from bench.cli.options import (
     add_cutoff_argument,
     add_dt_argument,
@@ -85,14 +85,25 @@ def run(args) -> int:
         )
     if args.csv_every < 1:
         raise ParameterError(f"--csv-every must be >= 1 (got {args.csv_every})")
+    names = _unique_names(recs)
+    csv_outs: list[pathlib.Path] = []
+    many = False
+    if args.csv:
+        out = pathlib.Path(args.csv)
+        many = len(recs) > 1 or out.is_dir()
+        csv_outs = [out / f"{pathlib.Path(n).stem}.forces.csv" if many else out for n in names]
+    refuse_overwriting_inputs(
+        [*(("--csv", c) for c in csv_outs), ("--json", file_out(args.json_out)), ("--plot", args.plot)],
+        recordings=recs,
+        profiles=args.vehicle,
+    )
     profiles = {}
     for v in args.vehicle:
         if v not in profiles:
             profiles[v] = load_profile(v)
     vehicles = args.vehicle * len(recs) if len(args.vehicle) == 1 else args.vehicle
-    names = _unique_names(recs)
     traces, stats = [], []
-    for rec, name, veh in zip(recs, names, vehicles, strict=True):
+    for i, (rec, name, veh) in enumerate(zip(recs, names, vehicles, strict=True)):
         prof = profiles[veh]
         tr = forces_from_log(
             rec,
@@ -114,12 +125,10 @@ def run(args) -> int:
         st = drive_stats(tr, name, rls=extra)
         traces.append(tr)
         stats.append(st)
-        if args.csv:
-            out = pathlib.Path(args.csv)
-            if len(recs) > 1 or out.is_dir():
-                out.mkdir(parents=True, exist_ok=True)
-                out = out / f"{pathlib.Path(name).stem}.forces.csv"
-            write_csv(tr, out, every=args.csv_every)
+        if csv_outs:
+            if many:
+                csv_outs[i].parent.mkdir(parents=True, exist_ok=True)
+            write_csv(tr, csv_outs[i], every=args.csv_every, flag="--csv")
     _print_table(stats, traces)
     if args.json_out:
         doc = {}
@@ -157,12 +166,9 @@ def _unique_names(recs: list[pathlib.Path]) -> list[str]:
 
 
 def _write(path: str, text: str) -> None:
-    from bench.core.errors import BenchError
+    from bench.core.outputs import write_text_output
 
-    try:
-        pathlib.Path(path).write_text(text + "\n")
-    except OSError as exc:
-        raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    write_text_output(path, text + "\n", flag="--json")
 
 
 ROWS = [
@@ -246,9 +252,10 @@ def plot(traces, names, path: str) -> None:
         ax.legend(loc="upper right", fontsize=8)
     fig.suptitle("Estimated external force and speed over distance")
     fig.tight_layout()
+    from bench.core.outputs import output_path
+
     try:
-        fig.savefig(path, dpi=110)
-    except OSError as exc:
-        raise BenchError(f"{path}: cannot write plot: {exc.strerror or exc}") from None
+        with output_path(path, flag="--plot") as tmp:
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from bench.cli._common import command_parser, write_stats_json
+from bench.cli._common import command_parser, refuse_overwriting_inputs, write_stats_json
 from bench.cli.options import (
     add_aux_current_argument,
     add_bus_arguments,
@@ -68,6 +68,13 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     from bench.hil.runner import PlantJob, run_plant_node
 
+    refuse_overwriting_inputs(
+        [("--stats-json", args.stats_json)],
+        plants=[args.plant],
+        sets=args.sets,
+        sessions=[args.session],
+        buses=[args.bus],
+    )
     job = PlantJob(
         plant=args.plant,
         session=args.session,

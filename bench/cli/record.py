@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, refuse_overwriting_inputs
 from bench.cli.options import (
     add_bus_arguments,
     add_duration_argument,
@@ -63,6 +63,8 @@ def add_subparser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # a live recording is written in place (readable after SIGINT/SIGTERM), so only the same-file check applies
+    refuse_overwriting_inputs([("OUT", args.out)], buses=[args.bus])
     job = RecordJob(
         out=args.out,
         bus=bus_settings(args),

@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
-import pathlib
 import sys
 import threading
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, refuse_overwriting_inputs, write_stats_json
 from bench.cli.options import (
     add_bus_arguments,
     add_id_filter_arguments,
@@ -252,6 +250,11 @@ def job_from_args(args: argparse.Namespace) -> ReplayJob:
 
 def run(args: argparse.Namespace) -> int:
     job = job_from_args(args)
+    refuse_overwriting_inputs(
+        [("--stats-json", args.stats_json)],
+        recordings=job.recordings,
+        buses=[job.bus.spec, *(spec for _, spec in job.maps)],
+    )
     pause = threading.Event()
     show = not args.quiet and sys.stdout.isatty()
     progress = _Progress(args.speed) if show else None
@@ -269,10 +272,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_summary(st, speed=args.speed, read=result.read))
     if args.stats_json:
-        try:
-            pathlib.Path(args.stats_json).write_text(json.dumps(result.as_dict(), indent=2) + "\n")
-        except OSError as exc:
-            raise ParameterError(f"--stats-json {args.stats_json}: cannot write: {exc.strerror or exc}") from None
+        write_stats_json(args.stats_json, result.as_dict())
     if result.error is not None:
         raise result.error
     return 1 if st.frames_failed else 0

@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, refuse_overwriting_inputs
 from bench.cli.options import (
     add_aux_current_argument,
     add_bus_arguments,
@@ -101,7 +101,18 @@ def run(args) -> int:
     from rich.console import Console
 
     from bench.core.errors import BenchError
+    from bench.core.outputs import open_output
     from bench.orchestrate.run import Run, RunConfig, print_report
+
+    refuse_overwriting_inputs(
+        [("--record", args.record), ("--json", args.json_path)],
+        recordings=args.recordings,
+        profiles=[args.vehicle],
+        plants=[args.plant],
+        sets=args.sets,
+        sessions=[args.session],
+        buses=[args.bus],
+    )
 
     cfg = RunConfig(
         recordings=list(args.recordings),
@@ -147,11 +158,8 @@ def run(args) -> int:
     rep = r.report()
     print_report(rep, console)
     if args.json_path:
-        try:
-            with open(args.json_path, "w") as f:
-                json.dump(_clean(rep), f, indent=2)
-        except OSError as exc:
-            raise BenchError(f"{args.json_path}: cannot write: {exc.strerror or exc}") from None
+        with open_output(args.json_path, flag="--json") as f:
+            json.dump(_clean(rep), f, indent=2)
     if interrupted:
         print("interrupted: all nodes stopped", file=sys.stderr)
     return rc

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bench.cli._common import command_parser
+from bench.cli._common import command_parser, file_out, refuse_overwriting_inputs
 from bench.cli.options import (
     add_aux_current_argument,
     add_aux_mean_argument,
@@ -102,6 +102,14 @@ def run(args) -> int:
     from bench.orchestrate.simulate import plot, simulate_recording, write_csv, write_json
     from bench.plant.params import load_plant, parse_overrides
 
+    refuse_overwriting_inputs(
+        [("--json", file_out(args.json_out)), ("--csv", args.csv_out), ("--plot", args.plot)],
+        recordings=args.recordings,
+        profiles=[args.vehicle],
+        plants=[args.plant],
+        sets=args.sets,
+        files=[("battery fit", args.battery_fit)],
+    )
     profile = load_profile(args.vehicle)
     overrides = parse_overrides(args.sets)
     if args.battery_fit:
@@ -125,7 +133,7 @@ def run(args) -> int:
         print(write_json(sr, None))
     else:
         if args.json_out:
-            write_json(sr, args.json_out)
+            write_json(sr, args.json_out, flag="--json")
         s = sr.summary()
         t = Table(title=f"{Path(args.recordings[0]).name} on {s['plant']}", show_header=True)
         t.add_column("figure")
@@ -173,7 +181,7 @@ def run(args) -> int:
         row("cell temperature from", "cell_temp_source", "{}")
         Console(file=sys.stdout).print(t)
     if args.csv_out:
-        write_csv(sr, args.csv_out)
+        write_csv(sr, args.csv_out, flag="--csv")
     if args.plot:
-        plot([sr], args.plot)
+        plot([sr], args.plot, flag="--plot")
     return 0

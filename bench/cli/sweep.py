@@ -131,6 +131,7 @@ def add_subparser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.core.outputs import InputFile, check_output
     from bench.orchestrate import sweep
 
     if args.workers is not None and args.workers < 1:
@@ -156,6 +157,17 @@ def run(args: argparse.Namespace) -> int:
         "soc_initial": args.soc_initial,
     }
     combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets, options)
+    # the table is rewritten atomically and resumed by ResultTable itself; here only: not over an input
+    check_output(
+        "--out",
+        args.out,
+        [
+            InputFile(f, what, via=None if f == ref.path else ref.path)
+            for c in combos
+            for what, ref in (("recording", c.recording), ("vehicle profile", c.vehicle), ("plant file", c.plant))
+            for f in ref.files
+        ],
+    )
     # loaded once here (a bad key stops everything now); the workers get the loaded objects
     prepared = sweep.prepare_inputs(combos) if args.validate else None
     report = sweep.run_sweep(

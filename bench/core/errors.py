@@ -42,3 +42,7 @@ class ParameterError(BenchError):
 
 class SessionError(BenchError):
     """A bench session file is invalid, or the session refuses to start (transmit safety)."""
+
+
+class OutputError(BenchError):
+    """An output file would overwrite an input of the same command, or cannot be written."""

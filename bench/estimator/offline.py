@@ -611,8 +611,15 @@ def forces_from_log(
 CSV_COLUMNS = ("time_s", "distance_m", "speed_kmh", "accel_mps2", "t_prop_nm", "t_brake_nm", "t_ext_nm", "f_ext_n")
 
 
-def write_csv(trace: ForceTrace, path: str | os.PathLike[str], *, every: int = 1) -> None:
-    """Write the trace as CSV with :data:`CSV_COLUMNS` (``every``-th sample)."""
+def write_csv(trace: ForceTrace, path: str | os.PathLike[str], *, every: int = 1, flag: str | None = None) -> None:
+    """Write the trace as CSV with :data:`CSV_COLUMNS` (``every``-th sample), whole or not at all
+    (:func:`bench.core.outputs.output_path`).
+
+    :param flag: the option that named ``path``, for the error message.
+    :raises OutputError: the file cannot be written.
+    """
+    from bench.core.outputs import output_path
+
     cols = np.column_stack(
         [
             trace.t_s,
@@ -625,14 +632,12 @@ def write_csv(trace: ForceTrace, path: str | os.PathLike[str], *, every: int = 1
             trace.f_ext_n,
         ]
     )[::every]
-    try:
+    with output_path(path, flag=flag) as tmp:
         np.savetxt(
-            path,
+            tmp,
             cols,
             delimiter=",",
             header=",".join(CSV_COLUMNS),
             comments="",
             fmt=["%.3f", "%.2f", "%.3f", "%.4f", "%.2f", "%.2f", "%.2f", "%.2f"],
         )
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot write CSV: {exc.strerror or exc}") from None

@@ -73,13 +73,10 @@ def node_argv(kind: str, job: Any, stats_json: str | None = None) -> list[str]:
 def _write_json(path: str | None, doc: dict[str, Any]) -> None:
     if path is None:
         return
-    from bench.core.errors import BenchError
+    from bench.core.outputs import open_output
 
-    try:
-        with open(path, "w") as f:
-            json.dump(doc, f, indent=2)
-    except OSError as exc:
-        raise BenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    with open_output(path) as f:
+        json.dump(doc, f, indent=2)
 
 
 def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:

@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from bench.core.errors import ParameterError, RecordingError
+from bench.core.errors import ParameterError
+from bench.core.outputs import open_output, output_path, write_text_output
 from bench.plant.offline import OfflineResult, simulate_arrays
 from bench.plant.params import PlantParams
 from bench.plant.temperature import CELL_TEMP_VALID_C, held_cell_temp_c, logged_cell_temp_c
@@ -295,36 +296,41 @@ def _cell_temperature(mode, trace, overrides: dict) -> tuple:
     return series, "log per sample (batt_temp)"
 
 
-def write_json(sr: SimResult, path: str | Path | None) -> str:
-    """Summary as JSON (NaN → null); written to ``path`` if given, returned as text."""
+def write_json(sr: SimResult, path: str | Path | None, *, flag: str | None = None) -> str:
+    """Summary as JSON (NaN → null); written to ``path`` if given, returned as text.
+
+    Files are written whole or not at all (:func:`bench.core.outputs.output_path`); ``flag``
+    is the option that named ``path``, for the error message.
+
+    :raises OutputError: the file cannot be written.
+    """
     s = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in sr.summary().items()}
     text = json.dumps(s, indent=2)
     if path:
-        try:
-            Path(path).write_text(text + "\n")
-        except OSError as e:
-            raise RecordingError(f"{path}: cannot write JSON ({e.strerror})") from None
+        write_text_output(path, text + "\n", flag=flag)
     return text
 
 
-def write_csv(sr: SimResult, path: str | Path) -> None:
-    """Time series (:meth:`SimResult.series`) as CSV."""
+def write_csv(sr: SimResult, path: str | Path, *, flag: str | None = None) -> None:
+    """Time series (:meth:`SimResult.series`) as CSV, whole or not at all.
+
+    :raises OutputError: the file cannot be written.
+    """
     cols = sr.series()
     names = list(cols)
-    try:
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            for row in zip(*(cols[n] for n in names)):
-                w.writerow([f"{x:.6g}" for x in row])
-    except OSError as e:
-        raise RecordingError(f"{path}: cannot write CSV ({e.strerror})") from None
+    with open_output(path, "w", flag=flag, newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for row in zip(*(cols[n] for n in names)):
+            w.writerow([f"{x:.6g}" for x in row])
 
 
-def plot(results: list[SimResult], path: str | Path) -> None:
-    """SOC logged vs simulated over distance, and battery energy over distance (Figs. 5.11–5.18).
+def plot(results: list[SimResult], path: str | Path, *, flag: str | None = None) -> None:
+    """SOC logged vs simulated over distance, and battery energy over distance (Figs. 5.11–5.18),
+    written whole or not at all.
 
     :raises ParameterError: matplotlib missing (install the ``plot`` extra).
+    :raises OutputError: the file cannot be written.
     """
     try:
         import matplotlib
@@ -355,8 +361,7 @@ def plot(results: list[SimResult], path: str | Path) -> None:
     a2.grid(True, alpha=0.3)
     fig.tight_layout()
     try:
-        fig.savefig(path, dpi=110)
-    except OSError as e:
-        raise RecordingError(f"{path}: cannot write plot ({e.strerror})") from None
+        with output_path(path, flag=flag) as tmp:
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)

@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike
 
-from bench.core.errors import ParameterError, RecordingError
+from bench.core.errors import ParameterError
 from bench.plant.params import SCHEMA, PlantParams, read_yaml
 from bench.plant.tables import FloatArray
 
@@ -85,11 +85,15 @@ class BatteryFit:
         """Plant overrides (``battery.r0_scale`` ...) for :func:`bench.orchestrate.simulate.simulate_recording`."""
         return {f"battery.{k}": float(getattr(self, k)) for k in FIT_KEYS}
 
-    def write(self, path: str | Path) -> None:
-        """Write the fit as YAML (``battery:`` the overrides, ``fit:`` how it was obtained).
+    def write(self, path: str | Path, *, flag: str | None = None) -> None:
+        """Write the fit as YAML (``battery:`` the overrides, ``fit:`` how it was obtained), whole
+        or not at all (:func:`bench.core.outputs.write_text_output`).
 
-        :raises RecordingError: the file cannot be written (as for every output file).
+        :param flag: the option that named ``path``, for the error message.
+        :raises OutputError: the file cannot be written (as for every output file).
         """
+        from bench.core.outputs import write_text_output
+
         d = asdict(self)
         doc = {
             "format": FORMAT,
@@ -101,10 +105,7 @@ class BatteryFit:
             "# Use with: bench simulate REC --plant PLANT --battery-fit THIS_FILE (or --set battery.KEY=VALUE).\n"
             + yaml.safe_dump(doc, sort_keys=False)
         )
-        try:
-            Path(path).write_text(text)
-        except OSError as e:
-            raise RecordingError(f"{path}: cannot write battery fit ({e.strerror})") from None
+        write_text_output(path, text, flag=flag)
 
 
 def _lag(i_a: FloatArray, tau_s: float, dt_s: float) -> FloatArray:

@@ -348,16 +348,25 @@ def synthesize(
 
 
 def write_drive(drive: Drive, out_blf: Path, truth: bool = True) -> dict:
-    """Write the BLF (and ``.truth.json``/``.truth.npz`` beside it); returns the paths and counts."""
+    """Write the BLF (and ``.truth.json``/``.truth.npz`` beside it); returns the paths and counts.
+
+    Each file is written whole or not at all (:func:`bench.core.outputs.output_path`).
+
+    :raises OutputError: a file cannot be written.
+    """
+    from bench.core.outputs import output_path, write_text_output
+
     out_blf = Path(out_blf)
     out_blf.parent.mkdir(parents=True, exist_ok=True)
-    n = write_blf(out_blf, drive.t0_abs_s, drive.ts, drive.ids, drive.data, drive.lengths)
+    with output_path(out_blf) as tmp:
+        n = write_blf(tmp, drive.t0_abs_s, drive.ts, drive.ids, drive.data, drive.lengths)
     res = {"blf": str(out_blf), "frames": n}
     if truth:
         stem = out_blf.with_suffix("")
         jp = Path(f"{stem}.truth.json")
-        jp.write_text(json.dumps(drive.truth, indent=1, sort_keys=True) + "\n")
+        write_text_output(jp, json.dumps(drive.truth, indent=1, sort_keys=True) + "\n")
         npz = Path(f"{stem}.truth.npz")
-        np.savez_compressed(npz, **drive.series)
+        with output_path(npz) as tmp:
+            np.savez_compressed(tmp, **drive.series)
         res.update(truth_json=str(jp), truth_npz=str(npz))
     return res

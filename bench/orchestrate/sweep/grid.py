@@ -22,6 +22,7 @@ import yaml
 
 from bench import __version__
 from bench.core.errors import BenchError, ParameterError, ProfileError, RecordingError
+from bench.core.outputs import referenced_files
 
 #: Columns every row has, in table order (override columns ``set.KEY`` follow them).
 INPUT_COLUMNS = (
@@ -39,7 +40,6 @@ SET_PREFIX = "set."
 OPT_PREFIX = "opt."
 #: Simulation options of ``bench simulate`` a sweep passes on (same for every combination).
 SIM_OPTIONS = ("dt_s", "mass_compensate_kg", "aux_current_a", "aux_mode", "soc_initial")
-_YAML_SUFFIXES = (".yaml", ".yml")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,38 +138,6 @@ def _canonical(value: Any) -> str:
     return json.dumps(value, sort_keys=True, default=str)
 
 
-def _referenced_files(path: pathlib.Path, seen: set[pathlib.Path]) -> None:
-    """Add ``path`` and, for YAML, every existing file a string in it names (recursively)."""
-    path = path.resolve()
-    if path in seen:
-        return
-    seen.add(path)
-    if path.suffix.lower() not in _YAML_SUFFIXES:
-        return
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return  # the file's own loader reports it with its line; here it is only hashed
-
-    def walk(node: Any) -> None:
-        if isinstance(node, dict):
-            for v in node.values():
-                walk(v)
-        elif isinstance(node, list):
-            for v in node:
-                walk(v)
-        elif isinstance(node, str) and 0 < len(node) < 4096 and "\n" not in node:
-            cand = pathlib.Path(node)
-            cand = cand if cand.is_absolute() else path.parent / cand
-            try:
-                if cand.is_file():
-                    _referenced_files(cand, seen)
-            except OSError:
-                pass
-
-    walk(doc)
-
-
 def _digest_files(files: Sequence[pathlib.Path]) -> str:
     # the main file by content alone (renaming it keeps its key); referenced files also by
     # their place relative to it, since that is how the main file finds them
@@ -204,12 +172,12 @@ def file_ref(
         raise error(f"{p}: {what} not found" if not p.exists() else f"{p}: {what} is not a file")
     p = p.resolve()
     seen: set[pathlib.Path] = set()
-    _referenced_files(p, seen)
+    referenced_files(p, seen)
     for name in also:
         if isinstance(name, str) and name and "\n" not in name:
             cand = pathlib.Path(name) if pathlib.Path(name).is_absolute() else p.parent / name
             if cand.is_file():
-                _referenced_files(cand, seen)
+                referenced_files(cand, seen)
     files = (p, *sorted(seen - {p}))
     try:
         digest = _digest_files(files)
