@@ -162,6 +162,8 @@ def output_path(path: PathLike, *, flag: str | None = None) -> Iterator[pathlib.
         except OSError as exc:
             raise OutputError(f"{label}: cannot write: {exc.strerror or exc}") from None
         return
+    if st is not None and not os.access(path, os.W_OK):
+        raise OutputError(f"{label}: cannot write: Permission denied")  # a read-only file stays so
     target = pathlib.Path(os.path.realpath(path))
     tmp = target.with_name(f".tmp.{secrets.token_hex(4)}.{target.name}")
     try:

@@ -114,3 +114,13 @@ def test_oserror_while_writing_is_one_line_naming_flag_and_file(tmp_path):
 
 def test_device_is_written_directly():
     write_text_output("/dev/null", "x")
+
+
+def test_read_only_file_is_not_replaced(tmp_path, monkeypatch):
+    out = tmp_path / "ro.json"
+    out.write_text("keep")
+    out.chmod(0o444)
+    monkeypatch.setattr(os, "access", lambda p, mode: False)  # as for a user who is not root
+    with pytest.raises(OutputError, match="Permission denied"):
+        write_text_output(out, "new")
+    assert out.read_text() == "keep"
