@@ -76,6 +76,12 @@ CASES = {
         "plants/components/brusa_hsm1_motor.yaml",
         ".csv",
     ),
+    "simulate --json (battery fit)": (
+        ["simulate", E, *VEH, *PLANT, "--battery-fit", "fit.yaml", "--json"],
+        "--json",
+        "fit.yaml",
+        ".json",
+    ),
     "fit-battery --out": (["fit-battery", E, *VEH, *PLANT, "--out"], "--out", "plants/c30_electric.yaml", ".yaml"),
     "fit-battery --json": (["fit-battery", E, *VEH, *PLANT, "--json"], "--json", E, ".json"),
     "fit-gain --json": (["fit-gain", D, "--vehicle", "c30_diesel", "--json"], "--json", D, ".json"),
@@ -104,7 +110,7 @@ CASES = {
 def test_output_over_an_input_is_refused(case, alias, work, capsys):
     head, flag, target, suffix = CASES[case]
     target_path = work / target
-    if not target_path.exists():  # rec.csv (a CSV log) and port.blf (a serial device) stand-ins
+    if not target_path.exists():  # stand-ins: rec.csv (a CSV log), port.blf (a serial device), fit.yaml
         target_path.write_bytes(b"timestamp,id,data\n")
     out = _alias(target_path, alias, suffix)
     if alias == "dot":
