@@ -16,7 +16,7 @@ from bench.cli.options import (
     add_vehicle_argument,
 )
 from bench.core.errors import ParameterError
-from bench.core.writable import check_writable
+from bench.core.outputs import check_writable
 
 
 def add_subparser(sub) -> None:
@@ -132,6 +132,7 @@ def add_subparser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.core.outputs import InputFile, check_output
     from bench.orchestrate import sweep
 
     if args.workers is not None and args.workers < 1:
@@ -156,6 +157,17 @@ def run(args: argparse.Namespace) -> int:
     }
     check_writable(args.out)  # before the sweep computes anything
     combos = sweep.build_grid(args.recordings, args.vehicle, args.plant, sets, options)
+    # the table is rewritten atomically and resumed by ResultTable itself; here only: not over an input
+    check_output(
+        "--out",
+        args.out,
+        [
+            InputFile(f, what, via=None if f == ref.path else ref.path)
+            for c in combos
+            for what, ref in (("recording", c.recording), ("vehicle profile", c.vehicle), ("plant file", c.plant))
+            for f in ref.files
+        ],
+    )
     # loaded once here (a bad key stops everything now); the workers get the loaded objects
     prepared = sweep.prepare_inputs(combos) if args.validate else None
     report = sweep.run_sweep(

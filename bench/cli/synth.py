@@ -11,7 +11,7 @@ from pathlib import Path
 
 from bench.cli._common import command_parser
 from bench.core.errors import ParameterError
-from bench.core.writable import check_writable
+from bench.core.outputs import check_writable
 
 
 def _pos_int(text: str) -> int:

@@ -44,6 +44,10 @@ class SessionError(BenchError):
     """A bench session file is invalid, or the session refuses to start (transmit safety)."""
 
 
+class OutputError(BenchError):
+    """An output file would overwrite an input of the same command, or cannot be written."""
+
+
 def yaml_error_place(path: object, exc: BaseException) -> str:
     """``path:LINE: invalid YAML (problem)`` for a PyYAML error, one line, for any loader's message."""
     mark = getattr(exc, "problem_mark", None)

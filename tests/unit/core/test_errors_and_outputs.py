@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from bench.core.errors import BenchError, one_line
-from bench.core.writable import check_writable
+from bench.core.outputs import check_writable
 
 
 def test_one_line_joins_lines_and_escapes_control_bytes():
