@@ -279,7 +279,7 @@ def latency(rec: pathlib.Path, seconds: float, sync: str) -> dict:
         "p50": round(float(np.percentile(lat_us, 50)), 1),
         "p99": round(float(np.percentile(lat_us, 99)), 1),
         "max": round(float(lat_us.max()), 1),
-        "node_compute_us_p99": node.compute.percentile_us(99),
+        "node_compute_us_p99": node.times.compute.percentile_us(99),
     }
 
 

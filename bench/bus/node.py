@@ -238,3 +238,49 @@ class PeriodicRunner:
                 st.missed_deadlines += behind
                 k += behind
         return st
+
+
+class StepTimes:
+    """A real-time node's step timing: compute time over the run and over the second now running,
+    the steps that began late (more than a tenth of the period after their deadline), and the
+    last step's lateness, which the node's ``BENCH_STATUS_*`` and ``BENCH_HEALTH_*`` frames report.
+
+    :param period_s: the node's step period [s].
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.late_after_s = period_s / 10
+        self.compute = Histogram()  #: compute time of every step
+        self.late_steps = 0
+        self.late_1s = 0  #: late steps in the second now running
+        self.last_lateness_us = 0.0
+        self._compute_1s = Histogram()
+
+    def book(self, began: float, ended: float, deadline: float | None) -> float | None:
+        """Book one step that began at ``began`` and ended at ``ended`` [s, the node's clock].
+
+        :returns: the step's lateness [s] (``began - deadline``), or None without a deadline.
+        """
+        self.compute.add_s(ended - began)
+        self._compute_1s.add_s(ended - began)
+        if deadline is None:
+            return None
+        late = began - deadline
+        self.last_lateness_us = max(0.0, late * 1e6)
+        if late > self.late_after_s:
+            self.late_steps += 1
+            self.late_1s += 1
+        return late
+
+    def health_values(self) -> dict[str, float]:
+        """The ``BENCH_HEALTH_*`` signals of the second now ending [µs, steps]; starts the next second."""
+        h = self._compute_1s
+        out = {
+            "StepTimeP50": h.percentile_us(50),
+            "StepTimeP99": h.percentile_us(99),
+            "StepTimeMax": h.max_us,
+            "LateSteps": float(self.late_1s),
+        }
+        self._compute_1s = Histogram()
+        self.late_1s = 0
+        return out

@@ -49,7 +49,7 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from bench.bus.node import RxQueue
+from bench.bus.node import RxQueue, StepTimes
 from bench.codec.decode import FrameDecoder
 from bench.core.errors import ParameterError
 from bench.estimator.butter import butter_lowpass_sos, sos_group_delay_samples
@@ -675,14 +675,10 @@ class EstimatorNode:
         self.spin_s = min(0.002, 0.25 * estimator.dt_s)  #: frame sync: poll this long before a trigger is due
         self.rx = RxQueue(clock=clock, wake_ids=estimator.trigger_ids)
         self.latency = Histogram()  #: newest needed input received → F_ext frame sent [µs]
-        self.compute = Histogram()
-        self._compute_1s = Histogram()
-        self.late_steps = 0
-        self._late_1s = 0
+        self.times = StepTimes(self.period_s)
         self.deadline_misses = 0
         self.send_failures = 0
         self.steps = 0
-        self._last_lateness_us = 0.0
         self._next_slow: dict[str, float] = {}
         self._fault_out_of_range = False
 
@@ -749,7 +745,9 @@ class EstimatorNode:
             )
         if self._due("BENCH_STATUS_EST", now, 0.1):
             faults = (
-                (1 if s.stale_mask else 0) | (8 if est.decoder.stats.bad_value else 0) | (32 if self._late_1s else 0)
+                (1 if s.stale_mask else 0)
+                | (8 if est.decoder.stats.bad_value else 0)
+                | (32 if self.times.late_1s else 0)
             )
             state = 1 if est.counts.valid_steps else 0
             self._send(
@@ -757,35 +755,14 @@ class EstimatorNode:
                 {
                     "NodeState": state,
                     "FaultFlags": faults,
-                    "StepLateness": min(65535, self._last_lateness_us),
+                    "StepLateness": min(65535, self.times.last_lateness_us),
                     "DeadlineMisses": min(65535, self.deadline_misses),
                     "WatchdogState": 3,
                 },
             )
         if self._due("BENCH_HEALTH_EST", now, 1.0):
-            h = self._compute_1s
-            self._send(
-                "BENCH_HEALTH_EST",
-                {
-                    "StepTimeP50": h.percentile_us(50),
-                    "StepTimeP99": h.percentile_us(99),
-                    "StepTimeMax": h.max_us,
-                    "LateSteps": self._late_1s,
-                },
-            )
-            from bench.core.stats import Histogram
-
-            self._compute_1s = Histogram()
-            self._late_1s = 0
-        ended = clock.now()
-        self.compute.add_s(ended - began)
-        self._compute_1s.add_s(ended - began)
-        if deadline is not None:
-            lateness = began - deadline
-            self._last_lateness_us = max(0.0, lateness * 1e6)
-            if lateness > self.period_s / 10:
-                self.late_steps += 1
-                self._late_1s += 1
+            self._send("BENCH_HEALTH_EST", self.times.health_values())
+        self.times.book(began, clock.now(), deadline)
         return s
 
     def run(self, bus: can.BusABC, stop: threading.Event, *, duration_s: float | None = None) -> dict[str, Any]:
@@ -849,13 +826,13 @@ class EstimatorNode:
             "sync": self.sync,
             "steps": self.steps,
             "send_failures": self.send_failures,
-            "late_steps": self.late_steps,
+            "late_steps": self.times.late_steps,
             "deadline_misses": self.deadline_misses,
             "rx_frames": self.rx.received,
             "rx_overflows": self.rx.overflows,
         }
         out.update(self.latency.summary("latency_us_"))
-        out.update(self.compute.summary("compute_us_"))
+        out.update(self.times.compute.summary("compute_us_"))
         out["estimator"] = self.est.summary()
         if self.est.rls is not None:
             out["rls"] = self.est.rls.as_dict()

@@ -63,7 +63,7 @@ class PlantNode:
         hil=None,
         external_motor: bool = False,
     ) -> None:
-        from bench.bus.node import RxQueue
+        from bench.bus.node import RxQueue, StepTimes
         from bench.codec.frames import BenchCodec
         from bench.codec.protected import CounterChecker
 
@@ -94,16 +94,12 @@ class PlantNode:
         self._faults_latched = 0
         self.steps = 0
         self.safe_steps = 0
-        self.late_steps = 0
-        self._late_1s = 0
         self.deadline_misses = 0
         self.send_failures = 0
         self.bad_frames = 0
         self.counter_errors = 0
-        self.compute = Histogram()
+        self.times = StepTimes(self.dt_s)
         self.lateness = Histogram()
-        self._compute_1s = Histogram()
-        self._last_lateness_us = 0.0
         self._e0_j = 0.0
         self.hil = hil
         self.hil_plant = None
@@ -219,41 +215,23 @@ class PlantNode:
         if k % ev["BENCH_STATUS_PLANT"] == 0:
             timed_out = self.state == STATE_SAFE and not fresh
             faults = self._faults_latched | (FAULT_INPUT_TIMEOUT if timed_out else 0)
-            faults |= FAULT_OVERRUN if self._late_1s else 0
+            faults |= FAULT_OVERRUN if self.times.late_1s else 0
             faults |= FAULT_RANGE if s.soc_low_fault else 0
             self._send(
                 "BENCH_STATUS_PLANT",
                 {
                     "NodeState": self.state,
                     "FaultFlags": faults,
-                    "StepLateness": min(65535.0, self._last_lateness_us),
-                    "DeadlineMisses": min(65535, self.late_steps),
+                    "StepLateness": min(65535.0, self.times.last_lateness_us),
+                    "DeadlineMisses": min(65535, self.times.late_steps),
                     "WatchdogState": 3,
                 },
             )
         if k % ev["BENCH_HEALTH_PLANT"] == 0 and k > 0:
-            h = self._compute_1s
-            self._send(
-                "BENCH_HEALTH_PLANT",
-                {
-                    "StepTimeP50": h.percentile_us(50),
-                    "StepTimeP99": h.percentile_us(99),
-                    "StepTimeMax": h.max_us,
-                    "LateSteps": self._late_1s,
-                },
-            )
-            self._compute_1s = Histogram()
-            self._late_1s = 0
-        ended = clock.now()
-        self.compute.add_s(ended - began)
-        self._compute_1s.add_s(ended - began)
-        if deadline is not None:
-            late = began - deadline
+            self._send("BENCH_HEALTH_PLANT", self.times.health_values())
+        late = self.times.book(began, clock.now(), deadline)
+        if late is not None:
             self.lateness.add_s(max(0.0, late))
-            self._last_lateness_us = max(0.0, late * 1e6)
-            if late > self.dt_s / 10:
-                self.late_steps += 1
-                self._late_1s += 1
 
     def _torque_request(self, u: float, s) -> float:
         """Torque the pedal asks for before the battery limits [Nm] (uniform tables, no numpy per tick)."""
@@ -290,7 +268,7 @@ class PlantNode:
         out: dict[str, Any] = {
             "steps": self.steps,
             "safe_steps": self.safe_steps,
-            "late_steps": self.late_steps,
+            "late_steps": self.times.late_steps,
             "deadline_misses": self.deadline_misses,
             "send_failures": self.send_failures,
             "bad_frames": self.bad_frames,
@@ -316,6 +294,6 @@ class PlantNode:
                 # the BMS's own SOC beside the simulated one (None: never received)
                 bms_soc = None if hin is None or hin.bms_soc_pct is None else hin.bms_soc_pct / 100.0
                 out["soc_bms"] = bms_soc
-        out.update(self.compute.summary("compute_us_"))
+        out.update(self.times.compute.summary("compute_us_"))
         out.update(self.lateness.summary("lateness_us_"))
         return out

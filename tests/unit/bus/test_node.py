@@ -108,3 +108,17 @@ def test_check_ids_free_detects_owner(vchannel):
         with pytest.raises(Exception, match="0x6A1 already on the bus"):
             check_ids_free(b, [0x6A0, 0x6A1], 0.05, name="plant")
         check_ids_free(b, [0x6A0], 0.02)
+
+
+def test_step_times_books_compute_lateness_and_the_seconds_health():
+    from bench.bus.node import StepTimes
+
+    t = StepTimes(0.01)  # late: more than 1 ms after the deadline
+    assert t.book(0.0, 0.0002, None) is None  # no deadline: compute only
+    assert t.book(1.0005, 1.0008, 1.0) == pytest.approx(0.0005)  # 0.5 ms late: not a late step
+    assert t.late_steps == 0 and t.last_lateness_us == pytest.approx(500.0)
+    assert t.book(2.003, 2.0031, 2.0) == pytest.approx(0.003)
+    assert t.late_steps == 1 and t.late_1s == 1 and t.compute.count == 3
+    h = t.health_values()
+    assert h["LateSteps"] == 1 and h["StepTimeMax"] == pytest.approx(300.0, rel=0.02)
+    assert t.health_values()["LateSteps"] == 0 and t.late_steps == 1  # a new second; the run's count stays

@@ -73,7 +73,7 @@ def test_runs_on_input_and_sends_at_cycle_times(buses):
     assert batt["BattCurrent"] > 0
     st = [s for n, s in frames if n == "BENCH_STATUS_PLANT"][-1]
     assert st["NodeState"] == STATE_RUN and st["FaultFlags"] == 0
-    assert node.late_steps == 0 and node.summary()["lateness_us_max"] == 0.0
+    assert node.times.late_steps == 0 and node.summary()["lateness_us_max"] == 0.0
 
 
 def test_missing_input_holds_then_safe_then_recovers(buses):
