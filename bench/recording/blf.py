@@ -267,6 +267,18 @@ def _decompress(method: int, body: bytes, size_uncompressed: int) -> bytes:
     return plain
 
 
+def _skip_to_next_object(
+    f: BinaryIO, p: pathlib.Path, st: ReadStats, lenient: bool, what: str, offset: int
+) -> int | None:
+    """A corrupt object at ``offset``: raise it (strict), or count it and find the next object
+    after it (lenient). :returns: the next object's offset, or None at the end of the file."""
+    if not lenient:
+        raise _Bad("", what)
+    st.skipped += 1
+    st.note(f"{p}: {what}; resynchronising")
+    return _resync(f, offset + 1)
+
+
 def _resync(f: BinaryIO, offset: int) -> int | None:
     """Seek to the next b"LOBJ" at or after ``offset``; return its offset or None at EOF."""
     f.seek(offset)
@@ -337,11 +349,7 @@ def _frames(
             what = f"corrupt BLF: no object at byte {offset} (after frame {frames})"
             if signature == b"LOBJ":
                 what = f"corrupt BLF: object at byte {offset} has size {obj_size} (its header is {base_size} bytes; after frame {frames})"
-            if not lenient:
-                raise _Bad("", what)
-            st.skipped += 1
-            st.note(f"{p}: {what}; resynchronising")
-            resumed = _resync(f, offset + 1)
+            resumed = _skip_to_next_object(f, p, st, lenient, what, offset)
             if resumed is None:
                 return
             offset = resumed
@@ -351,11 +359,7 @@ def _frames(
         if file_size is not None and file_size_hdr == file_size and offset + obj_size > file_size:
             # the header says the file is whole, so an object past its end is corrupt, not cut off
             what = f"corrupt BLF: object at byte {offset} has size {obj_size}, the file has {file_size - offset} bytes from there (after frame {frames})"
-            if not lenient:
-                raise _Bad("", what)
-            st.skipped += 1
-            st.note(f"{p}: {what}; resynchronising")
-            resumed = _resync(f, offset + 1)
+            resumed = _skip_to_next_object(f, p, st, lenient, what, offset)
             if resumed is None:
                 return
             offset = resumed
