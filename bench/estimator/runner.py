@@ -113,11 +113,11 @@ def run_estimator_node(
         codec = BenchCodec()
         tx = make_tx_guard(bus, spec, [codec.frame_id(n) for n in NODE_MESSAGES], job.tx, name="estimate")
         node = EstimatorNode(est, tx, clock, codec=codec, sync=job.sync)
-        if on_start is not None:
-            on_start(
-                f"estimate: {profile.name} on {spec}, {job.rate_hz:g} Hz, cutoff {job.cutoff_hz:g} Hz, "
-                f"output delay {est.delay_s * 1e3:.0f} ms, stale after {job.stale_factor:g} cycles, sync {job.sync}"
-            )
-        with stop_on_signals(stop):
+        with stop_on_signals(stop):  # before on_start: a node that says it started obeys SIGTERM
+            if on_start is not None:
+                on_start(
+                    f"estimate: {profile.name} on {spec}, {job.rate_hz:g} Hz, cutoff {job.cutoff_hz:g} Hz, "
+                    f"output delay {est.delay_s * 1e3:.0f} ms, stale after {job.stale_factor:g} cycles, sync {job.sync}"
+                )
             summary: dict[str, Any] = node.run(bus, stop, duration_s=job.duration_s)
     return summary

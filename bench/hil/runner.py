@@ -137,14 +137,14 @@ def run_plant_node(
         node.tx = make_tx_guard(bus, spec, node.ids() if ids is None else sorted(ids), tx, name="plant")
         if hil is not None:
             hil.tx = node.tx
-        if on_start is not None:
-            ext = (
-                ""
-                if hil is None
-                else "; in the loop: " + ", ".join(f"{a.component} = ECU {a.ecu}" for a in hil.adapters)
-            )
-            on_start(f"plant: {params.name} on {spec}, step {dt * 1e3:g} ms, hold {job.hold_s:g} s{ext}")
-        with stop_on_signals(stop):
+        with stop_on_signals(stop):  # before on_start: a node that says it started obeys SIGTERM
+            if on_start is not None:
+                ext = (
+                    ""
+                    if hil is None
+                    else "; in the loop: " + ", ".join(f"{a.component} = ECU {a.ecu}" for a in hil.adapters)
+                )
+                on_start(f"plant: {params.name} on {spec}, step {dt * 1e3:g} ms, hold {job.hold_s:g} s{ext}")
             max_steps = None if job.duration_s is None else int(round(job.duration_s / dt))
             summary: dict[str, Any] = node.run(bus, stop, max_steps=max_steps)
     return summary

@@ -79,6 +79,12 @@ def _write_json(path: str | None, doc: dict[str, Any]) -> None:
         json.dump(doc, f, indent=2)
 
 
+def _started(line: str) -> None:
+    """The node's one start-up line on stderr (the supervisor's per-node log): from here on it
+    obeys SIGTERM."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:
     """Run one node in this process (quietly); its exit code.
 
@@ -95,12 +101,12 @@ def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:
     if kind == "estimate":
         from bench.estimator.runner import run_estimator_node
 
-        _write_json(stats_json, run_estimator_node(job))
+        _write_json(stats_json, run_estimator_node(job, on_start=_started))
         return 0
     if kind == "plant":
         from bench.hil.runner import run_plant_node
 
-        _write_json(stats_json, run_plant_node(job))
+        _write_json(stats_json, run_plant_node(job, on_start=_started))
         return 0
     if kind == "record":
         from bench.recording.recorder import run_record

@@ -771,7 +771,8 @@ class Run:
         log.flush()
         log.seek(0)
         lines = [ln.strip() for ln in log.read().splitlines() if ln.strip()]
-        return lines[-1] if lines else "(no output)"
+        errors = [ln for ln in lines if ln.startswith("error:")]  # not the node's start line
+        return (errors or lines or ["(no output)"])[-1]
 
     def _wait_ready(self, procs, logs, col_q: RxQueue) -> None:
         """Wait until estimator and plant publish their status frames (they import slowly)."""

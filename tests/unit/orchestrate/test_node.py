@@ -109,14 +109,15 @@ def test_plant_node_process_stops_on_sigterm_and_writes_its_summary(vchannel, tm
         node_argv("plant", job, str(stats)), stderr=subprocess.PIPE, text=True, env=_env(), start_new_session=True
     )
     try:
-        time.sleep(8.0)  # the node imports numpy, cantools ... before it installs its handler and steps
+        assert p.stderr is not None
+        first = p.stderr.readline()  # the start line: printed once the node obeys SIGTERM
+        assert first.startswith("plant: "), first
+        time.sleep(0.2)  # a few steps
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=30)
     finally:
         if p.poll() is None:
             p.kill()
             p.wait()
-    if p.returncode == -signal.SIGTERM:
-        pytest.skip("the node was still starting after 8 s")
-    assert p.returncode == 0, err
+    assert p.returncode == 0, first + err
     assert json.loads(stats.read_text())["steps"] > 0
