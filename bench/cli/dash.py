@@ -11,6 +11,7 @@ from bench.cli.options import (
     add_duration_argument,
     add_loop_argument,
     add_speed_argument,
+    add_strict_argument,
     add_tx_safety_arguments,
     add_vehicle_argument,
     bus_settings,
@@ -39,6 +40,7 @@ def add_subparser(sub) -> None:
     add_tx_safety_arguments(p)
     add_vehicle_argument(p, required=False, help="logged-vehicle profile (YAML) whose signals are shown as 'logged'")
     p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="extra DBC to decode with (repeatable)")
+    add_strict_argument(p)
     p.add_argument(
         "--bms-soc",
         metavar="MSG.SIGNAL",
@@ -82,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
             tx=tx_safety(args),
             vehicle=args.vehicle,
             dbcs=list(args.dbc),
+            dbc_strict=args.dbc_strict,
             bms_soc=args.bms_soc,
             stuffing=args.stuffing,
             refresh_hz=args.refresh,

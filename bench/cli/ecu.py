@@ -10,6 +10,7 @@ from bench.cli.options import (
     add_bus_arguments,
     add_duration_argument,
     add_session_arguments,
+    add_strict_argument,
     add_tx_safety_arguments,
     bus_settings,
     nonneg_seconds,
@@ -49,6 +50,7 @@ def add_subparser(sub) -> None:
     p.add_argument(
         "--dbc", metavar="FILE", help="the ECU's database (default: dbc/ecu_bms.dbc or dbc/ecu_inverter.dbc)"
     )
+    add_strict_argument(p)
     add_duration_argument(p, help="stop after S seconds (default: until Ctrl-C)")
     g = p.add_argument_group("fault injection")
     g.add_argument("--fault", choices=KINDS, help="misbehaviour to inject")
@@ -95,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
         bus=bus_settings(args),
         tx=tx_safety(args),
         dbc=args.dbc,
+        dbc_strict=args.dbc_strict,
         faults=faults,
         soc0_pct=args.soc0,
         duration_s=args.duration,

@@ -165,6 +165,18 @@ def add_lenient_argument(p: Any) -> None:
     p.add_argument("--lenient", action="store_true", help="skip and count bad records instead of stopping at the first")
 
 
+def add_strict_argument(p: Any) -> None:
+    """``--no-strict``: load the command's DBC(s) as cantools does with ``strict=False``, repairing
+    the benign defects :mod:`bench.codec.database` knows (into ``args.dbc_strict``, default True)."""
+    p.add_argument(
+        "--no-strict",
+        dest="dbc_strict",
+        action="store_false",
+        help="load the DBC even with overlapping signals or signals that do not fit, and repair orphan value "
+        "tables and names starting with a digit (each said in one warning line); default: strict, as cantools",
+    )
+
+
 def add_vehicle_argument(p: Any, *, help: str, required: bool = True, repeat: bool = False) -> None:
     """``--vehicle PROFILE``: a logged vehicle's profile (YAML file or shipped name)."""
     kw: dict[str, Any] = {"action": "append"} if repeat else {}

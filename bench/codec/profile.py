@@ -7,7 +7,9 @@ their own car writes one profile and one DBC and nothing else. Schema
     format: xev-bench-profile/1
     name: Volvo C30 Electric (thesis logs N, S)
     kind: electric                 # electric | diesel
-    dbc: c30_electric.dbc          # relative to this file
+    dbc: c30_electric.dbc          # relative to this file (.dbc, or .arxml/.kcd/.sym via cantools)
+    dbc_strict: true               # false: load it as cantools' strict=False and repair benign
+                                   # defects, said in one warning line (bench.codec.database)
     mass_kg: 1890                  # as logged: car + driver + logger
     wheel_radius_m: 0.3067
     brake_c_nm_per_bar: 65.0       # total brake torque per bar of master-cylinder pressure (4.6)
@@ -54,7 +56,8 @@ from typing import TYPE_CHECKING, TypeGuard
 import cantools
 import yaml
 
-from bench.core.errors import ProfileError, one_line, yaml_error_place
+from bench.codec.database import load_dbc
+from bench.core.errors import DatabaseError, ProfileError, yaml_error_place
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -94,6 +97,7 @@ _KEYS_COMMON = {
     "name",
     "kind",
     "dbc",
+    "dbc_strict",
     "mass_kg",
     "wheel_radius_m",
     "brake_c_nm_per_bar",
@@ -392,15 +396,16 @@ def load_profile(path: str | Path) -> VehicleProfile:
     if not isinstance(dbc_rel, str):
         raise ProfileError(f"{at('dbc')}: key 'dbc': must be a file name")
     dbc_path = (path.parent / dbc_rel).resolve()
+    dbc_strict = data.get("dbc_strict", True)
+    if not isinstance(dbc_strict, bool):
+        raise ProfileError(f"{at('dbc_strict')}: key 'dbc_strict': {dbc_strict!r}, expected true or false")
+    if not dbc_path.is_file():
+        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not exist")
     try:
-        db = cantools.database.load_file(str(dbc_path), database_format="dbc", strict=True)
-    except FileNotFoundError:
-        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not exist") from None
-    except Exception as exc:
-        reason = one_line(str(exc)) or type(exc).__name__
+        db = load_dbc(dbc_path, strict=dbc_strict)
+    except DatabaseError as exc:
+        reason = str(exc).removeprefix(f"{dbc_path}: ")
         raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} does not load: {reason}") from None
-    if not isinstance(db, cantools.database.can.Database):
-        raise ProfileError(f"{at('dbc')}: key 'dbc': {dbc_path} is not a CAN database")
 
     sig_data = need("signals")
     sig_node = keys["signals"][0][1]

@@ -41,7 +41,8 @@ from cantools.database.conversion import BaseConversion, LinearIntegerConversion
 from bench.codec.crc import INIT as _CRC_INIT
 from bench.codec.crc import TABLE as _CRC_TABLE
 from bench.codec.crc import XOROUT as _CRC_XOROUT
-from bench.core.errors import DatabaseError, DecodeError, one_line
+from bench.codec.database import load_dbc
+from bench.core.errors import DatabaseError, DecodeError
 
 ALGORITHMS = ("CRC8_SAE_J1850", "AUTOSAR_E2E_P2")
 
@@ -49,24 +50,6 @@ ALGORITHMS = ("CRC8_SAE_J1850", "AUTOSAR_E2E_P2")
 LENGTH = "length"
 CHECKSUM = "checksum"
 RANGE = "range"
-
-
-def load_dbc(path: str | pathlib.Path) -> cantools.database.can.Database:
-    """Load a DBC file (or another format cantools reads, by its extension) with cantools' strict checks.
-
-    :raises DatabaseError: one line, ``<file>: no such file`` or ``<file>: <cantools' reason>``.
-    """
-    p = pathlib.Path(path)
-    if not p.is_file():
-        raise DatabaseError(f"{p}: no such file")
-    try:
-        db = cantools.database.load_file(str(p), strict=True)
-    except Exception as exc:  # cantools raises several types; all mean "bad file"
-        reason = one_line(str(exc)) or type(exc).__name__
-        raise DatabaseError(f"{p}: {reason}") from None
-    if not isinstance(db, cantools.database.can.Database):
-        raise DatabaseError(f"{p}: not a CAN database (a diagnostics database?)")
-    return db
 
 
 def _attr(msg: cantools.database.can.Message, name: str, default=None):
@@ -456,12 +439,15 @@ class ProtectedDatabase:
 
     :param path: the DBC file, loaded with :func:`load_dbc` unless ``db`` is given.
     :param db: the database already loaded (``path`` then only names it in messages).
+    :param strict: load ``path`` strictly (see :mod:`bench.codec.database`).
     :raises DatabaseError: the file cannot be loaded or a message's protection is malformed.
     """
 
-    def __init__(self, path: str | pathlib.Path, db: cantools.database.can.Database | None = None) -> None:
+    def __init__(
+        self, path: str | pathlib.Path, db: cantools.database.can.Database | None = None, *, strict: bool = True
+    ) -> None:
         self.path = pathlib.Path(path)
-        self.db = db if db is not None else load_dbc(self.path)
+        self.db = db if db is not None else load_dbc(self.path, strict=strict)
         self.by_name = {m.name: ProtectedMessage(m, str(self.path)) for m in self.db.messages}
         self.by_id = {pm.frame_id: pm for pm in self.by_name.values()}
 

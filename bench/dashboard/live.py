@@ -12,7 +12,7 @@ import can
 
 from bench.bus.spec import BusSettings, BusSpec, parse_bus_spec
 from bench.bus.txsafety import TxSafety, make_tx_guard
-from bench.codec.protected import load_dbc
+from bench.codec.database import load_dbc
 from bench.core.errors import ParameterError
 
 #: Bitrate assumed for the bus load when none is given [bit/s].
@@ -33,6 +33,7 @@ class DashJob:
     tx: TxSafety = dataclasses.field(default_factory=TxSafety)
     vehicle: str | None = None
     dbcs: list[str] = dataclasses.field(default_factory=list)
+    dbc_strict: bool = True
     bms_soc: str | None = None
     stuffing: str = "worst"
     refresh_hz: float = 10.0
@@ -59,7 +60,7 @@ def run_live_dashboard(job: DashJob) -> int:
         from bench.codec.profile import load_profile
 
         profile = load_profile(job.vehicle)
-    dbcs = [load_dbc(p) for p in job.dbcs]
+    dbcs = [load_dbc(p, strict=job.dbc_strict) for p in job.dbcs]
     if job.from_log and job.bus.spec:
         raise ParameterError("--from-log plays into its own in-process bus: give either --bus or --from-log")
     if job.refresh_hz is not None and not 1.0 <= job.refresh_hz <= 60.0:

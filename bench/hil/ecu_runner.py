@@ -24,6 +24,7 @@ class EcuJob:
     :param session: a session file whose emulator node this is (its ECU, DBC, bus and faults).
     :param node: which emulator node of the session (None: the only one).
     :param dbc: the ECU's database (None: the kind's default).
+    :param dbc_strict: load ``dbc`` strictly (``--no-strict`` sets False).
     :param faults: faults to inject, after the session's.
     :param soc0_pct: bms: initial SOC [%] (None: the emulator's default).
     :param duration_s: stop after this long [s]; None = until ``stop``.
@@ -35,6 +36,7 @@ class EcuJob:
     bus: BusSettings = dataclasses.field(default_factory=BusSettings)
     tx: TxSafety = dataclasses.field(default_factory=TxSafety)
     dbc: str | None = None
+    dbc_strict: bool = True
     faults: list[FaultSpec] = dataclasses.field(default_factory=list)
     soc0_pct: float | None = None
     duration_s: float | None = None
@@ -92,7 +94,7 @@ def run_emulator(
     elif job.kind is None:
         raise SessionError("name the ECU (bms or inverter), or give --session FILE")
     else:
-        db, faults = ProtectedDatabase(job.dbc or DEFAULT_DBC[job.kind]), []
+        db, faults = ProtectedDatabase(job.dbc or DEFAULT_DBC[job.kind], strict=job.dbc_strict), []
     assert job.kind is not None
     faults = faults + list(job.faults)
     kw: dict[str, Any] = {}
