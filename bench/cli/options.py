@@ -63,6 +63,20 @@ def nonneg_seconds(text: str) -> float:
     return v
 
 
+def time_step(text: str) -> float:
+    """A time step [s] with an optional unit: ``10ms``, ``0.01s``, ``0.01``, ``500us``; > 0."""
+    import re
+
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(s|ms|us|µs)?\s*", text)
+    try:
+        v = float(m[1]) if m else math.nan
+    except ValueError:
+        v = math.nan
+    if not (v > 0 and math.isfinite(v)) or m is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a time step > 0 (e.g. 10ms, 0.01s, 500us)")
+    return v * {"s": 1.0, None: 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6}[m[2]]
+
+
 def finite_number(text: str) -> float:
     """A finite number (no ``nan``/``inf``)."""
     try:
@@ -174,6 +188,26 @@ def add_strict_argument(p: Any) -> None:
         action="store_false",
         help="load the DBC even with overlapping signals or signals that do not fit, and repair orphan value "
         "tables and names starting with a digit (each said in one warning line); default: strict, as cantools",
+    )
+
+
+def add_dbc_signal_arguments(p: Any, *, signals_required: bool = False) -> None:
+    """``--dbc FILE`` (required), ``--no-strict``, ``--signals A,B,Msg.*`` and ``--channel N`` of the
+    commands that decode a DBC's signals from logs (``bench decode``, ``bench plot``)."""
+    p.add_argument("--dbc", required=True, metavar="FILE", help="the database (.dbc, .arxml, .kcd, .sym)")
+    add_strict_argument(p)
+    p.add_argument(
+        "--signals",
+        required=signals_required,
+        metavar="A,B,Msg.*",
+        help="signals to decode: names or shell patterns, 'Message.Signal' with a dot"
+        + ("" if signals_required else " (default: every signal)"),
+    )
+    p.add_argument(
+        "--channel",
+        metavar="N",
+        help="only frames of this channel, as the log's reader numbers it (python-can: BLF/ASC 0-based, "
+        "candump the interface name); needed when a message is on several",
     )
 
 

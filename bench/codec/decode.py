@@ -36,7 +36,7 @@ from bench.core.errors import ProfileError
 if TYPE_CHECKING:
     from cantools.database.can import Database
 
-__all__ = ["FieldSpec", "FrameDecoder", "DecodeStats", "SignalSeries", "decode_log"]
+__all__ = ["FieldSpec", "FrameDecoder", "DecodeStats", "SignalSeries", "decode_log", "MessageTable", "decode_messages"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -327,7 +327,142 @@ def _vector_extract(payloads: list[bytes], length: int, spec: FieldSpec) -> np.n
         word = padded.view("<u8").reshape(-1).astype(np.uint64)
     raw = (word >> np.uint64(spec.shift)) & np.uint64((1 << spec.bits) - 1)
     if spec.signed:
-        raw_i = raw.astype(np.int64)
-        raw_i = np.where(raw_i >= (1 << (spec.bits - 1)), raw_i - (1 << spec.bits), raw_i)
+        # sign-extend in 64 bits: the field's top bit to bit 63, then an arithmetic shift back
+        # (no Python int ``1 << bits`` that overflows int64 for 63/64-bit signals)
+        up = 64 - spec.bits
+        raw_i = (raw << np.uint64(up)).view(np.int64) >> np.int64(up)
         return raw_i.astype(np.float64) * spec.scale + spec.offset
     return raw.astype(np.float64) * spec.scale + spec.offset
+
+
+# -- every signal of a DBC's messages (bench decode, bench plot) ------------------------------
+
+
+@dataclasses.dataclass
+class MessageTable:
+    """One message's frames decoded: receive times [s] and one column per signal [DBC unit].
+
+    A multiplexed signal is NaN in the frames whose multiplexer selects other signals.
+    """
+
+    message: str
+    frame_id: int
+    is_extended: bool
+    t_s: np.ndarray
+    columns: dict[str, np.ndarray]
+    units: dict[str, str]
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+def vectorisable(message) -> bool:
+    """Whether :func:`decode_messages` decodes ``message`` with numpy (else with cantools per frame):
+    not multiplexed, at most 8 bytes, integer signals."""
+    return (
+        not message.is_multiplexed()
+        and not message.is_container
+        and int(message.length) <= 8
+        and not any(s.is_float or s.conversion.is_float for s in message.signals)
+    )
+
+
+def decode_messages(
+    frames: Iterable[can.Message],
+    db: Database,
+    wanted: Mapping[str, Iterable[str]] | None = None,
+    *,
+    channel: str | None = None,
+    stats: DecodeStats | None = None,
+    where: str = "log",
+) -> dict[str, MessageTable]:
+    """Decode the ``wanted`` signals (message name → signal names; None: every signal) of a log.
+
+    Frames are matched to messages by (id, 11/29-bit); with ``channel``, only frames whose
+    ``str(msg.channel)`` equals it. Payloads are kept per id as the frames stream past; then a
+    message of at most 8 bytes with integer signals is decoded with numpy over all its frames
+    and any other (multiplexed, float signals, CAN FD) with cantools frame by frame. Values are
+    cantools' with ``decode_choices=False`` (numbers, not value-table labels), not range-checked.
+    Frames of other ids go to ``stats.ignored``, of the wrong length to ``stats.wrong_length``.
+
+    :raises DecodeError: a wanted message has frames on more than one channel and no ``channel``
+        was given (the same id on two buses is two streams), naming ``where``.
+    """
+    from bench.core.errors import DecodeError
+
+    st = stats if stats is not None else DecodeStats()
+    by_key: dict[tuple[int, bool], Any] = {}
+    names: dict[str, list[str]] = {}
+    for m in db.messages:
+        if wanted is None:
+            sigs = [s.name for s in m.signals]
+        elif m.name in wanted:
+            sigs = list(wanted[m.name])
+        else:
+            continue
+        if sigs:
+            by_key[(int(m.frame_id), bool(m.is_extended_frame))] = m
+            names[m.name] = sigs
+    t_by: dict[tuple[int, bool], list[float]] = {k: [] for k in by_key}
+    d_by: dict[tuple[int, bool], list[bytes]] = {k: [] for k in by_key}
+    chans: dict[tuple[int, bool], set[str]] = {k: set() for k in by_key}
+    lengths = {k: int(m.length) for k, m in by_key.items()}
+    for msg in frames:
+        key = (msg.arbitration_id, bool(msg.is_extended_id))
+        want = lengths.get(key)
+        if want is None or msg.is_error_frame or msg.is_remote_frame:
+            st.ignored += 1
+            continue
+        ch = str(msg.channel)
+        if channel is not None and ch != channel:
+            st.ignored += 1
+            continue
+        data = msg.data
+        if len(data) != want:
+            st.wrong_length += 1
+            st.wrong_length_by_id[key[0]] = st.wrong_length_by_id.get(key[0], 0) + 1
+            continue
+        t_by[key].append(msg.timestamp)
+        d_by[key].append(bytes(data))
+        chans[key].add(ch)
+    out: dict[str, MessageTable] = {}
+    for key, m in by_key.items():
+        ts = t_by[key]
+        if not ts:
+            continue
+        if len(chans[key]) > 1:
+            listed = " and ".join(sorted(chans[key]))
+            raise DecodeError(
+                f"{where}: message {m.name} (0x{key[0]:X}) has frames on channels {listed}: choose one with --channel"
+            )
+        st.decoded += len(ts)
+        t = np.asarray(ts, dtype=np.float64)
+        order = np.argsort(t, kind="stable")
+        payloads = d_by[key]
+        sigs = [m.get_signal_by_name(n) for n in names[m.name]]
+        cols: dict[str, np.ndarray] = {}
+        specs = None
+        if vectorisable(m):
+            try:
+                specs = [_compile_signal(s.name, key[0], m, s) for s in sigs]
+            except ProfileError:  # a signal that does not fit (a DBC loaded not strict): cantools decides
+                specs = None
+        if specs is not None:
+            for spec in specs:
+                cols[spec.signal] = _vector_extract(payloads, int(m.length), spec)[order]
+        else:
+            for s in sigs:
+                cols[s.name] = np.full(len(ts), np.nan)
+            for i, payload in enumerate(payloads):
+                try:
+                    values = m.decode(payload, decode_choices=False, scaling=True, allow_truncated=True)
+                except Exception:  # cantools raises several types for a payload it cannot decode
+                    st.bad_value += 1
+                    continue
+                for s in sigs:
+                    v = values.get(s.name)
+                    if v is not None:
+                        cols[s.name][i] = float(v)
+            cols = {k: v[order] for k, v in cols.items()}
+        out[m.name] = MessageTable(m.name, key[0], key[1], t[order], cols, {s.name: s.unit or "" for s in sigs})
+    return out
