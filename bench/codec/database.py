@@ -184,7 +184,9 @@ def read_database(path: str | pathlib.Path, *, strict: bool = True) -> LoadedDat
     try:
         db = cantools.database.load_file(str(p), strict=strict)
     except Exception as exc:  # cantools raises several types; all mean "bad file"
-        if strict or p.suffix.lower() != ".dbc":
+        if strict:
+            raise DatabaseError(f"{p}: {_reason(exc)}{_hint(p)}") from None
+        if p.suffix.lower() != ".dbc":
             raise DatabaseError(f"{p}: {_reason(exc)}") from None
         db, repaired = _load_repaired(p, exc)
     else:
@@ -192,6 +194,15 @@ def read_database(path: str | pathlib.Path, *, strict: bool = True) -> LoadedDat
     if not isinstance(db, Database):
         raise DatabaseError(f"{p}: not a CAN database (a diagnostics database?)")
     return LoadedDatabase(p, db, strict, () if strict else _tolerated(db), tuple(repaired))
+
+
+def _hint(p: pathlib.Path) -> str:
+    """After a strict refusal: say so when the file loads not strict."""
+    try:
+        read_database(p, strict=False)
+    except DatabaseError:
+        return ""
+    return " (it loads not strict: --no-strict, or dbc_strict: false in a profile)"
 
 
 def _load_repaired(p: pathlib.Path, exc: Exception) -> tuple[Database, list[str]]:
