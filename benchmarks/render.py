@@ -872,6 +872,67 @@ def _frame_codec(r: dict) -> list[str]:
     ]
 
 
+def _decode_speed(r: dict) -> list[str]:
+    def ratio(a: Any, b: Any) -> str:
+        try:
+            return f"{float(b) / float(a):.1f}×"
+        except (TypeError, ValueError, ZeroDivisionError):
+            return MISSING
+
+    dbcs = r.get("dbcs") or {}
+    rows = [
+        [
+            f"`{name}`",
+            num(d.get("messages"), 0),
+            num(d.get("signals"), 0),
+            num(d.get("frame_us"), 2),
+            num(d.get("frame_cantools_us"), 2),
+            num(d.get("compiled_us"), 2),
+            num(d.get("compiled_cantools_us"), 2),
+            num(d.get("bulk_us"), 2),
+            num(d.get("bulk_cantools_us"), 2),
+            ratio(d.get("bulk_us"), d.get("bulk_cantools_us")),
+        ]
+        for name, d in dbcs.items()
+        if isinstance(d, dict)
+    ]
+    p = r.get("profile_c30_electric") or {}
+    return [
+        table(
+            [
+                "DBC",
+                "messages",
+                "signals",
+                "`FrameDecoder` [µs]",
+                "cantools [µs]",
+                "compiled extraction [µs]",
+                "cantools, same frames [µs]",
+                "`decode_messages` [µs]",
+                "cantools, same log [µs]",
+                "bulk speed-up",
+            ],
+            rows,
+        ),
+        table(
+            ["`dbc/c30_electric.yaml` roles on `recordings/N.blf`, per frame", "µs"],
+            [
+                ["`FrameDecoder.decode`", num(p.get("frame_us"), 2)],
+                ["compiled extraction alone", num(p.get("compiled_us"), 2)],
+                ["cantools, the whole message", num(p.get("frame_cantools_us"), 2)],
+            ],
+        ),
+        table(
+            ["setting", "value"],
+            [
+                ["random frames per DBC and timed run", num(r.get("frames"), 0)],
+                ["frames of each message in the bulk log", num(r.get("bulk_frames_per_message"), 0)],
+                ["timed runs (best taken)", num(r.get("repeat"), 0)],
+                ["load average, 1 min (the script's own reading)", num(r.get("loadavg_1min"), 2)],
+            ],
+        ),
+    ]
+
+
 BENCHES: tuple[Bench, ...] = (
     Bench(
         "replay_timing",
@@ -1013,6 +1074,21 @@ generated integer code, and for comparison with the same codec forced through ca
 bytes and values, which the script checks before timing. Best of several timed runs
 (`time.perf_counter`): on a shared machine the minimum is the least disturbed figure.""",
         _frame_codec,
+    ),
+    Bench(
+        "decode_speed",
+        "Decoding with a DBC",
+        """\
+What decoding a frame costs with the bench's decoders and with cantools, on the bench's own DBCs and
+the public opendbc DBCs in `tests/data/dbc/opendbc` (loaded not strict), from random payloads of every
+message cantools can decode, all signals of each frame. `FrameDecoder` is the real-time estimator's
+per-frame decoder (its compiled extraction, or cantools for multiplexed, float and CAN FD messages,
+then the roles picked and range-checked); the compiled extraction alone is measured on the messages it
+takes, beside cantools on the same frames; `decode_messages` is `bench decode`'s vectorised decoder,
+per frame of a log with many frames of each message, beside cantools on the same log. The second table is the estimator's own case: a profile's roles on a drive.
+Each path's values are checked against cantools' before it is timed. Best of several timed runs
+(`time.perf_counter`).""",
+        _decode_speed,
     ),
 )
 

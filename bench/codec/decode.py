@@ -1,17 +1,20 @@
 """Decoding a vehicle profile's signals from CAN frames, per frame and in bulk.
 
-cantools decodes a whole message in ≈ 30 µs; the estimator needs three or four
-signals out of each frame, thousands of times a second. So a :class:`FrameDecoder`
-compiles, once at load, a shift/mask/scale/offset record for every signal a
-profile names (Intel and Motorola byte order, signed and unsigned), grouped by
-frame id: decoding a frame is one ``int.from_bytes`` and a few integer operations
-(≈ 2 µs). Messages cantools must handle itself (multiplexed, float signals,
-payloads over 8 bytes) fall back to ``Message.decode``; the results are the same
-(tests compare both on random payloads).
+Per frame (:class:`FrameDecoder`, the real-time estimator needs three or four signals out of
+each frame) the decoder compiles, once at load, a shift/mask/scale/offset record for every
+signal a profile names (Intel and Motorola byte order, signed and unsigned), grouped by frame
+id: decoding a frame is one ``int.from_bytes`` and a few integer operations.
+``benchmarks/decode_speed.py`` measures it against cantools 45 decoding the message (the
+figures are in docs/performance.md). It also decodes messages cantools' codec refuses
+(overlapping signals in a DBC loaded not strict), signal by signal as opendbc does.
 
 :func:`decode_log` is the offline path: it stores each wanted frame's payload once
 and decodes every signal of a frame id with vectorised numpy over all its frames,
-returning a :class:`SignalSeries` (timestamps [s], values in the DBC's units) per role.
+returning a :class:`SignalSeries` (timestamps [s], values in the DBC's units) per role;
+:func:`decode_messages` does the same for every signal of a database (``bench decode``).
+Messages numpy cannot take (multiplexed, float signals, payloads over 8 bytes) are decoded
+by cantools frame by frame in both; the results are cantools' (tests compare them on random
+payloads of real DBCs).
 
 Bad frames are never fatal at run time and never pass a value on (opendbc's
 policy): a payload whose length differs from the DBC's is counted in
@@ -315,16 +318,21 @@ def _count_bad_vec(st: DecodeStats, role: str, ok: np.ndarray) -> None:
         st.bad_value_by_role[role] = st.bad_value_by_role.get(role, 0) + n_bad
 
 
-def _vector_extract(payloads: list[bytes], length: int, spec: FieldSpec) -> np.ndarray:
-    """Physical values of ``spec`` from equal-length payloads (≤ 8 bytes) [DBC unit]."""
+def _payload_words(payloads: list[bytes], length: int) -> tuple[np.ndarray, np.ndarray]:
+    """Equal-length payloads (<= 8 bytes) as one uint64 each: (little-endian, big-endian right-aligned)."""
     buf = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, length)
     padded = np.zeros((buf.shape[0], 8), dtype=np.uint8)
-    if spec.big_endian:
-        padded[:, 8 - length :] = buf  # right-aligned: the payload is the low bytes of a big-endian u64
-        word = padded.view(">u8").reshape(-1).astype(np.uint64)
-    else:
-        padded[:, :length] = buf
-        word = padded.view("<u8").reshape(-1).astype(np.uint64)
+    padded[:, :length] = buf
+    little = padded.view("<u8").reshape(-1).astype(np.uint64)
+    padded[:] = 0
+    padded[:, 8 - length :] = buf  # right-aligned: the payload is the low bytes of a big-endian u64
+    big = padded.view(">u8").reshape(-1).astype(np.uint64)
+    return little, big
+
+
+def _extract(words: tuple[np.ndarray, np.ndarray], spec: FieldSpec) -> np.ndarray:
+    """Physical values of ``spec`` from :func:`_payload_words` [DBC unit]."""
+    word = words[1] if spec.big_endian else words[0]
     raw = (word >> np.uint64(spec.shift)) & np.uint64((1 << spec.bits) - 1)
     if spec.signed:
         # sign-extend in 64 bits: the field's top bit to bit 63, then an arithmetic shift back
@@ -333,6 +341,11 @@ def _vector_extract(payloads: list[bytes], length: int, spec: FieldSpec) -> np.n
         raw_i = (raw << np.uint64(up)).view(np.int64) >> np.int64(up)
         return raw_i.astype(np.float64) * spec.scale + spec.offset
     return raw.astype(np.float64) * spec.scale + spec.offset
+
+
+def _vector_extract(payloads: list[bytes], length: int, spec: FieldSpec) -> np.ndarray:
+    """Physical values of ``spec`` from equal-length payloads (<= 8 bytes) [DBC unit]."""
+    return _extract(_payload_words(payloads, length), spec)
 
 
 # -- every signal of a DBC's messages (bench decode, bench plot) ------------------------------
@@ -448,8 +461,9 @@ def decode_messages(
             except ProfileError:  # a signal that does not fit (a DBC loaded not strict): cantools decides
                 specs = None
         if specs is not None:
+            words = _payload_words(payloads, int(m.length))
             for spec in specs:
-                cols[spec.signal] = _vector_extract(payloads, int(m.length), spec)[order]
+                cols[spec.signal] = _extract(words, spec)[order]
         else:
             for s in sigs:
                 cols[s.name] = np.full(len(ts), np.nan)

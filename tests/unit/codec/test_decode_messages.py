@@ -187,3 +187,33 @@ def test_same_id_on_two_channels_needs_a_channel():
     assert t["Wheels"].columns["WheelSpeedFL"].tolist() == [1.0, 3.0, 5.0]
     assert t["Wheels"].columns["YawRate"].tolist() == [-1.5] * 3
     assert t["Wheels"].units["WheelSpeedFL"] == "km/h"
+
+
+def test_overlapping_signals_decode_signal_by_signal():
+    """cantools' codec refuses every payload of a message with overlapping signals (a DBC loaded not
+    strict); the numpy path and FrameDecoder decode each signal on its own, as opendbc does."""
+    db = read_database(DATA / "opendbc" / "_toyota_2017.dbc", strict=False).db
+    m = db.get_message_by_name("PCS_HUD")
+    with pytest.raises(Exception, match="unpacking failed"):
+        m.decode(bytes(8), decode_choices=False)
+    frames = [
+        can.Message(timestamp=k * 0.1, arbitration_id=m.frame_id, is_extended_id=False, data=bytes([k, 255 - k] * 4))
+        for k in range(20)
+    ]
+    tab = decode_messages(frames, db, {"PCS_HUD": [s.name for s in m.signals]})["PCS_HUD"]
+    for s in m.signals:
+        if s.byte_order != "little_endian":
+            msb = 8 * (s.start // 8) + (7 - s.start % 8)
+            shift = 64 - msb - s.length
+            raw = [(int.from_bytes(f.data, "big") >> shift) & ((1 << s.length) - 1) for f in frames]
+        else:
+            raw = [(int.from_bytes(f.data, "little") >> s.start) & ((1 << s.length) - 1) for f in frames]
+        if s.is_signed:
+            raw = [r - (1 << s.length) if r >> (s.length - 1) else r for r in raw]
+        assert tab.columns[s.name].tolist() == [r * s.scale + s.offset for r in raw], s.name
+    refs = {s.name: SimpleNamespace(message="PCS_HUD", signal=s.name, frame_id=m.frame_id) for s in m.signals}
+    dec = FrameDecoder(SimpleNamespace(db=db, signals=refs))
+    for i, f in enumerate(frames):
+        for role, v in dec.decode(f):
+            assert v == tab.columns[role][i]
+    assert dec.stats.decoded == 20 and dec.stats.decoded * len(refs) - dec.stats.bad_value > 0
