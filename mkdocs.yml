@@ -32,6 +32,8 @@ nav:
       - Overview: commands/index.md
       - bench replay: commands/replay.md
       - bench record: commands/record.md
+      - bench decode: commands/decode.md
+      - bench plot: commands/plot.md
       - bench synth: commands/synth.md
       - bench estimate: commands/estimate.md
       - bench forces: commands/forces.md

@@ -142,7 +142,8 @@ def measure_dbc(path: pathlib.Path, n: int, repeat: int, bulk_per_message: int) 
     out["frame_cantools_us"] = _best(_cantools_loop(frames, by_key), repeat) / k * 1e6
     simple = [f for f in frames if f.arbitration_id in dec.fields and f.arbitration_id not in dec.fallback]
     if simple:
-        out["compiled_us"] = _best(lambda: _compiled(dec)(simple), repeat) / len(simple) * 1e6
+        compiled = _compiled(dec)
+        out["compiled_us"] = _best(lambda: compiled(simple), repeat) / len(simple) * 1e6
         out["compiled_cantools_us"] = _best(_cantools_loop(simple, by_key), repeat) / len(simple) * 1e6
     # a log has many frames of each message: the bulk decoders get bulk_per_message of each
     frames = [f for f in _frames(msgs, bulk_per_message * len(msgs), 18) if _decodable(f, by_key)]
@@ -172,11 +173,12 @@ def measure_profile(n: int, repeat: int) -> dict:
                 break
     db = prof.db
     k = len(frames)
+    compiled = _compiled(dec)
     return {
         "roles": len(prof.signals),
         "frames": k,
         "frame_us": round(_best(lambda: [dec.decode(f) for f in frames], repeat) / k * 1e6, 3),
-        "compiled_us": round(_best(lambda: _compiled(dec)(frames), repeat) / k * 1e6, 3),
+        "compiled_us": round(_best(lambda: compiled(frames), repeat) / k * 1e6, 3),
         "frame_cantools_us": round(
             _best(lambda: [db.decode_message(f.arbitration_id, f.data, decode_choices=False) for f in frames], repeat)
             / k
