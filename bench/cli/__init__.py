@@ -20,7 +20,21 @@ from bench.cli._common import BenchArgumentParser
 from bench.core.errors import BenchError, one_line
 
 #: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
-ORDER = ["replay", "record", "decode", "plot", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]
+ORDER = [
+    "replay",
+    "record",
+    "decode",
+    "plot",
+    "synth",
+    "estimate",
+    "forces",
+    "plant",
+    "simulate",
+    "run",
+    "ecu",
+    "dash",
+    "sweep",
+]
 #: Modules of this package that are not commands (besides the ``_``-prefixed ones).
 HELPERS = {"options"}
 

@@ -408,14 +408,14 @@ def decode_messages(
     names: dict[str, list[str]] = {}
     for m in db.messages:
         if wanted is None:
-            sigs = [s.name for s in m.signals]
+            sig_names = [s.name for s in m.signals]
         elif m.name in wanted:
-            sigs = list(wanted[m.name])
+            sig_names = list(wanted[m.name])
         else:
             continue
-        if sigs:
+        if sig_names:
             by_key[(int(m.frame_id), bool(m.is_extended_frame))] = m
-            names[m.name] = sigs
+            names[m.name] = sig_names
     t_by: dict[tuple[int, bool], list[float]] = {k: [] for k in by_key}
     d_by: dict[tuple[int, bool], list[bytes]] = {k: [] for k in by_key}
     chans: dict[tuple[int, bool], set[str]] = {k: set() for k in by_key}
@@ -452,7 +452,7 @@ def decode_messages(
         t = np.asarray(ts, dtype=np.float64)
         order = np.argsort(t, kind="stable")
         payloads = d_by[key]
-        sigs = [m.get_signal_by_name(n) for n in names[m.name]]
+        sigs: list[Any] = [m.get_signal_by_name(n) for n in names[m.name]]
         cols: dict[str, np.ndarray] = {}
         specs = None
         if vectorisable(m):

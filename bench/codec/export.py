@@ -26,7 +26,8 @@ import fnmatch
 import math
 import pathlib
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,7 @@ def decode_logs(
     for log in logs:
         check_log_path(log)
 
-    def chained():
+    def chained() -> Iterator[Any]:
         last: float | None = None
         prev = None
         for log in logs:

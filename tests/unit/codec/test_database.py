@@ -7,9 +7,10 @@ import shutil
 
 import pytest
 
+from bench.bus.spec import BusSettings
 from bench.codec.database import load_dbc, message_problems, read_database
 from bench.codec.profile import load_profile
-from bench.core.errors import DatabaseError, ProfileError
+from bench.core.errors import BenchError, DatabaseError, ProfileError
 
 DATA = pathlib.Path(__file__).resolve().parents[2] / "data" / "dbc"
 OPENDBC = DATA / "opendbc"
@@ -220,3 +221,35 @@ def test_profile_dbc_strict_key(tmp_path, capsys):
 def test_bench_dbcs_load_strict():
     for p in sorted((ROOT / "dbc").glob("*.dbc")):
         assert read_database(p).notes() == []
+
+
+@pytest.mark.parametrize("command", ["decode", "plot", "dash", "ecu"])
+def test_no_strict_is_one_flag_on_every_command_that_takes_a_dbc(command):
+    from bench.cli import build_parser
+
+    extra = {
+        "decode": ["x.blf", "--dbc", "a.dbc", "--out", "o.csv"],
+        "plot": ["x.blf", "--dbc", "a.dbc", "--signals", "A", "--out", "o.png"],
+    }
+    extra |= {"dash": ["--dbc", "a.dbc"], "ecu": ["bms", "--dbc", "a.dbc"]}
+    p = build_parser(command)
+    assert p.parse_args([command, *extra[command]]).dbc_strict is True
+    assert p.parse_args([command, *extra[command], "--no-strict"]).dbc_strict is False
+
+
+def test_dash_and_ecu_load_their_dbc_as_told():
+    from bench.dashboard.live import DashJob, run_live_dashboard
+    from bench.hil.ecu_runner import EcuJob, run_emulator
+
+    toyota = str(OPENDBC / "_toyota_2017.dbc")
+    with pytest.raises(DatabaseError, match="overlapping in message PCS_HUD"):
+        run_live_dashboard(DashJob(dbcs=[toyota]))
+    # not strict the DBC loads, and the next check speaks
+    with pytest.raises(BenchError, match="either --bus or --from-log") as e:
+        run_live_dashboard(DashJob(dbcs=[toyota], dbc_strict=False, from_log="x.blf", bus=BusSettings("virtual:x")))
+    assert "overlapping" not in str(e.value)
+    with pytest.raises(DatabaseError, match="overlapping in message PCS_HUD"):
+        run_emulator(EcuJob(kind="bms", dbc=toyota))
+    with pytest.raises(BenchError) as e:
+        run_emulator(EcuJob(kind="bms", dbc=toyota, dbc_strict=False))
+    assert "overlapping" not in str(e.value)

@@ -201,3 +201,65 @@ def test_cli_decode_real_dbc_not_strict_and_errors(tmp_path, capsys):
     assert "error: --out" in capsys.readouterr().err
     assert main(["decode", str(log), "--dbc", str(toyota), "--no-strict", "--out", str(tmp_path / "x.txt")]) == 2
     assert "unknown format '.txt'; use .csv, .parquet or .mf4" in capsys.readouterr().err
+
+
+STRICT_OK = {"ford_fusion_2018_pt.dbc"}
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (DATA / "opendbc").glob("*.dbc")))
+def test_each_real_dbc_decodes_a_log_made_for_it(name, tmp_path, capsys):
+    """A BLF of every message of the DBC (random payloads, 29-bit and FD as the DBC says), through
+    bench decode to MF4, read back with asammdf: cantools' values wherever cantools decodes."""
+    from asammdf import MDF
+
+    dbc = DATA / "opendbc" / name
+    db = read_database(dbc, strict=False).db
+    rng = np.random.default_rng(7)
+    frames = []
+    for _ in range(5):
+        for m in db.messages:
+            frames.append(
+                can.Message(
+                    timestamp=1.0 + 0.01 * len(frames),
+                    arbitration_id=m.frame_id,
+                    is_extended_id=m.is_extended_frame,
+                    is_fd=m.length > 8,
+                    dlc=m.length,
+                    data=bytes(rng.integers(0, 256, m.length, dtype=np.uint8)),
+                )
+            )
+    log = tmp_path / "made.blf"
+    with can.BLFWriter(str(log)) as w:
+        for f in frames:
+            w.on_message_received(f)
+    out = tmp_path / "made.mf4"
+    flags = [] if name in STRICT_OK else ["--no-strict"]
+    assert main(["decode", str(log), "--dbc", str(dbc), *flags, "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    n = sum(1 for m in db.messages if m.signals)  # messages without signals are not decoded
+    assert f"{5 * n} frames of {n} messages" in err
+    by_key = {(m.frame_id, m.is_extended_frame): m for m in db.messages}
+    expected: dict[str, list[dict | None]] = {}
+    for f in frames:
+        m = by_key[(f.arbitration_id, f.is_extended_id)]
+        try:
+            expected.setdefault(m.name, []).append(m.decode(f.data, decode_choices=False, allow_truncated=True))
+        except Exception:
+            expected[m.name].append(None)  # cantools cannot decode it (overlapping signals, a bad mux value)
+    compared = 0
+    with MDF(out) as mdf:
+        groups = {g.channel_group.acq_name: k for k, g in enumerate(mdf.groups)}
+        for m in db.messages:
+            if not m.signals:
+                continue
+            for s in m.signals:
+                got = mdf.get(column_name(s.name, s.unit or ""), group=groups[m.name]).samples
+                for i, ref in enumerate(expected[m.name]):
+                    if ref is None:
+                        continue
+                    if s.name in ref:
+                        assert got[i] == pytest.approx(float(ref[s.name]), rel=1e-12, abs=0), (m.name, s.name)
+                        compared += 1
+                    else:
+                        assert np.isnan(got[i])
+    assert compared > 100
