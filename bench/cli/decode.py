@@ -74,6 +74,8 @@ def run(args) -> int:
         missing = [m for m in wanted if m not in tables]
         extra = f"; no frame of {', '.join(missing)}" if missing else ""
         bad = f", {stats.wrong_length} of the wrong length skipped" if stats.wrong_length else ""
+        if stats.bad_value:
+            bad += f", {stats.bad_value} cantools could not decode (left empty)"
         files = written[0] if len(written) == 1 else f"{len(written)} files ({written[0]} ...)"
         print(f"bench decode: {shape}{bad} -> {files}{extra}", file=sys.stderr)
     return 0

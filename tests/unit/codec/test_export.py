@@ -263,3 +263,16 @@ def test_each_real_dbc_decodes_a_log_made_for_it(name, tmp_path, capsys):
                     else:
                         assert np.isnan(got[i])
     assert compared > 100
+
+
+def test_resample_step_spellings():
+    import argparse
+
+    from bench.cli.options import time_step
+
+    assert [time_step(t) for t in ("10ms", "0.01s", "0.01", "500us", " 2 ms ")] == pytest.approx(
+        [0.01, 0.01, 0.01, 0.0005, 0.002]
+    )
+    for bad in ("0", "-1ms", "nan", "10 min", "ms", "inf"):
+        with pytest.raises(argparse.ArgumentTypeError, match="is not a time step > 0"):
+            time_step(bad)
