@@ -149,13 +149,16 @@ def _repair(text: str, reason: str) -> tuple[str, str] | None:
         entries = [e.split()[1:] for e in m["entries"].strip().splitlines()]
         for frame_id, name in entries:
             pattern = re.compile(rf'VAL_\s+{frame_id}\s+{re.escape(name)}(?:\s+-?\d+\s+"(?:[^"\\]|\\.)*")*\s*;')
-            text = pattern.sub("", text, count=1)
+            text, found = pattern.subn("", text, count=1)
+            if not found:
+                return None  # not a table this repair can find: leave cantools' reason standing
         listed = ", ".join(f"VAL_ {i} {n}" for i, n in entries)
         what = "value table of a signal" if len(entries) == 1 else "value tables of signals"
         return text, f"dropped {len(entries)} {what} that do{'es' if len(entries) == 1 else ''} not exist ({listed})"
     if not _SYNTAX.search(reason):
         return None
-    names = sorted({a or b for a, b in _DIGIT_NAMES.findall(text)})
+    # an all-digit "name" would also match numbers: not a defect this repair can mend
+    names = sorted(n for n in {a or b for a, b in _DIGIT_NAMES.findall(text)} if not n.isdigit())
     if names:
         alternation = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, names)) + r")(?!\w)")
         text = _outside_strings(text, lambda s: alternation.sub(r"_\1", s))

@@ -253,3 +253,13 @@ def test_dash_and_ecu_load_their_dbc_as_told():
     with pytest.raises(BenchError) as e:
         run_emulator(EcuJob(kind="bms", dbc=toyota, dbc_strict=False))
     assert "overlapping" not in str(e.value)
+
+
+def test_a_repair_that_finds_nothing_stops():
+    from bench.codec.database import _repair
+
+    reason = "unused VAL_ entries in DBC:\n    VAL_ 10 B"
+    text = 'BO_ 10 M: 8 X\n SG_ A : 0|8@1+ (1,0) [0|255] "" X\n\nVAL_ 10 B 0 "off" 1 "on"\n'  # no ';'
+    assert _repair(text, reason) is None  # cantools' reason then stands, no repair loop
+    fixed = _repair(text.replace('"on"\n', '"on" ;\n'), reason)
+    assert fixed is not None and "VAL_" not in fixed[0]
