@@ -263,3 +263,36 @@ def test_a_repair_that_finds_nothing_stops():
     assert _repair(text, reason) is None  # cantools' reason then stands, no repair loop
     fixed = _repair(text.replace('"on"\n', '"on" ;\n'), reason)
     assert fixed is not None and "VAL_" not in fixed[0]
+
+
+def test_profile_on_a_multiplexed_and_29_bit_dbc_decodes(tmp_path):
+    import can
+
+    from bench.codec.decode import FrameDecoder
+
+    prof = load_profile(_profile(tmp_path, DATA / "features.dbc"))
+    assert prof.signals["motor_torque"].cycle_s == 0.01 and prof.signals["speed"].frame_id == 0x18FEF1FE
+    db = prof.db
+    mux, ext = db.get_message_by_name("MuxStatus"), db.get_message_by_name("ABS_Ext")
+    dec = FrameDecoder(prof)
+    frames = [
+        can.Message(
+            arbitration_id=ext.frame_id,
+            is_extended_id=True,
+            data=ext.encode({"VehSpd": 88.5, "BrkPress": 12.3, "AbsState": 2}),
+        ),
+        can.Message(
+            arbitration_id=0x200,
+            is_extended_id=False,
+            data=mux.encode({"Page": 0, "MotorTorque": -42.5, "MotorSpeed": 100}),
+        ),
+        can.Message(
+            arbitration_id=0x200,
+            is_extended_id=False,
+            data=mux.encode({"Page": 1, "PackCurrent": 3, "PackVoltage": 400}),
+        ),
+    ]
+    got = [dict(dec.decode(f)) for f in frames]
+    assert got[0] == {"speed": pytest.approx(88.5), "brake_pressure": pytest.approx(12.3)}
+    assert got[1] == {"motor_torque": pytest.approx(-42.5)}
+    assert got[2] == {}  # page 1 carries no motor torque: counted as a bad value, not a zero
