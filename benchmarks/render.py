@@ -1085,8 +1085,8 @@ message cantools can decode, all signals of each frame. `FrameDecoder` is the re
 per-frame decoder (its compiled extraction, or cantools for multiplexed, float and CAN FD messages,
 then the roles picked and range-checked); the compiled extraction alone is measured on the messages it
 takes, beside cantools on the same frames; `decode_messages` is `bench decode`'s vectorised decoder,
-per frame of a log with many frames of each message, beside cantools on the same log. The second table is the estimator's own case: a profile's roles on a drive.
-Each path's values are checked against cantools' before it is timed. Best of several timed runs
+per frame of a log with many frames of each message, beside cantools on the same log. The second
+table is the estimator's own case: a profile's roles on a drive. Each path's values are checked against cantools' before it is timed. Best of several timed runs
 (`time.perf_counter`).""",
         _decode_speed,
     ),
