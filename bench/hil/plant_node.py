@@ -201,7 +201,7 @@ class PlantNode:
                 {
                     "MotorTrq": s.t_motor_nm,
                     "MotorSpd": s.motor_speed_radps * 30.0 / math.pi,
-                    "MotorTrqReq": self._torque_request(u, s),
+                    "MotorTrqReq": self.plant.pedal_torque_nm(),
                 },
             )
         if k % ev["BENCH_BATT"] == 0:
@@ -232,18 +232,6 @@ class PlantNode:
         late = self.times.book(began, clock.now(), deadline)
         if late is not None:
             self.lateness.add_s(max(0.0, late))
-
-    def _torque_request(self, u: float, s) -> float:
-        """Torque the pedal asks for before the battery limits [Nm] (uniform tables, no numpy per tick)."""
-        from bench.plant.kernel import _l2
-
-        pk = self.plant._pk
-        w, vb = s.motor_speed_radps, s.v_batt_v
-        if u > 0:
-            return u * _l2(pk.ttrac, w, vb)
-        if u < 0:
-            return -min(-2.0 * u, 1.0) * _l2(pk.treg, w, vb)
-        return 0.0
 
     def _send(self, name: str, values: dict) -> None:
         if not self.tx.send(self.codec.encode(name, values)):

@@ -12,18 +12,7 @@ from dataclasses import dataclass
 
 @dataclass
 class Driver:
+    """The PI gains (the controller itself is evaluated in :func:`bench.plant.kernel.step`)."""
+
     kp_per_radps: float
     ki_per_rad: float
-
-    def step(self, integ: float, err_radps: float, dt_s: float) -> tuple[float, float]:
-        """One controller update: returns (u in [−1, 1], new integrator state)."""
-        u = self.kp_per_radps * err_radps + integ
-        if u > 1.0:
-            us = 1.0
-        elif u < -1.0:
-            us = -1.0
-        else:
-            us = u
-        if us == u or (u > 1.0 and err_radps < 0.0) or (u < -1.0 and err_radps > 0.0):
-            integ += self.ki_per_rad * err_radps * dt_s
-        return us, integ

@@ -1,14 +1,18 @@
 """The plant as a stepper: a state dataclass, ``step(dt, ...)`` and a recorded history.
 
-Used by the real-time node (one step per tick); the offline simulator runs the same equations
-(:func:`bench.plant.kernel.run`) over a whole drive in one call.
+Used by the real-time node (one step per tick) and the HIL plant (:mod:`bench.hil.hil_plant`);
+each tick is one call of the plant's step function, :func:`bench.plant.kernel.step`, which the
+offline simulator loops over a whole drive (:func:`bench.plant.kernel.run`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from bench.plant import kernel
+import numpy as np
+
+from bench.plant import kernel as K
 from bench.plant.external import BatteryLimits, MotorActuals
 from bench.plant.params import PlantParams
 
@@ -39,17 +43,18 @@ class Plant:
     record_every: int = 0
 
     def __post_init__(self) -> None:
-        self._pk = kernel.pack(self.params)
-        self._st = kernel.initial_state(self.params)
-        self._acc = [0.0] * len(kernel.ACC_NAMES)
+        self._pk = K.pack(self.params)
+        self._par, self._tab = self._pk.vectors()
+        safe = self._pk.par.copy()
+        safe[K.P_KP_PER_RADPS] = safe[K.P_KI_PER_RAD] = 0.0  # pedal 0 → zero torque, no friction brake
+        self._par_safe = safe if K.COMPILED else safe.tolist()
+        st = K.initial_state(self._pk, self.params.battery.soc_initial)
+        self._st: K.Vec = st if K.COMPILED else st.tolist()
+        self._acc: K.Vec = np.zeros(K.N_ACC) if K.COMPILED else [0.0] * K.N_ACC
         self._t = 0.0
         self._v0 = 0.0
-        self._rec: tuple[list[float], ...] | None = tuple([] for _ in kernel.REC_NAMES) if self.record_every else None
-        self._no_rec: list[list[float]] = []
+        self._rec: tuple[list[float], ...] | None = tuple([] for _ in K.REC_NAMES) if self.record_every else None
         self._k = 0
-        self._vr = [0.0, 0.0]
-        self._fe = [0.0, 0.0]
-        self._ia = [0.0, 0.0]
         self.torque_request_nm = 0.0
 
     def step(
@@ -62,104 +67,121 @@ class Plant:
         limits: BatteryLimits | None = None,
         motor: MotorActuals | None = None,
     ) -> PlantState:
-        """Advance ``dt_s`` with the inputs held over the step; returns the new state.
+        """Advance ``dt_s`` with the inputs held over the step (:func:`bench.plant.kernel.step`); returns the new state.
 
         :param limits: an external BMS's limits: obeyed for this step instead of the plant's
-            own power tables and SOC window.
+            own power tables, current limits and SOC window.
         :param motor: an external inverter's actuals: its torque drives the transmission and its
-            DC current loads the battery, in place of the motor and inverter model
-            (:func:`bench.plant.kernel.step_ext`; the energy books still close).
-        With neither, the step is :func:`bench.plant.kernel.run` (the offline path). The
-        driver's torque request is :attr:`torque_request_nm` after the step.
+            DC current loads the battery, in place of the motor and inverter model (the energy
+            books still close).
+        The driver's torque request is :attr:`torque_request_nm` after the step.
         """
-        if limits is None and motor is None:
-            self._vr[0] = self._vr[1] = v_ref_mps
-            self._fe[0] = self._fe[1] = f_ext_n
-            self._ia[0] = self._ia[1] = i_aux_a
-            kernel.run(self._pk, self._st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
-            self.torque_request_nm = self._st[7]
-        else:
-            lim = limits
-            self.torque_request_nm = kernel.step_ext(
-                self._pk,
-                self._st,
-                self._acc,
-                v_ref_mps,
-                f_ext_n,
-                i_aux_a,
-                dt_s,
-                lim.max_discharge_w if lim else 0.0,
-                lim.max_charge_w if lim else 0.0,
-                lim.max_discharge_a if lim else 0.0,
-                lim.max_charge_a if lim else 0.0,
-                lim is not None,
-                motor.torque_nm if motor else 0.0,
-                motor.dc_current_a if motor else 0.0,
-                motor is not None,
-            )
+        inf = math.inf
+        K.step(
+            self._par,
+            self._tab,
+            self._st,
+            self._acc,
+            dt_s,
+            v_ref_mps,
+            f_ext_n,
+            i_aux_a,
+            limits.max_discharge_w if limits else inf,
+            limits.max_charge_w if limits else inf,
+            limits.max_discharge_a if limits else inf,
+            limits.max_charge_a if limits else inf,
+            limits is not None,
+            motor is not None,
+            motor.torque_nm if motor else 0.0,
+            motor.dc_current_a if motor else 0.0,
+        )
+        self.torque_request_nm = float(self._st[K.S_T_REQUEST_NM])
         self._t += dt_s
         self._k += 1
         if self._rec is not None and self._k % self.record_every == 0:
             st = self._st
+            acc = self._acc
             for col, x in zip(
                 self._rec,
                 (
                     self._t,
-                    st[0],
+                    st[K.S_SPEED_MPS],
                     v_ref_mps,
-                    st[1],
-                    st[3],
-                    st[6],
-                    st[7],
-                    st[8],
-                    st[5],
-                    self._acc[0],
-                    self._acc[9],
-                    st[4],
+                    st[K.S_SOC],
+                    st[K.S_V_BATT_V],
+                    st[K.S_I_BATT_A],
+                    st[K.S_T_MOTOR_NM],
+                    st[K.S_PEDAL],
+                    st[K.S_DIST_M],
+                    acc[K.A_BATT_CHEM_J],
+                    acc[K.A_BATT_TERMINAL_J],
+                    st[K.S_GEN_ON],
                 ),
                 strict=True,
             ):
-                col.append(x)
+                col.append(float(x))
         return self.state
 
     def safe_step(self, dt_s: float) -> PlantState:
         """A step in the safe state: zero motor torque, no load, the driver integrator reset."""
         st = self._st
-        st[2] = 0.0
-        pk = self._pk._replace(kp=0.0, ki=0.0)  # pedal 0 → zero torque, no friction brake
-        self._vr[0] = self._vr[1] = st[0]
-        self._fe[0] = self._fe[1] = 0.0
-        self._ia[0] = self._ia[1] = 0.0
-        kernel.run(pk, st, self._acc, self._vr, self._fe, self._ia, 1e9, 0.0, dt_s, 1, 0, self._no_rec)
+        st[K.S_DRIVER_INTEG] = 0.0
+        inf = math.inf
+        K.step(
+            self._par_safe,
+            self._tab,
+            st,
+            self._acc,
+            dt_s,
+            float(st[K.S_SPEED_MPS]),
+            0.0,
+            0.0,
+            inf,
+            inf,
+            inf,
+            inf,
+            False,
+            False,
+            0.0,
+            0.0,
+        )
         self.torque_request_nm = 0.0
         self._t += dt_s
         return self.state
 
+    def pedal_torque_nm(self) -> float:
+        """The torque the driver's pedal asks for now, before the battery limits [Nm] (:func:`bench.plant.kernel.pedal_torque_nm`)."""
+        st = self._st
+        w = float(st[K.S_SPEED_MPS]) / self._pk[K.P_R_WHEEL_M] * self._pk[K.P_RATIO]
+        return float(K.pedal_torque_nm(self._par, self._tab, float(st[K.S_PEDAL]), w, float(st[K.S_V_BATT_V])))
+
     @property
     def state(self) -> PlantState:
-        v, soc, _integ, vb, gen_on, dist, ib, tm, u, fb, fault = self._st[:11]
+        st = self._st
+        v = float(st[K.S_SPEED_MPS])
         return PlantState(
             t_s=self._t,
             v_mps=v,
-            soc=soc,
-            v_batt_v=vb,
-            i_batt_a=ib,
-            t_motor_nm=tm,
-            motor_speed_radps=v / self._pk.r_wheel * self._pk.ratio,
-            pedal=u,
-            f_brake_n=fb,
-            dist_m=dist,
-            genset_on=gen_on > 0.0,
-            soc_low_fault=fault > 0.0,
+            soc=float(st[K.S_SOC]),
+            v_batt_v=float(st[K.S_V_BATT_V]),
+            i_batt_a=float(st[K.S_I_BATT_A]),
+            t_motor_nm=float(st[K.S_T_MOTOR_NM]),
+            motor_speed_radps=v / self._pk[K.P_R_WHEEL_M] * self._pk[K.P_RATIO],
+            pedal=float(st[K.S_PEDAL]),
+            f_brake_n=float(st[K.S_F_BRAKE_N]),
+            dist_m=float(st[K.S_DIST_M]),
+            genset_on=bool(st[K.S_GEN_ON] > 0.0),
+            soc_low_fault=bool(st[K.S_SOC_LOW] > 0.0),
         )
 
     @property
     def energies_j(self) -> dict[str, float]:
         """Cumulative energies by name (:data:`bench.plant.kernel.ACC_NAMES`) plus kinetic change [J]."""
-        d = dict(zip(kernel.ACC_NAMES, self._acc, strict=True))
-        d["kinetic_change_j"] = 0.5 * self._pk.m_eq * (self._st[0] ** 2 - self._v0**2)
+        d = {k: float(x) for k, x in zip(K.ACC_NAMES, self._acc, strict=True)}
+        v = float(self._st[K.S_SPEED_MPS])
+        d["kinetic_change_j"] = 0.5 * self._pk[K.P_M_EQ_KG] * (v**2 - self._v0**2)
         return d
 
     def recorded(self) -> dict[str, list[float]]:
         """History columns (:data:`bench.plant.kernel.REC_NAMES`), one row per ``record_every`` steps."""
-        return dict(zip(kernel.REC_NAMES, self._rec, strict=True)) if self._rec is not None else {}
+        return dict(zip(K.REC_NAMES, self._rec, strict=True)) if self._rec is not None else {}

@@ -1,7 +1,7 @@
 """Fast offline simulation of a plant along a drive given as plain arrays.
 
-:func:`simulate_arrays` runs the plant's step equations (:func:`bench.plant.kernel.run`) over
-a uniform input grid (time, reference speed, F_ext, auxiliary current) in one call, recording a
+:func:`simulate_arrays` runs the plant's step function (:func:`bench.plant.kernel.step`, looped
+by :func:`bench.plant.kernel.run`) over a uniform input grid (time, reference speed, F_ext, auxiliary current) in one call, recording a
 decimated history; :class:`OfflineResult` holds the energy books by component and checks that
 they balance.
 """
@@ -135,7 +135,6 @@ def simulate_arrays(
     dt_s: float = 0.01,
     record_dt_s: float = 0.1,
     soc_initial: float | None = None,
-    engine: str = "python",
     cell_temp_c: ArrayLike | None = None,
 ) -> OfflineResult:
     """Drive ``params`` along ``v_ref_mps`` against ``f_ext_n`` (+ ``i_aux_a`` from the pack).
@@ -143,8 +142,6 @@ def simulate_arrays(
     :param t_s: uniform time grid of the inputs [s] (any start; only its spacing is used).
     :param dt_s: simulation step [s].
     :param record_dt_s: history decimation [s] (0: record nothing).
-    :param engine: ``"python"`` (default, no extra dependency) or ``"numba"`` (the same step
-        function compiled by numba, the optional ``fast`` extra; see :mod:`bench.plant.accel`).
     :param cell_temp_c: the cell temperature [°C] per input sample (a held logged value), or None
         (the plant's). The drive runs in segments of constant temperature, the step function
         unchanged, the plant repacked at each (:func:`temperature_segments`); one segment is the
@@ -157,13 +154,10 @@ def simulate_arrays(
     duration = (v.size - 1) * dt_in
     n = int(round(duration / dt_s))
     pk = kernel.pack(params)
-    st = kernel.initial_state(params)
-    if soc_initial is not None:
-        st[1] = float(soc_initial)
-        st[3] = pk.vmax - pk.dod * (1.0 - st[1])
-    soc0 = st[1]
-    st[0] = v0 = float(v[0])
-    acc = [0.0] * len(kernel.ACC_NAMES)
+    soc0 = params.battery.soc_initial if soc_initial is None else float(soc_initial)
+    st = kernel.initial_state(pk, soc0)
+    st[kernel.S_SPEED_MPS] = v0 = float(v[0])
+    acc = np.zeros(kernel.N_ACC)
     every = max(1, int(round(record_dt_s / dt_s))) if record_dt_s else 0
     n_rows = n // every + 1 if every else 0
     if cell_temp_c is None:
@@ -176,42 +170,23 @@ def simulate_arrays(
             if temp not in packs:
                 packs[temp] = kernel.pack(at_cell_temp(params, temp))
             segs.append((k0, packs[temp]))
-    bounds = [(k0, (segs[q + 1][0] if q + 1 < len(segs) else n), p) for q, (k0, p) in enumerate(segs)]
-    if engine == "numba":
-        from bench.plant import accel
-
-        st_a, acc_a = np.array(st, dtype=float), np.zeros(len(kernel.ACC_NAMES))
-        rec = np.zeros((max(n_rows, 1), len(kernel.REC_NAMES)))
-        rows = 0
-        for k0, k1, p in bounds:
-            rows += accel.run(
-                accel.pack_arrays(p), st_a, acc_a, v, fe, ia, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec[rows:]
-            )
-        st, acc = st_a.tolist(), acc_a.tolist()
-        cols = rec[:rows].T
-    elif engine == "python":
-        rec_l = [[0.0] * len(kernel.REC_NAMES) for _ in range(n_rows)]
-        # plain lists index fastest from Python
-        vl, fl, il = v.tolist(), fe.tolist(), ia.tolist()
-        rows = 0
-        for k0, k1, p in bounds:
-            # a slice of the row list holds the same row objects: the kernel fills them in place
-            rows += kernel.run(
-                p, st, acc, vl, fl, il, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec_l[rows:] if rows else rec_l
-            )
-        cols = np.asarray(rec_l[:rows], dtype=float).reshape(rows, len(kernel.REC_NAMES)).T
-    else:
-        raise ParameterError(f"simulate: engine must be 'python' or 'numba' (got {engine!r})")
-    energies = dict(zip(kernel.ACC_NAMES, acc, strict=True))
-    energies["kinetic_change_j"] = 0.5 * pk.m_eq * (st[0] ** 2 - v0 * v0)
+    rec = np.zeros((max(n_rows, 1), len(kernel.REC_NAMES)))
+    rows = 0
+    for q, (k0, p) in enumerate(segs):
+        k1 = segs[q + 1][0] if q + 1 < len(segs) else n
+        rows += kernel.run(p, st, acc, v, fe, ia, dt_in, k0 * dt_s, dt_s, k1 - k0, every, rec[rows:])
+    cols = rec[:rows].T
+    energies = dict(zip(kernel.ACC_NAMES, acc.tolist(), strict=True))
+    v1 = float(st[kernel.S_SPEED_MPS])
+    energies["kinetic_change_j"] = 0.5 * pk[kernel.P_M_EQ_KG] * (v1**2 - v0 * v0)
     hist = {k: np.ascontiguousarray(c) for k, c in zip(kernel.REC_NAMES, cols, strict=True)}
     return OfflineResult(
         energies_j=energies,
         history=hist,
         soc_initial=soc0,
-        soc_final=st[1],
+        soc_final=float(st[kernel.S_SOC]),
         duration_s=n * dt_s,
-        dist_m=st[5],
+        dist_m=float(st[kernel.S_DIST_M]),
         n_steps=n,
         dt_s=dt_s,
     )

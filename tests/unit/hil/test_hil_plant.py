@@ -42,14 +42,17 @@ def _ref(t):
     return max(0.0, 24.0 - 4.0 * (t - 20.0))
 
 
-def test_override_step_without_overrides_is_the_kernel_step(c30):
+def test_limits_that_never_bind_change_nothing(c30):
+    # an external BMS's limits are ordinary inputs of the one step: limits far above what the
+    # plant draws, applied on top of its own tables, leave every figure as without them
     a, b = Plant(c30), Plant(c30)
     for k in range(3000):
         t = k * 0.01
         a.step(0.01, _ref(t), 200.0, 5.0)
-        kernel.step_ext(b._pk, b._st, b._acc, _ref(t), 200.0, 5.0, 0.01, 0, 0, 0, 0, False, 0, 0, False)
-    assert b._st == pytest.approx(a._st, rel=1e-12, abs=1e-9)
-    assert b._acc == pytest.approx(a._acc, rel=1e-12, abs=1e-6)
+        kernel.step(
+            *b._pk.vectors(), b._st, b._acc, 0.01, _ref(t), 200.0, 5.0, 1e7, 1e7, 1e5, 1e5, False, False, 0.0, 0.0
+        )
+    assert list(b._st) == list(a._st) and list(b._acc) == list(a._acc)
 
 
 def test_plant_obeys_discharge_and_charge_limits(c30):

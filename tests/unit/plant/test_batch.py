@@ -1,4 +1,4 @@
-"""The numpy batch engine against the scalar kernel on the paths the quick match test does not reach.
+"""The batch (every variant through the one step function) against single runs on the paths the quick match test does not reach.
 
 Power limits that bind (traction and regeneration), the range extender's genset, tables that
 do not share a grid (each looked up on its own), a pack without resistance, mixed plants, the
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.plant import batch
+from bench.plant import kernel
 from bench.plant.batch import simulate_batch
 from bench.plant.offline import simulate_arrays
 from bench.plant.params import load_plant
@@ -53,23 +53,20 @@ def assert_same(b, variants, t, v, f, i_aux, soc0, dt_s):
 
 
 @pytest.mark.parametrize("soc0", [0.12, 0.89])
-def test_power_limits_bind_same_as_scalar(monkeypatch, soc0):
+def test_power_limits_bind_same_as_scalar(soc0):
     # cold pack (low power limits) and a strong motor: traction limited near empty, regeneration near full
-    calls = []
-    limit = batch._limit
-
-    def spy(idx, tm, *a):
-        before = tm[idx].copy()
-        limit(idx, tm, *a)
-        calls.append(int(np.count_nonzero(tm[idx] != before)))
-
-    monkeypatch.setattr(batch, "_limit", spy)
     c30 = load_plant("c30_electric")
     variants = [c30.with_overrides({"battery.cell_temp_c": -20.0, "motor.torque_scale": s}) for s in (1.5, 2.5)]
     variants.append(c30)
     t, v, f = hard_drive()
     b = simulate_batch(variants, t, v, f, 6.0, soc_initial=soc0, dt_s=0.02)
-    assert sum(calls) > 0  # the limit changed some torques
+    # the limit binds: the cold pack's terminal power reaches its limit (discharge near empty, charge near full)
+    r = simulate_arrays(variants[1], t, v, f, 6.0, soc_initial=soc0, dt_s=0.02, record_dt_s=0.02)
+    h = r.history
+    lims = np.array([variants[1].battery.power_limits_w(s, u) for s, u in zip(h["soc"], h["v_batt_v"])])
+    p_w = h["v_batt_v"] * h["i_batt_a"]
+    hit = p_w > 0.97 * lims[:, 0] if soc0 < 0.5 else -p_w > 0.97 * lims[:, 1]
+    assert np.count_nonzero(hit & (np.abs(p_w) > 1e3)) > 10
     assert_same(b, variants, t, v, f, 6.0, soc0, 0.02)
 
 
@@ -122,9 +119,16 @@ def _edited_plant(tmp_path):
 
 def test_tables_on_their_own_grids_same_as_scalar(tmp_path):
     p = load_plant(_edited_plant(tmp_path))
-    pk = batch.kernel.pack(p)
-    assert pk.ttrac[:-1] != pk.treg[:-1] and pk.lmot[:-1] != pk.linv[:-1]
-    assert pk.pdis[:-1] != pk.pchg[:-1] and pk.eta[:-1] != pk.drag[:-1]
+    pk = kernel.pack(p)
+
+    def grid(i, dim):  # a table's header (origin, 1/step, size per axis)
+        o = int(pk.par[i])
+        return tuple(pk.tab[o : o + 3 * dim])
+
+    assert grid(kernel.P_TAB_TORQUE_TRACTION, 2) != grid(kernel.P_TAB_TORQUE_REGEN, 2)
+    assert grid(kernel.P_TAB_LOSS_MOTOR, 2) != grid(kernel.P_TAB_LOSS_INVERTER, 2)
+    assert grid(kernel.P_TAB_POWER_DISCHARGE, 1) != grid(kernel.P_TAB_POWER_CHARGE, 1)
+    assert grid(kernel.P_TAB_EFFICIENCY, 1) != grid(kernel.P_TAB_DRAG, 1)
     variants = [p, p.with_overrides({"motor.torque_scale": 0.9})]
     t, v, f = hard_drive(60.0)
     for soc0 in (0.5, 0.88):

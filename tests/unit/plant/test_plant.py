@@ -12,11 +12,11 @@ import yaml
 
 from bench.core.errors import ParameterError
 from bench.plant import kernel
-from bench.plant.driver import Driver
 from bench.plant.model import Plant
 from bench.plant.offline import LOSS_KEYS, simulate_arrays
 from bench.plant.params import PLANTS_DIR, load_plant
 from bench.plant.tables import Table1D, Table2D
+from plain_kernel import plain_kernel
 from plant_files import copy_plant
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -126,12 +126,13 @@ def test_tables_clamp_and_bilinear():
     t2 = Table2D([0, 1], [0, 2], [[0, 2], [1, 3]])
     assert t2(0.5, 1.0) == pytest.approx(1.5)
     u = t2.uniform()
-    assert kernel._l2((u.x0, u.inv_dx, u.nx, u.y0, u.inv_dy, u.ny, u.values), 0.25, 1.5) == pytest.approx(
-        float(t2(0.25, 1.5))
-    )
+    tab = np.array([u.x0, u.inv_dx, u.nx, u.y0, u.inv_dy, u.ny, *u.values])
+    assert kernel._l2(tab, 0, 0.25, 1.5) == pytest.approx(float(t2(0.25, 1.5)))
     # non-uniform axes are resampled; values at the breakpoints are kept
     t3 = Table1D([0, 1, 10], [0, 1, 2]).uniform()
-    assert kernel._l1((t3.x0, t3.inv_dx, len(t3.values), t3.values), 1.0) == pytest.approx(1.0)
+    tab = np.array([0.0, 0.0, t3.x0, t3.inv_dx, len(t3.values), *t3.values])  # at offset 2
+    assert kernel._l1(tab, 2, 1.0) == pytest.approx(1.0)
+    assert kernel._l1(tab, 2, -5.0) == 0.0 and kernel._l1(tab, 2, 50.0) == pytest.approx(2.0)
 
 
 def test_battery_equations(c30):
@@ -147,14 +148,15 @@ def test_battery_equations(c30):
     assert b.power_limits_w(0.05, 340.0)[0] == 0.0 and b.power_limits_w(0.95, 390.0)[1] == 0.0
 
 
-def test_driver_anti_windup():
-    d = Driver(1.0, 10.0)
-    integ = 0.0
+def test_driver_anti_windup(c30):
+    p = c30.with_overrides({"driver.kp_per_radps": 1.0, "driver.ki_per_rad": 10.0})
+    plant = Plant(p)
     for _ in range(100):
-        u, integ = d.step(integ, 5.0, 0.01)
-    assert u == 1.0 and integ == 0.0  # saturated from the first step: no wind-up
-    u, integ2 = d.step(0.5, -0.2, 0.01)
-    assert integ2 < 0.5
+        s = plant.step(0.01, 40.0, 0.0)  # 40 m/s asked from rest: saturated throughout
+    assert s.pedal == 1.0 and plant._st[kernel.S_DRIVER_INTEG] == 0.0  # saturated from the first step: no wind-up
+    plant._st[kernel.S_DRIVER_INTEG] = 0.5
+    plant.step(0.01, s.v_mps - 0.2 * c30.chassis.wheel_radius_m, 0.0)  # a small negative error: integrates down
+    assert plant._st[kernel.S_DRIVER_INTEG] < 0.5
 
 
 @pytest.mark.parametrize("name", ["c30_electric", "v60_ev"])
@@ -275,30 +277,38 @@ def test_batch_matches_scalar(c30):
     assert b.balance_error_pct.max() < 1e-6
 
 
-def test_batch_refuses_mixed_grids(tmp_path, c30):
+def test_batch_runs_variants_on_different_grids(tmp_path, c30):
     from bench.plant.batch import simulate_batch
 
     plant = copy_plant(tmp_path)
     f = tmp_path / "components" / "c30e_axle_drag_100c.yaml"
     doc = yaml.safe_load(f.read_text())
     doc["axes"]["wheel_speed_radps"] = [x * 2 for x in doc["axes"]["wheel_speed_radps"]]
+    doc["axes"]["wheel_speed_radps"].append(doc["axes"]["wheel_speed_radps"][-1] * 1.5)
+    for name in doc["tables"]:
+        doc["tables"][name]["values"].append(doc["tables"][name]["values"][-1])
     f.write_text(yaml.safe_dump(doc))
-    t = np.arange(0, 5.0, 0.1)
-    with pytest.raises(ParameterError, match="different 'drag' table grids"):
-        simulate_batch([c30, load_plant(plant)], t, np.ones(t.size), np.zeros(t.size))
+    t, v, fe = drive(duration_s=120.0, seed=13)
+    variants = [c30, load_plant(plant)]
+    b = simulate_batch(variants, t, v, fe, 2.0, soc_initial=0.7)
+    for j, p in enumerate(variants):
+        r = simulate_arrays(p, t, v, fe, 2.0, soc_initial=0.7)
+        assert b.soc_final[j] == pytest.approx(r.soc_final, abs=1e-12)
+        assert b.energies_j["drag_loss_j"][j] == pytest.approx(r.energies_j["drag_loss_j"], rel=1e-12)
+    assert b.energies_j["drag_loss_j"][0] != pytest.approx(b.energies_j["drag_loss_j"][1], rel=1e-3)
 
 
-@pytest.mark.slow  # numba compiles the step function first (~5 s)
-def test_numba_engine_matches_python(c30):
-    pytest.importorskip("numba")
+def test_compiled_and_plain_python_step_are_equal(c30):
     from bench.plant.batch import simulate_batch
 
     t, v, f = drive(duration_s=120.0, seed=13)
+    variants = [c30, c30.with_overrides({"motor.torque_scale": 0.9})]
     a = simulate_arrays(c30, t, v, f, 4.0, soc_initial=0.7)
-    b = simulate_arrays(c30, t, v, f, 4.0, soc_initial=0.7, engine="numba")
-    assert b.soc_final == pytest.approx(a.soc_final, abs=1e-12)
-    assert np.allclose(a.history["v_mps"], b.history["v_mps"], atol=1e-9)
-    nb = simulate_batch(
-        [c30, c30.with_overrides({"motor.torque_scale": 0.9})], t, v, f, 4.0, soc_initial=0.7, engine="numba"
-    )
-    assert nb.soc_final[0] == pytest.approx(a.soc_final, abs=1e-12)
+    nb = simulate_batch(variants, t, v, f, 4.0, soc_initial=0.7)
+    with plain_kernel():
+        b = simulate_arrays(c30, t, v, f, 4.0, soc_initial=0.7)
+        pb = simulate_batch(variants, t, v, f, 4.0, soc_initial=0.7)
+    assert b.soc_final == a.soc_final and b.energies_j == a.energies_j
+    assert all(np.array_equal(a.history[k], b.history[k]) for k in a.history)
+    assert np.array_equal(nb.soc_final, pb.soc_final) and np.array_equal(nb.speed_rms_kmh, pb.speed_rms_kmh)
+    assert nb.soc_final[0] == a.soc_final

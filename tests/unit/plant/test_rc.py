@@ -13,6 +13,7 @@ from bench.plant import kernel
 from bench.plant.model import Plant
 from bench.plant.offline import LOSS_KEYS, simulate_arrays
 from bench.plant.params import load_plant
+from plain_kernel import plain_kernel
 from plant_files import copy_plant, cycle
 
 RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 20.0}
@@ -73,7 +74,8 @@ def test_books_close_with_the_rc_loss(c30):
 def test_ocv_offset_shifts_the_open_circuit_voltage(c30):
     p = c30.with_overrides({"battery.ocv_offset_v": -2.0})
     assert p.battery.ocv_v(0.5) == pytest.approx(c30.battery.ocv_v(0.5) - 2.0)
-    assert kernel.initial_state(p)[3] == pytest.approx(p.battery.ocv_v(p.battery.soc_initial))
+    st = kernel.initial_state(kernel.pack(p), p.battery.soc_initial)
+    assert st[kernel.S_V_BATT_V] == pytest.approx(p.battery.ocv_v(p.battery.soc_initial))
     t, v, f = stop_and_go(60.0)
     assert (
         simulate_arrays(p, t, v, f, 6.0, soc_initial=0.7).soc_final
@@ -81,16 +83,22 @@ def test_ocv_offset_shifts_the_open_circuit_voltage(c30):
     )
 
 
-def test_external_step_matches_the_kernel_with_rc(c30):
+def test_realtime_step_matches_the_offline_loop_with_rc(c30):
     p = c30.with_overrides(RC)
-    a, b = Plant(p), Plant(p)
+    a = Plant(p)
+    ref = np.array(
+        [min(2.0 * k * 0.01, 24.0) if k < 2000 else max(0.0, 24.0 - 4.0 * (k - 2000) * 0.01) for k in range(3001)]
+    )
     for k in range(3000):
-        ref = min(2.0 * k * 0.01, 24.0) if k < 2000 else max(0.0, 24.0 - 4.0 * (k - 2000) * 0.01)
-        a.step(0.01, ref, 200.0, 5.0)
-        kernel.step_ext(b._pk, b._st, b._acc, ref, 200.0, 5.0, 0.01, 0, 0, 0, 0, False, 0, 0, False)
-    assert a._st[11] != 0.0
-    assert b._st == pytest.approx(a._st, rel=1e-12, abs=1e-9)
-    assert b._acc == pytest.approx(a._acc, rel=1e-12, abs=1e-6)
+        a.step(0.01, float(ref[k]), 200.0, 5.0)
+    pk = kernel.pack(p)
+    st = kernel.initial_state(pk, p.battery.soc_initial)
+    acc = np.zeros(kernel.N_ACC)
+    n = ref.size
+    kernel.run(pk, st, acc, ref, np.full(n, 200.0), np.full(n, 5.0), 0.01, 0.0, 0.01, 3000, 0, np.zeros((1, 12)))
+    assert a._st[kernel.S_V_RC_V] != 0.0
+    assert list(st) == pytest.approx(list(a._st), rel=1e-12, abs=1e-9)
+    assert list(acc) == pytest.approx(list(a._acc), rel=1e-12, abs=1e-6)
 
 
 def test_component_file_keys_and_plant_file_precedence(tmp_path):
@@ -118,13 +126,12 @@ def test_rc_without_time_constant_is_refused(c30):
         load_plant("c30_electric", {"battery.r0_scale": 0.0})
 
 
-@pytest.mark.slow  # numba compiles the step function first (~5 s)
-def test_numba_engine_matches_python_with_rc(c30):
-    pytest.importorskip("numba")
+def test_compiled_and_plain_python_with_rc(c30):
     p = c30.with_overrides(RC)
     t, v, f = stop_and_go(120.0)
     a = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7)
-    b = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7, engine="numba")
-    assert b.soc_final == pytest.approx(a.soc_final, abs=1e-12)
+    with plain_kernel():
+        b = simulate_arrays(p, t, v, f, 4.0, soc_initial=0.7)
+    assert b.soc_final == a.soc_final
     assert b.energies_j["battery_rc_loss_j"] == pytest.approx(a.energies_j["battery_rc_loss_j"], rel=1e-9)
     assert np.allclose(a.history["v_batt_v"], b.history["v_batt_v"], atol=1e-9)

@@ -9,6 +9,7 @@ from bench.core.errors import ParameterError
 from bench.plant import kernel
 from bench.plant.batch import simulate_batch
 from bench.plant.offline import at_cell_temp, simulate_arrays, temperature_segments
+from plain_kernel import plain_kernel
 from plant_files import cycle
 
 RC = {"battery.rc_r1_ratio": 0.5, "battery.rc_tau_s": 30.0}
@@ -63,18 +64,19 @@ def test_each_step_runs_at_its_samples_temperature(c30):
     dt = 0.01
     r = simulate_arrays(p, t, v, f, 5.0, soc_initial=0.6, dt_s=dt, record_dt_s=dt, cell_temp_c=tc)
     packs = {x: kernel.pack(at_cell_temp(p, x)) for x in (5.0, 15.0, 30.0)}
-    st = kernel.initial_state(p)
-    st[1], st[3], st[0] = 0.6, p.battery.ocv_v(0.6), v[0]
-    acc = [0.0] * len(kernel.ACC_NAMES)
-    vl, fl, il = v.tolist(), f.tolist(), [5.0] * t.size
+    st = kernel.initial_state(packs[5.0], 0.6)
+    st[kernel.S_SPEED_MPS] = v[0]
+    acc = np.zeros(kernel.N_ACC)
+    il = np.full(t.size, 5.0)
+    no_rec = np.zeros((1, len(kernel.REC_NAMES)))
     for k in range(r.n_steps):
-        kernel.run(packs[float(tc[int(k * dt / 0.1 + 1e-9)])], st, acc, vl, fl, il, 0.1, k * dt, dt, 1, 0, [])
-    assert r.soc_final == pytest.approx(st[1], abs=1e-12)
+        kernel.run(packs[float(tc[int(k * dt / 0.1 + 1e-9)])], st, acc, v, f, il, 0.1, k * dt, dt, 1, 0, no_rec)
+    assert r.soc_final == pytest.approx(st[kernel.S_SOC], abs=1e-12)
     for name, x in zip(kernel.ACC_NAMES, acc):
         assert r.energies_j[name] == pytest.approx(x, rel=1e-9, abs=1e-6), name
     assert r.balance_error_pct < 1e-9
     # the cold start shows: more i²R per ampere in the first 20 s than at 30 °C
-    assert packs[5.0].r_pack > 1.2 * packs[30.0].r_pack
+    assert packs[5.0][kernel.P_R_PACK_OHM] > 1.2 * packs[30.0][kernel.P_R_PACK_OHM]
 
 
 def test_batch_with_a_temperature_series_same_as_scalar(c30):
@@ -90,15 +92,16 @@ def test_batch_with_a_temperature_series_same_as_scalar(c30):
     assert b.balance_error_pct.max() < 1e-6
 
 
-@pytest.mark.slow  # numba compiles the step function first (~5 s)
-def test_numba_engines_with_a_temperature_series(c30):
-    pytest.importorskip("numba")
+def test_compiled_and_plain_python_with_a_temperature_series(c30):
     p = c30.with_overrides(RC)
     t, v, f = drive()
     tc = np.where(t < 45.0, 10.0, 20.0)
     a = simulate_arrays(p, t, v, f, 6.0, soc_initial=0.6, cell_temp_c=tc)
-    b = simulate_arrays(p, t, v, f, 6.0, soc_initial=0.6, cell_temp_c=tc, engine="numba")
-    assert b.soc_final == pytest.approx(a.soc_final, abs=1e-12)
-    assert np.allclose(a.history["v_batt_v"], b.history["v_batt_v"], atol=1e-9)
-    nb = simulate_batch([p, c30], t, v, f, 6.0, soc_initial=0.6, cell_temp_c=tc, engine="numba")
+    nb = simulate_batch([p, c30], t, v, f, 6.0, soc_initial=0.6, cell_temp_c=tc)
+    with plain_kernel():
+        b = simulate_arrays(p, t, v, f, 6.0, soc_initial=0.6, cell_temp_c=tc)
+        pb = simulate_batch([p, c30], t, v, f, 6.0, soc_initial=0.6, cell_temp_c=tc)
+    assert b.soc_final == a.soc_final and b.energies_j == a.energies_j
+    assert np.array_equal(a.history["v_batt_v"], b.history["v_batt_v"])
+    assert np.array_equal(nb.soc_final, pb.soc_final)
     assert nb.soc_final[0] == pytest.approx(a.soc_final, abs=1e-12)
