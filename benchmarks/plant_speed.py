@@ -1,26 +1,31 @@
-"""How fast the plant simulates: one drive, a batch of variants, FASTSim 3 beside it, real-time step cost.
+"""How fast the plant simulates: one drive, a batch of variants, FASTSim 3 beside it, real-time step cost, compile time.
 
 Run: ``.venv/bin/python benchmarks/plant_speed.py [--json] [--quick]``
 
-* ``single_rt_factor``: simulated seconds per CPU second for one 30-minute drive at the real-time
-  step (10 ms), :func:`bench.plant.offline.simulate_arrays` (pure Python).
-* ``batch_vehicle_s_per_cpu_s``: vehicle-seconds simulated per CPU second by
-  :func:`bench.plant.batch.simulate_batch` at 10 ms (the faster engine: numpy, core dependencies
-  only, or numba if installed); ``batch_numpy_vehicle_s_per_cpu_s`` is the numpy engine's, over
-  ``--batch-n`` variants (default 1,000: 220 distinct plants of mass and torque scale, repeated)
-  on the first ``--batch-seconds`` of UDDS, median of ``--batch-repeats`` runs, setup included;
-  ``batch_numpy_scaling`` the same for each of ``--batch-sizes`` (one run each: how the
-  throughput changes with the batch size, cache effects included); and
-  (``batch_numpy_vehicle_s_per_cpu_s_dt100ms``) at 0.1 s, the thesis's log rate.
-* ``fastsim_vehicle_s_per_cpu_s``: NREL FASTSim 3 (the ``fastsim`` extra) on UDDS with its
-  2016 Nissan Leaf at its own 1 s step; its battery energy beside ours on the same trace, our
-  C30 Electric drive given the Leaf's road load and mass.
-* ``rt_step_us_p99``: the real-time node's step compute time (input drain, plant step, frame
-  encoding, send on a virtual bus) over ``--rt-seconds`` on the monotonic clock.
+The plant's step function (:func:`bench.plant.kernel.step`) is compiled by numba; ``compiled``
+says whether it was (False: numba missing or ``BENCH_NO_NUMBA=1``, the plain-Python fallback).
 
-CPU time is ``time.process_time`` (this process only), so other load on the machine changes
-the figures less than wall time would; the figures in the README were taken on a shared
-2-core VM with other jobs running.
+* ``single_rt_factor``: simulated seconds per CPU second for one 30-minute drive at the real-time
+  step (10 ms), :func:`bench.plant.offline.simulate_arrays`; ``single_rt_factor_plain`` the same
+  with the plain-Python fallback (a child process with ``BENCH_NO_NUMBA=1``).
+* ``batch_vehicle_s_per_cpu_s``: vehicle-seconds simulated per CPU second (all threads) by
+  :func:`bench.plant.batch.simulate_batch` at 10 ms, ``--batch-n`` variants (plants of different
+  mass and torque scale) on the whole of UDDS, median of ``--batch-repeats`` runs, setup included;
+  ``batch_vehicle_s_per_cpu_s_dt100ms`` at 0.1 s (the thesis's log rate); ``batch_scaling`` one
+  run for each of ``--batch-sizes`` on the first ``--batch-seconds`` of UDDS.
+* ``fastsim_vehicle_s_per_cpu_s``: NREL FASTSim 3 (the ``fastsim`` extra) on UDDS with its
+  2016 Nissan Leaf at its own 1 s step; ``batch_over_fastsim`` (10 ms) and
+  ``batch_over_fastsim_dt100ms`` our batch's throughput over it on the same trace; its battery
+  energy beside ours, our C30 Electric drive given the Leaf's road load and mass.
+* ``rt_step_us_p99``: the real-time node's step compute time (input drain, plant step, frame
+  encoding, send on a virtual bus) over ``--rt-seconds`` on the monotonic clock;
+  ``rt_plant_step_us_p99`` the plant's step alone (:meth:`bench.plant.model.Plant.step`).
+* ``compile_first_call_s``: a fresh process with an empty numba cache (``NUMBA_CACHE_DIR``), from
+  before importing the plant to the end of its first offline run, batch run and real-time step;
+  ``startup_cached_s`` the same again with the cache it left.
+
+CPU time is ``time.process_time`` (this process, all its threads), so other load on the machine
+changes the figures less than wall time would.
 """
 
 from __future__ import annotations
@@ -29,7 +34,9 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -39,6 +46,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.plant import kernel  # noqa: E402
 from bench.plant.batch import simulate_batch  # noqa: E402
 from bench.plant.offline import simulate_arrays  # noqa: E402
 from bench.plant.params import load_plant  # noqa: E402
@@ -82,13 +90,14 @@ def drive_30min() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def bench_single(repeats: int) -> dict:
     p = load_plant("c30_electric")
     t, v, f = drive_30min()
+    simulate_arrays(p, t[:100], v[:100], f[:100])  # compiled (or loaded from the cache) outside the timing
     cpu = []
     for _ in range(repeats):
         c0 = time.process_time()
         r = simulate_arrays(p, t, v, f, 0.7, dt_s=0.01)
         cpu.append(time.process_time() - c0)
     c = statistics.median(cpu)
-    out = {
+    return {
         "single_rt_factor": r.duration_s / c,
         "single_cpu_s": c,
         "single_steps": r.n_steps,
@@ -96,22 +105,58 @@ def bench_single(repeats: int) -> dict:
         "single_us_per_step": c / r.n_steps * 1e6,
         "single_balance_err_pct": r.balance_error_pct,
         "single_speed_rms_kmh": r.speed_rms_kmh,
+        "single_soc_final": r.soc_final,
     }
-    from bench.plant import accel
-
-    if accel.available():
-        simulate_arrays(p, t[:100], v[:100], f[:100], engine="numba")  # compile once, outside the timing
-        cpu = []
-        for _ in range(repeats):
-            c0 = time.process_time()
-            rn = simulate_arrays(p, t, v, f, 0.7, dt_s=0.01, engine="numba")
-            cpu.append(time.process_time() - c0)
-        out["single_rt_factor_numba"] = rn.duration_s / statistics.median(cpu)
-        out["single_numba_same_soc"] = abs(rn.soc_final - r.soc_final) < 1e-9
-    return out
 
 
-def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "numpy", repeats: int = 1) -> dict:
+def _child(args: list[str], env: dict[str, str]) -> dict:
+    """This script's ``args`` in a child process with ``env`` added; its JSON answer."""
+    r = subprocess.run(
+        [sys.executable, __file__, *args], env={**os.environ, **env}, capture_output=True, text=True, check=True
+    )
+    answer: dict = json.loads(r.stdout.strip().splitlines()[-1])
+    return answer
+
+
+def bench_single_plain() -> dict:
+    """:func:`bench_single` with the plain-Python fallback (``BENCH_NO_NUMBA=1``, a child process)."""
+    s = _child(["--child-single"], {"BENCH_NO_NUMBA": "1"})
+    return {"single_rt_factor_plain": s["single_rt_factor"], "single_plain_soc_final": s["single_soc_final"]}
+
+
+def first_calls() -> dict:
+    """Import the plant and make its first offline run, batch run and real-time step [s, wall]."""
+    w0 = time.perf_counter()
+    from bench.plant.batch import simulate_batch as batch
+    from bench.plant.model import Plant
+    from bench.plant.offline import simulate_arrays as offline
+    from bench.plant.params import load_plant as load
+
+    w1 = time.perf_counter()
+    p = load("c30_electric")
+    t = np.arange(0.0, 10.05, 0.1)
+    v = np.minimum(t, 5.0)
+    offline(p, t, v, 100.0 + 0 * t)
+    batch([p, p], t, v, 100.0 + 0 * t)
+    Plant(p).step(0.01, 1.0, 100.0)
+    w2 = time.perf_counter()
+    return {"import_s": w1 - w0, "first_calls_s": w2 - w1, "total_s": w2 - w0}
+
+
+def bench_compile() -> dict:
+    """First call with an empty numba cache, then a start with the cache it left (child processes)."""
+    with tempfile.TemporaryDirectory(prefix="plant_speed_numba_") as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        cold = _child(["--child-first-calls"], env)
+        warm = _child(["--child-first-calls"], env)
+    return {
+        "compile_first_call_s": cold["total_s"],
+        "startup_cached_s": warm["total_s"],
+        "startup_cached_import_s": warm["import_s"],
+    }
+
+
+def bench_batch(n_variants: int, seconds: float, dt_s: float, repeats: int = 1) -> dict:
     p = load_plant("c30_electric")
     tu, vu = cycle("udds")
     t, v = on_grid(tu, vu)
@@ -122,10 +167,11 @@ def bench_batch(n_variants: int, seconds: float, dt_s: float, engine: str = "num
         for k in range(min(n_variants, 220))
     ]
     variants = (variants * (n_variants // len(variants) + 1))[:n_variants]
+    simulate_batch(variants[:2], t[:20], v[:20], leaf_f_ext(v[:20]), 0.7, dt_s=dt_s)  # compiled outside the timing
     cpu = []
     for _ in range(repeats):
         c0 = time.process_time()
-        b = simulate_batch(variants, t, v, leaf_f_ext(v), 0.7, dt_s=dt_s, engine=engine)
+        b = simulate_batch(variants, t, v, leaf_f_ext(v), 0.7, dt_s=dt_s)
         cpu.append(time.process_time() - c0)
     c = statistics.median(cpu)
     dur = b.n_steps * dt_s
@@ -273,101 +319,116 @@ def bench_rt(seconds: float) -> dict:
     }
 
 
+def bench_plant_step(n: int) -> dict:
+    """The plant's step alone (:meth:`bench.plant.model.Plant.step`, 10 ms), ``n`` calls timed one by one."""
+    from bench.core.stats import Histogram
+    from bench.plant.model import Plant
+
+    plant = Plant(load_plant("c30_electric"))
+    plant.step(0.01, 1.0, 100.0)
+    h = Histogram()
+    clock = time.perf_counter
+    for k in range(n):
+        vk = 14.0 + 8.0 * np.sin(k * 0.01 / 20.0)
+        c0 = clock()
+        plant.step(0.01, vk, 350.0, 8.0)
+        h.add_s(clock() - c0)
+    return {"rt_plant_step_us_p50": h.percentile_us(50), "rt_plant_step_us_p99": h.percentile_us(99)}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
-    ap.add_argument("--batch-n", type=int, default=1000, help="variants in the batch (default 1000)")
+    ap.add_argument("--batch-n", type=int, default=200, help="variants in the batch (default 200)")
     ap.add_argument(
-        "--batch-seconds", type=float, default=120.0, help="drive length of the batch run [s] (default 120)"
+        "--batch-seconds", type=float, default=120.0, help="drive length of the scaling runs [s] (default 120)"
     )
-    ap.add_argument("--batch-repeats", type=int, default=3, help="runs of the numpy batch, median taken (default 3)")
+    ap.add_argument("--batch-repeats", type=int, default=3, help="runs of the batch, median taken (default 3)")
     ap.add_argument(
         "--batch-sizes",
-        default="1000,5000,10000",
-        help="comma-separated batch sizes for the numpy scaling table ('' to skip; default 1000,5000,10000)",
+        default="100,1000,5000",
+        help="comma-separated batch sizes for the scaling table ('' to skip; default 100,1000,5000)",
     )
     ap.add_argument("--rt-seconds", type=float, default=20.0, help="real-time node run [s] (default 20)")
+    ap.add_argument("--child-single", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--child-first-calls", action="store_true", help=argparse.SUPPRESS)
     from _results import (  # benchmarks/_results.py: also writes benchmarks/results/plant_speed.json
         Results,
         machine_line,
     )
 
+    if "--child-first-calls" in sys.argv:  # before anything else here imports the plant's step
+        print(json.dumps(first_calls()))
+        return 0
     result_file = Results("plant_speed", ap)
     a = ap.parse_args()
+    if a.child_single:
+        print(json.dumps(bench_single(1)))
+        return 0
     if a.quick:
-        a.batch_n, a.batch_seconds, a.rt_seconds, a.batch_repeats, a.batch_sizes = 50, 20.0, 2.0, 1, "50,100"
+        a.batch_n, a.batch_seconds, a.rt_seconds, a.batch_repeats, a.batch_sizes = 20, 20.0, 2.0, 1, "20,50"
     try:
         sizes = [int(x) for x in a.batch_sizes.split(",") if x.strip()]
     except ValueError:
         ap.error(f"--batch-sizes: expected comma-separated integers, got {a.batch_sizes!r}")
     if a.batch_n < 1 or any(n < 1 for n in sizes) or a.batch_repeats < 1:
         ap.error("--batch-n, --batch-sizes and --batch-repeats must be positive")
-    out: dict = {}
+    out: dict = {"compiled": kernel.COMPILED}
+    if kernel.COMPILED:
+        out.update(bench_compile())
     out.update(bench_single(1 if a.quick else 3))
-    from bench.plant import accel
-
-    b = bench_batch(a.batch_n, a.batch_seconds, 0.01, repeats=a.batch_repeats)
-    out["batch_numpy_vehicle_s_per_cpu_s"] = b["vehicle_s_per_cpu_s"]
-    out.update({f"batch_numpy_{k}": v for k, v in b.items() if k != "vehicle_s_per_cpu_s"})
-    out["batch_numpy_scaling"] = {str(n): bench_batch(n, a.batch_seconds, 0.01)["vehicle_s_per_cpu_s"] for n in sizes}
-    b2 = bench_batch(a.batch_n, a.batch_seconds * 5, 0.1)
-    out["batch_numpy_vehicle_s_per_cpu_s_dt100ms"] = b2["vehicle_s_per_cpu_s"]
-    out["batch_engine"] = "numpy"
+    out.update(bench_single_plain())
+    udds_s = 60.0 if a.quick else 1369.0
+    b = bench_batch(a.batch_n, udds_s, 0.01, repeats=a.batch_repeats)
     out["batch_vehicle_s_per_cpu_s"] = b["vehicle_s_per_cpu_s"]
-    if accel.available():
-        bn = bench_batch(a.batch_n, 60.0 if a.quick else 1369.0, 0.01, engine="numba")  # numba: the whole UDDS
-        out["batch_numba_vehicle_s_per_cpu_s"] = bn["vehicle_s_per_cpu_s"]
-        out["batch_numba_balance_err_pct_max"] = bn["balance_err_pct_max"]
-        if bn["vehicle_s_per_cpu_s"] > b["vehicle_s_per_cpu_s"]:
-            out["batch_engine"] = "numba"
-            out["batch_vehicle_s_per_cpu_s"] = bn["vehicle_s_per_cpu_s"]
+    out.update({f"batch_{k}": v for k, v in b.items() if k != "vehicle_s_per_cpu_s"})
+    b2 = bench_batch(a.batch_n, udds_s, 0.1, repeats=a.batch_repeats)
+    out["batch_vehicle_s_per_cpu_s_dt100ms"] = b2["vehicle_s_per_cpu_s"]
+    out["batch_scaling"] = {str(n): bench_batch(n, a.batch_seconds, 0.01)["vehicle_s_per_cpu_s"] for n in sizes}
     out.update(bench_fastsim(3 if a.quick else 10))
+    if out.get("fastsim_vehicle_s_per_cpu_s"):
+        out["batch_over_fastsim"] = out["batch_vehicle_s_per_cpu_s"] / out["fastsim_vehicle_s_per_cpu_s"]
+        out["batch_over_fastsim_dt100ms"] = (
+            out["batch_vehicle_s_per_cpu_s_dt100ms"] / out["fastsim_vehicle_s_per_cpu_s"]
+        )
+    out.update(bench_plant_step(2000 if a.quick else 20000))
     out.update(bench_rt(a.rt_seconds))
     out["machine"] = machine_line()
-    if out.get("fastsim_vehicle_s_per_cpu_s"):
-        out["batch_numpy_over_fastsim"] = out["batch_numpy_vehicle_s_per_cpu_s"] / out["fastsim_vehicle_s_per_cpu_s"]
     out["load_average"] = list(os.getloadavg())
     result_file.save(out, a)
     if a.json:
         print(json.dumps(out, indent=2))
         return 0
+    how = "compiled" if out["compiled"] else "plain Python"
     rows = [
         (
-            "one 30-min drive at 10 ms (pure Python)",
-            f"{out['single_rt_factor']:,.0f}x real time ({out['single_us_per_step']:.2f} us/step)",
-        )
-    ]
-    if "single_rt_factor_numba" in out:
-        rows.append(
-            ("one 30-min drive at 10 ms (numba, 'fast' extra)", f"{out['single_rt_factor_numba']:,.0f}x real time")
-        )
-    rows += [
+            f"one 30-min drive at 10 ms ({how})",
+            f"{out['single_rt_factor']:,.0f}x real time ({out['single_us_per_step']:.3f} us/step)",
+        ),
+        ("the same, plain-Python fallback", f"{out['single_rt_factor_plain']:,.0f}x real time"),
         (
-            f"batch of {a.batch_n} variants at 10 ms (numpy)",
-            f"{out['batch_numpy_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
+            f"batch of {a.batch_n} variants, UDDS, 10 ms",
+            f"{out['batch_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
         ),
         (
-            f"batch of {a.batch_n} variants at 0.1 s (numpy)",
-            f"{out['batch_numpy_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s",
+            f"batch of {a.batch_n} variants, UDDS, 0.1 s",
+            f"{out['batch_vehicle_s_per_cpu_s_dt100ms']:,.0f} vehicle-s per CPU-s",
         ),
     ]
     rows += [
-        (f"batch of {n} variants at 10 ms (numpy, one run)", f"{x:,.0f} vehicle-s per CPU-s")
-        for n, x in out["batch_numpy_scaling"].items()
+        (f"batch of {n} variants at 10 ms (one run)", f"{x:,.0f} vehicle-s per CPU-s")
+        for n, x in out["batch_scaling"].items()
     ]
-    if "batch_numba_vehicle_s_per_cpu_s" in out:
-        rows.append(
-            (
-                f"batch of {a.batch_n} variants at 10 ms (numba)",
-                f"{out['batch_numba_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
-            )
-        )
     if out.get("fastsim_vehicle_s_per_cpu_s"):
         rows += [
             (
                 "FASTSim 3.1 UDDS, 2016 Leaf, 1 s step (Rust)",
                 f"{out['fastsim_vehicle_s_per_cpu_s']:,.0f} vehicle-s per CPU-s",
+            ),
+            (
+                "batch / FASTSim (10 ms; 0.1 s)",
+                f"{out['batch_over_fastsim']:.2f}x; {out['batch_over_fastsim_dt100ms']:.2f}x",
             ),
             (
                 "UDDS battery energy: FASTSim Leaf",
@@ -378,26 +439,28 @@ def main() -> int:
                 f"{out['ours_batt_chem_kwh']:.3f} kWh ({out['ours_wh_per_km']:.0f} Wh/km)",
             ),
         ]
-    rows.append(
+    rows += [
+        ("plant step alone p50 / p99", f"{out['rt_plant_step_us_p50']:.1f} / {out['rt_plant_step_us_p99']:.1f} us"),
         (
             "real-time node step compute p50 / p99 / max",
-            f"{out['rt_step_us_p50']:.0f} / {out['rt_step_us_p99']:.0f} / {out['rt_step_us_max']:.0f} us (budget 1000 us = 10 % of 10 ms)",
-        )
-    )
-    rows.append(
+            f"{out['rt_step_us_p50']:.0f} / {out['rt_step_us_p99']:.0f} / {out['rt_step_us_max']:.0f} us",
+        ),
         (
             "real-time step CPU time (thread) p50 / p99",
             f"{out['rt_step_cpu_us_p50']:.0f} / {out['rt_step_cpu_us_p99']:.0f} us",
-        )
-    )
-    rows.append(
+        ),
         (
             "real-time lateness p99, late steps",
             f"{out['rt_lateness_us_p99']:.0f} us, {out['rt_late_steps']} of {out['rt_steps']}",
+        ),
+    ]
+    if "compile_first_call_s" in out:
+        rows.append(
+            (
+                "first call (empty numba cache) / cached start-up",
+                f"{out['compile_first_call_s']:.2f} s / {out['startup_cached_s']:.2f} s",
+            )
         )
-    )
-    if "batch_numpy_over_fastsim" in out:
-        rows.append((f"numpy batch ({a.batch_n} at 10 ms) / FASTSim", f"{out['batch_numpy_over_fastsim']:.2f}x"))
     w = max(len(r[0]) for r in rows)
     la = out["load_average"]
     print(

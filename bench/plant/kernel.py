@@ -73,11 +73,11 @@ COMPILED = _numba is not None
 
 
 def _jit(f: _F) -> _F:
-    return f if _numba is None else cast(_F, _numba.njit(cache=True)(f))
+    return f if _numba is None else cast(_F, _numba.njit(cache=True, error_model="numpy")(f))
 
 
 def _jit_parallel(f: _F) -> _F:
-    return f if _numba is None else cast(_F, _numba.njit(cache=True, parallel=True)(f))
+    return f if _numba is None else cast(_F, _numba.njit(cache=True, parallel=True, error_model="numpy")(f))
 
 
 prange: Any = range if _numba is None else _numba.prange
@@ -210,6 +210,10 @@ PAR_NAMES = (
     "gen_lhv_j_per_g",
     "r1_pack_ohm",
     "tau_rc_s",
+    # bounds of motor + inverter loss over the maps (with a margin for rounding): where the
+    # torque with the largest loss stays within the battery's power, the loss need not be looked up
+    "drive_loss_max_w",
+    "drive_loss_min_w",
     # offsets into tab of: max traction and regeneration torque (motor speed × battery voltage),
     # motor and inverter loss (torque × speed), discharge and charge power (SOC), transmission
     # efficiency and drag torque (wheel speed)
@@ -249,6 +253,8 @@ PAR_NAMES = (
     P_GEN_LHV_J_PER_G,
     P_R1_PACK_OHM,
     P_TAU_RC_S,
+    P_DRIVE_LOSS_MAX_W,
+    P_DRIVE_LOSS_MIN_W,
     P_TAB_TORQUE_TRACTION,
     P_TAB_TORQUE_REGEN,
     P_TAB_LOSS_MOTOR,
@@ -257,7 +263,7 @@ PAR_NAMES = (
     P_TAB_POWER_CHARGE,
     P_TAB_EFFICIENCY,
     P_TAB_DRAG,
-) = range(34)
+) = range(36)
 N_PAR = len(PAR_NAMES)
 
 INF = math.inf
@@ -307,6 +313,9 @@ def pack(p: PlantParams) -> Packed:
     pc = Table1D(soc_ax, b.pwr_charge_max_w(soc_ax, b.cell_temp_c), x_name="soc", y_name="pwr_w").uniform()
     g = p.genset
     mo = p.motor
+    lm, li = mo.loss_w.uniform().values, p.inverter.loss_w.uniform().values
+    loss_max = max(max(lm) + max(li), 0.0) * (1 + 1e-9) + 1e-6
+    loss_min = min(min(lm) + min(li), 0.0) * (1 + 1e-9) - 1e-6
     tab: list[float] = []
     offsets = (
         _tab2(tab, mo.torque_tractive_max_nm.uniform()),
@@ -345,6 +354,8 @@ def pack(p: PlantParams) -> Packed:
         g.fuel_lhv_j_per_g if g else 0.0,
         b.r1_pack_ohm,
         b.rc_tau_s if b.rc_r1_ratio > 0.0 else 0.0,
+        loss_max,
+        loss_min,
         *offsets,
     )
     return Packed(np.array(par, dtype=float), np.array(tab, dtype=float))
@@ -547,7 +558,7 @@ def step(
         p_av = p_dis + p_gen - p_aux
         if p_av <= 0.0:
             tm = 0.0
-        elif wm > 1e-6:
+        elif wm > 1e-6 and tm * wm + par[P_DRIVE_LOSS_MAX_W] > p_av:
             loss = _drive_loss_w(par, tab, tm, wm)
             if tm * wm + loss > p_av:
                 tm = (p_av - loss) / wm
@@ -585,11 +596,12 @@ def step(
             p_av = p_chg - p_gen + p_aux
             if p_av < 0.0:
                 p_av = 0.0
-            loss = _drive_loss_w(par, tab, tm, wm)
-            if -(tm * wm + loss) > p_av:
-                tm = -(p_av + loss) / wm
-                if tm > 0.0:
-                    tm = 0.0
+            if -(tm * wm + par[P_DRIVE_LOSS_MIN_W]) > p_av:
+                loss = _drive_loss_w(par, tab, tm, wm)
+                if -(tm * wm + loss) > p_av:
+                    tm = -(p_av + loss) / wm
+                    if tm > 0.0:
+                        tm = 0.0
     else:
         tm = 0.0
     t_req = tm
