@@ -124,35 +124,39 @@ def bench_single_plain() -> dict:
     return {"single_rt_factor_plain": s["single_rt_factor"], "single_plain_soc_final": s["single_soc_final"]}
 
 
-def first_calls() -> dict:
-    """Import the plant and make its first offline run, batch run and real-time step [s, wall]."""
-    w0 = time.perf_counter()
-    from bench.plant.batch import simulate_batch as batch
-    from bench.plant.model import Plant
-    from bench.plant.offline import simulate_arrays as offline
-    from bench.plant.params import load_plant as load
-
-    w1 = time.perf_counter()
-    p = load("c30_electric")
-    t = np.arange(0.0, 10.05, 0.1)
-    v = np.minimum(t, 5.0)
-    offline(p, t, v, 100.0 + 0 * t)
-    batch([p, p], t, v, 100.0 + 0 * t)
-    Plant(p).step(0.01, 1.0, 100.0)
-    w2 = time.perf_counter()
-    return {"import_s": w1 - w0, "first_calls_s": w2 - w1, "total_s": w2 - w0}
+#: a fresh interpreter: import the plant and make its first offline run, batch run and real-time step [s, wall]
+FIRST_CALLS = """
+import json, time
+w0 = time.perf_counter()
+import numpy as np
+from bench.plant.batch import simulate_batch
+from bench.plant.model import Plant
+from bench.plant.offline import simulate_arrays
+from bench.plant.params import load_plant
+w1 = time.perf_counter()
+p = load_plant("c30_electric")
+t = np.arange(0.0, 10.05, 0.1)
+v = np.minimum(t, 5.0)
+simulate_arrays(p, t, v, 100.0 + 0 * t)
+simulate_batch([p, p], t, v, 100.0 + 0 * t)
+Plant(p).step(0.01, 1.0, 100.0)
+w2 = time.perf_counter()
+print(json.dumps({"import_s": w1 - w0, "first_calls_s": w2 - w1, "total_s": w2 - w0}))
+"""
 
 
 def bench_compile() -> dict:
-    """First call with an empty numba cache, then a start with the cache it left (child processes)."""
+    """First calls with an empty numba cache, then a start with the cache they left (fresh interpreters)."""
+    out = {}
     with tempfile.TemporaryDirectory(prefix="plant_speed_numba_") as cache:
-        env = {"NUMBA_CACHE_DIR": cache}
-        cold = _child(["--child-first-calls"], env)
-        warm = _child(["--child-first-calls"], env)
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
+        for key in ("cold", "warm"):
+            r = subprocess.run([sys.executable, "-c", FIRST_CALLS], env=env, capture_output=True, text=True, check=True)
+            out[key] = json.loads(r.stdout.strip().splitlines()[-1])
     return {
-        "compile_first_call_s": cold["total_s"],
-        "startup_cached_s": warm["total_s"],
-        "startup_cached_import_s": warm["import_s"],
+        "compile_first_call_s": out["cold"]["total_s"],
+        "startup_cached_s": out["warm"]["total_s"],
+        "startup_cached_import_s": out["warm"]["import_s"],
     }
 
 
@@ -352,15 +356,11 @@ def main() -> int:
     )
     ap.add_argument("--rt-seconds", type=float, default=20.0, help="real-time node run [s] (default 20)")
     ap.add_argument("--child-single", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--child-first-calls", action="store_true", help=argparse.SUPPRESS)
     from _results import (  # benchmarks/_results.py: also writes benchmarks/results/plant_speed.json
         Results,
         machine_line,
     )
 
-    if "--child-first-calls" in sys.argv:  # before anything else here imports the plant's step
-        print(json.dumps(first_calls()))
-        return 0
     result_file = Results("plant_speed", ap)
     a = ap.parse_args()
     if a.child_single:

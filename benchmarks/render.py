@@ -597,50 +597,42 @@ def _forces_accuracy(r: dict) -> list[str]:
 
 def _plant_speed(r: dict) -> list[str]:
     fs = r.get("fastsim_vehicle_s_per_cpu_s")
-    ratio = r.get("batch_numpy_over_fastsim")
+    ratio = r.get("batch_over_fastsim")
+    ratio01 = r.get("batch_over_fastsim_dt100ms")
     dur, steps = r.get("single_duration_s"), r.get("single_steps")
     drive = (
         f"one {num(dur / 60, 0)}-min drive at {num(dur / steps * 1000, 0)} ms steps" if dur and steps else "one drive"
     )
+    how = "compiled (numba)" if r.get("compiled") else "plain Python (numba not importable)"
+    rt = r.get("single_rt_factor")
+    p99 = r.get("rt_step_us_p99")
+    cached = r.get("startup_cached_s")
+    nb = num(r.get("batch_n_variants"), 0)
     rows = [
+        [f"{drive}, {how}, × real time", num(rt, 0), "≥ 5,000", met(None if rt is None else rt >= 5000)],
+        ["the same, CPU per step [µs]", num(r.get("single_us_per_step"), 3), "", ""],
         [
-            f"{drive}, pure Python, × real time",
-            num(r.get("single_rt_factor"), 0),
-            "≥ 1,000",
-            met(None if r.get("single_rt_factor") is None else r["single_rt_factor"] >= 1000),
-        ],
-        ["the same, CPU per step [µs]", num(r.get("single_us_per_step"), 2), "", ""],
-        [
-            "the same, numba, × real time",
-            num(r.get("single_rt_factor_numba"), 0) if "single_rt_factor_numba" in r else "numba not installed",
+            "the same, plain-Python fallback (`BENCH_NO_NUMBA=1`), × real time",
+            num(r.get("single_rt_factor_plain"), 0),
             "",
             "",
         ],
         [
-            f"batch, numpy, {num(r.get('batch_numpy_n_variants'), 0)} variants on {num(r.get('batch_numpy_drive_s'), 0)} s "
-            "of UDDS, 10 ms, vehicle-s per CPU-s (median)",
-            num(r.get("batch_numpy_vehicle_s_per_cpu_s"), 0),
+            f"batch, {nb} variants on UDDS, 10 ms, vehicle-s per CPU-s (median)",
+            num(r.get("batch_vehicle_s_per_cpu_s"), 0),
+            "",
+            "",
+        ],
+        [
+            f"batch, {nb} variants on UDDS, 0.1 s step, vehicle-s per CPU-s",
+            num(r.get("batch_vehicle_s_per_cpu_s_dt100ms"), 0),
             "",
             "",
         ],
     ]
-    for n, x in (r.get("batch_numpy_scaling") or {}).items():
-        rows.append([f"batch, numpy, {num(int(n), 0)} variants, 10 ms, one run", num(x, 0), "", ""])
+    for n, x in (r.get("batch_scaling") or {}).items():
+        rows.append([f"batch, {num(int(n), 0)} variants, 10 ms, one run", num(x, 0), "", ""])
     rows += [
-        [
-            "batch, numpy, 0.1 s step, vehicle-s per CPU-s",
-            num(r.get("batch_numpy_vehicle_s_per_cpu_s_dt100ms"), 0),
-            "",
-            "",
-        ],
-        [
-            "batch, numba, 10 ms, vehicle-s per CPU-s",
-            num(r.get("batch_numba_vehicle_s_per_cpu_s"), 0)
-            if "batch_numba_vehicle_s_per_cpu_s" in r
-            else "numba not installed",
-            "",
-            "",
-        ],
         [
             "FASTSim, UDDS, its 2016 Leaf, 1 s step, vehicle-s per CPU-s",
             num(fs, 0) if fs is not None else (r.get("fastsim_note") or "not measured"),
@@ -648,16 +640,23 @@ def _plant_speed(r: dict) -> list[str]:
             "",
         ],
         [
-            "numpy batch / FASTSim",
+            "batch (10 ms) / FASTSim (1 s)",
             num(ratio, 2) if ratio is not None else MISSING,
-            "≥ 1",
-            met(None if ratio is None else ratio >= 1),
+            "≥ 5",
+            met(None if ratio is None else ratio >= 5),
+        ],
+        ["batch (0.1 s) / FASTSim (1 s)", num(ratio01, 2) if ratio01 is not None else MISSING, "", ""],
+        [
+            "the plant's step alone (`Plant.step`) p50 / p99 [µs]",
+            f"{num(r.get('rt_plant_step_us_p50'), 1)} / {num(r.get('rt_plant_step_us_p99'), 1)}",
+            "",
+            "",
         ],
         [
             "real-time node step compute (wall) p50 / p99 / max [µs]",
-            f"{num(r.get('rt_step_us_p50'), 0)} / {num(r.get('rt_step_us_p99'), 0)} / {num(r.get('rt_step_us_max'), 0)}",
-            "p99 < 1,000",
-            met(None if r.get("rt_step_us_p99") is None else r["rt_step_us_p99"] < 1000),
+            f"{num(r.get('rt_step_us_p50'), 0)} / {num(p99, 0)} / {num(r.get('rt_step_us_max'), 0)}",
+            "p99 ≤ 200",
+            met(None if p99 is None else p99 <= 200),
         ],
         [
             "real-time step, its thread's CPU time p50 / p99 [µs]",
@@ -671,6 +670,18 @@ def _plant_speed(r: dict) -> list[str]:
             f"{num(r.get('rt_deadline_misses'), 0)}",
             "",
             "",
+        ],
+        [
+            "first call with an empty numba cache (compile) [s]",
+            num(r.get("compile_first_call_s"), 2) if "compile_first_call_s" in r else MISSING,
+            "",
+            "",
+        ],
+        [
+            "start-up with the cache (import + first calls) [s]",
+            num(cached, 2) if cached is not None else MISSING,
+            "≤ 1",
+            met(None if cached is None else cached <= 1.0),
         ],
     ]
     out = [table(["what", "figure", "target", ""], rows)]
@@ -978,13 +989,14 @@ frame-synchronous and the fixed-rate mode.""",
         "plant_speed",
         "Plant speed",
         """\
-How fast the plant simulates, in CPU time of the process (`time.process_time`): one long drive at
-the real-time step with the pure-Python kernel (and numba where installed); a batch of variants
-(plants of different mass and torque scale) on the start of UDDS with the numpy engine, at several
-batch sizes and at the thesis's log rate; NREL's FASTSim on UDDS with its own Leaf at its own step,
-beside our plant on the same trace; and the real-time node's step (input drain, plant step, frame
-encoding, send on a virtual bus) on the monotonic clock. FASTSim is an optional extra: without it
-its rows say so.""",
+How fast the plant simulates, in CPU time of the process (`time.process_time`, all its threads):
+one long drive at the real-time step with the plant's one step function compiled by numba, and with
+its plain-Python fallback; a batch of variants (plants of different mass and torque scale, run in
+parallel by numba's `prange`) on UDDS at 10 ms and at the thesis's log rate, and at several batch
+sizes; NREL's FASTSim on UDDS with its own Leaf at its own step, beside our plant on the same trace;
+the plant's step alone and the real-time node's step (input drain, plant step, frame encoding, send
+on a virtual bus) on the monotonic clock; and the first call with an empty numba cache against a
+start with the cache. FASTSim is an optional extra: without it its rows say so.""",
         _plant_speed,
     ),
     Bench(
