@@ -124,10 +124,11 @@ def bench_single_plain() -> dict:
     return {"single_rt_factor_plain": s["single_rt_factor"], "single_plain_soc_final": s["single_soc_final"]}
 
 
-#: a fresh interpreter: import the plant and make its first offline run, batch run and real-time step [s, wall]
+#: a fresh interpreter: import the plant and make its first offline run, batch run and real-time step
+#: [s, wall and this process's CPU time]
 FIRST_CALLS = """
 import json, time
-w0 = time.perf_counter()
+w0, c0 = time.perf_counter(), time.process_time()
 import numpy as np
 from bench.plant.batch import simulate_batch
 from bench.plant.model import Plant
@@ -140,8 +141,8 @@ v = np.minimum(t, 5.0)
 simulate_arrays(p, t, v, 100.0 + 0 * t)
 simulate_batch([p, p], t, v, 100.0 + 0 * t)
 Plant(p).step(0.01, 1.0, 100.0)
-w2 = time.perf_counter()
-print(json.dumps({"import_s": w1 - w0, "first_calls_s": w2 - w1, "total_s": w2 - w0}))
+w2, c2 = time.perf_counter(), time.process_time()
+print(json.dumps({"import_s": w1 - w0, "first_calls_s": w2 - w1, "total_s": w2 - w0, "cpu_s": c2 - c0}))
 """
 
 
@@ -157,6 +158,8 @@ def bench_compile() -> dict:
         "compile_first_call_s": out["cold"]["total_s"],
         "startup_cached_s": out["warm"]["total_s"],
         "startup_cached_import_s": out["warm"]["import_s"],
+        "compile_first_call_cpu_s": out["cold"]["cpu_s"],
+        "startup_cached_cpu_s": out["warm"]["cpu_s"],
     }
 
 
@@ -458,7 +461,8 @@ def main() -> int:
         rows.append(
             (
                 "first call (empty numba cache) / cached start-up",
-                f"{out['compile_first_call_s']:.2f} s / {out['startup_cached_s']:.2f} s",
+                f"{out['compile_first_call_s']:.2f} s / {out['startup_cached_s']:.2f} s (CPU "
+                f"{out['compile_first_call_cpu_s']:.2f} s / {out['startup_cached_cpu_s']:.2f} s)",
             )
         )
     w = max(len(r[0]) for r in rows)

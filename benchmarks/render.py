@@ -595,6 +595,12 @@ def _forces_accuracy(r: dict) -> list[str]:
     return out
 
 
+def _wall_cpu(r: dict, wall: str, cpu: str) -> str:
+    if r.get(wall) is None:
+        return MISSING
+    return num(r[wall], 2) + (f" ({num(r[cpu], 2)})" if r.get(cpu) is not None else "")
+
+
 def _plant_speed(r: dict) -> list[str]:
     fs = r.get("fastsim_vehicle_s_per_cpu_s")
     ratio = r.get("batch_over_fastsim")
@@ -672,14 +678,14 @@ def _plant_speed(r: dict) -> list[str]:
             "",
         ],
         [
-            "first call with an empty numba cache (compile) [s]",
-            num(r.get("compile_first_call_s"), 2) if "compile_first_call_s" in r else MISSING,
+            "first call with an empty numba cache (compile) [s], wall (CPU)",
+            _wall_cpu(r, "compile_first_call_s", "compile_first_call_cpu_s"),
             "",
             "",
         ],
         [
-            "start-up with the cache (import + first calls) [s]",
-            num(cached, 2) if cached is not None else MISSING,
+            "start-up with the cache (import + first calls) [s], wall (CPU)",
+            _wall_cpu(r, "startup_cached_s", "startup_cached_cpu_s"),
             "≤ 1",
             met(None if cached is None else cached <= 1.0),
         ],
