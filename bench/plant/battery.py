@@ -22,15 +22,11 @@ from typing import TypeVar
 
 from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
+from bench.plant.kernel import open_circuit_v
 from bench.plant.tables import FloatArray, Table1D, Table2D
 
 #: a SOC, or an array of them
 _Soc = TypeVar("_Soc", float, FloatArray)
-
-
-def open_circuit_v(v_ocv_max_v: float, dod_fact_v: float, soc: _Soc) -> _Soc:
-    """OCV = V_max − DOD_fact·(1 − SOC) (2.15) [V]: the one formula (the step compiles it, :mod:`bench.plant.kernel`)."""
-    return v_ocv_max_v - dod_fact_v * (1.0 - soc)
 
 
 @dataclass
@@ -133,7 +129,7 @@ class Battery:
         return self.v_max_v + self.ocv_offset_v if self.ocv_offset_v else self.v_max_v
 
     def ocv_v(self, soc: _Soc) -> _Soc:
-        """Open-circuit voltage (2.15) [V], with ``ocv_offset_v`` (:func:`open_circuit_v`)."""
+        """Open-circuit voltage (2.15) [V], with ``ocv_offset_v`` (:func:`bench.plant.kernel.open_circuit_v`)."""
         return open_circuit_v(self.v_ocv_max_v, self.dod_fact_v, soc)
 
     def power_limits_w(self, soc: float, v_batt: float) -> tuple[float, float]:

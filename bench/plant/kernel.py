@@ -42,8 +42,6 @@ from typing import TYPE_CHECKING, Any, TypeAlias, TypeVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from bench.plant.battery import open_circuit_v
-
 if TYPE_CHECKING:
     from bench.plant.params import PlantParams
     from bench.plant.tables import Uniform1D, Uniform2D
@@ -81,6 +79,20 @@ def _jit_parallel(f: _F) -> _F:
 
 
 prange: Any = range if _numba is None else _numba.prange
+
+_Soc = TypeVar("_Soc", float, NDArray[np.float64])
+
+
+def open_circuit_v(v_ocv_max_v: float, dod_fact_v: float, soc: _Soc) -> _Soc:
+    """OCV = V_max − DOD_fact·(1 − SOC) (thesis 2.15) [V]: the one formula, for the step (compiled,
+    :func:`ocv_v`) and the battery component (:meth:`bench.plant.battery.Battery.ocv_v`, also on arrays).
+
+    Here rather than in :mod:`bench.plant.battery` because numba's cache is checked against the
+    file of the function it compiles: a formula in another file could change unseen.
+    """
+    return v_ocv_max_v - dod_fact_v * (1.0 - soc)
+
+
 _ocv_formula = _jit(open_circuit_v)
 
 # ---- state: st[S_*] -----------------------------------------------------------------------
@@ -838,7 +850,25 @@ def run(
     multiples of ``rec_every``. Returns the number of rows written.
     """
     if COMPILED:
-        return int(_run(pk.par, pk.tab, st, acc, vref, fext, iaux, dt_in, t0_s, dt, n, rec_every, rec))
+        # one signature (C-contiguous, writable float64 copies; Python numbers), so one compilation
+        vref, fext, iaux = (np.array(x, dtype=float) for x in (vref, fext, iaux))
+        return int(
+            _run(
+                pk.par,
+                pk.tab,
+                st,
+                acc,
+                vref,
+                fext,
+                iaux,
+                float(dt_in),
+                float(t0_s),
+                float(dt),
+                int(n),
+                int(rec_every),
+                rec,
+            )
+        )
     par, tab = pk.vectors()
     st_l, acc_l = st.tolist(), acc.tolist()
     rec_l = [[0.0] * len(REC_NAMES) for _ in range(n // rec_every + 1)] if rec_every > 0 else []
@@ -875,6 +905,7 @@ def run_batch(
         tab[j, : pk.tab.size] = pk.tab
     par = np.stack([pk.par for pk in pks])
     if COMPILED:
+        vref, fext, iaux = (np.array(x, dtype=float) for x in (vref, fext, iaux))
         _run_batch(par, tab, st, acc, vref, fext, iaux, float(dt_in), float(t0_s), float(dt), int(n))
         return
     for j, pk in enumerate(pks):

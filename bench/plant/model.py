@@ -56,6 +56,16 @@ class Plant:
         self._rec: tuple[list[float], ...] | None = tuple([] for _ in K.REC_NAMES) if self.record_every else None
         self._k = 0
         self.torque_request_nm = 0.0
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Call the step functions once on copies, so the compiled code is loaded (or compiled) now,
+        not in the first real-time tick (numba's first call in a process costs up to a second)."""
+        st = np.array(self._st, dtype=float) if K.COMPILED else list(self._st)
+        acc = np.array(self._acc, dtype=float) if K.COMPILED else list(self._acc)
+        inf = math.inf
+        K.step(self._par, self._tab, st, acc, 0.01, 0.0, 0.0, 0.0, inf, inf, inf, inf, False, False, 0.0, 0.0)
+        K.pedal_torque_nm(self._par, self._tab, 0.0, 0.0, float(self._st[K.S_V_BATT_V]))
 
     def step(
         self,
