@@ -998,7 +998,7 @@ frame-synchronous and the fixed-rate mode.""",
 How fast the plant simulates, in CPU time of the process (`time.process_time`, all its threads):
 one long drive at the real-time step with the plant's one step function compiled by numba, and with
 its plain-Python fallback; a batch of variants (plants of different mass and torque scale, run in
-parallel by numba's `prange`) on UDDS at 10 ms and at the thesis's log rate, and at several batch
+parallel by numba's `prange`) on UDDS at the real-time step and at the thesis's log rate, and at several batch
 sizes; NREL's FASTSim on UDDS with its own Leaf at its own step, beside our plant on the same trace;
 the plant's step alone and the real-time node's step (input drain, plant step, frame encoding, send
 on a virtual bus) on the monotonic clock; and the first call with an empty numba cache against a
