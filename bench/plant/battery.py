@@ -22,6 +22,7 @@ from typing import TypeVar
 
 from bench.core.errors import ParameterError
 from bench.plant.component_file import ComponentFile
+from bench.plant.kernel import open_circuit_v
 from bench.plant.tables import FloatArray, Table1D, Table2D
 
 #: a SOC, or an array of them
@@ -128,8 +129,8 @@ class Battery:
         return self.v_max_v + self.ocv_offset_v if self.ocv_offset_v else self.v_max_v
 
     def ocv_v(self, soc: _Soc) -> _Soc:
-        """Open-circuit voltage (2.15) [V], with ``ocv_offset_v``."""
-        return self.v_ocv_max_v - self.dod_fact_v * (1.0 - soc)
+        """Open-circuit voltage (2.15) [V], with ``ocv_offset_v`` (:func:`bench.plant.kernel.open_circuit_v`)."""
+        return open_circuit_v(self.v_ocv_max_v, self.dod_fact_v, soc)
 
     def power_limits_w(self, soc: float, v_batt: float) -> tuple[float, float]:
         """(max discharge, max charge) power at the terminals [W], both >= 0."""
