@@ -21,6 +21,7 @@ import collections
 import dataclasses
 import threading
 from collections.abc import Callable, Iterable
+from typing import Protocol
 
 import can
 
@@ -95,6 +96,13 @@ class RxQueue(can.Listener):
         return len(self._q) + len(self._stamped)
 
 
+class FrameSink(Protocol):
+    """What a node sends to: a python-can bus, or a bus-like wrapper (the in-process hub,
+    a sealed :class:`~bench.bus.txsafety.SendView`) with python-can's ``send``."""
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None: ...
+
+
 class TxRefused(SessionError):
     """A node tried to send a frame its session does not assign to it."""
 
@@ -109,7 +117,7 @@ class TxGuard:
     """
 
     def __init__(
-        self, bus: can.BusABC, allowed_ids: Iterable[int], *, listen_only: bool = False, name: str = "node"
+        self, bus: FrameSink, allowed_ids: Iterable[int], *, listen_only: bool = False, name: str = "node"
     ) -> None:
         self.bus = bus
         self.allowed = frozenset(int(i) for i in allowed_ids)

@@ -122,9 +122,11 @@ def add_tx_safety_arguments(
     allow_tx_help: str | None = None,
     listen_only_help: str | None = None,
     listen_before_tx_help: str | None = None,
+    listen_only: bool = True,
 ) -> None:
     """``--allow-tx``, ``--listen-only`` and ``--listen-before-tx S`` (read with :func:`tx_safety`);
-    ``bench run`` words them for its nodes."""
+    ``bench run`` words them for its nodes. ``listen_only=False`` leaves ``--listen-only`` out
+    (a node that has nothing to do but send: the replay)."""
     g = parser.add_argument_group("transmit safety")
     m = g.add_mutually_exclusive_group()
     m.add_argument(
@@ -132,11 +134,14 @@ def add_tx_safety_arguments(
         action="store_true",
         help=allow_tx_help or "allow transmitting on a real interface (anything but vcan* and virtual:)",
     )
-    m.add_argument(
-        "--listen-only",
-        action="store_true",
-        help=listen_only_help or "never transmit anything (e.g. dashboard or estimator on a live car)",
-    )
+    if listen_only:
+        m.add_argument(
+            "--listen-only",
+            action="store_true",
+            help=listen_only_help or "never transmit anything (e.g. dashboard or estimator on a live car)",
+        )
+    else:
+        parser.set_defaults(listen_only=False)
     # default None: a session file's listen_before_tx_s applies unless the flag is given
     g.add_argument(
         "--listen-before-tx",

@@ -21,7 +21,9 @@ from bench.cli.options import (
     add_quiet_argument,
     add_speed_argument,
     add_stats_json_argument,
+    add_tx_safety_arguments,
     bus_settings,
+    tx_safety,
 )
 from bench.core.errors import ParameterError
 from bench.recording.reader import ReadStats
@@ -57,11 +59,18 @@ def add_subparser(sub) -> None:
         bench replay drive.blf --bus virtual:demo --speed max --stats-json stats.json
         bench replay drive.asc --bus vcan0 --speed 2 --loop 0 --include 0x100-0x1FF,0x3A0
         bench replay two_channels.blf --map 1=vcan0 --map 2=vcan1 --start 60 --end 120
-        bench replay drive.blf --bus pcan:PCAN_USBBUS1 --bitrate 500000 --tx-only --skip-gaps 1
+        bench replay drive.blf --bus pcan:PCAN_USBBUS1 --bitrate 500000 --allow-tx --tx-only --skip-gaps 1
         """,
     )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording(s) to replay, one after the other")
     add_bus_arguments(p, help_suffix="; with --map, the bus for channels not mapped")
+    add_tx_safety_arguments(
+        p,
+        listen_only=False,
+        allow_tx_help="allow the replay to transmit on a real interface (anything but vcan* and virtual:)",
+        listen_before_tx_help="on a bus that is not virtual, listen this long before the first frame and refuse "
+        "to start if an id the replay would send is already on the bus (default 1 s; 0 = off)",
+    )
     p.add_argument(
         "--map",
         action="append",
@@ -158,6 +167,9 @@ def format_summary(st: ReplayStats, *, speed: float, read: list[tuple[str, ReadS
             f"lateness         p50 {h.percentile_us(50):,.1f} µs   p99 {h.percentile_us(99):,.1f} µs   max {h.max_us:,.1f} µs"
         )
     lines.append(f"tx retries       {st.tx_retries:,}")
+    if st.frames_refused:
+        lines.append(f"tx refused       {st.frames_refused:,} frames outside the transmit allow-list (never sent):")
+        lines.append("                   " + ", ".join(f"0x{i:X}: {n:,}" for i, n in sorted(st.refused_by_id.items())))
     if len(st.sent_by_bus) > 1:
         lines.append("per bus          " + ", ".join(f"{k}: {v:,}" for k, v in st.sent_by_bus.items()))
     for path, rs in read or []:
@@ -245,6 +257,7 @@ def job_from_args(args: argparse.Namespace) -> ReplayJob:
         fine_us=args.fine_us,
         hold_us=args.hold_us,
         commands=args.commands,
+        tx=tx_safety(args),
     )
 
 

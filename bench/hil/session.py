@@ -285,14 +285,18 @@ class Session:
                 ids.update(pm.frame_id for pm in e.db.sent_by(ECU_NODE[e.kind]))
         return frozenset(ids)
 
-    def replay_excluded_ids(self, node: str) -> frozenset[int]:
-        """Ids a replay node must drop from its recording: everything others own on its bus."""
-        me = self.nodes[node]
-        ids = set(self.external_ids(me.bus))
+    def owned_ids(self, bus: str) -> frozenset[int]:
+        """Ids someone other than a replay owns on ``bus``: the real external ECUs' and every
+        node's allow-list but a replay's (a replay must drop them from its recording)."""
+        ids = set(self.external_ids(bus))
         for n in self.nodes.values():
-            if n.name != node and n.bus == me.bus and n.kind != "replay":
+            if n.bus == bus and n.kind != "replay":
                 ids.update(self._own_ids(n))
         return frozenset(ids)
+
+    def replay_excluded_ids(self, node: str) -> frozenset[int]:
+        """Ids a replay node must drop from its recording: everything others own on its bus."""
+        return self.owned_ids(self.nodes[node].bus)
 
     def allow_list(self, node: str, recording_ids: Iterable[int] | None = None) -> frozenset[int]:
         """The ids ``node`` may send (empty on a listen-only bus).

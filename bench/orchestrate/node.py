@@ -8,6 +8,8 @@ child calls the same stage API the ``bench`` commands call; no command-line flag
 again. SIGTERM (and SIGINT) stop the node cleanly: its summary goes to ``stats_json`` and a
 recording is closed. Errors print one line ``error: ...`` on stderr (the supervisor reports the
 last line) and exit with the error's code; a replay that could not send every frame exits 1.
+On a python-can ``virtual`` bus, which exists only inside one process, ``bench run`` runs the
+same jobs as threads of its own process, through :func:`run_node` with a ``stop`` event.
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import threading
 import typing
+from collections.abc import Callable
 from typing import Any
 
 #: KIND → (module, job class) of each node the supervisor can start.
@@ -85,15 +89,26 @@ def _started(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:
+def run_node(
+    kind: str,
+    job: Any,
+    stats_json: str | None = None,
+    *,
+    stop: threading.Event | None = None,
+    pause: threading.Event | None = None,
+    on_start: Callable[[str], None] = _started,
+) -> int:
     """Run one node in this process (quietly); its exit code.
 
+    :param stop: ends the node (a node in a thread of ``bench run``; a process has SIGTERM).
+    :param pause: pauses the replay while set (a process has SIGUSR1).
+    :param on_start: gets the node's one start-up line.
     :raises BenchError: as the node's stage API raises.
     """
     if kind == "replay":
         from bench.replay.runner import run_replay
 
-        result = run_replay(job)
+        result = run_replay(job, stop=stop, pause=pause)
         _write_json(stats_json, result.as_dict())
         if result.error is not None:
             raise result.error
@@ -101,17 +116,17 @@ def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:
     if kind == "estimate":
         from bench.estimator.runner import run_estimator_node
 
-        _write_json(stats_json, run_estimator_node(job, on_start=_started))
+        _write_json(stats_json, run_estimator_node(job, stop, on_start=on_start))
         return 0
     if kind == "plant":
         from bench.hil.runner import run_plant_node
 
-        _write_json(stats_json, run_plant_node(job, on_start=_started))
+        _write_json(stats_json, run_plant_node(job, stop, on_start=on_start))
         return 0
     if kind == "record":
         from bench.recording.recorder import run_record
 
-        run_record(job)
+        run_record(job, stop)
         return 0
     raise ValueError(f"unknown node kind {kind!r}")
 

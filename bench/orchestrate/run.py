@@ -12,9 +12,19 @@ Three ways to wire the nodes, chosen from the flags:
   node's typed job as JSON and calling the stage's API), so the GIL never couples the
   replay's timing to the plant's step. This process supervises them: a node that dies is
   reported with its last error line and the run stops with a non-zero exit.
+* **threads on a virtual bus** (``--bus virtual:NAME``): python-can's virtual bus exists only
+  inside one process, so the same node jobs run as threads of this process, each node on a bus
+  of its own on channel NAME; anything else in the process (an ECU emulator, a test's listener)
+  can join that channel.
 * **listen-only** (``--listen-only``, a live car): nothing may be sent on the car's bus, so
   the estimator and plant talk on the in-process bus, and a bridge copies every frame the
   car's bus carries onto it. The car's bus is only ever read.
+
+The replay transmits through the same guard as every node (:mod:`bench.bus.txsafety`), whatever
+the wiring: it drops, and counts per id, every frame of ``bench.dbc`` (the run's own estimator,
+plant and dashboard publish those, and live BENCH_CMD frames steer the run) and, with
+``--session``, every id another session node or a real ECU owns on the plant's bus
+(:meth:`Run.replay_guard`). The counts are in the replay's summary and the run's events.
 
 At ``--speed F`` the estimator and plant follow the replay in recording time
 (:class:`~bench.core.clock.ScaledClock`): a 10 ms plant step takes 10/F ms of wall time.
@@ -45,7 +55,7 @@ import can
 
 from bench.bus.node import RxQueue, TxGuard
 from bench.bus.spec import BusSettings, open_bus, parse_bus_spec
-from bench.bus.txsafety import TxSafety
+from bench.bus.txsafety import SendView, TxSafety, make_tx_guard
 from bench.core.clock import MonotonicClock, ScaledClock
 from bench.core.errors import BenchError, BusError, ParameterError
 
@@ -307,6 +317,62 @@ class _Thread(threading.Thread):
             self.error = exc
 
 
+class _NodeThread:
+    """A node job run in a thread (:func:`bench.orchestrate.node.run_node`), with the part of
+    ``subprocess.Popen`` the supervisor uses: ``poll``, ``returncode``, ``send_signal`` (SIGUSR1
+    toggles a replay's pause, anything else stops the node), ``wait``, ``kill``. Its start line
+    and its ``error:`` line go to :attr:`log`."""
+
+    def __init__(self, kind: str, job: Any, stats_json: str | None) -> None:
+        import io
+
+        self.kind, self.job, self.stats_json = kind, job, stats_json
+        self.stop = threading.Event()
+        self.pause = threading.Event()
+        self.log = io.StringIO()
+        self.returncode: int | None = None
+        self._thread = threading.Thread(target=self._run, name=f"node-{kind}", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        from bench.orchestrate.node import run_node
+
+        def started(line: str) -> None:
+            self.log.write(line + "\n")
+
+        try:
+            rc = run_node(self.kind, self.job, self.stats_json, stop=self.stop, pause=self.pause, on_start=started)
+        except BenchError as exc:
+            self.log.write(f"error: {exc}\n")
+            rc = exc.exit_code
+        except Exception as exc:  # noqa: BLE001 -- reported by the supervisor as the node's death
+            self.log.write(f"error: {type(exc).__name__}: {exc}\n")
+            rc = 1
+        self.returncode = rc
+
+    def poll(self) -> int | None:
+        return None if self._thread.is_alive() else self.returncode
+
+    def send_signal(self, signum: int) -> None:
+        if signum == signal.SIGUSR1:
+            (self.pause.clear if self.pause.is_set() else self.pause.set)()
+        else:
+            self.stop.set()
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        """Join the thread; with ``timeout``, raise ``TimeoutExpired`` if it is still running,
+        without, give up after 10 s (a thread cannot be killed) and return None."""
+        self._thread.join(10.0 if timeout is None else timeout)
+        if self._thread.is_alive():
+            if timeout is not None:
+                raise subprocess.TimeoutExpired(f"node {self.kind}", timeout)
+            return None
+        return self.returncode
+
+    def kill(self) -> None:
+        self.stop.set()  # a thread cannot be killed; it was told to stop
+
+
 class Run:
     """One ``bench run``: prepare, start the nodes, supervise, report.
 
@@ -379,8 +445,39 @@ class Run:
             if cfg.bus is None or cfg.listen_only:
                 rc = self._run_in_process()
             else:
-                rc = self._run_processes()
+                rc = self._run_processes(threads=parse_bus_spec(cfg.bus).is_virtual)
+        self._note_refused()
         return rc
+
+    def replay_guard(self) -> tuple[TxSafety, frozenset[int]]:
+        """The replay's transmit safety and the ids it must drop (never send).
+
+        Dropped: every ``bench.dbc`` frame (the run's estimator, plant and replay status publish
+        them, its dashboard sends BENCH_CMD, and a replayed BENCH_CMD would pause the run) and,
+        with ``--session``, every id another node of the session or a real external ECU owns on
+        the plant node's bus (:meth:`bench.hil.session.Session.owned_ids`); the session's bus
+        settings (``allow_tx``, ``listen_before_tx_s``) apply as for the plant.
+        """
+        from bench.codec.frames import BenchCodec
+
+        refuse = set(BenchCodec().by_id)
+        tx = self._tx_safety()
+        if self.cfg.session is not None:
+            from bench.hil.session_file import load_session
+
+            session = load_session(self.cfg.session)
+            plant = session.pick_node("plant", self.cfg.node, "plant")
+            refuse |= session.owned_ids(plant.bus)
+            tx = session.tx_policy(plant.name).safety(tx)
+        return tx, frozenset(refuse)
+
+    def _note_refused(self) -> None:
+        """An event line for the frames the replay refused (outside its allow-list), per id."""
+        rp = self.node_summaries.get("replay")
+        n = rp.get("frames_refused", 0) if isinstance(rp, dict) else 0
+        if n and isinstance(rp, dict):
+            per_id = ", ".join(f"{k} {v:,}" for k, v in rp.get("refused_by_id", {}).items())
+            self.events.append(f"replay: {n:,} frame(s) refused, never sent (ids others own): {per_id}")
 
     @contextlib.contextmanager
     def _stop_on_signals(self):
@@ -474,10 +571,18 @@ class Run:
             replayer = None
             if cfg.recordings:
                 from bench.recording.reader import read_log
+                from bench.replay.runner import recording_ids, replay_allow_list
                 from bench.replay.scheduler import Replayer, ReplayOptions
 
                 sources = [(lambda p=p: read_log(p)) for p in cfg.recordings]
-                replayer = Replayer(sources, hub, base, ReplayOptions(speed=cfg.speed))
+                _, refuse = self.replay_guard()
+                ids: set[int] = set()
+                for p in cfg.recordings:
+                    ids |= recording_ids(p)
+                # the replay's own handle on the shared bus, sealed to its allow-list
+                replay_tx = SendView(hub)
+                make_tx_guard(replay_tx, "virtual:bench-run", replay_allow_list(ids, refuse), TxSafety(), name="replay")
+                replayer = Replayer(sources, replay_tx, base, ReplayOptions(speed=cfg.speed, refuse_ids=refuse))
                 threads.append(_Thread("replay", lambda: replayer.run(self.stop, self.pause)))
                 self._replay_status = _ReplayStatus(replayer, hub)
             if cfg.listen_only:
@@ -665,19 +770,30 @@ class Run:
             str(tmp / "estimate.json"),
         )
         if cfg.recordings:
+            replay_tx, refuse = self.replay_guard()
             # no BENCH_CMD on the bus: the dashboard's commands reach the replay as SIGUSR1, once
             jobs["replay"] = (
-                ReplayJob(recordings=list(cfg.recordings), bus=bus, speed=cfg.speed, commands=False, keys=False),
+                ReplayJob(
+                    recordings=list(cfg.recordings),
+                    bus=bus,
+                    speed=cfg.speed,
+                    commands=False,
+                    keys=False,
+                    tx=replay_tx,
+                    refuse_ids=sorted(refuse),
+                ),
                 str(tmp / "replay.json"),
             )
         return jobs
 
-    def _run_processes(self) -> int:
+    def _run_processes(self, *, threads: bool = False) -> int:
+        """Every node a process of its own (``threads``: a thread of this process, each on its own
+        bus of a python-can virtual channel), supervised."""
         cfg = self.cfg
         spec = parse_bus_spec(cfg.bus)
         tmp = Path(tempfile.mkdtemp(prefix="bench-run-"))
         jobs = self._node_jobs(tmp)
-        procs: dict[str, subprocess.Popen] = {}
+        procs: dict[str, Any] = {}  # subprocess.Popen, or a _NodeThread that acts like one
         logs: dict[str, Any] = {}
         col_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
         col_q = RxQueue()
@@ -687,6 +803,10 @@ class Run:
             from bench.orchestrate.node import node_argv
 
             job, stats_json = jobs[name]
+            if threads:
+                procs[name] = _NodeThread(name, job, stats_json)
+                logs[name] = procs[name].log
+                return
             logs[name] = open(tmp / f"{name}.err", "w+")
             procs[name] = subprocess.Popen(
                 node_argv(name, job, stats_json),
@@ -705,7 +825,9 @@ class Run:
             if "replay" in jobs:
                 start("replay")
 
-                def pause_replay(_paused: bool) -> None:  # the replay node toggles its pause on SIGUSR1
+                def pause_replay(
+                    _paused: bool,
+                ) -> None:  # the replay node toggles its pause on SIGUSR1 (a thread: its event)
                     if procs["replay"].poll() is None:
                         procs["replay"].send_signal(signal.SIGUSR1)
 
@@ -824,7 +946,7 @@ class Run:
         rp = procs.get("replay")
         return 1 if rp is not None and rp.poll() == 1 else 0
 
-    def _terminate(self, procs: dict[str, subprocess.Popen]) -> None:
+    def _terminate(self, procs: dict[str, Any]) -> None:
         """SIGTERM every node still running (recorder last), then SIGKILL after 10 s."""
         order = [n for n in ("replay", "estimate", "plant", "record") if n in procs]
         for name in order:

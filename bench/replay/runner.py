@@ -1,6 +1,12 @@
-"""A whole replay as one call: check the recordings, open the buses, set up the sending
-thread, obey pause/resume, send, close. ``bench replay`` and ``bench run``'s replay node call
-:func:`run_replay` with a :class:`ReplayJob`.
+"""A whole replay as one call: check the recordings, open the buses, guard them, set up the
+sending thread, obey pause/resume, send, close. ``bench replay`` and ``bench run``'s replay node
+call :func:`run_replay` with a :class:`ReplayJob`.
+
+The replay transmits through the same guard as every node (:func:`bench.bus.txsafety.make_tx_guard`):
+its allow-list is :func:`replay_allow_list`, the recording's ids (those the id filters pass)
+minus ``ReplayJob.refuse_ids``, the ids other nodes or ECUs own; a real interface needs
+``--allow-tx``, and a bus that is not virtual is listened to before the first frame. Frames
+outside the allow-list are dropped and counted per id (:attr:`ReplayStats.refused_by_id`).
 """
 
 from __future__ import annotations
@@ -16,15 +22,17 @@ from typing import Any
 import can
 
 from bench.bus.spec import BusSettings, parse_bus_spec
+from bench.bus.txsafety import TxSafety, check_tx_allowed, make_tx_guard
 from bench.core.errors import ParameterError, RecordingError
-from bench.recording.idfilter import selector_from_args
+from bench.recording.idfilter import IdSelector, selector_from_args
 from bench.recording.reader import ReadStats, check_log_path, read_log
 from bench.replay.control import BusCommands, TerminalKeys, replay_signals
 from bench.replay.realtime import frozen_heap, prepare_sender_thread, replay_clock
 from bench.replay.scheduler import Replayer, ReplayOptions, ReplayStats
 
-#: Recordings up to this size [bytes] are read through once before replay starts, so a bad
-#: record fails the command before any frame is sent (about 1 s for a BLF this size here).
+#: ``bench run --no-offline`` reads recordings up to this size [bytes] through before any node
+#: starts, so a bad record fails the command at once (about 1 s for a BLF this size here); the
+#: replay itself reads every recording through for its ids (:func:`recording_ids`).
 PRECHECK_MAX_BYTES = 32 << 20
 
 
@@ -83,6 +91,9 @@ class ReplayJob:
     :param commands: obey ``BENCH_CMD`` Pause/Resume frames on the buses.
     :param keys: space/q on a terminal pause/stop.
     :param signals: SIGINT/SIGTERM stop, SIGUSR1 toggles pause (main thread only).
+    :param tx: transmit safety (``--allow-tx``, ``--listen-before-tx``) for every bus it sends on.
+    :param refuse_ids: ids the replay must not send (other nodes or ECUs own them): left out of
+        its allow-list, dropped and counted.
     """
 
     recordings: list[str]
@@ -105,6 +116,8 @@ class ReplayJob:
     commands: bool = True
     keys: bool = True
     signals: bool = True
+    tx: TxSafety = dataclasses.field(default_factory=TxSafety)
+    refuse_ids: list[int] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -146,7 +159,7 @@ class _DefaultRoutes(dict[Any, can.BusABC]):
 def _source(
     path: pathlib.Path, lenient: bool, read: list[tuple[str, ReadStats]]
 ) -> Callable[[], Iterator[can.Message]]:
-    """A replay source for ``path``, after checking the file (small ones read through)."""
+    """A replay source for ``path``."""
     rs = ReadStats()
     read.append((str(path), rs))
 
@@ -155,8 +168,30 @@ def _source(
         vars(rs).update(vars(ReadStats()))
         return read_log(path, lenient=lenient, stats=rs)
 
-    precheck_recording(path, lenient=lenient)
     return source
+
+
+def recording_ids(path: str | pathlib.Path, *, lenient: bool = False) -> frozenset[int]:
+    """The arbitration ids of ``path``'s frames (error frames left out), reading it through once;
+    a bad record fails here, before anything is sent (with ``lenient``: skipped).
+
+    :raises RecordingError: the first bad record, naming the file and the place.
+    """
+    ids: set[int] = set()
+    add = ids.add
+    for m in read_log(pathlib.Path(path), lenient=lenient, stats=ReadStats()):
+        if not m.is_error_frame:
+            add(m.arbitration_id)
+    return frozenset(ids)
+
+
+def replay_allow_list(
+    recording_ids: Iterable[int], refuse_ids: Iterable[int], selector: IdSelector | None = None
+) -> frozenset[int]:
+    """The replay's transmit allow-list: the recording's ids that ``selector`` passes (all
+    without one), minus ``refuse_ids`` (ids other nodes or ECUs own on the bus)."""
+    refused = frozenset(refuse_ids)
+    return frozenset(i for i in recording_ids if (selector is None or selector(i)) and i not in refused)
 
 
 def precheck_recording(path: str | pathlib.Path, *, lenient: bool = False) -> None:
@@ -184,18 +219,21 @@ def run_replay(
 ) -> ReplayResult:
     """Replay ``job`` in the calling thread (its sending thread) and return what it did.
 
-    Everything is checked before a bus is opened (files, ids, maps, window); a recording error
-    during the replay ends it and is returned in :attr:`ReplayResult.error`.
+    Everything is checked before a bus is opened (files, ids, maps, window; the recordings are
+    read through once for their ids); a recording error during the replay ends it and is
+    returned in :attr:`ReplayResult.error`.
 
     :param on_progress: called with the figures so far, about every 0.25 s.
     :param on_start: called once the buses are open, just before the first frame.
-    :raises BenchError: bad input, a bus that cannot be opened, ``realtime`` not permitted.
+    :raises BenchError: bad input, a bus that cannot be opened, ``realtime`` not permitted, a
+        real interface without ``--allow-tx``, an id of the allow-list already on the bus.
     """
     paths = [check_log_path(r)[0] for r in job.recordings]
     selector = selector_from_args(job.include, job.exclude)
     routes = channel_routes(job.maps)
     if job.end_s is not None and job.end_s <= job.start_s:
         raise ParameterError(f"--end {job.end_s:g} must be after --start {job.start_s:g}")
+    refuse = frozenset(int(i) for i in job.refuse_ids)
     options = ReplayOptions(
         speed=job.speed,
         loop=job.loop,
@@ -205,13 +243,31 @@ def run_replay(
         selector=selector,
         tx_only=job.tx_only,
         retry_budget_s=job.retry_budget_s,
+        refuse_ids=refuse,
     )
     read: list[tuple[str, ReadStats]] = []
     sources = [_source(p, job.lenient, read) for p in paths]
+    # the recordings are read through once here: a bad record fails before anything is sent,
+    # and their ids make the allow-list
+    ids: set[int] = set()
+    for p in paths:
+        ids |= recording_ids(p, lenient=job.lenient)
+    allowed = replay_allow_list(ids, refuse, selector)
+    bus_specs = [r.spec for r in routes] + ([job.bus.spec] if job.bus.spec or not routes else [])
+    for spec in bus_specs:
+        check_tx_allowed(spec, allowed, job.tx, name="replay", listen_only_hint=False)  # before opening a device
     stop = stop or threading.Event()
     pause = pause or threading.Event()
 
     opened: list[can.BusABC] = []
+    specs: dict[int, str | None] = {}  # id(bus) -> the spec it was opened from
+
+    def open_one(spec: str | None = None) -> can.BusABC:
+        b = job.bus.open(spec)
+        opened.append(b)
+        specs[id(b)] = spec if spec is not None else job.bus.spec
+        return b
+
     error: RecordingError | None = None
     try:
         buses: Any
@@ -220,17 +276,15 @@ def run_replay(
             mapped: dict[Any, can.BusABC] = {}
             for r in routes:
                 if r.spec not in by_spec:
-                    by_spec[r.spec] = job.bus.open(r.spec)
-                    opened.append(by_spec[r.spec])
+                    by_spec[r.spec] = open_one(r.spec)
                 mapped[r.channel] = by_spec[r.spec]
             buses = mapped
             if job.bus.spec:
-                default = job.bus.open()
-                opened.append(default)
-                buses = _DefaultRoutes(mapped, default)
+                buses = _DefaultRoutes(mapped, open_one())
         else:
-            buses = job.bus.open()
-            opened.append(buses)
+            buses = open_one()
+        for b in opened:  # before BusCommands reads the bus: listen-before-TX reads it itself
+            make_tx_guard(b, specs[id(b)], allowed, job.tx, name="replay", listen_only_hint=False)
 
         prepare_sender_thread(job.realtime)
         clock = replay_clock(job.realtime is not None, job.spin_us, job.fine_us, job.hold_us)

@@ -18,6 +18,12 @@ at most ``retry_budget_s`` per frame), retries are counted, and a frame that sti
 cannot be sent is counted in :attr:`ReplayStats.frames_failed` with the first errors
 kept in :attr:`ReplayStats.errors`.
 
+Ids the replay may not send (``ReplayOptions.refuse_ids``: another node or an ECU owns
+them, see :mod:`bench.bus.txsafety`) are dropped where the filters drop frames, before any
+wait or send, and counted per id in :attr:`ReplayStats.refused_by_id`; a bus that refuses a
+frame itself (:class:`~bench.bus.node.TxRefused`, a sealed bus) is counted the same way.
+A refused frame is never sent and never ends the replay.
+
 Threads: ``run`` is meant for its own thread next to other nodes of the same process
 (python-can's virtual bus is in-process). Waiting is done by the clock:
 :class:`~bench.core.clock.MonotonicClock` sleeps with ``time.sleep`` (GIL released) and
@@ -36,10 +42,11 @@ import itertools
 import math
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from typing import Any, Protocol
+from typing import Any
 
 import can
 
+from bench.bus.node import FrameSink, TxRefused
 from bench.core.clock import Clock
 from bench.core.stats import Histogram
 from bench.recording.idfilter import IdSelector
@@ -48,13 +55,6 @@ from bench.recording.idfilter import IdSelector
 WAIT_SLICE_S = 0.05
 #: How many send errors :attr:`ReplayStats.errors` keeps (counts are exact).
 MAX_ERRORS_KEPT = 10
-
-
-class FrameSink(Protocol):
-    """What the replay sends to: a python-can bus, or a bus-like wrapper (the in-process hub,
-    a transmit guard) with python-can's ``send``."""
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None: ...
 
 
 Source = Callable[[], Iterable[can.Message]]
@@ -74,6 +74,8 @@ class ReplayOptions:
     :param tx_only: replay only frames the log marks as transmitted (``is_rx`` False).
     :param retry_budget_s: longest time spent retrying one frame [s] before it counts as failed.
     :param progress_interval_s: how often ``on_progress`` is called [s, clock time].
+    :param refuse_ids: ids never to send (outside the transmit allow-list): dropped and
+        counted per id in :attr:`ReplayStats.refused_by_id`.
     """
 
     speed: float = 1.0
@@ -85,6 +87,7 @@ class ReplayOptions:
     tx_only: bool = False
     retry_budget_s: float = 0.5
     progress_interval_s: float = 0.25
+    refuse_ids: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
         if not (self.speed > 0):
@@ -109,10 +112,13 @@ class ReplayStats:
 
     frames_read: int = 0  #: frames taken from the source (all passes)
     frames_sent: int = 0
-    frames_skipped: int = 0  #: read but not due to be sent: filters, start/end, tx-only, unmapped channel, error frames
+    frames_skipped: int = (
+        0  #: read but not due to be sent: filters, start/end, tx-only, unmapped channel, error frames, refused
+    )
     frames_failed: int = 0  #: due to be sent but the bus refused them after retries
     error_frames: int = 0  #: error frames in the log (counted in frames_skipped; never sent)
     unmapped: int = 0  #: frames on a recording channel with no bus (counted in frames_skipped)
+    frames_refused: int = 0  #: frames outside the transmit allow-list, dropped (counted in frames_skipped)
     tx_retries: int = 0
     loops_done: int = 0
     duration_s: float = 0.0  #: replay time, pauses excluded [s, clock time]
@@ -122,6 +128,13 @@ class ReplayStats:
     lateness: Histogram = dataclasses.field(default_factory=Histogram)
     errors: list[str] = dataclasses.field(default_factory=list)
     sent_by_bus: dict[str, int] = dataclasses.field(default_factory=dict)
+    refused_by_id: dict[int, int] = dataclasses.field(default_factory=dict)  #: id -> frames refused
+
+    def refuse(self, arbitration_id: int) -> None:
+        """Count one frame of ``arbitration_id`` dropped as outside the allow-list."""
+        self.frames_refused += 1
+        self.frames_skipped += 1
+        self.refused_by_id[arbitration_id] = self.refused_by_id.get(arbitration_id, 0) + 1
 
     @property
     def fps(self) -> float:
@@ -148,8 +161,15 @@ class ReplayStats:
             "log_time_s": round(self.log_time_s, 6),
             "stopped": self.stopped,
             "sent_by_bus": dict(self.sent_by_bus),
+            "frames_refused": self.frames_refused,
+            "refused_by_id": refused_by_id_json(self.refused_by_id),
             "errors": list(self.errors),
         }
+
+
+def refused_by_id_json(counts: Mapping[int, int]) -> dict[str, int]:
+    """``{id: frames}`` as JSON keys in hex (``{"0x510": 12}``), ids in ascending order."""
+    return {f"0x{i:X}": n for i, n in sorted(counts.items())}
 
 
 def _retryable(exc: BaseException) -> bool:
@@ -215,7 +235,11 @@ class Replayer:
             return self._retry(bus, msg, stop, exc)
 
     def _retry(self, bus: FrameSink, msg: can.Message, stop: threading.Event, first: BaseException) -> bool:
-        """The bus refused ``msg`` with ``first``: retry with back-off; False if it never went out."""
+        """The bus refused ``msg`` with ``first``: retry with back-off; False if it never went out
+        (a frame the bus refuses as outside the allow-list is counted as refused, not retried)."""
+        if isinstance(first, TxRefused):
+            self.stats.refuse(msg.arbitration_id)
+            return False
         if not _retryable(first):
             raise first
         st = self.stats
@@ -342,6 +366,7 @@ class Replayer:
         st = self.stats
         clock = self.clock
         selector = o.selector if o.selector is not None and not o.selector.passes_all else None
+        refuse = o.refuse_ids or None
         tx_only = o.tx_only
         asap = o.as_fast_as_possible
         inv_speed = 0.0 if asap else 1.0 / o.speed
@@ -366,6 +391,9 @@ class Replayer:
                 continue
             if (tx_only and msg.is_rx) or (selector is not None and not selector(msg.arbitration_id)):
                 st.frames_skipped += 1
+                continue
+            if refuse is not None and msg.arbitration_id in refuse:
+                st.refuse(msg.arbitration_id)
                 continue
             bus = single if single is not None else self._bus_for(msg)
             if bus is None:
