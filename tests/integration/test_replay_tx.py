@@ -108,3 +108,19 @@ def test_in_process_run_drops_the_recordings_bench_frames(stale_drive, root):
         n_not_bench = sum(1 for m in rd if m.arbitration_id not in bench_ids)
     assert replay["frames_sent"] == n_not_bench and replay["frames_failed"] == 0
     assert any("refused, never sent" in e for e in r.events)
+
+
+def test_replay_guard_and_the_replay_node_job(root, tmp_path):
+    rec = str(root / "recordings" / "N.blf")
+    base = dict(recordings=[rec], vehicle_path=str(root / "dbc/c30_electric.yaml"), plant="c30_electric")
+    bench_ids = frozenset(BenchCodec().by_id)
+    tx, refuse = Run(RunConfig(**base)).replay_guard()
+    assert refuse == bench_ids and tx == TxSafety()
+    session_path = write_session(tmp_path / "s.yaml", "vcan0", root, listen_s=0.25)
+    session = load_session(session_path)
+    r = Run(RunConfig(**base, bus="vcan0", session=str(session_path), allow_tx=True))
+    tx, refuse = r.replay_guard()
+    assert refuse == bench_ids | session.owned_ids("bench") and {0x510, 0x511, 0x518} <= refuse
+    assert tx == TxSafety(allow_tx=True, listen_before_tx_s=0.25)  # the session's bus, --allow-tx added
+    job, _ = r._node_jobs(tmp_path)["replay"]
+    assert job.tx == tx and set(job.refuse_ids) == refuse

@@ -128,7 +128,37 @@ def test_bad_input_is_one_line_and_exit_2(data_dir, vchannel, capsys, name, mess
     assert rc == 2
     err = "".join(line for line in err.splitlines(True) if not line.startswith("replaying "))
     assert err.count("\n") == 1 and err.startswith(f"error: {data_dir / name}") and message in err
-    assert got == []  # small files are checked before the first frame goes out
+    assert got == []  # recordings are read through before the first frame goes out
+
+
+@pytest.mark.parametrize("spec, shown", [("socketcan:can0", "can0"), ("can0", "can0"), ("kvaser:0", "kvaser:0")])
+def test_a_real_interface_without_allow_tx_is_one_line_and_exit_2(data_dir, monkeypatch, capsys, spec, shown):
+    from bench.bus.spec import BusSettings
+
+    def no_open(self, *a, **k):  # refused before the device is opened, so no hardware is needed
+        raise AssertionError("the bus was opened")
+
+    monkeypatch.setattr(BusSettings, "open", no_open)
+    assert main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", spec]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.startswith(
+        f"error: replay: refusing to transmit on real interface {shown} without --allow-tx (it would send "
+    )
+    assert "--listen-only" not in err  # a replay has nothing to do but send
+
+
+def test_allow_tx_on_a_real_interface_listens_first_then_replays(data_dir, monkeypatch, vchannel, capsys):
+    from bench.bus.spec import BusSettings
+
+    monkeypatch.setattr(BusSettings, "open", lambda self, *a, **k: can.Bus(interface="virtual", channel=vchannel))
+    with can.Bus(interface="virtual", channel=vchannel) as rx:
+        argv = ["replay", str(data_dir / "replay_mixed.blf"), "--bus", "can0", "--allow-tx", "--speed", "max"]
+        assert main([*argv, "--listen-before-tx", "0.1", "-q"]) == 0
+        assert len(_drain(rx)) > 0
+    with pytest.raises(SystemExit) as e:  # a replay has nothing to do but send
+        main(["replay", str(data_dir / "replay_mixed.blf"), "--bus", "can0", "--listen-only"])
+    assert e.value.code == 2 and "unrecognized arguments: --listen-only" in capsys.readouterr().err
 
 
 def test_directory_and_bad_flags_exit_2(data_dir, vchannel, capsys):

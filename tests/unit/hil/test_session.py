@@ -280,3 +280,17 @@ def test_node_options_are_typed(tmp_path):
     assert emu.emulate == "inverter" and emu.ecu is None and emu.db is not None
     assert [f.kind for f in s.emulator_faults("emu")] == ["silence"]
     assert s.nodes["plant"].plant_path is None and not s.nodes["plant"].commands
+
+
+def test_owned_ids_are_what_every_node_but_a_replay_and_every_real_ecu_sends(tmp_path):
+    emulated = BASE.replace(
+        "  replay: {bus: b}\n",
+        "  replay: {bus: b}\n  bms_emulator: {kind: ecu, bus: b, ecu: bms}\n  estimator: {bus: b}\n",
+    )
+    s = load_session(_write(tmp_path, emulated))
+    owned = s.owned_ids("b")
+    assert owned == s.allow_list("plant") | s.allow_list("bms_emulator") | s.allow_list("estimator")
+    assert {0x510, 0x511, 0x518, 0x6A0} <= owned  # the BMS's, the plant's frame to it, the estimator's
+    assert s.replay_excluded_ids("replay") == owned
+    # the same BMS real (not emulated): its ids are owned all the same
+    assert load_session(_write(tmp_path, BASE)).owned_ids("b") >= {0x510, 0x511, 0x518}

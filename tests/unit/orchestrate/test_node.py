@@ -36,6 +36,8 @@ TX = TxSafety(allow_tx=True, listen_before_tx_s=0.2)
                 commands=False,
                 keys=False,
                 include="0x100-0x1FF",
+                tx=TX,
+                refuse_ids=[0x510, 0x6A0],
             ),
         ),
         ("estimate", EstimateJob(vehicle="c30_electric", bus=BUS, tx=TX, drive_kgm2=0.0, time_scale=10.0)),
