@@ -120,12 +120,16 @@ class RealtimeResults:
         self._p_log_w = 0.0
         self.commands: list[str] = []
         self.first_other_s: float | None = None  #: monotonic time the first non-bench frame was fed
+        #: ids that are neither bench frames nor the replay's (a session's ECUs): they do not
+        #: start :attr:`first_other_s`
+        self.not_replayed: frozenset[int] = frozenset()
 
     def feed(self, msg: can.Message) -> None:
         """Take one frame (any id)."""
         name = self._ids.get(msg.arbitration_id)
         if name is None or msg.is_error_frame:
-            if self.first_other_s is None and not self.codec.knows(msg.arbitration_id):
+            aid = msg.arbitration_id
+            if self.first_other_s is None and not self.codec.knows(aid) and aid not in self.not_replayed:
                 self.first_other_s = time.monotonic()  # the replay (or the live car) has begun
             return
         try:
@@ -395,6 +399,7 @@ class Run:
         #: the signal (SIGINT/SIGTERM) that stopped the run, if one did
         self.signalled: int | None = None
         self._replay_status: _ReplayStatus | None = None
+        self._replay_guard: tuple[TxSafety, frozenset[int]] | None = None
         self._on_pause: Callable[[bool], None] | None = None
         from bench.plant.params import load_plant, parse_overrides
 
@@ -441,6 +446,8 @@ class Run:
             for rec in cfg.recordings:
                 precheck_recording(rec)  # a bad record fails now, before any node starts
         self.run_offline()
+        if cfg.recordings:  # --duration counts from the replay's first frame, not an ECU's
+            self.results.not_replayed = self.replay_guard()[1]
         with self._stop_on_signals():
             if cfg.bus is None or cfg.listen_only:
                 rc = self._run_in_process()
@@ -458,6 +465,8 @@ class Run:
         the plant node's bus (:meth:`bench.hil.session.Session.owned_ids`); the session's bus
         settings (``allow_tx``, ``listen_before_tx_s``) apply as for the plant.
         """
+        if self._replay_guard is not None:
+            return self._replay_guard
         from bench.codec.frames import BenchCodec
 
         refuse = set(BenchCodec().by_id)
@@ -469,7 +478,8 @@ class Run:
             plant = session.pick_node("plant", self.cfg.node, "plant")
             refuse |= session.owned_ids(plant.bus)
             tx = session.tx_policy(plant.name).safety(tx)
-        return tx, frozenset(refuse)
+        self._replay_guard = tx, frozenset(refuse)
+        return self._replay_guard
 
     def _note_refused(self) -> None:
         """An event line for the frames the replay refused (outside its allow-list), per id."""

@@ -124,3 +124,15 @@ def test_replay_guard_and_the_replay_node_job(root, tmp_path):
     assert tx == TxSafety(allow_tx=True, listen_before_tx_s=0.25)  # the session's bus, --allow-tx added
     job, _ = r._node_jobs(tmp_path)["replay"]
     assert job.tx == tx and set(job.refuse_ids) == refuse
+
+
+def test_duration_counts_from_the_replays_first_frame_not_an_ecus():
+    from bench.orchestrate.run import RealtimeResults
+
+    r = RealtimeResults()
+    r.not_replayed = frozenset({0x510, 0x511})
+    r.feed(can.Message(arbitration_id=0x510, is_extended_id=False, data=bytes(8)))  # the BMS, before the replay
+    r.feed(can.Message(arbitration_id=BenchCodec().frame_id("BENCH_STATUS_EST"), is_extended_id=False, data=bytes(8)))
+    assert r.first_other_s is None
+    r.feed(can.Message(arbitration_id=0x130, is_extended_id=False, data=bytes(8)))
+    assert r.first_other_s is not None

@@ -63,12 +63,13 @@ def test_candump_sees_nothing_outside_the_allow_lists(vcan0, root, tmp_path):
                 ecu.wait()
         frames = dump.stop()
     assert run.returncode == 0, run.stderr[-3000:]
+    replay = json.loads(out.read_text())["nodes"]["replay"]
+    assert replay["frames_sent"] > 0 and replay["frames_failed"] == 0
     seen = [(f.arbitration_id, f.data) for f in frames]
     assert outside(seen, allowed) == []
     ids_seen = {i for i, _ in seen}
     # every sender was on the bus: the replay, the estimator (BENCH_FEXT), the plant (BMS_PackMeas), the BMS
     assert allowed["replay"] & ids_seen and {0x6A0, 0x518, 0x510} <= ids_seen
-    replay = json.loads(out.read_text())["nodes"]["replay"]
     refused = replay["refused_by_id"]
     assert set(refused) == {f"0x{i:X}" for i in OWNED}
     assert sum(refused.values()) == replay["frames_refused"] and all(
