@@ -120,6 +120,7 @@ class RealtimeResults:
         self._p_log_w = 0.0
         self.commands: list[str] = []
         self.first_other_s: float | None = None  #: monotonic time the first non-bench frame was fed
+        self.first_other_id: int | None = None  #: that frame's id
         #: ids that are neither bench frames nor the replay's (a session's ECUs): they do not
         #: start :attr:`first_other_s`
         self.not_replayed: frozenset[int] = frozenset()
@@ -131,6 +132,7 @@ class RealtimeResults:
             aid = msg.arbitration_id
             if self.first_other_s is None and not self.codec.knows(aid) and aid not in self.not_replayed:
                 self.first_other_s = time.monotonic()  # the replay (or the live car) has begun
+                self.first_other_id = aid
             return
         try:
             _, v = self.codec.decode(msg)
@@ -648,11 +650,17 @@ class Run:
     def _duration_over(self) -> bool:
         """--duration counts recording time from the first replayed (or live) frame seen."""
         t0 = self.results.first_other_s
-        return (
+        over = (
             self.cfg.duration_s is not None
             and t0 is not None
             and (time.monotonic() - t0) * self.cfg.speed >= self.cfg.duration_s
         )
+        if over:
+            self.events.append(
+                f"--duration {self.cfg.duration_s:g} s of recording time reached "
+                f"(counted from the first frame of 0x{self.results.first_other_id:X})"
+            )
+        return over
 
     def _supervise_threads(self, threads: list[_Thread], col_q: RxQueue, replayer) -> int:
         """Watch node threads; end when the replay ends (plus settling) or on stop."""

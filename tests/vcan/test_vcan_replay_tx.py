@@ -22,6 +22,17 @@ from vcan_helpers import Candump, StderrWatcher, bench, timeout_s
 pytestmark = [pytest.mark.vcan, pytest.mark.slow, pytest.mark.timeout(1500)]
 
 
+def _node_logs() -> str:
+    """The last bench run's node logs (its temporary folder), for a failure message."""
+    import glob
+    import os
+
+    runs = sorted(glob.glob("/tmp/bench-run-*"), key=os.path.getmtime)
+    if not runs:
+        return "(no node logs)"
+    return "\n".join(f"{p}: {open(p).read()[-800:]}" for p in sorted(glob.glob(f"{runs[-1]}/*.err")))
+
+
 def test_candump_sees_nothing_outside_the_allow_lists(vcan0, root, tmp_path):
     rec = tmp_path / "stale.blf"
     counts = with_stale_frames(root / "recordings" / "N.blf", rec, until_s=8.0)
@@ -63,7 +74,9 @@ def test_candump_sees_nothing_outside_the_allow_lists(vcan0, root, tmp_path):
                 ecu.wait()
         frames = dump.stop()
     assert run.returncode == 0, run.stderr[-3000:]
-    replay = json.loads(out.read_text())["nodes"]["replay"]
+    doc = json.loads(out.read_text())
+    assert "replay" in doc["nodes"], (doc["events"], run.stdout[-2000:], _node_logs())
+    replay = doc["nodes"]["replay"]
     assert replay["frames_sent"] > 0 and replay["frames_failed"] == 0
     seen = [(f.arbitration_id, f.data) for f in frames]
     assert outside(seen, allowed) == []
