@@ -55,7 +55,9 @@ def test_candump_sees_nothing_outside_the_allow_lists(vcan0, root, tmp_path):
         watch = StderrWatcher(ecu)
         assert watch.wait_for("bench ecu bms", 120), watch.text[-2000:]
         argv = ["run", str(rec), "--vehicle", str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric"]
-        argv += ["--bus", vcan0, "--session", str(session_path), "--speed", "1", "--duration", "6"]
+        # no --duration: the run ends when the replay has sent the whole 8 s recording (a replay
+        # stopped by SIGTERM on the guest's starved CPU may not write its summary in time)
+        argv += ["--bus", vcan0, "--session", str(session_path), "--speed", "1"]
         argv += ["--no-offline", "--listen-before-tx", "0.2", "--startup-timeout", "900", "--quiet"]
         run = subprocess.run(
             bench(*argv, "--json", str(out)),
