@@ -40,6 +40,11 @@ class LocalBus:
         with self._lock:
             self._subs = self._subs + (listener,)
 
+    def unsubscribe(self, listener: can.Listener) -> None:
+        """Stop delivering frames to ``listener`` (nothing happens if it was not subscribed)."""
+        with self._lock:
+            self._subs = tuple(s for s in self._subs if s is not listener)
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Stamp ``msg`` and hand it to every subscriber.
 

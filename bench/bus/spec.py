@@ -4,9 +4,12 @@ A bus spec is one of:
 
 * ``vcan0``, ``can0``, ``slcan0`` … — a SocketCAN network interface (no colon);
 * ``virtual:NAME`` — python-can's in-process virtual bus ``NAME``;
-* ``INTERFACE:CHANNEL`` — any python-can interface (``pcan:PCAN_USBBUS1``,
-  ``kvaser:0``, ``vector:0``, ``slcan:/dev/ttyACM0``, ``gs_usb:0``,
-  ``socketcand:127.0.0.1:29536`` …); the channel is everything after the first colon.
+* ``socketcand:HOST:PORT[:CHANNEL]`` — a socketcand server (``bench hub``, ``bench run
+  --serve``, linux-can's socketcand): python-can's ``socketcand`` interface with ``host`` and
+  ``port``; the channel defaults to ``can0`` (``[::1]:29536`` for an IPv6 host);
+* ``INTERFACE:CHANNEL`` — any other python-can interface (``pcan:PCAN_USBBUS1``,
+  ``kvaser:0``, ``vector:0``, ``slcan:/dev/ttyACM0``, ``gs_usb:0`` …); the channel is
+  everything after the first colon.
 
 With no spec at all, python-can's own configuration decides (the ``can.rc`` dict,
 ``~/.canrc``, ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_BITRATE``), so users keep
@@ -53,6 +56,10 @@ class BusSpec:
     def __str__(self) -> str:
         if self.interface == "socketcan":
             return self.channel
+        kw = dict(self.kwargs)
+        if self.interface == "socketcand" and "host" in kw:
+            host = f"[{kw['host']}]" if ":" in str(kw["host"]) else kw["host"]
+            return f"socketcand:{host}:{kw.get('port')}:{self.channel}"
         return f"{self.interface}:{self.channel}"
 
 
@@ -84,7 +91,31 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
     interface = interface.strip().lower()
     if not channel:
         raise BusError(f"bus spec {spec!r}: no channel after '{interface}:'")
+    if interface == "socketcand":
+        return _socketcand(spec, channel)
     return _checked(BusSpec(interface, channel))
+
+
+#: The channel a ``socketcand:HOST:PORT`` spec opens (``bench hub``'s default channel).
+SOCKETCAND_CHANNEL = "can0"
+
+
+def _socketcand(spec: str, rest: str) -> BusSpec:
+    """``HOST:PORT[:CHANNEL]`` (``[v6]:PORT[:CHANNEL]``) of a socketcand spec."""
+    if rest.startswith("["):
+        host, sep, tail = rest[1:].partition("]")
+        parts = tail[1:].split(":") if sep and tail.startswith(":") else []
+        if not sep or not parts:
+            raise BusError(f"bus spec {spec!r}: expected socketcand:[IPV6]:PORT[:CHANNEL]")
+    else:
+        host, *parts = rest.split(":")
+    if not host or not parts or len(parts) > 2 or not parts[0].isdigit() or not 0 < int(parts[0]) < 65536:
+        raise BusError(
+            f"bus spec {spec!r}: expected socketcand:HOST:PORT[:CHANNEL], e.g. socketcand:127.0.0.1:29536 "
+            f"(channel {SOCKETCAND_CHANNEL} when left out)"
+        )
+    channel = parts[1] if len(parts) == 2 and parts[1] else SOCKETCAND_CHANNEL
+    return BusSpec("socketcand", channel, (("host", host), ("port", int(parts[0]))))
 
 
 def _checked(bs: BusSpec) -> BusSpec:
@@ -122,6 +153,8 @@ def open_bus(
             config["data_bitrate"] = data_bitrate
     if receive_own_messages:
         config["receive_own_messages"] = True
+    if bs.interface == "socketcand" and "host" in config:
+        _probe_socketcand(bs, config["host"], config.get("port"))
     try:
         return can.Bus(interface=bs.interface, channel=bs.channel, **config)
     except (can.CanError, OSError, ImportError, ValueError, TypeError) as exc:
@@ -130,6 +163,18 @@ def open_bus(
         if bs.interface == "socketcan":
             hint = f" (is the device up? e.g. 'sudo modprobe vcan && sudo ip link add {bs.channel} type vcan && sudo ip link set {bs.channel} up')"
         raise BusError(f"cannot open bus {bs}: {reason}{hint}") from None
+
+
+def _probe_socketcand(bs: BusSpec, host: Any, port: Any) -> None:
+    """Fail at once when nothing listens (python-can's client retries for 10 s, warning each time)."""
+    import socket
+
+    try:
+        socket.create_connection((str(host), int(port)), timeout=2.0).close()
+    except OSError as exc:
+        raise BusError(
+            f"cannot open bus {bs}: {exc.strerror or exc} (is 'bench hub' or 'bench run --serve' running there?)"
+        ) from None
 
 
 @dataclasses.dataclass(frozen=True)

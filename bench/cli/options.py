@@ -338,3 +338,17 @@ def add_node_run_arguments(p: argparse.ArgumentParser) -> None:
     add_duration_argument(p)
     add_stats_json_argument(p)
     add_quiet_argument(p, help="print nothing but errors")
+
+
+# ---- serving a bus (bench hub, bench run --serve) -----------------------------------------------
+
+
+def add_listen_address_argument(p: Any) -> None:
+    """``--listen-address ADDR``: serve on an address that is not loopback, on purpose."""
+    p.add_argument(
+        "--listen-address",
+        metavar="ADDR",
+        default=None,
+        help="listen on ADDR even if it is not a loopback address (0.0.0.0: every interface); the hub "
+        "has no access control, so anyone who reaches ADDR can read and send frames (default: 127.0.0.1)",
+    )
