@@ -12,6 +12,7 @@ from bench.cli.options import (
     add_bus_arguments,
     add_duration_argument,
     add_json_argument,
+    add_listen_address_argument,
     add_plant_argument,
     add_quiet_argument,
     add_session_arguments,
@@ -82,6 +83,17 @@ def add_subparser(sub) -> None:
         metavar="S",
         help="separate processes: how long the estimator and plant may take to start publishing (default 60)",
     )
+    p.add_argument(
+        "--serve",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="[HOST:]PORT",
+        help="serve the run's bus (the in-process one too) in the socketcand protocol, as 'bench hub' does, "
+        "for a 'bench dash --bus socketcand:127.0.0.1:29536', can.viewer or a script in another process "
+        "(default 127.0.0.1:29536; loopback only unless --listen-address)",
+    )
+    add_listen_address_argument(p)
     add_json_argument(p, dest="json_path", help="write real-time, offline and comparison figures as JSON")
     add_quiet_argument(p, help="print nothing but errors and the final table")
     p.set_defaults(func=run)
@@ -137,6 +149,8 @@ def run(args) -> int:
         startup_timeout_s=args.startup_timeout,
         session=args.session,
         node=args.node,
+        serve=args.serve,
+        serve_listen_address=args.listen_address,
     )
     console = Console()
     r = Run(cfg, out=console)

@@ -223,6 +223,10 @@ class RunConfig:
     duration_s: float | None = None
     quiet: bool = False
     startup_timeout_s: float = 60.0
+    #: serve the run's bus in the socketcand protocol (``bench hub``) on this ``[HOST:]PORT``
+    #: ("": 127.0.0.1:29536); None: do not serve
+    serve: str | None = None
+    serve_listen_address: str | None = None  #: ``--listen-address``: a non-loopback address, on purpose
 
     def check(self) -> None:
         if not (self.speed > 0 and math.isfinite(self.speed)):
@@ -245,6 +249,12 @@ class RunConfig:
             raise ParameterError(f"{self.session}: no such session file")
         if self.duration_s is not None and not self.duration_s > 0:
             raise ParameterError(f"--duration must be > 0 s (got {self.duration_s})")
+        if self.serve is not None:
+            from bench.bus.socketcand import parse_serve_address
+
+            parse_serve_address(self.serve, listen_address=self.serve_listen_address)
+        elif self.serve_listen_address is not None:
+            raise ParameterError("--listen-address needs --serve (the address the run's bus is served on)")
         for rec in self.recordings:
             p = Path(rec)
             if not p.exists():
@@ -454,7 +464,10 @@ class Run:
         col_q = RxQueue()
         for listener in (est_node.rx, plant_node.rx, col_q):
             hub.subscribe(listener)
+        server = None
         try:
+            # clients of --serve send onto the private bus; with --listen-only (a live car) they only listen
+            server = self._serve(hub, owned=False, simulated=True)
             if cfg.record:
                 from bench.recording.recorder import Recorder
 
@@ -504,6 +517,7 @@ class Run:
             self.stop.set()
             for t in threads:
                 t.join(timeout=5.0)
+            self._stop_serving(server)
             hub.shutdown()
             if recorder is not None:
                 recorder.stop()
@@ -622,6 +636,41 @@ class Run:
             bus_name=f"{self.cfg.bus} (listen-only)" if listen_only else "in-process",
         )
 
+    # ---- --serve ----------------------------------------------------------------------------
+    def _serve(self, bus, *, owned: bool, simulated: bool):
+        """``--serve``: the run's bus in the socketcand protocol for other processes (None without
+        it). Clients send any id on a simulated bus, nothing on a real one or with --listen-only."""
+        from bench.bus.socketcand import HubChannel, SocketcandHub, client_tx, parse_serve_address
+
+        if self.cfg.serve is None:
+            return None
+        host, port = parse_serve_address(self.cfg.serve, listen_address=self.cfg.serve_listen_address)
+        tx = client_tx(bus, simulated=simulated, listen_only=self.cfg.listen_only)
+        log = (lambda _line: None) if self.cfg.quiet else self._say  # drops are reported at the end anyway
+        hub = SocketcandHub([HubChannel("can0", bus, tx, owned=owned)], host, port, log=log)
+        try:
+            hub.start()
+        except BaseException:
+            if owned:
+                bus.shutdown()
+            raise
+        self._say(f"hub: serving the run's bus as channel can0 ({tx.describe()}) as socketcand on {hub.address}")
+        return hub
+
+    @staticmethod
+    def _say(line: str) -> None:
+        import sys
+
+        print(line, file=sys.stderr, flush=True)
+
+    def _stop_serving(self, hub) -> None:
+        if hub is None:
+            return
+        hub.stop()
+        self.node_summaries["hub"] = hub.summary()
+        if hub.summary()["dropped"]:
+            self.events.append(hub.stats_line())
+
     # ---- separate processes ----------------------------------------------------------------
     def _bus_settings(self) -> BusSettings:
         cfg = self.cfg
@@ -682,6 +731,7 @@ class Run:
         col_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
         col_q = RxQueue()
         notifier = can.Notifier(col_bus, [col_q], timeout=0.05)
+        server = None
 
         def start(name: str) -> None:
             from bench.orchestrate.node import node_argv
@@ -698,6 +748,9 @@ class Run:
 
         rc = 0
         try:
+            if cfg.serve is not None:  # a bus connection of its own, closed with the hub
+                served = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+                server = self._serve(served, owned=True, simulated=not spec.is_real)
             for name in ("record", "plant", "estimate"):
                 if name in jobs:
                     start(name)
@@ -717,6 +770,7 @@ class Run:
         finally:
             self.stop.set()
             self._terminate(procs)
+            self._stop_serving(server)
             notifier.stop()
             self._feed(col_q.drain())
             col_bus.shutdown()
