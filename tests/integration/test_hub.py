@@ -15,9 +15,9 @@ import time
 
 import can
 import pytest
-from tmux_session import TmuxSession
 
 from bench.cli import main
+from tmux_session import TmuxSession
 
 PY = sys.executable
 SERVING = re.compile(r"as socketcand on 127\.0\.0\.1:(\d+)")
