@@ -872,6 +872,58 @@ def _frame_codec(r: dict) -> list[str]:
     ]
 
 
+def _hub_speed(r: dict) -> list[str]:
+    thr = r.get("throughput") or []
+    lat = r.get("latency") or []
+    return [
+        table(
+            ["client", "clients", "offered [frames/s]", "delivered per client [frames/s]", "dropped by the hub"],
+            [
+                [
+                    "raw socket" if t.get("kind") == "raw" else "python-can `socketcand`",
+                    num(t.get("clients"), 0),
+                    num(t.get("offered_fps"), 0),
+                    num(t.get("delivered_fps"), 0),
+                    num(t.get("dropped_pct"), 1, "%"),
+                ]
+                for t in thr
+            ],
+        ),
+        table(
+            [
+                "client",
+                "rate [frames/s]",
+                "frames received",
+                "p50 [µs]",
+                "p99 [µs]",
+                "max [µs]",
+                "dropped by the hub",
+                "lost in the client",
+            ],
+            [
+                [
+                    "raw socket" if x.get("kind") == "raw" else "python-can `socketcand`",
+                    num(x.get("rate_fps"), 0),
+                    num(x.get("frames"), 0),
+                    num(x.get("p50_us"), 0),
+                    num(x.get("p99_us"), 0),
+                    num(x.get("max_us"), 0),
+                    num(x.get("dropped"), 0),
+                    num(x.get("lost_by_client"), 0),
+                ]
+                for x in lat
+            ],
+        ),
+        table(
+            ["setting", "value"],
+            [
+                ["seconds per run", num(r.get("duration_s"), 1)],
+                ["load average, 1 min (the script's own reading)", num(r.get("loadavg_1min"), 2)],
+            ],
+        ),
+    ]
+
+
 BENCHES: tuple[Bench, ...] = (
     Bench(
         "replay_timing",
@@ -1013,6 +1065,23 @@ generated integer code, and for comparison with the same codec forced through ca
 bytes and values, which the script checks before timing. Best of several timed runs
 (`time.perf_counter`): on a shared machine the minimum is the least disturbed figure.""",
         _frame_codec,
+    ),
+    Bench(
+        "hub_speed",
+        "Hub throughput and latency",
+        """\
+What `bench hub` (and `bench run --serve`) can carry on loopback: the hub serves an in-process bus,
+the script sends on it and the clients are processes of their own, either a raw socket that counts
+frames (the hub's own limit) or python-can's `socketcand` client calling `recv()` (what can.viewer,
+cantools monitor and scripts get). Throughput: the sender sends as fast as it can, to one client and
+to several; "delivered" is the slowest client's rate, "dropped" the share the hub's per-client
+queues dropped because a client (or the hub) fell behind, which never holds up the sender. Latency:
+the sender paces frames at fixed rates in one-millisecond batches; a frame's latency is its
+`time.time()` on arrival in the client minus the timestamp the bus gave it when it was sent, so it
+holds the hub's formatting, the socket and the client's parsing. "Lost in the client" are frames
+the hub wrote that the client never returned. On a shared two-core machine the clients, the hub
+and the sender compete for the same cores: read the tails with the load average.""",
+        _hub_speed,
     ),
 )
 

@@ -68,6 +68,10 @@ DEFAULT_QUEUE_FRAMES = 10_000
 RAW_SETTLE_S = 0.1
 #: Bytes formatted ahead into a client's socket buffer before frames stay in its queue.
 _OUT_HIGH_WATER = 64 * 1024
+#: python-can's client reads this many bytes at a time; writes end on an element within it.
+_CLIENT_READ = 1024
+#: Writes per client per pass of the socket thread (then the other clients get their turn).
+_SENDS_PER_FLUSH = 64
 #: A command longer than this without its closing ``>`` is discarded.
 _MAX_COMMAND = 4096
 
@@ -504,12 +508,14 @@ class SocketcandHub:
                     if key.data == "accept":
                         self._accept()
                     elif key.data == "wake":
-                        self._wake_pending = False
                         try:
                             while os.read(self._wake_r, 4096):
                                 pass
                         except BlockingIOError:
                             pass
+                        # after the pipe is empty: a frame queued from now on writes a new byte,
+                        # one queued before is written by the flush below
+                        self._wake_pending = False
                     else:
                         c = key.data
                         if mask & selectors.EVENT_READ:
@@ -667,15 +673,22 @@ class SocketcandHub:
             if parts:
                 out += "".join(parts).encode("ascii")
                 c.stats.frames_out += n
-        if out:
+        for _ in range(_SENDS_PER_FLUSH):
+            if not out:
+                break
+            # whole elements, at most one read of python-can's client (recv(1024)): a read that
+            # ends inside an element makes it log a warning, which can.viewer shows over its screen
+            cut = out.rfind(b">", 0, _CLIENT_READ) + 1 if len(out) > _CLIENT_READ else len(out)
             try:
-                sent = c.sock.send(out)
+                sent = c.sock.send(out[: cut or _CLIENT_READ])
             except (BlockingIOError, InterruptedError):
                 sent = 0
             except OSError as exc:
                 self._close(c, f"connection error: {exc.strerror or exc}")
                 return
             del out[:sent]
+            if sent < (cut or _CLIENT_READ):
+                break  # the socket is full: wait until it is writable
         if c.closing and not out:
             self._close(c, "refused")
             return
