@@ -30,6 +30,7 @@ nav:
   - Home: index.md
   - Commands:
       - Overview: commands/index.md
+      - bench info: commands/info.md
       - bench replay: commands/replay.md
       - bench record: commands/record.md
       - bench synth: commands/synth.md
@@ -42,6 +43,7 @@ nav:
       - bench run: commands/run.md
       - bench ecu: commands/ecu.md
       - bench dash: commands/dash.md
+      - bench hub: commands/hub.md
       - bench sweep: commands/sweep.md
   - File formats:
       - Recordings and logs: formats/recordings.md

@@ -11,7 +11,10 @@ channel name, with what those clients use:
   or ``< error could not open bus >`` and the connection is closed, as socketcand does);
 * ``< rawmode >`` (``< ok >``) starts the stream of every frame on the channel as
   ``< frame ID SEC.USEC DATA >`` (3 hex digits for an 11-bit id, 8 for a 29-bit one, the data as
-  padded upper-case hex without spaces) and error frames as ``< error CLASS SEC.USEC >``;
+  padded upper-case hex without spaces) and error frames as ``< error CLASS SEC.USEC >``, each
+  left-padded with spaces to a multiple of 64 bytes: python-can's client reads 1024 bytes at a
+  time and logs a warning (which can.viewer prints over its screen) for every read that ends
+  inside an element, and skips spaces before a ``<`` silently;
   ``< bcmmode >`` stops it. Remote frames are not forwarded (socketcand does not either);
 * ``< send ID LEN B0 B1 … >`` (bytes as unpadded hex, an 8-digit id is a 29-bit one) sends a
   frame on the channel, in BCM and raw mode, without an answer (as socketcand); LEN is read as
@@ -70,6 +73,9 @@ RAW_SETTLE_S = 0.1
 _OUT_HIGH_WATER = 64 * 1024
 #: python-can's client reads this many bytes at a time; writes end on an element within it.
 _CLIENT_READ = 1024
+#: Frames are written left-padded with spaces to a multiple of this many bytes, a divisor of
+#: :data:`_CLIENT_READ` (a classic frame's element is at most 53 bytes).
+_UNIT = 64
 #: Writes per client per pass of the socket thread (then the other clients get their turn).
 _SENDS_PER_FLUSH = 64
 #: A command longer than this without its closing ``>`` is discarded.
@@ -667,6 +673,9 @@ class SocketcandHub:
                 el = frame_element(q.popleft())
                 if el is None:
                     continue
+                # left-padded to a multiple of _UNIT bytes, so python-can's 1024-byte reads end
+                # between elements (its client skips what precedes a '<' without a word)
+                el = el.rjust(-(-len(el) // _UNIT) * _UNIT)
                 parts.append(el)
                 size += len(el)
                 n += 1

@@ -82,7 +82,8 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
                 "no bus given: pass --bus SPEC (e.g. vcan0, virtual:demo, pcan:PCAN_USBBUS1) "
                 "or configure python-can (can.rc, CAN_INTERFACE and CAN_CHANNEL, ~/.canrc)"
             )
-        extra = tuple(sorted((k, v) for k, v in cfg.items() if k in ("bitrate", "fd", "data_bitrate")))
+        keep = ("bitrate", "fd", "data_bitrate") + (("host", "port") if interface == "socketcand" else ())
+        extra = tuple(sorted((k, v) for k, v in cfg.items() if k in keep))
         return _checked(BusSpec(str(interface), str(channel), extra))
     spec = spec.strip()
     if ":" not in spec:

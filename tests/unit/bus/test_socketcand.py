@@ -405,3 +405,40 @@ def test_stop_closes_clients_within_a_second(local_hub):
     with pytest.raises((EOFError, ConnectionResetError)):
         r.element()
     r.close()
+
+
+def test_pythoncans_reads_end_between_frames(local_hub, caplog):
+    """python-can's client reads 1024 bytes at a time and warns for each read that ends inside
+    a frame (can.viewer shows those warnings over its screen): the hub's padding prevents that,
+    also when the client falls behind and reads full buffers."""
+    import logging
+
+    bus, hub = local_hub
+    c = _client(hub)
+    try:
+        with caplog.at_level(logging.WARNING, logger="can.interfaces.socketcand"):
+            for i in range(3000):
+                ext = i % 3 == 0
+                bus.send(
+                    can.Message(
+                        arbitration_id=(0x18DA0000 if ext else 0x100) + i % 7, data=bytes(i % 9), is_extended_id=ext
+                    )
+                )
+            time.sleep(0.5)  # the client is behind: its reads are full 1024-byte ones
+            got = _recv_all(c, 3000, timeout_s=20)
+        assert len(got) == 3000
+        assert [len(m.data) for m in got[:9]] == list(range(9))
+        assert not [r for r in caplog.records if "incomplete" in r.getMessage().lower()]
+    finally:
+        c.shutdown()
+
+
+def test_pythoncans_configuration_names_a_hub(tmp_path, monkeypatch):
+    # ~/.canrc with interface = socketcand: host and port are kept for open_bus
+    rc = tmp_path / ".canrc"
+    rc.write_text("[default]\ninterface = socketcand\nhost = 127.0.0.1\nport = 29536\nchannel = can1\n")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    for var in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG"):
+        monkeypatch.delenv(var, raising=False)
+    bs = parse_bus_spec(None)
+    assert str(bs) == "socketcand:127.0.0.1:29536:can1"
