@@ -442,3 +442,46 @@ def test_pythoncans_configuration_names_a_hub(tmp_path, monkeypatch):
         monkeypatch.delenv(var, raising=False)
     bs = parse_bus_spec(None)
     assert str(bs) == "socketcand:127.0.0.1:29536:can1"
+
+
+def test_a_session_nodes_allow_list_guards_the_clients(root, vchannel):
+    from bench.codec.frames import BenchCodec
+
+    cmd_id = BenchCodec().frame_id("BENCH_CMD")
+    job = HubJob(
+        channels=[("can0", None), ("v", f"virtual:{vchannel}")],
+        session=str(root / "sessions/bench_bms_hil.yaml"),
+        node="dashboard",  # commands: true -> BENCH_CMD only
+    )
+    chans = build_channels(job)
+    try:
+        for ch in chans:
+            assert ch.tx.guard is not None and ch.tx.guard.allowed == frozenset([cmd_id])
+        # the bus the hub opened itself is sealed as a node's: nothing else leaves it, whoever sends
+        with pytest.raises(Exception, match="allow-list"):
+            chans[1].bus.send(can.Message(arbitration_id=0x100, data=b"", is_extended_id=False))
+    finally:
+        for ch in chans:
+            ch.bus.shutdown()
+    with pytest.raises(ParameterError, match="--node needs --session"):
+        build_channels(HubJob(channels=[("can0", None)], node="dashboard"))
+
+
+def test_allow_tx_on_a_real_bus_needs_an_allow_list():
+    with pytest.raises(ParameterError, match="--session FILE --node NAME"):
+        from bench.bus.txsafety import TxSafety
+
+        build_channels(HubJob(channels=[("car", "pcan:PCAN_USBBUS1")], tx=TxSafety(allow_tx=True)))
+
+
+def test_bench_run_serve_refuses_a_non_loopback_address(root, tmp_path):
+    from bench.orchestrate.run import RunConfig
+
+    rec = tmp_path / "x.blf"
+    rec.write_bytes(b"x")
+    cfg = RunConfig([str(rec)], "c30_electric", "c30_electric", serve="0.0.0.0:29536")
+    with pytest.raises(ParameterError, match="not a loopback address"):
+        cfg.check()
+    with pytest.raises(ParameterError, match="--listen-address needs --serve"):
+        RunConfig([str(rec)], "c30_electric", "c30_electric", serve_listen_address="0.0.0.0").check()
+    RunConfig([str(rec)], "c30_electric", "c30_electric", serve="0.0.0.0:1", serve_listen_address="0.0.0.0").check()
