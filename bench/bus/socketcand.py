@@ -302,8 +302,11 @@ class HubChannel(can.Listener):
         if msg.is_remote_frame:
             self.remote_skipped += 1
             return
+        clients = self.clients
+        if not clients:
+            return  # nobody in raw mode: no wake-up of the socket thread either
         origin = hub._origin if threading.get_ident() == hub._io_ident else None
-        for c in self.clients:
+        for c in clients:
             if c is not origin:
                 c.push(msg)
         hub._wake()

@@ -117,9 +117,12 @@ def run(args: argparse.Namespace) -> int:
 
     address = args.address
     if args.port is not None:
-        if address is not None and ":" in address:
+        host_only = address is not None and (
+            (address.startswith("[") and address.endswith("]")) or (":" not in address and not address.isdigit())
+        )
+        if address is not None and not host_only:
             raise ParameterError("give the port once: in [HOST:]PORT or with --port")
-        address = f"{address or ''}:{args.port}" if address else str(args.port)
+        address = f"{address}:{args.port}" if address else str(args.port)
     host, port = parse_serve_address(address, listen_address=args.listen_address)
     if not args.stats_every >= 0:
         raise ParameterError(f"--stats-every must be >= 0 s, got {args.stats_every}")

@@ -92,6 +92,17 @@ def test_bench_hub_refuses_a_non_loopback_address(capsys):
     assert "--listen-address 0.0.0.0" in err[0]
 
 
+def test_bench_hub_address_and_channel_flags(capsys):
+    assert main(["hub", "1", "--port", "2"]) == 2
+    assert "give the port once" in capsys.readouterr().err
+    assert main(["hub", "--channel", "a=", "--port", "0"]) == 2
+    assert "expected NAME or NAME=BUS" in capsys.readouterr().err
+    assert main(["hub", "localhost", "--port", "0", "--channel", "can0", "--channel", "can1", "--duration", "0.2"]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"serving channel can0 \(in-process bus.*as socketcand on localhost:\d+", err)
+    assert "serving channel can1" in err and "0 client(s) now, 0 in all" in err
+
+
 def test_bench_hub_two_scripts_and_sigterm(tmp_path):
     hub = HubProcess("--stats-json", str(tmp_path / "hub.json"))
     try:
