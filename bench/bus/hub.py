@@ -22,8 +22,9 @@ class LocalBus:
     """Fan-out of frames to listeners within one process.
 
     Every sent frame is stamped with the wall-clock time (``time.time()``, as a bus
-    stamps received frames) and handed, the same object, to every subscriber except
-    the sender's own listener when it passes ``exclude``.
+    stamps received frames) and handed, the same object, to every subscriber. Sends are
+    serialised: every subscriber sees the frames of all senders in one order, with
+    non-decreasing timestamps.
 
     :param name: shown in reports (``channel_info``).
     """
@@ -32,6 +33,7 @@ class LocalBus:
         self.channel_info = f"in-process bus {name}"
         self._subs: tuple[can.Listener, ...] = ()
         self._lock = threading.Lock()
+        self._send_lock = threading.RLock()  # re-entrant: a subscriber may send from its callback
         self.sent = 0
         self._closed = False
 
@@ -52,10 +54,14 @@ class LocalBus:
         """
         if self._closed:
             raise can.CanOperationError(f"{self.channel_info}: shut down")
-        msg.timestamp = time.time()
-        for s in self._subs:
-            s.on_message_received(msg)
-        self.sent += 1
+        # one frame at a time, as on a wire: senders in several threads (replay, plant, estimator,
+        # a hub client) would otherwise reach the subscribers in different orders, and a recorder
+        # could get a frame stamped earlier after one stamped later
+        with self._send_lock:
+            msg.timestamp = time.time()
+            for s in self._subs:
+                s.on_message_received(msg)
+            self.sent += 1
 
     def shutdown(self) -> None:
         self._closed = True
