@@ -18,13 +18,17 @@ from bench.core.errors import BusError
         ("virtual:demo", "virtual", "demo"),
         ("pcan:PCAN_USBBUS1", "pcan", "PCAN_USBBUS1"),
         ("slcan:/dev/ttyACM0@115200", "slcan", "/dev/ttyACM0@115200"),
-        ("socketcand:127.0.0.1:29536", "socketcand", "127.0.0.1:29536"),
+        # host and port go to python-can's socketcand interface as kwargs; the channel defaults to can0
+        ("socketcand:127.0.0.1:29536", "socketcand", "can0"),
+        ("socketcand:127.0.0.1:29536:vcan1", "socketcand", "vcan1"),
         ("Kvaser:0", "kvaser", "0"),
     ],
 )
 def test_parse_bus_spec(spec, iface, channel):
     bs = parse_bus_spec(spec)
     assert (bs.interface, bs.channel) == (iface, channel)
+    if iface == "socketcand":
+        assert dict(bs.kwargs) == {"host": "127.0.0.1", "port": 29536}
 
 
 def test_unknown_interface_names_it():
