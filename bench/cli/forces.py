@@ -74,7 +74,7 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     from bench.codec.profile import load_profile
     from bench.core.errors import ParameterError
-    from bench.estimator.drivestats import drive_stats
+    from bench.estimator.drivestats import drive_stats, segment_rows
     from bench.estimator.offline import forces_from_log, write_csv
     from bench.estimator.rls import road_load_batch, run_on_trace
 
@@ -130,6 +130,7 @@ def run(args) -> int:
                 csv_outs[i].parent.mkdir(parents=True, exist_ok=True)
             write_csv(tr, csv_outs[i], every=args.csv_every, flag="--csv")
     _print_table(stats, traces)
+    _print_checks(stats, traces)
     if args.json_out:
         doc = {}
         for st, tr in zip(stats, traces, strict=True):
@@ -138,6 +139,9 @@ def run(args) -> int:
             d.update(rls)
             d["diesel_states_s"] = tr.notes.get("diesel_states_s")
             d["decode"] = tr.notes["decode"]
+            d["invalid_samples"] = tr.invalid_samples
+            d["segments"] = segment_rows(tr)
+            d["dropped_segments"] = tr.dropped_segments
             doc[st.name] = d
         text = json.dumps(doc, indent=2)
         if args.json_out == "-":
@@ -224,6 +228,30 @@ def _print_table(stats, traces) -> None:
             )
     t.add_row(escape("valid samples [%]"), *[f"{s.valid_pct:.1f}" for s in stats])
     Console(file=sys.stdout, width=max(100, 26 + 16 * len(stats))).print(t)
+
+
+def _print_checks(stats, traces) -> None:
+    """Per drive: one line per role with invalid samples, and its segments when it has gaps."""
+    from bench.estimator.drivestats import segment_rows
+
+    for st, tr in zip(stats, traces, strict=True):
+        for line in tr.invalid_lines():
+            print(f"{st.name}: {line}")
+        rows = segment_rows(tr)
+        if len(rows) > 1 or tr.dropped_segments:
+            gap = tr.notes.get("max_gap_s")
+            print(f"{st.name}: {len(rows)} segment{'s' if len(rows) != 1 else ''} between gaps over {gap:g} s:")
+            for i, r in enumerate(rows, start=1):
+                print(
+                    f"  {i}: from log time {r['t0_log_s']:.3f} s (gap {r['gap_before_s']:.1f} s), "
+                    f"{r['duration_s']:.1f} s, {r['distance_m'] / 1000:.2f} km, E {r['wheel_energy_kwh']:.3f} kWh, "
+                    f"valid {r['valid_pct']:.1f} %"
+                )
+            for d in tr.dropped_segments:
+                print(
+                    f"  left out: from log time {d['t0_log_s']:.3f} s, {d['speed_samples']} speed "
+                    f"sample{'s' if d['speed_samples'] != 1 else ''} ({d['why']})"
+                )
 
 
 def plot(traces, names, path: str) -> None:

@@ -18,7 +18,10 @@ policy): a payload whose length differs from the DBC's is counted in
 ``wrong_length`` and dropped; a value that is NaN, or outside the DBC's
 [minimum, maximum] (OEM DBCs mark "not available" with all-ones raw values), is
 counted in ``bad_value`` and dropped for that signal only; frames of ids the
-profile does not use are counted in ``ignored``.
+profile does not use are counted in ``ignored``. A decoder built with
+``keep_invalid=True`` passes every value on, NaN and out-of-range ones included, and
+counts none: its caller judges them (the estimator's :mod:`bench.estimator.plausibility`,
+which also marks the raw maximum and "invalid" value-table codes, and reports them).
 """
 
 from __future__ import annotations
@@ -127,11 +130,13 @@ class FrameDecoder:
     :param profile: a :class:`bench.codec.profile.VehicleProfile` (``.db`` cantools database,
         ``.signals`` role → SignalRef with ``message``, ``signal``, ``frame_id``).
     :param roles: decode only these roles (default: all the profile names).
+    :param keep_invalid: pass NaN and out-of-range values on, uncounted (see the module docstring).
     :raises ProfileError: a role's message or signal is not in the database.
     """
 
-    def __init__(self, profile, roles: Iterable[str] | None = None) -> None:
+    def __init__(self, profile, roles: Iterable[str] | None = None, *, keep_invalid: bool = False) -> None:
         db, refs = _refs_of(profile)
+        self.keep_invalid = keep_invalid
         wanted = list(refs) if roles is None else [r for r in roles if r in refs]
         self.stats = DecodeStats()
         self.fields: dict[int, list[FieldSpec]] = {}
@@ -148,11 +153,14 @@ class FrameDecoder:
             fid = int(message.frame_id)
             self._messages[fid] = message
             if message.is_multiplexed() or sig.is_float or message.length > 8 or sig.conversion.is_float:
-                lo = -math.inf if sig.minimum is None else float(sig.minimum)
-                hi = math.inf if sig.maximum is None else float(sig.maximum)
+                lo = -math.inf if sig.minimum is None or keep_invalid else float(sig.minimum)
+                hi = math.inf if sig.maximum is None or keep_invalid else float(sig.maximum)
                 self.fallback.setdefault(fid, []).append((role, sig.name, lo, hi))
             else:
-                self.fields.setdefault(fid, []).append(_compile_signal(role, fid, message, sig))
+                spec = _compile_signal(role, fid, message, sig)
+                if keep_invalid:
+                    spec = dataclasses.replace(spec, minimum=-math.inf, maximum=math.inf)
+                self.fields.setdefault(fid, []).append(spec)
         for fid, specs in self.fields.items():
             self._fast[fid] = _make_fast(specs)
         self.frame_ids = frozenset(self._messages)
@@ -205,7 +213,7 @@ class FrameDecoder:
             if v is None:
                 continue
             v = float(v)
-            if v == v and lo <= v <= hi:
+            if self.keep_invalid or (v == v and lo <= v <= hi):
                 out.append((role, v))
         return out
 
@@ -296,7 +304,7 @@ def decode_log(frames: Iterable[can.Message], decoder: FrameDecoder) -> dict[str
                     x = None
                 if x is not None:
                     vals[i] = float(x)
-            ok = np.isfinite(vals) & (vals >= lo) & (vals <= hi)
+            ok = np.full(len(ts), True) if decoder.keep_invalid else np.isfinite(vals) & (vals >= lo) & (vals <= hi)
             _count_bad_vec(st, role, ok)
             parts.setdefault(role, []).append((t[ok], vals[ok]))
     out: dict[str, SignalSeries] = {}

@@ -37,6 +37,10 @@ their own car writes one profile and one DBC and nothing else. Schema
     loss_maps:                     # electric: motor and inverter loss maps (component files, relative
       motor: ../plants/components/brusa_hsm1_motor.yaml   # to this file): self-calibrate the motor
       inverter: ../plants/components/brusa_inverter.yaml  # torque's gain from the DC power V·I
+    # optional plausibility bounds of the offline and real-time estimators (defaults shown):
+    accel_limit_mps2: 14.71        # a speed step implying |a| above this is an invalid sample (1.5 g)
+    min_valid_share: 0.5           # a drive with a smaller share of valid samples is refused
+    max_gap_s: 2.0                 # offline: a gap in the speed samples longer than this splits the drive
 
 Units are the DBC's and are checked where the DBC gives one: speed km/h, pressure
 bar, torques Nm, speeds rpm, currents A (+ discharge), voltages V, SOC/DOD %, fuel µl.
@@ -102,7 +106,14 @@ _KEYS_COMMON = {
     "driveline_drag",
     "torque_gain",
     "inertia_kgm2",
+    "accel_limit_mps2",
+    "min_valid_share",
+    "max_gap_s",
 }
+#: defaults of the plausibility keys (see bench.estimator.plausibility)
+ACCEL_LIMIT_MPS2 = 1.5 * 9.80665  # 1.5 g: beyond any car's braking or launch
+MIN_VALID_SHARE = 0.5  # under half the drive the table describes less than it leaves out
+MAX_GAP_S = 2.0  # 10x the 0.2 s a 20 ms speed signal may miss before it is stale: a pause, not a dropout
 _KEYS_KIND = {
     "electric": {"gear_ratio": True, "trans_eff": True, "trans_eff_curve": False, "loss_maps": False},
     "diesel": {"gear_ratios": False, "final_drive": False, "trans_eff": False, "gearbox_drag": False},
@@ -179,6 +190,12 @@ class VehicleProfile:
     #: (wheels, drive, gearbox input) [kg·m²] of the logged car: the estimator's default
     #: :class:`bench.estimator.fext.DriveInertia`; None is the thesis's body mass only
     inertia_kgm2: tuple[float, float, float] | None = None
+    #: a speed step implying |a| above this marks the sample invalid [m/s²]
+    accel_limit_mps2: float = ACCEL_LIMIT_MPS2
+    #: the estimators refuse a drive with a smaller share of valid samples (0..1)
+    min_valid_share: float = MIN_VALID_SHARE
+    #: offline: a gap between speed samples longer than this splits the drive into segments [s]
+    max_gap_s: float = MAX_GAP_S
 
     def ref(self, role: str) -> SignalRef:
         """The signal bound to ``role``; raises ProfileError naming the file and the roles it has."""
@@ -455,6 +472,14 @@ def load_profile(path: str | Path) -> VehicleProfile:
     missing = [r for r in REQUIRED_ROLES[kind] if r not in signals]
     if missing:
         raise ProfileError(f"{at('signals')}: key 'signals': a {kind} profile needs roles {', '.join(missing)}")
+    accel_limit = number("accel_limit_mps2", 1.0, 100.0)
+    min_valid_share = number("min_valid_share", 0.0, 1.0)
+    max_gap_s = number("max_gap_s", 0.01, 3600.0)
+    if max_gap_s is not None and max_gap_s <= signals["speed"].cycle_s:
+        raise ProfileError(
+            f"{at('max_gap_s')}: key 'max_gap_s': {max_gap_s:g} s is not above the speed signal's cycle "
+            f"({signals['speed'].cycle_s * 1e3:g} ms)"
+        )
 
     return VehicleProfile(
         path=path,
@@ -478,4 +503,7 @@ def load_profile(path: str | Path) -> VehicleProfile:
         trans_eff_curve=curves.get("trans_eff_curve"),
         loss_maps=loss_maps,
         inertia_kgm2=inertia,
+        accel_limit_mps2=ACCEL_LIMIT_MPS2 if accel_limit is None else accel_limit,
+        min_valid_share=MIN_VALID_SHARE if min_valid_share is None else min_valid_share,
+        max_gap_s=MAX_GAP_S if max_gap_s is None else max_gap_s,
     )

@@ -31,6 +31,8 @@ __all__ = [
     "hold_series",
     "fresh",
     "cumulative_fuel",
+    "split_at_gaps",
+    "window",
 ]
 
 #: one recording, or the consecutive files of one drive
@@ -52,9 +54,13 @@ def as_paths(paths: Paths) -> list[pathlib.Path]:
 
 
 def decode_files(
-    paths: list[pathlib.Path], profile: VehicleProfile, lenient: bool
+    paths: list[pathlib.Path], profile: VehicleProfile, lenient: bool, *, keep_invalid: bool = False
 ) -> tuple[dict[str, SignalSeries], DecodeStats, list[tuple[str, ReadStats]]]:
-    """Decode each file, shifting a file whose time restarts so the segments follow each other."""
+    """Decode each file, shifting a file whose time restarts so the segments follow each other.
+
+    :param keep_invalid: keep NaN and out-of-range values (see :class:`bench.codec.decode.FrameDecoder`),
+        for :meth:`bench.estimator.plausibility.Plausibility.screen` to judge.
+    """
     from bench.recording.reader import ReadStats, read_log
 
     merged: dict[str, list[SignalSeries]] = {}
@@ -62,7 +68,7 @@ def decode_files(
     read_stats: list[tuple[str, ReadStats]] = []
     t_end_prev: float | None = None
     for p in paths:
-        dec = FrameDecoder(profile)
+        dec = FrameDecoder(profile, keep_invalid=keep_invalid)
         rs = ReadStats()
         series = decode_log(read_log(p, lenient=lenient, stats=rs), dec)
         read_stats.append((str(p), rs))
@@ -142,3 +148,21 @@ def cumulative_fuel(values_ul: Array) -> tuple[Array, int]:
     resets = d < 0
     d = np.where(resets, v, d)  # after a reset the counter restarted from 0
     return np.cumsum(d), int(np.count_nonzero(resets))
+
+
+def split_at_gaps(t_s: Array, max_gap_s: float) -> list[tuple[int, int]]:
+    """Index ranges ``[a, b)`` of the sorted times ``t_s`` between gaps longer than ``max_gap_s``."""
+    cut = (np.flatnonzero(np.diff(t_s) > max_gap_s) + 1).tolist()
+    edges = [0, *cut, len(t_s)]
+    return list(zip(edges[:-1], edges[1:], strict=True))
+
+
+def window(series: dict[str, SignalSeries], t0_s: float, t1_s: float) -> dict[str, SignalSeries]:
+    """Every role's samples within ``[t0_s, t1_s]`` (roles without one left out)."""
+    out = {}
+    for role, s in series.items():
+        a = int(np.searchsorted(s.t_s, t0_s, side="left"))
+        b = int(np.searchsorted(s.t_s, t1_s, side="right"))
+        if b > a:
+            out[role] = SignalSeries(role, s.t_s[a:b], s.values[a:b])
+    return out

@@ -5,7 +5,8 @@ the thesis's ΣF_ext: the sum of F_ext over the moving samples of a 0.1 s grid (
 rate, 4.3.4), i.e. ``∫F_ext dt / 0.1 s``; this reading reproduces its magnitudes (6.03 MN at
 a mean of 476.9 N is 12,644 samples, 1,264 s at 67.7 km/h, ≈ 24 km; the N drives give ≈ 32 km
 on all three logs). ``wheel_energy_kwh`` is ∫max(T_prop, 0)·ω_wheel dt: positive torque only,
-as the thesis did. The thesis's E values (12.9 kWh for drive S) are ≈ 4× what its own F_ext,
+as the thesis did, over the valid samples (:mod:`bench.estimator.plausibility`; distance and duration
+are the whole drive's). The thesis's E values (12.9 kWh for drive S) are ≈ 4× what its own F_ext,
 speed and battery ΔSOC allow (ΔSOC 13.76 % of 22.7 kWh ≈ 3.1 kWh), so ours will not match them.
 """
 
@@ -22,7 +23,7 @@ from bench.core.errors import RecordingError
 from bench.estimator.fext import MOVING_KMH
 from bench.estimator.offline import ForceTrace
 
-__all__ = ["DriveStats", "drive_stats", "series_1s", "THESIS_DT_S"]
+__all__ = ["DriveStats", "drive_stats", "segment_rows", "series_1s", "THESIS_DT_S"]
 
 #: Grid the thesis exported at (4.3.4); ΣF_ext is defined on it [s].
 THESIS_DT_S = 0.1
@@ -62,9 +63,7 @@ def drive_stats(trace: ForceTrace, name: str | None = None, *, rls: dict[str, An
     dt = trace.dt_s
     v = trace.speed_mps
     f = trace.f_ext_n
-    tp = trace.t_prop_raw_nm if trace.t_prop_raw_nm is not None else trace.t_prop_nm
-    omega = v / trace.wheel_radius_m
-    e_wheel_j = float(np.sum(np.maximum(tp, 0.0) * omega) * dt)
+    e_wheel_j = _wheel_energy_j(trace, slice(0, len(trace)))
     vm = v[mv]
     return DriveStats(
         name=name or pathlib.Path(trace.source[0]).name,
@@ -83,6 +82,34 @@ def drive_stats(trace: ForceTrace, name: str | None = None, *, rls: dict[str, An
         valid_pct=float(100.0 * np.count_nonzero(trace.valid) / len(trace)),
         rls=dict(rls or {}),
     )
+
+
+def _wheel_energy_j(trace: ForceTrace, sl: slice) -> float:
+    """∫max(T_prop, 0)·ω_wheel dt over the valid samples of ``sl`` [J]."""
+    tp = trace.t_prop_raw_nm if trace.t_prop_raw_nm is not None else trace.t_prop_nm
+    omega = trace.speed_mps[sl] / trace.wheel_radius_m
+    return float(np.sum(np.where(trace.valid[sl], np.maximum(tp[sl], 0.0) * omega, 0.0)) * trace.dt_s)
+
+
+def segment_rows(trace: ForceTrace) -> list[dict[str, Any]]:
+    """Per segment of ``trace`` (:attr:`~bench.estimator.offline.ForceTrace.segments`): where it starts
+    in the log, its gap to the one before, duration, distance, wheel energy and valid share."""
+    rows: list[dict[str, Any]] = []
+    if not trace.segments:
+        return rows
+    for sg, sl in zip(trace.segments, trace.segment_slices(), strict=True):
+        d = trace.dist_m[sl]
+        rows.append(
+            {
+                "t0_log_s": round(sg.t0_log_s, 3),
+                "gap_before_s": round(sg.gap_before_s, 3),
+                "duration_s": round((sg.n - 1) * trace.dt_s, 2),
+                "distance_m": round(float(d[-1] - d[0]), 1),
+                "wheel_energy_kwh": round(_wheel_energy_j(trace, sl) / 3.6e6, 4),
+                "valid_pct": round(float(100.0 * np.mean(trace.valid[sl])), 2),
+            }
+        )
+    return rows
 
 
 def series_1s(

@@ -46,6 +46,8 @@ from bench.estimator.drivelog import (
     hold_series,
     interp,
     interp_series,
+    split_at_gaps,
+    window,
 )
 from bench.estimator.fext import (
     MOVING_KMH,
@@ -59,25 +61,38 @@ from bench.estimator.fext import (
     prop_torque_electric,
     t_ext_nm,
 )
+from bench.estimator.plausibility import InvalidCounts, Plausibility, Screened
 from bench.estimator.shift import moving_average, shift_lookahead
 
 if TYPE_CHECKING:
     from bench.codec.profile import VehicleProfile
 
-__all__ = ["ForceTrace", "forces_from_log", "write_csv", "CSV_COLUMNS", "DEFAULT_CUTOFF_HZ"]
+__all__ = ["ForceTrace", "Segment", "forces_from_log", "write_csv", "CSV_COLUMNS", "DEFAULT_CUTOFF_HZ"]
 
 Array = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 #: Default low-pass cutoff of the offline zero-phase filter [Hz].
 DEFAULT_CUTOFF_HZ = 1.0
+#: A stretch of a drive between gaps with fewer grid samples is left out (and reported).
+MIN_SEGMENT_SAMPLES = 10
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One stretch of a drive between gaps in the speed samples over the profile's ``max_gap_s``."""
+
+    start: int  #: index of its first sample in the trace
+    n: int  #: its samples
+    t0_log_s: float  #: log time of its first sample [s]
+    gap_before_s: float  #: log time from the previous segment's last sample (0 for the first) [s]
 
 
 @dataclasses.dataclass
 class ForceTrace:
     """F_ext and its parts for one drive on a uniform grid (SI units unless named)."""
 
-    t_s: Array  #: time since the first speed sample [s]
+    t_s: Array  #: drive time since the first speed sample, gaps between segments left out [s]
     dist_m: Array
     speed_mps: Array  #: filtered speed
     accel_mps2: Array
@@ -86,7 +101,7 @@ class ForceTrace:
     t_ext_nm: Array
     f_ext_n: Array
     moving: BoolArray  #: bool, speed > MOVING_KMH
-    valid: BoolArray  #: bool, every needed signal fresh (no gap over stale_factor cycles)
+    valid: BoolArray  #: bool, every needed signal fresh (no gap over stale_factor cycles) and plausible
     i_aux_a: Array | None = None
     soc_logged: Array | None = None  #: 0..1
     batt_temp_logged_c: Array | None = None  #: the BMS's (maximum) cell temperature [°C], held
@@ -106,9 +121,26 @@ class ForceTrace:
     wheel_radius_m: float = 0.0
     mass_compensation_n: float = 0.0  #: added to F_ext while moving (thesis 5.1.2)
     notes: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: the drive's stretches between gaps (:class:`Segment`), in order; one for a drive without gaps
+    segments: list[Segment] = dataclasses.field(default_factory=list)
+    #: stretches too short to analyse, left out: t0_log_s, duration_s, speed_samples, why
+    dropped_segments: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    #: decoded samples found invalid, role -> reason -> count (:mod:`bench.estimator.plausibility`)
+    invalid_samples: dict[str, dict[str, int]] = dataclasses.field(default_factory=dict)
+    accel_limit_mps2: float | None = None  #: the speed-step limit the samples were checked with [m/s²]
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def invalid_lines(self) -> list[str]:
+        """One line per role with invalid samples: ``speed: 212 samples invalid (raw max)``."""
+        return InvalidCounts(self.invalid_samples).lines(self.accel_limit_mps2)
+
+    def segment_slices(self) -> list[slice]:
+        """The index range of each segment (the whole trace when it has none recorded)."""
+        if not self.segments:
+            return [slice(0, len(self))]
+        return [slice(sg.start, sg.start + sg.n) for sg in self.segments]
 
 
 def _required_roles(profile: VehicleProfile) -> list[str]:
@@ -141,24 +173,24 @@ class _Grid:
         return interp_series(self.series[role], self.t_abs)
 
 
-def _grid(
-    series: dict[str, SignalSeries], profile: VehicleProfile, needed: list[str], dt_s: float, where: str
-) -> _Grid:
-    """Check the needed roles and put the speed on the ``dt_s`` grid of the drive's speed samples.
-
-    :raises RecordingError: a needed role without valid frames, or a drive under 10 samples.
-    """
+def _check_roles(
+    series: dict[str, SignalSeries], screened: Screened, profile: VehicleProfile, needed: list[str], where: str
+) -> None:
+    """:raises RecordingError: a needed role with fewer than 2 valid samples in the drive."""
     for role in needed:
         if role not in series or len(series[role]) < 2:
             ref = profile.signals[role]
+            n_bad = screened.counts.total(role)
+            why = f" ({n_bad} invalid)" if n_bad else ""
             raise RecordingError(
-                f"{where}: no valid frames of {ref.message}.{ref.signal} (0x{ref.frame_id:X}) for role {role!r}"
+                f"{where}: no valid frames of {ref.message}.{ref.signal} (0x{ref.frame_id:X}) for role {role!r}{why}"
             )
+
+
+def _grid(series: dict[str, SignalSeries], profile: VehicleProfile, dt_s: float, t0_s: float, n: int) -> _Grid:
+    """Put the speed on the ``n`` samples of the ``dt_s`` grid from ``t0_s`` (one segment's)."""
     sp = series["speed"]
-    n = int(math.floor((sp.t_s[-1] - sp.t_s[0]) / dt_s)) + 1
-    if n < 10:
-        raise RecordingError(f"{where}: drive too short ({n} samples of {dt_s:g} s)")
-    t_abs = sp.t_s[0] + np.arange(n) * dt_s
+    t_abs: Array = t0_s + np.arange(n, dtype=np.float64) * dt_s
     r = float(profile.wheel_radius_m)
     speed = interp(sp, t_abs)
     assert speed is not None
@@ -176,15 +208,15 @@ def _grid(
 
 
 def _validity(
-    grid: _Grid, profile: VehicleProfile, needed: list[str], stale_factor: float
+    grid: _Grid, profile: VehicleProfile, needed: list[str], stale_factor: float, screened: Screened
 ) -> tuple[BoolArray, dict[str, int]]:
-    """Samples where every needed role is fresh, and the stale sample count per role."""
+    """Samples where every needed role is fresh and its latest sample plausible; the stale count per role."""
     valid = np.ones(grid.n, dtype=bool)
     stale_counts = {}
     for role in needed:
         ok = fresh(grid.series[role], grid.t_abs, stale_factor * profile.signals[role].cycle_s)
         stale_counts[role] = int(grid.n - np.count_nonzero(ok))
-        valid &= ok
+        valid &= ok & ~screened.held_invalid(role, grid.t_abs)
     return valid, stale_counts
 
 
@@ -475,6 +507,95 @@ def _add_logged_extras(trace: ForceTrace, grid: _Grid, profile: VehicleProfile) 
         trace.notes["fuel_counter_resets"] = resets
 
 
+def _segment_trace(
+    series: dict[str, SignalSeries],
+    screened: Screened,
+    profile: VehicleProfile,
+    needed: list[str],
+    inertia: DriveInertia,
+    t0_s: float,
+    n: int,
+    *,
+    dt_s: float,
+    cutoff_hz: float,
+    order: int,
+    mass_compensate_kg: float | None,
+    stale_factor: float,
+    correct_diesel: bool,
+    auto_zero: bool,
+    engine_balance: bool,
+    self_calibrate: bool,
+    lookahead_shifts: bool,
+) -> ForceTrace:
+    """F_ext of one segment of a drive on ``n`` samples from ``t0_s`` (``series``: the valid samples around it)."""
+    grid = _grid(series, profile, dt_s, t0_s, n)
+    # brakes dissipate only while the wheels turn; at rest their torque is static (a driver
+    # holding the pedal at a light) and steps to zero together with the deceleration
+    t_brake_raw = np.where(
+        grid.turning,
+        brake_torque_nm(
+            grid.on_grid("brake_pressure"), float(profile.brake_c_nm_per_bar), float(profile.brake_pushout_bar)
+        ),
+        0.0,
+    )
+    gain = float(profile.torque_gain)
+    if profile.torque_gain_given:
+        self_calibrate = False  # the profile's calibration (a dyno, bench fit-gain) is the one
+    valid, stale_counts = _validity(grid, profile, needed, stale_factor, screened)
+    notes: dict[str, Any] = {"stale_samples": stale_counts}
+    t_prop_signal: Array | None = None
+    diesel_state: npt.NDArray[np.int8] | None = None
+    if profile.kind == "electric":
+        t_prop_raw = _electric_prop_torque(
+            grid, profile, gain, valid, auto_zero=auto_zero, self_calibrate=self_calibrate, notes=notes
+        )
+    else:
+        t_prop_raw, t_prop_signal, diesel_state = _diesel_prop_torque(
+            grid,
+            profile,
+            gain,
+            inertia,
+            correct_diesel=correct_diesel,
+            auto_zero=auto_zero,
+            engine_balance=engine_balance,
+            self_calibrate=self_calibrate,
+            lookahead_shifts=lookahead_shifts,
+            notes=notes,
+        )
+    t_prop_raw = _less_driveline_drag(grid, profile, t_prop_raw, notes)
+    m_eff = inertia.effective_mass_kg(profile)
+    sol = _filter_and_solve(
+        grid, t_prop_raw, t_brake_raw, m_eff, cutoff_hz=cutoff_hz, order=order, mass_compensate_kg=mass_compensate_kg
+    )
+    notes["effective_mass_kg"] = round(m_eff, 1)
+    trace = ForceTrace(
+        t_s=np.arange(grid.n, dtype=np.float64) * dt_s,
+        dist_m=sol.dist_m,
+        speed_mps=sol.speed_mps,
+        accel_mps2=sol.accel_mps2,
+        t_prop_nm=sol.t_prop_nm,
+        t_brake_nm=sol.t_brake_nm,
+        t_ext_nm=sol.t_ext_nm,
+        f_ext_n=sol.f_ext_n,
+        moving=sol.moving,
+        valid=valid,
+        t_prop_raw_nm=t_prop_raw,
+        t_prop_signal_nm=t_prop_signal,
+        diesel_state=diesel_state,
+        t0_log_s=float(grid.t_abs[0]),
+        profile=profile.name,
+        kind=profile.kind,
+        dt_s=dt_s,
+        cutoff_hz=cutoff_hz,
+        mass_kg=float(profile.mass_kg),
+        wheel_radius_m=grid.r,
+        mass_compensation_n=sol.mass_comp_n,
+        notes=notes,
+    )
+    _add_logged_extras(trace, grid, profile)
+    return trace
+
+
 def forces_from_log(
     paths: Paths,
     profile: VehicleProfile,
@@ -532,80 +653,133 @@ def forces_from_log(
     if not 0 < cutoff_hz < 0.5 / dt_s:
         raise ParameterError(f"cutoff_hz must be within (0, {0.5 / dt_s:g}) Hz for dt_s={dt_s:g} s (got {cutoff_hz})")
     plist = as_paths(paths)
+    where = ", ".join(str(p) for p in plist)
     needed = _required_roles(profile)
-    series, dstats, read_stats = decode_files(plist, profile, lenient)
-    grid = _grid(series, profile, needed, dt_s, ", ".join(str(p) for p in plist))
-    # brakes dissipate only while the wheels turn; at rest their torque is static (a driver
-    # holding the pedal at a light) and steps to zero together with the deceleration
-    t_brake_raw = np.where(
-        grid.turning,
-        brake_torque_nm(
-            grid.on_grid("brake_pressure"), float(profile.brake_c_nm_per_bar), float(profile.brake_pushout_bar)
-        ),
-        0.0,
-    )
-    gain = float(profile.torque_gain)
-    if profile.torque_gain_given:
-        self_calibrate = False  # the profile's calibration (a dyno, bench fit-gain) is the one
-    valid, stale_counts = _validity(grid, profile, needed, stale_factor)
-    notes: dict[str, Any] = {
+    raw, dstats, read_stats = decode_files(plist, profile, lenient, keep_invalid=True)
+    screened = Plausibility(profile).screen(raw)
+    series = screened.series
+    _check_roles(series, screened, profile, needed, where)
+    inertia = inertia if inertia is not None else DriveInertia.of(profile)
+    gap_s = float(profile.max_gap_s)
+    sp = raw["speed"]  # a gap is where no speed frame came; invalid ones are samples, marked invalid
+    parts: list[ForceTrace] = []
+    gaps: list[float] = []
+    dropped: list[dict[str, Any]] = []
+    t_prev_end: float | None = None
+    n = 0
+    for a, b in split_at_gaps(sp.t_s, gap_s):
+        t0, t1 = float(sp.t_s[a]), float(sp.t_s[b - 1])
+        # within a segment no two speed samples are more than max_gap_s apart, so the grid is at
+        # most (samples · max_gap_s / dt_s) long, whatever the timestamps
+        n = int(math.floor((t1 - t0) / dt_s)) + 1
+        win = window(series, t0 - gap_s, t1 + gap_s)
+        missing = [r for r in needed if r not in win]
+        if n < MIN_SEGMENT_SAMPLES or missing:
+            why = f"{n} samples of {dt_s:g} s" if n < MIN_SEGMENT_SAMPLES else f"no valid {', '.join(missing)} samples"
+            dropped.append({"t0_log_s": t0, "duration_s": t1 - t0, "speed_samples": b - a, "samples": n, "why": why})
+            continue
+        gaps.append(0.0 if t_prev_end is None else t0 - t_prev_end)
+        t_prev_end = t1
+        parts.append(
+            _segment_trace(
+                win,
+                screened,
+                profile,
+                needed,
+                inertia,
+                t0,
+                n,
+                dt_s=dt_s,
+                cutoff_hz=cutoff_hz,
+                order=order,
+                mass_compensate_kg=mass_compensate_kg,
+                stale_factor=stale_factor,
+                correct_diesel=correct_diesel,
+                auto_zero=auto_zero,
+                engine_balance=engine_balance,
+                self_calibrate=self_calibrate,
+                lookahead_shifts=lookahead_shifts,
+            )
+        )
+    if not parts:
+        if not dropped or len(dropped) == 1:
+            raise RecordingError(f"{where}: drive too short ({n} samples of {dt_s:g} s)")
+        raise RecordingError(
+            f"{where}: no stretch of the drive between gaps over {gap_s:g} s (profile max_gap_s) has "
+            f"{MIN_SEGMENT_SAMPLES} samples of {dt_s:g} s ({len(dropped)} stretches)"
+        )
+    trace = _join(parts, gaps)
+    trace.source = [str(p) for p in plist]
+    trace.invalid_samples = screened.counts.as_dict()
+    trace.accel_limit_mps2 = float(profile.accel_limit_mps2)
+    trace.dropped_segments = dropped
+    trace.notes["max_gap_s"] = gap_s
+    trace.notes = {
         "decode": dstats.as_dict(),
-        "stale_samples": stale_counts,
+        **trace.notes,
         "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats},
     }
-    inertia = inertia if inertia is not None else DriveInertia.of(profile)
-    t_prop_signal: Array | None = None
-    diesel_state: npt.NDArray[np.int8] | None = None
-    if profile.kind == "electric":
-        t_prop_raw = _electric_prop_torque(
-            grid, profile, gain, valid, auto_zero=auto_zero, self_calibrate=self_calibrate, notes=notes
+    # a stretch left out is invalid for the share
+    share = float(np.count_nonzero(trace.valid)) / (len(trace) + sum(d["samples"] for d in dropped))
+    if share < profile.min_valid_share:
+        why = "; ".join(trace.invalid_lines()) or "stale signals"
+        raise RecordingError(
+            f"{where}: {100 * share:.1f} % of the samples valid, under the profile's min_valid_share "
+            f"{100 * profile.min_valid_share:g} % ({why})"
         )
-    else:
-        t_prop_raw, t_prop_signal, diesel_state = _diesel_prop_torque(
-            grid,
-            profile,
-            gain,
-            inertia,
-            correct_diesel=correct_diesel,
-            auto_zero=auto_zero,
-            engine_balance=engine_balance,
-            self_calibrate=self_calibrate,
-            lookahead_shifts=lookahead_shifts,
-            notes=notes,
-        )
-    t_prop_raw = _less_driveline_drag(grid, profile, t_prop_raw, notes)
-    m_eff = inertia.effective_mass_kg(profile)
-    sol = _filter_and_solve(
-        grid, t_prop_raw, t_brake_raw, m_eff, cutoff_hz=cutoff_hz, order=order, mass_compensate_kg=mass_compensate_kg
-    )
-    notes["effective_mass_kg"] = round(m_eff, 1)
-    trace = ForceTrace(
-        t_s=np.arange(grid.n, dtype=np.float64) * dt_s,
-        dist_m=sol.dist_m,
-        speed_mps=sol.speed_mps,
-        accel_mps2=sol.accel_mps2,
-        t_prop_nm=sol.t_prop_nm,
-        t_brake_nm=sol.t_brake_nm,
-        t_ext_nm=sol.t_ext_nm,
-        f_ext_n=sol.f_ext_n,
-        moving=sol.moving,
-        valid=valid,
-        t_prop_raw_nm=t_prop_raw,
-        t_prop_signal_nm=t_prop_signal,
-        diesel_state=diesel_state,
-        source=[str(p) for p in plist],
-        t0_log_s=float(grid.t_abs[0]),
-        profile=profile.name,
-        kind=profile.kind,
-        dt_s=dt_s,
-        cutoff_hz=cutoff_hz,
-        mass_kg=float(profile.mass_kg),
-        wheel_radius_m=grid.r,
-        mass_compensation_n=sol.mass_comp_n,
-        notes=notes,
-    )
-    _add_logged_extras(trace, grid, profile)
     return trace
+
+
+def _join(parts: list[ForceTrace], gaps_s: list[float]) -> ForceTrace:
+    """One trace of the segments' traces, end to end (distance and fuel carried on; gaps left out)."""
+    first = parts[0]
+    segments, start = [], 0
+    for tr, gap in zip(parts, gaps_s, strict=True):
+        segments.append(Segment(start, len(tr), tr.t0_log_s, gap))
+        start += len(tr)
+    if len(parts) == 1:
+        first.segments = segments
+        return first
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(ForceTrace):
+        vals = [getattr(tr, f.name) for tr in parts]
+        if not any(isinstance(v, np.ndarray) for v in vals):
+            out[f.name] = vals[0]
+            continue
+        if f.name in ("dist_m", "fuel_ul"):
+            carried: list[Array | None] = []
+            offset = 0.0
+            for v in vals:
+                if v is None:
+                    carried.append(None)
+                    continue
+                carried.append(v + offset)
+                offset += float(v[-1])
+            vals = carried
+        filled = [v if v is not None else np.full(len(tr), np.nan) for v, tr in zip(vals, parts, strict=True)]
+        out[f.name] = np.concatenate(filled)
+    out["t_s"] = np.arange(start, dtype=np.float64) * first.dt_s
+    out["segments"] = segments
+    out["notes"] = _joined_notes([tr.notes for tr in parts], [len(tr) for tr in parts])
+    return ForceTrace(**out)
+
+
+def _joined_notes(notes: list[dict[str, Any]], lengths: list[int]) -> dict[str, Any]:
+    """The notes of the longest segment, with its counts summed over all; each segment's under ``per_segment``."""
+    out = dict(notes[int(np.argmax(lengths))])
+    for key in ("stale_samples", "diesel_states_s"):
+        dicts = [n.get(key) for n in notes]
+        if all(isinstance(d, dict) for d in dicts):
+            total: dict[str, float] = {}
+            for d in dicts:
+                assert isinstance(d, dict)
+                for k, v in d.items():
+                    total[k] = round(total.get(k, 0) + v, 2)
+            out[key] = total
+    if all("fuel_counter_resets" in n for n in notes):
+        out["fuel_counter_resets"] = sum(n["fuel_counter_resets"] for n in notes)
+    out["per_segment"] = notes
+    return out
 
 
 CSV_COLUMNS = ("time_s", "distance_m", "speed_kmh", "accel_mps2", "t_prop_nm", "t_brake_nm", "t_ext_nm", "f_ext_n")

@@ -75,7 +75,11 @@ def test_diesel_correction_beats_raw_signal(diesel):
     rms_c = _rms_1s(cor, cor.f_ext_n, f_true)
     rms_r = _rms_1s(cor, raw.f_ext_n, f_true)
     assert rms_c < 0.6 * rms_r
-    assert cor.f_ext_n[cor.moving].mean() == pytest.approx(f_true[cor.moving].mean(), rel=0.02)
+    # the generator's smoothing edge stops the car from 24 km/h in its last 0.2 s (|a| ≈ 26 m/s²):
+    # invalid speed samples, left out; the zero-phase filter carries that over its last second or two
+    assert cor.invalid_samples == {"speed": {"accel": 11}}
+    mv = cor.moving & cor.valid & (cor.t_s < cor.t_s[-1] - 2.0)
+    assert cor.f_ext_n[mv].mean() == pytest.approx(f_true[mv].mean(), rel=0.02)
     states = cor.notes["diesel_states_s"]
     assert states["clutch_pressed"] > 0 and states["slip_reconstructed"] > 0
 
