@@ -117,10 +117,16 @@ def _print_summary(s: dict) -> None:
         f"compute p99 {s['compute_us_p99']:.0f} us; late steps {s['late_steps']}, deadline misses {s['deadline_misses']}",
         file=sys.stderr,
     )
+    invalid = e.get("invalid_samples") or {}
     print(
-        f"stale events: {stale}; decode: wrong length {e['decode']['wrong_length']}, bad values {e['decode']['bad_value']}",
+        f"stale events: {stale}; decode: wrong length {e['decode']['wrong_length']}, "
+        f"invalid samples {sum(sum(d.values()) for d in invalid.values())}",
         file=sys.stderr,
     )
+    from bench.estimator.plausibility import InvalidCounts
+
+    for line in InvalidCounts(invalid).lines(e.get("accel_limit_mps2")):
+        print(line, file=sys.stderr)
     if "rls" in s:
         r = s["rls"]
         print(

@@ -28,6 +28,13 @@ applies them; the torque-gain self-calibrations (:class:`~bench.estimator.calibr
 effect once they have ``cal_min_samples``, so the first minutes of a drive carry the signal's
 own gain.
 
+Plausibility. Every decoded sample passes the offline driver's rule
+(:class:`bench.estimator.plausibility.Plausibility`: NaN, outside the DBC range, the raw maximum
+or an "invalid" value-table code, a speed step beyond ``accel_limit_mps2``): an invalid one is
+counted per role and reason and not taken (the role keeps its last valid value and ages), and
+F_ext is invalid from it until the role's next valid sample (the filters run on the held
+value, so no warm-up follows; a role that stays invalid goes stale).
+
 Staleness. A needed role whose latest value is older than ``stale_factor`` × its
 GenMsgCycleTime (default 10, as the DBC's StaleMask comment says) sets its StaleMask bit
 and makes F_ext invalid until it returns; each transition to stale is counted, and so is
@@ -67,6 +74,7 @@ from bench.estimator.fext import (
     prop_torque_electric,
     t_ext_nm,
 )
+from bench.estimator.plausibility import Plausibility
 from bench.estimator.rls import RoadLoadRLS
 
 if TYPE_CHECKING:
@@ -242,7 +250,11 @@ class RealtimeEstimator:
         extra: list[str] = [
             r for r in ("engine_torque", "motor_speed") if r in profile.signals and r not in self.needed
         ]
-        self.decoder = FrameDecoder(profile, roles=self.needed + self.aux_roles + extra)
+        roles = self.needed + self.aux_roles + extra
+        # the plausibility rule judges NaN and out-of-range values with the rest (one rule, offline and live)
+        self.decoder = FrameDecoder(profile, roles=roles, keep_invalid=True)
+        self.plausibility = Plausibility(profile, roles)
+        self._implausible: set[str] = set()  #: needed roles whose latest sample was invalid
         inertia = inertia if inertia is not None else DriveInertia.of(profile)
         self.m_eff = inertia.effective_mass_kg(profile)
         self.balance = "engine_torque" in self.needed
@@ -315,8 +327,12 @@ class RealtimeEstimator:
         if not pairs:
             return False
         t = msg.timestamp if now_s is None else now_s
-        value, rx = self.value, self.rx_s
+        value, rx, check, bad = self.value, self.rx_s, self.plausibility.check, self._implausible
         for role, v in pairs:
+            if check(role, t, v) is not None:
+                bad.add(role)
+                continue
+            bad.discard(role)
             value[role] = v
             rx[role] = t
         self.counts.frames += 1
@@ -397,6 +413,8 @@ class RealtimeEstimator:
         if stale_any:
             self._warm = self.warmup_steps
             valid = False
+        elif not self._implausible.isdisjoint(self.needed):
+            valid = False  # the filters ran on on the held value: no restart, no warm-up
         elif self._warm > 0:
             self._warm -= 1
             valid = False
@@ -580,6 +598,8 @@ class RealtimeEstimator:
             "stale_events": dict(c.stale_events),
             "stale_steps": dict(c.stale_steps),
             "decode": self.decoder.stats.as_dict(),
+            "invalid_samples": self.plausibility.summary(),
+            "accel_limit_mps2": self.plausibility.accel_limit_mps2,
             "delay_ms": round(self.delay_s * 1e3, 1),
             "diesel_states_steps": dict(self.corrector.counts) if self.corrector is not None else None,
             "torque_zero_offset_nm": self.torque_offset_nm,
@@ -746,7 +766,7 @@ class EstimatorNode:
         if self._due("BENCH_STATUS_EST", now, 0.1):
             faults = (
                 (1 if s.stale_mask else 0)
-                | (8 if est.decoder.stats.bad_value else 0)
+                | (8 if est.plausibility.counts.by_role else 0)
                 | (32 if self.times.late_1s else 0)
             )
             state = 1 if est.counts.valid_steps else 0
