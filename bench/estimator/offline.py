@@ -675,7 +675,11 @@ def forces_from_log(
         win = window(series, t0 - gap_s, t1 + gap_s)
         missing = [r for r in needed if r not in win]
         if n < MIN_SEGMENT_SAMPLES or missing:
-            why = f"{n} samples of {dt_s:g} s" if n < MIN_SEGMENT_SAMPLES else f"no valid {', '.join(missing)} samples"
+            why = (
+                f"{n} sample{'s' if n != 1 else ''} of {dt_s:g} s, under {MIN_SEGMENT_SAMPLES}"
+                if n < MIN_SEGMENT_SAMPLES
+                else f"no valid {', '.join(missing)} samples"
+            )
             dropped.append({"t0_log_s": t0, "duration_s": t1 - t0, "speed_samples": b - a, "samples": n, "why": why})
             continue
         gaps.append(0.0 if t_prev_end is None else t0 - t_prev_end)
