@@ -225,9 +225,17 @@ def add_aux_mean_argument(
     p.add_argument("--aux-mean", action="store_true", help=help)
 
 
+def positive_number(text: str) -> float:
+    """A finite number > 0 (no ``nan``/``inf``)."""
+    v = finite_number(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return v
+
+
 def add_dt_argument(p: Any, *, default: float | None, help: str) -> None:
-    """``--dt S``: the command's fixed step [s]."""
-    p.add_argument("--dt", type=float, default=default, metavar="S", help=help)
+    """``--dt S``: the command's fixed step [s] (a finite number > 0)."""
+    p.add_argument("--dt", type=positive_number, default=default, metavar="S", help=help)
 
 
 def add_cutoff_argument(p: Any, *, default: float, help: str) -> None:
@@ -236,7 +244,7 @@ def add_cutoff_argument(p: Any, *, default: float, help: str) -> None:
     The offline estimate (``bench forces``) filters zero-phase and the real-time one
     (``bench estimate``) causally: different filters, so each command passes its own default.
     """
-    p.add_argument("--cutoff", type=float, default=default, metavar="HZ", help=help)
+    p.add_argument("--cutoff", type=positive_number, default=default, metavar="HZ", help=help)
 
 
 def add_mass_compensate_argument(p: Any, *, help: str, default: float | None = None) -> None:

@@ -180,6 +180,14 @@ def run(args) -> int:
         row("cell temperature (mean) [°C]", "cell_temp_c", "{:.2f}")
         row("cell temperature from", "cell_temp_source", "{}")
         Console(file=sys.stdout).print(t)
+        name = Path(args.recordings[0]).name
+        for line in sr.trace.invalid_lines():
+            print(f"{name}: {line}")
+        if len(sr.trace.segments) > 1 or sr.trace.dropped_segments:
+            print(
+                f"{name}: {len(sr.trace.segments)} segment(s) between gaps over {sr.trace.notes['max_gap_s']:g} s "
+                f"simulated end to end, {len(sr.trace.dropped_segments)} too short left out (bench forces lists them)"
+            )
     if args.csv_out:
         write_csv(sr, args.csv_out, flag="--csv")
     if args.plot:

@@ -105,7 +105,7 @@ def segment_rows(trace: ForceTrace) -> list[dict[str, Any]]:
                 "gap_before_s": round(sg.gap_before_s, 3),
                 "duration_s": round((sg.n - 1) * trace.dt_s, 2),
                 "distance_m": round(float(d[-1] - d[0]), 1),
-                "wheel_energy_kwh": round(_wheel_energy_j(trace, sl) / 3.6e6, 4),
+                "wheel_energy_kwh": round(_wheel_energy_j(trace, sl) / 3.6e6, 6),
                 "valid_pct": round(float(100.0 * np.mean(trace.valid[sl])), 2),
             }
         )

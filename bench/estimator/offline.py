@@ -74,6 +74,8 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: Default low-pass cutoff of the offline zero-phase filter [Hz].
 DEFAULT_CUTOFF_HZ = 1.0
+#: Finest grid step [s]: an hour's drive is then 3.6 M samples per array.
+MIN_DT_S = 0.001
 #: A stretch of a drive between gaps with fewer grid samples is left out (and reported).
 MIN_SEGMENT_SAMPLES = 10
 
@@ -648,8 +650,9 @@ def forces_from_log(
     :raises RecordingError: unreadable file, or no valid frames of a needed signal.
     :raises ParameterError: bad dt/cutoff or profile constants.
     """
-    if not dt_s > 0:
-        raise ParameterError(f"dt_s must be > 0 (got {dt_s})")
+    if not MIN_DT_S <= dt_s <= 1.0:
+        # the grid has (drive time / dt_s) samples of some thirty arrays: bounded from below
+        raise ParameterError(f"dt_s must be within [{MIN_DT_S:g}, 1] s (got {dt_s:g})")
     if not 0 < cutoff_hz < 0.5 / dt_s:
         raise ParameterError(f"cutoff_hz must be within (0, {0.5 / dt_s:g}) Hz for dt_s={dt_s:g} s (got {cutoff_hz})")
     plist = as_paths(paths)

@@ -305,6 +305,10 @@ def write_json(sr: SimResult, path: str | Path | None, *, flag: str | None = Non
     :raises OutputError: the file cannot be written.
     """
     s = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in sr.summary().items()}
+    # what the drive's F_ext was estimated from (bench.estimator.plausibility, segments at gaps)
+    s["valid_pct"] = round(100.0 * float(np.mean(sr.trace.valid)), 3)
+    s["invalid_samples"] = sr.trace.invalid_samples
+    s["segments"] = max(1, len(sr.trace.segments))
     text = json.dumps(s, indent=2)
     if path:
         write_text_output(path, text + "\n", flag=flag)

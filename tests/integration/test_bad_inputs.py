@@ -238,3 +238,124 @@ def test_sweep_records_a_bad_recording_as_an_error_row(tmp_path, capsys):
     (row,) = list(csv.DictReader(out.open()))
     assert row["status"] == "error" and f"{f}:1: bad candump line" in row["error"]
     assert any(f"{f}:1:" in line for line in err)
+
+
+# ---- implausible samples and time gaps (item 5, and item 4's year-long gap) ------------------
+# tests/data/bad/make_bad_drives.py makes these from one short diesel drive; a few hundred lines
+# of one engineer's block, kept together.
+
+DI_NAME = "c30_diesel"
+DRIVE_READERS = {
+    "forces": ["forces", "REC", "--vehicle", DI_NAME],
+    "simulate": ["simulate", "REC", "--vehicle", DI_NAME, "--plant", "c30_electric"],
+    "run": ["run", "REC", "--vehicle", DI_NAME, "--plant", "c30_electric", "--duration", "1", "--quiet"],
+}
+DRIVE_ERRORS = {
+    "speed_raw_max_stuck.blf": ": 30.0 % of the samples valid, under the profile's min_valid_share 50 % "
+    "(speed: 2114 samples invalid (raw max))",
+    "segments_too_short.blf": ": no stretch of the drive between gaps over 2 s (profile max_gap_s) has 10 samples "
+    "of 0.01 s (2 stretches)",
+}
+
+
+@pytest.fixture(scope="module")
+def clean_drive(tmp_path_factory) -> pathlib.Path:
+    """The drive make_bad_drives.py damages, undamaged (its docstring's bench synth command)."""
+    out = tmp_path_factory.mktemp("clean") / "base.blf"
+    argv = ["synth", "--route", "city", "--vehicle", "diesel", "--seed", "3", "--max-distance-km", "0.4"]
+    assert main([*argv, "--no-truth", "--out", str(out)]) == 0
+    return out
+
+
+def _forces_json(rec, tmp_path, capsys) -> dict:
+    """``bench forces REC --json``'s entry for REC."""
+    import json
+
+    out = tmp_path / "f.json"
+    rc, err = bench(["forces", rec, "--vehicle", DI_NAME, "--json", out], capsys)
+    assert rc == 0, err
+    (doc,) = json.loads(out.read_text()).values()
+    return doc
+
+
+@pytest.mark.parametrize("command", sorted(DRIVE_READERS))
+@pytest.mark.parametrize("case", sorted(DRIVE_ERRORS))
+def test_implausible_or_short_drive_in_every_offline_reader(case, command, capsys):
+    argv = [str(BAD / case) if a == "REC" else a for a in DRIVE_READERS[command]]
+    assert_one_error(argv, capsys, f"{BAD / case}{DRIVE_ERRORS[case]}")
+
+
+def test_speed_at_raw_max_is_no_longer_valid(clean_drive, tmp_path, capsys):
+    """The issue's case: VehSpd spiking to 655.35 km/h gave 5.6x the energy and "valid samples 100 %"."""
+    clean = _forces_json(clean_drive, tmp_path, capsys)
+    spiky = _forces_json(BAD / "speed_raw_max_spikes.blf", tmp_path, capsys)
+    assert clean["valid_pct"] == pytest.approx(100.0, abs=0.1) and clean["invalid_samples"] == {}
+    assert spiky["invalid_samples"] == {"speed": {"raw_max": 302}}
+    assert spiky["valid_pct"] == pytest.approx(90.0, abs=1.0)
+    # E sums the valid samples: the spikes take their 10 % out, and add nothing
+    assert spiky["wheel_energy_kwh"] == pytest.approx(clean["wheel_energy_kwh"] * 0.9, rel=0.05)
+    assert spiky["a_abs_mean_mps2"] == pytest.approx(clean["a_abs_mean_mps2"], rel=0.05)
+    assert spiky["distance_m"] == pytest.approx(clean["distance_m"], rel=0.005)
+
+
+@pytest.mark.parametrize(
+    "case,line",
+    [
+        ("speed_raw_max_spikes.blf", "speed: 302 samples invalid (raw max)"),
+        ("speed_step_accel.blf", "speed: 5 samples invalid (|a| > 14.71 m/s²)"),
+        ("engine_speed_out_of_range.blf", "engine_speed: 50 samples invalid (outside DBC range)"),
+    ],
+)
+def test_invalid_samples_reported_per_role(case, line, capsys):
+    rc = main(["forces", str(BAD / case), "--vehicle", DI_NAME])
+    cap = capsys.readouterr()
+    assert rc == 0 and cap.err == ""
+    assert f"{case}: {line}" in cap.out.splitlines()
+    rc = main(["simulate", str(BAD / case), "--vehicle", DI_NAME, "--plant", "c30_electric"])
+    assert rc == 0 and f"{case}: {line}" in capsys.readouterr().out.splitlines()
+
+
+def test_a_frame_a_year_later_is_a_left_out_stretch(clean_drive, tmp_path, capsys):
+    """Item 4: `bench forces` tried to allocate 22 GiB; now the year is a gap between segments."""
+    clean = _forces_json(clean_drive, tmp_path, capsys)
+    doc = _forces_json(BAD / "frame_one_year_later.blf", tmp_path, capsys)
+    assert len(doc["segments"]) == 1 and len(doc["dropped_segments"]) == 1
+    assert doc["dropped_segments"][0]["speed_samples"] == 1
+    assert doc["duration_s"] == pytest.approx(clean["duration_s"])
+    rc = main(["forces", str(BAD / "frame_one_year_later.blf"), "--vehicle", DI_NAME])
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 0
+    assert "frame_one_year_later.blf: 1 segment between gaps over 2 s:" in out
+    assert any(
+        x.startswith("  left out: from log time ") and "1 speed sample (1 sample of 0.01 s, under 10)" in x for x in out
+    )
+
+
+def test_a_ten_minute_gap_gives_two_segments_whose_sums_are_the_drive(clean_drive, tmp_path, capsys):
+    clean = _forces_json(clean_drive, tmp_path, capsys)
+    doc = _forces_json(BAD / "gap_ten_minutes.blf", tmp_path, capsys)
+    seg = doc["segments"]
+    assert len(seg) == 2 and seg[1]["gap_before_s"] == pytest.approx(600.0, abs=0.05)
+    assert sum(s["wheel_energy_kwh"] for s in seg) == pytest.approx(doc["wheel_energy_kwh"], rel=1e-3)
+    assert doc["wheel_energy_kwh"] == pytest.approx(clean["wheel_energy_kwh"], rel=0.05)
+    assert doc["distance_m"] == pytest.approx(clean["distance_m"], rel=0.01)
+
+
+@pytest.mark.parametrize(
+    "argv,flag",
+    [
+        (["forces", S, "--vehicle", EL, "--dt", "nan"], "--dt"),
+        (["forces", S, "--vehicle", EL, "--cutoff", "inf"], "--cutoff"),
+        (["forces", S, "--vehicle", EL, "--cutoff", "-1"], "--cutoff"),
+        (["simulate", S, "--vehicle", EL, "--plant", "c30_electric", "--dt", "nan"], "--dt"),
+        (["simulate", S, "--vehicle", EL, "--plant", "c30_electric", "--dt", "0"], "--dt"),
+    ],
+    ids=lambda x: " ".join(x) if isinstance(x, list) else x,
+)
+def test_bad_grid_flag(argv, flag, capsys):
+    line = assert_one_error(argv, capsys, f"argument {flag}: ")
+    assert line.endswith(f"(bench {argv[0]} --help)")
+
+
+def test_a_grid_finer_than_a_millisecond_is_refused(capsys):
+    assert_one_error(["forces", S, "--vehicle", EL, "--dt", "1e-9"], capsys, "dt_s must be within [0.001, 1] s")
