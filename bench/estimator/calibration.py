@@ -22,6 +22,7 @@ import numpy.typing as npt
 
 from bench.core.errors import ParameterError, RecordingError
 from bench.estimator.drivelog import Paths, as_paths, decode_files, hold_series, interp_series
+from bench.estimator.plausibility import Plausibility
 from bench.estimator.fext import DriveInertia
 
 if TYPE_CHECKING:
@@ -393,7 +394,8 @@ def engine_gain_from_logs(
     for entry in paths_per_drive:
         plist = as_paths(entry)
         name = ",".join(p.name for p in plist)
-        series, _, _ = decode_files(plist, profile, lenient)
+        # invalid samples (bench.estimator.plausibility) out of the fit as out of F_ext
+        series = Plausibility(profile).screen(decode_files(plist, profile, lenient, keep_invalid=True)[0]).series
         missing = [r for r in ("engine_torque", "engine_speed", "clutch", "speed") if r not in series]
         if missing:
             raise RecordingError(f"{name}: cannot fit the ECM gain: no {', '.join(missing)} signal")
