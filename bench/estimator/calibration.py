@@ -22,8 +22,8 @@ import numpy.typing as npt
 
 from bench.core.errors import ParameterError, RecordingError
 from bench.estimator.drivelog import Paths, as_paths, decode_files, hold_series, interp_series
-from bench.estimator.plausibility import Plausibility
 from bench.estimator.fext import DriveInertia
+from bench.estimator.plausibility import Plausibility
 
 if TYPE_CHECKING:
     from bench.codec.profile import VehicleProfile
