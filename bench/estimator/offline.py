@@ -709,8 +709,16 @@ def forces_from_log(
             )
         )
     if not parts:
-        if not dropped or len(dropped) == 1:
+        if len(dropped) == 1 and n < MIN_SEGMENT_SAMPLES:
             raise RecordingError(f"{where}: drive too short ({n} samples of {dt_s:g} s)")
+        if len(dropped) == 1:
+            raise RecordingError(f"{where}: {dropped[0]['why']} while the speed is logged")
+        if any(d["samples"] >= MIN_SEGMENT_SAMPLES for d in dropped):
+            whys = "; ".join(sorted({d["why"] for d in dropped if d["samples"] >= MIN_SEGMENT_SAMPLES}))
+            raise RecordingError(
+                f"{where}: no stretch of the drive between gaps over {gap_s:g} s (profile max_gap_s) "
+                f"can be analysed ({len(dropped)} stretches; {whys})"
+            )
         raise RecordingError(
             f"{where}: no stretch of the drive between gaps over {gap_s:g} s (profile max_gap_s) has "
             f"{MIN_SEGMENT_SAMPLES} samples of {dt_s:g} s ({len(dropped)} stretches)"

@@ -301,3 +301,32 @@ def test_live_samples_pass_the_same_rule(diesel):
     assert est.summary()["invalid_samples"] == {"speed": {"raw_max": 1}}  # frame 151 is never sent (odd k)
     assert est.value["speed"] == pytest.approx(40.0)
     assert valid[140:150] == [True] * 10 and valid[150:152] == [False, False] and valid[152:160] == [True] * 8
+
+
+def test_a_needed_signal_only_outside_the_speed_span(diesel, tmp_path):
+    db = diesel.db
+    spd, brk, trq = (db.get_message_by_name(n) for n in ("ABS_VehSpd", "ABS_Brake", "ECM_PropTrq"))
+    path = tmp_path / "apart.blf"
+    with can.BLFWriter(str(path)) as w:
+        for k in range(100):
+            t = k * 0.02
+            w.on_message_received(
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=spd.frame_id,
+                    data=spd.encode({"VehSpd": 30.0, "VehSpdQF": 3, "LongAccel": 0}),
+                )
+            )
+            w.on_message_received(
+                can.Message(timestamp=t, arbitration_id=trq.frame_id, data=trq.encode({"PropTrq": 50.0}))
+            )
+        for k in range(3):  # the brake only a year later
+            w.on_message_received(
+                can.Message(
+                    timestamp=3.2e7 + k * 0.02,
+                    arbitration_id=brk.frame_id,
+                    data=brk.encode({"BrkPedalSw": 0, "AbsActive": 0, "BrkPress": 0}),
+                )
+            )
+    with pytest.raises(RecordingError, match=r"apart\.blf: no valid brake_pressure samples while the speed is logged"):
+        forces_from_log(path, diesel)
