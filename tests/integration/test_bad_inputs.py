@@ -359,3 +359,15 @@ def test_bad_grid_flag(argv, flag, capsys):
 
 def test_a_grid_finer_than_a_millisecond_is_refused(capsys):
     assert_one_error(["forces", S, "--vehicle", EL, "--dt", "1e-9"], capsys, "dt_s must be within [0.001, 1] s")
+
+
+def test_a_value_table_sna_code_is_invalid(capsys):
+    """VehSpd at raw 0xFFFE, named "SNA" in the DBC's value table; without the table the same
+    spikes are speed steps beyond 1.5 g."""
+    rec = str(BAD / "speed_sna_code.blf")
+    for vehicle, line in (
+        (str(BAD / "profile_speed_sna.yaml"), "speed: 302 samples invalid (invalid value)"),
+        (DI_NAME, "speed: 302 samples invalid (|a| > 14.71 m/s²)"),
+    ):
+        assert main(["forces", rec, "--vehicle", vehicle]) == 0
+        assert f"speed_sna_code.blf: {line}" in capsys.readouterr().out.splitlines()

@@ -13,7 +13,10 @@ writes (60 s, 0.4 km; the tests make it again as the clean reference), and damag
 - ``engine_speed_out_of_range.blf``: fifty ECM_Engine frames with EngSpd at 9000 rpm (DBC maximum 8000);
 - ``frame_one_year_later.blf``: one more VehSpd frame 365 days after the rest;
 - ``gap_ten_minutes.blf``: every frame after 30 s of the drive 600 s later;
-- ``segments_too_short.blf``: the first 0.1 s of the drive, and the same again a year later.
+- ``segments_too_short.blf``: the first 0.1 s of the drive, and the same again a year later;
+- ``speed_sna_code.blf``: every 10th VehSpd frame at raw 0xFFFE, which ``speed_sna.dbc`` (the
+  shipped diesel DBC with ``VAL_ 304 VehSpd 65534 "SNA"``) names; ``profile_speed_sna.yaml`` is
+  the shipped diesel profile on that DBC.
 
     .venv/bin/python tests/data/bad/make_bad_drives.py
 """
@@ -28,6 +31,7 @@ from bench.synth.canwriter import write_blf
 from bench.synth.drive import DriveSpec, synthesize
 
 HERE = pathlib.Path(__file__).resolve().parent
+DBC = HERE.parents[2] / "dbc"
 #: the base drive, as `bench synth` takes it (see the module docstring)
 SPEC = DriveSpec("city", None, "diesel", 3, "2013-04-09T08:00:00Z", 0.9)
 MAX_DISTANCE_M = 400.0
@@ -90,6 +94,14 @@ def main() -> None:
         data_=np.vstack([data[first], data[first]]),
         lengths_=np.concatenate([lengths[first], lengths[first]]),
     )
+
+    sna = data.copy()
+    _set_u16_be(sna, speed_rows[9::10], 0xFFFE)
+    write("speed_sna_code.blf", data_=sna)
+    dbc = (DBC / "c30_diesel.dbc").read_text(encoding="utf-8")
+    (HERE / "speed_sna.dbc").write_text(dbc + 'VAL_ 304 VehSpd 65534 "SNA" ;\n', encoding="utf-8")
+    yml = (DBC / "c30_diesel.yaml").read_text(encoding="utf-8").replace("dbc: c30_diesel.dbc", "dbc: speed_sna.dbc")
+    (HERE / "profile_speed_sna.yaml").write_text(yml, encoding="utf-8")
 
 
 if __name__ == "__main__":
