@@ -4,7 +4,7 @@ A sample of a profile role is *invalid* when it is
 
 - ``not_finite``: NaN or ±inf (a float signal, or a value cantools could not decode);
 - ``invalid_value``: a value-table code named like "invalid", "SNA", "not available" or "error"
-  (cantools' ``signal.choices``);
+  (cantools' ``signal.choices``; not "No error");
 - ``raw_max``: the field's largest raw code (unsigned: all ones, e.g. 0xFFFF = 655.35 km/h of a
   16-bit speed at 0.01; signed: 0x7FFF), the "not available" code of OEM DBCs, for fields of
   :data:`RAW_MAX_MIN_BITS` bits or more (shorter fields, switches and states, use their whole range);
@@ -56,6 +56,12 @@ _ACCEL = _KEYS.index("accel") + 1
 RAW_MAX_MIN_BITS = 8
 
 _INVALID_NAME = re.compile(r"invalid|\bsna\b|not[\s_-]*avail|unavailable|\berr(or)?\b", re.IGNORECASE)
+_NEGATED = re.compile(r"\s*no[\s_-]", re.IGNORECASE)  # "No error", "no_error": a good value
+
+
+def _names_invalid(name: str) -> bool:
+    """Whether a value-table entry's name says the value is missing or bad."""
+    return bool(_INVALID_NAME.search(name)) and not _NEGATED.match(name)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +86,7 @@ class SignalLimits:
             top = (1 << (sig.length - 1)) - 1 if sig.is_signed else (1 << sig.length) - 1
             raw_max = top * scale + offset
         invalid = tuple(
-            float(raw) * scale + offset for raw, name in (sig.choices or {}).items() if _INVALID_NAME.search(str(name))
+            float(raw) * scale + offset for raw, name in (sig.choices or {}).items() if _names_invalid(str(name))
         )
         return cls(
             role,

@@ -71,9 +71,13 @@ def _profile_with_value_table(tmp_path: pathlib.Path, choices: str):
 
 
 def test_value_table_codes_named_invalid(tmp_path):
-    prof = _profile_with_value_table(tmp_path, '65534 "SNA" 65533 "Error" 65532 "Not available" 65531 "Fault"')
+    prof = _profile_with_value_table(
+        tmp_path,
+        '65534 "SNA" 65533 "Error" 65532 "Not available" 65531 "Fault" 65530 "No error" 65529 "Signal not available"',
+    )
     lim = SignalLimits.of(prof, "speed")
-    assert sorted(lim.invalid_values) == pytest.approx([655.32, 655.33, 655.34])  # "Fault" is a state
+    # "Fault" is a state and "No error" a good value
+    assert sorted(lim.invalid_values) == pytest.approx([655.29, 655.32, 655.33, 655.34])
     assert [lim.code(x) for x in (655.34, 655.33, 655.32, 655.31, 655.35)] == [2, 2, 2, 0, 3]
 
 
