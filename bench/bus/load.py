@@ -103,6 +103,25 @@ def frame_bits(
     return (_worst_stuffed(dyn) if stuffing is Stuffing.WORST else dyn) + tail
 
 
+#: The nominal bitrate the bench assumes where a bus has none (a virtual bus) [bit/s].
+DEFAULT_BITRATE = 500_000
+#: The highest nominal bitrate of a CAN bus (ISO 11898-2 high speed) [bit/s].
+MAX_BITRATE = 1_000_000
+
+
+def max_frame_rate_hz(bitrate: float | None = None) -> float:
+    """The most frames a second a bus at ``bitrate`` [bit/s] (None: :data:`DEFAULT_BITRATE`) can
+    carry: back-to-back shortest frames, classic 11-bit id, no payload, no stuff bits, with the
+    intermission — 47 bits, so 10,638 frames/s at 500 kbit/s and 21,277 at 1 Mbit/s.
+
+    :raises ValueError: ``bitrate`` is not > 0.
+    """
+    rate = DEFAULT_BITRATE if bitrate is None else bitrate
+    if not rate > 0:
+        raise ValueError(f"a bitrate must be > 0 bit/s, not {rate!r}")
+    return rate / frame_bits(False, False, 0, Stuffing.NONE)
+
+
 @dataclasses.dataclass(frozen=True)
 class WireBits:
     """A frame's bits split by bit rate: ``arb_bits`` at the nominal rate, ``data_bits`` at the

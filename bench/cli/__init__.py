@@ -11,13 +11,16 @@ the error's code (2 for bad input); ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import pkgutil
+import signal
 import sys
 
 from bench import __version__
 from bench.cli._common import BenchArgumentParser
 from bench.core.errors import BenchError, one_line
+from bench.core.signals import Terminated, exit_on_sigterm
 
 #: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
 ORDER = ["replay", "record", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]
@@ -65,6 +68,17 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bench`` console script; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    old_term = signal.getsignal(signal.SIGTERM)
+    exit_on_sigterm()  # SIGTERM unwinds like Ctrl-C: no half-written output is left behind
+    try:
+        return _main(argv)
+    finally:
+        if old_term is not None:
+            with contextlib.suppress(ValueError):  # not the main thread
+                signal.signal(signal.SIGTERM, old_term)
+
+
+def _main(argv: list[str]) -> int:
     parser = build_parser(_chosen_command(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -80,5 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         return 130
+    except Terminated:
+        return 143
     except BrokenPipeError:
         return 0

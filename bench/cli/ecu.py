@@ -11,7 +11,9 @@ from bench.cli.options import (
     add_duration_argument,
     add_session_arguments,
     add_tx_safety_arguments,
+    babble_rate_hz,
     bus_settings,
+    finite_number,
     nonneg_seconds,
     tx_safety,
 )
@@ -63,12 +65,13 @@ def add_subparser(sub) -> None:
     g.add_argument("--delay", type=nonneg_seconds, metavar="S", help="delay: added latency (default 5 cycle times)")
     g.add_argument(
         "--babble-hz",
-        type=float,
+        type=babble_rate_hz,
         default=2000.0,
         metavar="HZ",
-        help="babble: repeated frames per second (default 2000)",
+        help="babble: repeated frames per second (default 2000); at most what the bus carries: "
+        "10638 at 500 kbit/s (and without --bitrate), 21276 at 1 Mbit/s",
     )
-    p.add_argument("--soc0", type=float, metavar="PCT", help="bms: initial SOC [%%] (default 80)")
+    p.add_argument("--soc0", type=finite_number, metavar="PCT", help="bms: initial SOC [%%] (default 80)")
     p.set_defaults(func=run)
 
 

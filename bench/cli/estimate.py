@@ -13,6 +13,7 @@ from bench.cli.options import (
     add_tx_safety_arguments,
     add_vehicle_argument,
     bus_settings,
+    node_rate_hz,
     tx_safety,
 )
 
@@ -45,7 +46,11 @@ def add_subparser(sub) -> None:
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
     p.add_argument(
-        "--rate", type=float, default=100.0, metavar="HZ", help="output rate and filter design rate (default 100)"
+        "--rate",
+        type=node_rate_hz,
+        default=100.0,
+        metavar="HZ",
+        help="output rate and filter design rate, at most 2000 (default 100)",
     )
     add_cutoff_argument(
         p,

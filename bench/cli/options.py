@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from typing import Any
 
+from bench.bus.load import MAX_BITRATE, max_frame_rate_hz
 from bench.bus.spec import BusSettings
 from bench.bus.txsafety import DEFAULT_LISTEN_S, TxSafety
 
@@ -74,6 +76,49 @@ def finite_number(text: str) -> float:
     return v
 
 
+def number_in(
+    lo: float, hi: float, *, unit: str = "", lo_open: bool = False, integer: bool = False, why: str = ""
+) -> Callable[[str], float]:
+    """An argparse type: a finite number (``integer``: an integer) in ``[lo, hi]`` (``lo_open``:
+    ``(lo, hi]``); the message says what is expected, ``why`` where the bound comes from."""
+    left = "(" if lo_open else "["
+    u = f" {unit}" if unit else ""
+    expected = f"a {'whole ' if integer else ''}number in {left}{lo:g}, {hi:g}]{u}" + (f" ({why})" if why else "")
+
+    def parse(text: str) -> float:
+        try:
+            v: float = int(text, 0) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number: expected {expected}") from None
+        if not (math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
+            raise argparse.ArgumentTypeError(f"expected {expected}")
+        return v
+
+    parse.__name__ = "whole number" if integer else "number"  # argparse names the type in its messages
+    return parse
+
+
+#: ``--dt``: a step of 0.5 ms to 1 s (the real-time nodes step no faster than 2 kHz).
+step_seconds = number_in(0.0005, 1.0, unit="s")
+#: ``--rate`` of a real-time node: at most 2 kHz (a 0.5 ms step, as ``--dt``).
+node_rate_hz = number_in(0.0, 1.0 / 0.0005, unit="Hz", lo_open=True)
+#: ``--time-scale``: a finite factor > 0.
+time_scale = number_in(0.0, 1e6, lo_open=True)
+#: ``--bitrate``: 1 bit/s to 1 Mbit/s, the highest nominal bitrate of CAN (ISO 11898-2).
+nominal_bitrate = number_in(1, MAX_BITRATE, unit="bit/s", integer=True, why="CAN's nominal bitrate is at most 1 Mbit/s")
+#: ``--data-bitrate``: 1 bit/s to 10 Mbit/s (CAN FD data phases run up to 8-10 Mbit/s).
+data_bitrate = number_in(1, 10_000_000, unit="bit/s", integer=True)
+#: ``--babble-hz``: frames a second, at most what a CAN bus at 1 Mbit/s carries
+#: (:func:`bench.bus.load.max_frame_rate_hz`); the emulator then checks the bus's own bitrate.
+babble_rate_hz = number_in(
+    0.0,
+    math.floor(max_frame_rate_hz(MAX_BITRATE)),
+    unit="frames/s",
+    lo_open=True,
+    why="shortest frames back to back at 1 Mbit/s",
+)
+
+
 def unit_fraction(text: str) -> float:
     """A fraction in [0, 1] (a state of charge)."""
     v = finite_number(text)
@@ -106,9 +151,9 @@ def add_bus_arguments(parser: argparse.ArgumentParser, *, required: bool = False
         help="vcan0/can0 (SocketCAN), virtual:NAME, or INTERFACE:CHANNEL (pcan:PCAN_USBBUS1, kvaser:0, "
         "slcan:/dev/ttyACM0 ...); default: python-can's can.rc / CAN_INTERFACE + CAN_CHANNEL" + help_suffix,
     )
-    g.add_argument("--bitrate", type=int, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
+    g.add_argument("--bitrate", type=nominal_bitrate, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
     g.add_argument("--fd", action="store_true", help="open the bus for CAN FD")
-    g.add_argument("--data-bitrate", type=int, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
+    g.add_argument("--data-bitrate", type=data_bitrate, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
 
 
 def bus_settings(args: argparse.Namespace) -> BusSettings:
@@ -140,7 +185,7 @@ def add_tx_safety_arguments(
     # default None: a session file's listen_before_tx_s applies unless the flag is given
     g.add_argument(
         "--listen-before-tx",
-        type=float,
+        type=nonneg_seconds,
         default=None,
         metavar="S",
         help=listen_before_tx_help
@@ -227,7 +272,7 @@ def add_aux_mean_argument(
 
 def add_dt_argument(p: Any, *, default: float | None, help: str) -> None:
     """``--dt S``: the command's fixed step [s]."""
-    p.add_argument("--dt", type=float, default=default, metavar="S", help=help)
+    p.add_argument("--dt", type=step_seconds, default=default, metavar="S", help=help)
 
 
 def add_cutoff_argument(p: Any, *, default: float, help: str) -> None:
@@ -236,7 +281,7 @@ def add_cutoff_argument(p: Any, *, default: float, help: str) -> None:
     The offline estimate (``bench forces``) filters zero-phase and the real-time one
     (``bench estimate``) causally: different filters, so each command passes its own default.
     """
-    p.add_argument("--cutoff", type=float, default=default, metavar="HZ", help=help)
+    p.add_argument("--cutoff", type=finite_number, default=default, metavar="HZ", help=help)
 
 
 def add_mass_compensate_argument(p: Any, *, help: str, default: float | None = None) -> None:
@@ -330,7 +375,7 @@ def add_node_run_arguments(p: argparse.ArgumentParser) -> None:
     """``--time-scale``, ``--duration``, ``--stats-json`` and ``--quiet`` of the real-time node commands."""
     p.add_argument(
         "--time-scale",
-        type=float,
+        type=time_scale,
         default=1.0,
         metavar="F",
         help="run in recording time of a replay at --speed F (bench run sets it; default 1 = wall time)",

@@ -20,6 +20,7 @@ from bench.cli.options import (
     add_speed_argument,
     add_tx_safety_arguments,
     add_vehicle_argument,
+    positive_seconds,
 )
 
 
@@ -77,7 +78,7 @@ def add_subparser(sub) -> None:
     p.add_argument("--no-offline", action="store_true", help="skip the offline comparison")
     p.add_argument(
         "--startup-timeout",
-        type=float,
+        type=positive_seconds,
         default=60.0,
         metavar="S",
         help="separate processes: how long the estimator and plant may take to start publishing (default 60)",

@@ -127,10 +127,22 @@ def check_output(flag: str, path: PathLike | None, inputs: Iterable[InputFile]) 
 
 
 def check_outputs(outputs: Iterable[tuple[str, PathLike | None]], inputs: Iterable[InputFile]) -> None:
-    """:func:`check_output` for every ``(flag, path)`` of ``outputs`` (None paths skipped)."""
+    """:func:`check_output` for every ``(flag, path)`` of ``outputs`` (None paths and ``-``, stdout,
+    skipped), and refuse two outputs that name one file (realpath, or an existing file's inode).
+
+    :raises OutputError: ``--csv x.csv and --json x.csv name the same file: give each output its own``.
+    """
     ins = list(inputs)
+    seen: list[tuple[str, PathLike, str, tuple[int, int] | None]] = []
     for flag, path in outputs:
         check_output(flag, path, ins)
+        if path is None or str(path) == "-":
+            continue
+        real, ident = os.path.realpath(path), _file_id(path)
+        for flag0, path0, real0, ident0 in seen:
+            if real == real0 or (ident is not None and ident == ident0):
+                raise OutputError(f"{flag0} {path0} and {flag} {path} name the same file: give each output its own")
+        seen.append((flag, path, real, ident))
 
 
 def _label(path: PathLike, flag: str | None) -> str:

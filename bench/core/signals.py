@@ -1,4 +1,11 @@
-"""Signals that stop a node cleanly instead of killing its process."""
+"""Signals that stop a command cleanly instead of killing its process.
+
+:func:`exit_on_sigterm` (installed by the ``bench`` console script) makes SIGTERM raise
+:class:`Terminated` in the main thread, as Ctrl-C raises ``KeyboardInterrupt``: ``finally``
+blocks run, so an output being written through :mod:`bench.core.outputs` is removed, not left
+as a ``.tmp.*`` file. A node's loop uses :func:`stop_on_signals` instead, which ends the loop
+and still writes the node's summary.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +14,24 @@ import signal
 import threading
 from collections.abc import Iterable, Iterator
 from typing import Any
+
+
+class Terminated(SystemExit):
+    """Raised in the main thread by SIGTERM (:func:`exit_on_sigterm`); exit code 143 (128 + 15)."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(128 + signum)
+
+
+def exit_on_sigterm() -> None:
+    """From now on SIGTERM raises :class:`Terminated` in the main thread (a no-op elsewhere);
+    a SIGTERM that was ignored when the process started stays ignored."""
+    try:
+        if signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:
+            signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread
+        pass
 
 
 @contextlib.contextmanager

@@ -15,10 +15,11 @@ class LogFeeder:
     it obeys BENCH_CMD Pause/Resume frames it receives on that channel (drained every 20 ms by
     its own thread; the listener only enqueues).
 
+    :param on_error: set when the player fails (a bad record mid-way), so the dashboard stops.
     :raises RecordingError: the file is missing, empty or of an unknown format.
     """
 
-    def __init__(self, path: str, *, speed: float, loop: int) -> None:
+    def __init__(self, path: str, *, speed: float, loop: int, on_error: threading.Event | None = None) -> None:
         from bench.bus.node import RxQueue
         from bench.codec.frames import BenchCodec
         from bench.core.clock import MonotonicClock
@@ -38,6 +39,7 @@ class LogFeeder:
         self.pause = threading.Event()
         self.done = threading.Event()
         self.error: BaseException | None = None
+        self._on_error = on_error
         self._rx = RxQueue()
         self._notifier = can.Notifier(self.bus, [self._rx], timeout=0.05)
         self._threads = [
@@ -55,6 +57,8 @@ class LogFeeder:
             self.replayer.run(self.stop, self.pause)
         except BaseException as exc:  # noqa: BLE001 -- reported by the command after the dashboard ends
             self.error = exc
+            if self._on_error is not None:
+                self._on_error.set()
         finally:
             self.done.set()
 

@@ -70,8 +70,18 @@ def run_live_dashboard(job: DashJob) -> int:
     tx = job.tx
     feeder = None
     note = ""
+    stop = threading.Event()
     if job.from_log:
-        feeder = LogFeeder(job.from_log, speed=job.speed, loop=job.loop)
+        from bench.replay.runner import precheck_recording
+
+        # a bad log is reported as one line before the screen is drawn (one read of a small log;
+        # a big one's later error stops the dashboard and is reported after it)
+        feeder = LogFeeder(job.from_log, speed=job.speed, loop=job.loop, on_error=stop)
+        try:
+            precheck_recording(job.from_log)
+        except BaseException:
+            feeder.close()
+            raise
         spec = BusSpec("virtual", feeder.channel)
         bus_name = f"log {pathlib.Path(job.from_log).name} x{job.speed:g}"
     else:
@@ -84,7 +94,6 @@ def run_live_dashboard(job: DashJob) -> int:
     if not job.bus.bitrate:
         bus_name += f" (bitrate assumed {bitrate / 1000:g} kbit/s)"
     bus = can.Bus(interface="virtual", channel=feeder.channel) if feeder is not None else job.bus.open()
-    stop = threading.Event()
     old_term = None
     try:
         old_term = signal.signal(signal.SIGTERM, lambda *_: stop.set())  # leave the terminal as it was

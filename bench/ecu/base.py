@@ -126,30 +126,51 @@ class EcuEmulator(abc.ABC):
             for f in frames_out:
                 self.last_frames[pm.name] = f
             out.extend(frames_out)
+        extra: list[can.Message] = []
         for inj in self.injectors:
-            out.extend(inj.tick(rel, self.step_s, self.last_frames))
+            extra.extend(inj.tick(rel, self.step_s, self.last_frames))
         for f in out:
             self._send(f)
-        return out
+        # delayed and babbled frames: once the bus refuses one (its transmit queue is full), the
+        # rest of this step's are counted as failed unsent, so a step never waits out one send
+        # timeout per frame and the emulator keeps its period (and answers SIGTERM at once)
+        for i, f in enumerate(extra):
+            if not self._send(f):
+                if self.tx is not None and not self.tx.listen_only:
+                    self.tx.failed += len(extra) - i - 1
+                break
+        return out + extra
 
-    def _send(self, msg: can.Message) -> None:
+    def _send(self, msg: can.Message) -> bool:
+        """Send ``msg`` through the guard; False when the bus did not take it (or nothing is sent)."""
         if self.tx is None:
-            return
+            return True
         if self.tx.listen_only:  # --listen-only: the emulator runs, nothing leaves (counted by the guard)
             self.tx.refused += 1
-            return
+            return True
         if self.tx.send(msg):
             self.sent += 1
+            return True
+        return False
 
     def run(
         self, bus: can.BusABC, clock: Clock, stop: threading.Event | None = None, *, duration_s: float | None = None
     ) -> RunnerStats:
-        """Run in real time on ``bus`` until ``stop`` is set or ``duration_s`` has passed."""
+        """Run in real time on ``bus`` until ``stop`` is set or ``duration_s`` has passed on ``clock``
+        (also when steps were skipped on a slow machine)."""
         rxq = RxQueue()
         notifier = can.Notifier(bus, [rxq], timeout=0.05)
+        stop = stop or threading.Event()
         try:
             steps = None if duration_s is None else int(round(duration_s / self.step_s))
             runner = PeriodicRunner(self.step_s, clock)
-            return runner.run(lambda t: self.step(t, rxq.drain()), stop, max_steps=steps)
+            t_end = None if duration_s is None else clock.now() + duration_s
+
+            def step(t: float) -> None:
+                self.step(t, rxq.drain())
+                if t_end is not None and clock.now() >= t_end:
+                    stop.set()
+
+            return runner.run(step, stop, max_steps=steps)
         finally:
             notifier.stop()

@@ -11,7 +11,11 @@ Kinds (``KINDS``):
   onset is a timeout; a stream that then runs steadily late cannot be told from a healthy
   one (these frames carry no timestamp), and when the fault ends old and new frames
   interleave, which the alive counter shows;
-* ``babble`` — the id is flooded: the last frame is repeated ``babble_hz`` times a second.
+* ``babble`` — the id is flooded: the last frame is repeated ``babble_hz`` times a second, on
+  the absolute grid ``at_s + k / babble_hz``; each emulator step sends the repeats due before
+  the next step. ``babble_hz`` is at most what the bus can carry (:func:`check_fault_rates`;
+  :func:`bench.bus.load.max_frame_rate_hz`), and a step never sends more than one step's
+  worth: a backlog (a slow machine) is skipped, not queued, so memory stays bounded.
 
 A fault is active for ``at_s <= t - t0 < at_s + for_s`` (``for_s`` None = until the end),
 on one message (``message``) or on every message of the ECU (``message="all"``).
@@ -20,20 +24,26 @@ on one message (``message``) or on every message of the ECU (``message="all"``).
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Iterable
 
 import can
 
+from bench.bus.load import DEFAULT_BITRATE, MAX_BITRATE, max_frame_rate_hz
 from bench.codec.protected import ProtectedMessage
 from bench.core.errors import ParameterError
 
 KINDS = ("silence", "stuck_counter", "skip_counter", "bad_checksum", "out_of_range", "delay", "babble")
+#: The highest babble rate of any bus: shortest frames back to back at 1 Mbit/s [frames/s].
+MAX_BABBLE_HZ = max_frame_rate_hz(MAX_BITRATE)
 
 
 @dataclasses.dataclass
 class FaultSpec:
     """One injected fault; times relative to the emulator's start [s].
 
-    :raises ParameterError: unknown kind, negative times or rates.
+    :raises ParameterError: unknown kind, negative times, a babble rate that is not > 0 or more
+        than any CAN bus carries (:data:`MAX_BABBLE_HZ`).
     """
 
     kind: str
@@ -51,8 +61,11 @@ class FaultSpec:
             raise ParameterError(f"fault {self.kind}: at_s must be >= 0 and for_s > 0")
         if self.delay_s is not None and self.delay_s < 0:
             raise ParameterError(f"fault {self.kind}: delay_s must be >= 0")
-        if not self.babble_hz > 0:
-            raise ParameterError(f"fault {self.kind}: babble_hz must be > 0")
+        if not 0 < self.babble_hz <= MAX_BABBLE_HZ:
+            raise ParameterError(
+                f"fault {self.kind}: babble_hz must be > 0 and <= {MAX_BABBLE_HZ:.0f} frames/s "
+                f"(the most a CAN bus at {MAX_BITRATE / 1e6:g} Mbit/s carries)"
+            )
 
     def active(self, rel_s: float) -> bool:
         """True while the fault is on, ``rel_s`` seconds after the emulator started."""
@@ -63,6 +76,22 @@ class FaultSpec:
     def applies_to(self, message: str, main_message: str) -> bool:
         target = self.message or main_message
         return target == "all" or target == message
+
+
+def check_fault_rates(faults: Iterable[FaultSpec], bitrate: float | None) -> None:
+    """Refuse a babble fault faster than the bus at ``bitrate`` [bit/s] can carry (None: a bus
+    without one, e.g. virtual, taken at :data:`~bench.bus.load.DEFAULT_BITRATE`).
+
+    :raises ParameterError: ``fault babble: babble_hz must be <= 10638 frames/s ...``.
+    """
+    limit = max_frame_rate_hz(bitrate)
+    for f in faults:
+        if f.kind == "babble" and f.babble_hz > limit:
+            at = f"{bitrate or DEFAULT_BITRATE:g} bit/s" + ("" if bitrate else " (no --bitrate given)")
+            raise ParameterError(
+                f"fault babble: babble_hz must be <= {math.floor(limit)} frames/s, the most a bus at {at} "
+                "carries (shortest frames, 47 bits, back to back)"
+            )
 
 
 class FaultInjector:
@@ -79,7 +108,7 @@ class FaultInjector:
         self._stuck: dict[str, int] = {}
         self._skip: dict[str, int] = {}
         self._delayed: list[tuple[float, can.Message]] = []
-        self._babble_due = 0.0
+        self._babbled = 0  # babble grid points at_s + k / babble_hz served (sent or skipped)
         self.injected = 0  # frames altered, dropped, delayed or added
 
     def emit(self, rel_s: float, pm: ProtectedMessage, values: dict[str, float], counter: int) -> list[can.Message]:
@@ -121,12 +150,15 @@ class FaultInjector:
             self._delayed = [(due, m) for due, m in self._delayed if due > rel_s + eps]
         sp = self.spec
         if sp.kind == "babble" and sp.active(rel_s):
-            if self._babble_due < rel_s - step_s:
-                self._babble_due = rel_s - step_s
             targets = [m for n, m in last.items() if sp.applies_to(n, self.main_message)]
-            period = 1.0 / sp.babble_hz
-            while targets and self._babble_due < rel_s:
+            # grid points due before the next step (and before the fault ends)
+            end = rel_s + step_s if sp.for_s is None else min(rel_s + step_s, sp.at_s + sp.for_s)
+            due = max(0, math.ceil((end - sp.at_s) * sp.babble_hz - 1e-6))
+            per_step = math.ceil(step_s * sp.babble_hz) + 1
+            self._babbled = max(self._babbled, due - per_step)  # a backlog is skipped, not queued
+            n = due - self._babbled if targets else 0
+            self._babbled += n
+            for _ in range(n):
                 out.extend(targets)
-                self._babble_due += period
-                self.injected += len(targets)
+            self.injected += n * len(targets)
         return out

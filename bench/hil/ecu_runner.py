@@ -13,7 +13,7 @@ from bench.bus.txsafety import TxSafety, make_tx_guard
 from bench.codec.protected import ProtectedDatabase
 from bench.core.clock import MonotonicClock
 from bench.core.errors import SessionError
-from bench.ecu.faults import FaultSpec
+from bench.ecu.faults import FaultSpec, check_fault_rates
 
 
 @dataclasses.dataclass
@@ -102,6 +102,7 @@ def run_emulator(
         kw["params"] = BmsParams(soc0_pct=job.soc0_pct)
     cls = emulator_class(job.kind)
     cls(db, None, faults=faults, **kw)  # validate before touching the bus
+    check_fault_rates(faults, job.bus.bitrate)
     spec = parse_bus_spec(job.bus.spec)
     ids = [pm.frame_id for pm in db.sent_by(ECU_NODE[job.kind])]
     stop = stop or threading.Event()

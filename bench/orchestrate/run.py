@@ -65,6 +65,21 @@ COMPARED = (
 )
 
 
+def refuse_process_local_bus(bus: str) -> None:
+    """Refuse, before any node starts, a bus the separate node processes cannot share: a
+    python-can ``virtual`` bus exists only inside the process that opened it.
+
+    :raises BusError: one line naming the two ways that work.
+    """
+    spec = parse_bus_spec(bus)
+    if spec.is_virtual:
+        raise BusError(
+            f"--bus {bus}: a python-can virtual bus exists only inside one process, and with --bus each "
+            "node runs in a process of its own; leave out --bus (all nodes in-process on one virtual bus) "
+            "or use a bus the processes share (vcan0: sudo ip link add dev vcan0 type vcan)"
+        )
+
+
 class NodeDied(BenchError):
     """A node of the run ended unexpectedly; the run stops with exit code 1."""
 
@@ -369,6 +384,8 @@ class Run:
     def execute(self) -> int:
         """Run everything; returns the exit code (0 ok, 1 a node failed or frames were lost)."""
         cfg = self.cfg
+        if cfg.bus is not None and not cfg.listen_only:
+            refuse_process_local_bus(cfg.bus)
         if not cfg.offline:  # (the offline run reads every recording through first anyway)
             from bench.replay.runner import precheck_recording
 
