@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from bench.cli._common import command_parser, refuse_overwriting_inputs
@@ -13,8 +14,13 @@ from bench.cli.options import (
     add_quiet_argument,
     bus_settings,
 )
+from bench.core.errors import one_line
 from bench.recording.reader import READ_SUFFIXES
 from bench.recording.recorder import RecordJob, run_record
+
+
+#: ``--max-bytes`` at least this [bytes]: 64 KiB hold about 1000 ASC lines or 2000 BLF frames.
+MIN_ROTATE_BYTES = 64 << 10
 
 
 def _size(text: str) -> int:
@@ -28,8 +34,10 @@ def _size(text: str) -> int:
         v = float(t) * mult
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a size (e.g. 500000, 100M, 2G)") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError("size must be > 0")
+    if not (math.isfinite(v) and v >= MIN_ROTATE_BYTES):
+        raise argparse.ArgumentTypeError(
+            f"expected a size of at least {MIN_ROTATE_BYTES >> 10}K (a smaller file would rotate every few frames)"
+        )
     return int(v)
 
 
@@ -87,5 +95,5 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         for e in rec.bus_errors:
-            print(f"warning: bus error while recording: {e}", file=sys.stderr)
+            print(f"warning: bus error while recording: {one_line(str(e))}", file=sys.stderr)
     return 0

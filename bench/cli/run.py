@@ -101,7 +101,7 @@ def _clean(obj):
 def run(args) -> int:
     from rich.console import Console
 
-    from bench.core.errors import BenchError
+    from bench.core.errors import BenchError, one_line
     from bench.core.outputs import open_output
     from bench.orchestrate.run import Run, RunConfig, print_report
 
@@ -151,7 +151,7 @@ def run(args) -> int:
     except BenchError as exc:
         if getattr(exc, "exit_code", 2) != 1:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         rc = 1
     if r.signalled is not None:
         interrupted = True

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from bench.cli._common import command_parser
@@ -135,8 +136,11 @@ def run(args: argparse.Namespace) -> int:
     from bench.core.outputs import InputFile, check_output
     from bench.orchestrate import sweep
 
-    if args.workers is not None and args.workers < 1:
-        raise ParameterError(f"--workers {args.workers}: must be at least 1")
+    max_workers = 4 * (os.cpu_count() or 1)
+    if args.workers is not None and not 1 <= args.workers <= max_workers:
+        raise ParameterError(
+            f"--workers: expected 1 to {max_workers} (4 per CPU; more local processes only wait for a core)"
+        )
     if args.timeout is not None and not args.timeout > 0:
         raise ParameterError(f"--timeout {args.timeout}: must be positive")
     if args.timeout is not None and args.scheduler is not None:

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from bench.cli._common import command_parser
+from bench.cli.options import finite_number
 from bench.core.errors import ParameterError
 from bench.core.outputs import check_writable
 
@@ -32,6 +33,29 @@ def _pos_float(text: str) -> float:
     if not (v > 0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError("must be a positive number")
     return v
+
+
+#: Filler ids are 11-bit ids from 0x500 up.
+MAX_FILLER_IDS = 0x800 - 0x500
+
+
+def _check_filler(n_ids: int, rate_hz: float) -> None:
+    """Refuse filler traffic the synthetic drive's bus (500 kbit/s) could not carry.
+
+    :raises ParameterError: more than :data:`MAX_FILLER_IDS` ids, or ``n_ids * rate_hz`` above
+        :func:`bench.bus.load.max_frame_rate_hz` at the drive's bitrate.
+    """
+    from bench.bus.load import max_frame_rate_hz
+    from bench.synth.canwriter import BITRATE
+
+    if n_ids > MAX_FILLER_IDS:
+        raise ParameterError(f"--filler-ids: at most {MAX_FILLER_IDS} (11-bit ids 0x500..0x7FF)")
+    limit = max_frame_rate_hz(BITRATE)
+    if n_ids * rate_hz > limit:
+        raise ParameterError(
+            f"--filler-ids x --filler-rate must be <= {math.floor(limit)} frames/s, the most the drive's "
+            f"{BITRATE / 1000:g} kbit/s bus carries (shortest frames, 47 bits, back to back)"
+        )
 
 
 def add_subparser(sub) -> None:
@@ -64,7 +88,7 @@ def add_subparser(sub) -> None:
         metavar="ISO",
         help="absolute start time of the log, UTC (default 2013-04-09T08:00:00Z)",
     )
-    p.add_argument("--soc0", type=float, default=0.9, help="electric: initial true SOC 0..1 (default 0.9)")
+    p.add_argument("--soc0", type=finite_number, default=0.9, help="electric: initial true SOC 0..1 (default 0.9)")
     p.add_argument(
         "--max-distance-km", type=_pos_float, metavar="KM", help="stop the drive after KM (short test drives)"
     )
@@ -103,9 +127,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.out.lower().endswith(".blf"):
             raise ParameterError(f"{args.out}: bench synth writes BLF; the name must end in .blf")
         if not 0.05 <= args.soc0 <= 1.0:
-            raise ParameterError(f"--soc0 {args.soc0}: must be within 0.05..1")
+            raise ParameterError("--soc0: must be within 0.05..1")
         spec = DriveSpec(args.route, args.direction, args.vehicle, args.seed, args.start, args.soc0)
         jobs.append((Path(args.out).stem, spec, Path(args.out)))
+    _check_filler(args.filler_ids, args.filler_rate)
     # before the drives are computed: a path that cannot be written fails now, in one line
     if args.thesis:
         check_writable(args.thesis, flag="--thesis", folder=True)

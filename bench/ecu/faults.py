@@ -35,7 +35,7 @@ from bench.core.errors import ParameterError
 
 KINDS = ("silence", "stuck_counter", "skip_counter", "bad_checksum", "out_of_range", "delay", "babble")
 #: The highest babble rate of any bus: shortest frames back to back at 1 Mbit/s [frames/s].
-MAX_BABBLE_HZ = max_frame_rate_hz(MAX_BITRATE)
+MAX_BABBLE_HZ = float(math.floor(max_frame_rate_hz(MAX_BITRATE)))
 
 
 @dataclasses.dataclass

@@ -118,7 +118,7 @@ def run_node(kind: str, job: Any, stats_json: str | None = None) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m bench.orchestrate.node KIND CONFIG``; the node's exit code."""
-    from bench.core.errors import BenchError
+    from bench.core.errors import BenchError, one_line
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"node kind {args[0]!r} does not match its config ({kind!r})")
         return run_node(kind, job, stats_json)
     except BenchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         return 130

@@ -66,7 +66,8 @@ def test_out_of_range_value_names_the_key(capsys, root, rec, tmp_path):
     "argv, message",
     [
         (["--set", "motor.torque_scale"], "--set 'motor.torque_scale': expected KEY=V1,V2,..."),
-        (["--workers", "0"], "--workers 0: must be at least 1"),
+        (["--workers", "0"], "--workers: expected 1 to "),
+        (["--workers", "100000"], "--workers: expected 1 to "),
         (["--out", "r.xlsx"], "must end in .parquet, .pq or .csv"),
     ],
 )
