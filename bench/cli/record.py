@@ -18,7 +18,6 @@ from bench.core.errors import one_line
 from bench.recording.reader import READ_SUFFIXES
 from bench.recording.recorder import RecordJob, run_record
 
-
 #: ``--max-bytes`` at least this [bytes]: 64 KiB hold about 1000 ASC lines or 2000 BLF frames.
 MIN_ROTATE_BYTES = 64 << 10
 
