@@ -20,7 +20,7 @@ import sys
 from bench import __version__
 from bench.cli._common import BenchArgumentParser
 from bench.core.errors import BenchError, one_line
-from bench.core.signals import Terminated, exit_on_sigterm
+from bench.core.signals import exit_on_sigterm, interrupted_exit_code
 
 #: Order in ``bench --help``: the data flow, recording → bus → estimator → plant → views.
 ORDER = ["replay", "record", "synth", "estimate", "forces", "plant", "simulate", "run", "ecu", "dash", "sweep"]
@@ -72,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     exit_on_sigterm()  # SIGTERM unwinds like Ctrl-C: no half-written output is left behind
     try:
         return _main(argv)
+    except KeyboardInterrupt:  # during start-up (imports), before the command runs
+        return interrupted_exit_code()
     finally:
         if old_term is not None:
             with contextlib.suppress(ValueError):  # not the main thread
@@ -92,9 +94,7 @@ def _main(argv: list[str]) -> int:
             raise
         print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        return 130
-    except Terminated:
-        return 143
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (Terminated)
+        return interrupted_exit_code()
     except BrokenPipeError:
         return 0

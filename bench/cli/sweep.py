@@ -188,7 +188,9 @@ def run(args: argparse.Namespace) -> int:
     )
     print(report.line())
     if report.interrupted:
-        return 130
+        from bench.core.signals import interrupted_exit_code
+
+        return interrupted_exit_code()
     for row in report.error_rows[:20]:
         c = next((c for c in combos if c.key == row["key"]), None)
         label = c.label() if c else row["key"]
