@@ -100,3 +100,16 @@ def test_every_command_reports_a_bad_flag_in_one_line_without_usage(capsys, modu
 def test_a_control_byte_in_a_bad_value_is_escaped(capsys):
     rc, err = _run(capsys, "ecu", "bms\x1b[2J\x07")
     _one_line(rc, err, "invalid choice: 'bms\\x1b[2J\\x07'")
+
+
+def test_run_on_a_virtual_bus_with_node_processes_says_so_at_once(capsys, monkeypatch):
+    from bench.orchestrate.run import Run
+
+    def never(*a, **kw):
+        raise AssertionError("nothing may start before the bus is refused")
+
+    monkeypatch.setattr(Run, "run_offline", never)
+    monkeypatch.setattr(Run, "_run_processes", never)
+    rc, err = _run(capsys, "run", REC, "--vehicle", "c30_electric", "--plant", "c30_electric", "--bus", "virtual:x")
+    _one_line(rc, err, "--bus virtual:x: a python-can virtual bus exists only inside one process")
+    assert "leave out --bus (all nodes in-process on one virtual bus)" in err and "vcan0" in err

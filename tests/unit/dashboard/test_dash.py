@@ -355,3 +355,31 @@ def test_road_load_estimates_shown_with_validity():
     grade = [ln for ln in text.split("\n") if "grade est" in ln][0]
     assert "1841 kg" in mass and "not yet valid" in mass
     assert "-0.6 %" in grade and "not yet valid" not in grade
+
+
+def test_from_log_reports_a_bad_log_before_the_screen_is_drawn(data_dir, monkeypatch):
+    import bench.dashboard.app as app
+    from bench.core.errors import RecordingError
+    from bench.dashboard.live import DashJob, run_live_dashboard
+
+    drawn = []
+    monkeypatch.setattr(app, "run_dashboard", lambda *a, **kw: drawn.append(1))
+    for bad in ("bad_corrupt.blf", "bad_garbage.asc", "bad/blf_obj_size_zero.blf"):
+        with pytest.raises(RecordingError, match=str(data_dir / bad)):
+            run_live_dashboard(DashJob(from_log=str(data_dir / bad)))
+    assert drawn == []
+
+
+def test_a_log_that_fails_while_playing_stops_the_dashboard(data_dir):
+    import threading
+
+    from bench.core.errors import RecordingError
+    from bench.dashboard.feeder import LogFeeder
+
+    stop = threading.Event()
+    feeder = LogFeeder(str(data_dir / "bad_corrupt.blf"), speed=1000.0, loop=1, on_error=stop).start()
+    try:
+        assert stop.wait(10.0)
+        assert isinstance(feeder.error, RecordingError)
+    finally:
+        feeder.close()
