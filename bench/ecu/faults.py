@@ -78,18 +78,21 @@ class FaultSpec:
         return target == "all" or target == message
 
 
-def check_fault_rates(faults: Iterable[FaultSpec], bitrate: float | None) -> None:
+def check_fault_rates(faults: Iterable[FaultSpec], bitrate: float | None, *, messages: int = 1) -> None:
     """Refuse a babble fault faster than the bus at ``bitrate`` [bit/s] can carry (None: a bus
-    without one, e.g. virtual, taken at :data:`~bench.bus.load.DEFAULT_BITRATE`).
+    without one, e.g. virtual, taken at :data:`~bench.bus.load.DEFAULT_BITRATE`); a fault on
+    ``all`` of the ECU's ``messages`` babbles each of them.
 
     :raises ParameterError: ``fault babble: babble_hz must be <= 10638 frames/s ...``.
     """
     limit = max_frame_rate_hz(bitrate)
     for f in faults:
-        if f.kind == "babble" and f.babble_hz > limit:
+        n = messages if f.message == "all" else 1
+        if f.kind == "babble" and f.babble_hz * n > limit:
             at = f"{bitrate or DEFAULT_BITRATE:g} bit/s" + ("" if bitrate else " (no --bitrate given)")
+            what = "babble_hz" if n == 1 else f"babble_hz x {n} messages"
             raise ParameterError(
-                f"fault babble: babble_hz must be <= {math.floor(limit)} frames/s, the most a bus at {at} "
+                f"fault babble: {what} must be <= {math.floor(limit)} frames/s, the most a bus at {at} "
                 "carries (shortest frames, 47 bits, back to back)"
             )
 

@@ -102,7 +102,7 @@ def run_emulator(
         kw["params"] = BmsParams(soc0_pct=job.soc0_pct)
     cls = emulator_class(job.kind)
     cls(db, None, faults=faults, **kw)  # validate before touching the bus
-    check_fault_rates(faults, job.bus.bitrate)
+    check_fault_rates(faults, job.bus.bitrate, messages=len(db.sent_by(ECU_NODE[job.kind])))
     spec = parse_bus_spec(job.bus.spec)
     ids = [pm.frame_id for pm in db.sent_by(ECU_NODE[job.kind])]
     stop = stop or threading.Event()

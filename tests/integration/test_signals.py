@@ -131,7 +131,7 @@ def test_a_node_stops_on_a_signal_and_writes_its_summary(tmp_path, node, sig):
 def test_the_babble_fault_honours_duration(tmp_path):
     # babbling at the bus's full rate on every message, the emulator still ends on time
     bus = f"virtual:sig-{uuid.uuid4().hex[:8]}"
-    argv = ["ecu", "bms", "--bus", bus, "--fault", "babble", "--babble-hz", "10638", "--fault-message", "all"]
+    argv = ["ecu", "bms", "--bus", bus, "--fault", "babble", "--babble-hz", "5319", "--fault-message", "all"]
     p, out, err = _start([*argv, "--duration", "1.5"], tmp_path)
     _wait_for(p, lambda: "bench ecu bms: on" in err.read_text(), err)
     t0 = time.monotonic()
@@ -139,7 +139,7 @@ def test_the_babble_fault_honours_duration(tmp_path):
     assert time.monotonic() - t0 < 1.5 + DEADLINE_S
     assert p.returncode == 0, err.read_text()
     n = int(err.read_text().split("sent ")[1].split(" frames")[0])
-    assert 0 < n <= 2 * 10638 * 1.5 + 1000  # two messages babbled: never more than the rate allows
+    assert 0 < n <= 2 * 5319 * 1.5 + 1000  # two messages babbled: never more than the rate allows
 
 
 def test_the_dashboard_stops_on_sigterm(tmp_path):

@@ -74,6 +74,11 @@ def test_a_babble_rate_above_the_bus_bitrate_is_refused_before_the_bus_opens(cap
         "--babble-hz", "6000",
     )  # fmt: skip
     _one_line(rc, err, "babble_hz must be <= 5319 frames/s, the most a bus at 250000 bit/s carries")
+    rc, err = _run(
+        capsys, "ecu", "bms", "--bus", f"virtual:{vchannel}", "--fault", "babble", "--fault-message", "all",
+        "--babble-hz", "6000",
+    )  # fmt: skip
+    _one_line(rc, err, "babble_hz x 2 messages must be <= 10638 frames/s")
 
 
 def _command_parser(module):

@@ -41,6 +41,11 @@ def test_a_babble_rate_is_checked_against_the_bus_bitrate():
     with pytest.raises(ParameterError, match=r"<= 2659 frames/s, the most a bus at 125000 bit/s carries"):
         check_fault_rates([FaultSpec("babble", babble_hz=5000.0)], 125_000)
     check_fault_rates([FaultSpec("silence")], 125_000)  # only babble has a rate
+    # on every message of a BMS (two): each babbles at the rate
+    every = [FaultSpec("babble", message="all", babble_hz=6000.0)]
+    check_fault_rates(every, None)
+    with pytest.raises(ParameterError, match=r"babble_hz x 2 messages must be <= 10638 frames/s"):
+        check_fault_rates(every, None, messages=2)
 
 
 def _ticks(spec: FaultSpec, times: list[float], step_s: float = 0.01) -> list[int]:
