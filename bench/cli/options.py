@@ -81,9 +81,13 @@ def number_in(
 ) -> Callable[[str], float]:
     """An argparse type: a finite number (``integer``: an integer) in ``[lo, hi]`` (``lo_open``:
     ``(lo, hi]``); the message says what is expected, ``why`` where the bound comes from."""
+
+    def fmt(v: float) -> str:
+        return str(int(v)) if float(v).is_integer() and abs(v) < 1e12 else f"{v:g}"
+
     left = "(" if lo_open else "["
     u = f" {unit}" if unit else ""
-    expected = f"a {'whole ' if integer else ''}number in {left}{lo:g}, {hi:g}]{u}" + (f" ({why})" if why else "")
+    expected = f"a {'whole ' if integer else ''}number in {left}{fmt(lo)}, {fmt(hi)}]{u}" + (f" ({why})" if why else "")
 
     def parse(text: str) -> float:
         try:

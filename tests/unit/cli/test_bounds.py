@@ -45,7 +45,10 @@ REC = "recordings/N.blf"
         (["forces", REC, "--vehicle", "c30_electric", "--cutoff", "nan"], "--cutoff: 'nan': must be a finite"),
         (["simulate", REC, "--vehicle", "c30_electric", "--plant", "c30_electric", "--dt", "1e-7"], "--dt: expected"),
         (["record", "out.blf", "--bus", "virtual:x", "--bitrate", "0"], "--bitrate: expected a whole number in [1,"),
-        (["record", "out.blf", "--bus", "virtual:x", "--bitrate", "2000000"], "1e+06] bit/s (CAN's nominal bitrate"),
+        (
+            ["record", "out.blf", "--bus", "virtual:x", "--bitrate", "2000000"],
+            "[1, 1000000] bit/s (CAN's nominal bitrate",
+        ),
         (["record", "out.blf", "--bus", "virtual:x", "--data-bitrate", "-1"], "--data-bitrate: expected a whole"),
         (["record", "out.blf", "--bus", "virtual:x", "--max-bytes", "nan"], "--max-bytes: expected a size of at least"),
         (["record", "out.blf", "--bus", "virtual:x", "--max-bytes", "10"], "--max-bytes: expected a size of at least"),
