@@ -70,7 +70,10 @@ def _handles_sigterm(pid: int) -> bool:
 
 
 def _children(pid: int) -> list[str]:
-    return pathlib.Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    try:
+        return pathlib.Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:  # gone
+        return []
 
 
 def _signal_and_wait(p: subprocess.Popen, sig: int) -> float:
@@ -224,7 +227,8 @@ def test_an_offline_command_stops_on_sigterm_while_computing(tmp_path, command):
     argv = [a.format(tmp=tmp_path) for a in argv]
     p, out, err = _start(argv, tmp_path)
     if command == "sweep":
-        _wait_for(p, lambda: _children(p.pid), err)  # the worker processes are up: simulating
+        # the pool's worker processes (children of the forkserver, a child) are up: simulating
+        _wait_for(p, lambda: any(_children(int(c)) for c in _children(p.pid)), err)
         time.sleep(1.0)
     else:
         _wait_for(p, lambda: _handles_sigterm(p.pid), err)
