@@ -21,6 +21,7 @@ from bench.cli.options import (
     add_speed_argument,
     add_tx_safety_arguments,
     add_vehicle_argument,
+    positive_seconds,
 )
 
 
@@ -78,7 +79,7 @@ def add_subparser(sub) -> None:
     p.add_argument("--no-offline", action="store_true", help="skip the offline comparison")
     p.add_argument(
         "--startup-timeout",
-        type=float,
+        type=positive_seconds,
         default=60.0,
         metavar="S",
         help="separate processes: how long the estimator and plant may take to start publishing (default 60)",
@@ -112,7 +113,7 @@ def _clean(obj):
 def run(args) -> int:
     from rich.console import Console
 
-    from bench.core.errors import BenchError
+    from bench.core.errors import BenchError, one_line
     from bench.core.outputs import open_output
     from bench.orchestrate.run import Run, RunConfig, print_report
 
@@ -164,7 +165,7 @@ def run(args) -> int:
     except BenchError as exc:
         if getattr(exc, "exit_code", 2) != 1:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         rc = 1
     if r.signalled is not None:
         interrupted = True
