@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from bench.cli._common import command_parser, file_out, refuse_overwriting_inputs, write_json_out
@@ -69,6 +70,9 @@ def run(args) -> int:
     if not inertia.drive_kgm2 > 0:
         raise ParameterError(f"{profile.path}: no engine inertia (inertia_kgm2.drive); give --drive-inertia")
     fit = engine_gain_from_logs([Path(r) for r in args.recordings], profile, inertia, lenient=args.lenient)
+    for d in fit["drives"].values():
+        for path, summary in d["read"].items():
+            print(f"warning: {path}: {summary} (--lenient)", file=sys.stderr)
     if args.json_out and write_json_out(args.json_out, fit):
         return 0
     for name, d in fit["drives"].items():

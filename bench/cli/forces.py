@@ -123,6 +123,9 @@ def run(args) -> int:
         extra = rls.as_dict()
         extra.update({"ls_a_n": a, "ls_b_n_per_mps": b, "ls_c_n_per_mps2": c})
         st = drive_stats(tr, name, rls=extra)
+        for path, rd in tr.notes["read"].items():
+            if rd["summary"]:
+                print(f"warning: {path}: {rd['summary']} (--lenient)", file=sys.stderr)
         traces.append(tr)
         stats.append(st)
         if csv_outs:
@@ -138,6 +141,7 @@ def run(args) -> int:
             d.update(rls)
             d["diesel_states_s"] = tr.notes.get("diesel_states_s")
             d["decode"] = tr.notes["decode"]
+            d["read"] = tr.notes["read"]
             doc[st.name] = d
         text = json.dumps(doc, indent=2)
         if args.json_out == "-":

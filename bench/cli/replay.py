@@ -161,11 +161,8 @@ def format_summary(st: ReplayStats, *, speed: float, read: list[tuple[str, ReadS
     if len(st.sent_by_bus) > 1:
         lines.append("per bus          " + ", ".join(f"{k}: {v:,}" for k, v in st.sent_by_bus.items()))
     for path, rs in read or []:
-        if rs.skipped or rs.reordered or rs.truncated:
-            lines.append(
-                f"lenient          {path}: {rs.skipped:,} bad records skipped, {rs.reordered:,} timestamps clamped"
-                + (", file truncated" if rs.truncated else "")
-            )
+        if summary := rs.summary():
+            lines.append(f"lenient          {path}: {summary}")
             lines.extend(f"                   {p}" for p in rs.problems[:5])
     if st.frames_failed:
         lines.append(f"NOT SENT         {st.frames_failed:,} frames could not be sent; first errors:")

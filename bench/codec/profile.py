@@ -55,6 +55,7 @@ import cantools
 import yaml
 
 from bench.core.errors import ProfileError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -248,6 +249,8 @@ def load_profile(path: str | Path) -> VehicleProfile:
     the DBC lacks, the messages or signals the DBC does have.
     """
     path = resolve_profile(path)
+    if problem := not_a_regular_file(path):
+        raise ProfileError(f"{path}: cannot read: {problem}")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

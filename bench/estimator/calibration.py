@@ -393,7 +393,7 @@ def engine_gain_from_logs(
     for entry in paths_per_drive:
         plist = as_paths(entry)
         name = ",".join(p.name for p in plist)
-        series, _, _ = decode_files(plist, profile, lenient)
+        series, _, read_stats = decode_files(plist, profile, lenient)
         missing = [r for r in ("engine_torque", "engine_speed", "clutch", "speed") if r not in series]
         if missing:
             raise RecordingError(f"{name}: cannot fit the ECM gain: no {', '.join(missing)} signal")
@@ -409,6 +409,7 @@ def engine_gain_from_logs(
         xs.append(x)
         ys.append(y)
         per[name] = cal.fit(*args)
+        per[name]["read"] = {p: rs.summary() for p, rs in read_stats if rs.summary()}
     x, y = np.concatenate(xs), np.concatenate(ys)
     k = _slope_gain(x, y) if len(x) >= cal.min_samples else None
     lo, hi = cal.gain_range

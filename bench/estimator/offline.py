@@ -551,7 +551,17 @@ def forces_from_log(
     notes: dict[str, Any] = {
         "decode": dstats.as_dict(),
         "stale_samples": stale_counts,
-        "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats},
+        "read": {
+            p: {
+                "frames": rs.frames,
+                "skipped": rs.skipped,
+                "skipped_by_kind": dict(rs.kinds),
+                "reordered": rs.reordered,
+                "truncated": rs.truncated,
+                "summary": rs.summary(),
+            }
+            for p, rs in read_stats
+        },
     }
     inertia = inertia if inertia is not None else DriveInertia.of(profile)
     t_prop_signal: Array | None = None

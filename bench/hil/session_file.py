@@ -15,6 +15,7 @@ import yaml
 from bench.bus.spec import parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
 from bench.core.errors import BenchError, SessionError, yaml_error_place
+from bench.core.inputs import not_a_regular_file
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.hil.session import (
@@ -49,6 +50,8 @@ class _Doc:
 
     def __init__(self, path: pathlib.Path) -> None:
         self.path = path
+        if problem := not_a_regular_file(path):
+            raise SessionError(f"{path}: cannot read session file: {problem}")
         try:
             text = path.read_text()
         except FileNotFoundError:

@@ -9,6 +9,7 @@ import numpy as np
 import yaml
 
 from bench.core.errors import ParameterError, yaml_error_place
+from bench.core.inputs import not_a_regular_file
 from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
@@ -26,6 +27,8 @@ class ComponentFile:
 
     def __init__(self, path: str | Path, kind: str) -> None:
         self.path = str(path)
+        if problem := not_a_regular_file(path):
+            raise ParameterError(f"{path}: cannot read component file: {problem}")
         try:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:

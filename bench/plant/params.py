@@ -22,6 +22,7 @@ from typing import Any, TypeAlias
 import yaml
 
 from bench.core.errors import ParameterError, yaml_error_place
+from bench.core.inputs import not_a_regular_file
 from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
@@ -111,6 +112,8 @@ def read_yaml(path: str | Path, what: str) -> Any:
 
     :raises ParameterError: ``path: cannot read <what> (...)``, or ``path:LINE: invalid YAML (...)``.
     """
+    if problem := not_a_regular_file(path):
+        raise ParameterError(f"{path}: cannot read {what}: {problem}")
     try:
         return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
     except OSError as e:

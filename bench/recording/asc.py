@@ -15,7 +15,10 @@ import can
 from can.io.asc import ASC_MESSAGE_REGEX, ASC_TRIGGER_REGEX, ASCReader
 from can.util import dlc2len
 
-from bench.recording.reader import ReadStats, _emit_bad, _frame_ok, _open
+from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _emit_bad, _frame_ok, _open
+
+#: how a place in this format is written after the path
+PLACE = ":{}"
 
 _ASC_DATE = re.compile(r"date\s+\w+\s+(?P<datetime_string>.+)", re.IGNORECASE)
 _ASC_BASE = re.compile(
@@ -58,14 +61,14 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 try:
                     r.start_time = 0.0 if r.relative_timestamp else r._datetime_to_timestamp(m.group("datetime_string"))
                 except ValueError as exc:
-                    _emit_bad(st, lenient, p, where, f"bad trigger block date: {exc}")
+                    _emit_bad(st, lenient, p, where, f"bad trigger block date: {exc}", UNPARSABLE)
                 continue
             if m := _ASC_DATE.match(line):
                 try:
                     r.date = m.group("datetime_string")
                     r.start_time = 0.0 if r.relative_timestamp else r._datetime_to_timestamp(r.date)
                 except ValueError as exc:
-                    _emit_bad(st, lenient, p, where, f"bad date: {exc}")
+                    _emit_bad(st, lenient, p, where, f"bad date: {exc}", UNPARSABLE)
                 continue
             if m := _ASC_BASE.match(line):
                 r.base = m.group("base").lower()
@@ -76,12 +79,12 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                 continue
             if not ASC_MESSAGE_REGEX.match(line):
                 if _ASC_FRAMELIKE.match(line):
-                    _emit_bad(st, lenient, p, where, f"incomplete CAN frame: {line[:60]!r}")
+                    _emit_bad(st, lenient, p, where, f"incomplete CAN frame: {line[:60]!r}", UNPARSABLE)
                     continue
                 if _ASC_OTHER.match(line):
                     st.ignored += 1  # comment, end of block, or a non-CAN event (statistics, J1939 …)
                     continue
-                _emit_bad(st, lenient, p, where, f"not an ASC record: {line[:60]!r}")
+                _emit_bad(st, lenient, p, where, f"not an ASC record: {line[:60]!r}", UNPARSABLE)
                 continue
             kwargs: dict[str, Any] = {}
             try:
@@ -99,17 +102,36 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                     given = want if want == 0 else _classic_data_bytes(rest, r._converted_base)
                     if given > 8:
                         _emit_bad(
-                            st, lenient, p, where, f"classic CAN frame with {given} data bytes (max 8): {line[:60]!r}"
+                            st,
+                            lenient,
+                            p,
+                            where,
+                            f"classic CAN frame with {given} data bytes (max 8): {line[:60]!r}",
+                            DATA_LENGTH,
                         )
                         continue
                     if given > want:
-                        _emit_bad(st, lenient, p, where, f"frame says {want} data bytes but has {given}: {line[:60]!r}")
+                        _emit_bad(
+                            st,
+                            lenient,
+                            p,
+                            where,
+                            f"frame says {want} data bytes but has {given}: {line[:60]!r}",
+                            DATA_LENGTH,
+                        )
                         continue
             except (ValueError, IndexError) as exc:
-                _emit_bad(st, lenient, p, where, f"bad CAN frame ({exc}): {line[:60]!r}")
+                _emit_bad(st, lenient, p, where, f"bad CAN frame ({exc}): {line[:60]!r}", UNPARSABLE)
                 continue
             if len(msg.data) != want:
-                _emit_bad(st, lenient, p, where, f"frame says {want} data bytes but has {len(msg.data)}: {line[:60]!r}")
+                _emit_bad(
+                    st,
+                    lenient,
+                    p,
+                    where,
+                    f"frame says {want} data bytes but has {len(msg.data)}: {line[:60]!r}",
+                    DATA_LENGTH,
+                )
                 continue
             if _frame_ok(msg, st, lenient, p, where):
                 yield msg, lineno

@@ -34,7 +34,19 @@ import can
 from can.io import blf as _blf
 
 from bench.core.errors import RecordingError
-from bench.recording.reader import ReadStats, _Bad, _check_frame, _emit_bad, _open
+from bench.recording.reader import (
+    BLF_CONTAINER,
+    BLF_HEADER,
+    BLF_OBJECT,
+    ReadStats,
+    _Bad,
+    _check_frame,
+    _emit_bad,
+    _open,
+)
+
+#: how a place in this format is written after the path (a frame's 1-based number)
+PLACE = ": frame {}"
 
 #: Largest object inside a container [bytes] (the biggest frame object is under 200 bytes;
 #: objects may continue from one container into the next, so this bounds what is carried).
@@ -273,9 +285,8 @@ def _skip_to_next_object(
     """A corrupt object at ``offset``: raise it (strict), or count it and find the next object
     after it (lenient). :returns: the next object's offset, or None at the end of the file."""
     if not lenient:
-        raise _Bad("", what)
-    st.skipped += 1
-    st.note(f"{p}: {what}; resynchronising")
+        raise _Bad("", what, kind=BLF_CONTAINER)
+    st.skip(BLF_CONTAINER, f"{p}: {what}; resynchronising")
     return _resync(f, offset + 1)
 
 
@@ -316,9 +327,8 @@ def _frames(
     problem = _header_size_problem(header_size, file_size)
     if problem:
         if not lenient:
-            raise _Bad(": byte 4", problem)
-        st.skipped += 1
-        st.note(f"{p}: byte 4: {problem}; reading from the first object")
+            raise _Bad(": byte 4", problem, kind=BLF_HEADER)
+        st.skip(BLF_HEADER, f"{p}: byte 4: {problem}; reading from the first object")
         resumed = _resync(f, _blf.FILE_HEADER_STRUCT.size)
         if resumed is None:
             return
@@ -398,9 +408,8 @@ def _frames(
                 f"corrupt BLF container at byte {obj_offset} (after frame {frames}): {str(exc) or type(exc).__name__}"
             )
             if not lenient:
-                raise _Bad("", what) from None
-            st.skipped += 1
-            st.note(f"{p}: {what}; container skipped")
+                raise _Bad("", what, kind=BLF_CONTAINER) from None
+            st.skip(BLF_CONTAINER, f"{p}: {what}; container skipped")
             tail, resync = b"", True
             continue
         if resync:
@@ -419,10 +428,12 @@ def _frames(
                     tail = buf[rest:]
                     break
                 frames += 1
-                if len(msg.data) > 8 or msg.arbitration_id > 0x7FF:
-                    problem = _check_frame(msg)  # only frames that might be wrong pay for the check
-                    if problem:
-                        _emit_bad(st, lenient, p, f": frame {frames}", problem)
+                n = len(msg.data)
+                if n > 8 or n != msg.dlc or msg.arbitration_id > 0x7FF or msg.is_fd:
+                    # only frames that might be wrong pay for the check
+                    bad_frame = _check_frame(msg)
+                    if bad_frame:
+                        _emit_bad(st, lenient, p, f": frame {frames}", bad_frame[1], bad_frame[0])
                         continue
                 yield msg, frames
         except _BadObject as bad:
@@ -432,9 +443,8 @@ def _frames(
                 where = f": object {bad.n}, begun in the container before the one at byte {obj_offset} (after frame {frames})"
             what = bad.what
             if not lenient:
-                raise _Bad(where, what) from None
-            st.skipped += 1
-            st.note(f"{p}{where}: {what}; rest of the container skipped")
+                raise _Bad(where, what, kind=BLF_OBJECT) from None
+            st.skip(BLF_OBJECT, f"{p}{where}: {what}; rest of the container skipped")
             objects = bad.n
             tail, resync = b"", True
     if tail:

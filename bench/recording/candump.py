@@ -7,12 +7,19 @@ from collections.abc import Iterator
 
 import can
 
-from bench.recording.reader import ReadStats, _emit_bad, _frame_ok, _open
+from bench.recording.reader import IDENTIFIER, UNPARSABLE, ReadStats, _emit_bad, _frame_ok, _open
+
+#: how a place in this format is written after the path
+PLACE = ":{}"
 
 _CAN_ERR_FLAG = 0x20000000
 #: the largest id candump writes for an error frame (CAN_ERR_FLAG | CAN_ERR_MASK)
 _CAN_ERR_MAX = 0x3FFFFFFF
 _HEX = frozenset("0123456789abcdefABCDEF")
+
+
+class _WideId(ValueError):
+    """An id wider than 29 bits that is no error frame."""
 
 
 def _candump_frame(temp: str) -> can.Message:
@@ -42,7 +49,7 @@ def _candump_frame(temp: str) -> can.Message:
             raise ValueError(f"error frame data {data!r} is not hex bytes")
         return can.Message(timestamp=ts, is_error_frame=True, channel=channel, data=bytes.fromhex(data))
     if can_id > 0x1FFFFFFF:
-        raise ValueError(f"id {id_s} is wider than 29 bits (and not an error frame)")
+        raise _WideId(f"id {id_s} is wider than 29 bits (and not an error frame)")
     is_fd = brs = esi = False
     if data and data[0] == "#":
         # CAN FD: '##' then one hex digit of flags (BRS 1, ESI 2), then 0-64 data bytes
@@ -91,8 +98,11 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             where = f":{lineno}"
             try:
                 msg = _candump_frame(temp)
+            except _WideId as exc:
+                _emit_bad(st, lenient, p, where, f"bad candump line ({exc}): {temp[:60]!r}", IDENTIFIER)
+                continue
             except ValueError as exc:
-                _emit_bad(st, lenient, p, where, f"bad candump line ({exc}): {temp[:60]!r}")
+                _emit_bad(st, lenient, p, where, f"bad candump line ({exc}): {temp[:60]!r}", UNPARSABLE)
                 continue
             if _frame_ok(msg, st, lenient, p, where):
                 yield msg, lineno

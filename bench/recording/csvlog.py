@@ -8,7 +8,10 @@ from collections.abc import Iterator
 
 import can
 
-from bench.recording.reader import ReadStats, _Bad, _emit_bad, _frame_ok, _open
+from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _Bad, _emit_bad, _frame_ok, _open
+
+#: how a place in this format is written after the path
+PLACE = ":{}"
 
 
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
@@ -39,15 +42,22 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                     data=b64decode(data, validate=True),
                 )
             except (ValueError, TypeError) as exc:
-                _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}")
+                _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}", UNPARSABLE)
                 continue
             if not 0 <= msg.dlc <= 64:
-                _emit_bad(st, lenient, p, where, f"DLC {msg.dlc} is not a data length (0 to 64): {line[:60]!r}")
+                _emit_bad(
+                    st, lenient, p, where, f"DLC {msg.dlc} is not a data length (0 to 64): {line[:60]!r}", DATA_LENGTH
+                )
                 continue
             # python-can's writer puts the byte count in the dlc column; remote frames carry none
             if not (msg.is_remote_frame or msg.is_error_frame) and len(msg.data) != msg.dlc:
                 _emit_bad(
-                    st, lenient, p, where, f"row says {msg.dlc} data bytes but has {len(msg.data)}: {line[:60]!r}"
+                    st,
+                    lenient,
+                    p,
+                    where,
+                    f"row says {msg.dlc} data bytes but has {len(msg.data)}: {line[:60]!r}",
+                    DATA_LENGTH,
                 )
                 continue
             if _frame_ok(msg, st, lenient, p, where):

@@ -16,9 +16,10 @@ The policy, the same for all formats:
 * by default the first bad record raises :class:`~bench.core.errors.RecordingError`
   naming the file and the place (``path:LINE`` for text formats, ``frame N`` —
   1-based, counting the frames before it — and the byte offset for BLF);
-* with ``lenient=True`` bad records are skipped and counted in :class:`ReadStats`
-  (a corrupt BLF container is skipped whole and reading resumes at the next one);
-* a missing file, a directory, an empty file, an unknown suffix, a file without a
+* with ``lenient=True`` bad records are skipped and counted in :class:`ReadStats`, in total
+  and per kind (:data:`KINDS`; a corrupt BLF container is skipped whole and reading resumes at
+  the next one), and :meth:`ReadStats.summary` is the line a command prints at the end;
+* a missing file, a directory, a FIFO, a device or a socket (refused before it is opened), an empty file, an unknown suffix, a file without a
   single CAN frame and a truncated file (a BLF whose header size or object count
   disagrees with what was read, a cut gzip stream) raise in both modes, except that
   ``lenient=True`` replays what was readable from a truncated file and sets
@@ -43,12 +44,24 @@ from typing import Any
 import can
 
 from bench.core.errors import RecordingError
+from bench.core.inputs import not_a_regular_file
 
 #: Suffixes read_log understands (before an optional ``.gz``).
 READ_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc")
 
 #: How many problem descriptions :class:`ReadStats` keeps (the count is exact).
 MAX_PROBLEMS = 20
+
+#: The kinds of bad record, as :attr:`ReadStats.kinds` counts them.
+UNPARSABLE = "unparsable"  #: a line, row or record the format's grammar does not allow
+DATA_LENGTH = "data length"  #: data bytes and DLC disagree, more than 8 (classic) or 64 (FD), DLC out of range
+IDENTIFIER = "identifier"  #: an id too big for its 11- or 29-bit format
+TIMESTAMP = "timestamp"  #: a NaN or infinite timestamp
+BLF_HEADER = "BLF file header"  #: a file-header size that cannot be right
+BLF_OBJECT = "BLF object"  #: a bad object inside a container (the rest of the container is skipped)
+BLF_CONTAINER = "BLF container"  #: a corrupt container or top-level object (skipped whole)
+TRUNCATED = "truncated"  #: the file or compressed stream ends early
+KINDS = (UNPARSABLE, DATA_LENGTH, IDENTIFIER, TIMESTAMP, BLF_HEADER, BLF_OBJECT, BLF_CONTAINER, TRUNCATED)
 
 
 @dataclasses.dataclass
@@ -61,21 +74,44 @@ class ReadStats:
     ignored: int = 0  #: non-frame records the format allows (comments, events, markers)
     truncated: bool = False  #: the file ended early (lenient mode read what it could)
     problems: list[str] = dataclasses.field(default_factory=list)  #: first MAX_PROBLEMS messages
+    kinds: dict[str, int] = dataclasses.field(default_factory=dict)  #: bad records skipped, per kind (KINDS)
 
     def note(self, text: str) -> None:
         if len(self.problems) < MAX_PROBLEMS:
             self.problems.append(text)
 
+    def skip(self, kind: str, text: str) -> None:
+        """Count one bad record of ``kind`` skipped; ``text`` names the file and the place."""
+        self.skipped += 1
+        self.kinds[kind] = self.kinds.get(kind, 0) + 1
+        self.note(text)
+
+    def summary(self) -> str:
+        """What lenient reading let through, one line (empty when nothing was):
+        ``3 bad records skipped (data length 2, unparsable 1); 1 timestamp clamped; truncated``."""
+        parts = []
+        if self.skipped:
+            per = ", ".join(f"{k} {n:,}" for k, n in sorted(self.kinds.items(), key=lambda kv: (-kv[1], kv[0])))
+            parts.append(f"{self.skipped:,} bad record{'s' if self.skipped != 1 else ''} skipped ({per})")
+        if self.reordered:
+            parts.append(f"{self.reordered:,} timestamp{'s' if self.reordered != 1 else ''} clamped")
+        if self.truncated:
+            parts.append("file truncated, read up to the cut")
+        return "; ".join(parts)
+
 
 class _Bad(Exception):
     """A bad record inside a format parser; ``where`` is e.g. ``:12`` or ``: frame 7``."""
 
-    def __init__(self, where: str, what: str, *, fatal: bool = False, truncated: bool = False) -> None:
+    def __init__(
+        self, where: str, what: str, *, fatal: bool = False, truncated: bool = False, kind: str = UNPARSABLE
+    ) -> None:
         super().__init__(what)
         self.where = where
         self.what = what
         self.fatal = fatal
         self.truncated = truncated
+        self.kind = TRUNCATED if truncated else kind
 
 
 def _suffixes(path: pathlib.Path) -> tuple[str, bool]:
@@ -101,13 +137,16 @@ def check_log_path(path: str | os.PathLike) -> tuple[pathlib.Path, str, bool]:
     """Validate that ``path`` is a readable, non-empty log of a known format.
 
     :returns: (path, format suffix, gzipped)
-    :raises RecordingError: missing, a directory, empty, or unknown suffix.
+    :raises RecordingError: missing, a directory, a FIFO, a device or a socket (refused before it
+        is opened: opening a FIFO blocks), empty, or unknown suffix.
     """
     p = pathlib.Path(path)
     if p.is_dir():
         raise RecordingError(f"{p}: is a directory, not a log file")
     if not p.exists():
         raise RecordingError(f"{p}: no such file")
+    if problem := not_a_regular_file(p):
+        raise RecordingError(f"{p}: {problem}")
     fmt, gz = _suffixes(p)
     try:
         size = p.stat().st_size
@@ -139,7 +178,7 @@ def read_log(
     fmt_module = _format_module(fmt)
     if fmt == ".blf" and not gz and not lenient:
         fmt_module.probe_header(p)
-    return _read(p, fmt, fmt_module.parse, gz, lenient, st)
+    return _read(p, fmt_module, gz, lenient, st)
 
 
 def _open(p: pathlib.Path, gz: bool, binary: bool):
@@ -152,7 +191,8 @@ def _open(p: pathlib.Path, gz: bool, binary: bool):
 
 
 #: The module of bench.recording that parses each format, imported on first use; each has
-#: ``parse(path, gzipped, stats, lenient)`` yielding (frame, place).
+#: ``parse(path, gzipped, stats, lenient)`` yielding (frame, place), and ``PLACE``, how a place is
+#: written after the path (``:{}`` for a line, ``: frame {}``, ``: row {}``).
 _FORMAT_MODULES = {
     ".asc": "asc",
     ".blf": "blf",
@@ -162,16 +202,16 @@ _FORMAT_MODULES = {
     ".mf4": "mf4",
     ".trc": "trc",
 }
-_LINE_FORMATS = (".asc", ".log", ".csv", ".trc")
 
 
 def _format_module(fmt: str) -> Any:
     return importlib.import_module(f"bench.recording.{_FORMAT_MODULES[fmt]}")
 
 
-def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: ReadStats) -> Iterator[can.Message]:
-    # parsers yield (frame, place): a line number for text formats, else a 1-based frame number
-    place = ":{}" if fmt in _LINE_FORMATS else ": frame {}"
+def _read(p: pathlib.Path, fmt_module: Any, gz: bool, lenient: bool, st: ReadStats) -> Iterator[can.Message]:
+    # parsers yield (frame, place): a line number for text formats, else a 1-based frame or row number
+    place = fmt_module.PLACE
+    parser = fmt_module.parse
     last_ts = -math.inf
     isfinite = math.isfinite
     yielded = 0
@@ -182,7 +222,7 @@ def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: R
                 for msg, loc in gen:
                     ts = msg.timestamp
                     if not isfinite(ts):
-                        raise _Bad(place.format(loc), f"timestamp is {ts}")
+                        raise _Bad(place.format(loc), f"timestamp is {ts}", kind=TIMESTAMP)
                     if ts < last_ts:
                         where = place.format(loc)
                         if not lenient:
@@ -205,8 +245,7 @@ def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: R
                     raise RecordingError(f"{p}{bad.where}: {bad.what}") from None
                 # A record-level problem the parser could not resume from by itself
                 # (e.g. a NaN timestamp found here): skip it and continue the generator.
-                st.skipped += 1
-                st.note(f"{p}{bad.where}: {bad.what}")
+                st.skip(bad.kind, f"{p}{bad.where}: {bad.what}")
                 if bad.truncated:
                     break
                 continue
@@ -215,8 +254,7 @@ def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: R
                 if not lenient:
                     raise RecordingError(f"{p}: {what}") from None
                 st.truncated = True
-                st.skipped += 1
-                st.note(f"{p}: {what}")
+                st.skip(TRUNCATED, f"{p}: {what}")
                 break
     except RecordingError:
         raise
@@ -230,27 +268,35 @@ def _read(p: pathlib.Path, fmt: str, parser: Any, gz: bool, lenient: bool, st: R
         )
 
 
-def _emit_bad(st: ReadStats, lenient: bool, p: pathlib.Path, where: str, what: str) -> None:
-    """Raise a bad record (strict) or count it (lenient)."""
+def _emit_bad(st: ReadStats, lenient: bool, p: pathlib.Path, where: str, what: str, kind: str) -> None:
+    """Raise a bad record of ``kind`` (strict) or count it (lenient)."""
     if not lenient:
-        raise _Bad(where, what)
-    st.skipped += 1
-    st.note(f"{p}{where}: {what}")
+        raise _Bad(where, what, kind=kind)
+    st.skip(kind, f"{p}{where}: {what}")
 
 
-def _check_frame(msg: can.Message) -> str | None:
-    """Cheap structural checks python-can's readers do not make; returns a problem or None."""
+def _check_frame(msg: can.Message) -> tuple[str, str] | None:
+    """Cheap structural checks python-can's readers do not make; returns (kind, problem) or None.
+
+    The data must fit the frame (8 bytes classic, 64 FD) and agree with the DLC as python-can
+    keeps it (the byte count for FD; for classic CAN ``min(8, dlc)``: DLC 9-15 means 8 bytes);
+    remote and error frames carry no data to check.
+    """
     if msg.is_error_frame:
         return None
     n = len(msg.data)
     if msg.is_fd:
         if n > 64:
-            return f"CAN FD frame with {n} data bytes (max 64)"
+            return DATA_LENGTH, f"CAN FD frame with {n} data bytes (max 64)"
     elif n > 8:
-        return f"classic CAN frame with {n} data bytes (max 8)"
+        return DATA_LENGTH, f"classic CAN frame with {n} data bytes (max 8)"
+    if not msg.is_remote_frame:
+        want = msg.dlc if msg.is_fd else min(8, msg.dlc)
+        if n != want:
+            return DATA_LENGTH, f"frame says {want} data bytes but has {n}"
     if msg.arbitration_id > (0x1FFFFFFF if msg.is_extended_id else 0x7FF):
-        kind = "29-bit" if msg.is_extended_id else "11-bit"
-        return f"id 0x{msg.arbitration_id:X} does not fit a {kind} identifier"
+        bits = "29-bit" if msg.is_extended_id else "11-bit"
+        return IDENTIFIER, f"id 0x{msg.arbitration_id:X} does not fit a {bits} identifier"
     return None
 
 
@@ -258,38 +304,6 @@ def _frame_ok(msg: can.Message, st: ReadStats, lenient: bool, p: pathlib.Path, w
     """:func:`_check_frame`, with a problem raised (strict) or counted (lenient): True to yield ``msg``."""
     problem = _check_frame(msg)
     if problem:
-        _emit_bad(st, lenient, p, where, problem)
+        _emit_bad(st, lenient, p, where, problem[1], problem[0])
         return False
     return True
-
-
-def _parse_by_reader(
-    reader_factory, p: pathlib.Path, st: ReadStats, lenient: bool
-) -> Iterator[tuple[can.Message, int]]:
-    """Frames of a python-can reader made by ``reader_factory()`` (MF4, SQLite), each checked."""
-    try:
-        reader = reader_factory()
-    except ImportError as exc:
-        raise _Bad("", f"cannot read this format: {exc} (pip install 'xev-bench[mf4]')", fatal=True) from None
-    except Exception as exc:  # python-can's readers raise whatever their library raises
-        raise _Bad("", f"cannot open as {p.suffix} log: {str(exc) or type(exc).__name__}", fatal=True) from None
-    frames = 0
-    try:
-        it = iter(reader)
-        while True:
-            try:
-                msg = next(it)
-            except StopIteration:
-                break
-            except Exception as exc:
-                raise _Bad(
-                    f": frame {frames + 1}", f"unreadable record: {str(exc) or type(exc).__name__}", fatal=True
-                ) from None
-            frames += 1
-            if _frame_ok(msg, st, lenient, p, f": frame {frames}"):
-                yield msg, frames
-    finally:
-        try:
-            reader.stop()
-        except Exception:
-            pass

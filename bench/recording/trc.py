@@ -9,7 +9,10 @@ import can
 from can.io.trc import TRCReader
 from can.util import dlc2len
 
-from bench.recording.reader import ReadStats, _Bad, _emit_bad, _frame_ok, _open
+from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _Bad, _emit_bad, _frame_ok, _open
+
+#: how a place in this format is written after the path
+PLACE = ":{}"
 
 
 class _LineCounter:
@@ -79,13 +82,20 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             try:
                 msg = r._parse_cols(cols)
             except (ValueError, IndexError, KeyError) as exc:
-                _emit_bad(st, lenient, p, where, f"bad TRC record ({str(exc) or type(exc).__name__}): {temp[:60]!r}")
+                _emit_bad(
+                    st,
+                    lenient,
+                    p,
+                    where,
+                    f"bad TRC record ({str(exc) or type(exc).__name__}): {temp[:60]!r}",
+                    UNPARSABLE,
+                )
                 continue
             if msg is None:
                 st.ignored += 1
                 continue
             if problem := _length_problem(r, cols, msg):
-                _emit_bad(st, lenient, p, where, f"{problem}: {temp[:60]!r}")
+                _emit_bad(st, lenient, p, where, f"{problem}: {temp[:60]!r}", DATA_LENGTH)
                 continue
             if isinstance(msg.channel, int):
                 msg.channel -= 1  # TRC numbers buses from 1; python-can's BLF/ASC readers from 0

@@ -124,6 +124,11 @@ class ReplayResult:
         doc["speed"] = "max" if math.isinf(self.speed) else self.speed
         doc["recordings"] = list(self.recordings)
         doc["bad_records_skipped"] = sum(rs.skipped for _, rs in self.read)
+        by_kind: dict[str, int] = {}
+        for _, rs in self.read:
+            for kind, n in rs.kinds.items():
+                by_kind[kind] = by_kind.get(kind, 0) + n
+        doc["bad_records_by_kind"] = by_kind
         if self.error is not None:
             doc["error"] = str(self.error)
         return doc
