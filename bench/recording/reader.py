@@ -215,8 +215,8 @@ def _read(p: pathlib.Path, fmt_module: Any, gz: bool, lenient: bool, st: ReadSta
     last_ts = -math.inf
     isfinite = math.isfinite
     yielded = 0
+    gen = parser(p, gz, st, lenient)
     try:
-        gen = parser(p, gz, st, lenient)
         while True:
             try:
                 for msg, loc in gen:
@@ -262,6 +262,8 @@ def _read(p: pathlib.Path, fmt_module: Any, gz: bool, lenient: bool, st: ReadSta
         raise RecordingError(f"{p}: not a text file ({exc.reason}) after frame {yielded}") from None
     except OSError as exc:
         raise RecordingError(f"{p}: read error after frame {yielded}: {exc.strerror or exc}") from None
+    finally:
+        gen.close()  # the format's file closed now, also when a check here ended the read
     if yielded == 0:
         raise RecordingError(
             f"{p}: contains no CAN frames" + (f" ({st.skipped} bad records skipped)" if st.skipped else "")

@@ -52,7 +52,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
         if fh.read(16) != _MAGIC:
             raise _Bad("", "cannot open as .db log: not an SQLite database", fatal=True)
     try:
-        conn = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
+        conn = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, check_same_thread=False)
     except sqlite3.Error as exc:
         raise _Bad("", f"cannot open as .db log: {exc}", fatal=True) from None
     try:
