@@ -55,7 +55,7 @@ import cantools
 import yaml
 
 from bench.core.errors import ProfileError, one_line, yaml_error_place
-from bench.core.inputs import not_a_regular_file
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -259,9 +259,13 @@ def load_profile(path: str | Path) -> VehicleProfile:
         raise ProfileError(f"{path}: cannot read: {exc}") from None
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
+        if problem := yaml_shape_problem(root):
+            raise ProfileError(f"{path}: {problem}")
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ProfileError(yaml_error_place(path, exc)) from None
+    except RecursionError:
+        raise ProfileError(f"{path}: invalid YAML (nested too deeply)") from None
     if not isinstance(data, dict) or not isinstance(root, yaml.MappingNode):
         raise ProfileError(f"{path}: a profile is a YAML mapping of keys (see README, section data)")
 

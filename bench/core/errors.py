@@ -49,10 +49,16 @@ class OutputError(BenchError):
 
 
 def yaml_error_place(path: object, exc: BaseException) -> str:
-    """``path:LINE: invalid YAML (problem)`` for a PyYAML error, one line, for any loader's message."""
+    """``path:LINE: invalid YAML (problem)`` for a PyYAML error, one line, for any loader's message
+    (a character YAML does not allow, e.g. a NUL byte, is named by its code and character offset)."""
     mark = getattr(exc, "problem_mark", None)
     at = f":{mark.line + 1}" if mark is not None else ""
-    return f"{path}{at}: invalid YAML ({getattr(exc, 'problem', None) or exc})"
+    problem = getattr(exc, "problem", None)
+    if problem is None and hasattr(exc, "reason") and hasattr(exc, "position"):  # yaml.reader.ReaderError
+        char = getattr(exc, "character", None)
+        code = f"#x{char:04x}" if isinstance(char, int) else f"#x{ord(char):04x}" if isinstance(char, str) else "?"
+        problem = f"unacceptable character {code} at character {exc.position}: {exc.reason}"
+    return one_line(f"{path}{at}: invalid YAML ({problem or exc})")
 
 
 def one_line(text: str) -> str:

@@ -8,6 +8,7 @@ opening it; each reader raises it as its own :class:`~bench.core.errors.BenchErr
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 
@@ -34,3 +35,55 @@ def not_a_regular_file(path: str | os.PathLike[str]) -> str | None:
         if test(mode):
             return f"is {kind}, not a regular file"
     return "is not a regular file"
+
+
+#: The most values a YAML input may hold once its aliases are expanded (the biggest shipped
+#: file, a motor map, holds about 10,000), and how deep it may nest.
+MAX_YAML_VALUES = 1_000_000
+MAX_YAML_DEPTH = 64
+
+
+def yaml_shape_problem(doc: object) -> str | None:
+    """Why a composed (:class:`yaml.Node`) or loaded YAML document cannot be an input, or None.
+
+    Aliases make a document a graph: ten lines of aliases of aliases are 10⁹ values to any code
+    that walks it (a "YAML bomb"), and an alias inside its own anchor is a cycle. This walks
+    every distinct node once (iteratively: no recursion limit) and counts what the expanded
+    tree would hold.
+    """
+    import yaml
+
+    def kids(x: object) -> list[object] | None:
+        if isinstance(x, yaml.MappingNode):
+            return [c for kv in x.value for c in kv]
+        if isinstance(x, yaml.SequenceNode):
+            return list(x.value)
+        if isinstance(x, dict):
+            return [*x.keys(), *x.values()]
+        if isinstance(x, list):
+            return list(x)
+        return None
+
+    size: dict[int, float] = {}  # expanded size of each container; inf while it is being counted
+    stack: list[tuple[object, bool, int]] = [(doc, False, 1)]
+    while stack:
+        x, counted, depth = stack.pop()
+        children = kids(x)
+        if children is None:
+            continue
+        if counted:
+            size[id(x)] = 1 + sum(1 if kids(c) is None else size[id(c)] for c in children)
+            continue
+        if id(x) in size:
+            continue
+        if depth > MAX_YAML_DEPTH:
+            return f"invalid YAML (nested more than {MAX_YAML_DEPTH} levels deep)"
+        size[id(x)] = math.inf
+        stack.append((x, True, depth))
+        stack.extend((c, False, depth + 1) for c in children if kids(c) is not None and id(c) not in size)
+    total = size.get(id(doc), 1)
+    if total == math.inf:
+        return "invalid YAML (an alias refers to a value that contains it)"
+    if total > MAX_YAML_VALUES:
+        return f"invalid YAML (aliases expand it to more than {MAX_YAML_VALUES:,} values)"
+    return None

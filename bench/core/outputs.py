@@ -26,6 +26,7 @@ from typing import IO, Any
 import yaml
 
 from bench.core.errors import OutputError
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem
 
 _YAML_SUFFIXES = (".yaml", ".yml")
 PathLike = str | os.PathLike[str]
@@ -77,11 +78,13 @@ def referenced_files(path: PathLike, seen: set[pathlib.Path] | None = None) -> s
     if p in seen:
         return seen
     seen.add(p)
-    if p.suffix.lower() not in _YAML_SUFFIXES:
+    if p.suffix.lower() not in _YAML_SUFFIXES or not_a_regular_file(p):
         return seen
     try:
         doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError):
+        return seen
+    if yaml_shape_problem(doc):  # aliases of aliases or a cycle: walked, it would never end
         return seen
 
     def walk(node: Any) -> None:

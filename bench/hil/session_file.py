@@ -15,7 +15,7 @@ import yaml
 from bench.bus.spec import parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
 from bench.core.errors import BenchError, SessionError, yaml_error_place
-from bench.core.inputs import not_a_regular_file
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.hil.session import (
@@ -53,15 +53,21 @@ class _Doc:
         if problem := not_a_regular_file(path):
             raise SessionError(f"{path}: cannot read session file: {problem}")
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise SessionError(f"{path}: session file not found") from None
         except OSError as e:
             raise SessionError(f"{path}: cannot read session file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise SessionError(f"{path}: cannot read session file (not a text file: YAML is UTF-8 text)") from None
         try:
             node = yaml.compose(text, Loader=yaml.SafeLoader)
         except yaml.YAMLError as e:
             raise SessionError(yaml_error_place(path, e)) from None
+        except RecursionError:
+            raise SessionError(f"{path}: invalid YAML (nested too deeply)") from None
+        if problem := yaml_shape_problem(node):
+            raise SessionError(f"{path}: {problem}")
         self.lines: dict[Key, int] = {}
         if node is None:
             raise SessionError(f"{path}: empty session file")

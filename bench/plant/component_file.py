@@ -9,7 +9,7 @@ import numpy as np
 import yaml
 
 from bench.core.errors import ParameterError, yaml_error_place
-from bench.core.inputs import not_a_regular_file
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem
 from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
@@ -39,6 +39,10 @@ class ComponentFile:
             doc = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
         except yaml.YAMLError as e:
             raise ParameterError(yaml_error_place(path, e)) from None
+        except RecursionError:
+            raise ParameterError(f"{path}: invalid YAML (nested too deeply)") from None
+        if problem := yaml_shape_problem(doc):
+            raise ParameterError(f"{path}: {problem}")
         if not isinstance(doc, dict):
             raise ParameterError(f"{path}: a component file is a mapping with format, component, scalars, axes, tables")
         if doc.get("format") != FORMAT:

@@ -22,7 +22,7 @@ from typing import Any, TypeAlias
 import yaml
 
 from bench.core.errors import ParameterError, yaml_error_place
-from bench.core.inputs import not_a_regular_file
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem
 from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
@@ -115,13 +115,18 @@ def read_yaml(path: str | Path, what: str) -> Any:
     if problem := not_a_regular_file(path):
         raise ParameterError(f"{path}: cannot read {what}: {problem}")
     try:
-        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
     except OSError as e:
         raise ParameterError(f"{path}: cannot read {what} ({e.strerror})") from None
     except UnicodeDecodeError:
         raise ParameterError(f"{path}: cannot read {what} (not a text file: a YAML file is UTF-8 text)") from None
     except yaml.YAMLError as e:
         raise ParameterError(yaml_error_place(path, e)) from None
+    except RecursionError:
+        raise ParameterError(f"{path}: invalid YAML (nested too deeply)") from None
+    if problem := yaml_shape_problem(doc):
+        raise ParameterError(f"{path}: {problem}")
+    return doc
 
 
 def resolve_plant_path(name_or_path: str | Path) -> Path:

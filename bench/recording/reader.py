@@ -78,7 +78,7 @@ class ReadStats:
 
     def note(self, text: str) -> None:
         if len(self.problems) < MAX_PROBLEMS:
-            self.problems.append(text)
+            self.problems.append(_printable(text))
 
     def skip(self, kind: str, text: str) -> None:
         """Count one bad record of ``kind`` skipped; ``text`` names the file and the place."""
@@ -98,6 +98,14 @@ class ReadStats:
         if self.truncated:
             parts.append("file truncated, read up to the cut")
         return "; ".join(parts)
+
+
+def _printable(text: str) -> str:
+    """``text`` with every character that is not printable escaped (``\\x01``, ``\\n``), so a
+    message quoting a damaged file (or a library's message about one) stays one clean line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class _Bad(Exception):
@@ -242,7 +250,7 @@ def _read(p: pathlib.Path, fmt_module: Any, gz: bool, lenient: bool, st: ReadSta
                 if bad.truncated:
                     st.truncated = True
                 if not lenient or bad.fatal:
-                    raise RecordingError(f"{p}{bad.where}: {bad.what}") from None
+                    raise RecordingError(_printable(f"{p}{bad.where}: {bad.what}")) from None
                 # A record-level problem the parser could not resume from by itself
                 # (e.g. a NaN timestamp found here): skip it and continue the generator.
                 st.skip(bad.kind, f"{p}{bad.where}: {bad.what}")
@@ -252,7 +260,7 @@ def _read(p: pathlib.Path, fmt_module: Any, gz: bool, lenient: bool, st: ReadSta
             except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
                 what = f"compressed stream is truncated or corrupt after frame {yielded}: {exc}"
                 if not lenient:
-                    raise RecordingError(f"{p}: {what}") from None
+                    raise RecordingError(_printable(f"{p}: {what}")) from None
                 st.truncated = True
                 st.skip(TRUNCATED, f"{p}: {what}")
                 break
