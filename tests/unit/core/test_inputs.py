@@ -1,0 +1,61 @@
+"""bench.core.inputs: what every reader checks before and after it parses an input file."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+import pytest
+import yaml
+
+from bench.core.inputs import MAX_YAML_DEPTH, MAX_YAML_VALUES, not_a_regular_file, yaml_shape_problem
+
+
+def test_regular_file_and_missing_path_pass(tmp_path):
+    f = tmp_path / "a.yaml"
+    f.write_text("a: 1\n")
+    assert not_a_regular_file(f) is None
+    assert not_a_regular_file(tmp_path / "missing.yaml") is None  # the caller's open says so
+
+
+def test_what_is_no_regular_file(tmp_path):
+    os.mkfifo(tmp_path / "fifo")
+    assert not_a_regular_file(tmp_path / "fifo") == "is a FIFO (named pipe), not a regular file"
+    assert not_a_regular_file(tmp_path) == "is a directory, not a regular file"
+    assert not_a_regular_file("/dev/null") == "is a character device, not a regular file"
+    with socket.socket(socket.AF_UNIX) as s:
+        s.bind(str(tmp_path / "sock"))
+        assert not_a_regular_file(tmp_path / "sock") == "is a socket, not a regular file"
+
+
+def test_symlink_to_a_fifo_is_refused(tmp_path):
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "drive.blf").symlink_to(tmp_path / "fifo")
+    assert not_a_regular_file(tmp_path / "drive.blf") == "is a FIFO (named pipe), not a regular file"
+
+
+BOMB = "".join(
+    ["l0: &l0 [x, x, x, x, x, x, x, x, x, x]\n"]
+    + [f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 10)}]\n" for i in range(1, 9)]
+)
+
+
+@pytest.mark.parametrize("load", [yaml.safe_load, lambda t: yaml.compose(t, Loader=yaml.SafeLoader)])
+def test_shape_of_loaded_and_composed_documents(load):
+    assert yaml_shape_problem(load("a: [1, 2, {b: 3}]\nc: &x [1]\nd: *x\n")) is None  # an alias as such is fine
+    assert yaml_shape_problem(load(BOMB)) == f"invalid YAML (aliases expand it to more than {MAX_YAML_VALUES:,} values)"
+    assert yaml_shape_problem(load("a: &a [1, *a]\n")) == "invalid YAML (an alias refers to a value that contains it)"
+    deep = "a: " + "[" * (MAX_YAML_DEPTH + 1) + "]" * (MAX_YAML_DEPTH + 1)
+    assert yaml_shape_problem(load(deep)) == f"invalid YAML (nested more than {MAX_YAML_DEPTH} levels deep)"
+    ok_deep = "a: " + "[" * (MAX_YAML_DEPTH - 2) + "]" * (MAX_YAML_DEPTH - 2)
+    assert yaml_shape_problem(load(ok_deep)) is None
+
+
+def test_shared_values_are_counted_once_per_use():
+    """A value used twice through an alias counts twice (what a walker sees), not once."""
+    three = yaml.safe_load("a: &a [1, 2, 3]\nb: [*a, *a]\n")
+    assert yaml_shape_problem(three) is None
+    n = MAX_YAML_VALUES // 4
+    big = {"a": list(range(n)), "b": None}
+    big["b"] = [big["a"]] * 4  # 4 uses of n values: over the limit only as an expanded tree
+    assert yaml_shape_problem(big) is not None
