@@ -55,7 +55,7 @@ import cantools
 import yaml
 
 from bench.core.errors import ProfileError, one_line, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -266,6 +266,8 @@ def load_profile(path: str | Path) -> VehicleProfile:
         raise ProfileError(yaml_error_place(path, exc)) from None
     except RecursionError:
         raise ProfileError(f"{path}: invalid YAML (nested too deeply)") from None
+    except (ValueError, OverflowError) as exc:
+        raise ProfileError(one_line(f"{path}: {yaml_value_problem(exc)}")) from None
     if not isinstance(data, dict) or not isinstance(root, yaml.MappingNode):
         raise ProfileError(f"{path}: a profile is a YAML mapping of keys (see README, section data)")
 

@@ -87,3 +87,9 @@ def yaml_shape_problem(doc: object) -> str | None:
     if total > MAX_YAML_VALUES:
         return f"invalid YAML (aliases expand it to more than {MAX_YAML_VALUES:,} values)"
     return None
+
+
+def yaml_value_problem(exc: Exception) -> str:
+    """A value PyYAML parsed but cannot build (an integer of more than 4300 digits, a date such as
+    2026-02-30), as the rest of an ``invalid YAML (...)`` message, one line."""
+    return "invalid YAML (a value it cannot read: " + " ".join(str(exc).split()) + ")"

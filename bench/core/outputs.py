@@ -82,7 +82,7 @@ def referenced_files(path: PathLike, seen: set[pathlib.Path] | None = None) -> s
         return seen
     try:
         doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError):
+    except (OSError, ValueError, OverflowError, yaml.YAMLError, RecursionError):
         return seen
     if yaml_shape_problem(doc):  # aliases of aliases or a cycle: walked, it would never end
         return seen

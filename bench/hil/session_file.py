@@ -14,8 +14,8 @@ import yaml
 
 from bench.bus.spec import parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
-from bench.core.errors import BenchError, SessionError, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem
+from bench.core.errors import BenchError, SessionError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.hil.session import (
@@ -72,7 +72,10 @@ class _Doc:
         if node is None:
             raise SessionError(f"{path}: empty session file")
         self._walk(node, ())
-        self.data = yaml.safe_load(text)
+        try:
+            self.data = yaml.safe_load(text)
+        except (ValueError, OverflowError) as e:
+            raise SessionError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
 
     def _walk(self, node: yaml.Node, key: Key) -> None:
         self.lines.setdefault(key, node.start_mark.line + 1)

@@ -8,8 +8,8 @@ from typing import Any, Literal, overload
 import numpy as np
 import yaml
 
-from bench.core.errors import ParameterError, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem
+from bench.core.errors import ParameterError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
 from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
@@ -41,6 +41,8 @@ class ComponentFile:
             raise ParameterError(yaml_error_place(path, e)) from None
         except RecursionError:
             raise ParameterError(f"{path}: invalid YAML (nested too deeply)") from None
+        except (ValueError, OverflowError) as e:
+            raise ParameterError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
         if problem := yaml_shape_problem(doc):
             raise ParameterError(f"{path}: {problem}")
         if not isinstance(doc, dict):

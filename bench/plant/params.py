@@ -21,8 +21,8 @@ from typing import Any, TypeAlias
 
 import yaml
 
-from bench.core.errors import ParameterError, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem
+from bench.core.errors import ParameterError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
 from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
@@ -124,6 +124,8 @@ def read_yaml(path: str | Path, what: str) -> Any:
         raise ParameterError(yaml_error_place(path, e)) from None
     except RecursionError:
         raise ParameterError(f"{path}: invalid YAML (nested too deeply)") from None
+    except (ValueError, OverflowError) as e:  # after UnicodeDecodeError, a ValueError too
+        raise ParameterError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
     if problem := yaml_shape_problem(doc):
         raise ParameterError(f"{path}: {problem}")
     return doc

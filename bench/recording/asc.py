@@ -15,7 +15,7 @@ import can
 from can.io.asc import ASC_MESSAGE_REGEX, ASC_TRIGGER_REGEX, ASCReader
 from can.util import dlc2len
 
-from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _emit_bad, _frame_ok, _open
+from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _emit_bad, _frame_ok, _open, _text_lines
 
 #: how a place in this format is written after the path
 PLACE = ":{}"
@@ -52,7 +52,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
     f = _open(p, gz, binary=False)
     try:
         r = ASCReader(f)
-        for lineno, raw in enumerate(f, 1):
+        for lineno, raw in _text_lines(f, p, st, lenient):
             line = raw.strip()
             if not line:
                 continue
@@ -60,14 +60,14 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             if m := ASC_TRIGGER_REGEX.match(line):
                 try:
                     r.start_time = 0.0 if r.relative_timestamp else r._datetime_to_timestamp(m.group("datetime_string"))
-                except ValueError as exc:
+                except (ValueError, OverflowError) as exc:
                     _emit_bad(st, lenient, p, where, f"bad trigger block date: {exc}", UNPARSABLE)
                 continue
             if m := _ASC_DATE.match(line):
                 try:
                     r.date = m.group("datetime_string")
                     r.start_time = 0.0 if r.relative_timestamp else r._datetime_to_timestamp(r.date)
-                except ValueError as exc:
+                except (ValueError, OverflowError) as exc:
                     _emit_bad(st, lenient, p, where, f"bad date: {exc}", UNPARSABLE)
                 continue
             if m := _ASC_BASE.match(line):
@@ -120,7 +120,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                             DATA_LENGTH,
                         )
                         continue
-            except (ValueError, IndexError) as exc:
+            except (ValueError, IndexError, OverflowError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad CAN frame ({exc}): {line[:60]!r}", UNPARSABLE)
                 continue
             if len(msg.data) != want:

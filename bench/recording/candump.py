@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import can
 
-from bench.recording.reader import IDENTIFIER, UNPARSABLE, ReadStats, _emit_bad, _frame_ok, _open
+from bench.recording.reader import IDENTIFIER, UNPARSABLE, ReadStats, _emit_bad, _frame_ok, _open, _text_lines
 
 #: how a place in this format is written after the path
 PLACE = ":{}"
@@ -91,7 +91,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
     """Frames of a candump -L log, each with its line number."""
     f = _open(p, gz, binary=False)
     try:
-        for lineno, raw in enumerate(f, 1):
+        for lineno, raw in _text_lines(f, p, st, lenient):
             temp = raw.strip()
             if not temp:
                 continue
@@ -101,7 +101,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             except _WideId as exc:
                 _emit_bad(st, lenient, p, where, f"bad candump line ({exc}): {temp[:60]!r}", IDENTIFIER)
                 continue
-            except ValueError as exc:
+            except (ValueError, OverflowError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad candump line ({exc}): {temp[:60]!r}", UNPARSABLE)
                 continue
             if _frame_ok(msg, st, lenient, p, where):

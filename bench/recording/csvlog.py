@@ -8,7 +8,17 @@ from collections.abc import Iterator
 
 import can
 
-from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _Bad, _emit_bad, _frame_ok, _open
+from bench.recording.reader import (
+    DATA_LENGTH,
+    MAX_LINE_CHARS,
+    UNPARSABLE,
+    ReadStats,
+    _Bad,
+    _emit_bad,
+    _frame_ok,
+    _open,
+    _text_lines,
+)
 
 #: how a place in this format is written after the path
 PLACE = ":{}"
@@ -18,14 +28,14 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
     """Frames of a python-can CSV log, each with its line number."""
     f = _open(p, gz, binary=False)
     try:
-        header = f.readline()
+        header = f.readline(MAX_LINE_CHARS)
         if not header.strip().lower().startswith("timestamp"):
             raise _Bad(
                 ":1",
                 "not a python-can CSV log (first line is not the 'timestamp,arbitration_id,...' header)",
                 fatal=True,
             )
-        for lineno, raw in enumerate(f, 2):
+        for lineno, raw in _text_lines(f, p, st, lenient, first=2):
             line = raw.strip()
             if not line:
                 continue
@@ -41,7 +51,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
                     dlc=int(dlc),
                     data=b64decode(data, validate=True),
                 )
-            except (ValueError, TypeError) as exc:
+            except (ValueError, TypeError, OverflowError) as exc:
                 _emit_bad(st, lenient, p, where, f"bad CSV row ({exc}): {line[:60]!r}", UNPARSABLE)
                 continue
             if not 0 <= msg.dlc <= 64:

@@ -49,6 +49,10 @@ from bench.core.inputs import not_a_regular_file
 #: Suffixes read_log understands (before an optional ``.gz``).
 READ_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc")
 
+#: The longest line a text log may have [characters]; a longer one is a bad record, read past in
+#: pieces of this size, so a file (or a gzip bomb) of one endless line cannot fill memory.
+MAX_LINE_CHARS = 1 << 16
+
 #: How many problem descriptions :class:`ReadStats` keeps (the count is exact).
 MAX_PROBLEMS = 20
 
@@ -276,6 +280,27 @@ def _read(p: pathlib.Path, fmt_module: Any, gz: bool, lenient: bool, st: ReadSta
         raise RecordingError(
             f"{p}: contains no CAN frames" + (f" ({st.skipped} bad records skipped)" if st.skipped else "")
         )
+
+
+def _text_lines(f: Any, p: pathlib.Path, st: ReadStats, lenient: bool, first: int = 1) -> Iterator[tuple[int, str]]:
+    """(line number, line) of a text file from line ``first`` on, each at most
+    :data:`MAX_LINE_CHARS` long; a longer line is a bad record (read past, never held whole)."""
+    lineno = first - 1
+    readline = f.readline
+    while True:
+        line = readline(MAX_LINE_CHARS + 1)
+        if not line:
+            return
+        lineno += 1
+        if len(line) > MAX_LINE_CHARS:
+            what = f"line longer than {MAX_LINE_CHARS:,} characters"
+            if not lenient:
+                raise _Bad(f":{lineno}", what)
+            while line and not line.endswith("\n"):
+                line = readline(MAX_LINE_CHARS)
+            _emit_bad(st, lenient, p, f":{lineno}", what, UNPARSABLE)
+            continue
+        yield lineno, line
 
 
 def _emit_bad(st: ReadStats, lenient: bool, p: pathlib.Path, where: str, what: str, kind: str) -> None:

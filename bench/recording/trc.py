@@ -9,32 +9,51 @@ import can
 from can.io.trc import TRCReader
 from can.util import dlc2len
 
-from bench.recording.reader import DATA_LENGTH, UNPARSABLE, ReadStats, _Bad, _emit_bad, _frame_ok, _open
+from bench.recording.reader import DATA_LENGTH, MAX_LINE_CHARS, UNPARSABLE, ReadStats, _Bad, _emit_bad, _frame_ok, _open
 
 #: how a place in this format is written after the path
 PLACE = ":{}"
 
 
 class _LineCounter:
-    """Iterates a text file counting lines, for readers that take a file object."""
+    """Iterates a text file counting lines, for readers that take a file object; a line longer
+    than :data:`~bench.recording.reader.MAX_LINE_CHARS` is read past in pieces and comes out
+    empty, its number noted in ``overlong``."""
 
-    def __init__(self, f) -> None:
+    def __init__(self, f, lenient: bool) -> None:
         self.f = f
+        self.lenient = lenient
         self.lineno = 0
+        self.overlong: list[int] = []
 
     def __iter__(self):
         return self
 
     def __next__(self) -> str:
-        line = next(self.f)
-        self.lineno += 1
+        line = self.readline()
+        if not line:
+            raise StopIteration
         return line
 
     def readline(self) -> str:
-        line = self.f.readline()
-        if line:
-            self.lineno += 1
+        line = self.f.readline(MAX_LINE_CHARS + 1)
+        if not line:
+            return line
+        self.lineno += 1
+        if len(line) > MAX_LINE_CHARS:
+            if not self.lenient:  # reported at once (strict), not after reading all of it
+                raise _Bad(f":{self.lineno}", f"line longer than {MAX_LINE_CHARS:,} characters")
+            while line and not line.endswith("\n"):
+                line = self.f.readline(MAX_LINE_CHARS)
+            self.overlong.append(self.lineno)
+            return ";\n"  # a comment to the header parser; the caller reports the line
         return line
+
+    def too_long(self, st: ReadStats, lenient: bool, p: pathlib.Path) -> None:
+        """Report the overlong lines read so far (strict: the first raises)."""
+        for n in self.overlong:
+            _emit_bad(st, lenient, p, f":{n}", f"line longer than {MAX_LINE_CHARS:,} characters", UNPARSABLE)
+        self.overlong.clear()
 
     def close(self) -> None:
         self.f.close()
@@ -59,18 +78,23 @@ def _length_problem(r: TRCReader, cols: tuple[str, ...], msg: can.Message) -> st
 
 def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[tuple[can.Message, int]]:
     """Frames of a TRC file, each with its line number (channels renumbered from 0)."""
-    f = _LineCounter(_open(p, gz, binary=False))
+    f = _LineCounter(_open(p, gz, binary=False), lenient)
     try:
         r = TRCReader(f)  # type: ignore[arg-type]  # a text file that counts its lines
         try:
             first = r._extract_header()
-        except (ValueError, NotImplementedError) as exc:
+        except (ValueError, NotImplementedError, OverflowError) as exc:
             raise _Bad(f":{f.lineno}", f"bad TRC header: {exc}", fatal=True) from None
+
+        f.too_long(st, lenient, p)
 
         def lines():
             if first is not None:
                 yield f.lineno, first
             for raw in f:
+                if f.overlong:
+                    f.too_long(st, lenient, p)
+                    continue
                 yield f.lineno, raw
 
         for lineno, raw in lines():
@@ -81,7 +105,7 @@ def parse(p: pathlib.Path, gz: bool, st: ReadStats, lenient: bool) -> Iterator[t
             cols = tuple(temp.split(maxsplit=r._num_columns))
             try:
                 msg = r._parse_cols(cols)
-            except (ValueError, IndexError, KeyError) as exc:
+            except (ValueError, IndexError, KeyError, OverflowError) as exc:
                 _emit_bad(
                     st,
                     lenient,

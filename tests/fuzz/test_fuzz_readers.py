@@ -5,11 +5,13 @@ fields set to edge values — each read strictly and leniently in a worker bound
 
 from __future__ import annotations
 
+import gzip
 import pathlib
 
 import can
 import pytest
 from hypothesis import given
+from hypothesis import strategies as st
 
 from bench.core.errors import BenchError
 from bench.recording.reader import ReadStats, read_log
@@ -76,6 +78,7 @@ def seeds(tmp_path_factory) -> dict[str, list[bytes]]:
         ],
         ".asc": [_head(DATA / "replay_mixed.asc")],
         ".log": [_head(DATA / "replay_mixed.log")],
+        ".log.gz": [gzip.compress(_head(DATA / "replay_mixed.log"), mtime=0)],
         ".csv": [_written(tmp, ".csv", can.CSVWriter, classic)],  # python-can CSV and SQLite keep no FD flag
         ".trc": [_written(tmp, ".trc", can.TRCWriter, classic)],
         ".db": [_written(tmp, ".db", can.SqliteWriter, classic)],
@@ -93,6 +96,7 @@ def seeds(tmp_path_factory) -> dict[str, list[bytes]]:
 
 
 KIND = {
+    ".log.gz": "binary",
     ".blf": "blf",
     ".asc": "text",
     ".log": "text",
@@ -104,20 +108,21 @@ KIND = {
 
 
 def _fuzz(suffix: str):
-    @given(data=pytest.importorskip("hypothesis.strategies").data())
+    @given(data=st.data())
     def test(data, worker, seeds, tmp_path_factory):
         if suffix not in seeds:
             pytest.skip(f"no {suffix} writer")
         blob = data.draw(mutated(seeds[suffix], KIND[suffix]), label="input")
         check(worker, "read", blob, tmp_path_factory.getbasetemp() / f"fuzz{suffix}")
 
-    test.__name__ = f"test_fuzz_{suffix[1:]}"
+    test.__name__ = f"test_fuzz_{suffix[1:].replace('.', '_')}"
     return test
 
 
 test_fuzz_blf = _fuzz(".blf")
 test_fuzz_asc = _fuzz(".asc")
 test_fuzz_candump = _fuzz(".log")
+test_fuzz_gzip = _fuzz(".log.gz")
 test_fuzz_csv = _fuzz(".csv")
 test_fuzz_trc = _fuzz(".trc")
 test_fuzz_sqlite = _fuzz(".db")

@@ -59,3 +59,27 @@ def test_shared_values_are_counted_once_per_use():
     big = {"a": list(range(n)), "b": None}
     big["b"] = [big["a"]] * 4  # 4 uses of n values: over the limit only as an expanded tree
     assert yaml_shape_problem(big) is not None
+
+
+@pytest.mark.parametrize(
+    "text,what",
+    [
+        ("a: " + "9" * 5000 + "\n", "Exceeds the limit (4300 digits)"),
+        ("a: 2026-02-30\n", "day is out of range for month"),
+    ],
+)
+def test_a_value_yaml_cannot_build_is_one_line(text, what, tmp_path):
+    """PyYAML parses these and then fails building them with a ValueError: one line per loader."""
+    from bench.codec.profile import load_profile
+    from bench.core.errors import BenchError
+    from bench.hil.session_file import load_session
+    from bench.plant.component_file import ComponentFile
+    from bench.plant.params import read_yaml
+
+    f = tmp_path / "x.yaml"
+    f.write_text(text)
+    for load in (load_profile, load_session, lambda p: ComponentFile(p, "motor"), lambda p: read_yaml(p, "plant file")):
+        with pytest.raises(BenchError) as ei:
+            load(f)
+        msg = str(ei.value)
+        assert msg.startswith(f"{f}: invalid YAML (a value it cannot read: ") and what in msg and "\n" not in msg

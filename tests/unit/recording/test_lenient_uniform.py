@@ -71,6 +71,7 @@ TEXT = {
             UNPARSABLE: "      2      2000.000 DT  1     01G3 Rx -  2    01 02",
             DATA_LENGTH: "      2      2000.000 DT  1     0123 Rx -  8    01 02",
             IDENTIFIER: "      2      2000.000 DT  1     0800 Rx -  1    01",
+            TIMESTAMP: "      2           nan DT  1     0123 Rx -  1    01",
         },
     ),
 }
@@ -255,3 +256,40 @@ def test_fifo_yaml_is_refused(what, fifo):
     exc = _in_thread(lambda: _loaders()[what](p))
     assert isinstance(exc, BenchError), exc
     assert str(exc).startswith(f"{p}: cannot read") and str(exc).endswith("is a FIFO (named pipe), not a regular file")
+
+
+# ---- lines too long to hold ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("fmt", sorted(TEXT))
+def test_overlong_line_is_a_bad_record(fmt, tmp_path):
+    """A line longer than MAX_LINE_CHARS is refused at once (strict) or read past in pieces and
+    counted (lenient), never held whole."""
+    from bench.recording.reader import MAX_LINE_CHARS
+
+    head, good1, good2, _ = TEXT[fmt]
+    p = tmp_path / f"long{fmt}"
+    p.write_text(head + f"{good1}\n{'7' * (3 * MAX_LINE_CHARS)}\n{good2}\n")
+    line = head.count("\n") + 2
+    with pytest.raises(RecordingError) as ei:
+        list(read_log(p))
+    assert str(ei.value) == f"{p}:{line}: line longer than {MAX_LINE_CHARS:,} characters"
+    st = ReadStats()
+    assert len(list(read_log(p, lenient=True, stats=st))) == 2
+    assert st.kinds == {UNPARSABLE: 1}
+
+
+def test_gzip_bomb_of_one_line(tmp_path):
+    """8 MB of one line in a 8 kB .log.gz: refused at the line, after reading one piece of it."""
+    import gzip
+
+    p = tmp_path / "bomb.log.gz"
+    with gzip.open(p, "wb") as f:
+        f.write(b"(1.0) can0 123#00\n")
+        for _ in range(8):
+            f.write(b"A" * (1 << 20))
+    assert p.stat().st_size < 64 * 1024
+    with pytest.raises(RecordingError, match=r"bomb\.log\.gz:2: line longer than"):
+        list(read_log(p))
+    st = ReadStats()
+    assert len(list(read_log(p, lenient=True, stats=st))) == 1 and st.skipped == 1
