@@ -19,11 +19,13 @@ The policy, the same for all formats:
 * with ``lenient=True`` bad records are skipped and counted in :class:`ReadStats`, in total
   and per kind (:data:`KINDS`; a corrupt BLF container is skipped whole and reading resumes at
   the next one), and :meth:`ReadStats.summary` is the line a command prints at the end;
-* a missing file, a directory, a FIFO, a device or a socket (refused before it is opened), an empty file, an unknown suffix, a file without a
-  single CAN frame and a truncated file (a BLF whose header size or object count
-  disagrees with what was read, a cut gzip stream) raise in both modes, except that
-  ``lenient=True`` replays what was readable from a truncated file and sets
-  :attr:`ReadStats.truncated`;
+* a missing file, a directory, a FIFO, a device or a socket (refused before it is
+  opened), an empty file, an unknown suffix, a file without a single CAN frame and a
+  truncated file (a BLF whose header size or object count disagrees with what was read,
+  a cut gzip stream) raise in both modes, except that ``lenient=True`` replays what was
+  readable from a truncated file and sets :attr:`ReadStats.truncated`;
+* the messages escape every character that is not printable, and a text line is at most
+  :data:`MAX_LINE_CHARS` long (a longer one is a bad record, never held whole);
 * time order: a frame whose timestamp is earlier than the previous frame's is a
   bad record (strict: error; lenient: kept, its timestamp clamped to the previous
   one, counted in :attr:`ReadStats.reordered`). NaN or infinite timestamps are bad.
@@ -92,7 +94,7 @@ class ReadStats:
 
     def summary(self) -> str:
         """What lenient reading let through, one line (empty when nothing was):
-        ``3 bad records skipped (data length 2, unparsable 1); 1 timestamp clamped; truncated``."""
+        ``3 bad records skipped (data length 2, unparsable 1); 1 timestamp clamped``."""
         parts = []
         if self.skipped:
             per = ", ".join(f"{k} {n:,}" for k, n in sorted(self.kinds.items(), key=lambda kv: (-kv[1], kv[0])))
