@@ -55,7 +55,7 @@ import cantools
 import yaml
 
 from bench.core.errors import ProfileError, one_line, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -239,6 +239,7 @@ def resolve_profile(name_or_path: str | Path) -> Path:
     raise ProfileError(f"unknown profile '{name_or_path}' (shipped: {', '.join(known)}; or give a path to a .yaml)")
 
 
+@one_line_errors
 def load_profile(path: str | Path) -> VehicleProfile:
     """Load and validate a profile and its DBC.
 

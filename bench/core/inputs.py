@@ -8,9 +8,17 @@ opening it; each reader raises it as its own :class:`~bench.core.errors.BenchErr
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import stat
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
+
+from bench.core.errors import BenchError, one_line
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 _KINDS = (
     (stat.S_ISDIR, "a directory"),
@@ -93,3 +101,21 @@ def yaml_value_problem(exc: Exception) -> str:
     """A value PyYAML parsed but cannot build (an integer of more than 4300 digits, a date such as
     2026-02-30), as the rest of an ``invalid YAML (...)`` message, one line."""
     return "invalid YAML (a value it cannot read: " + " ".join(str(exc).split()) + ")"
+
+
+def one_line_errors(load: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Decorate a loader so any :class:`~bench.core.errors.BenchError` it raises leaves as one
+    printable line (:func:`~bench.core.errors.one_line`), whatever a message quotes from the file
+    (a key of NUL bytes, a newline inside a string); the error's class is kept."""
+
+    @functools.wraps(load)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        try:
+            return load(*args, **kwargs)
+        except BenchError as exc:
+            text = str(exc)
+            if "\n" in text or not text.isprintable():
+                raise type(exc)(one_line(text)) from None
+            raise
+
+    return wrapper

@@ -15,7 +15,7 @@ import yaml
 from bench.bus.spec import parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
 from bench.core.errors import BenchError, SessionError, one_line, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.hil.session import (
@@ -73,7 +73,9 @@ class _Doc:
             raise SessionError(f"{path}: empty session file")
         self._walk(node, ())
         try:
-            self.data = yaml.safe_load(text)
+            self.data = yaml.safe_load(text)  # composed above, so only building a value can fail
+        except yaml.YAMLError as e:  # e.g. a tag it has no constructor for (!!python/object)
+            raise SessionError(yaml_error_place(path, e)) from None
         except (ValueError, OverflowError) as e:
             raise SessionError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
 
@@ -163,6 +165,7 @@ def _db(doc: _Doc, key: Key, path: pathlib.Path) -> ProtectedDatabase:
         raise doc.error(key, str(e)) from None
 
 
+@one_line_errors
 def load_session(path: str | pathlib.Path) -> Session:
     """Load and validate a session file.
 

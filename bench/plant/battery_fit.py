@@ -38,6 +38,7 @@ import yaml
 from numpy.typing import ArrayLike
 
 from bench.core.errors import ParameterError
+from bench.core.inputs import one_line_errors
 from bench.plant.params import SCHEMA, PlantParams, read_yaml
 from bench.plant.tables import FloatArray
 
@@ -257,6 +258,7 @@ def fit_trace(trace: BatteryLog, plant: PlantParams, *, source: str | None = Non
     return fit_arrays(trace.t_s, v, i, temp, float(s[0]), plant, source=src)
 
 
+@one_line_errors
 def load_fit(path: str | Path) -> dict[str, float]:
     """A fit file's plant overrides (``{"battery.r0_scale": ..., ...}``), validated.
 

@@ -9,7 +9,7 @@ import numpy as np
 import yaml
 
 from bench.core.errors import ParameterError, one_line, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
@@ -25,6 +25,7 @@ class ComponentFile:
     :raises ParameterError: unreadable file, wrong format or component kind, bad axes.
     """
 
+    @one_line_errors
     def __init__(self, path: str | Path, kind: str) -> None:
         self.path = str(path)
         if problem := not_a_regular_file(path):

@@ -22,7 +22,7 @@ from typing import Any, TypeAlias
 import yaml
 
 from bench.core.errors import ParameterError, one_line, yaml_error_place
-from bench.core.inputs import not_a_regular_file, yaml_shape_problem, yaml_value_problem
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
@@ -148,6 +148,7 @@ def resolve_plant_path(name_or_path: str | Path) -> Path:
     raise ParameterError(f"unknown plant '{name_or_path}' (known: {', '.join(known)}; or give a path to a .yaml)")
 
 
+@one_line_errors
 def load_plant(name_or_path: str | Path, overrides: Overrides = None) -> PlantParams:
     """Load and validate a plant file and its component files.
 

@@ -83,3 +83,18 @@ def test_a_value_yaml_cannot_build_is_one_line(text, what, tmp_path):
             load(f)
         msg = str(ei.value)
         assert msg.startswith(f"{f}: invalid YAML (a value it cannot read: ") and what in msg and "\n" not in msg
+
+
+def test_one_line_errors_keeps_the_class_and_escapes():
+    from bench.core.errors import ParameterError
+    from bench.core.inputs import one_line_errors
+
+    @one_line_errors
+    def load(text: str) -> None:
+        raise ParameterError(text)
+
+    with pytest.raises(ParameterError) as ei:
+        load("f.yaml: unknown key '\x00'\n  (known: a)")
+    assert str(ei.value) == "f.yaml: unknown key '\\x00' (known: a)"
+    with pytest.raises(ParameterError, match=r"^f\.yaml: fine$"):
+        load("f.yaml: fine")
