@@ -9,10 +9,12 @@ target (read a recording strictly and leniently, load a YAML file) and reports o
 * ``crash`` — any other exception (its traceback), ``memory`` — a MemoryError;
 * ``hang`` — no answer within :data:`WALL_S` (the worker is killed and a new one forked).
 
-The memory bound is sound for every allocation (Python's, numpy's, zlib's, SQLite's, asammdf's):
-the worker's address space is limited with ``RLIMIT_AS`` to what it had after the fork plus
-:data:`MEMORY_BYTES`, so an input that makes a reader allocate more fails with MemoryError in
-the worker instead of growing the machine's memory (tracemalloc would see only Python's heap).
+The worker forks a fresh child for each input (the imports are done once, in the worker), so
+the bounds hold per input. The memory bound is sound for every allocation (Python's, numpy's,
+zlib's, SQLite's, asammdf's): the child's address space is limited with ``RLIMIT_AS`` to what
+it had after the fork plus :data:`MEMORY_BYTES`, so an input that makes a reader allocate more
+fails with MemoryError instead of growing the machine's memory (tracemalloc would see only
+Python's heap, and a long-lived worker would carry one input's leftovers into the next).
 """
 
 from __future__ import annotations
@@ -22,8 +24,12 @@ import hashlib
 import multiprocessing
 import os
 import pathlib
+import pickle
 import resource
+import select
+import signal
 import struct
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -52,26 +58,64 @@ def _vm_bytes() -> int:
     raise RuntimeError("no VmSize in /proc/self/status")
 
 
-def _serve(conn: Any, targets: dict[str, Callable[[pathlib.Path], str]]) -> None:
-    limit = _vm_bytes() + MEMORY_BYTES
-    resource.setrlimit(resource.RLIMIT_AS, (limit, resource.getrlimit(resource.RLIMIT_AS)[1]))
+def _run_one(targets: dict[str, Callable[[pathlib.Path], str]], name: str, path: str) -> Outcome:
+    """Run one target in this (fresh) process, its address space bounded."""
+    resource.setrlimit(resource.RLIMIT_AS, (_vm_bytes() + MEMORY_BYTES, resource.getrlimit(resource.RLIMIT_AS)[1]))
     from bench.core.errors import BenchError
 
+    try:
+        return Outcome("ok", targets[name](pathlib.Path(path)))
+    except BenchError as exc:
+        return Outcome("bench", f"{type(exc).__name__}: {exc}")
+    except MemoryError:
+        return Outcome("memory", traceback.format_exc(limit=-8))
+    except BaseException:  # noqa: B036 - anything else is what the fuzzer looks for
+        return Outcome("crash", traceback.format_exc(limit=-8))
+
+
+def _serve(conn: Any, targets: dict[str, Callable[[pathlib.Path], str]]) -> None:
+    """The worker: for each job fork a child (imports already done, so it is cheap) that runs it
+    with its own memory bound, and kill it when it takes longer than :data:`WALL_S`; so neither
+    the time nor the memory bound carries over from one input to the next."""
     while True:
         try:
-            job = conn.recv()
+            name, path = conn.recv()
         except EOFError:
             return
-        name, path = job
-        try:
-            out = Outcome("ok", targets[name](pathlib.Path(path)))
-        except BenchError as exc:
-            out = Outcome("bench", f"{type(exc).__name__}: {exc}")
-        except MemoryError:
-            out = Outcome("memory", traceback.format_exc(limit=-8))
-        except BaseException:  # noqa: B036 - anything else is what the fuzzer looks for
-            out = Outcome("crash", traceback.format_exc(limit=-8))
-        conn.send(out)
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child
+            os.close(r)
+            try:
+                blob = pickle.dumps(_run_one(targets, name, path))
+            except BaseException:  # noqa: B036
+                blob = pickle.dumps(Outcome("crash", traceback.format_exc(limit=-8)))
+            with os.fdopen(w, "wb") as f:
+                f.write(blob)
+            os._exit(0)
+        os.close(w)
+        conn.send(_collect(pid, r))
+
+
+def _collect(pid: int, r: int) -> Outcome:
+    """The child's outcome from pipe ``r``: what it wrote, or a hang (killed after WALL_S), or its death."""
+    deadline = time.monotonic() + WALL_S
+    chunks = []
+    with os.fdopen(r, "rb") as f:
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([f], [], [], left)[0]:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                return Outcome("hang", f"no answer within {WALL_S:g} s")
+            chunk = os.read(f.fileno(), 1 << 16)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    _, status = os.waitpid(pid, 0)
+    if not chunks:
+        return Outcome("crash", f"the child died (wait status {status})")
+    return pickle.loads(b"".join(chunks))
 
 
 class Worker:
@@ -94,7 +138,7 @@ class Worker:
         if self.proc is None or not self.proc.is_alive():
             self._start()
         self.conn.send((name, str(path)))
-        if self.conn.poll(WALL_S):
+        if self.conn.poll(WALL_S + 10):  # the worker itself kills a child at WALL_S
             try:
                 return self.conn.recv()
             except EOFError:
