@@ -61,7 +61,8 @@ import cantools
 import yaml
 
 from bench.codec.database import load_dbc
-from bench.core.errors import DatabaseError, ProfileError, yaml_error_place
+from bench.core.errors import DatabaseError, ProfileError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.core.resources import data_dir
 
 if TYPE_CHECKING:
@@ -259,6 +260,7 @@ def resolve_profile(name_or_path: str | Path) -> Path:
     raise ProfileError(f"unknown profile '{name_or_path}' (shipped: {', '.join(known)}; or give a path to a .yaml)")
 
 
+@one_line_errors
 def load_profile(path: str | Path) -> VehicleProfile:
     """Load and validate a profile and its DBC.
 
@@ -269,6 +271,8 @@ def load_profile(path: str | Path) -> VehicleProfile:
     the DBC lacks, the messages or signals the DBC does have.
     """
     path = resolve_profile(path)
+    if problem := not_a_regular_file(path):
+        raise ProfileError(f"{path}: cannot read: {problem}")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -277,9 +281,15 @@ def load_profile(path: str | Path) -> VehicleProfile:
         raise ProfileError(f"{path}: cannot read: {exc}") from None
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
+        if problem := yaml_shape_problem(root):
+            raise ProfileError(f"{path}: {problem}")
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ProfileError(yaml_error_place(path, exc)) from None
+    except RecursionError:
+        raise ProfileError(f"{path}: invalid YAML (nested too deeply)") from None
+    except (ValueError, OverflowError) as exc:
+        raise ProfileError(one_line(f"{path}: {yaml_value_problem(exc)}")) from None
     if not isinstance(data, dict) or not isinstance(root, yaml.MappingNode):
         raise ProfileError(f"{path}: a profile is a YAML mapping of keys (see README, section data)")
 

@@ -395,7 +395,8 @@ def engine_gain_from_logs(
         plist = as_paths(entry)
         name = ",".join(p.name for p in plist)
         # invalid samples (bench.estimator.plausibility) out of the fit as out of F_ext
-        series = Plausibility(profile).screen(decode_files(plist, profile, lenient, keep_invalid=True)[0]).series
+        raw, _, read_stats = decode_files(plist, profile, lenient, keep_invalid=True)
+        series = Plausibility(profile).screen(raw).series
         missing = [r for r in ("engine_torque", "engine_speed", "clutch", "speed") if r not in series]
         if missing:
             raise RecordingError(f"{name}: cannot fit the ECM gain: no {', '.join(missing)} signal")
@@ -411,6 +412,7 @@ def engine_gain_from_logs(
         xs.append(x)
         ys.append(y)
         per[name] = cal.fit(*args)
+        per[name]["read"] = {p: rs.summary() for p, rs in read_stats if rs.summary()}
     x, y = np.concatenate(xs), np.concatenate(ys)
     k = _slope_gain(x, y) if len(x) >= cal.min_samples else None
     lo, hi = cal.gain_range

@@ -732,7 +732,17 @@ def forces_from_log(
     trace.notes = {
         "decode": dstats.as_dict(),
         **trace.notes,
-        "read": {p: {"frames": rs.frames, "skipped": rs.skipped, "truncated": rs.truncated} for p, rs in read_stats},
+        "read": {
+            p: {
+                "frames": rs.frames,
+                "skipped": rs.skipped,
+                "skipped_by_kind": dict(rs.kinds),
+                "reordered": rs.reordered,
+                "truncated": rs.truncated,
+                "summary": rs.summary(),
+            }
+            for p, rs in read_stats
+        },
     }
     # a stretch left out is invalid for the share
     share = float(np.count_nonzero(trace.valid)) / (len(trace) + sum(d["samples"] for d in dropped))

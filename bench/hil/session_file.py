@@ -14,7 +14,8 @@ import yaml
 
 from bench.bus.spec import parse_bus_spec
 from bench.codec.protected import ProtectedDatabase
-from bench.core.errors import BenchError, SessionError, yaml_error_place
+from bench.core.errors import BenchError, SessionError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.ecu.faults import KINDS as FAULT_KINDS
 from bench.ecu.faults import FaultSpec
 from bench.hil.session import (
@@ -49,21 +50,34 @@ class _Doc:
 
     def __init__(self, path: pathlib.Path) -> None:
         self.path = path
+        if problem := not_a_regular_file(path):
+            raise SessionError(f"{path}: cannot read session file: {problem}")
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise SessionError(f"{path}: session file not found") from None
         except OSError as e:
             raise SessionError(f"{path}: cannot read session file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise SessionError(f"{path}: cannot read session file (not a text file: YAML is UTF-8 text)") from None
         try:
             node = yaml.compose(text, Loader=yaml.SafeLoader)
         except yaml.YAMLError as e:
             raise SessionError(yaml_error_place(path, e)) from None
+        except RecursionError:
+            raise SessionError(f"{path}: invalid YAML (nested too deeply)") from None
+        if problem := yaml_shape_problem(node):
+            raise SessionError(f"{path}: {problem}")
         self.lines: dict[Key, int] = {}
         if node is None:
             raise SessionError(f"{path}: empty session file")
         self._walk(node, ())
-        self.data = yaml.safe_load(text)
+        try:
+            self.data = yaml.safe_load(text)  # composed above, so only building a value can fail
+        except yaml.YAMLError as e:  # e.g. a tag it has no constructor for (!!python/object)
+            raise SessionError(yaml_error_place(path, e)) from None
+        except (ValueError, OverflowError) as e:
+            raise SessionError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
 
     def _walk(self, node: yaml.Node, key: Key) -> None:
         self.lines.setdefault(key, node.start_mark.line + 1)
@@ -151,6 +165,7 @@ def _db(doc: _Doc, key: Key, path: pathlib.Path) -> ProtectedDatabase:
         raise doc.error(key, str(e)) from None
 
 
+@one_line_errors
 def load_session(path: str | pathlib.Path) -> Session:
     """Load and validate a session file.
 

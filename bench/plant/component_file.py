@@ -8,7 +8,8 @@ from typing import Any, Literal, overload
 import numpy as np
 import yaml
 
-from bench.core.errors import ParameterError, yaml_error_place
+from bench.core.errors import ParameterError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.plant.tables import Table1D, Table2D, has_unit, table_from_doc
 
 FORMAT = "xev-bench-component/1"
@@ -24,8 +25,11 @@ class ComponentFile:
     :raises ParameterError: unreadable file, wrong format or component kind, bad axes.
     """
 
+    @one_line_errors
     def __init__(self, path: str | Path, kind: str) -> None:
         self.path = str(path)
+        if problem := not_a_regular_file(path):
+            raise ParameterError(f"{path}: cannot read component file: {problem}")
         try:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
@@ -36,6 +40,12 @@ class ComponentFile:
             doc = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
         except yaml.YAMLError as e:
             raise ParameterError(yaml_error_place(path, e)) from None
+        except RecursionError:
+            raise ParameterError(f"{path}: invalid YAML (nested too deeply)") from None
+        except (ValueError, OverflowError) as e:
+            raise ParameterError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
+        if problem := yaml_shape_problem(doc):
+            raise ParameterError(f"{path}: {problem}")
         if not isinstance(doc, dict):
             raise ParameterError(f"{path}: a component file is a mapping with format, component, scalars, axes, tables")
         if doc.get("format") != FORMAT:

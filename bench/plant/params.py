@@ -21,7 +21,8 @@ from typing import Any, TypeAlias
 
 import yaml
 
-from bench.core.errors import ParameterError, yaml_error_place
+from bench.core.errors import ParameterError, one_line, yaml_error_place
+from bench.core.inputs import not_a_regular_file, one_line_errors, yaml_shape_problem, yaml_value_problem
 from bench.core.resources import data_dir
 from bench.plant.battery import Battery
 from bench.plant.chassis import Chassis, Drag
@@ -111,14 +112,23 @@ def read_yaml(path: str | Path, what: str) -> Any:
 
     :raises ParameterError: ``path: cannot read <what> (...)``, or ``path:LINE: invalid YAML (...)``.
     """
+    if problem := not_a_regular_file(path):
+        raise ParameterError(f"{path}: cannot read {what}: {problem}")
     try:
-        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
     except OSError as e:
         raise ParameterError(f"{path}: cannot read {what} ({e.strerror})") from None
     except UnicodeDecodeError:
         raise ParameterError(f"{path}: cannot read {what} (not a text file: a YAML file is UTF-8 text)") from None
     except yaml.YAMLError as e:
         raise ParameterError(yaml_error_place(path, e)) from None
+    except RecursionError:
+        raise ParameterError(f"{path}: invalid YAML (nested too deeply)") from None
+    except (ValueError, OverflowError) as e:  # after UnicodeDecodeError, a ValueError too
+        raise ParameterError(one_line(f"{path}: {yaml_value_problem(e)}")) from None
+    if problem := yaml_shape_problem(doc):
+        raise ParameterError(f"{path}: {problem}")
+    return doc
 
 
 def resolve_plant_path(name_or_path: str | Path) -> Path:
@@ -138,6 +148,7 @@ def resolve_plant_path(name_or_path: str | Path) -> Path:
     raise ParameterError(f"unknown plant '{name_or_path}' (known: {', '.join(known)}; or give a path to a .yaml)")
 
 
+@one_line_errors
 def load_plant(name_or_path: str | Path, overrides: Overrides = None) -> PlantParams:
     """Load and validate a plant file and its component files.
 
