@@ -253,7 +253,7 @@ def run_dashboard(
 
     def now_for_model() -> float | None:
         w = wall()
-        last = model.meter.last_ts
+        last = model.last_ts
         return w if last is None or abs(w - last) < WALL_CLOCK_SLACK_S else None
 
     def frame() -> Any:

@@ -6,13 +6,21 @@ receive queue and calls :meth:`DashboardModel.feed` for every frame, then asks f
 frames' own timestamps (and the ``now`` a caller passes), so a model fed the same frames
 gives the same snapshot.
 
+Rows are keyed by (channel, arbitration id): the same id on two buses is two rows. Rates,
+periods and bus load are in *bus time*: a replay played at ``speed`` 10 sends ten times as many
+frames per wall-clock second, and the model divides by ``speed`` to give the log's own rates
+(the wall rate is kept beside). Bus load is per channel.
+
 What ``feed`` does per frame is small (the bus may carry thousands of frames a second):
-bus-load and rate accounting, keeping the newest frame of each id, and for bench frames
+bus-load and rate accounting, keeping the newest frame of each id (and which of its bytes
+changed), a bounded trace of the newest frames, and for bench frames
 (``dbc/bench.dbc``) the checksum and alive-counter check of :mod:`bench.codec.protected`. A bench
 frame with a bad checksum or length is counted and its content discarded. Signals of the
 vehicle's and any extra DBC are decoded lazily: only the newest frame of an id, only when a
 snapshot or a history sample needs it. The logged battery energy (∫ V·I dt) is the one
-quantity integrated per frame.
+quantity integrated per frame. The frame table itself (filter, sort, scroll: a
+:class:`TableQuery`) is cut in :meth:`DashboardModel.snapshot`, so only the rows on screen
+are decoded and timed.
 """
 
 from __future__ import annotations
@@ -20,7 +28,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import can
@@ -43,6 +51,16 @@ HEALTH_MESSAGES = {"BENCH_HEALTH_PLANT": "plant", "BENCH_HEALTH_EST": "estimator
 #: A node whose status frame is older than this many cycle times is shown as silent
 #: (opendbc's CANParser times a message out at 10× its period).
 SILENT_CYCLES = 10
+#: A DBC-periodic frame is *late* when a period in the window exceeds this many cycle times,
+#: and *missing* when none came for MISSING_CYCLES cycle times (bus time).
+LATE_CYCLES = 1.5
+MISSING_CYCLES = 3.0
+#: A data byte that changed within this long [s, wall] is highlighted.
+CHANGED_S = 1.0
+#: Frames kept for the trace view.
+TRACE_FRAMES = 2000
+#: Sort orders of the frame table.
+SORTS = ("id", "name", "rate")
 
 # Quantity → candidate sources in priority order: ("bench", MESSAGE, SIGNAL) or
 # ("role", PROFILE_ROLE). Units are the displayed ones; converters below.
@@ -92,7 +110,8 @@ HISTORY_KEYS = (
     "batt_power_kw",
 )
 
-_PCT_OF_UNIT = {"throttle_pct": 100.0, "brake_pct": 100.0}
+# BrakePos is -1…0 in bench.dbc (negative = braking): shown as pedal travel 0…100 %
+_PCT_OF_UNIT = {"throttle_pct": 100.0, "brake_pct": -100.0}
 
 
 def _speed_to_kmh(unit: str) -> float:
@@ -114,7 +133,14 @@ class Reading:
 
 @dataclasses.dataclass(frozen=True)
 class IdRow:
-    """One arbitration id on the bus."""
+    """One arbitration id on one channel. Rates, periods and ages are in bus time.
+
+    ``fps`` [frames/s of bus time] and ``fps_wall`` [frames/s of wall time]; ``cycle_ms`` is
+    the DBC's GenMsgCycleTime (None: not periodic or unknown), ``period_ms`` the mean period in
+    the window and ``jitter_ms`` the largest deviation of a period from the cycle time (from the
+    mean without one); ``timing`` is ``""``, ``"late"`` or ``"missing"``; ``changed`` has bit i
+    set when data byte i changed within :data:`CHANGED_S`.
+    """
 
     frame_id: int
     is_extended: bool
@@ -126,6 +152,14 @@ class IdRow:
     signals: str
     age_s: float
     bad: int = 0
+    channel: str = ""
+    fps_wall: float = 0.0
+    cycle_ms: float | None = None
+    period_ms: float | None = None
+    jitter_ms: float | None = None
+    timing: str = ""
+    changed: int = 0
+    is_rx: bool = True
 
     @property
     def id_text(self) -> str:
@@ -133,7 +167,24 @@ class IdRow:
 
 
 @dataclasses.dataclass(frozen=True)
+class ChannelLoad:
+    """One channel's traffic over the window: ``fps`` and ``load_pct`` in bus time, ``fps_wall``
+    and ``load_wall_pct`` per wall-clock second."""
+
+    channel: str
+    fps: float
+    fps_wall: float
+    load_pct: float
+    load_wall_pct: float
+    frames_total: int
+    error_frames: int
+
+
+@dataclasses.dataclass(frozen=True)
 class BusSnapshot:
+    """``total_fps`` is the sum over channels and ``load_pct`` the busiest channel's load (bus
+    time); ``channels`` has each channel alone."""
+
     total_fps: float
     load_pct: float
     bitrate: float
@@ -144,6 +195,62 @@ class BusSnapshot:
     unknown_ids: tuple[str, ...]
     unknown_frames: int
     rows: tuple[IdRow, ...]
+    channels: tuple[ChannelLoad, ...] = ()
+    speed: float = 1.0
+    total_fps_wall: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TableQuery:
+    """Which rows of the frame table to show: ``filter`` (see :func:`row_filter`), ``sort``
+    (one of :data:`SORTS`), and ``limit`` rows from ``offset`` (None: all)."""
+
+    filter: str = ""
+    sort: str = "id"
+    offset: int = 0
+    limit: int | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class TableView:
+    """The rows on screen (decoded and timed), and how many matched the filter of how many."""
+
+    rows: tuple[IdRow, ...]
+    matched: int
+    total: int
+    offset: int
+    sort: str
+    filter: str
+
+
+@dataclasses.dataclass(frozen=True)
+class TraceRow:
+    """One frame of the trace: ``t_s`` [s of bus time since the first frame]."""
+
+    t_s: float
+    channel: str
+    id_text: str
+    direction: str
+    name: str
+    dlc: int
+    data_hex: str
+    error: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class SignalTrace:
+    """A signal the operator picked: newest ``value`` (None: not seen or stale), its DBC range,
+    ``saturated`` (``">"``/``"<"`` at the field's raw limit, else ``""``), and its samples over
+    ``span_s`` [s] (NaN = no value then), oldest first."""
+
+    ref: str
+    unit: str
+    value: float | None
+    minimum: float | None
+    maximum: float | None
+    saturated: str
+    history: tuple[float, ...]
+    span_s: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,6 +269,8 @@ class NodeHealth:
     checksum_errors: int
     step_p99_us: float | None = None
     late_steps: int | None = None
+    lateness_saturated: bool = False
+    misses_saturated: bool = False
 
     @property
     def bad(self) -> bool:
@@ -180,6 +289,7 @@ class OperatorState:
     last_command: str = ""
     last_command_at: float | None = None
     note: str = ""
+    ended: str = ""  #: the end-of-log notice ("" while frames may still come)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,11 +312,14 @@ class Snapshot:
     bench_counter_errors: int
     operator: OperatorState
     title: str = "xev-bench"
+    table: TableView | None = None
+    trace: tuple[TraceRow, ...] = ()
+    signals: tuple[SignalTrace, ...] = ()
 
     @property
     def has_bench(self) -> bool:
-        """True once any bench frame or a vehicle signal was seen (else a plain bus monitor)."""
-        return self.bench_frames > 0 or any(r.source.startswith("role:") for r in self.values.values())
+        """True once a bench frame was seen (a bench run feeds the bus; else a plain monitor)."""
+        return self.bench_frames > 0
 
     def get(self, key: str) -> Reading | None:
         return self.values.get(key)
@@ -214,6 +327,7 @@ class Snapshot:
 
 class _IdState:
     __slots__ = (
+        "channel",
         "frame_id",
         "is_extended",
         "name",
@@ -224,9 +338,11 @@ class _IdState:
         "bad",
         "decoded_for",
         "decoded",
+        "changed_at",
     )
 
-    def __init__(self, frame_id: int, is_extended: bool, name: str | None, message: Any) -> None:
+    def __init__(self, channel: str, frame_id: int, is_extended: bool, name: str | None, message: Any) -> None:
+        self.channel = channel
         self.frame_id = frame_id
         self.is_extended = is_extended
         self.name = name
@@ -237,6 +353,71 @@ class _IdState:
         self.bad = 0
         self.decoded_for: bytes | None = None
         self.decoded: dict[str, float] = {}
+        self.changed_at: list[float] = []
+
+
+def row_filter(text: str) -> Callable[[IdRow], bool]:
+    """The frame table's filter as the operator types it: ``""`` shows all; ``100-1FF`` an id
+    range (hex, inclusive); anything else matches rows whose hex id starts with it (``0x``
+    optional) or whose message name contains it (case-insensitive)."""
+    t = text.strip()
+    if not t:
+        return lambda r: True
+    lo_s, dash, hi_s = t.partition("-")
+    if dash:
+        try:
+            lo, hi = int(lo_s.strip() or "0", 16), int(hi_s.strip() or "1FFFFFFF", 16)
+        except ValueError:
+            pass
+        else:
+            return lambda r: lo <= r.frame_id <= hi
+    low = t.lower()
+    hex_part = low[2:] if low.startswith("0x") else low
+    is_hex = bool(hex_part) and all(c in "0123456789abcdef" for c in hex_part)
+
+    def match(r: IdRow) -> bool:
+        if is_hex and r.id_text.lower().lstrip("0").startswith(hex_part.lstrip("0") or "0"):
+            return True
+        if is_hex and r.id_text.lower().startswith(hex_part):
+            return True
+        return r.name is not None and low in r.name.lower()
+
+    return match
+
+
+def sort_key(sort: str) -> Callable[[IdRow], Any]:
+    """Key of the frame table's order ``sort`` (:data:`SORTS`); rate sorts the busiest first.
+
+    :raises ValueError: an unknown order.
+    """
+    if sort == "id":
+        return lambda r: (r.is_extended, r.frame_id, r.channel)
+    if sort == "name":
+        return lambda r: (r.name is None, (r.name or "").lower(), r.channel, r.frame_id)
+    if sort == "rate":
+        return lambda r: (-r.fps, r.is_extended, r.frame_id, r.channel)
+    raise ValueError(f"sort must be one of {', '.join(SORTS)}, not {sort!r}")
+
+
+def saturation(sig: Any, value: float) -> str:
+    """``">"`` when ``value`` of cantools signal ``sig`` is its field's largest raw value (the
+    sender clipped it: the true value may be higher), ``"<"`` at a signed field's smallest raw
+    value; else ``""``."""
+    if getattr(sig, "is_float", False) or not isinstance(value, (int, float)):
+        return ""
+    n = int(sig.length)
+    raw_hi = (1 << (n - 1)) - 1 if sig.is_signed else (1 << n) - 1
+    raw_lo = -(1 << (n - 1)) if sig.is_signed else 0
+    scale, offset = float(sig.scale), float(sig.offset)
+    if scale == 0:
+        return ""
+    raw = round((float(value) - offset) / scale)
+    hi, lo = (raw_hi, raw_lo) if scale > 0 else (raw_lo, raw_hi)
+    if raw == hi:
+        return ">"
+    if sig.is_signed and raw == lo:
+        return "<"
+    return ""
 
 
 class DashboardModel:
@@ -254,7 +435,13 @@ class DashboardModel:
     :param stale_after_s: a reading older than this is shown as stale [s].
     :param bms_soc: ``MESSAGE.SIGNAL`` of an external BMS's SOC [%] in one of ``dbs``
         (default: ``BMS_Status.SOC`` of ``dbc/ecu_bms.dbc`` when loaded).
+    :param speed: time scale of the traffic (a replay at ``--speed``): rates, periods and load
+        are shown per second of the log's time (wall rate / ``speed``).
+    :param channel_label: the text shown for a frame's ``channel`` (default ``str``; None → "").
+    :param trace_frames: frames kept for the trace view.
+    :param signal_sample_s: sample period of picked signals [s]; ``signal_window_s`` their span.
     :raises DatabaseError: ``bms_soc`` names a message or signal no database has.
+    :raises ValueError: ``speed`` not a finite number > 0.
     """
 
     def __init__(
@@ -272,15 +459,30 @@ class DashboardModel:
         stale_after_s: float = 2.0,
         title: str = "xev-bench",
         bms_soc: str | None = None,
+        speed: float = 1.0,
+        channel_label: Callable[[Any], str] | None = None,
+        trace_frames: int = TRACE_FRAMES,
+        signal_sample_s: float = 0.1,
+        signal_window_s: float = 30.0,
     ) -> None:
         from bench.codec.frames import BenchCodec
         from bench.codec.protected import CounterChecker
 
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be a finite number > 0, not {speed!r}")
         if bench_codec is None:
             bench_codec = BenchCodec()
         self.codec = bench_codec or None
         self.counters = CounterChecker()
-        self.meter = BusLoadMeter(bitrate, data_bitrate, window_s, stuffing)
+        self.speed = float(speed)
+        self._meter_args = (bitrate, data_bitrate, window_s, stuffing)
+        self._meter_ref = BusLoadMeter(*self._meter_args)  # validates bitrate and window now
+        self.meters: dict[str, BusLoadMeter] = {}
+        self.last_ts: float | None = None
+        self._label = channel_label or (lambda ch: "" if ch is None else str(ch))
+        self._labels: dict[Any, str] = {}
+        self.trace: collections.deque[can.Message] = collections.deque(maxlen=max(1, int(trace_frames)))
+        self.trace_total = 0
         self.window_s = float(window_s)
         self.history_s = float(history_s)
         self.sample_s = float(sample_s)
@@ -314,7 +516,13 @@ class DashboardModel:
                     sig.name,
                     *self._role_scale(role, sig),
                 )
-        self._ids: dict[tuple[int, bool], _IdState] = {}
+        self._ids: dict[tuple[str, int, bool], _IdState] = {}
+        # (id, extended) → the row that received it last (any channel): what the readings use
+        self._latest: dict[tuple[int, bool], _IdState] = {}
+        self.signal_sample_s = float(signal_sample_s)
+        self.signal_window_s = float(signal_window_s)
+        self._watch: dict[str, tuple[tuple[int, bool], Any, collections.deque[float]]] = {}
+        self._next_watch: float | None = None
         self.bench_frames = 0
         self.bench_bad: collections.Counter[str] = collections.Counter()
         self.bench_values: dict[str, tuple[float, dict[str, float]]] = {}
@@ -393,30 +601,61 @@ class DashboardModel:
         if self.t_first is None:
             self.t_first = ts
             self._next_sample = ts
-        self.meter.add(msg)
+        self.last_ts = ts if self.last_ts is None or ts > self.last_ts else self.last_ts
+        ch = msg.channel
+        label = self._labels.get(ch)
+        if label is None:
+            label = self._labels[ch] = self._label(ch)
+        meter = self.meters.get(label)
+        if meter is None:
+            meter = self.meters[label] = BusLoadMeter(*self._meter_args)
+        meter.add(msg)
+        self.trace.append(msg)
+        self.trace_total += 1
         if msg.is_error_frame:
             return
-        key = (int(msg.arbitration_id), bool(msg.is_extended_id))
+        fid = (int(msg.arbitration_id), bool(msg.is_extended_id))
+        key = (label, fid[0], fid[1])
         st = self._ids.get(key)
         if st is None:
-            label_msg = self._messages.get(key)
-            st = _IdState(key[0], key[1], label_msg[1].name if label_msg else None, label_msg[1] if label_msg else None)
+            label_msg = self._messages.get(fid)
+            st = _IdState(
+                label, fid[0], fid[1], label_msg[1].name if label_msg else None, label_msg[1] if label_msg else None
+            )
             self._ids[key] = st
         st.count += 1
         times = st.times
         times.append(ts)
         while times[0] <= ts - self.window_s:  # bounded even when no snapshot is taken
             times.popleft()
+        prev = st.last
+        if prev is not None and prev.data != msg.data:
+            self._mark_changed(st, prev.data, msg.data, ts)
         st.last = msg
+        self._latest[fid] = st
         if st.message is None:
             self.unknown_frames += 1
-        elif self.codec is not None and not key[1] and self.codec.knows(key[0]):
+        elif self.codec is not None and not fid[1] and self.codec.knows(fid[0]):
             self._feed_bench(st, msg, ts)
-        if key in self._energy_ids:
+        if fid in self._energy_ids:
             self._integrate_logged_power(ts)
         if self._next_sample is not None and ts >= self._next_sample:
             self._sample(ts)
             self._next_sample = (math.floor(ts / self.sample_s) + 1) * self.sample_s
+        if self._next_watch is not None and ts >= self._next_watch:
+            self._sample_watch(ts)
+            self._next_watch = (math.floor(ts / self.signal_sample_s) + 1) * self.signal_sample_s
+
+    @staticmethod
+    def _mark_changed(st: _IdState, old: bytes | bytearray, new: bytes | bytearray, ts: float) -> None:
+        ca = st.changed_at
+        n = len(new)
+        if len(ca) < n:
+            ca.extend([-math.inf] * (n - len(ca)))
+        m = len(old)
+        for i in range(n):
+            if i >= m or old[i] != new[i]:
+                ca[i] = ts
 
     def feed_all(self, msgs: Iterable[can.Message]) -> int:
         """Feed every frame of ``msgs``; returns how many."""
@@ -478,7 +717,7 @@ class DashboardModel:
             if r is None:
                 return None
             key, sig, factor, offset = r
-            st = self._ids.get(key)
+            st = self._latest.get(key)
             if st is None or st.last is None:
                 return None
             v = self._decoded(st).get(sig)
@@ -487,7 +726,7 @@ class DashboardModel:
             return float(v) * factor + offset, float(st.last.timestamp), f"role:{src[1]} {st.name}.{sig}"
         if src[0] == "dbc":
             dbc_key = self._by_name.get(src[1])
-            st = self._ids.get(dbc_key) if dbc_key is not None else None
+            st = self._latest.get(dbc_key) if dbc_key is not None else None
             if st is None or st.last is None:
                 return None
             v = self._decoded(st).get(src[2])
@@ -504,7 +743,7 @@ class DashboardModel:
             got = self._read_source(src)
             if got is not None and not (isinstance(got[0], float) and math.isnan(got[0])):
                 v, ts, text = got
-                return v * _PCT_OF_UNIT.get(key, 1.0), ts, text
+                return v * _PCT_OF_UNIT.get(key, 1.0) + 0.0, ts, text  # + 0.0: no "-0 %"
         return None
 
     def _integrate_logged_power(self, ts: float) -> None:
@@ -527,6 +766,48 @@ class DashboardModel:
             got = self._value(k)
             hist.append(got[0] if got is not None and ts - got[1] <= self.stale_after_s else math.nan)
 
+    # ------------------------------------------------------------------ picked signals
+
+    def signal_names(self) -> list[str]:
+        """Every signal of the loaded databases as ``MESSAGE.SIGNAL``, in database order."""
+        return [f"{m.name}.{sg.name}" for _, m in self._messages.values() for sg in m.signals]
+
+    def watched(self) -> list[str]:
+        """The picked signals (``MESSAGE.SIGNAL``), in the order they were picked."""
+        return list(self._watch)
+
+    def watch(self, ref: str) -> bool:
+        """Pick signal ``ref`` (``MESSAGE.SIGNAL``) for the signal panel, or drop it when it was
+        picked; True when it is now picked.
+
+        :raises DatabaseError: no loaded database has that message and signal.
+        """
+        if ref in self._watch:
+            del self._watch[ref]
+            return False
+        msg_name, sig_name = self._checked_signal(ref, "signal")
+        key = self._by_name[msg_name]
+        sig = self._messages[key][1].get_signal_by_name(sig_name)
+        n = max(2, int(round(self.signal_window_s / self.signal_sample_s)))
+        self._watch[ref] = (key, sig, collections.deque(maxlen=n))
+        if self._next_watch is None and self.last_ts is not None:
+            self._next_watch = self.last_ts
+        elif self._next_watch is None:
+            self._next_watch = -math.inf
+        return True
+
+    def _watch_value(self, key: tuple[int, bool], sig: Any, ts: float) -> float | None:
+        st = self._latest.get(key)
+        if st is None or st.last is None or ts - float(st.last.timestamp) > self.stale_after_s:
+            return None
+        v = self._decoded(st).get(sig.name)
+        return None if v is None else float(v)
+
+    def _sample_watch(self, ts: float) -> None:
+        for key, sig, hist in self._watch.values():
+            v = self._watch_value(key, sig, ts)
+            hist.append(math.nan if v is None else v)
+
     # ------------------------------------------------------------------ operator
 
     def reset_energy(self) -> None:
@@ -543,10 +824,24 @@ class DashboardModel:
 
     # ------------------------------------------------------------------ snapshot
 
-    def snapshot(self, now: float | None = None) -> Snapshot:
-        """An immutable picture of the state at ``now`` [s] (default: the newest frame's time)."""
+    def snapshot(
+        self,
+        now: float | None = None,
+        *,
+        query: TableQuery | None = None,
+        trace: Sequence[can.Message] | None = None,
+        trace_lines: int = 0,
+        trace_offset: int = 0,
+    ) -> Snapshot:
+        """An immutable picture of the state at ``now`` [s] (default: the newest frame's time).
+
+        :param query: cut the frame table (:attr:`Snapshot.table`): only its rows are decoded
+            and timed; None decodes every row of :attr:`BusSnapshot.rows` and leaves ``table`` None.
+        :param trace: frames for the trace (default the live :attr:`trace`; a frozen copy when
+            the operator paused it); the newest ``trace_lines`` of them, ``trace_offset`` back.
+        """
         if now is None:
-            now = self.meter.last_ts if self.meter.last_ts is not None else 0.0
+            now = self.last_ts if self.last_ts is not None else 0.0
         values: dict[str, Reading] = {}
         for key, (unit, _) in self.quantities.items():
             got = self._value(key)
@@ -560,15 +855,16 @@ class DashboardModel:
         stale = values.get("stale_mask")
         stale_inputs = tuple(name for bit, name in STALE_BITS.items() if stale and int(stale.value) >> bit & 1)
         e_logged = None if self._e_logged_j is None else self._e_logged_j / 3.6e6
+        bus, table = self._bus(now, query)
         return Snapshot(
             now=now,
-            elapsed_s=0.0 if self.t_first is None else max(0.0, now - self.t_first),
+            elapsed_s=0.0 if self.t_first is None else max(0.0, now - self.t_first) * self.speed,
             values=values,
             history={k: tuple(v) for k, v in self._history.items()},
             history_s=self.history_s,
             kwh_per_100km=kwh100,
             energy_logged_kwh=e_logged,
-            bus=self._bus(now),
+            bus=bus,
             nodes=nodes,
             est_valid=None if valid is None else bool(valid.value) and not valid.stale,
             stale_inputs=stale_inputs,
@@ -577,7 +873,59 @@ class DashboardModel:
             bench_counter_errors=sum(self.counters.stuck.values()) + sum(self.counters.skipped.values()),
             operator=self.operator,
             title=self.title,
+            table=table,
+            trace=self._trace_rows(self.trace if trace is None else trace, trace_lines, trace_offset),
+            signals=self._signal_traces(now),
         )
+
+    def _trace_rows(self, frames: Sequence[can.Message], lines: int, offset: int) -> tuple[TraceRow, ...]:
+        if lines <= 0 or not frames:
+            return ()
+        n = len(frames)
+        end = max(0, n - max(0, offset))
+        start = max(0, end - lines)
+        t0 = self.t_first if self.t_first is not None else 0.0
+        out = []
+        for i in range(start, end):
+            m = frames[i]
+            label = self._labels.get(m.channel)
+            if label is None:
+                label = self._label(m.channel)
+            if m.is_error_frame:
+                out.append(TraceRow((float(m.timestamp) - t0) * self.speed, label, "", "Rx", "error frame", 0, "", True))
+                continue
+            known = self._messages.get((int(m.arbitration_id), bool(m.is_extended_id)))
+            fid = int(m.arbitration_id)
+            out.append(
+                TraceRow(
+                    (float(m.timestamp) - t0) * self.speed,
+                    label,
+                    f"{fid:08X}" if m.is_extended_id else f"{fid:03X}",
+                    "Rx" if m.is_rx else "Tx",
+                    known[1].name if known else "",
+                    len(m.data),
+                    bytes(m.data).hex(" ").upper(),
+                )
+            )
+        return tuple(out)
+
+    def _signal_traces(self, now: float) -> tuple[SignalTrace, ...]:
+        out = []
+        for ref, (key, sig, hist) in self._watch.items():
+            v = self._watch_value(key, sig, now)
+            out.append(
+                SignalTrace(
+                    ref=ref,
+                    unit=sig.unit or "",
+                    value=v,
+                    minimum=None if sig.minimum is None else float(sig.minimum),
+                    maximum=None if sig.maximum is None else float(sig.maximum),
+                    saturated="" if v is None else saturation(sig, v),
+                    history=tuple(hist),
+                    span_s=self.signal_window_s,
+                )
+            )
+        return tuple(out)
 
     def _kwh_per_100km(self, values: Mapping[str, Reading]) -> float | None:
         d, e = values.get("distance_km"), values.get("energy_used_kwh")
@@ -588,56 +936,141 @@ class DashboardModel:
             return None
         return 100.0 * (e.value - self._energy_base_kwh) / dist
 
-    def _bus(self, now: float) -> BusSnapshot:
+    def _signals_text(self, st: _IdState) -> str:
+        if st.message is None:
+            return ""
+        dec = self._decoded(st)
+        parts = []
+        for sg in st.message.signals:
+            if sg.name in ("AliveCounter", "Checksum") or sg.name not in dec:
+                continue
+            v = dec[sg.name]
+            choice = sg.choices.get(int(v)) if sg.choices and float(v).is_integer() else None
+            if choice is not None:
+                parts.append(f"{sg.name}={choice}")
+                continue
+            sat = saturation(sg, v)
+            eq = {">": "\u2265", "<": "\u2264"}.get(sat, "=")
+            parts.append(f"{sg.name}{eq}{_fmt_num(v)}{(' ' + sg.unit) if sg.unit else ''}")
+        return ", ".join(parts)
+
+    def _timing(self, st: _IdState, now: float) -> tuple[float | None, float | None, float | None, str]:
+        """(cycle, mean period, jitter [ms of bus time], "" / "late" / "missing") of ``st``."""
+        cycle = st.message.cycle_time if st.message is not None else None
+        cycle_ms = float(cycle) if cycle else None
+        times = st.times
+        period = jitter = None
+        k = self.speed * 1000.0
+        if len(times) >= 2:
+            ts = list(times)
+            periods = [(b - a) * k for a, b in zip(ts, ts[1:])]
+            period = (ts[-1] - ts[0]) * k / (len(ts) - 1)
+            ref = cycle_ms if cycle_ms is not None else period
+            jitter = max(abs(p - ref) for p in periods)
+            longest = max(periods)
+        else:
+            longest = None
+        state = ""
+        if cycle_ms is not None and st.last is not None:
+            if (now - float(st.last.timestamp)) * k > MISSING_CYCLES * cycle_ms:
+                state = "missing"
+            elif longest is not None and longest > LATE_CYCLES * cycle_ms:
+                state = "late"
+        return cycle_ms, period, jitter, state
+
+    def _bus(self, now: float, query: TableQuery | None = None) -> tuple[BusSnapshot, TableView | None]:
         start = now - self.window_s
         rows = []
-        unknown = []
-        for key in sorted(self._ids, key=lambda k: (k[1], k[0])):
+        unknown: list[str] = []
+        states = {}
+        speed = self.speed
+        for key in sorted(self._ids, key=lambda k: (k[2], k[1], k[0])):
             st = self._ids[key]
             times = st.times
             while times and times[0] <= start:
                 times.popleft()
             last = st.last
             if st.message is None:
-                unknown.append(f"{key[0]:08X}" if key[1] else f"{key[0]:03X}")
-            sigs = ""
-            if st.message is not None:
-                dec = self._decoded(st)
-                parts = []
-                for s in st.message.signals:
-                    if s.name in ("AliveCounter", "Checksum") or s.name not in dec:
-                        continue
-                    v = dec[s.name]
-                    choice = s.choices.get(int(v)) if s.choices and float(v).is_integer() else None
-                    text = str(choice) if choice is not None else _fmt_num(v)
-                    parts.append(f"{s.name}={text}{(' ' + s.unit) if s.unit and choice is None else ''}")
-                sigs = ", ".join(parts)
-            rows.append(
-                IdRow(
-                    key[0],
-                    key[1],
-                    st.name,
-                    len(times) / self.window_s,
-                    st.count,
-                    len(last.data) if last is not None else 0,
-                    bytes(last.data).hex(" ").upper() if last is not None else "",
-                    sigs,
-                    max(0.0, now - float(last.timestamp)) if last is not None else math.inf,
-                    st.bad,
-                )
+                text = f"{key[1]:08X}" if key[2] else f"{key[1]:03X}"
+                if not unknown or unknown[-1] != text:
+                    unknown.append(text)
+            fps_wall = len(times) / self.window_s
+            row = IdRow(
+                key[1],
+                key[2],
+                st.name,
+                fps_wall / speed,
+                st.count,
+                len(last.data) if last is not None else 0,
+                bytes(last.data).hex(" ").upper() if last is not None else "",
+                "",
+                max(0.0, now - float(last.timestamp)) * speed if last is not None else math.inf,
+                st.bad,
+                channel=st.channel,
+                fps_wall=fps_wall,
+                is_rx=bool(last.is_rx) if last is not None else True,
             )
-        return BusSnapshot(
-            total_fps=self.meter.frames_per_s(now),
-            load_pct=self.meter.load_pct(now),
-            bitrate=self.meter.bitrate,
-            data_bitrate=self.meter.data_bitrate,
-            stuffing=self.meter.stuffing.value,
-            frames_total=self.meter.frames_total,
-            error_frames=self.meter.error_frames,
+            rows.append(row)
+            states[id(row)] = st
+        table = None
+        if query is None:
+            detailed = rows
+        else:
+            keep = row_filter(query.filter)
+            matched = sorted((r for r in rows if keep(r)), key=sort_key(query.sort))
+            offset = max(0, min(query.offset, max(0, len(matched) - 1)))
+            detailed = matched[offset:] if query.limit is None else matched[offset : offset + max(0, query.limit)]
+        done = {}
+        for r in detailed:
+            st = states[id(r)]
+            cycle_ms, period, jitter, timing = self._timing(st, now)
+            changed = 0
+            for i, t in enumerate(st.changed_at):
+                if now - t <= CHANGED_S:
+                    changed |= 1 << i
+            done[id(r)] = dataclasses.replace(
+                r,
+                signals=self._signals_text(st),
+                cycle_ms=cycle_ms,
+                period_ms=period,
+                jitter_ms=jitter,
+                timing=timing,
+                changed=changed,
+            )
+        rows = [done.get(id(r), r) for r in rows]
+        if query is not None:
+            table = TableView(
+                rows=tuple(done[id(r)] for r in detailed),
+                matched=len(matched),
+                total=len(rows),
+                offset=offset,
+                sort=query.sort,
+                filter=query.filter,
+            )
+        channels = []
+        for label in sorted(self.meters):
+            m = self.meters[label]
+            fps_w, load_w = m.frames_per_s(now), m.load_pct(now)
+            channels.append(
+                ChannelLoad(label, fps_w / speed, fps_w, load_w / speed, load_w, m.frames_total, m.error_frames)
+            )
+        ref = self._meter_ref
+        bus = BusSnapshot(
+            total_fps=sum(c.fps for c in channels),
+            load_pct=max((c.load_pct for c in channels), default=0.0),
+            bitrate=ref.bitrate,
+            data_bitrate=ref.data_bitrate,
+            stuffing=ref.stuffing.value,
+            frames_total=sum(c.frames_total for c in channels),
+            error_frames=sum(c.error_frames for c in channels),
             unknown_ids=tuple(unknown),
             unknown_frames=self.unknown_frames,
             rows=tuple(rows),
+            channels=tuple(channels),
+            speed=speed,
+            total_fps_wall=sum(c.fps_wall for c in channels),
         )
+        return bus, table
 
     def _nodes(self, now: float) -> tuple[NodeHealth, ...]:
         if self.codec is None:
@@ -658,6 +1091,8 @@ class DashboardModel:
             faults = tuple(FAULT_BITS.get(b, f"bit {b}") for b in range(8) if flags >> b & 1)
             cerr = self.counters.stuck.get(name, 0) + self.counters.skipped.get(name, 0)
             h = health_by_node.get(node)
+            lat = v.get("StepLateness")
+            miss = v.get("DeadlineMisses")
             out.append(
                 NodeHealth(
                     node=node,
@@ -672,6 +1107,9 @@ class DashboardModel:
                     checksum_errors=self.bench_bad.get(f"{name}:bad", 0),
                     step_p99_us=h[1].get("StepTimeP99") if h else None,
                     late_steps=int(h[1]["LateSteps"]) if h and "LateSteps" in h[1] else None,
+                    lateness_saturated=lat is not None and saturation(msg.get_signal_by_name("StepLateness"), lat) == ">",
+                    misses_saturated=miss is not None
+                    and saturation(msg.get_signal_by_name("DeadlineMisses"), miss) == ">",
                 )
             )
         return tuple(out)

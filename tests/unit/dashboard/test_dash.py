@@ -141,7 +141,7 @@ def test_faults_highlighted_and_listed_first():
 
 
 def test_silent_node_and_stale_values(model):
-    s = model.snapshot(now=model.meter.last_ts + 3.0)
+    s = model.snapshot(now=model.last_ts + 3.0)
     assert all(n.silent for n in s.nodes)
     assert s.get("f_ext_n").stale
     assert s.bus.total_fps == 0.0 and s.bus.load_pct == 0.0
