@@ -22,6 +22,11 @@ API for commands that run nodes (``bench run --dashboard``)::
         bus_name="vcan0",          # shown in the header
         bms_soc=None,              # "MSG.SIGNAL" of an external BMS's SOC in dbcs (default
                                    #   BMS_Status.SOC of dbc/ecu_bms.dbc when given)
+        speed=1.0,                 # the replay's time scale: rates and load in the log's time
+        bench_keys=None,           # True: a bench run feeds the bus, its keys always work;
+                                   #   None: only once bench frames were seen
+        ended=None,                # callable() -> str: the end-of-log notice, "" until then
+        channel_label=None,        # callable(msg.channel) -> str shown in the ch column
     )                              # returns 0
 
 It runs in the calling thread (main thread or a thread of its own); it only reads frames
@@ -31,14 +36,21 @@ channel, passed as ``source``: it receives every frame the nodes send. Keys come
 controlling terminal (raw ``stdin`` in cbreak mode, so it works over SSH); when stdin is not a
 terminal there are no keys and ``q``/Ctrl-C do not apply — set ``stop_event``.
 
-Keys: space pauses/resumes (BENCH_CMD Pause/Resume to all nodes), ``r`` resets the energy
-counters (ResetEnergy to the plant; the dashboard restarts its kWh/100 km and logged-energy
-counters too), ``c`` clears latched faults (ClearFault to all), ``q`` quits.
+Keys of the bench (only when a bench run feeds the bus): space pauses/resumes (BENCH_CMD
+Pause/Resume to all nodes), ``r`` resets the energy counters (ResetEnergy to the plant; the
+dashboard restarts its kWh/100 km and logged-energy counters too), ``c`` clears latched faults
+(ClearFault to all). Keys of the monitor: tab (or 1/2/3) switches between the bench panels,
+the frame table and the trace; ``/`` filters the table as you type (id prefix, id range
+``100-1FF`` or part of a name; enter keeps it, esc clears it); ``s`` sorts by id, name or rate;
+arrows, PgUp/PgDn, Home/End (or j/k) scroll; ``p`` pauses the trace; ``g`` picks a signal for
+the signal panel (type part of ``MESSAGE.SIGNAL``, enter takes the first match; picking it
+again drops it); ``q`` quits.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import select
@@ -53,8 +65,8 @@ from rich.console import Console
 from rich.live import Live
 
 from bench.bus.load import Stuffing
-from bench.dashboard.model import DashboardModel
-from bench.dashboard.render import render
+from bench.dashboard.model import SORTS, DashboardModel, TableQuery
+from bench.dashboard.render import ViewState, body_lines, render, view_of
 
 #: CmdTarget values of BENCH_CMD (dbc/bench.dbc VAL_ table).
 TARGET_ALL, TARGET_PLANT = 0, 2
@@ -80,6 +92,50 @@ def command_frame(codec: Any, name: str) -> can.Message:
     values = {"CmdTarget": target, "Pause": 0, "Resume": 0, "ResetEnergy": 0, "ClearFault": 0}
     values.update(bits)
     return codec.encode("BENCH_CMD", values)
+
+
+#: Escape sequences of the keys the dashboard knows (xterm, tmux, the Linux console).
+ESCAPES = {
+    "\x1b[A": "up",
+    "\x1b[B": "down",
+    "\x1bOA": "up",
+    "\x1bOB": "down",
+    "\x1b[5~": "pgup",
+    "\x1b[6~": "pgdn",
+    "\x1b[H": "home",
+    "\x1b[F": "end",
+    "\x1bOH": "home",
+    "\x1bOF": "end",
+    "\x1b[1~": "home",
+    "\x1b[4~": "end",
+    "\x1b[7~": "home",
+    "\x1b[8~": "end",
+    "\x1b[Z": "backtab",
+    "\x1b[C": "right",
+    "\x1b[D": "left",
+}
+_CONTROL = {"\r": "enter", "\n": "enter", "\t": "tab", "\x7f": "backspace", "\x08": "backspace", "\x1b": "esc"}
+
+
+def split_keys(text: str) -> list[str]:
+    """Terminal input as key names: printable characters stay as they are; arrows, PgUp/PgDn,
+    Home/End, enter, tab, backspace and esc become ``up`` … ``esc``; other sequences are dropped."""
+    out = []
+    i = 0
+    while i < len(text):
+        if text[i] == "\x1b" and i + 1 < len(text) and text[i + 1] in "[O":
+            j = i + 2
+            while j < len(text) and not (text[j].isalpha() or text[j] == "~"):
+                j += 1
+            seq = text[i : j + 1]
+            if seq in ESCAPES:
+                out.append(ESCAPES[seq])
+            i = j + 1
+            continue
+        ch = text[i]
+        out.append(_CONTROL.get(ch, ch))
+        i += 1
+    return out
 
 
 class KeyReader:
@@ -139,14 +195,73 @@ class Dashboard:
         send: Callable[[can.Message], Any] | None = None,
         listen_only: bool = False,
         on_command: Callable[[str], Any] | None = None,
+        bench_keys: bool | None = None,
     ) -> None:
         self.model = model
         self.listen_only = listen_only or send is None or model.codec is None
         self.send = send
         self.on_command = on_command
+        self.bench_keys = bench_keys
         self.quit = False
         self.sent: list[str] = []
         model.set_operator(listen_only=self.listen_only)
+        self.ui = ViewState()
+        self.filter = ""
+        self.sort = SORTS[0]
+        self.offset = 0
+        self.trace_offset = 0
+        self.frozen: tuple[can.Message, ...] | None = None
+        self.page = 10  # rows of the last drawn table (PgUp/PgDn)
+        self.matched = 0  # rows the filter matched when last drawn (scroll limit)
+
+    @property
+    def has_bench(self) -> bool:
+        """The bench keys apply: a bench run feeds the bus (or its frames were seen)."""
+        if self.bench_keys is not None:
+            return self.bench_keys
+        return self.model.bench_frames > 0
+
+    def view(self) -> str:
+        """The view drawn now (``bench``, ``frames`` or ``trace``)."""
+        v = self.ui.view
+        if v == "trace":
+            return "trace"
+        if v == "frames" or not self.has_bench:
+            return "frames"
+        return "bench"
+
+    def query(self, limit: int | None) -> TableQuery:
+        """The frame table's filter, sort and scroll position, ``limit`` rows."""
+        text = self.ui.text if self.ui.editing == "filter" else self.filter
+        return TableQuery(filter=text, sort=self.sort, offset=self.offset, limit=limit)
+
+    def snapshot(self, now: float | None, height: int) -> Any:
+        """The model's snapshot for the current view at a terminal ``height`` lines high."""
+        view = self.view()
+        ui = self.ui
+        room = body_lines(height, len(self.model.meters), len(self.model.watched()), ui)
+        self.page = max(1, room - 1)
+        if view == "bench":
+            return self.model.snapshot(now)
+        if view == "frames":
+            snap = self.model.snapshot(now, query=self.query(room))
+            if snap.table is not None:
+                self.matched = snap.table.matched
+                self.offset = snap.table.offset
+            return snap
+        trace = self.frozen if self.frozen is not None else None
+        n = len(trace) if trace is not None else len(self.model.trace)
+        self.trace_offset = max(0, min(self.trace_offset, max(0, n - room)))
+        return self.model.snapshot(
+            now, query=TableQuery(limit=0), trace=trace, trace_lines=room, trace_offset=self.trace_offset
+        )
+
+    def view_state(self) -> ViewState:
+        """What :func:`render` needs of the operator's choices (the view resolved)."""
+        return dataclasses.replace(self.ui, view=self.view(), trace_paused=self.frozen is not None)
+
+    def _set(self, **changes: Any) -> None:
+        self.ui = dataclasses.replace(self.ui, **changes)
 
     def command(self, name: str, at: float | None = None) -> bool:
         """Send operator command ``name``; False (and nothing sent) when listen-only."""
@@ -177,15 +292,104 @@ class Dashboard:
         return True
 
     def key(self, ch: str, at: float | None = None) -> None:
-        """Handle one key press."""
+        """Handle one key press: a character or a name of :func:`split_keys`."""
+        if self.ui.editing:
+            self._edit(ch)
+            return
         if ch in ("q", "Q"):
             self.quit = True
-        elif ch == " ":
+        elif ch == " " and self.has_bench:
             self.command("resume" if self.model.operator.paused else "pause", at)
-        elif ch in ("r", "R"):
+        elif ch in ("r", "R") and self.has_bench:
             self.command("reset_energy", at)
-        elif ch in ("c", "C"):
+        elif ch in ("c", "C") and self.has_bench:
             self.command("clear_fault", at)
+        elif ch == "/":
+            self._set(editing="filter", text="", message="")
+            self.offset = 0
+        elif ch == "g":
+            self._set(editing="signal", text="", matches=tuple(self.model.signal_names()), message="")
+        elif ch == "s":
+            self.sort = SORTS[(SORTS.index(self.sort) + 1) % len(SORTS)]
+            self.offset = 0
+        elif ch in ("tab", "backtab", "1", "2", "3"):
+            self._switch(ch)
+        elif ch == "p":
+            self.frozen = None if self.frozen is not None else tuple(self.model.trace)
+            self.trace_offset = 0
+        elif ch in ("up", "down", "k", "j", "pgup", "pgdn", "home", "end"):
+            self._scroll(ch)
+        elif ch == "esc" and self.filter:
+            self.filter = ""
+            self.offset = 0
+
+    def _switch(self, ch: str) -> None:
+        views = ["bench", "frames", "trace"] if self.has_bench else ["frames", "trace"]
+        if ch in ("1", "2", "3"):
+            want = {"1": "bench", "2": "frames", "3": "trace"}[ch]
+            if want in views:
+                self._set(view=want)
+            return
+        i = views.index(self.view())
+        step = -1 if ch == "backtab" else 1
+        self._set(view=views[(i + step) % len(views)])
+
+    def _scroll(self, ch: str) -> None:
+        step = {"up": -1, "k": -1, "down": 1, "j": 1, "pgup": -self.page, "pgdn": self.page}.get(ch)
+        if self.view() == "trace":
+            # the trace scrolls back in time (offset = frames from the newest); scrolling pauses it
+            if self.frozen is None:
+                self.frozen = tuple(self.model.trace)
+            n = len(self.frozen)
+            if ch == "home":
+                self.trace_offset = n
+            elif ch == "end":
+                self.trace_offset = 0
+            elif step is not None:
+                self.trace_offset = max(0, min(n, self.trace_offset - step))
+            return
+        if ch == "home":
+            self.offset = 0
+        elif ch == "end":
+            self.offset = max(0, self.matched - self.page)
+        elif step is not None:
+            self.offset = max(0, min(max(0, self.matched - 1), self.offset + step))
+
+    def _edit(self, ch: str) -> None:
+        ui = self.ui
+        text = ui.text
+        if ch == "esc":
+            if ui.editing == "filter":
+                self.filter = ""
+            self._set(editing="", text="", matches=())
+            self.offset = 0
+            return
+        if ch == "enter":
+            if ui.editing == "filter":
+                self.filter = text.strip()
+                self._set(editing="", text="")
+            else:
+                self._pick(ui.matches[0] if ui.matches else None)
+            return
+        if ch == "backspace":
+            text = text[:-1]
+        elif len(ch) == 1 and ch.isprintable():
+            text += ch
+        else:
+            return
+        if ui.editing == "filter":
+            self.offset = 0
+            self._set(text=text)
+        else:
+            low = text.lower()
+            self._set(text=text, matches=tuple(n for n in self.model.signal_names() if low in n.lower()))
+
+    def _pick(self, ref: str | None) -> None:
+        if ref is None:
+            self._set(editing="", text="", matches=(), message="no signal matches")
+            return
+        picked = self.model.watch(ref)
+        self._set(editing="", text="", matches=(), message=f"{'picked' if picked else 'dropped'} {ref}")
 
 
 def run_dashboard(
@@ -210,6 +414,10 @@ def run_dashboard(
     title: str = "xev-bench dash",
     bms_soc: str | None = None,
     note: str = "",
+    speed: float = 1.0,
+    bench_keys: bool | None = None,
+    ended: Callable[[], str] | None = None,
+    channel_label: Callable[[Any], str] | None = None,
 ) -> int:
     """Run the live dashboard until ``q``, ``stop_event`` or ``duration_s``; see module docstring.
 
@@ -231,6 +439,8 @@ def run_dashboard(
         stuffing=stuffing,
         title=title,
         bms_soc=bms_soc,
+        speed=speed,
+        channel_label=channel_label,
     )
     notifier = None
     if isinstance(source, can.BusABC):
@@ -241,7 +451,9 @@ def run_dashboard(
             send = guard.send
     else:
         rxq = source
-    dash = Dashboard(model, send=None if listen_only else send, listen_only=listen_only, on_command=on_command)
+    dash = Dashboard(
+        model, send=None if listen_only else send, listen_only=listen_only, on_command=on_command, bench_keys=bench_keys
+    )
     if note:
         model.set_operator(note=note)
     console = console or Console()
@@ -257,8 +469,13 @@ def run_dashboard(
         return w if last is None or abs(w - last) < WALL_CLOCK_SLACK_S else None
 
     def frame() -> Any:
+        if ended is not None and not model.operator.ended:
+            notice = ended()
+            if notice:
+                model.set_operator(ended=notice)
+        snap = dash.snapshot(now_for_model(), console.height)
         return render(
-            model.snapshot(now_for_model()), console.width, console.height, bus_name=bus_name, ascii_only=ascii_only
+            snap, console.width, console.height, bus_name=bus_name, ascii_only=ascii_only, ui=dash.view_state()
         )
 
     try:
@@ -272,13 +489,13 @@ def run_dashboard(
             last_draw = -math.inf
             size = None
             while not stop.is_set():
+                fed = model.feed_all(rxq.drain())  # before the keys: a key acts on what was received
                 pressed = keys.poll()
-                for ch in pressed:
+                for ch in split_keys(pressed):
                     dash.key(ch, wall())
                 if dash.quit:
                     stop.set()
                     break
-                fed = model.feed_all(rxq.drain())
                 t = time.monotonic()
                 # an idle bus is redrawn at IDLE_REDRAW_S only (ages and rates still move)
                 if live is not None and (fed or pressed or t - last_draw >= IDLE_REDRAW_S or size != console.size):

@@ -51,12 +51,14 @@ HEALTH_MESSAGES = {"BENCH_HEALTH_PLANT": "plant", "BENCH_HEALTH_EST": "estimator
 #: A node whose status frame is older than this many cycle times is shown as silent
 #: (opendbc's CANParser times a message out at 10× its period).
 SILENT_CYCLES = 10
-#: A DBC-periodic frame is *late* when a period in the window exceeds this many cycle times,
+#: A DBC-periodic frame is *late* when one of its last periods exceeds this many cycle times,
 #: and *missing* when none came for MISSING_CYCLES cycle times (bus time).
 LATE_CYCLES = 1.5
 MISSING_CYCLES = 3.0
 #: A data byte that changed within this long [s, wall] is highlighted.
 CHANGED_S = 1.0
+#: Periods (inter-frame times) per row that the period and jitter are taken over.
+PERIODS = 16
 #: Frames kept for the trace view.
 TRACE_FRAMES = 2000
 #: Sort orders of the frame table.
@@ -136,9 +138,9 @@ class IdRow:
     """One arbitration id on one channel. Rates, periods and ages are in bus time.
 
     ``fps`` [frames/s of bus time] and ``fps_wall`` [frames/s of wall time]; ``cycle_ms`` is
-    the DBC's GenMsgCycleTime (None: not periodic or unknown), ``period_ms`` the mean period in
-    the window and ``jitter_ms`` the largest deviation of a period from the cycle time (from the
-    mean without one); ``timing`` is ``""``, ``"late"`` or ``"missing"``; ``changed`` has bit i
+    the DBC's GenMsgCycleTime (None: not periodic or unknown), ``period_ms`` the mean of the last
+    :data:`PERIODS` periods and ``jitter_ms`` their largest deviation from the cycle time (from
+    the mean without one); ``timing`` is ``""``, ``"late"`` or ``"missing"``; ``changed`` has bit i
     set when data byte i changed within :data:`CHANGED_S`.
     """
 
@@ -339,6 +341,7 @@ class _IdState:
         "decoded_for",
         "decoded",
         "changed_at",
+        "recent",
     )
 
     def __init__(self, channel: str, frame_id: int, is_extended: bool, name: str | None, message: Any) -> None:
@@ -354,6 +357,7 @@ class _IdState:
         self.decoded_for: bytes | None = None
         self.decoded: dict[str, float] = {}
         self.changed_at: list[float] = []
+        self.recent: collections.deque[float] = collections.deque(maxlen=PERIODS + 1)
 
 
 def row_filter(text: str) -> Callable[[IdRow], bool]:
@@ -626,6 +630,7 @@ class DashboardModel:
         st.count += 1
         times = st.times
         times.append(ts)
+        st.recent.append(ts)
         while times[0] <= ts - self.window_s:  # bounded even when no snapshot is taken
             times.popleft()
         prev = st.last
@@ -958,7 +963,7 @@ class DashboardModel:
         """(cycle, mean period, jitter [ms of bus time], "" / "late" / "missing") of ``st``."""
         cycle = st.message.cycle_time if st.message is not None else None
         cycle_ms = float(cycle) if cycle else None
-        times = st.times
+        times = st.recent
         period = jitter = None
         k = self.speed * 1000.0
         if len(times) >= 2:

@@ -7,9 +7,15 @@ on a recording ``Console`` and read the text back. Layouts by size:
   60-s sparklines beside the health panel, the bus panel with one row per id below;
 * **compact** (80 × 24 and up): vehicle and battery, powertrain and health, and a short bus
   panel (summary and the busiest ids); sparklines only when there are ≥ 32 rows;
-* **monitor** (no bench frame and no vehicle profile seen: a foreign bus decoded with a
-  DBC, like ``cantools monitor``): the bus summary and one row per id with its decoded
-  signals, as many as fit.
+* **monitor** (no bench frame seen: a foreign bus decoded with a DBC, like ``cantools
+  monitor``): the frame table.
+
+Besides the bench panels there are two views of the bus (:class:`ViewState`, chosen by the
+keys of :class:`bench.dashboard.app.Dashboard`): the **frame table** (one row per channel and
+id: count, rate, cycle time and jitter, DLC, data with changed bytes highlighted, decoded
+signals; filtered, sorted and scrolled by the model's :class:`~bench.dashboard.model.TableQuery`)
+and the **trace** (the newest frames, like ``candump -ta``), each with the per-channel load
+lines above and the picked signals' sparklines below.
 
 Faults, silent nodes, invalid estimates and a bus load over 80 % are drawn in bold red.
 Sparklines use block characters, or ASCII (``.:-=+*#%@``) when the terminal is not UTF-8.
@@ -17,6 +23,7 @@ Sparklines use block characters, or ASCII (``.:-=+*#%@``) when the terminal is n
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Sequence
@@ -27,7 +34,7 @@ from rich.layout import Layout
 from rich.panel import Panel
 from rich.text import Text
 
-from bench.dashboard.model import Reading, Snapshot
+from bench.dashboard.model import IdRow, Reading, SignalTrace, Snapshot
 
 BLOCKS = "▁▂▃▄▅▆▇█"
 ASCII_BLOCKS = " .:-=+*#%@"[1:]
@@ -52,6 +59,50 @@ SPARK_UNITS = {
 }
 BAD = "bold red"
 WARN = "yellow"
+CHANGED = "bold yellow reverse"
+#: Views of :func:`render` (``bench`` only when bench frames were seen).
+VIEWS = ("bench", "frames", "trace")
+
+
+@dataclasses.dataclass(frozen=True)
+class ViewState:
+    """What the operator chose to see (kept by :class:`bench.dashboard.app.Dashboard`).
+
+    :param view: ``auto`` (the bench panels when a bench run feeds the bus, else the frame
+        table), or one of :data:`VIEWS`.
+    :param editing: ``filter`` or ``signal`` while the operator types into the prompt, else "".
+    :param text: what was typed so far; ``matches`` the signals it matches (``signal``).
+    :param trace_paused: the trace is frozen (frames are still counted).
+    :param message: one line of feedback (a signal picked, nothing matched …).
+    """
+
+    view: str = "auto"
+    editing: str = ""
+    text: str = ""
+    matches: tuple[str, ...] = ()
+    trace_paused: bool = False
+    message: str = ""
+
+
+def view_of(s: Snapshot, ui: ViewState | None) -> str:
+    """The view :func:`render` draws for ``ui``: ``bench``, ``frames`` or ``trace``."""
+    v = "auto" if ui is None else ui.view
+    if v == "trace":
+        return "trace"
+    if v == "frames" or not s.has_bench:
+        return "frames"
+    return "bench"
+
+
+def body_lines(height: int, n_channels: int, n_signals: int, ui: ViewState | None) -> int:
+    """Rows of frames the frame table or the trace has room for at ``height`` lines (header,
+    one line per channel, column header, signal panel, prompt and footer taken off)."""
+    used = 1 + max(1, n_channels) + 1 + 1 + 1  # header, channels, column header, prompt, footer
+    if n_signals:
+        used += min(n_signals, 4) + 2
+    if ui is not None and ui.editing == "signal" and ui.matches:
+        used += min(len(ui.matches), 4)
+    return max(1, height - used)
 
 
 def sparkline(values: Sequence[float], width: int, *, ascii_only: bool = False) -> str:
@@ -266,9 +317,12 @@ def _node_detail(n) -> Text:
     if n.watchdog in ("WARN", "EXPIRED"):
         t.append(f"watchdog {n.watchdog} ", style=BAD)
     if n.lateness_us is not None:
-        t.append(f"late {n.lateness_us:.0f}µs ")
+        if n.lateness_saturated:  # the 16-bit field is full: the node was at least that late
+            t.append(f"late > {n.lateness_us / 1000:.0f} ms ", style=WARN)
+        else:
+            t.append(f"late {n.lateness_us:.0f}µs ")
     if n.misses is not None:
-        t.append(f"miss {n.misses} ", style=WARN if n.misses else "")
+        t.append(f"miss {'> ' if n.misses_saturated else ''}{n.misses} ", style=WARN if n.misses else "")
     if n.step_p99_us is not None:
         t.append(f"p99 {n.step_p99_us:.0f}µs ", style="dim")
     if n.watchdog not in ("?", "DISABLED", "WARN", "EXPIRED"):
@@ -334,12 +388,45 @@ def health_panel(s: Snapshot, max_rows: int | None = None) -> Panel:
     )
 
 
+def _load_style(pct: float) -> str:
+    return BAD if pct > 80 else ("yellow" if pct > 50 else "green")
+
+
+def channel_lines(s: Snapshot, *, compact: bool = False) -> list[Text]:
+    """One line per channel: frames/s and load in bus time, the wall rate beside when the
+    traffic is a replay at a speed other than 1."""
+    b = s.bus
+    out = []
+    chans = b.channels or ()
+    if not chans:
+        return [Text("no frames yet", style="dim")]
+    width = max(len(c.channel) for c in chans)
+    for c in chans:
+        t = Text()
+        t.append(f"{c.channel or 'bus':<{max(3, width)}} ", style="cyan")
+        t.append(f"{c.fps:7,.0f} f/s", style="bold")
+        t.append("  load ")
+        t.append(f"{c.load_pct:5.1f} %", style=_load_style(c.load_pct))
+        if b.speed != 1.0:
+            t.append(f"  (wall x{b.speed:g}: {c.fps_wall:,.0f} f/s {c.load_wall_pct:.1f} %)", style="dim")
+        if c.error_frames:
+            t.append(f"  err {c.error_frames}", style=BAD)
+        if not compact:
+            t.append(f"  {c.frames_total:,} frames", style="dim")
+        out.append(t)
+    return out
+
+
 def bus_summary(s: Snapshot, *, compact: bool = False) -> Text:
     b = s.bus
     t = Text()
     t.append(f"{b.total_fps:,.0f} frames/s", style="bold")
+    if b.speed != 1.0:
+        t.append(f" (wall {b.total_fps_wall:,.0f})", style="dim")
     t.append("  load ")
-    t.append(f"{b.load_pct:.1f} %", style=BAD if b.load_pct > 80 else ("yellow" if b.load_pct > 50 else "green"))
+    t.append(f"{b.load_pct:.1f} %", style=_load_style(b.load_pct))
+    if len(b.channels) > 1:
+        t.append(" max of " + "/".join(f"{c.channel} {c.load_pct:.1f}" for c in b.channels), style="dim")
     rate = f"{b.bitrate / 1000:g} kbit/s"
     if b.data_bitrate != b.bitrate:
         rate += f"/{b.data_bitrate / 1000:g}"
@@ -361,6 +448,7 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
     id_rows = list(s.bus.rows)
     if by_rate:
         id_rows.sort(key=lambda r: -r.fps)
+    multi = len(s.bus.channels) > 1
     rows = max(0, lines - 2)  # summary and table header
     if len(id_rows) > rows:
         rows = max(0, rows - 1)  # room for the "… more" line
@@ -371,7 +459,7 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
         styles.append(BAD if r.bad else ("dim" if r.fps == 0 else ""))
         cells.append(
             [
-                r.id_text,
+                f"{r.channel}:{r.id_text}" if multi else r.id_text,
                 Text(r.name or "unknown", style=WARN if r.name is None else ""),
                 f"{r.fps:.0f}",
                 str(r.dlc),
@@ -385,7 +473,7 @@ def bus_panel(s: Snapshot, lines: int, *, signals: bool = True, by_rate: bool = 
             text_table(
                 cells,
                 justify="llrrl",
-                max_widths=(8, 22),
+                max_widths=(12, 22),
                 row_styles=styles,
                 header=["id", "message", "f/s", "dlc", "signals" if signals else "data"],
             )
@@ -402,6 +490,8 @@ def header(s: Snapshot, bus_name: str) -> Text:
         t.append(" PAUSED", style="bold yellow")
     if s.operator.listen_only:
         t.append(" listen-only", style="bold magenta")
+    if s.operator.ended:
+        t.append(f" {s.operator.ended}", style="bold yellow reverse")
     t.append(f"  t {s.elapsed_s:,.1f} s")
     if bus_name:
         t.append(f"  {bus_name}")
@@ -410,12 +500,44 @@ def header(s: Snapshot, bus_name: str) -> Text:
     return t
 
 
-def footer(s: Snapshot) -> Text:
+def _key(t: Text, k: str, label: str) -> None:
+    t.append(f" {k} ", style="reverse")
+    t.append(f" {label} ")
+
+
+def footer(s: Snapshot, width: int = 120, ui: ViewState | None = None) -> Text:
+    """The key line: bench keys (pause, reset energy, clear fault) only when a bench run
+    feeds the bus; the view keys always."""
     t = Text()
-    keys = [("space", "resume" if s.operator.paused else "pause"), ("r", "reset energy"), ("c", "clear fault")]
+    view = view_of(s, ui)
+    if ui is not None and ui.editing:
+        _key(t, "enter", "keep" if ui.editing == "filter" else "pick first")
+        _key(t, "esc", "clear" if ui.editing == "filter" else "cancel")
+        _key(t, "bksp", "delete")
+        return t
+    if view != "bench":
+        _key(t, "/", "filter")
+        if view == "frames":
+            _key(t, "s", "sort")
+        else:
+            _key(t, "p", "resume" if ui is not None and ui.trace_paused else "pause")
+        _key(t, "g", "signal")
+        _key(t, "tab", "view")
+        _key(t, "q", "quit")
+        if s.has_bench:
+            t.append(" (1: bench panels)", style="dim")
+        return t
+    short = width < 100
+    keys = [
+        ("space", "resume" if s.operator.paused else "pause"),
+        ("r", "reset" if short else "reset energy"),
+        ("c", "clear" if short else "clear fault"),
+    ]
     for k, label in keys:
         t.append(f" {k} ", style="reverse dim" if s.operator.listen_only else "reverse")
         t.append(f" {label} ", style="dim strike" if s.operator.listen_only else "")
+    if ui is not None:
+        _key(t, "tab", "view")
     t.append(" q ", style="reverse")
     t.append(" quit ")
     if s.operator.listen_only:
@@ -425,6 +547,201 @@ def footer(s: Snapshot) -> Text:
     return t
 
 
+def _data_text(r: IdRow) -> Text:
+    """The data bytes in hex, the ones that changed lately highlighted."""
+    t = Text()
+    for i, byte in enumerate(r.data_hex.split(" ") if r.data_hex else ()):
+        if i:
+            t.append(" ")
+        t.append(byte, style=CHANGED if r.changed >> i & 1 else "")
+    return t
+
+
+def _ms(v: float | None) -> str:
+    if v is None:
+        return ""
+    return f"{v:.0f}" if v >= 100 else f"{v:.1f}"
+
+
+def _jitter_cell(r: IdRow, wide: bool) -> Text:
+    if r.timing == "missing":
+        return Text("MISSING", style=BAD)
+    jit = "" if r.jitter_ms is None else f"±{_ms(r.jitter_ms)}"
+    if r.timing == "late":
+        return Text(f"{jit} late" if wide else "late", style="bold yellow")
+    return Text(jit)
+
+
+def frame_table(s: Snapshot, lines: int, width: int) -> Text:
+    """The frame table (:attr:`Snapshot.table`, or every row when the snapshot has no table)."""
+    rows = s.table.rows if s.table is not None else s.bus.rows
+    rows = rows[: max(0, lines)]
+    wide = width >= 120
+    signals = width >= 100
+    header = ["ch", "id", "message", "count", "f/s", "cyc", "jitter", "dlc", "data"]
+    justify = "llrrrrrrl"
+    widths: list[int | None] = [8, 8, 24 if wide else (16 if signals else 12), None, None, None, None, None, None]
+    if wide:
+        header.insert(6, "period")
+        justify = "llrrrrrrrl"
+        widths.insert(6, None)
+    if signals:
+        header.append("signals")
+        justify += "l"
+        widths.append(None)
+    cells: list[list[Text | str]] = []
+    styles: list[str] = []
+    for r in rows:
+        styles.append(BAD if r.bad else ("dim" if r.fps == 0 else ""))
+        row: list[Text | str] = [
+            Text(r.channel or "-", style="cyan"),
+            r.id_text,
+            Text(r.name or "unknown", style=WARN if r.name is None else ""),
+            f"{r.count:,}",
+            f"{r.fps:.1f}" if 0 < r.fps < 10 else f"{r.fps:.0f}",
+            "" if r.cycle_ms is None else f"{r.cycle_ms:g}",
+            _jitter_cell(r, wide),
+            str(r.dlc),
+            _data_text(r),
+        ]
+        if wide:
+            row.insert(6, _ms(r.period_ms))
+        if signals:
+            row.append(r.signals)
+        cells.append(row)
+    if not cells:
+        cells.append([Text("no frame matches" if s.table is not None and s.table.filter else "no frames yet", "dim")])
+    return text_table(cells, justify=justify, max_widths=widths, header=header, row_styles=styles + [""])
+
+
+def trace_table(s: Snapshot) -> Text:
+    """The trace: newest frame at the bottom, time in seconds of bus time since the first."""
+    cells: list[list[Text | str]] = []
+    for r in s.trace:
+        if r.error:
+            cells.append([f"{r.t_s:.6f}", Text(r.channel or "-", style="cyan"), "", "", "", Text("error frame", BAD)])
+            continue
+        cells.append(
+            [
+                f"{r.t_s:.6f}",
+                Text(r.channel or "-", style="cyan"),
+                r.id_text,
+                Text(r.direction, style="magenta" if r.direction == "Tx" else "dim"),
+                f"[{r.dlc}]",
+                r.data_hex,
+                Text(r.name, style="dim"),
+            ]
+        )
+    if not cells:
+        cells.append([Text("no frames yet", "dim")])
+    return text_table(
+        cells, justify="rllllll", header=["time s", "ch", "id", "dir", "dlc", "data", "message"], max_widths=(14,)
+    )
+
+
+def _signal_value(sg: SignalTrace) -> Text:
+    if sg.value is None:
+        return Text("—", style="dim")
+    mark = {">": "> ", "<": "< "}.get(sg.saturated, "")
+    return Text(f"{mark}{_fmt_value(sg.value)} {sg.unit}".strip(), style=WARN if sg.saturated else "bold")
+
+
+def _fmt_value(v: float) -> str:
+    if float(v).is_integer() and abs(v) < 1e9:
+        return str(int(v))
+    return f"{v:.4g}" if abs(v) < 1e5 else f"{v:.0f}"
+
+
+def signal_panel(s: Snapshot, width: int, *, ascii_only: bool = False) -> Panel:
+    """The picked signals: value, DBC range and a sparkline over their window."""
+    rows = []
+    shown = s.signals[:4]
+    name_w = min(28, max((len(x.ref) for x in shown), default=8))
+    spark_w = max(8, width - 4 - name_w - 12 - 18 - 3)
+    for sg in shown:
+        rng = ""
+        if sg.minimum is not None and sg.maximum is not None:
+            rng = f"[{_fmt_value(sg.minimum)}…{_fmt_value(sg.maximum)}]"
+        rows.append(
+            [
+                Text(sg.ref, style="cyan"),
+                _signal_value(sg),
+                Text(rng, style="dim"),
+                Text(sparkline(sg.history, spark_w, ascii_only=ascii_only), style="green"),
+            ]
+        )
+    span = shown[0].span_s if shown else 0.0
+    more = f", +{len(s.signals) - len(shown)} more" if len(s.signals) > len(shown) else ""
+    return Panel(
+        text_table(rows, justify="lrll", max_widths=(name_w, 12, 18)),
+        title=f"signals (last {span:.0f} s{more})",
+        title_align="left",
+        box=box.ROUNDED,
+        padding=(0, 1),
+    )
+
+
+def prompt_line(s: Snapshot, ui: ViewState | None, view: str) -> Text:
+    """The line above the keys: what is being typed, or the table's filter, sort and count."""
+    t = Text()
+    if ui is not None and ui.editing == "filter":
+        t.append(" filter: ", style="bold")
+        t.append(ui.text + "_", style="reverse")
+        t.append("  id prefix, range 100-1FF, or part of a name", style="dim")
+    elif ui is not None and ui.editing == "signal":
+        t.append(" signal: ", style="bold")
+        t.append(ui.text + "_", style="reverse")
+        t.append(f"  {len(ui.matches)} match" + ("" if len(ui.matches) == 1 else "es"), style="dim")
+    if ui is not None and ui.editing:
+        return t
+    tab = s.table
+    if view == "frames" and tab is not None:
+        t.append(f" {tab.matched} of {tab.total} rows", style="bold")
+        if tab.matched:
+            last = min(tab.matched, tab.offset + len(tab.rows))
+            t.append(f" ({tab.offset + 1}-{last})", style="dim")
+        t.append(f"  sort {tab.sort}")
+        if tab.filter:
+            t.append("  filter ")
+            t.append(tab.filter, style="bold reverse")
+    elif view == "trace":
+        paused = ui is not None and ui.trace_paused
+        t.append(" trace", style="bold")
+        t.append(" PAUSED" if paused else " live", style="bold yellow" if paused else "green")
+        t.append("  newest at the bottom, time in s of the log", style="dim")
+    if ui is not None and ui.message:
+        t.append(f"  {ui.message}", style="magenta")
+    return t
+
+
+def monitor_screen(
+    s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_only: bool = False, ui: ViewState | None = None
+) -> Layout:
+    """The frame table or the trace view, with the channel lines, signal panel and prompt."""
+    view = view_of(s, ui)
+    chans = channel_lines(s, compact=width < 100)
+    parts: list[Layout] = [Layout(header(s, bus_name), size=1)]
+    parts.append(Layout(Text("\n").join(chans), size=len(chans)))
+    n_sig = min(len(s.signals), 4)
+    room = body_lines(height, len(chans), len(s.signals), ui)
+    body = frame_table(s, room, width) if view == "frames" else trace_table(s)
+    parts.append(Layout(body, size=room + 1))
+    if ui is not None and ui.editing == "signal" and ui.matches:
+        shown = ui.matches[:4]
+        more = len(ui.matches) - len(shown)
+        lines = [Text(f"  {m}", style="cyan") for m in shown]
+        if more > 0:
+            lines[-1].append(f"   (+{more} more)", style="dim")
+        parts.append(Layout(Text("\n").join(lines), size=len(shown)))
+    if n_sig:
+        parts.append(Layout(signal_panel(s, width, ascii_only=ascii_only), size=n_sig + 2))
+    parts.append(Layout(prompt_line(s, ui, view), size=1))
+    parts.append(Layout(footer(s, width, ui), size=1))
+    root = Layout()
+    root.split_column(*parts)
+    return root
+
+
 def layout_kind(s: Snapshot, width: int, height: int) -> str:
     """Which layout :func:`render` picks: ``wide``, ``compact`` or ``monitor``."""
     if not s.has_bench:
@@ -432,18 +749,25 @@ def layout_kind(s: Snapshot, width: int, height: int) -> str:
     return "wide" if width >= 120 and height >= 28 else "compact"
 
 
-def render(s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_only: bool = False) -> Layout:
-    """The whole screen for ``s`` at ``width`` × ``height`` characters."""
+def render(
+    s: Snapshot,
+    width: int,
+    height: int,
+    *,
+    bus_name: str = "",
+    ascii_only: bool = False,
+    ui: ViewState | None = None,
+) -> Layout:
+    """The whole screen for ``s`` at ``width`` × ``height`` characters, in the view ``ui``
+    chose (default: the bench panels when bench frames were seen, else the frame table)."""
+    if view_of(s, ui) != "bench":
+        return monitor_screen(s, width, height, bus_name=bus_name, ascii_only=ascii_only, ui=ui)
     root = Layout()
     kind = layout_kind(s, width, height)
     words = kind == "wide"  # the word "stale" only where there is room
     top = Layout(header(s, bus_name), size=1)
-    bottom = Layout(footer(s), size=1)
+    bottom = Layout(footer(s, width, ui), size=1)
     body_h = max(0, height - 2)
-    if kind == "monitor":
-        body = Layout(bus_panel(s, max(1, body_h - 2), signals=True, compact=width < 100))
-        root.split_column(top, body, bottom)
-        return root
     health_n = len(health_rows(s))
     row1_h = 9 + (1 if s.values.get("soc_bms_pct") is not None else 0)  # battery panel rows + borders
     if kind == "wide":
