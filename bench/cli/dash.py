@@ -22,17 +22,20 @@ def add_subparser(sub) -> None:
     p = command_parser(
         sub,
         "dash",
-        help="live terminal dashboard: decoded signals, simulated vs logged, bus load, node health",
-        description="Show what is happening on a bus at 10-20 Hz: the logged vehicle against the simulated "
-        "electric powertrain (speed, F_ext, torque, SOC, battery energy, kWh/100 km), 60-s sparklines, frames/s "
-        "per id, bus load with worst-case bit stuffing, and the health of the bench's nodes. With only --dbc it "
-        "is a decoded live view of any bus, like 'cantools monitor'. Keys: space pause/resume the replay, "
-        "r reset the energy counters, c clear faults (sent as BENCH_CMD frames), q quit. In a terminal of "
-        "80x24 it shows fewer panels; from 120x28 all of them.",
+        help="live bus monitor and bench dashboard: frame table, trace, signals, bus load, node health",
+        description="A CAN monitor of a bus (or of a log played into one): a frame table with one row per "
+        "channel and id (count, rate, cycle time and jitter against the DBC's GenMsgCycleTime, DLC, data "
+        "with changed bytes highlighted, decoded signals), a trace like 'candump -ta', sparklines of picked "
+        "signals, and the bus load per channel in the log's time. When a bench run feeds the bus it adds the "
+        "bench panels: logged vehicle against the simulated powertrain, battery energy, node health. Keys: "
+        "tab (or 1/2/3) views, / filter as you type, s sort, arrows/PgUp/PgDn scroll, p pause the trace, "
+        "g pick a signal, q quit; with a bench run also space pause/resume the replay, r reset the energy "
+        "counters, c clear faults (sent as BENCH_CMD frames).",
         examples="""
         bench dash --bus vcan0 --vehicle dbc/c30_electric.yaml
         bench dash --bus can0 --listen-only --dbc my_car.dbc --bitrate 500000
         bench dash --from-log recordings/S2.blf --vehicle dbc/c30_electric.yaml --speed 5
+        bench dash --from-log logger.blf --dbc body.dbc --dbc chassis.dbc
         """,
     )
     add_bus_arguments(p)
@@ -68,7 +71,12 @@ def add_subparser(sub) -> None:
         help="play REC into an in-process virtual bus and show it "
         "(the player obeys the pause/resume keys, as the replay node does)",
     )
-    add_speed_argument(g, allow_max=False, help="with --from-log: time scale (default 1)")
+    add_speed_argument(
+        g,
+        allow_max=False,
+        help="with --from-log: time scale (default 1); with --bus: the speed of the replay feeding the bus, "
+        "so rates and load are shown per second of the log (the wall rate beside)",
+    )
     add_loop_argument(g, help="with --from-log: passes, 0 = forever (default 1)")
     p.set_defaults(func=run)
 

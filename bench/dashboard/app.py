@@ -23,6 +23,8 @@ API for commands that run nodes (``bench run --dashboard``)::
         bms_soc=None,              # "MSG.SIGNAL" of an external BMS's SOC in dbcs (default
                                    #   BMS_Status.SOC of dbc/ecu_bms.dbc when given)
         speed=1.0,                 # the replay's time scale: rates and load in the log's time
+        log_time=False,            # True: frames keep the log's timestamps; source is then an
+                                   #   RxQueue with a clock (its receive times place them)
         bench_keys=None,           # True: a bench run feeds the bus, its keys always work;
                                    #   None: only once bench frames were seen
         ended=None,                # callable() -> str: the end-of-log notice, "" until then
@@ -415,6 +417,7 @@ def run_dashboard(
     bms_soc: str | None = None,
     note: str = "",
     speed: float = 1.0,
+    log_time: bool = False,
     bench_keys: bool | None = None,
     ended: Callable[[], str] | None = None,
     channel_label: Callable[[Any], str] | None = None,
@@ -440,6 +443,7 @@ def run_dashboard(
         title=title,
         bms_soc=bms_soc,
         speed=speed,
+        log_time=log_time,
         channel_label=channel_label,
     )
     notifier = None
@@ -464,6 +468,8 @@ def run_dashboard(
     t_end = None if duration_s is None else time.monotonic() + duration_s
 
     def now_for_model() -> float | None:
+        if log_time:
+            return model.bus_time(time.monotonic())
         w = wall()
         last = model.last_ts
         return w if last is None or abs(w - last) < WALL_CLOCK_SLACK_S else None
@@ -489,7 +495,14 @@ def run_dashboard(
             last_draw = -math.inf
             size = None
             while not stop.is_set():
-                fed = model.feed_all(rxq.drain())  # before the keys: a key acts on what was received
+                # before the keys: a key acts on what was received
+                if log_time:
+                    fed = 0
+                    for m, rx in rxq.drain_stamped():
+                        model.feed(m, rx)
+                        fed += 1
+                else:
+                    fed = model.feed_all(rxq.drain())
                 pressed = keys.poll()
                 for ch in split_keys(pressed):
                     dash.key(ch, wall())

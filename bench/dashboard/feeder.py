@@ -4,21 +4,79 @@ from __future__ import annotations
 
 import threading
 import uuid
+from collections.abc import Callable
+from typing import Any
 
 import can
 
 from bench.core.errors import ParameterError
 
 
+def recording_channel_label(channel: Any) -> str:
+    """A recording's channel as users number it: python-can's 0-based number → "1", "2" … (CAN 1
+    in BLF/ASC/TRC, as ``bench replay --map`` counts), a name (candump's "can0") as it is."""
+    if channel is None:
+        return "-"
+    if isinstance(channel, int):
+        return str(channel + 1)
+    return str(channel)
+
+
+class _ChannelFanout:
+    """A frame sink for the replay that keeps the recording's channels apart: each channel goes to
+    a virtual channel of its own, ``<base>/<label>``, opened at its first frame (after
+    ``on_channel`` was told, so the listener is there before the frame). Frames keep the log's
+    timestamps (the bus time the dashboard shows); a pass of ``--loop`` continues the time of the
+    one before instead of starting again."""
+
+    def __init__(self, base: str, on_channel: Callable[[str], Any]) -> None:
+        self.base = base
+        self.on_channel = on_channel
+        self._buses: dict[Any, can.BusABC] = {}
+        self.opened: list[str] = []
+        self._last_ts: float | None = None
+        self._gap_s = 0.0
+        self._offset_s = 0.0
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        bus = self._buses.get(msg.channel)
+        if bus is None:
+            name = f"{self.base}/{recording_channel_label(msg.channel)}"
+            self.on_channel(name)
+            bus = self._buses[msg.channel] = can.Bus(interface="virtual", channel=name, preserve_timestamps=True)
+            self.opened.append(name)
+        ts = float(msg.timestamp) + self._offset_s
+        last = self._last_ts
+        if last is not None:
+            if ts < last - 1.0:  # the next pass starts from the log's beginning
+                self._offset_s += last + self._gap_s - ts
+                ts = last + self._gap_s
+            elif ts > last:
+                self._gap_s = ts - last
+        self._last_ts = max(ts, last) if last is not None else ts
+        if self._offset_s:
+            msg.timestamp = ts  # the replay reads every pass afresh: this frame is not used again
+        bus.send(msg, timeout)
+
+    def shutdown(self) -> None:
+        for bus in self._buses.values():
+            bus.shutdown()
+        self._buses.clear()
+
+
 class LogFeeder:
-    """Plays a recording onto an in-process virtual channel, as a stand-in for the replay node:
-    it obeys BENCH_CMD Pause/Resume frames it receives on that channel (drained every 20 ms by
-    its own thread; the listener only enqueues).
+    """Plays a recording onto in-process virtual channels, as a stand-in for the replay node.
+
+    Every recording channel goes to a virtual channel of its own, ``<channel>/<label>`` (label
+    "1", "2" … as :func:`recording_channel_label` numbers them), opened at its first frame after
+    ``on_channel(name)`` was called: the dashboard opens its listening bus there, so the same id
+    on two buses stays two rows. The player obeys BENCH_CMD Pause/Resume frames it receives on
+    :attr:`channel` (drained every 20 ms by its own thread; the listener only enqueues).
 
     :raises RecordingError: the file is missing, empty or of an unknown format.
     """
 
-    def __init__(self, path: str, *, speed: float, loop: int) -> None:
+    def __init__(self, path: str, *, speed: float, loop: int, on_channel: Callable[[str], Any] = lambda _: None) -> None:
         from bench.bus.node import RxQueue
         from bench.codec.frames import BenchCodec
         from bench.core.clock import MonotonicClock
@@ -33,7 +91,9 @@ class LogFeeder:
         self.channel = f"dash-{uuid.uuid4().hex[:8]}"
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.codec = BenchCodec()
-        self.replayer = Replayer(lambda: read_log(path), self.bus, MonotonicClock(), options)
+        self.fanout = _ChannelFanout(self.channel, on_channel)
+        self.loop = loop
+        self.replayer = Replayer(lambda: read_log(path), self.fanout, MonotonicClock(), options)
         self.stop = threading.Event()
         self.pause = threading.Event()
         self.done = threading.Event()
@@ -65,6 +125,21 @@ class LogFeeder:
             for msg in self._rx.drain():
                 obey_command(self.codec, msg, self.pause)
 
+    def label(self, channel: Any) -> str:
+        """The text for a received frame's ``channel`` (a virtual channel of this feeder)."""
+        text = str(channel)
+        prefix = self.channel + "/"
+        return text[len(prefix) :] if text.startswith(prefix) else text
+
+    def ended(self) -> str:
+        """The end-of-log notice once the recording (every pass) was played, else ""."""
+        if not self.done.is_set():
+            return ""
+        st = self.replayer.stats
+        if self.error is not None:
+            return f"LOG STOPPED after {st.frames_sent:,} frames: {self.error}"
+        return f"END OF LOG: {st.frames_sent:,} frames played" + (f" ({self.loop} passes)" if self.loop > 1 else "")
+
     def close(self) -> None:
         self.stop.set()
         for t in self._threads:
@@ -72,3 +147,4 @@ class LogFeeder:
                 t.join(timeout=2.0)
         self._notifier.stop()
         self.bus.shutdown()
+        self.fanout.shutdown()

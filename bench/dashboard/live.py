@@ -4,15 +4,18 @@ the dashboard. :func:`run_live_dashboard` takes a :class:`DashJob`."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 import signal
 import threading
 
 import can
 
+from bench.bus.node import RxQueue
 from bench.bus.spec import BusSettings, BusSpec, parse_bus_spec
 from bench.bus.txsafety import TxSafety, make_tx_guard
 from bench.codec.protected import load_dbc
+from bench.core.clock import MonotonicClock
 from bench.core.errors import ParameterError
 
 #: Bitrate assumed for the bus load when none is given [bit/s].
@@ -23,8 +26,10 @@ DEFAULT_BITRATE = 500_000
 class DashJob:
     """What ``bench dash`` shows.
 
-    :param from_log: play this recording into a private virtual bus instead of opening ``bus``.
-    :param speed: with ``from_log``: time scale; ``loop``: passes, 0 = forever.
+    :param from_log: play this recording into private virtual buses (one per recording channel)
+        instead of opening ``bus``.
+    :param speed: with ``from_log``: time scale; ``loop``: passes, 0 = forever. With ``bus``: the
+        time scale of the replay feeding it, so that rates and load are in the log's time.
     :param refresh_hz: redraw rate, 1-60 Hz.
     :param ascii_only: ASCII sparklines (None: decide from the terminal).
     """
@@ -66,12 +71,26 @@ def run_live_dashboard(job: DashJob) -> int:
         raise ParameterError(f"--refresh must be 1-60 Hz, not {job.refresh_hz:g}")
     if job.duration_s is not None and job.duration_s <= 0:
         raise ParameterError("--duration must be > 0 s")
+    if not (math.isfinite(job.speed) and job.speed > 0):
+        raise ParameterError(f"--speed must be a finite number > 0, not {job.speed:g}")
     bitrate = job.bus.bitrate or DEFAULT_BITRATE
     tx = job.tx
     feeder = None
     note = ""
+    rx_buses: list[can.BusABC] = []
+    notifier: can.Notifier | None = None
+    rxq = RxQueue(clock=MonotonicClock())  # receive times place the log-stamped frames (log_time)
+    lock = threading.Lock()
+
+    def listen_on(name: str) -> None:  # called by the player before a channel's first frame
+        bus = can.Bus(interface="virtual", channel=name, preserve_timestamps=True)
+        with lock:
+            rx_buses.append(bus)
+            if notifier is not None:
+                notifier.add_bus(bus)
+
     if job.from_log:
-        feeder = LogFeeder(job.from_log, speed=job.speed, loop=job.loop)
+        feeder = LogFeeder(job.from_log, speed=job.speed, loop=job.loop, on_channel=listen_on)
         spec = BusSpec("virtual", feeder.channel)
         bus_name = f"log {pathlib.Path(job.from_log).name} x{job.speed:g}"
     else:
@@ -92,10 +111,14 @@ def run_live_dashboard(job: DashJob) -> int:
         pass
     try:
         guard = make_tx_guard(bus, spec, [BenchCodec().frame_id("BENCH_CMD")], tx, name="dashboard")
+        source: can.BusABC | RxQueue = bus
         if feeder is not None:
+            with lock:
+                notifier = can.Notifier([], [rxq], timeout=0.1)
+            source = rxq
             feeder.start()
         run_dashboard(
-            bus,
+            source,
             stop_event=stop,
             send=None if guard.listen_only else guard.send,
             listen_only=guard.listen_only,
@@ -110,8 +133,16 @@ def run_live_dashboard(job: DashJob) -> int:
             bms_soc=job.bms_soc,
             duration_s=job.duration_s,
             ascii_only=job.ascii_only,
+            speed=job.speed,
+            log_time=feeder is not None,
+            ended=feeder.ended if feeder is not None else None,
+            channel_label=feeder.label if feeder is not None else None,
         )
     finally:
+        if notifier is not None:
+            notifier.stop()
+        for b in rx_buses:
+            b.shutdown()
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
         if feeder is not None:

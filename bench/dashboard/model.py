@@ -8,8 +8,11 @@ gives the same snapshot.
 
 Rows are keyed by (channel, arbitration id): the same id on two buses is two rows. Rates,
 periods and bus load are in *bus time*: a replay played at ``speed`` 10 sends ten times as many
-frames per wall-clock second, and the model divides by ``speed`` to give the log's own rates
-(the wall rate is kept beside). Bus load is per channel.
+frames per wall-clock second, and the model gives the log's own rates (the wall rate is kept
+beside). Frames stamped on the wall clock (a bus) are scaled by ``speed``; frames that keep the
+log's timestamps (``log_time``: ``bench dash --from-log``) are taken as they are, and
+:meth:`DashboardModel.bus_time` turns a wall-clock instant into the log's time. Bus load is per
+channel.
 
 What ``feed`` does per frame is small (the bus may carry thousands of frames a second):
 bus-load and rate accounting, keeping the newest frame of each id (and which of its bytes
@@ -441,6 +444,8 @@ class DashboardModel:
         (default: ``BMS_Status.SOC`` of ``dbc/ecu_bms.dbc`` when loaded).
     :param speed: time scale of the traffic (a replay at ``--speed``): rates, periods and load
         are shown per second of the log's time (wall rate / ``speed``).
+    :param log_time: the frames' timestamps are the log's own (bus time, not the wall clock);
+        feed them with their receive time (``rx_s``) so :meth:`bus_time` can follow the log.
     :param channel_label: the text shown for a frame's ``channel`` (default ``str``; None → "").
     :param trace_frames: frames kept for the trace view.
     :param signal_sample_s: sample period of picked signals [s]; ``signal_window_s`` their span.
@@ -464,6 +469,7 @@ class DashboardModel:
         title: str = "xev-bench",
         bms_soc: str | None = None,
         speed: float = 1.0,
+        log_time: bool = False,
         channel_label: Callable[[Any], str] | None = None,
         trace_frames: int = TRACE_FRAMES,
         signal_sample_s: float = 0.1,
@@ -479,6 +485,9 @@ class DashboardModel:
         self.codec = bench_codec or None
         self.counters = CounterChecker()
         self.speed = float(speed)
+        self.log_time = bool(log_time)
+        self._bus_per_ts = 1.0 if self.log_time else self.speed  # bus seconds per timestamp second
+        self._rx_s: float | None = None  # receive time [s, wall clock] of the newest frame
         self._meter_args = (bitrate, data_bitrate, window_s, stuffing)
         self._meter_ref = BusLoadMeter(*self._meter_args)  # validates bitrate and window now
         self.meters: dict[str, BusLoadMeter] = {}
@@ -599,9 +608,19 @@ class DashboardModel:
 
     # ------------------------------------------------------------------ feeding
 
-    def feed(self, msg: can.Message) -> None:
-        """Account for one received frame (called from the loop that drains the queue)."""
+    def bus_time(self, wall_s: float) -> float:
+        """The instant ``wall_s`` [s, receive clock] on the frames' time base: with ``log_time``
+        the newest frame's log time plus the wall time since it came, × ``speed``."""
+        if not self.log_time or self.last_ts is None or self._rx_s is None:
+            return wall_s
+        return self.last_ts + max(0.0, wall_s - self._rx_s) * self.speed
+
+    def feed(self, msg: can.Message, rx_s: float | None = None) -> None:
+        """Account for one received frame (called from the loop that drains the queue);
+        ``rx_s`` its receive time [s] when the timestamps are the log's (``log_time``)."""
         ts = float(msg.timestamp)
+        if rx_s is not None:
+            self._rx_s = rx_s
         if self.t_first is None:
             self.t_first = ts
             self._next_sample = ts
@@ -629,6 +648,9 @@ class DashboardModel:
             self._ids[key] = st
         st.count += 1
         times = st.times
+        if times and ts < times[-1]:  # the log's time went back (a new pass): start the window again
+            times.clear()
+            st.recent.clear()
         times.append(ts)
         st.recent.append(ts)
         while times[0] <= ts - self.window_s:  # bounded even when no snapshot is taken
@@ -863,7 +885,7 @@ class DashboardModel:
         bus, table = self._bus(now, query)
         return Snapshot(
             now=now,
-            elapsed_s=0.0 if self.t_first is None else max(0.0, now - self.t_first) * self.speed,
+            elapsed_s=0.0 if self.t_first is None else max(0.0, now - self.t_first) * self._bus_per_ts,
             values=values,
             history={k: tuple(v) for k, v in self._history.items()},
             history_s=self.history_s,
@@ -897,13 +919,15 @@ class DashboardModel:
             if label is None:
                 label = self._label(m.channel)
             if m.is_error_frame:
-                out.append(TraceRow((float(m.timestamp) - t0) * self.speed, label, "", "Rx", "error frame", 0, "", True))
+                out.append(
+                    TraceRow((float(m.timestamp) - t0) * self._bus_per_ts, label, "", "Rx", "error frame", 0, "", True)
+                )
                 continue
             known = self._messages.get((int(m.arbitration_id), bool(m.is_extended_id)))
             fid = int(m.arbitration_id)
             out.append(
                 TraceRow(
-                    (float(m.timestamp) - t0) * self.speed,
+                    (float(m.timestamp) - t0) * self._bus_per_ts,
                     label,
                     f"{fid:08X}" if m.is_extended_id else f"{fid:03X}",
                     "Rx" if m.is_rx else "Tx",
@@ -965,7 +989,7 @@ class DashboardModel:
         cycle_ms = float(cycle) if cycle else None
         times = st.recent
         period = jitter = None
-        k = self.speed * 1000.0
+        k = self._bus_per_ts * 1000.0
         if len(times) >= 2:
             ts = list(times)
             periods = [(b - a) * k for a, b in zip(ts, ts[1:])]
@@ -989,6 +1013,7 @@ class DashboardModel:
         unknown: list[str] = []
         states = {}
         speed = self.speed
+        b = self._bus_per_ts
         for key in sorted(self._ids, key=lambda k: (k[2], k[1], k[0])):
             st = self._ids[key]
             times = st.times
@@ -999,20 +1024,20 @@ class DashboardModel:
                 text = f"{key[1]:08X}" if key[2] else f"{key[1]:03X}"
                 if not unknown or unknown[-1] != text:
                     unknown.append(text)
-            fps_wall = len(times) / self.window_s
+            fps = len(times) / self.window_s / b
             row = IdRow(
                 key[1],
                 key[2],
                 st.name,
-                fps_wall / speed,
+                fps,
                 st.count,
                 len(last.data) if last is not None else 0,
                 bytes(last.data).hex(" ").upper() if last is not None else "",
                 "",
-                max(0.0, now - float(last.timestamp)) * speed if last is not None else math.inf,
+                max(0.0, now - float(last.timestamp)) * b if last is not None else math.inf,
                 st.bad,
                 channel=st.channel,
-                fps_wall=fps_wall,
+                fps_wall=fps * speed,
                 is_rx=bool(last.is_rx) if last is not None else True,
             )
             rows.append(row)
@@ -1055,9 +1080,9 @@ class DashboardModel:
         channels = []
         for label in sorted(self.meters):
             m = self.meters[label]
-            fps_w, load_w = m.frames_per_s(now), m.load_pct(now)
+            fps, load = m.frames_per_s(now) / b, m.load_pct(now) / b
             channels.append(
-                ChannelLoad(label, fps_w / speed, fps_w, load_w / speed, load_w, m.frames_total, m.error_frames)
+                ChannelLoad(label, fps, fps * speed, load, load * speed, m.frames_total, m.error_frames)
             )
         ref = self._meter_ref
         bus = BusSnapshot(
