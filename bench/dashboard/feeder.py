@@ -29,9 +29,11 @@ class _ChannelFanout:
     timestamps (the bus time the dashboard shows); a pass of ``--loop`` continues the time of the
     one before instead of starting again."""
 
-    def __init__(self, base: str, on_channel: Callable[[str], Any]) -> None:
+    def __init__(self, base: str, on_channel: Callable[[str], Any], passes: Callable[[], int] = lambda: 0) -> None:
         self.base = base
         self.on_channel = on_channel
+        self.passes = passes  # passes of the log played so far (the replay's loops_done)
+        self._pass = 0
         self._buses: dict[Any, can.BusABC] = {}
         self.opened: list[str] = []
         self._last_ts: float | None = None
@@ -47,12 +49,14 @@ class _ChannelFanout:
             self.opened.append(name)
         ts = float(msg.timestamp) + self._offset_s
         last = self._last_ts
+        passes = self.passes()
         if last is not None:
-            if ts < last - 1.0:  # the next pass starts from the log's beginning
+            if passes != self._pass:  # the next pass starts from the log's beginning
                 self._offset_s += last + self._gap_s - ts
                 ts = last + self._gap_s
             elif ts > last:
                 self._gap_s = ts - last
+        self._pass = passes
         self._last_ts = max(ts, last) if last is not None else ts
         if self._offset_s:
             msg.timestamp = ts  # the replay reads every pass afresh: this frame is not used again
@@ -91,7 +95,7 @@ class LogFeeder:
         self.channel = f"dash-{uuid.uuid4().hex[:8]}"
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.codec = BenchCodec()
-        self.fanout = _ChannelFanout(self.channel, on_channel)
+        self.fanout = _ChannelFanout(self.channel, on_channel, lambda: self.replayer.stats.loops_done)
         self.loop = loop
         self.replayer = Replayer(lambda: read_log(path), self.fanout, MonotonicClock(), options)
         self.stop = threading.Event()

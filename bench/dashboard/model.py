@@ -365,8 +365,9 @@ class _IdState:
 
 def row_filter(text: str) -> Callable[[IdRow], bool]:
     """The frame table's filter as the operator types it: ``""`` shows all; ``100-1FF`` an id
-    range (hex, inclusive); anything else matches rows whose hex id starts with it (``0x``
-    optional) or whose message name contains it (case-insensitive)."""
+    range (hex, inclusive); hex digits match rows whose id starts with them (``0x`` optional,
+    leading zeros of a 29-bit id ignored); text with a letter also matches message names that
+    contain it (case-insensitive)."""
     t = text.strip()
     if not t:
         return lambda r: True
@@ -381,13 +382,16 @@ def row_filter(text: str) -> Callable[[IdRow], bool]:
     low = t.lower()
     hex_part = low[2:] if low.startswith("0x") else low
     is_hex = bool(hex_part) and all(c in "0123456789abcdef" for c in hex_part)
+    # digits alone (or 0x…) are an id: "12" should not also bring BODY_112 and BODY_212
+    by_name = not (is_hex and (hex_part.isdigit() or low.startswith("0x")))
+    short = hex_part.lstrip("0") or "0"
 
     def match(r: IdRow) -> bool:
-        if is_hex and r.id_text.lower().lstrip("0").startswith(hex_part.lstrip("0") or "0"):
-            return True
-        if is_hex and r.id_text.lower().startswith(hex_part):
-            return True
-        return r.name is not None and low in r.name.lower()
+        if is_hex:
+            text = r.id_text.lower()
+            if text.startswith(hex_part) or text.lstrip("0").startswith(short):
+                return True
+        return by_name and r.name is not None and low in r.name.lower()
 
     return match
 

@@ -10,7 +10,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 
 import can
 import pytest
@@ -22,6 +21,7 @@ from bench.codec.profile import load_profile
 from bench.dashboard import run_dashboard
 from bench.recording.writer import open_writer
 from dash_frames import synthetic_drive
+from tmux_session import Tmux, wait_for
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 
@@ -185,42 +185,6 @@ def test_cli_bad_dbc_names_file(tmp_path, capsys):
     assert "broken.dbc" in capsys.readouterr().err
 
 
-class Tmux:
-    """A private tmux server (its own socket: other tmux users are never touched) running one
-    command in a detached window of a fixed size."""
-
-    def __init__(self, cmd: str, width: int, height: int) -> None:
-        # (the command should unset COLUMNS/LINES: a tmux server started from pytest hands its
-        # windows COLUMNS=80 LINES=24, which rich would take over the real window size)
-        self.socket = f"benchdash-{uuid.uuid4().hex[:8]}"
-        self.run("new-session", "-d", "-s", "dash", "-x", str(width), "-y", str(height), "-c", str(ROOT), cmd)
-        self.run("set-option", "-t", "dash", "window-size", "manual")
-        self.run("resize-window", "-t", "dash", "-x", str(width), "-y", str(height))
-
-    def run(self, *args: str) -> str:
-        return subprocess.run(["tmux", "-L", self.socket, *args], capture_output=True, text=True, check=True).stdout
-
-    def keys(self, keys: str) -> None:
-        self.run("send-keys", "-t", "dash", keys)
-
-    def capture(self) -> str:
-        return self.run("capture-pane", "-p", "-t", "dash")
-
-    def close(self) -> None:
-        subprocess.run(["tmux", "-L", self.socket, "kill-server"], capture_output=True)
-
-
-def _wait_for(tmux: Tmux, pred, timeout_s: float = 30.0) -> str:
-    deadline = time.monotonic() + timeout_s
-    text = ""
-    while time.monotonic() < deadline:
-        text = tmux.capture()
-        if pred(text):
-            return text
-        time.sleep(0.2)
-    raise AssertionError(f"screen never matched; last screen:\n{text}")
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
 def test_tmux_80x24_keys_pause_reset_quit(recording, tmp_path):
@@ -231,19 +195,19 @@ def test_tmux_80x24_keys_pause_reset_quit(recording, tmp_path):
     )
     session = Tmux(cmd, 80, 24)
     try:
-        text = _wait_for(session, lambda t: "BENCH_FEXT" in t and "72.1 km/h" in t)
+        text = wait_for(session, lambda t: "BENCH_FEXT" in t and "72.1 km/h" in t)
         lines = text.rstrip("\n").split("\n")
         assert len(lines) <= 24 and max(len(x) for x in lines) <= 80
         assert "vehicle" in text and "battery" in text and "health" in text and "bus" in text
         assert "last 60 s" not in text  # 80×24: no sparklines
         session.keys(" ")
         # the log player obeyed the BENCH_CMD Pause the dashboard sent: traffic stops
-        text = _wait_for(session, lambda t: "PAUSED" in t and " 0 frames/s" in t)
+        text = wait_for(session, lambda t: "PAUSED" in t and " 0 frames/s" in t)
         assert "sent pause" in text and "resume" in text
         session.keys(" ")
-        _wait_for(session, lambda t: "PAUSED" not in t and "sent resume" in t and " 0 frames/s" not in t)
+        wait_for(session, lambda t: "PAUSED" not in t and "sent resume" in t and " 0 frames/s" not in t)
         session.keys("r")
-        _wait_for(session, lambda t: "sent reset energy" in t)
+        wait_for(session, lambda t: "sent reset energy" in t)
         session.keys("q")
         deadline = time.monotonic() + 20
         while not rc_file.exists() and time.monotonic() < deadline:
@@ -263,11 +227,11 @@ def test_tmux_wide_terminal_shows_every_panel(recording, tmp_path):
     )
     session = Tmux(cmd, 160, 40)
     try:
-        text = _wait_for(session, lambda t: "last 60 s" in t and "FExt=480 N" in t and "▄" in t)
+        text = wait_for(session, lambda t: "last 60 s" in t and "FExt=480 N" in t and "▄" in t)
         for word in ("vehicle", "powertrain", "battery", "health", "listen-only", "nothing is sent"):
             assert word in text
         session.keys(" ")
-        text = _wait_for(session, lambda t: "listen-only: pause not sent" in t)
+        text = wait_for(session, lambda t: "listen-only: pause not sent" in t)
         assert "PAUSED" not in text
         session.keys("q")
         deadline = time.monotonic() + 20
@@ -291,7 +255,7 @@ def test_sigterm_stops_the_dashboard_cleanly(recording, tmp_path):
     )
     session = Tmux(cmd, 80, 24)
     try:
-        _wait_for(session, lambda t: "BENCH_FEXT" in t)
+        wait_for(session, lambda t: "BENCH_FEXT" in t)
         shell_pid = session.run("display", "-p", "-t", "dash", "#{pane_pid}").strip()
         child = subprocess.run(["pgrep", "-P", shell_pid], capture_output=True, text=True).stdout.split()
         assert len(child) == 1  # the dashboard, a child of the pane's shell

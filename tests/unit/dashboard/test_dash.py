@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import io
 import math
 
 import can
 import pytest
-from rich.console import Console
 
 from bench.bus.load import frame_bits
 from bench.codec.frames import BenchCodec
@@ -15,23 +13,7 @@ from bench.codec.profile import load_profile
 from bench.dashboard import Dashboard, DashboardModel, render, sparkline
 from bench.dashboard.render import health_panel, layout_kind
 from dash_frames import T0, synthetic_drive, vehicle_frame
-
-
-def screen(snap, width, height, **kw) -> str:
-    console = Console(record=True, width=width, height=height, file=io.StringIO(), color_system=None)
-    console.print(render(snap, width, height, **kw))
-    return console.export_text()
-
-
-def styles_of(renderable, needle: str, width: int = 80) -> list:
-    """Styles of the segments whose text contains ``needle``."""
-    console = Console(width=width, file=io.StringIO(), color_system="truecolor", force_terminal=True)
-    found = []
-    for line in console.render_lines(renderable, console.options.update(width=width)):
-        for seg in line:
-            if needle in seg.text and seg.style is not None:
-                found.append(seg.style)
-    return found
+from dash_screen import screen, styles_of
 
 
 @pytest.fixture(scope="module")
