@@ -68,7 +68,7 @@ from rich.live import Live
 
 from bench.bus.load import Stuffing
 from bench.dashboard.model import SORTS, DashboardModel, TableQuery
-from bench.dashboard.render import ViewState, body_lines, render, view_of
+from bench.dashboard.render import ViewState, body_lines, render
 
 #: CmdTarget values of BENCH_CMD (dbc/bench.dbc VAL_ table).
 TARGET_ALL, TARGET_PLANT = 0, 2

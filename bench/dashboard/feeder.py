@@ -80,7 +80,9 @@ class LogFeeder:
     :raises RecordingError: the file is missing, empty or of an unknown format.
     """
 
-    def __init__(self, path: str, *, speed: float, loop: int, on_channel: Callable[[str], Any] = lambda _: None) -> None:
+    def __init__(
+        self, path: str, *, speed: float, loop: int, on_channel: Callable[[str], Any] = lambda _: None
+    ) -> None:
         from bench.bus.node import RxQueue
         from bench.codec.frames import BenchCodec
         from bench.core.clock import MonotonicClock

@@ -1085,9 +1085,7 @@ class DashboardModel:
         for label in sorted(self.meters):
             m = self.meters[label]
             fps, load = m.frames_per_s(now) / b, m.load_pct(now) / b
-            channels.append(
-                ChannelLoad(label, fps, fps * speed, load, load * speed, m.frames_total, m.error_frames)
-            )
+            channels.append(ChannelLoad(label, fps, fps * speed, load, load * speed, m.frames_total, m.error_frames))
         ref = self._meter_ref
         bus = BusSnapshot(
             total_fps=sum(c.fps for c in channels),
@@ -1141,7 +1139,8 @@ class DashboardModel:
                     checksum_errors=self.bench_bad.get(f"{name}:bad", 0),
                     step_p99_us=h[1].get("StepTimeP99") if h else None,
                     late_steps=int(h[1]["LateSteps"]) if h and "LateSteps" in h[1] else None,
-                    lateness_saturated=lat is not None and saturation(msg.get_signal_by_name("StepLateness"), lat) == ">",
+                    lateness_saturated=lat is not None
+                    and saturation(msg.get_signal_by_name("StepLateness"), lat) == ">",
                     misses_saturated=miss is not None
                     and saturation(msg.get_signal_by_name("DeadlineMisses"), miss) == ">",
                 )

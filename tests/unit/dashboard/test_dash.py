@@ -10,7 +10,7 @@ import pytest
 from bench.bus.load import frame_bits
 from bench.codec.frames import BenchCodec
 from bench.codec.profile import load_profile
-from bench.dashboard import Dashboard, DashboardModel, render, sparkline
+from bench.dashboard import Dashboard, DashboardModel, sparkline
 from bench.dashboard.render import health_panel, layout_kind
 from dash_frames import T0, synthetic_drive, vehicle_frame
 from dash_screen import screen, styles_of
