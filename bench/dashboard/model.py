@@ -60,6 +60,9 @@ LATE_CYCLES = 1.5
 MISSING_CYCLES = 3.0
 #: A data byte that changed within this long [s, wall] is highlighted.
 CHANGED_S = 1.0
+#: With log timestamps, a pause in the frames shorter than this [s, wall] is the delivery's
+#: (threads, queues), not the log's: the model's time stays at the newest frame.
+LOG_TIME_SLACK_S = 0.25
 #: Periods (inter-frame times) per row that the period and jitter are taken over.
 PERIODS = 16
 #: Frames kept for the trace view.
@@ -614,10 +617,14 @@ class DashboardModel:
 
     def bus_time(self, wall_s: float) -> float:
         """The instant ``wall_s`` [s, receive clock] on the frames' time base: with ``log_time``
-        the newest frame's log time plus the wall time since it came, × ``speed``."""
+        the newest frame's log time, plus the wall time × ``speed`` once no frame came for
+        :data:`LOG_TIME_SLACK_S` (the log paused or ended)."""
         if not self.log_time or self.last_ts is None or self._rx_s is None:
             return wall_s
-        return self.last_ts + max(0.0, wall_s - self._rx_s) * self.speed
+        quiet = wall_s - self._rx_s
+        if quiet <= LOG_TIME_SLACK_S:
+            return self.last_ts  # frames are flowing: the newest one is "now" (none is missing)
+        return self.last_ts + (quiet - LOG_TIME_SLACK_S) * self.speed
 
     def feed(self, msg: can.Message, rx_s: float | None = None) -> None:
         """Account for one received frame (called from the loop that drains the queue);

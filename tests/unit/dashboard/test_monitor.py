@@ -14,7 +14,7 @@ from bench.codec.frames import BenchCodec
 from bench.dashboard import Dashboard, DashboardModel
 from bench.dashboard.app import split_keys
 from bench.dashboard.feeder import _ChannelFanout, recording_channel_label
-from bench.dashboard.model import TableQuery, row_filter, saturation
+from bench.dashboard.model import LOG_TIME_SLACK_S, TableQuery, row_filter, saturation
 from bench.dashboard.render import render
 from dash_frames import T0, synthetic_drive
 from dash_screen import styles_of
@@ -105,7 +105,9 @@ def test_bus_time_at_speed_with_wall_stamped_frames(frames, db):
 def test_log_time_follows_the_wall_clock_between_frames(db):
     m = DashboardModel(dbs=[db], bench_codec=False, speed=4.0, log_time=True)
     m.feed(can.Message(timestamp=100.0, arbitration_id=0x100, is_extended_id=False, data=bytes(8)), rx_s=5.0)
-    assert m.bus_time(5.5) == pytest.approx(102.0)  # 0.5 s of wall time = 2 s of the log at x4
+    assert m.bus_time(5.2) == 100.0  # frames are flowing: the newest frame's time
+    # no frame for 0.75 s: 0.5 s after the slack of wall time = 2 s of the log at x4
+    assert m.bus_time(5.0 + LOG_TIME_SLACK_S + 0.5) == pytest.approx(102.0)
     assert m.bus_time(4.0) == pytest.approx(100.0)
 
 
