@@ -304,6 +304,17 @@ def _dashboard_cost(r: dict) -> list[str]:
                     "one frame length, `--stuffing exact`, a payload not seen before [µs]",
                     num(r.get("frame_bits_us_exact")),
                 ],
+                ["monitor: frames/s fed (two buses, 165 ids)", num(r.get("monitor_fps"), 0)],
+                ["monitor: receive queue per frame (listener + drain) [µs]", num(r.get("enqueue_us_per_frame"), 2)],
+                ["monitor: feeding one frame [µs]", num(r.get("feed_us_per_frame_monitor"), 2)],
+                ["monitor: snapshot + draw, frame table 80×24 [ms]", num(r.get("draw_ms_table_80x24"))],
+                ["monitor: snapshot + draw, frame table 160×48 [ms]", num(r.get("draw_ms_table_160x48"))],
+                ["monitor: snapshot + draw, trace 160×48 [ms]", num(r.get("draw_ms_trace_160x48"))],
+                ["monitor: one core at 5,000 frames/s and 10 Hz, 80×24 [%]", num(r.get("core_pct_5000fps_80x24"))],
+                [
+                    "monitor: one core at 5,000 frames/s and 10 Hz, 160×48 [%]",
+                    num(r.get("core_pct_5000fps_160x48")),
+                ],
             ],
         )
     ]
@@ -913,9 +924,12 @@ What the live dashboard costs: CPU time per received frame and per screen drawn.
 time plus the electric car's speed, pack and SOC frames) and with as many foreign frames (an
 undecoded bus), best of several runs, then draws snapshots with rich to an in-memory console at two
 terminal sizes. The frame-length rows are the bus-load meter's cost per frame, by the worst-case
-formula and by exact bit stuffing of a payload not seen before. CPU time
-(`time.process_time`), so other load on the machine moves these figures less than wall time would,
-but it still moves them (caches, frequency).""",
+formula and by exact bit stuffing of a payload not seen before. The monitor rows feed the tests'
+two-bus logger traffic (165 ids on two channels, decoded with its DBC, every payload changing) at
+about 5,000 frames/s through the receive queue and the model, and draw the frame table and the
+trace as the live loop does; the share of one core is 5,000 × (queue + feed) + 10 × draw per second
+(the target is at most 5 %). CPU time (`time.process_time`), so other load on the machine moves
+these figures less than wall time would, but it still moves them (caches, frequency).""",
         _dashboard_cost,
     ),
     Bench(

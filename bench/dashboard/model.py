@@ -58,7 +58,7 @@ SILENT_CYCLES = 10
 #: and *missing* when none came for MISSING_CYCLES cycle times (bus time).
 LATE_CYCLES = 1.5
 MISSING_CYCLES = 3.0
-#: A data byte that changed within this long [s, wall] is highlighted.
+#: A data byte that changed within the last one to two of these [s, frame time] is highlighted.
 CHANGED_S = 1.0
 #: With log timestamps, a pause in the frames shorter than this [s, wall] is the delivery's
 #: (threads, queues), not the log's: the model's time stays at the newest frame.
@@ -147,7 +147,7 @@ class IdRow:
     the DBC's GenMsgCycleTime (None: not periodic or unknown), ``period_ms`` the mean of the last
     :data:`PERIODS` periods and ``jitter_ms`` their largest deviation from the cycle time (from
     the mean without one); ``timing`` is ``""``, ``"late"`` or ``"missing"``; ``changed`` has bit i
-    set when data byte i changed within :data:`CHANGED_S`.
+    set when data byte i changed within the last one to two :data:`CHANGED_S`.
     """
 
     frame_id: int
@@ -346,8 +346,11 @@ class _IdState:
         "bad",
         "decoded_for",
         "decoded",
-        "changed_at",
+        "chg_bucket",
+        "chg_cur",
+        "chg_prev",
         "recent",
+        "fps",
     )
 
     def __init__(self, channel: str, frame_id: int, is_extended: bool, name: str | None, message: Any) -> None:
@@ -362,15 +365,25 @@ class _IdState:
         self.bad = 0
         self.decoded_for: bytes | None = None
         self.decoded: dict[str, float] = {}
-        self.changed_at: list[float] = []
+        # bytes that changed (XOR of payloads, 8 bits per byte) in the current CHANGED_S bucket
+        # of time and the one before: two ints per frame instead of a loop over the bytes
+        self.chg_bucket = 0
+        self.chg_cur = 0
+        self.chg_prev = 0
         self.recent: collections.deque[float] = collections.deque(maxlen=PERIODS + 1)
+        self.fps = 0.0  # [frames/s of bus time], set by each snapshot
+
+    @property
+    def id_text(self) -> str:
+        return f"{self.frame_id:08X}" if self.is_extended else f"{self.frame_id:03X}"
 
 
-def row_filter(text: str) -> Callable[[IdRow], bool]:
+def row_filter(text: str) -> Callable[[Any], bool]:
     """The frame table's filter as the operator types it: ``""`` shows all; ``100-1FF`` an id
     range (hex, inclusive); hex digits match rows whose id starts with them (``0x`` optional,
     leading zeros of a 29-bit id ignored); text with a letter also matches message names that
-    contain it (case-insensitive)."""
+    contain it (case-insensitive). Works on anything with ``frame_id``, ``id_text`` and ``name``
+    (an :class:`IdRow`)."""
     t = text.strip()
     if not t:
         return lambda r: True
@@ -389,7 +402,7 @@ def row_filter(text: str) -> Callable[[IdRow], bool]:
     by_name = not (is_hex and (hex_part.isdigit() or low.startswith("0x")))
     short = hex_part.lstrip("0") or "0"
 
-    def match(r: IdRow) -> bool:
+    def match(r: Any) -> bool:
         if is_hex:
             text = r.id_text.lower()
             if text.startswith(hex_part) or text.lstrip("0").startswith(short):
@@ -399,7 +412,7 @@ def row_filter(text: str) -> Callable[[IdRow], bool]:
     return match
 
 
-def sort_key(sort: str) -> Callable[[IdRow], Any]:
+def sort_key(sort: str) -> Callable[[Any], Any]:
     """Key of the frame table's order ``sort`` (:data:`SORTS`); rate sorts the busiest first.
 
     :raises ValueError: an unknown order.
@@ -667,8 +680,18 @@ class DashboardModel:
         while times[0] <= ts - self.window_s:  # bounded even when no snapshot is taken
             times.popleft()
         prev = st.last
-        if prev is not None and prev.data != msg.data:
-            self._mark_changed(st, prev.data, msg.data, ts)
+        if prev is not None:
+            old, new = prev.data, msg.data
+            if old != new:
+                x = int.from_bytes(old, "little") ^ int.from_bytes(new, "little")
+                if len(new) > len(old):  # bytes that were not there before are new
+                    x |= ((1 << 8 * len(new)) - 1) ^ ((1 << 8 * len(old)) - 1)
+                bucket = int(ts // CHANGED_S)
+                if bucket != st.chg_bucket:
+                    st.chg_prev = st.chg_cur if bucket == st.chg_bucket + 1 else 0
+                    st.chg_cur = 0
+                    st.chg_bucket = bucket
+                st.chg_cur |= x
         st.last = msg
         self._latest[fid] = st
         if st.message is None:
@@ -683,17 +706,6 @@ class DashboardModel:
         if self._next_watch is not None and ts >= self._next_watch:
             self._sample_watch(ts)
             self._next_watch = (math.floor(ts / self.signal_sample_s) + 1) * self.signal_sample_s
-
-    @staticmethod
-    def _mark_changed(st: _IdState, old: bytes | bytearray, new: bytes | bytearray, ts: float) -> None:
-        ca = st.changed_at
-        n = len(new)
-        if len(ca) < n:
-            ca.extend([-math.inf] * (n - len(ca)))
-        m = len(old)
-        for i in range(n):
-            if i >= m or old[i] != new[i]:
-                ca[i] = ts
 
     def feed_all(self, msgs: Iterable[can.Message]) -> int:
         """Feed every frame of ``msgs``; returns how many."""
@@ -1018,59 +1030,24 @@ class DashboardModel:
                 state = "late"
         return cycle_ms, period, jitter, state
 
-    def _bus(self, now: float, query: TableQuery | None = None) -> tuple[BusSnapshot, TableView | None]:
-        start = now - self.window_s
-        rows = []
-        unknown: list[str] = []
-        states = {}
-        speed = self.speed
+    def _row(self, st: _IdState, now: float, *, detail: bool) -> IdRow:
+        last = st.last
         b = self._bus_per_ts
-        for key in sorted(self._ids, key=lambda k: (k[2], k[1], k[0])):
-            st = self._ids[key]
-            times = st.times
-            while times and times[0] <= start:
-                times.popleft()
-            last = st.last
-            if st.message is None:
-                text = f"{key[1]:08X}" if key[2] else f"{key[1]:03X}"
-                if not unknown or unknown[-1] != text:
-                    unknown.append(text)
-            fps = len(times) / self.window_s / b
-            row = IdRow(
-                key[1],
-                key[2],
-                st.name,
-                fps,
-                st.count,
-                len(last.data) if last is not None else 0,
-                bytes(last.data).hex(" ").upper() if last is not None else "",
-                "",
-                max(0.0, now - float(last.timestamp)) * b if last is not None else math.inf,
-                st.bad,
-                channel=st.channel,
-                fps_wall=fps * speed,
-                is_rx=bool(last.is_rx) if last is not None else True,
-            )
-            rows.append(row)
-            states[id(row)] = st
-        table = None
-        if query is None:
-            detailed = rows
-        else:
-            keep = row_filter(query.filter)
-            matched = sorted((r for r in rows if keep(r)), key=sort_key(query.sort))
-            offset = max(0, min(query.offset, max(0, len(matched) - 1)))
-            detailed = matched[offset:] if query.limit is None else matched[offset : offset + max(0, query.limit)]
-        done = {}
-        for r in detailed:
-            st = states[id(r)]
+        extra: dict[str, Any] = {}
+        if detail:
             cycle_ms, period, jitter, timing = self._timing(st, now)
+            bucket = int(now // CHANGED_S)
+            x = (st.chg_cur if bucket - 1 <= st.chg_bucket <= bucket else 0) | (
+                st.chg_prev if st.chg_bucket == bucket else 0
+            )
             changed = 0
-            for i, t in enumerate(st.changed_at):
-                if now - t <= CHANGED_S:
+            i = 0
+            while x:
+                if x & 0xFF:
                     changed |= 1 << i
-            done[id(r)] = dataclasses.replace(
-                r,
+                x >>= 8
+                i += 1
+            extra = dict(
                 signals=self._signals_text(st),
                 cycle_ms=cycle_ms,
                 period_ms=period,
@@ -1078,12 +1055,55 @@ class DashboardModel:
                 timing=timing,
                 changed=changed,
             )
-        rows = [done.get(id(r), r) for r in rows]
-        if query is not None:
+        return IdRow(
+            frame_id=st.frame_id,
+            is_extended=st.is_extended,
+            name=st.name,
+            fps=st.fps,
+            count=st.count,
+            dlc=len(last.data) if last is not None else 0,
+            data_hex=bytes(last.data).hex(" ").upper() if last is not None else "",
+            signals=extra.pop("signals", ""),
+            age_s=max(0.0, now - float(last.timestamp)) * b if last is not None else math.inf,
+            bad=st.bad,
+            channel=st.channel,
+            fps_wall=st.fps * self.speed,
+            is_rx=bool(last.is_rx) if last is not None else True,
+            **extra,
+        )
+
+    def _bus(self, now: float, query: TableQuery | None = None) -> tuple[BusSnapshot, TableView | None]:
+        """The bus summary; with ``query`` its ``rows`` are the table's rows only (the others are
+        counted, filtered and sorted on their state, never built: this is what is drawn 10× a second)."""
+        start = now - self.window_s
+        unknown: list[str] = []
+        speed = self.speed
+        b = self._bus_per_ts
+        states = []
+        for key in sorted(self._ids, key=lambda k: (k[2], k[1], k[0])):
+            st = self._ids[key]
+            times = st.times
+            while times and times[0] <= start:
+                times.popleft()
+            if st.message is None:
+                text = st.id_text
+                if not unknown or unknown[-1] != text:
+                    unknown.append(text)
+            st.fps = len(times) / self.window_s / b
+            states.append(st)
+        table = None
+        if query is None:
+            rows = [self._row(st, now, detail=True) for st in states]
+        else:
+            keep = row_filter(query.filter)
+            matched = sorted((st for st in states if keep(st)), key=sort_key(query.sort))
+            offset = max(0, min(query.offset, max(0, len(matched) - 1)))
+            cut = matched[offset:] if query.limit is None else matched[offset : offset + max(0, query.limit)]
+            rows = [self._row(st, now, detail=True) for st in cut]
             table = TableView(
-                rows=tuple(done[id(r)] for r in detailed),
+                rows=tuple(rows),
                 matched=len(matched),
-                total=len(rows),
+                total=len(states),
                 offset=offset,
                 sort=query.sort,
                 filter=query.filter,

@@ -547,96 +547,145 @@ def footer(s: Snapshot, width: int = 120, ui: ViewState | None = None) -> Text:
     return t
 
 
-def _data_text(r: IdRow) -> Text:
-    """The data bytes in hex, the ones that changed lately highlighted."""
-    t = Text()
-    for i, byte in enumerate(r.data_hex.split(" ") if r.data_hex else ()):
-        if i:
-            t.append(" ")
-        t.append(byte, style=CHANGED if r.changed >> i & 1 else "")
-    return t
-
-
 def _ms(v: float | None) -> str:
     if v is None:
         return ""
     return f"{v:.0f}" if v >= 100 else f"{v:.1f}"
 
 
-def _jitter_cell(r: IdRow, wide: bool) -> Text:
+def _jitter(r: IdRow, wide: bool) -> tuple[str, str]:
+    """(text, style) of the jitter cell: the largest deviation, or the late/missing flag."""
     if r.timing == "missing":
-        return Text("MISSING", style=BAD)
+        return "MISSING", BAD
     jit = "" if r.jitter_ms is None else f"±{_ms(r.jitter_ms)}"
     if r.timing == "late":
-        return Text(f"{jit} late" if wide else "late", style="bold yellow")
-    return Text(jit)
+        return (f"{jit} late" if wide else "late"), "bold yellow"
+    return jit, ""
+
+
+def fast_table(
+    rows: Sequence[Sequence[tuple[str, str]]],
+    header: Sequence[str],
+    justify: str,
+    max_widths: Sequence[int | None] = (),
+    row_styles: Sequence[str] = (),
+    spans: Sequence[Sequence[tuple[int, int, int, str]]] = (),
+) -> Text:
+    """Like :func:`text_table` for cells of plain text with one style each, built as strings and
+    styled by span: what a table redrawn ten times a second with 40 rows can afford.
+    ``spans[k]`` are extra ``(column, start, end, style)`` ranges inside the cells of row ``k``
+    (a left-justified cell's own offsets)."""
+    cells = [[(h, "bold") for h in header], *rows]
+    ncol = len(header)
+    widths = []
+    for c in range(ncol):
+        w = max((len(r[c][0]) for r in cells if c < len(r)), default=0)
+        cap = max_widths[c] if c < len(max_widths) else None
+        widths.append(min(w, cap) if cap else w)
+    lines: list[str] = []
+    styled: list[tuple[int, int, str]] = []
+    pos = 0
+    for k, r in enumerate(cells):
+        parts = []
+        starts = []
+        col_pos = pos
+        for c, (text, style) in enumerate(r):
+            w = widths[c] if c < ncol else len(text)
+            if len(text) > w:
+                text = text[: max(0, w - 1)] + "…"
+            last = c == len(r) - 1
+            right = c < len(justify) and justify[c] == "r"
+            cell = text.rjust(w) if right else (text if last else text.ljust(w))
+            off = len(cell) - len(text) if right else 0
+            if style and text:
+                styled.append((col_pos + off, col_pos + off + len(text), style))
+            parts.append(cell)
+            starts.append(col_pos + off)
+            col_pos += len(cell) + 1
+        if k > 0 and k - 1 < len(spans):
+            for c, a, b, st in spans[k - 1]:
+                if c < len(starts):
+                    styled.append((starts[c] + a, starts[c] + b, st))
+        line = " ".join(parts)
+        if k > 0 and k - 1 < len(row_styles) and row_styles[k - 1]:
+            styled.insert(0, (pos, pos + len(line), row_styles[k - 1]))
+        lines.append(line)
+        pos += len(line) + 1
+    out = Text("\n".join(lines), no_wrap=True, overflow="ellipsis")
+    for a, b, st in styled:
+        out.stylize(st, a, b)
+    return out
 
 
 def frame_table(s: Snapshot, lines: int, width: int) -> Text:
-    """The frame table (:attr:`Snapshot.table`, or every row when the snapshot has no table)."""
+    """The frame table (:attr:`Snapshot.table`, or every row when the snapshot has no table):
+    the data bytes that changed lately are highlighted, late and missing frames flagged."""
     rows = s.table.rows if s.table is not None else s.bus.rows
     rows = rows[: max(0, lines)]
+    if not rows:
+        return Text(
+            "no frame matches" if s.table is not None and s.table.filter else "no frames yet", style="dim", no_wrap=True
+        )
     wide = width >= 120
     signals = width >= 100
     header = ["ch", "id", "message", "count", "f/s", "cyc", "jitter", "dlc", "data"]
     justify = "llrrrrrrl"
-    widths: list[int | None] = [8, 8, 24 if wide else (16 if signals else 12), None, None, None, None, None, None]
+    widths: list[int | None] = [8, 8, 24 if wide else (16 if signals else 12)]
     if wide:
         header.insert(6, "period")
         justify = "llrrrrrrrl"
-        widths.insert(6, None)
     if signals:
         header.append("signals")
         justify += "l"
-        widths.append(None)
-    cells: list[list[Text | str]] = []
-    styles: list[str] = []
+    data_col = header.index("data")
+    cells = []
+    styles = []
+    spans = []
     for r in rows:
         styles.append(BAD if r.bad else ("dim" if r.fps == 0 else ""))
-        row: list[Text | str] = [
-            Text(r.channel or "-", style="cyan"),
-            r.id_text,
-            Text(r.name or "unknown", style=WARN if r.name is None else ""),
-            f"{r.count:,}",
-            f"{r.fps:.1f}" if 0 < r.fps < 10 else f"{r.fps:.0f}",
-            "" if r.cycle_ms is None else f"{r.cycle_ms:g}",
-            _jitter_cell(r, wide),
-            str(r.dlc),
-            _data_text(r),
+        row = [
+            (r.channel or "-", "cyan"),
+            (r.id_text, ""),
+            (r.name or "unknown", WARN if r.name is None else ""),
+            (f"{r.count:,}", ""),
+            (f"{r.fps:.1f}" if 0 < r.fps < 10 else f"{r.fps:.0f}", ""),
+            ("" if r.cycle_ms is None else f"{r.cycle_ms:g}", ""),
+            _jitter(r, wide),
+            (str(r.dlc), ""),
+            (r.data_hex, ""),
         ]
         if wide:
-            row.insert(6, _ms(r.period_ms))
+            row.insert(6, (_ms(r.period_ms), ""))
         if signals:
-            row.append(r.signals)
+            row.append((r.signals, ""))
         cells.append(row)
-    if not cells:
-        cells.append([Text("no frame matches" if s.table is not None and s.table.filter else "no frames yet", "dim")])
-    return text_table(cells, justify=justify, max_widths=widths, header=header, row_styles=styles + [""])
+        spans.append([(data_col, 3 * i, 3 * i + 2, CHANGED) for i in range(r.dlc) if r.changed >> i & 1])
+    return fast_table(cells, header, justify, widths, styles, spans)
 
 
 def trace_table(s: Snapshot) -> Text:
     """The trace: newest frame at the bottom, time in seconds of bus time since the first."""
-    cells: list[list[Text | str]] = []
+    cells = []
     for r in s.trace:
         if r.error:
-            cells.append([f"{r.t_s:.6f}", Text(r.channel or "-", style="cyan"), "", "", "", Text("error frame", BAD)])
+            cells.append(
+                [(f"{r.t_s:.6f}", ""), (r.channel or "-", "cyan"), ("", ""), ("", ""), ("", ""), ("error frame", BAD)]
+            )
             continue
         cells.append(
             [
-                f"{r.t_s:.6f}",
-                Text(r.channel or "-", style="cyan"),
-                r.id_text,
-                Text(r.direction, style="magenta" if r.direction == "Tx" else "dim"),
-                f"[{r.dlc}]",
-                r.data_hex,
-                Text(r.name, style="dim"),
+                (f"{r.t_s:.6f}", ""),
+                (r.channel or "-", "cyan"),
+                (r.id_text, ""),
+                (r.direction, "magenta" if r.direction == "Tx" else "dim"),
+                (f"[{r.dlc}]", ""),
+                (r.data_hex, ""),
+                (r.name, "dim"),
             ]
         )
     if not cells:
-        cells.append([Text("no frames yet", "dim")])
-    return text_table(
-        cells, justify="rllllll", header=["time s", "ch", "id", "dir", "dlc", "data", "message"], max_widths=(14,)
-    )
+        return Text("no frames yet", style="dim", no_wrap=True)
+    return fast_table(cells, ["time s", "ch", "id", "dir", "dlc", "data", "message"], "rllllll", (14,))
 
 
 def _signal_value(sg: SignalTrace) -> Text:
@@ -714,32 +763,43 @@ def prompt_line(s: Snapshot, ui: ViewState | None, view: str) -> Text:
     return t
 
 
+def _lines(t: Text, n: int) -> Text:
+    """``t`` as exactly ``n`` lines (cut or padded), so the screen below it does not move."""
+    have = t.plain.count("\n") + 1
+    if have > n:
+        out = Text("\n").join(t.split("\n", allow_blank=True)[:n])
+    else:
+        out = t.copy() if have < n else t
+        if have < n:
+            out.append("\n" * (n - have))
+    out.no_wrap, out.overflow = True, "ellipsis"
+    return out
+
+
 def monitor_screen(
     s: Snapshot, width: int, height: int, *, bus_name: str = "", ascii_only: bool = False, ui: ViewState | None = None
-) -> Layout:
-    """The frame table or the trace view, with the channel lines, signal panel and prompt."""
+) -> Group:
+    """The frame table or the trace view, with the channel lines, signal panel and prompt
+    (a plain group of lines: cheaper to draw than a layout)."""
     view = view_of(s, ui)
     chans = channel_lines(s, compact=width < 100)
-    parts: list[Layout] = [Layout(header(s, bus_name), size=1)]
-    parts.append(Layout(Text("\n").join(chans), size=len(chans)))
-    n_sig = min(len(s.signals), 4)
     room = body_lines(height, len(chans), len(s.signals), ui)
     body = frame_table(s, room, width) if view == "frames" else trace_table(s)
-    parts.append(Layout(body, size=room + 1))
+    parts: list[RenderableType] = [_lines(header(s, bus_name), 1)]
+    parts.append(_lines(Text("\n").join(chans), len(chans)))
+    parts.append(_lines(body, room + 1))
     if ui is not None and ui.editing == "signal" and ui.matches:
         shown = ui.matches[:4]
         more = len(ui.matches) - len(shown)
         lines = [Text(f"  {m}", style="cyan") for m in shown]
         if more > 0:
             lines[-1].append(f"   (+{more} more)", style="dim")
-        parts.append(Layout(Text("\n").join(lines), size=len(shown)))
-    if n_sig:
-        parts.append(Layout(signal_panel(s, width, ascii_only=ascii_only), size=n_sig + 2))
-    parts.append(Layout(prompt_line(s, ui, view), size=1))
-    parts.append(Layout(footer(s, width, ui), size=1))
-    root = Layout()
-    root.split_column(*parts)
-    return root
+        parts.append(_lines(Text("\n").join(lines), len(shown)))
+    if s.signals:
+        parts.append(signal_panel(s, width, ascii_only=ascii_only))
+    parts.append(_lines(prompt_line(s, ui, view), 1))
+    parts.append(_lines(footer(s, width, ui), 1))
+    return Group(*parts)
 
 
 def layout_kind(s: Snapshot, width: int, height: int) -> str:
@@ -757,7 +817,7 @@ def render(
     bus_name: str = "",
     ascii_only: bool = False,
     ui: ViewState | None = None,
-) -> Layout:
+) -> RenderableType:
     """The whole screen for ``s`` at ``width`` × ``height`` characters, in the view ``ui``
     chose (default: the bench panels when bench frames were seen, else the frame table)."""
     if view_of(s, ui) != "bench":
