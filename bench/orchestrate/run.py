@@ -620,6 +620,8 @@ class Run:
             send=send,
             stop_event=self.stop,
             bus_name=f"{self.cfg.bus} (listen-only)" if listen_only else "in-process",
+            speed=self.cfg.speed,  # rates and load in the recording's time
+            bench_keys=True,
         )
 
     # ---- separate processes ----------------------------------------------------------------
@@ -757,6 +759,8 @@ class Run:
                 stop_event=self.stop,
                 listen_only=spec.is_real and not cfg.allow_tx,
                 bus_name=str(spec),
+                speed=cfg.speed,  # rates and load in the recording's time
+                bench_keys=True,
             )
         finally:
             self.stop.set()
