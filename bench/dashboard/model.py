@@ -936,8 +936,9 @@ class DashboardModel:
         start = max(0, end - lines)
         t0 = self.t_first if self.t_first is not None else 0.0
         out = []
-        for i in range(start, end):
-            m = frames[i]
+        # two channels reach the queue through two listeners, in bursts: shown in time order
+        shown = sorted((frames[i] for i in range(start, end)), key=lambda m: float(m.timestamp))
+        for m in shown:
             label = self._labels.get(m.channel)
             if label is None:
                 label = self._label(m.channel)

@@ -629,11 +629,11 @@ def frame_table(s: Snapshot, lines: int, width: int) -> Text:
     wide = width >= 120
     signals = width >= 100
     header = ["ch", "id", "message", "count", "f/s", "cyc", "jitter", "dlc", "data"]
-    justify = "llrrrrrrl"
+    justify = "lllrrrrrl"
     widths: list[int | None] = [8, 8, 24 if wide else (16 if signals else 12)]
     if wide:
         header.insert(6, "period")
-        justify = "llrrrrrrrl"
+        justify = "lllrrrrrrl"
     if signals:
         header.append("signals")
         justify += "l"

@@ -376,3 +376,18 @@ def test_fanout_keeps_channels_and_continues_time_over_loops():
         rx1.shutdown()
         rx2.shutdown()
         fan.shutdown()
+
+
+def test_columns_line_up_at_120(frames, db):
+    m = fed(frames, db, upto_s=2.0)
+    dash = Dashboard(m)
+    press(dash, "s")  # by name: BODY_… then CHASSIS_…
+    screen_of(dash, 120, 30, 2.0)  # drawn once: End scrolls by what the screen holds
+    press(dash, "\x1b[F")
+    press(dash, "\x1b[A" * 40)  # up from the end: both kinds of name on screen
+    text = screen_of(dash, 120, 30, 2.0)
+    body = [ln for ln in text.split("\n") if "BODY_1" in ln]
+    chassis = [ln for ln in text.split("\n") if "CHASSIS_3" in ln]
+    assert body and chassis
+    assert body[0].index("BODY_") == chassis[0].index("CHASSIS_")  # names left-aligned
+    assert body[0].index(" 8 ") == chassis[0].index(" 8 ")  # the dlc column too
