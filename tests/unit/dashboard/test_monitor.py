@@ -384,7 +384,7 @@ def test_columns_line_up_at_120(frames, db):
     press(dash, "s")  # by name: BODY_… then CHASSIS_…
     screen_of(dash, 120, 30, 2.0)  # drawn once: End scrolls by what the screen holds
     press(dash, "\x1b[F")
-    press(dash, "\x1b[A" * 40)  # up from the end: both kinds of name on screen
+    press(dash, "\x1b[A" * 48)  # up from the end: both kinds of name on screen
     text = screen_of(dash, 120, 30, 2.0)
     body = [ln for ln in text.split("\n") if "BODY_1" in ln]
     chassis = [ln for ln in text.split("\n") if "CHASSIS_3" in ln]
