@@ -41,7 +41,13 @@ def add_subparser(sub) -> None:
     add_bus_arguments(p)
     add_tx_safety_arguments(p)
     add_vehicle_argument(p, required=False, help="logged-vehicle profile (YAML) whose signals are shown as 'logged'")
-    p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="extra DBC to decode with (repeatable)")
+    p.add_argument(
+        "--dbc",
+        metavar="FILE",
+        action="append",
+        default=[],
+        help="DBC to decode with (repeatable); its GenMsgCycleTime is the cycle the jitter is measured against",
+    )
     p.add_argument(
         "--bms-soc",
         metavar="MSG.SIGNAL",
@@ -60,7 +66,7 @@ def add_subparser(sub) -> None:
         type=float,
         default=10.0,
         metavar="HZ",
-        help="redraw rate, 1-60 Hz (default 10; a 160x40 screen costs about 20 ms to draw)",
+        help="redraw rate, 1-60 Hz (default 10; what a screen costs is on the Performance page of the docs)",
     )
     add_duration_argument(p)
     p.add_argument("--ascii", action="store_true", help="ASCII sparklines (for terminals without UTF-8)")
