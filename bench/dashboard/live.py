@@ -139,14 +139,14 @@ def run_live_dashboard(job: DashJob) -> int:
             channel_label=feeder.label if feeder is not None else None,
         )
     finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+        if feeder is not None:
+            feeder.close()  # first: it opens the listening buses of new channels
         if notifier is not None:
             notifier.stop()
         for b in rx_buses:
             b.shutdown()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
-        if feeder is not None:
-            feeder.close()
         bus.shutdown()
     if feeder is not None and feeder.error is not None:
         raise feeder.error
