@@ -65,6 +65,9 @@ CHANGED_S = 1.0
 LOG_TIME_SLACK_S = 0.25
 #: Periods (inter-frame times) per row that the period and jitter are taken over.
 PERIODS = 16
+#: An id with fewer frames than this in the rate window has its rate from its last periods
+#: (while it keeps coming), not from the count.
+RATE_FROM_PERIODS_BELOW = 20
 #: Frames kept for the trace view.
 TRACE_FRAMES = 2000
 #: Sort orders of the frame table.
@@ -143,7 +146,9 @@ class Reading:
 class IdRow:
     """One arbitration id on one channel. Rates, periods and ages are in bus time.
 
-    ``fps`` [frames/s of bus time] and ``fps_wall`` [frames/s of wall time]; ``cycle_ms`` is
+    ``fps`` [frames/s of bus time: the count over the window, or for a slow id
+    (:data:`RATE_FROM_PERIODS_BELOW`) one over its mean period] and ``fps_wall`` [frames/s of
+    wall time]; ``cycle_ms`` is
     the DBC's GenMsgCycleTime (None: not periodic or unknown), ``period_ms`` the mean of the last
     :data:`PERIODS` periods and ``jitter_ms`` their largest deviation from the cycle time (from
     the mean without one); ``timing`` is ``""``, ``"late"`` or ``"missing"``; ``changed`` has bit i
@@ -1090,7 +1095,15 @@ class DashboardModel:
                 text = st.id_text
                 if not unknown or unknown[-1] != text:
                     unknown.append(text)
-            st.fps = len(times) / self.window_s / b
+            n = len(times)
+            fps = n / self.window_s / b
+            rec = st.recent
+            if n < RATE_FROM_PERIODS_BELOW and len(rec) >= 2 and rec[-1] > rec[0]:
+                # a slow id: a count over one window would flicker (0 or 1 frame of a 1-s cycle)
+                per = (rec[-1] - rec[0]) / (len(rec) - 1)
+                if now - rec[-1] <= 2 * per:
+                    fps = 1.0 / (per * b)
+            st.fps = fps
             states.append(st)
         table = None
         if query is None:

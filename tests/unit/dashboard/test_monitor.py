@@ -120,6 +120,10 @@ def test_cycle_time_jitter_late_and_missing(frames, db):
     late = by_id[LATE_ID]
     assert late.cycle_ms == 200 and late.period_ms == pytest.approx(600.0) and late.timing == "late"
     assert late.jitter_ms == pytest.approx(400.0)
+    assert late.fps == pytest.approx(1000 / 600)  # a slow id's rate from its periods, not 1 or 2 a window
+    for now in (4.0, 4.3, 4.6):
+        slow = m.snapshot(now=now, query=TableQuery(filter="104")).table.rows[0]
+        assert slow.cycle_ms == 1000 and slow.fps == pytest.approx(1.0)
     # 0x100 silent for more than 3 cycle times of 50 ms
     s = m.snapshot(now=4.2, query=TableQuery(filter="100"))
     assert [r.timing for r in s.table.rows if r.channel == "1"] == ["missing"]
