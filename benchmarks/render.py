@@ -925,10 +925,11 @@ time plus the electric car's speed, pack and SOC frames) and with as many foreig
 undecoded bus), best of several runs, then draws snapshots with rich to an in-memory console at two
 terminal sizes. The frame-length rows are the bus-load meter's cost per frame, by the worst-case
 formula and by exact bit stuffing of a payload not seen before. The monitor rows feed the tests'
-two-bus logger traffic (165 ids on two channels, decoded with its DBC, every payload changing) at
-about 5,000 frames/s through the receive queue and the model, and draw the frame table and the
-trace as the live loop does; the share of one core is 5,000 × (queue + feed) + 10 × draw per second
-(the target is at most 5 %). CPU time (`time.process_time`), so other load on the machine moves
+two-bus logger traffic (`tests/support/monitor_log.py`: every id of its DBC on two channels,
+decoded, every payload changing) at four times its rate through the receive queue and the model,
+and draw the frame table and the trace as the live loop does; the share of one core is
+`5000 × (queue + feed) + 10 × draw` per second, for the target of at most `5 %` of one core at
+`5000` frames/s and the default redraw rate. CPU time (`time.process_time`), so other load on the machine moves
 these figures less than wall time would, but it still moves them (caches, frequency).""",
         _dashboard_cost,
     ),
