@@ -17,7 +17,7 @@ import can
 import pytest
 
 from bench.cli import main
-from tmux_session import TmuxSession
+from tmux_session import Tmux
 
 PY = sys.executable
 SERVING = re.compile(r"as socketcand on 127\.0\.0\.1:(\d+)")
@@ -142,7 +142,7 @@ def test_sigint_stops_the_hub_and_closes_its_clients():
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
 def test_can_viewer_attaches_to_the_hub(root):
     hub = HubProcess()
-    viewer = TmuxSession(
+    viewer = Tmux(
         f"{shlex.quote(PY)} -m can.viewer -i socketcand -c can0 --bus-kwargs host=127.0.0.1 port={hub.port}",
         100,
         30,
@@ -174,7 +174,7 @@ def test_cantools_monitor_attaches_to_the_hub(root):
     if cantools is None:
         pytest.skip("cantools' console script is not installed beside this Python")
     hub = HubProcess()
-    monitor = TmuxSession(
+    monitor = Tmux(
         f"{shlex.quote(cantools)} monitor dbc/bench.dbc -i socketcand -c can0 "
         f"--bus-kwargs host=127.0.0.1 port={hub.port}",
         120,
