@@ -77,7 +77,15 @@ def add_subparser(sub) -> None:
         default=[],
         metavar="CH=SPEC",
         help="send recording channel CH to bus SPEC (repeatable). CH is the channel as the logging tool "
-        "numbers it (1 = CAN 1 in BLF/ASC/TRC) or a channel name from a candump log (can0=vcan1)",
+        "numbers it (1 = CAN 1 in BLF/ASC/TRC) or a channel name from a candump log (can0=vcan1). "
+        "Every channel with frames must be mapped, or --bus given for the rest, or --drop-channel",
+    )
+    p.add_argument(
+        "--drop-channel",
+        action="append",
+        default=[],
+        metavar="CH",
+        help="with --map: leave recording channel CH out on purpose (repeatable; numbered as in --map)",
     )
     g = p.add_argument_group("timing")
     add_speed_argument(
@@ -239,6 +247,7 @@ def job_from_args(args: argparse.Namespace) -> ReplayJob:
         recordings=list(args.recordings),
         bus=bus_settings(args),
         maps=_maps(args.map),
+        drop_channels=[c.strip() for c in args.drop_channel],
         speed=args.speed,
         loop=args.loop,
         start_s=args.start,

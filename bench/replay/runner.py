@@ -16,7 +16,7 @@ import dataclasses
 import math
 import pathlib
 import threading
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import can
@@ -94,6 +94,8 @@ class ReplayJob:
     :param tx: transmit safety (``--allow-tx``, ``--listen-before-tx``) for every bus it sends on.
     :param refuse_ids: ids the replay must not send (other nodes or ECUs own them): left out of
         its allow-list, dropped and counted.
+    :param drop_channels: recording channels (as users number them) that ``maps`` leaves out on
+        purpose; any other channel with frames must be mapped (or ``bus.spec`` given).
     """
 
     recordings: list[str]
@@ -118,6 +120,7 @@ class ReplayJob:
     signals: bool = True
     tx: TxSafety = dataclasses.field(default_factory=TxSafety)
     refuse_ids: list[int] = dataclasses.field(default_factory=list)
+    drop_channels: list[str] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -176,18 +179,106 @@ def _source(
     return source
 
 
-def recording_ids(path: str | pathlib.Path, *, lenient: bool = False) -> frozenset[int]:
-    """The arbitration ids of ``path``'s frames (error frames left out), reading it through once;
-    a bad record fails here, before anything is sent (with ``lenient``: skipped).
+@dataclasses.dataclass(frozen=True)
+class RecordingSurvey:
+    """What one read through a recording found: its ids, frames per channel and its length.
+
+    :param channels: frames per python-can channel value (0-based number, a name, or None).
+    :param duration_s: last minus first timestamp [s] (0 for fewer than two frames).
+    """
+
+    ids: frozenset[int]
+    channels: dict[Any, int]
+    duration_s: float
+
+
+def survey_recording(path: str | pathlib.Path, *, lenient: bool = False) -> RecordingSurvey:
+    """Read ``path`` through once for its ids (error frames left out), channels and length; a
+    bad record fails here, before anything is sent (with ``lenient``: skipped).
 
     :raises RecordingError: the first bad record, naming the file and the place.
     """
     ids: set[int] = set()
-    add = ids.add
+    channels: dict[Any, int] = {}
+    first: float | None = None
+    last = 0.0
     for m in read_log(pathlib.Path(path), lenient=lenient, stats=ReadStats()):
+        if first is None:
+            first = m.timestamp
+        last = m.timestamp
         if not m.is_error_frame:
-            add(m.arbitration_id)
-    return frozenset(ids)
+            ids.add(m.arbitration_id)
+            channels[m.channel] = channels.get(m.channel, 0) + 1
+    return RecordingSurvey(frozenset(ids), channels, 0.0 if first is None else max(0.0, last - first))
+
+
+def recording_ids(path: str | pathlib.Path, *, lenient: bool = False) -> frozenset[int]:
+    """The arbitration ids of ``path``'s frames (error frames left out), reading it through once.
+
+    :raises RecordingError: the first bad record, naming the file and the place.
+    """
+    return survey_recording(path, lenient=lenient).ids
+
+
+def _channel_label(channel: Any) -> str:
+    """A recording channel as users number it (python-can's 0 → "1"; a name as it is)."""
+    if channel is None:
+        return "(unnamed)"
+    return str(channel + 1) if isinstance(channel, int) else str(channel)
+
+
+def check_something_to_send(
+    job: ReplayJob,
+    surveys: Sequence[RecordingSurvey],
+    selector: IdSelector | None,
+    allowed: frozenset[int],
+    routes: Sequence[ChannelRoute],
+) -> None:
+    """Refuse a replay that would send nothing, naming why (a window past the end, filters that
+    pass no id, every id owned by another node, a ``--map`` channel without frames, or channels
+    with frames that go nowhere).
+
+    :raises ParameterError: one line naming the flag and what the recording has.
+    """
+    names = ", ".join(pathlib.Path(r).name for r in job.recordings)
+    ids = frozenset().union(*(s.ids for s in surveys)) if surveys else frozenset()
+    if not ids:
+        return  # an empty recording: the readers and the replay report it
+    total_s = sum(s.duration_s for s in surveys)  # the files play back to back
+    if job.start_s > 0 and job.start_s > total_s:
+        raise ParameterError(
+            f"--start {job.start_s:g} s is past the end of {names} ({total_s:.3f} s of log): nothing to replay"
+        )
+    if selector is not None and not any(selector(i) for i in ids):
+        shown = ", ".join(f"0x{i:X}" for i in sorted(ids)[:8]) + (" …" if len(ids) > 8 else "")
+        raise ParameterError(
+            f"--include/--exclude: no id of {names} passes ({len(ids)} ids: {shown}): nothing to replay"
+        )
+    if not allowed:
+        raise ParameterError(
+            f"{names}: every id that passes the filters is owned by another node on the bus "
+            "(the session's or the bench's own): nothing to replay"
+        )
+    channels: dict[Any, int] = {}
+    for s in surveys:
+        for ch, n in s.channels.items():
+            channels[ch] = channels.get(ch, 0) + n
+    have = ", ".join(_channel_label(c) for c in sorted(channels, key=str)) or "none"
+    for r in routes:
+        if r.channel not in channels:
+            raise ParameterError(
+                f"--map {r.label}={r.spec}: {names} has no frames on channel {r.label} (channels with frames: {have})"
+            )
+    if routes and not job.bus.spec:
+        mapped = {r.channel for r in routes}
+        dropped = [c for c in channels if c not in mapped and _channel_label(c) not in job.drop_channels]
+        if dropped:
+            lost = sum(channels[c] for c in dropped)
+            which = ", ".join(_channel_label(c) for c in sorted(dropped, key=str))
+            raise ParameterError(
+                f"--map: channel(s) {which} of {names} ({lost:,} frames) are not mapped; map them, give --bus "
+                "for the unmapped channels, or say --drop-channel N"
+            )
 
 
 def replay_allow_list(
@@ -254,10 +345,10 @@ def run_replay(
     sources = [_source(p, job.lenient, read) for p in paths]
     # the recordings are read through once here: a bad record fails before anything is sent,
     # and their ids make the allow-list
-    ids: set[int] = set()
-    for p in paths:
-        ids |= recording_ids(p, lenient=job.lenient)
+    surveys = [survey_recording(p, lenient=job.lenient) for p in paths]
+    ids: set[int] = set().union(*(sv.ids for sv in surveys))
     allowed = replay_allow_list(ids, refuse, selector)
+    check_something_to_send(job, surveys, selector, allowed, routes)
     bus_specs = [r.spec for r in routes] + ([job.bus.spec] if job.bus.spec or not routes else [])
     for spec in bus_specs:
         check_tx_allowed(spec, allowed, job.tx, name="replay", listen_only_hint=False)  # before opening a device
