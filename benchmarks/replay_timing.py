@@ -24,11 +24,32 @@ time). Drift = median lateness of the last 100 frames − that of the first 100.
 ``--ignore-timestamps --gap 0``, its fastest), frames received per second of sending,
 with ``received == sent`` required for the figure to count as loss-free.
 
+Two traffic shapes run by default (``--traffic generated|logger|both``):
+
+* ``generated`` — the recording above, whose frames never share a timestamp;
+* ``logger`` — what a logger on real buses records: per-id periodic frames whose consecutive
+  frames are grouped into bursts carrying one timestamp. Its statistics (frames/s, share of
+  frames stamped as the frame before, burst sizes, per-id periods) come from ``--shape-from LOG``
+  (any log ``bench replay`` reads) or, by default, from issue #18's figures for a real two-bus
+  logger log: 2,258 frames/s, 37 % equal stamps, bursts of up to 40; see ``ISSUE_LOGGER_SHAPE``
+  for the two parameters the issue does not give (burst-size mean, per-id periods). The repo
+  ships no logger-shaped recording (``recordings/`` and ``tests/data`` have no equal stamps,
+  but the 300-frame generated ``replay_mixed`` files). Both tools replay it on one bus.
+
+The *burst floor* of a shape is the lateness an ideal sender would have on the same log if
+each frame cost it a fixed time and nothing else: frame *i* leaves at ``max(deadline_i,
+departure_{i-1} + cost)``. The cost is ``1 / max_fps`` of bench measured in the same run (the
+dense recording at ``--speed max`` with a receiver on the bus: sender and receiver share the
+machine, as in the timing runs). The floor's p50/p99/max are reported beside bench and the
+player, with the ratios bench/player and bench/floor (– where the floor is 0, as on the
+generated shape, whose frames are spaced wider than the cost).
+
 ``--big N``: also replays an N-frame BLF (default 5,000,000, written straight into BLF
 containers) at ``--speed max`` with no receiver, sampling RSS along the way, and the same
 at N/10 frames: RSS must not grow with the file.
 
-    python benchmarks/replay_timing.py [--seconds 20] [--repeat 3] [--bus virtual:timing] [--big [N]] [--json]
+    python benchmarks/replay_timing.py [--seconds 20] [--repeat 3] [--bus virtual:timing] [--big [N]]
+        [--traffic both|generated|logger] [--shape-from LOG] [--json]
 
 ``REPLAY_TIMING_SPIN_US``, ``REPLAY_TIMING_FINE_US`` and ``REPLAY_TIMING_HOLD_US`` override
 bench's wait windows (default: ``bench replay``'s ``--spin-us/--fine-us/--hold-us`` for the
@@ -101,6 +122,148 @@ def write_traffic_blf(path: pathlib.Path, seconds: float, seed: int = 1) -> int:
                 can.Message(timestamp=T0_UNIX + (t - t_first), arbitration_id=arb, is_extended_id=ext, data=data)
             )
     return len(events)
+
+
+#: The logger shape when no ``--shape-from`` log is given: issue #18's figures for a real
+#: two-bus logger recording (2,258 frames/s, 37 % of frames with the timestamp of the frame
+#: before, bursts of up to 40). The issue gives no histogram of burst sizes nor per-id periods,
+#: so those two are parameters of this script, not measurements: burst sizes (bursts of two or
+#: more) geometric from 2 with mean ``burst_mean`` cut at ``max_burst``; periods drawn from the
+#: generated shape's mix (10 ms to 1 s), as many ids as give ``fps``. ``burst_mean`` 8 is the
+#: value at which this log's burst floor for a 13.6 µs send cost matches the issue's on the real
+#: log (p99 313 µs; the issue's 105 µs for 5 µs comes out about 115 µs here).
+ISSUE_LOGGER_SHAPE: dict = {
+    "source": "issue #18's figures for a real two-bus logger log (no --shape-from)",
+    "fps": 2258.0,
+    "equal_stamp_share": 0.37,
+    "max_burst": 40,
+    "burst_mean": 8.0,
+}
+PERIODS_MS = [10, 10, 20, 20, 20, 50, 50, 100, 100, 100, 200, 500, 1000]
+
+
+def equal_stamp_runs(ts: np.ndarray) -> np.ndarray:
+    """Sizes of the runs of equal consecutive timestamps (a run of one is a frame on its own)."""
+    if ts.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    starts = np.flatnonzero(np.concatenate(([True], np.diff(ts) != 0)))
+    return np.diff(np.concatenate((starts, [ts.size])))
+
+
+def shape_of_log(path: str) -> dict:
+    """The logger statistics of ``path`` (any format ``bench replay`` reads): frames/s, share of
+    frames stamped equal to the frame before, the sizes of the bursts (runs of two or more equal
+    stamps) and each id's median period. Raises ``RecordingError`` for a log it cannot use."""
+    from bench.core.errors import RecordingError
+    from bench.recording.reader import read_log
+
+    stamps: list[float] = []
+    by_id: dict[tuple[int, bool], list[float]] = {}
+    for m in read_log(path):
+        stamps.append(m.timestamp)
+        by_id.setdefault((m.arbitration_id, m.is_extended_id), []).append(m.timestamp)
+    ts = np.asarray(stamps)
+    span = float(ts.max() - ts.min()) if ts.size else 0.0
+    if ts.size < 2 or span <= 0:
+        raise RecordingError(f"{path}: --shape-from needs a log of two or more frames over a positive time span")
+    runs = equal_stamp_runs(ts)
+    periods = []
+    for (arb, ext), t in sorted(by_id.items()):
+        d = np.diff(np.sort(np.asarray(t)))
+        d = d[d > 0]
+        if d.size:
+            periods.append((arb, ext, float(np.median(d))))
+    if not periods:
+        raise RecordingError(f"{path}: --shape-from found no id seen twice at different times")
+    bursts = runs[runs >= 2]
+    return {
+        "source": str(path),
+        "fps": round(ts.size / span, 1),
+        "equal_stamp_share": round(float((np.diff(ts) == 0).mean()), 4),
+        "max_burst": int(runs.max()),
+        "burst_sizes": {str(k): int(v) for k, v in zip(*np.unique(bursts, return_counts=True))},
+        "periods": periods,
+    }
+
+
+def write_logger_blf(path: pathlib.Path, seconds: float, shape: dict, seed: int = 3) -> dict:
+    """A logger-shaped recording: per-id periodic frames (±30 µs jitter) whose consecutive frames
+    are grouped into bursts sharing one timestamp, the stamp of the burst's last frame (a logger
+    that empties its controller's queue stamps what it reads at once), so that the share of equal
+    stamps and the burst sizes follow ``shape``. Returns the statistics measured on the file written."""
+    import can
+
+    rng = random.Random(seed)
+    if shape.get("periods"):
+        id_periods = [(int(a), bool(e), float(p)) for a, e, p in shape["periods"]]
+    else:
+        mean_rate = sum(1000.0 / p for p in PERIODS_MS) / len(PERIODS_MS)
+        n_ids = max(1, round(shape["fps"] / mean_rate))
+        arbs = rng.sample(range(0x080, 0x7F0), n_ids)
+        id_periods = [(a, False, rng.choice(PERIODS_MS) / 1000.0) for a in arbs]
+    events: list[tuple[float, int, bool]] = []
+    for arb, ext, period in id_periods:
+        t = rng.uniform(0, period)
+        while t < seconds:
+            events.append((t + rng.uniform(-30e-6, 30e-6), arb, ext))
+            t += period
+    events.sort(key=lambda e: e[0])
+    max_burst = int(shape["max_burst"])
+    if shape.get("burst_sizes"):
+        sizes = [int(k) for k in shape["burst_sizes"]]
+        weights = [float(v) for v in shape["burst_sizes"].values()]
+    else:  # geometric from 2 with mean burst_mean, cut at max_burst
+        q = 1.0 / (float(shape["burst_mean"]) - 1.0)
+        sizes = list(range(2, max_burst + 1))
+        weights = [q * (1 - q) ** (k - 2) for k in sizes]
+    burst_mean = sum(k * w for k, w in zip(sizes, weights)) / sum(weights)
+    # a run of k frames brings k - 1 equal stamps: mean run length 1 / (1 - share)
+    mean_run = 1.0 / (1.0 - float(shape["equal_stamp_share"]))
+    p_single = min(1.0, max(0.0, (burst_mean - mean_run) / (burst_mean - 1.0))) if burst_mean > 1 else 1.0
+    stamps = np.empty(len(events))
+    i = 0
+    while i < len(events):
+        k = 1 if rng.random() < p_single else rng.choices(sizes, weights)[0]
+        j = min(len(events), i + k)
+        stamps[i:j] = events[j - 1][0]
+        i = j
+    stamps -= stamps[0]
+    with can.io.BLFWriter(str(path)) as w:
+        for seq, ((_, arb, ext), t) in enumerate(zip(events, stamps)):
+            data = seq.to_bytes(4, "little") + rng.randbytes(4)
+            w.on_message_received(
+                can.Message(timestamp=T0_UNIX + float(t), arbitration_id=arb, is_extended_id=ext, data=data)
+            )
+    from bench.recording.reader import read_log
+
+    ts = np.fromiter((m.timestamp for m in read_log(str(path))), dtype=np.float64)
+    runs = equal_stamp_runs(ts)
+    return {
+        "frames": int(ts.size),
+        "fps": round(ts.size / seconds, 1),
+        "ids": len(id_periods),
+        "equal_stamp_share": round(float((np.diff(ts) == 0).mean()), 4),
+        "max_burst": int(runs.max()),
+        "bursts": int((runs >= 2).sum()),
+    }
+
+
+def burst_floor(path: pathlib.Path, cost_s: float, speed: float = 1.0) -> dict:
+    """The lateness of an ideal sender that spends ``cost_s`` per frame and nothing else: frame
+    *i* leaves at ``max(deadline_i, departure_{i-1} + cost_s)``. Solved in closed form:
+    ``d_i = i·c + cummax(s_j − j·c)``."""
+    from bench.recording.reader import read_log
+
+    ts = np.fromiter((m.timestamp for m in read_log(str(path))), dtype=np.float64)
+    sched = (ts - ts[0]) / speed
+    ic = np.arange(ts.size) * cost_s
+    lat_us = (ic + np.maximum.accumulate(sched - ic) - sched) * 1e6
+    return {
+        "send_cost_us": round(cost_s * 1e6, 2),
+        "lateness_us_p50": round(float(np.percentile(lat_us, 50)), 1),
+        "lateness_us_p99": round(float(np.percentile(lat_us, 99)), 1),
+        "lateness_us_max": round(float(lat_us.max()), 1),
+    }
 
 
 def write_blf_containers(path: pathlib.Path, chunks, n: int, span_s: float, *, compress: bool = True) -> None:
@@ -437,7 +600,23 @@ def main() -> int:
         metavar="N",
         help="also replay an N-frame BLF (default 5,000,000) and N/10 at --speed max, sampling RSS",
     )
-    ap.add_argument("--json", action="store_true", help="print one JSON object {bench: {...}, player: {...}}")
+    ap.add_argument(
+        "--traffic",
+        choices=("both", "generated", "logger"),
+        default="both",
+        help="traffic shapes to replay (default both)",
+    )
+    ap.add_argument(
+        "--shape-from",
+        metavar="LOG",
+        help="take the logger shape (equal-stamp share, burst sizes, per-id periods, ids) from LOG "
+        "(default: issue #18's figures)",
+    )
+    ap.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object {bench: {...}, player: {...}, burst_floor, ratios, logger: {...}, meta}",
+    )
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--path", help=argparse.SUPPRESS)
     ap.add_argument("--speed", default="1", help=argparse.SUPPRESS)
@@ -475,11 +654,29 @@ def main() -> int:
         )
         return 0
 
+    shape_in = ISSUE_LOGGER_SHAPE
+    if args.shape_from:
+        from bench.core.errors import BenchError
+
+        try:
+            shape_in = shape_of_log(args.shape_from)
+        except BenchError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    shapes = ["generated", "logger"] if args.traffic == "both" else [args.traffic]
+
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="replay-timing-"))
     load_before = _load()
-    traffic = tmp / "traffic.blf"
-    n = write_traffic_blf(traffic, args.seconds)
+    logs: dict[str, pathlib.Path] = {}
+    n = 0
+    if "generated" in shapes:
+        logs["generated"] = tmp / "traffic.blf"
+        n = write_traffic_blf(logs["generated"], args.seconds)
     rate = n / args.seconds
+    logger_stats: dict = {}
+    if "logger" in shapes:
+        logs["logger"] = tmp / "logger.blf"
+        logger_stats = write_logger_blf(logs["logger"], args.seconds, shape_in)
     dense = tmp / "dense.blf"
     write_dense_blf(dense, 200_000)
 
@@ -487,23 +684,23 @@ def main() -> int:
         return args.bus or f"virtual:timing-{os.getpid()}-{i}"
 
     modes = [0] + ([args.realtime] if args.realtime else [])
-    tools = [(t, rt) for rt in modes for t in ("bench", "player")]
-    runs: dict[tuple[str, int], list[dict]] = {k: [] for k in tools}
+    tools = [(sh, t, rt) for rt in modes for sh in shapes for t in ("bench", "player")]
+    runs: dict[tuple[str, str, int], list[dict]] = {k: [] for k in tools}
     for r in range(args.repeat):
-        for tool, rt in tools:  # interleaved, so all see the same load
-            runs[(tool, rt)].append(_child(tool, traffic, 1.0, spec(f"{tool}{rt}-{r}"), realtime=rt))
+        for sh, tool, rt in tools:  # interleaved, so all see the same load
+            runs[(sh, tool, rt)].append(_child(tool, logs[sh], 1.0, spec(f"{sh}{tool}{rt}-{r}"), realtime=rt))
     maxrun = {tool: _child(tool, dense, math.inf, spec(f"{tool}max")) for tool in ("bench", "player")}
 
     def median_run(rs):
         order = sorted(rs, key=lambda d: d["lateness_us_p99"])
         return order[len(order) // 2]
 
-    result: dict[str, dict] = {}
-    for tool, rt in tools:
-        m = dict(median_run(runs[(tool, rt)]))
+    by_shape: dict[str, dict] = {sh: {} for sh in shapes}
+    for sh, tool, rt in tools:
+        m = dict(median_run(runs[(sh, tool, rt)]))
         mx = maxrun[tool]
         lossless = mx["received"] == mx["sent"] and mx.get("failed", 0) == 0
-        result[tool + ("_realtime" if rt else "")] = {
+        by_shape[sh][tool + ("_realtime" if rt else "")] = {
             "sent": m["sent"],
             "received": m["received"],
             "lateness_us_p50": m["lateness_us_p50"],
@@ -516,8 +713,20 @@ def main() -> int:
             "max_fps_cpu_us_per_frame": mx["cpu_us_per_frame"],
             "peak_rss_mb": max(m["peak_rss_mb"], mx["peak_rss_mb"]),
             "late_over_1ms_pct": m["late_over_1ms_pct"],
-            "p99_all_runs": [d["lateness_us_p99"] for d in runs[(tool, rt)]],
+            "p99_all_runs": [d["lateness_us_p99"] for d in runs[(sh, tool, rt)]],
         }
+    # the floor's per-frame cost: 1 / bench's frames/s at --speed max with a receiver, this run
+    bench_fps = maxrun["bench"]["max_fps"]
+    cost_s = 1.0 / bench_fps if bench_fps and math.isfinite(bench_fps) and bench_fps > 0 else math.nan
+    for sh in shapes:
+        if math.isfinite(cost_s):
+            by_shape[sh]["burst_floor"] = burst_floor(logs[sh], cost_s)
+        by_shape[sh]["ratios"] = _ratios(by_shape[sh])
+    result: dict[str, dict] = dict(by_shape.get("generated", {}))  # the generated shape keeps its keys
+    if "logger" in by_shape:
+        shape_meta = {k: v for k, v in shape_in.items() if k != "periods"}
+        shape_meta["ids_in_source"] = len(shape_in["periods"]) if shape_in.get("periods") else None
+        result["logger"] = {**by_shape["logger"], "shape": {"parameters": shape_meta, "measured": logger_stats}}
     big = {}
     if args.big:
         for frames in (args.big // 10, args.big):
@@ -533,7 +742,7 @@ def main() -> int:
                 "sent": res["sent"],
             }
             p.unlink()
-        result["bench"]["big"] = big
+        result.setdefault("bench", {})["big"] = big
     floor = {"default": spin_floor(0)}
     if args.realtime:
         floor["realtime"] = spin_floor(args.realtime)
@@ -542,6 +751,9 @@ def main() -> int:
         "recording_fps": round(rate, 1),
         "recording_s": args.seconds,
         "repeat": args.repeat,
+        "traffic": shapes,
+        "send_cost_us": round(cost_s * 1e6, 2) if math.isfinite(cost_s) else None,
+        "send_cost_source": "1 / bench's max frames/s at --speed max with a receiver, same run",
         "spin_floor": floor,
         "bus": args.bus or "virtual (fresh channel per run)",
         "load_before": load_before,
@@ -557,19 +769,46 @@ def main() -> int:
         print(json.dumps({**result, "meta": meta}))
         return 0
     print(
-        f"replay timing: {n:,} frames over {args.seconds:g} s ({rate:,.0f} frames/s, 150 ids, bursts of 20), "
-        f"bus {meta['bus']}, {args.repeat} runs each (median shown), load {load_before} -> {meta['load_after']}"
+        f"replay timing: bus {meta['bus']}, {args.repeat} runs each (median shown), "
+        f"load {load_before} -> {meta['load_after']}; burst floor: an ideal sender spending "
+        f"{meta['send_cost_us']} µs per frame (1 / bench's frames/s at --speed max with a receiver, this run)"
     )
-    for rt in modes:
-        sfx = "_realtime" if rt else ""
-        if rt:
-            print(f"\nboth sending threads under SCHED_FIFO priority {rt}:")
-        _table(result["bench" + sfx], result["player" + sfx])
-    for frames, d in big.items():
-        samples = ", ".join(f"{k:,}: {v} MB" for k, v in d["rss_samples"])
+    for sh in shapes:
+        d = by_shape[sh]
+        if sh == "generated":
+            print(
+                f"\ngenerated traffic: {n:,} frames over {args.seconds:g} s ({rate:,.0f} frames/s, 150 ids, "
+                "bursts of 20, frames spaced by their wire time)"
+            )
+        else:
+            ls = logger_stats
+            print(
+                f"\nlogger-shaped traffic ({shape_in['source']}): {ls['frames']:,} frames over {args.seconds:g} s "
+                f"({ls['fps']:,.0f} frames/s, {ls['ids']} ids), {ls['equal_stamp_share'] * 100:.1f} % of frames "
+                f"stamped as the frame before (asked {float(shape_in['equal_stamp_share']) * 100:.1f} %), "
+                f"{ls['bursts']:,} bursts of up to {ls['max_burst']} (asked {shape_in['max_burst']})"
+            )
+        for rt in modes:
+            sfx = "_realtime" if rt else ""
+            if rt:
+                print(f"both sending threads under SCHED_FIFO priority {rt}:")
+            _table(d["bench" + sfx], d["player" + sfx], d.get("burst_floor"))
+            rts = d["ratios"].get("realtime" if rt else "default", {})
+            print(
+                "ratios: p99 bench/player "
+                + _fmt_ratio(rts.get("p99_bench_over_player"))
+                + ", p99 bench/floor "
+                + _fmt_ratio(rts.get("p99_bench_over_floor"))
+                + ", p50 bench/floor "
+                + _fmt_ratio(rts.get("p50_bench_over_floor"))
+            )
+            if sh == "logger":
+                print("goals (issue #18, logger shape): " + _goals(rts))
+    for frames, bd in big.items():
+        samples = ", ".join(f"{k:,}: {v} MB" for k, v in bd["rss_samples"])
         print(
-            f"big file: {int(frames):,} frames, {d['file_mb']:.0f} MB BLF at --speed max: {d['fps']:,.0f} frames/s, "
-            f"peak RSS {d['peak_rss_mb']:.1f} MB (RSS after frames sent — {samples})"
+            f"big file: {int(frames):,} frames, {bd['file_mb']:.0f} MB BLF at --speed max: {bd['fps']:,.0f} frames/s, "
+            f"peak RSS {bd['peak_rss_mb']:.1f} MB (RSS after frames sent — {samples})"
         )
     for mode, f in floor.items():
         print(
@@ -582,30 +821,71 @@ def main() -> int:
     return 0
 
 
-def _table(b: dict, p: dict) -> None:
-    print(f"{'':28}{'bench':>14}{'python-can player':>20}")
+def _ratio(a, b):
+    return round(a / b, 2) if a is not None and b else None
+
+
+def _ratios(d: dict) -> dict:
+    """p99 (and p50) bench/player and bench/floor, per priority."""
+    out = {}
+    fl = d.get("burst_floor") or {}
+    for sfx, key in (("", "default"), ("_realtime", "realtime")):
+        b, p = d.get("bench" + sfx), d.get("player" + sfx)
+        if not (b and p):
+            continue
+        out[key] = {
+            "p99_bench_over_player": _ratio(b["lateness_us_p99"], p["lateness_us_p99"]),
+            "p99_bench_over_floor": _ratio(b["lateness_us_p99"], fl.get("lateness_us_p99")),
+            "p50_bench_over_floor": _ratio(b["lateness_us_p50"], fl.get("lateness_us_p50")),
+        }
+    return out
+
+
+def _goals(rts: dict) -> str:
+    """Issue #18's goals on the logger shape: p99 ≤ 1/3 of the player's and ≤ 1.3× the burst floor."""
+
+    def verdict(x, limit):
+        return "–" if x is None else ("met" if x <= limit else "NOT met")
+
+    bp, bf = rts.get("p99_bench_over_player"), rts.get("p99_bench_over_floor")
+    return f"p99 bench/player <= 1/3: {verdict(bp, 1 / 3)}; p99 bench/floor <= 1.3: {verdict(bf, 1.3)}"
+
+
+def _fmt_ratio(x) -> str:
+    return "–" if x is None else f"{x:.2f}×"
+
+
+def _table(b: dict, p: dict, fl: dict | None = None) -> None:
+    fl = fl or {}
+
+    def f(key):
+        return f"{fl[key]:,.1f}" if key in fl else "–"
+
+    print(f"{'':28}{'bench':>14}{'python-can player':>20}{'burst floor':>14}")
     rows = [
-        ("frames sent / received", f"{b['sent']:,}/{b['received']:,}", f"{p['sent']:,}/{p['received']:,}"),
-        ("lateness p50 [µs]", f"{b['lateness_us_p50']:,.1f}", f"{p['lateness_us_p50']:,.1f}"),
-        ("lateness p99 [µs]", f"{b['lateness_us_p99']:,.1f}", f"{p['lateness_us_p99']:,.1f}"),
-        ("lateness max [µs]", f"{b['lateness_us_max']:,.1f}", f"{p['lateness_us_max']:,.1f}"),
-        ("frames > 1 ms late [%]", f"{b['late_over_1ms_pct']:.3f}", f"{p['late_over_1ms_pct']:.3f}"),
-        ("drift at end [ms]", f"{b['drift_ms']:.3f}", f"{p['drift_ms']:.3f}"),
-        ("max frames/s, no loss", f"{b['max_fps']:,.0f}", f"{p['max_fps']:,.0f}"),
+        ("frames sent / received", f"{b['sent']:,}/{b['received']:,}", f"{p['sent']:,}/{p['received']:,}", ""),
+        ("lateness p50 [µs]", f"{b['lateness_us_p50']:,.1f}", f"{p['lateness_us_p50']:,.1f}", f("lateness_us_p50")),
+        ("lateness p99 [µs]", f"{b['lateness_us_p99']:,.1f}", f"{p['lateness_us_p99']:,.1f}", f("lateness_us_p99")),
+        ("lateness max [µs]", f"{b['lateness_us_max']:,.1f}", f"{p['lateness_us_max']:,.1f}", f("lateness_us_max")),
+        ("frames > 1 ms late [%]", f"{b['late_over_1ms_pct']:.3f}", f"{p['late_over_1ms_pct']:.3f}", ""),
+        ("drift at end [ms]", f"{b['drift_ms']:.3f}", f"{p['drift_ms']:.3f}", ""),
+        ("max frames/s, no loss", f"{b['max_fps']:,.0f}", f"{p['max_fps']:,.0f}", ""),
         (
             "  CPU per frame [µs] (tx+rx)",
             f"{b['max_fps_cpu_us_per_frame']:.2f}",
             f"{p['max_fps_cpu_us_per_frame']:.2f}",
+            "",
         ),
-        ("peak RSS [MB]", f"{b['peak_rss_mb']:.1f}", f"{p['peak_rss_mb']:.1f}"),
+        ("peak RSS [MB]", f"{b['peak_rss_mb']:.1f}", f"{p['peak_rss_mb']:.1f}", ""),
         (
             "p99 of each run [µs]",
             " ".join(f"{x:,.0f}" for x in b["p99_all_runs"]),
             " ".join(f"{x:,.0f}" for x in p["p99_all_runs"]),
+            "",
         ),
     ]
-    for name, x, y in rows:
-        print(f"{name:28}{x:>14}{y:>20}")
+    for name, x, y, z in rows:
+        print(f"{name:28}{x:>14}{y:>20}{z:>14}")
     ratio = p["lateness_us_p99"] / b["lateness_us_p99"] if b["lateness_us_p99"] > 0 else math.inf
     print(
         f"targets: p99 bench <= player/5: {'met' if ratio >= 5 else 'NOT met'} (player/bench = {ratio:.1f}); "
