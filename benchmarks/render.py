@@ -152,30 +152,61 @@ class Bench:
     tables: Callable[[dict], list[str]]  # the result object -> Markdown blocks
 
 
+_RT_LABEL = {
+    "bench": "bench",
+    "player": "player",
+    "bench_realtime": "bench, `--realtime`",
+    "player_realtime": "player, `--realtime`",
+}
+_RT_FLOOR_KEYS = {"lateness_us_p50", "lateness_us_p99", "lateness_us_max"}
+
+
+def _rt_tools(d: dict) -> list[str]:
+    return [k for k in _RT_LABEL if isinstance(d.get(k), dict)]
+
+
+def _rt_table(d: dict, rows_spec: list) -> str:
+    """The tools of one traffic shape side by side, and its burst floor where the row is a lateness."""
+    tools = _rt_tools(d)
+    floor = d.get("burst_floor") if isinstance(d.get("burst_floor"), dict) else None
+    header = [""] + [_RT_LABEL[t] for t in tools] + (["burst floor"] if floor is not None else [])
+    rows = []
+    for name, f, key in rows_spec:
+        row = [name] + [f(d[t]) for t in tools]
+        if floor is not None:
+            row.append(num(floor.get(key)) if key in _RT_FLOOR_KEYS else "")
+        rows.append(row)
+    return table(header, rows)
+
+
+def _rt_ratio(a: Any, b: Any) -> float | None:
+    return a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b > 0 else None
+
+
 def _replay_timing(r: dict) -> list[str]:
-    tools = [k for k in ("bench", "player", "bench_realtime", "player_realtime") if isinstance(r.get(k), dict)]
-    label = {
-        "bench": "bench",
-        "player": "player",
-        "bench_realtime": "bench, `--realtime`",
-        "player_realtime": "player, `--realtime`",
-    }
     rows_spec = [
-        ("frames sent / received", lambda t: f"{num(t.get('sent'), 0)} / {num(t.get('received'), 0)}"),
-        ("lateness p50 [µs]", lambda t: num(t.get("lateness_us_p50"))),
-        ("lateness p99 [µs]", lambda t: num(t.get("lateness_us_p99"))),
+        ("frames sent / received", lambda t: f"{num(t.get('sent'), 0)} / {num(t.get('received'), 0)}", ""),
+        ("lateness p50 [µs]", lambda t: num(t.get("lateness_us_p50")), "lateness_us_p50"),
+        ("lateness p99 [µs]", lambda t: num(t.get("lateness_us_p99")), "lateness_us_p99"),
         (
             "lateness p99 of each run [µs]",
             lambda t: " · ".join(num(x, 0) for x in t.get("p99_all_runs") or []) or MISSING,
+            "",
         ),
-        ("lateness max [µs]", lambda t: num(t.get("lateness_us_max"))),
-        ("frames > 1 ms late [%]", lambda t: num(t.get("late_over_1ms_pct"), 2)),
-        ("drift over the recording [ms]", lambda t: num(t.get("drift_ms"), 3)),
-        ("max frames/s without loss (`--speed max`)", lambda t: num(t.get("max_fps"), 0)),
-        ("CPU per frame at max speed, sender + receiver [µs]", lambda t: num(t.get("max_fps_cpu_us_per_frame"), 2)),
-        ("peak RSS [MB]", lambda t: num(t.get("peak_rss_mb"))),
+        ("lateness max [µs]", lambda t: num(t.get("lateness_us_max")), "lateness_us_max"),
+        ("frames > 1 ms late [%]", lambda t: num(t.get("late_over_1ms_pct"), 2), ""),
+        ("drift over the recording [ms]", lambda t: num(t.get("drift_ms"), 3), ""),
     ]
-    out = [table([""] + [label[t] for t in tools], [[name] + [f(r[t]) for t in tools] for name, f in rows_spec])]
+    speed_rows = [
+        ("max frames/s without loss (`--speed max`)", lambda t: num(t.get("max_fps"), 0), ""),
+        (
+            "CPU per frame at max speed, sender + receiver [µs]",
+            lambda t: num(t.get("max_fps_cpu_us_per_frame"), 2),
+            "",
+        ),
+        ("peak RSS [MB]", lambda t: num(t.get("peak_rss_mb")), ""),
+    ]
+    out = [_rt_table(r, rows_spec + speed_rows)]
     meta = r.get("meta") or {}
     out.append(
         table(
@@ -185,6 +216,8 @@ def _replay_timing(r: dict) -> list[str]:
                 ["length [s]", num(meta.get("recording_s"), 1)],
                 ["frames/s", num(meta.get("recording_fps"), 0)],
                 ["timing runs per tool (median run shown)", num(meta.get("repeat"), 0)],
+                ["burst floor: send cost per frame [µs]", num(meta.get("send_cost_us"), 2)],
+                ["burst floor: where the cost comes from", meta.get("send_cost_source", MISSING)],
                 ["bus", meta.get("bus", MISSING)],
                 [
                     "load average before / after (the script's own reading)",
@@ -220,6 +253,76 @@ def _replay_timing(r: dict) -> list[str]:
                 num(fps, 0),
                 met(None if fps is None else fps >= 20_000),
             ]
+        )
+    lg = r.get("logger") if isinstance(r.get("logger"), dict) else {}
+    if _rt_tools(lg):
+        out.append(_rt_table(lg, rows_spec))
+    shape = get(lg, "shape") or {}
+    if shape:
+        par, mea = get(shape, "parameters") or {}, get(shape, "measured") or {}
+
+        def pct(x: Any) -> str:
+            return num(x * 100, 1) if isinstance(x, (int, float)) else num(x)
+
+        out.append(
+            table(
+                ["logger-shaped recording", "asked", "written"],
+                [
+                    ["statistics from", par.get("source", MISSING), ""],
+                    ["frames", "", num(mea.get("frames"), 0)],
+                    ["frames/s", num(par.get("fps"), 0), num(mea.get("fps"), 0)],
+                    ["ids", num(par.get("ids_in_source"), 0), num(mea.get("ids"), 0)],
+                    [
+                        "frames stamped as the frame before [%]",
+                        pct(par.get("equal_stamp_share")),
+                        pct(mea.get("equal_stamp_share")),
+                    ],
+                    ["largest burst [frames]", num(par.get("max_burst"), 0), num(mea.get("max_burst"), 0)],
+                    ["mean burst size, bursts of two or more", num(par.get("burst_mean"), 1), ""],
+                    ["bursts", "", num(mea.get("bursts"), 0)],
+                ],
+            )
+        )
+    rrows = []
+    for shape_name, d in (("generated", r), ("logger-shaped", lg)):
+        fl = d.get("burst_floor") if isinstance(d.get("burst_floor"), dict) else {}
+        for sfx, what in (("", "default priority"), ("_realtime", "`--realtime`")):
+            b, p = d.get("bench" + sfx), d.get("player" + sfx)
+            if not (isinstance(b, dict) and isinstance(p, dict)):
+                continue
+            rrows.append(
+                [
+                    f"{shape_name}, {what}",
+                    num(_rt_ratio(b.get("lateness_us_p99"), p.get("lateness_us_p99")), 2),
+                    num(_rt_ratio(b.get("lateness_us_p99"), fl.get("lateness_us_p99")), 2),
+                    num(_rt_ratio(b.get("lateness_us_p50"), fl.get("lateness_us_p50")), 2),
+                ]
+            )
+            if d is lg:
+                bp = _rt_ratio(b.get("lateness_us_p99"), p.get("lateness_us_p99"))
+                bf = _rt_ratio(b.get("lateness_us_p99"), fl.get("lateness_us_p99"))
+                trows.append(
+                    [
+                        f"logger shape, lateness p99: bench / player, {what}",
+                        "≤ 1/3",
+                        num(bp, 2),
+                        met(None if bp is None else bp <= 1 / 3),
+                    ]
+                )
+                trows.append(
+                    [
+                        f"logger shape, lateness p99: bench / burst floor, {what}",
+                        "≤ 1.3",
+                        num(bf, 2),
+                        met(None if bf is None else bf <= 1.3),
+                    ]
+                )
+    if rrows:
+        out.append(
+            table(
+                ["bench against", "p99: bench / player", "p99: bench / burst floor", "p50: bench / burst floor"],
+                rrows,
+            )
         )
     if trows:
         out.append(table(["what", "target", "measured", ""], trows))
@@ -948,7 +1051,21 @@ counting as on time; drift is the lateness at the end of the recording against t
 runs are interleaved between the tools so that both see the same load, and the median run (by
 bench's tail) is shown. The maximum rate is a dense recording at `--speed max`, and counts only if
 every frame arrived. With `--realtime` both senders (and the receivers one priority below) run
-under `SCHED_FIFO`. The last table is the machine's floor: how often a thread that never sleeps
+under `SCHED_FIFO`.
+
+Two traffic shapes are replayed. The generated one never puts two frames at the same time; the
+logger-shaped one does what loggers on real buses do: runs of frames carry one timestamp, so every
+frame of a burst waits for the ones before it. Its statistics (share of frames stamped as the frame
+before, burst sizes, per-id periods) come from the issue's figures for a real logger log or from
+any log given with `--shape-from`; the table of the recording shows what was asked and what the
+written file has. The *burst floor* is the lateness an ideal sender would have on the same log if
+every frame cost it the same time and nothing else (each frame leaves at the later of its deadline
+and the previous departure plus that cost), the cost being one over bench's own frames per second
+at `--speed max` with a receiver, measured in the same run: how far bench is from its floor is the
+part of its lateness its own waiting adds. Where the floor is zero (frames spaced wider than the
+cost) the ratio to it is not defined and shows as a dash.
+
+The last table is the machine's floor: how often a thread that never sleeps
 loses its CPU. On a shared virtual machine that floor, not the sender's wait, sets the tail: read
 the medians as the tools' behaviour and the tails as the machine's.""",
         _replay_timing,
