@@ -165,11 +165,11 @@ def _rt_tools(d: dict) -> list[str]:
     return [k for k in _RT_LABEL if isinstance(d.get(k), dict)]
 
 
-def _rt_table(d: dict, rows_spec: list) -> str:
+def _rt_table(d: dict, rows_spec: list, shape: str) -> str:
     """The tools of one traffic shape side by side, and its burst floor where the row is a lateness."""
     tools = _rt_tools(d)
     floor = d.get("burst_floor") if isinstance(d.get("burst_floor"), dict) else None
-    header = [""] + [_RT_LABEL[t] for t in tools] + (["burst floor"] if floor is not None else [])
+    header = [shape] + [_RT_LABEL[t] for t in tools] + (["burst floor"] if floor is not None else [])
     rows = []
     for name, f, key in rows_spec:
         row = [name] + [f(d[t]) for t in tools]
@@ -206,11 +206,11 @@ def _replay_timing(r: dict) -> list[str]:
         ),
         ("peak RSS [MB]", lambda t: num(t.get("peak_rss_mb")), ""),
     ]
-    out = [_rt_table(r, rows_spec + speed_rows)]
+    out = [_rt_table(r, rows_spec + speed_rows, "generated traffic")]
     meta = r.get("meta") or {}
     out.append(
         table(
-            ["recording", "value"],
+            ["generated recording", "value"],
             [
                 ["frames", num(meta.get("recording_frames"), 0)],
                 ["length [s]", num(meta.get("recording_s"), 1)],
@@ -256,7 +256,7 @@ def _replay_timing(r: dict) -> list[str]:
         )
     lg = r.get("logger") if isinstance(r.get("logger"), dict) else {}
     if _rt_tools(lg):
-        out.append(_rt_table(lg, rows_spec))
+        out.append(_rt_table(lg, rows_spec, "logger-shaped traffic"))
     shape = get(lg, "shape") or {}
     if shape:
         par, mea = get(shape, "parameters") or {}, get(shape, "measured") or {}
