@@ -747,8 +747,8 @@ def main() -> int:
     if args.realtime:
         floor["realtime"] = spin_floor(args.realtime)
     meta = {
-        "recording_frames": n,
-        "recording_fps": round(rate, 1),
+        "recording_frames": n if "generated" in shapes else None,  # the generated shape's
+        "recording_fps": round(rate, 1) if "generated" in shapes else None,
         "recording_s": args.seconds,
         "repeat": args.repeat,
         "traffic": shapes,
