@@ -18,8 +18,8 @@ writes a line to the :class:`EventLog`, and stays there until every monitored me
 been healthy for ``recover_s`` or the operator clears it (``BENCH_CMD`` ClearFault) while
 the ECUs are healthy. Times come from the caller (the node's clock), never from the frames.
 
-Fault bits are those of ``FaultFlags`` in ``BENCH_STATUS_*`` (dbc/bench.dbc), plus bit 6
-for babbling (reserved there).
+Fault bits are those of ``FaultFlags`` in ``BENCH_STATUS_*`` (dbc/bench.dbc), bit 6 is babbling
+(bit 7 is the replay's frames refused by the transmit guard).
 """
 
 from __future__ import annotations

@@ -303,7 +303,8 @@ class _ReplayStatus:
                 "BENCH_STATUS_REPLAY",
                 {
                     "NodeState": state,
-                    "FaultFlags": 1 if st.frames_failed else 0,
+                    # bit 0: frames the bus would not take; bit 7: frames the transmit guard refused
+                    "FaultFlags": (1 if st.frames_failed else 0) | (1 << 7 if st.frames_refused else 0),
                     "StepLateness": min(65535.0, st.lateness.percentile_us(99)),
                     "DeadlineMisses": min(65535, st.frames_failed),
                     "WatchdogState": 3,

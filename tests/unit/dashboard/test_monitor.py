@@ -395,3 +395,31 @@ def test_columns_line_up_at_120(frames, db):
     assert body and chassis
     assert body[0].index("BODY_") == chassis[0].index("CHASSIS_")  # names left-aligned
     assert body[0].index(" 8 ") == chassis[0].index(" 8 ")  # the dlc column too
+
+
+def test_refused_replay_frames_show_as_a_fault_of_the_replay_node(vchannel):
+    """The in-process replay's status frame flags frames the transmit guard refused (FaultFlags
+    bit 7), and the health panel names it, beside the counts in the run's summary."""
+    from types import SimpleNamespace
+
+    from bench.orchestrate.run import _ReplayStatus
+    from bench.replay.scheduler import ReplayStats
+
+    codec = BenchCodec()
+    stats = ReplayStats()
+    replayer = SimpleNamespace(stats=stats)
+    with can.Bus(interface="virtual", channel=vchannel) as tx, can.Bus(interface="virtual", channel=vchannel) as rx:
+        status = _ReplayStatus(replayer, tx)
+        status.tick(0.0)
+        stats.refuse(0x6A0)
+        status.tick(1.0)
+        frames = [rx.recv(1.0), rx.recv(1.0)]
+    flags = [codec.decode(f)[1]["FaultFlags"] for f in frames]
+    assert flags == [0, 1 << 7]
+    m = DashboardModel(bench_codec=codec)
+    m.feed_all(synthetic_drive(0.5, codec=codec))
+    frames[1].timestamp = T0 + 0.5
+    m.feed(frames[1])
+    replay = [n for n in m.snapshot().nodes if n.node == "replay"][0]
+    assert replay.faults == ("tx refused",)
+    assert "tx refused" in render_text(m.snapshot(), 120, 30)
