@@ -40,7 +40,16 @@ from bench.bus.load import BusLoadMeter, Stuffing
 from bench.core.errors import DatabaseError, DecodeError
 
 #: What FaultFlags bits mean in every BENCH_STATUS_* frame (dbc/bench.dbc).
-FAULT_BITS = {0: "input timeout", 1: "counter", 2: "checksum", 3: "range", 4: "ECU watchdog", 5: "overrun", 6: "babbling", 7: "tx refused"}
+FAULT_BITS = {
+    0: "input timeout",
+    1: "counter",
+    2: "checksum",
+    3: "range",
+    4: "ECU watchdog",
+    5: "overrun",
+    6: "babbling",
+    7: "tx refused",
+}
 #: StaleMask bits of BENCH_FEXT: which estimator input is stale.
 STALE_BITS = {0: "speed", 1: "brake", 2: "torque", 3: "clutch"}
 #: Status frames of the bench's nodes: message name → node label.
