@@ -222,13 +222,21 @@ class PeriodicRunner:
         stop: threading.Event | None = None,
         *,
         max_steps: int | None = None,
+        duration_s: float | None = None,
         t0: float | None = None,
     ) -> RunnerStats:
-        """Run until ``stop`` is set or ``max_steps`` steps were made; returns the stats."""
+        """Run until ``stop`` is set, ``max_steps`` steps were made, or ``duration_s`` [s] of the
+        grid has passed (``round(duration_s / period_s)`` ticks, served or skipped: a node that
+        had to skip steps still ends on time); returns the stats."""
         clock, period, st = self.clock, self.period_s, self.stats
         start = clock.now() if t0 is None else t0
+        ticks = None if duration_s is None else int(round(duration_s / period))
         k = 0
-        while (stop is None or not stop.is_set()) and (max_steps is None or st.steps < max_steps):
+        while (
+            (stop is None or not stop.is_set())
+            and (max_steps is None or st.steps < max_steps)
+            and (ticks is None or k < ticks)
+        ):
             deadline = start + k * period
             clock.sleep_until(deadline)
             began = clock.now()

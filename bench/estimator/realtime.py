@@ -793,8 +793,8 @@ class EstimatorNode:
                 from bench.bus.node import PeriodicRunner
 
                 runner = PeriodicRunner(self.period_s, self.clock)
-                max_steps = None if duration_s is None else int(duration_s / self.period_s)
-                st = runner.run(lambda t: self.step(t, t), stop, max_steps=max_steps)
+                # duration on the step grid: steps skipped under load count, so it ends on time
+                st = runner.run(lambda t: self.step(t, t), stop, duration_s=duration_s)
                 self.deadline_misses = st.missed_deadlines
             else:
                 self._run_frame_sync(stop, duration_s)

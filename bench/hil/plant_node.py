@@ -238,14 +238,15 @@ class PlantNode:
             self.send_failures += 1
 
     # ---- the loop -------------------------------------------------------------------------
-    def run(self, bus: can.BusABC, stop=None, *, max_steps: int | None = None) -> dict:
-        """Run on ``bus`` until ``stop`` is set or ``max_steps`` ticks; returns :meth:`summary`."""
+    def run(self, bus: can.BusABC, stop=None, *, max_steps: int | None = None, duration_s: float | None = None) -> dict:
+        """Run on ``bus`` until ``stop`` is set, ``max_steps`` steps or ``duration_s`` [s] of
+        steps (served or skipped, see :meth:`bench.bus.node.PeriodicRunner.run`); returns :meth:`summary`."""
         from bench.bus.node import PeriodicRunner
 
         notifier = can.Notifier(bus, [self.rx], timeout=0.05)
         try:
             runner = PeriodicRunner(self.dt_s, self.clock)
-            st = runner.run(lambda t: self.step(t, t), stop, max_steps=max_steps)
+            st = runner.run(lambda t: self.step(t, t), stop, max_steps=max_steps, duration_s=duration_s)
             self.deadline_misses = st.missed_deadlines
         finally:
             notifier.stop()

@@ -145,6 +145,6 @@ def run_plant_node(
                     else "; in the loop: " + ", ".join(f"{a.component} = ECU {a.ecu}" for a in hil.adapters)
                 )
                 on_start(f"plant: {params.name} on {spec}, step {dt * 1e3:g} ms, hold {job.hold_s:g} s{ext}")
-            max_steps = None if job.duration_s is None else int(round(job.duration_s / dt))
-            summary: dict[str, Any] = node.run(bus, stop, max_steps=max_steps)
+            # --duration is time on the step grid: steps skipped under load count, so it ends on time
+            summary: dict[str, Any] = node.run(bus, stop, duration_s=job.duration_s)
     return summary

@@ -122,3 +122,15 @@ def test_step_times_books_compute_lateness_and_the_seconds_health():
     h = t.health_values()
     assert h["LateSteps"] == 1 and h["StepTimeMax"] == pytest.approx(300.0, rel=0.02)
     assert t.health_values()["LateSteps"] == 0 and t.late_steps == 1  # a new second; the run's count stays
+
+
+def test_a_duration_ends_on_time_even_when_steps_were_skipped():
+    """--duration is time on the grid: skipped ticks count, so an overloaded node still stops on time
+    (max_steps counts served steps only and would run on past it)."""
+    clock, seen = FakeClock(0.0), []
+    st = PeriodicRunner(0.01, clock, max_catch_up_s=0.0).run(_overrun_at_third_step(clock, seen), duration_s=0.07)
+    assert seen == [0.0, 0.01, 0.02, 0.05, 0.06]  # 0.03 and 0.04 skipped; tick 0.07 is the end
+    assert st.steps == 5 and st.missed_deadlines == 2
+    clock2, seen2 = FakeClock(0.0), []
+    st2 = PeriodicRunner(0.01, clock2, max_catch_up_s=0.0).run(_overrun_at_third_step(clock2, seen2), max_steps=7)
+    assert st2.steps == 7 and seen2[-1] == 0.08  # served steps: past 0.07
