@@ -10,13 +10,18 @@ A bus spec is one of:
 
 With no spec at all, python-can's own configuration decides (the ``can.rc`` dict,
 ``~/.canrc``, ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_BITRATE``), so users keep
-the set-up they already have. An unknown interface or a device that cannot be
+the set-up they already have. python-can's own spellings ``-i/--interface`` and
+``-c/--channel`` name the same bus (``-i socketcan -c vcan0`` is ``--bus vcan0``, see
+:func:`spec_from_flags`), and ``--bus-kwargs key=value ...`` passes extra keyword
+arguments to ``can.Bus`` (:func:`parse_bus_kwargs`). An unknown interface or a device that cannot be
 opened raises :class:`~bench.core.errors.BusError` (one line, exit 2).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
+from collections.abc import Sequence
 from typing import Any
 
 import can
@@ -87,6 +92,85 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
     return _checked(BusSpec(interface, channel))
 
 
+def spec_from_flags(spec: str | None, interface: str | None = None, channel: str | None = None) -> str | None:
+    """The bus spec ``--bus SPEC`` or python-can's ``-i INTERFACE -c CHANNEL`` give.
+
+    With only one of ``-i``/``-c`` the other comes from python-can's configuration
+    (can.rc, ``CAN_INTERFACE``/``CAN_CHANNEL``, ~/.canrc), as in ``can.logger``.
+    Neither: ``spec`` (None reads python-can's configuration when the bus opens).
+
+    :raises BusError: ``--bus`` and ``-i``/``-c`` name different buses, or the half
+        that ``-i``/``-c`` leaves out is not configured.
+    """
+    if interface is None and channel is None:
+        return spec
+    given_flags = [f"-i {interface}" if interface is not None else "", f"-c {channel}" if channel is not None else ""]
+    flags = " ".join(f for f in given_flags if f)
+    if spec is not None:
+        bs = parse_bus_spec(spec)
+        if (interface is not None and interface.strip().lower() != bs.interface) or (
+            channel is not None and channel.strip() != bs.channel
+        ):
+            raise BusError(f"--bus {spec} and {flags} name different buses: give one of them")
+        return spec
+    if interface is None or channel is None:
+        given = {"interface": interface} if interface is not None else {"channel": channel}
+        try:
+            cfg = dict(can.util.load_config(config=given))
+        except (can.CanInterfaceNotImplementedError, ValueError) as exc:
+            if not (interface is None and '"None"' in str(exc)):  # not just "no interface configured"
+                raise BusError(f"{flags}: python-can's configuration is not usable: {exc}") from None
+            cfg = {}
+        interface, channel = cfg.get("interface"), cfg.get("channel")
+        if not interface or channel is None:
+            missing = "-i INTERFACE" if not interface else "-c CHANNEL"
+            raise BusError(
+                f"{flags}: give {missing} too (or set it in python-can's configuration: can.rc, "
+                "CAN_INTERFACE/CAN_CHANNEL, ~/.canrc)"
+            )
+    interface, channel = str(interface).strip().lower(), str(channel).strip()
+    if not channel:
+        raise BusError(f"{flags}: empty channel")
+    return str(_checked(BusSpec(interface, channel)))
+
+
+#: ``can.Bus`` arguments that have their own flag; ``--bus-kwargs`` refuses them.
+_OWN_FLAG = {
+    "interface": "-i/--interface",
+    "bustype": "-i/--interface",
+    "channel": "-c/--channel",
+    "bitrate": "-b/--bitrate",
+    "fd": "--fd",
+    "data_bitrate": "--data-bitrate",
+}
+_KWARG = re.compile(r"^(?P<key>[_a-zA-Z][-_a-zA-Z0-9]*)=(?P<value>\S*)$")
+
+
+def parse_bus_kwargs(items: Sequence[str] | None) -> tuple[tuple[str, Any], ...]:
+    """Parse ``--bus-kwargs key=value ...`` as python-can's ``can.logger`` does: dashes in a key
+    become underscores; values that look like ints, floats or ``true``/``false`` (any case)
+    become those (:func:`can.util.cast_from_string`), anything else stays a string.
+
+    :raises BusError: an item is not ``key=value``, repeats a key, or names an argument
+        that has its own flag (``channel``, ``bitrate`` ...).
+    """
+    out: dict[str, Any] = {}
+    for item in items or ():
+        m = _KWARG.match(item)
+        if m is None:
+            raise BusError(
+                f"--bus-kwargs {item!r}: expected KEY=VALUE, e.g. app_name=MyApp serial=1234 "
+                "(put --bus-kwargs after the command's file arguments)"
+            )
+        key = m["key"].replace("-", "_")
+        if key in _OWN_FLAG:
+            raise BusError(f"--bus-kwargs {item!r}: use {_OWN_FLAG[key]} for {key}")
+        if key in out:
+            raise BusError(f"--bus-kwargs {item!r}: {key} given twice")
+        out[key] = can.util.cast_from_string(m["value"])
+    return tuple(out.items())
+
+
 def _checked(bs: BusSpec) -> BusSpec:
     if bs.interface not in can.interfaces.VALID_INTERFACES:
         known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
@@ -134,19 +218,22 @@ def open_bus(
 
 @dataclasses.dataclass(frozen=True)
 class BusSettings:
-    """A bus to open: its spec (None: python-can's configuration) and bitrates [bit/s]."""
+    """A bus to open: its spec (None: python-can's configuration), bitrates [bit/s] and
+    extra ``can.Bus`` keyword arguments (``--bus-kwargs``, see :func:`parse_bus_kwargs`)."""
 
     spec: str | None = None
     bitrate: int | None = None
     fd: bool = False
     data_bitrate: int | None = None
+    kwargs: tuple[tuple[str, Any], ...] = ()
 
     def open(self, spec: str | None = None, **kwargs: Any) -> can.BusABC:
-        """Open this bus, or bus ``spec`` with these bitrates (see :func:`open_bus`)."""
+        """Open this bus, or bus ``spec`` with these bitrates and kwargs (see :func:`open_bus`);
+        ``kwargs`` given here win over ``--bus-kwargs``."""
         return open_bus(
             spec if spec is not None else self.spec,
             bitrate=self.bitrate,
             fd=self.fd,
             data_bitrate=self.data_bitrate,
-            **kwargs,
+            **{**dict(self.kwargs), **kwargs},
         )

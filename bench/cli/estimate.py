@@ -76,7 +76,9 @@ def add_subparser(sub) -> None:
 def run(args) -> int:
     from bench.estimator.runner import EstimateJob, run_estimator_node
 
-    refuse_overwriting_inputs([("--stats-json", args.stats_json)], profiles=[args.vehicle], buses=[args.bus])
+    refuse_overwriting_inputs(
+        [("--stats-json", args.stats_json)], profiles=[args.vehicle], buses=[bus_settings(args).spec]
+    )
     job = EstimateJob(
         vehicle=args.vehicle,
         bus=bus_settings(args),

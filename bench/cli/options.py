@@ -11,8 +11,9 @@ import argparse
 import math
 from typing import Any
 
-from bench.bus.spec import BusSettings
+from bench.bus.spec import BusSettings, parse_bus_kwargs, spec_from_flags
 from bench.bus.txsafety import DEFAULT_LISTEN_S, TxSafety
+from bench.core.errors import BusError
 
 # ---- types ------------------------------------------------------------------------------------
 
@@ -111,23 +112,51 @@ def loop_count(text: str) -> int:
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help_suffix: str = "") -> None:
-    """``--bus``, ``--bitrate``, ``--fd`` and ``--data-bitrate`` (read with :func:`bus_settings`)."""
+    """``--bus`` (or python-can's ``-i/--interface`` and ``-c/--channel``), ``-b/--bitrate``, ``--fd``,
+    ``--data-bitrate`` and ``--bus-kwargs`` (read with :func:`bus_settings`). ``required``: ``--bus``
+    or ``-i``/``-c`` must be given (checked by :func:`bus_settings`)."""
     g = parser.add_argument_group("bus")
     g.add_argument(
         "--bus",
         metavar="SPEC",
-        required=required,
         help="vcan0/can0 (SocketCAN), virtual:NAME, or INTERFACE:CHANNEL (pcan:PCAN_USBBUS1, kvaser:0, "
         "slcan:/dev/ttyACM0 ...); default: python-can's can.rc / CAN_INTERFACE + CAN_CHANNEL" + help_suffix,
     )
-    g.add_argument("--bitrate", type=int, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
+    g.add_argument(
+        "-i", "--interface", metavar="INTERFACE", help="python-can's spelling: -i socketcan -c vcan0 is --bus vcan0"
+    )
+    g.add_argument("-c", "--channel", metavar="CHANNEL", help="python-can's spelling of the channel (with -i)")
+    g.add_argument("-b", "--bitrate", type=int, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
     g.add_argument("--fd", action="store_true", help="open the bus for CAN FD")
     g.add_argument("--data-bitrate", type=int, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
+    g.add_argument(
+        "--bus-kwargs",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="KEY=VALUE",
+        help="extra keyword arguments for can.Bus, as python-can's can.logger: --bus-kwargs app_name=MyApp serial=1234 "
+        "(ints, floats and true/false are converted)",
+    )
+    parser.set_defaults(_bus_required=required)
 
 
 def bus_settings(args: argparse.Namespace) -> BusSettings:
-    """The bus the parsed bus flags name."""
-    return BusSettings(args.bus, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate)
+    """The bus the parsed bus flags name.
+
+    :raises BusError: ``--bus`` and ``-i``/``-c`` disagree, a ``--bus-kwargs`` item is bad, or a
+        required bus is not given.
+    """
+    spec = spec_from_flags(args.bus, getattr(args, "interface", None), getattr(args, "channel", None))
+    if spec is None and getattr(args, "_bus_required", False):
+        raise BusError("no bus given: pass --bus SPEC or -i INTERFACE -c CHANNEL")
+    return BusSettings(
+        spec,
+        bitrate=args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        kwargs=parse_bus_kwargs(getattr(args, "bus_kwargs", None)),
+    )
 
 
 def add_tx_safety_arguments(

@@ -73,7 +73,7 @@ def run(args) -> int:
         plants=[args.plant],
         sets=args.sets,
         sessions=[args.session],
-        buses=[args.bus],
+        buses=[bus_settings(args).spec],
     )
     job = PlantJob(
         plant=args.plant,

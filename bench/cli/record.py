@@ -64,7 +64,7 @@ def add_subparser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # a live recording is written in place (readable after SIGINT/SIGTERM), so only the same-file check applies
-    refuse_overwriting_inputs([("OUT", args.out)], buses=[args.bus])
+    refuse_overwriting_inputs([("OUT", args.out)], buses=[bus_settings(args).spec])
     job = RecordJob(
         out=args.out,
         bus=bus_settings(args),

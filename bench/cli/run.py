@@ -20,6 +20,7 @@ from bench.cli.options import (
     add_speed_argument,
     add_tx_safety_arguments,
     add_vehicle_argument,
+    bus_settings,
 )
 
 
@@ -104,6 +105,7 @@ def run(args) -> int:
     from bench.core.outputs import open_output
     from bench.orchestrate.run import Run, RunConfig, print_report
 
+    bus = bus_settings(args)
     refuse_overwriting_inputs(
         [("--record", args.record), ("--json", args.json_path)],
         recordings=args.recordings,
@@ -111,14 +113,14 @@ def run(args) -> int:
         plants=[args.plant],
         sets=args.sets,
         sessions=[args.session],
-        buses=[args.bus],
+        buses=[bus.spec],
     )
 
     cfg = RunConfig(
         recordings=list(args.recordings),
         vehicle_path=args.vehicle,
         plant=args.plant,
-        bus=args.bus,
+        bus=bus.spec,
         speed=args.speed,
         record=args.record,
         dashboard=args.dashboard,
@@ -128,6 +130,7 @@ def run(args) -> int:
         bitrate=args.bitrate,
         fd=args.fd,
         data_bitrate=args.data_bitrate,
+        bus_kwargs=bus.kwargs,
         aux_current_a=args.aux_current,
         soc_initial=args.soc_initial,
         sets=list(args.sets),

@@ -214,6 +214,8 @@ class RunConfig:
     bitrate: int | None = None
     fd: bool = False
     data_bitrate: int | None = None
+    #: extra can.Bus keyword arguments for ``bus`` (``--bus-kwargs``)
+    bus_kwargs: tuple[tuple[str, Any], ...] = ()
     aux_current_a: float | None = None
     soc_initial: float | None = None
     sets: list[str] = dataclasses.field(default_factory=list)
@@ -482,7 +484,11 @@ class Run:
                 self._replay_status = _ReplayStatus(replayer, hub)
             if cfg.listen_only:
                 ext_bus = open_bus(
-                    parse_bus_spec(cfg.bus), bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate
+                    parse_bus_spec(cfg.bus),
+                    bitrate=cfg.bitrate,
+                    fd=cfg.fd,
+                    data_bitrate=cfg.data_bitrate,
+                    **dict(cfg.bus_kwargs),
                 )
                 threads.append(_Thread("bridge", lambda: self._bridge(ext_bus, hub)))
             for t in threads:
@@ -625,7 +631,9 @@ class Run:
     # ---- separate processes ----------------------------------------------------------------
     def _bus_settings(self) -> BusSettings:
         cfg = self.cfg
-        return BusSettings(cfg.bus, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+        return BusSettings(
+            cfg.bus, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate, kwargs=cfg.bus_kwargs
+        )
 
     def _tx_safety(self) -> TxSafety:
         """The node processes' transmit safety: ``listen_before_tx_s`` None leaves each node its
@@ -679,7 +687,7 @@ class Run:
         jobs = self._node_jobs(tmp)
         procs: dict[str, subprocess.Popen] = {}
         logs: dict[str, Any] = {}
-        col_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+        col_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate, **dict(cfg.bus_kwargs))
         col_q = RxQueue()
         notifier = can.Notifier(col_bus, [col_q], timeout=0.05)
 
@@ -740,7 +748,7 @@ class Run:
         cfg = self.cfg
         sup = _Thread("supervise", supervise)
         sup.start()
-        dash_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate)
+        dash_bus = open_bus(spec, bitrate=cfg.bitrate, fd=cfg.fd, data_bitrate=cfg.data_bitrate, **dict(cfg.bus_kwargs))
         try:
 
             def end_with_the_run() -> None:
