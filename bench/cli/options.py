@@ -397,7 +397,11 @@ def add_plot_argument(p: Any, *, help: str) -> None:
 
 def add_id_filter_arguments(p: Any, *, exclude_help: str = "never these ids") -> None:
     """``--include IDS`` and ``--exclude IDS`` (:func:`bench.recording.idfilter.parse_id_list`)."""
-    p.add_argument("--include", metavar="IDS", help="only these ids (hex, lists and ranges: 0x100-0x1FF,0x3A0)")
+    p.add_argument(
+        "--include",
+        metavar="IDS",
+        help="only these ids (hex: lists, ranges, candump masks: 0x100-0x1FF,0x3A0,18DAF100:1FFFFF00,7DF~7FF; 8 digits or an x suffix = 29-bit)",
+    )
     p.add_argument("--exclude", metavar="IDS", help=exclude_help)
 
 

@@ -82,7 +82,7 @@ class Recorder(can.Listener):
                 self._wake.clear()
                 while q:
                     msg = q.popleft()
-                    if sel is not None and not msg.is_error_frame and not sel(msg.arbitration_id):
+                    if sel is not None and not msg.is_error_frame and not sel(msg.arbitration_id, msg.is_extended_id):
                         self.filtered += 1
                         continue
                     if numeric and msg.channel is not None and not isinstance(msg.channel, int):

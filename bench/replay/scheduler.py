@@ -364,7 +364,9 @@ class Replayer:
                 st.error_frames += 1
                 st.frames_skipped += 1
                 continue
-            if (tx_only and msg.is_rx) or (selector is not None and not selector(msg.arbitration_id)):
+            if (tx_only and msg.is_rx) or (
+                selector is not None and not selector(msg.arbitration_id, msg.is_extended_id)
+            ):
                 st.frames_skipped += 1
                 continue
             bus = single if single is not None else self._bus_for(msg)
