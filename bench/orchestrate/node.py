@@ -47,6 +47,11 @@ def _build(cls: Any, data: Any) -> Any:
         (item,) = typing.get_args(cls)
         return [_build(item, v) for v in data]
     if origin is tuple and isinstance(data, list):
+        args = typing.get_args(cls)
+        if len(args) == 2 and args[1] is Ellipsis:  # tuple[X, ...]: e.g. BusSettings.kwargs
+            return tuple(_build(args[0], v) for v in data)
+        if len(args) == len(data):
+            return tuple(_build(a, v) for a, v in zip(args, data, strict=True))
         return tuple(data)
     return data
 

@@ -143,3 +143,13 @@ def test_cli_conflict_is_one_error_line_exit_2(data_dir, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert err == ["error: --bus virtual:x and -i socketcan name different buses: give one of them"]
+
+
+def test_bus_kwargs_survive_the_node_process_json():
+    """bench run hands node processes their bus as JSON: --bus-kwargs must come back as given."""
+    from bench.orchestrate.node import decode, encode
+    from bench.recording.recorder import RecordJob
+
+    bus = BusSettings("pcan:PCAN_USBBUS1", bitrate=500000, kwargs=(("app_name", "A"), ("serial", 1234), ("x", True)))
+    kind, back, _ = decode(encode("record", RecordJob(out="out.blf", bus=bus)))
+    assert back.bus == bus and back.bus.kwargs == (("app_name", "A"), ("serial", 1234), ("x", True))
