@@ -153,3 +153,24 @@ def test_bus_kwargs_survive_the_node_process_json():
     bus = BusSettings("pcan:PCAN_USBBUS1", bitrate=500000, kwargs=(("app_name", "A"), ("serial", 1234), ("x", True)))
     kind, back, _ = decode(encode("record", RecordJob(out="out.blf", bus=bus)))
     assert back.bus == bus and back.bus.kwargs == (("app_name", "A"), ("serial", 1234), ("x", True))
+
+
+def test_bench_run_takes_the_python_can_flags(monkeypatch, root):
+    """``bench run -i/-c/--bus-kwargs`` reach its RunConfig (the bus its node processes open)."""
+    import bench.orchestrate.run as orchestrate
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_run(cfg, out=None):
+        seen.append(cfg)
+        raise Stop
+
+    monkeypatch.setattr(orchestrate, "Run", fake_run)
+    argv = ["run", "--vehicle", str(root / "dbc/c30_electric.yaml"), "--plant", "c30_electric", "--listen-only"]
+    with pytest.raises(Stop):
+        main([*argv, "-i", "virtual", "-c", "live", "-b", "500000", "--bus-kwargs", "serial=1234"])
+    (cfg,) = seen
+    assert (cfg.bus, cfg.bitrate, cfg.bus_kwargs) == ("virtual:live", 500000, (("serial", 1234),))
