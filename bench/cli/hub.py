@@ -62,7 +62,9 @@ def add_subparser(sub) -> None:
         "(repeatable; default: can0, in-process)",
     )
     add_bus_arguments(
-        p, help_suffix=". Served as channel DEVICE for SocketCAN devices (vcan0), else as can0 (like --channel)"
+        p,
+        help_suffix=". Served as channel DEVICE for SocketCAN devices (vcan0), else as can0 (like --channel)",
+        interface_flags=False,  # --channel names a served channel here
     )
     add_tx_safety_arguments(
         p,

@@ -13,8 +13,9 @@ from collections.abc import Callable
 from typing import Any
 
 from bench.bus.load import MAX_BITRATE, max_frame_rate_hz
-from bench.bus.spec import BusSettings
+from bench.bus.spec import BusSettings, parse_bus_kwargs, spec_from_flags
 from bench.bus.txsafety import DEFAULT_LISTEN_S, TxSafety
+from bench.core.errors import BusError
 
 # ---- types ------------------------------------------------------------------------------------
 
@@ -159,24 +160,59 @@ def loop_count(text: str) -> int:
 # ---- the bus and transmit safety -------------------------------------------------------------
 
 
-def add_bus_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help_suffix: str = "") -> None:
-    """``--bus``, ``--bitrate``, ``--fd`` and ``--data-bitrate`` (read with :func:`bus_settings`)."""
+def add_bus_arguments(
+    parser: argparse.ArgumentParser, *, required: bool = False, help_suffix: str = "", interface_flags: bool = True
+) -> None:
+    """``--bus`` (or python-can's ``-i/--interface`` and ``-c/--channel``), ``-b/--bitrate``, ``--fd``,
+    ``--data-bitrate`` and ``--bus-kwargs`` (read with :func:`bus_settings`). ``required``: ``--bus``
+    or ``-i``/``-c`` must be given (checked by :func:`bus_settings`). ``interface_flags=False``:
+    no ``-i``/``-c`` (a command whose ``--channel`` means something else: ``bench hub``)."""
     g = parser.add_argument_group("bus")
     g.add_argument(
         "--bus",
         metavar="SPEC",
-        required=required,
         help="vcan0/can0 (SocketCAN), virtual:NAME, or INTERFACE:CHANNEL (pcan:PCAN_USBBUS1, kvaser:0, "
         "slcan:/dev/ttyACM0 ...); default: python-can's can.rc / CAN_INTERFACE + CAN_CHANNEL" + help_suffix,
     )
-    g.add_argument("--bitrate", type=nominal_bitrate, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
+    if interface_flags:
+        g.add_argument(
+            "-i", "--interface", metavar="INTERFACE", help="python-can's spelling: -i socketcan -c vcan0 is --bus vcan0"
+        )
+        g.add_argument("-c", "--channel", metavar="CHANNEL", help="python-can's spelling of the channel (with -i)")
+    g.add_argument("-b", "--bitrate", type=nominal_bitrate, metavar="BIT/S", help="nominal bitrate, e.g. 500000")
     g.add_argument("--fd", action="store_true", help="open the bus for CAN FD")
     g.add_argument("--data-bitrate", type=data_bitrate, metavar="BIT/S", help="CAN FD data-phase bitrate, e.g. 2000000")
+    g.add_argument(
+        "--bus-kwargs",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="KEY=VALUE",
+        help="extra keyword arguments for can.Bus, as python-can's can.logger: --bus-kwargs app_name=MyApp serial=1234 "
+        "(ints, floats and true/false are converted)",
+    )
+    parser.set_defaults(_bus_required=required, _bus_interface_flags=interface_flags)
 
 
 def bus_settings(args: argparse.Namespace) -> BusSettings:
-    """The bus the parsed bus flags name."""
-    return BusSettings(args.bus, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate)
+    """The bus the parsed bus flags name.
+
+    :raises BusError: ``--bus`` and ``-i``/``-c`` disagree, a ``--bus-kwargs`` item is bad, or a
+        required bus is not given.
+    """
+    if getattr(args, "_bus_interface_flags", True):
+        spec = spec_from_flags(args.bus, getattr(args, "interface", None), getattr(args, "channel", None))
+    else:
+        spec = args.bus
+    if spec is None and getattr(args, "_bus_required", False):
+        raise BusError("no bus given: pass --bus SPEC or -i INTERFACE -c CHANNEL")
+    return BusSettings(
+        spec,
+        bitrate=args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        kwargs=parse_bus_kwargs(getattr(args, "bus_kwargs", None)),
+    )
 
 
 def add_tx_safety_arguments(
@@ -430,7 +466,11 @@ def add_plot_argument(p: Any, *, help: str) -> None:
 
 def add_id_filter_arguments(p: Any, *, exclude_help: str = "never these ids") -> None:
     """``--include IDS`` and ``--exclude IDS`` (:func:`bench.recording.idfilter.parse_id_list`)."""
-    p.add_argument("--include", metavar="IDS", help="only these ids (hex, lists and ranges: 0x100-0x1FF,0x3A0)")
+    p.add_argument(
+        "--include",
+        metavar="IDS",
+        help="only these ids (hex: lists, ranges, candump masks: 0x100-0x1FF,0x3A0,18DAF100:1FFFFF00,7DF~7FF; 8 digits or an x suffix = 29-bit)",
+    )
     p.add_argument("--exclude", metavar="IDS", help=exclude_help)
 
 

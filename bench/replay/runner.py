@@ -190,6 +190,7 @@ class RecordingSurvey:
     ids: frozenset[int]
     channels: dict[Any, int]
     duration_s: float
+    extended: frozenset[int] = frozenset()  #: the ids seen in 29-bit frames
 
 
 def survey_recording(path: str | pathlib.Path, *, lenient: bool = False) -> RecordingSurvey:
@@ -199,6 +200,7 @@ def survey_recording(path: str | pathlib.Path, *, lenient: bool = False) -> Reco
     :raises RecordingError: the first bad record, naming the file and the place.
     """
     ids: set[int] = set()
+    extended: set[int] = set()
     channels: dict[Any, int] = {}
     first: float | None = None
     last = 0.0
@@ -208,8 +210,12 @@ def survey_recording(path: str | pathlib.Path, *, lenient: bool = False) -> Reco
         last = m.timestamp
         if not m.is_error_frame:
             ids.add(m.arbitration_id)
+            if m.is_extended_id:
+                extended.add(m.arbitration_id)
             channels[m.channel] = channels.get(m.channel, 0) + 1
-    return RecordingSurvey(frozenset(ids), channels, 0.0 if first is None else max(0.0, last - first))
+    return RecordingSurvey(
+        frozenset(ids), channels, 0.0 if first is None else max(0.0, last - first), frozenset(extended)
+    )
 
 
 def recording_ids(path: str | pathlib.Path, *, lenient: bool = False) -> frozenset[int]:
@@ -249,7 +255,8 @@ def check_something_to_send(
         raise ParameterError(
             f"--start {job.start_s:g} s is past the end of {names} ({total_s:.3f} s of log): nothing to replay"
         )
-    if selector is not None and not any(selector(i) for i in ids):
+    extended = frozenset().union(*(s.extended for s in surveys))
+    if selector is not None and not any(selector(i, i in extended) for i in ids):
         shown = ", ".join(f"0x{i:X}" for i in sorted(ids)[:8]) + (" …" if len(ids) > 8 else "")
         raise ParameterError(
             f"--include/--exclude: no id of {names} passes ({len(ids)} ids: {shown}): nothing to replay"
@@ -282,12 +289,20 @@ def check_something_to_send(
 
 
 def replay_allow_list(
-    recording_ids: Iterable[int], refuse_ids: Iterable[int], selector: IdSelector | None = None
+    recording_ids: Iterable[int],
+    refuse_ids: Iterable[int],
+    selector: IdSelector | None = None,
+    extended_ids: Iterable[int] = (),
 ) -> frozenset[int]:
     """The replay's transmit allow-list: the recording's ids that ``selector`` passes (all
-    without one), minus ``refuse_ids`` (ids other nodes or ECUs own on the bus)."""
+    without one), minus ``refuse_ids`` (ids other nodes or ECUs own on the bus).
+
+    :param extended_ids: the recording's ids that come in 29-bit frames (the filters tell 11-
+        from 29-bit ids).
+    """
     refused = frozenset(refuse_ids)
-    return frozenset(i for i in recording_ids if (selector is None or selector(i)) and i not in refused)
+    ext = frozenset(extended_ids)
+    return frozenset(i for i in recording_ids if (selector is None or selector(i, i in ext)) and i not in refused)
 
 
 def precheck_recording(path: str | pathlib.Path, *, lenient: bool = False) -> None:
@@ -347,7 +362,7 @@ def run_replay(
     # and their ids make the allow-list
     surveys = [survey_recording(p, lenient=job.lenient) for p in paths]
     ids: set[int] = set().union(*(sv.ids for sv in surveys))
-    allowed = replay_allow_list(ids, refuse, selector)
+    allowed = replay_allow_list(ids, refuse, selector, frozenset().union(*(sv.extended for sv in surveys)))
     check_something_to_send(job, surveys, selector, allowed, routes)
     bus_specs = [r.spec for r in routes] + ([job.bus.spec] if job.bus.spec or not routes else [])
     for spec in bus_specs:

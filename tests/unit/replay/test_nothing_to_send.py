@@ -15,8 +15,14 @@ def _two_channel_log(path, n=50):
     """``n`` frames of 0x100 on channel 0 (CAN 1) and of 0x200 on channel 1 (CAN 2), 10 ms apart."""
     w = open_writer(path)
     for i in range(n):
-        w.on_message_received(can.Message(timestamp=1.0 + 0.01 * i, arbitration_id=0x100, data=[i % 256], channel=0))
-        w.on_message_received(can.Message(timestamp=1.005 + 0.01 * i, arbitration_id=0x200, data=[i % 256], channel=1))
+        w.on_message_received(
+            can.Message(timestamp=1.0 + 0.01 * i, arbitration_id=0x100, data=[i % 256], channel=0, is_extended_id=False)
+        )
+        w.on_message_received(
+            can.Message(
+                timestamp=1.005 + 0.01 * i, arbitration_id=0x200, data=[i % 256], channel=1, is_extended_id=False
+            )
+        )
     w.stop()
     return path
 
