@@ -8,6 +8,8 @@ child calls the same stage API the ``bench`` commands call; no command-line flag
 again. SIGTERM (and SIGINT) stop the node cleanly: its summary goes to ``stats_json`` and a
 recording is closed. Errors print one line ``error: ...`` on stderr (the supervisor reports the
 last line) and exit with the error's code; a replay that could not send every frame exits 1.
+A node whose supervisor is gone (killed with SIGKILL, say) stops itself as on SIGTERM within
+about a second (:func:`stop_with_parent`), so no orphan keeps sending on the bus.
 On a python-can ``virtual`` bus, which exists only inside one process, ``bench run`` runs the
 same jobs as threads of its own process, through :func:`run_node` with a ``stop`` event.
 """
@@ -16,8 +18,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import signal
 import sys
 import threading
+import time
 import typing
 from collections.abc import Callable
 from typing import Any
@@ -136,6 +141,24 @@ def run_node(
     raise ValueError(f"unknown node kind {kind!r}")
 
 
+def stop_with_parent(poll_s: float = 0.25) -> threading.Thread:
+    """Watch the parent process: once this process is re-parented (the supervisor died without
+    stopping its nodes), send ourselves SIGTERM, which stops the node cleanly (its summary
+    written, a recording closed). Polls :func:`os.getppid` every ``poll_s`` [s] from a daemon
+    thread (portable, unlike ``PR_SET_PDEATHSIG``, which fires when the *thread* that started
+    the child ends)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    t = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    t.start()
+    return t
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m bench.orchestrate.node KIND CONFIG``; the node's exit code."""
     from bench.core.errors import BenchError, one_line
@@ -144,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 2:
         print("usage: python -m bench.orchestrate.node KIND CONFIG_JSON (started by bench run)", file=sys.stderr)
         return 2
+    stop_with_parent()
     try:
         kind, job, stats_json = decode(args[1])
         if kind != args[0]:

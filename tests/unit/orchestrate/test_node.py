@@ -123,3 +123,32 @@ def test_plant_node_process_stops_on_sigterm_and_writes_its_summary(vchannel, tm
             p.wait()
     assert p.returncode == 0, first + err
     assert json.loads(stats.read_text())["steps"] > 0
+
+
+def test_a_node_whose_supervisor_died_stops_itself_and_writes_its_summary(vchannel, tmp_path):
+    """A supervisor killed with SIGKILL leaves no orphan node running on the bus: the node sees it
+    was re-parented and stops as on SIGTERM, summary written."""
+    stats = tmp_path / "plant.json"
+    pid_file = tmp_path / "node.pid"
+    job = PlantJob(plant="c30_electric", bus=BusSettings(f"virtual:{vchannel}"))
+    # a stand-in supervisor: starts the node, waits for its start line, then dies at once
+    supervisor = (
+        "import subprocess, sys, os\n"
+        f"p = subprocess.Popen({node_argv('plant', job, str(stats))!r}, stderr=subprocess.PIPE, text=True)\n"
+        f"open({str(pid_file)!r}, 'w').write(str(p.pid))\n"
+        "p.stderr.readline()\n"
+        "os._exit(0)\n"
+    )
+    subprocess.run([sys.executable, "-c", supervisor], timeout=120, env=_env(), check=True)
+    pid = int(pid_file.read_text())
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail("the orphaned node kept running")
+    assert json.loads(stats.read_text())["steps"] > 0  # stopped cleanly, as on SIGTERM
