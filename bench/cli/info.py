@@ -6,7 +6,7 @@ import argparse
 
 from bench.bus.load import Stuffing
 from bench.cli._common import command_parser, file_out, refuse_overwriting_inputs, write_json_out
-from bench.cli.options import add_json_argument, add_lenient_argument
+from bench.cli.options import add_json_argument, add_lenient_argument, add_strict_argument
 
 
 def add_subparser(sub) -> None:
@@ -29,6 +29,7 @@ def add_subparser(sub) -> None:
     )
     p.add_argument("logs", nargs="+", metavar="LOG", help="log file(s): .blf .asc .log .trc .csv .mf4 .db (and .gz)")
     p.add_argument("--dbc", metavar="FILE", action="append", default=[], help="match ids against this DBC (repeatable)")
+    add_strict_argument(p)
     p.add_argument("--bitrate", type=int, default=500_000, metavar="BIT/S", help="for the bus load (default 500000)")
     p.add_argument("--data-bitrate", type=int, default=None, metavar="BIT/S", help="CAN FD data phase, for the load")
     p.add_argument(
@@ -47,7 +48,7 @@ def add_subparser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.codec.protected import load_dbc
+    from bench.codec.database import load_dbc
     from bench.core.errors import ParameterError
     from bench.recording.info import log_info, render_text
 
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     refuse_overwriting_inputs(
         [("--json", file_out(args.json_out))], recordings=args.logs, files=[("--dbc", d) for d in args.dbc]
     )
-    dbs = [load_dbc(f) for f in args.dbc]
+    dbs = [load_dbc(f, strict=args.dbc_strict) for f in args.dbc]
     infos = [
         log_info(
             log,

@@ -165,3 +165,15 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, data_dir):
 
 def test_channel_label():
     assert [channel_label(c) for c in (0, 1, "can0", "vcan2", None)] == ["1", "2", "can0", "vcan2", "-"]
+
+
+def test_a_dbc_cantools_refuses_strictly_loads_with_no_strict(capsys, root):
+    from bench.cli import main
+
+    toyota = str(root / "tests/data/dbc/opendbc/_toyota_2017.dbc")
+    rec = str(root / "recordings/S2.blf")
+    assert main(["info", rec, "--dbc", toyota]) == 2
+    assert "(it loads not strict: --no-strict" in capsys.readouterr().err
+    assert main(["info", rec, "--dbc", toyota, "--no-strict"]) == 0
+    err = capsys.readouterr().err
+    assert "not strict: tolerated 5 overlapping signals in PCS_HUD" in err
