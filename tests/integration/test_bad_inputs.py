@@ -358,7 +358,9 @@ def test_bad_grid_flag(argv, flag, capsys):
 
 
 def test_a_grid_finer_than_a_millisecond_is_refused(capsys):
-    assert_one_error(["forces", S, "--vehicle", EL, "--dt", "1e-9"], capsys, "dt_s must be within [0.001, 1] s")
+    # the offline grid's own bound (1 ms), inside --dt's bound for every command (0.5 ms, at parse time)
+    assert_one_error(["forces", S, "--vehicle", EL, "--dt", "0.0007"], capsys, "dt_s must be within [0.001, 1] s")
+    assert_one_error(["forces", S, "--vehicle", EL, "--dt", "1e-9"], capsys, "--dt: expected a number in [0.0005, 1] s")
 
 
 def test_a_value_table_sna_code_is_invalid(capsys):

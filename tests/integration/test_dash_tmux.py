@@ -52,7 +52,8 @@ def test_80x24_find_an_id_sort_trace_and_signal(logger, tmp_path):
     session = Tmux(_dash(log, dbc, rc_file, "--speed 2 --loop 0"), 80, 24)
     try:
         # per-channel rows and the load of each bus in the log's time at x2, with the wall rate beside
-        text = wait_for(session, lambda t: _close_to(_loads(t), load) and "BODY_100" in t, 60)
+        # (every id has been seen once a second of log time passed: the slowest cycle is 1 s)
+        text = wait_for(session, lambda t: _close_to(_loads(t), load) and "166 of 166 rows" in t, 60)
         lines = text.rstrip("\n").split("\n")
         assert len(lines) <= 24 and max(len(x) for x in lines) <= 80
         assert "wall x2" in text and "166 of 166 rows" in text

@@ -232,7 +232,9 @@ def test_an_offline_command_stops_on_sigterm_while_computing(tmp_path, command):
         time.sleep(1.0)
     else:
         _wait_for(p, lambda: _handles_sigterm(p.pid), err)
-        time.sleep(4.0)  # imports done, reading or computing (each takes several seconds)
+        # imports done, reading or computing; simulate (compiled plant) takes about 4 s in all,
+        # so it is signalled earlier, before it can be shutting down (where SIGTERM is SIG_DFL again)
+        time.sleep(2.0 if command == "simulate" else 4.0)
     if p.poll() is not None:
         pytest.skip(f"{command} finished before the signal")
     _signal_and_wait(p, signal.SIGTERM)
