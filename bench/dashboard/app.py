@@ -113,6 +113,12 @@ ESCAPES = {
     "\x1b[7~": "home",
     "\x1b[8~": "end",
     "\x1b[Z": "backtab",
+    "\x1bOP": "f1",
+    "\x1bOQ": "f2",
+    "\x1bOR": "f3",
+    "\x1b[11~": "f1",
+    "\x1b[12~": "f2",
+    "\x1b[13~": "f3",
     "\x1b[C": "right",
     "\x1b[D": "left",
 }
@@ -314,7 +320,11 @@ class Dashboard:
         elif ch == "s":
             self.sort = SORTS[(SORTS.index(self.sort) + 1) % len(SORTS)]
             self.offset = 0
-        elif ch in ("tab", "backtab", "1", "2", "3"):
+        elif len(ch) == 1 and ch.isdigit() and self.view() == "frames":
+            # in the frame table a digit starts the id filter: two keystrokes put any id on screen
+            self._set(editing="filter", text=ch, message="")
+            self.offset = 0
+        elif ch in ("tab", "backtab", "1", "2", "3", "f1", "f2", "f3"):
             self._switch(ch)
         elif ch == "p":
             self.frozen = None if self.frozen is not None else tuple(self.model.trace)
@@ -327,8 +337,8 @@ class Dashboard:
 
     def _switch(self, ch: str) -> None:
         views = ["bench", "frames", "trace"] if self.has_bench else ["frames", "trace"]
-        if ch in ("1", "2", "3"):
-            want = {"1": "bench", "2": "frames", "3": "trace"}[ch]
+        if ch in ("1", "2", "3", "f1", "f2", "f3"):
+            want = {"1": "bench", "2": "frames", "3": "trace"}[ch[-1]]
             if want in views:
                 self._set(view=want)
             return

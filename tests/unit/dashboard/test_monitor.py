@@ -423,3 +423,23 @@ def test_refused_replay_frames_show_as_a_fault_of_the_replay_node(vchannel):
     replay = [n for n in m.snapshot().nodes if n.node == "replay"][0]
     assert replay.faults == ("tx refused",)
     assert "tx refused" in render_text(m.snapshot(), 120, 30)
+
+
+def test_any_of_165_ids_on_screen_after_two_keystrokes_at_80x24(frames, db):
+    """In the frame table a digit starts the id filter: the id's first two hex digits (two
+    keystrokes) put any of the 165 ids on the 80x24 screen (docs/commands/dash.md)."""
+    m = fed(frames, db, upto_s=2.0)
+    for fid in sorted({*CH1_IDS, *CH2_IDS}):
+        dash = Dashboard(m)
+        assert dash.view() == "frames"
+        text = f"{fid:03X}"
+        dash.key(text[0])
+        dash.key(text[1])
+        screen = screen_of(dash, 80, 24)
+        assert f" {text} " in screen, screen
+    # views still switch with tab and F1-F3 (digits filter in the frame table)
+    dash = Dashboard(m)
+    press(dash, "\x1bOR")  # F3
+    assert dash.view() == "trace"
+    dash.key("2")  # outside the frame table a digit picks a view
+    assert dash.view() == "frames"
