@@ -24,11 +24,18 @@ CHANNEL_LINE = re.compile(r"^(\S+)\s+([\d,]+) f/s\s+load\s+([\d.]+) %", re.M)
 
 @pytest.fixture(scope="module")
 def logger(tmp_path_factory):
-    """The recording (BLF, written with bench's writer), its DBC, and each channel's load [%]."""
+    """The recording (BLF, written with bench's writer), its DBC, and each channel's load [%] as
+    ``bench info`` reports it (the dashboard's bus-time load must match it within 1 %)."""
+    from bench.recording.info import log_info
+
     d = tmp_path_factory.mktemp("monitor")
     log = write_monitor_log(d / "two_bus.blf", DURATION_S)
     dbc = write_dbc(d / "two_bus.dbc")
-    return log, dbc, channel_load_pct(monitor_frames(DURATION_S), DURATION_S)
+    info = {c.channel: c.load_pct for c in log_info(log).channels}
+    # bench info and the frames' own count agree (one load figure, not two)
+    for ch, pct in channel_load_pct(monitor_frames(DURATION_S), DURATION_S).items():
+        assert info[ch] == pytest.approx(pct, rel=0.06)
+    return log, dbc, info
 
 
 def _dash(log, dbc, rc_file, *extra: str) -> str:

@@ -280,3 +280,47 @@ def test_bench_run_serve_shows_a_second_process_the_same_frames(short_drives, ro
     hub = json.loads((tmp_path / "run.json").read_text())["nodes"]["hub"]
     assert hub["dropped"] == 0 and hub["clients_total"] == 1
     assert hub["frames_to_clients"] == len(client)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
+def test_bench_dash_in_a_second_process_shows_the_served_runs_frames(short_drives, root, tmp_path):
+    """bench run --serve in one process, bench dash --bus socketcand:… in a second one (tmux):
+    the dashboard's frame table has a row for every id the run's own bus carried."""
+    rec = tmp_path / "bench_bus.log"
+    run = subprocess.Popen(
+        [PY, "-m", "bench", "run", str(short_drives["electric"]), "--vehicle", "dbc/c30_electric.yaml",
+         "--plant", "c30_electric", "--no-offline", "--speed", "2", "--duration", "25", "--record", str(rec),
+         "--serve", "127.0.0.1:0", "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=root,
+    )  # fmt: skip
+    dash = None
+    try:
+        assert run.stderr is not None
+        port = None
+        for line in run.stderr:
+            m = SERVING.search(line)
+            if m:
+                port = int(m.group(1))
+                break
+        assert port is not None
+        dash = Tmux(
+            f"env -u COLUMNS -u LINES {shlex.quote(PY)} -m bench dash --bus socketcand:127.0.0.1:{port} "
+            "--vehicle dbc/c30_electric.yaml; sleep 30",
+            160,
+            48,
+            cwd=root,
+        )
+        dash.wait_for(lambda t: "BENCH_" in t, 60)
+        dash.keys("2")  # the frame table
+        screen = dash.wait_for(lambda t: re.search(r"(\d+) of \1 rows", t) is not None and "BENCH_FEXT" in t, 60)
+        time.sleep(3.0)  # every id of the run seen (the slowest bench frames cycle in 1 s)
+        screen = dash.capture()
+        rows = int(re.search(r"(\d+) of (\d+) rows", screen).group(2))
+    finally:
+        if dash is not None:
+            dash.close()
+        run.send_signal(signal.SIGTERM)
+        run.communicate(timeout=60)
+    ids = {ln.split()[2].partition("#")[0] for ln in rec.read_text().splitlines() if ln.startswith("(")}
+    assert rows == len(ids), (rows, sorted(ids), screen)
