@@ -302,21 +302,23 @@ class BusLoadMeter:
         self.error_frames = 0
         self.last_ts: float | None = None
 
-    def add(self, msg: can.Message) -> None:
-        """Account for one received frame (its ``timestamp`` [s] places it in the window)."""
+    def add(self, msg: can.Message) -> float:
+        """Account for one received frame (its ``timestamp`` [s] places it in the window);
+        returns the time it occupies the bus [s] (0 for an error frame or an impossible length)."""
         ts = float(msg.timestamp)
         self.last_ts = ts if self.last_ts is None else max(self.last_ts, ts)
         if msg.is_error_frame:
             self.error_frames += 1
-            return
+            return 0.0
         try:
             busy = message_bits(msg, self.stuffing).time_s(self.bitrate, self.data_bitrate)
         except ValueError:
-            return  # an impossible payload length: not a frame a bus can carry
+            return 0.0  # an impossible payload length: not a frame a bus can carry
         self.frames_total += 1
         self._frames.append((ts, busy))
         self._busy_s += busy
         self._expire(self.last_ts)
+        return busy
 
     def _expire(self, now: float) -> None:
         start = now - self.window_s

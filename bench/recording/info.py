@@ -21,7 +21,7 @@ from typing import Any
 
 import can
 
-from bench.bus.load import BusLoadMeter, Stuffing, message_bits
+from bench.bus.load import BusLoadMeter, Stuffing
 from bench.recording.reader import ReadStats, check_log_path, read_log
 
 
@@ -292,12 +292,8 @@ def log_info(
         if idi is None:
             idi = info.ids[key] = IdInfo(*key)
         idi.add(msg, ts)
-        try:
-            info.busy_s += message_bits(msg, stuffing).time_s(bitrate, data_bitrate)
-        except ValueError:
-            pass  # a payload no bus carries (the reader refused it unless lenient)
         m = meters[ch]
-        m.add(msg)
+        info.busy_s += m.add(msg)  # (0 for a payload no bus carries: the reader refused it unless lenient)
         load = m.load_pct()
         if load > info.peak_load_pct:
             info.peak_load_pct = load
